@@ -1,0 +1,53 @@
+//! The core's typed errors. Every message names the file and the place where it can.
+
+use std::path::PathBuf;
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file whose content does not follow its format. `location` is e.g. `line 12, field 7`
+    /// or `key joints3d_25`.
+    #[error("{}: {location}: {message}", path.display())]
+    Format {
+        path: PathBuf,
+        location: String,
+        message: String,
+    },
+    /// Arrays whose shapes do not fit together.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+    /// NaN or infinity where a finite number is required.
+    #[error("non-finite value in {0}")]
+    NonFinite(String),
+    /// Any other invalid argument.
+    #[error("{0}")]
+    InvalidInput(String),
+}
+
+impl Error {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    pub fn format(
+        path: impl Into<PathBuf>,
+        location: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Error::Format {
+            path: path.into(),
+            location: location.into(),
+            message: message.into(),
+        }
+    }
+}

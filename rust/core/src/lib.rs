@@ -1,0 +1,18 @@
+//! TopoFormer core: everything that is not the neural network.
+//!
+//! - [`skeleton`]: layouts (joints, bones, the six GLI chains, mirror maps) as data.
+//! - [`interaction`]: the one interchange type every reader returns.
+//! - [`gli`]: Gauss linking integrals between chains.
+//! - [`features`]: normalisation, srRPE distances and buckets, resampling.
+//! - [`metrics`]: AME, JME and AIF (with per-frame, per-pair flags).
+//! - [`datasets`]: readers for ExPI, CHI3D, SBU Kinect, BVH and the interchange format.
+//! - [`rig`]: bone rotations and root translation from joint positions.
+
+pub mod error;
+pub mod gli;
+pub mod interaction;
+pub mod skeleton;
+
+pub use error::{Error, Result};
+pub use interaction::Interaction;
+pub use skeleton::{Layout, LayoutId};
