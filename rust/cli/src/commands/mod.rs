@@ -1,0 +1,11 @@
+pub mod convert;
+pub mod export_gltf;
+pub mod gli;
+pub mod info;
+pub mod metrics;
+#[cfg(feature = "model")]
+pub mod eval;
+#[cfg(feature = "model")]
+pub mod predict;
+#[cfg(feature = "model")]
+pub mod train;

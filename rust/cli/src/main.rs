@@ -1,0 +1,63 @@
+//! `topoformer`: the command-line edge of the project. Library errors become one-line
+//! messages and a non-zero exit here.
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+#[derive(Parser)]
+#[command(name = "topoformer", version, about = "TopoFormer: reactive motion prediction for two-person interactions")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a motion file or a dataset folder: layout, persons, frames, fps, actions.
+    Info(commands::info::Args),
+    /// Convert any supported file to the project's interchange format.
+    Convert(commands::convert::Args),
+    /// Per-frame chain-pair Gauss linking integrals, as CSV or JSON.
+    Gli(commands::gli::Args),
+    /// AME / JME / AIF of a predicted interaction against ground truth.
+    Metrics(commands::metrics::Args),
+    /// Write both people as a skinned, animated glTF binary (GLB).
+    ExportGltf(commands::export_gltf::Args),
+    /// Train a TopoFormer model.
+    #[cfg(feature = "model")]
+    Train(commands::train::Args),
+    /// Evaluate checkpoints and baselines with the paper's tables.
+    #[cfg(feature = "model")]
+    Eval(commands::eval::Args),
+    /// Predict the follower for one leader motion.
+    #[cfg(feature = "model")]
+    Predict(commands::predict::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => commands::info::run(args),
+        Command::Convert(args) => commands::convert::run(args),
+        Command::Gli(args) => commands::gli::run(args),
+        Command::Metrics(args) => commands::metrics::run(args),
+        Command::ExportGltf(args) => commands::export_gltf::run(args),
+        #[cfg(feature = "model")]
+        Command::Train(args) => commands::train::run(args),
+        #[cfg(feature = "model")]
+        Command::Eval(args) => commands::eval::run(args),
+        #[cfg(feature = "model")]
+        Command::Predict(args) => commands::predict::run(args),
+    };
+    if let Err(err) = result {
+        // One line: the chain of causes joined, no backtrace.
+        let msg = err
+            .chain()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(": ");
+        eprintln!("error: {msg}");
+        std::process::exit(1);
+    }
+}

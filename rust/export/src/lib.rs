@@ -1,0 +1,1 @@
+//! glTF export (filled in by the glTF work).

@@ -1,0 +1,1 @@
+//! The TopoFormer network (filled in by the model work).

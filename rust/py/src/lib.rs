@@ -1,0 +1,1 @@
+//! Python module (filled in by the bindings work).
