@@ -51,13 +51,35 @@ fn main() {
         Command::Predict(args) => commands::predict::run(args),
     };
     if let Err(err) = result {
-        // One line: the chain of causes joined, no backtrace.
-        let msg = err
-            .chain()
-            .map(|c| c.to_string())
-            .collect::<Vec<_>>()
-            .join(": ");
-        eprintln!("error: {msg}");
+        if is_broken_pipe(&err) {
+            // The reader of our output went away (e.g. `| head`): not an error of ours.
+            return;
+        }
+        eprintln!("error: {}", one_line(&err));
         std::process::exit(1);
     }
+}
+
+/// The chain of causes on one line, skipping causes whose text the message already ends
+/// with (library errors often embed their source in their own message).
+fn one_line(err: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if msg.ends_with(&text) {
+            continue;
+        }
+        if !msg.is_empty() {
+            msg.push_str(": ");
+        }
+        msg.push_str(&text);
+    }
+    msg
+}
+
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }

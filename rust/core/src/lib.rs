@@ -8,9 +8,13 @@
 //! - [`datasets`]: readers for ExPI, CHI3D, SBU Kinect, BVH and the interchange format.
 //! - [`rig`]: bone rotations and root translation from joint positions.
 
+pub mod datasets;
 pub mod error;
+pub mod features;
+pub mod metrics;
 pub mod gli;
 pub mod interaction;
+pub mod rig;
 pub mod skeleton;
 
 pub use error::{Error, Result};

@@ -229,8 +229,9 @@ pub static EXPI: Layout = Layout {
     native_fps: 25.0,
 };
 
-/// CHI3D, 19 joints: Human3.6M-17 plus one foot point per foot (the other foot point and the
-/// four wrist points of the 25-joint files are dropped). Sides follow the Human3.6M
+/// CHI3D, 19 joints: Human3.6M-17 plus one foot point per foot, the heel (the toe points and
+/// the four wrist points of the 25-joint files are dropped; the reader tells heel from toe
+/// by the distance to the ankle). Sides follow the Human3.6M
 /// convention (1–3 right leg, 4–6 left leg, 11–13 left arm, 14–16 right arm); the reader
 /// checks them against the geometry (see `docs/chains.md`).
 pub static CHI3D: Layout = Layout {
@@ -254,8 +255,8 @@ pub static CHI3D: Layout = Layout {
         "rshoulder",
         "relbow",
         "rwrist",
-        "rfoot",
-        "lfoot",
+        "rheel",
+        "lheel",
     ],
     bones: &[
         (0, 7),
@@ -283,7 +284,7 @@ pub static CHI3D: Layout = Layout {
         &[4, 0, 1],         // pelvis: lhip → pelvis → rhip
         &[8, 11, 12, 13],   // left arm: thorax → lshoulder → lelbow → lwrist
         &[8, 14, 15, 16],   // right arm
-        &[4, 5, 6, 18],     // left leg: lhip → lknee → lankle → lfoot
+        &[4, 5, 6, 18],     // left leg: lhip → lknee → lankle → lheel
         &[1, 2, 3, 17],     // right leg
     ],
     mirror: &[

@@ -1,1 +1,890 @@
-//! glTF export (filled in by the glTF work).
+//! glTF binary (GLB) export of a two-person interaction.
+//!
+//! One file holds:
+//! - both people as skinned armatures named `leader` and `follower`: a node per joint (the
+//!   rig of [`topoformer_core::rig`]), a skin with inverse bind matrices;
+//! - simple limb meshes (an open cylinder per bone, its two rings skinned to the bone's two
+//!   joints so the limb always spans the actual joints), one material per chain and person
+//!   (plus one `other` material per person for bones outside the six chains);
+//! - the motion as rotation + translation channels at the source frame rate;
+//! - the interpenetration flags: per chain material an animated `baseColorFactor` through
+//!   `KHR_animation_pointer` (STEP interpolation; the extension is used, not required), and
+//!   the per-transition flags and the AIF in `extras.topoformer` for tools without it.
+//!
+//! Binary layout: one buffer view per accessor kind (times, rotations, translations,
+//! colours, positions, normals, joints, weights, indices, inverse bind matrices), each
+//! 4-byte aligned. The format decisions are in `docs/gltf.md`.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::Path;
+
+use glam::{Mat4, Vec3};
+use gltf_json as json;
+use json::validation::{Checked::Valid, USize64};
+use json::Index;
+use ndarray::{Array2, ArrayView3};
+use serde_json::{json as jv, Value};
+use topoformer_core::rig::{self, RestPose};
+use topoformer_core::skeleton::{Layout, CHAINS, CHAIN_NAMES};
+use topoformer_core::{Error, Interaction, Result};
+
+/// Name of the extension that animates material colours.
+pub const ANIMATION_POINTER: &str = "KHR_animation_pointer";
+/// Colour of a flagged (interpenetrating) limb.
+pub const FLAG_COLOR: [f32; 4] = [0.95, 0.05, 0.05, 1.0];
+/// The two people, in file order.
+pub const PERSONS: [&str; 2] = ["leader", "follower"];
+
+/// Base colour of each chain (linear RGBA) for the leader; the follower uses a lighter tint.
+const CHAIN_COLORS: [[f32; 3]; CHAINS] = [
+    [0.55, 0.55, 0.60], // torso
+    [0.45, 0.40, 0.35], // pelvis
+    [0.10, 0.35, 0.80], // left arm
+    [0.10, 0.65, 0.30], // right arm
+    [0.45, 0.20, 0.70], // left leg
+    [0.85, 0.55, 0.10], // right leg
+];
+const OTHER_COLOR: [f32; 3] = [0.7, 0.7, 0.7];
+
+/// Export options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportOptions {
+    /// Radius of the limb cylinders, metres.
+    pub limb_radius: f32,
+    /// Sides of each cylinder (≥ 3).
+    pub sides: usize,
+    /// The AIF of the interaction, stored in `extras.topoformer.aif` when known.
+    pub aif: Option<f64>,
+}
+
+impl Default for ExportOptions {
+    fn default() -> Self {
+        ExportOptions {
+            limb_radius: 0.03,
+            sides: 8,
+            aif: None,
+        }
+    }
+}
+
+/// The material colour of the chain `chain` of `person` (0 leader, 1 follower).
+pub fn chain_color(person: usize, chain: usize) -> [f32; 4] {
+    let c = CHAIN_COLORS[chain];
+    tint(person, c)
+}
+
+fn tint(person: usize, c: [f32; 3]) -> [f32; 4] {
+    if person == 0 {
+        [c[0], c[1], c[2], 1.0]
+    } else {
+        let l = |v: f32| 0.5 * v + 0.4;
+        [l(c[0]), l(c[1]), l(c[2]), 1.0]
+    }
+}
+
+/// Checks a `[T−1, 6, 6]` flag array against a motion of `frames` frames.
+pub fn check_flags(flags: ArrayView3<bool>, frames: usize) -> Result<()> {
+    let want = [frames.saturating_sub(1), CHAINS, CHAINS];
+    if flags.shape() != want {
+        return Err(Error::Shape(format!(
+            "interpenetration flags must be [T-1={}, {CHAINS}, {CHAINS}] for {frames} frames, got {:?}",
+            want[0],
+            flags.shape()
+        )));
+    }
+    Ok(())
+}
+
+/// Per-frame, per-chain colouring flags from the per-transition pair flags
+/// `flags[t, i, j]` (leader chain `i` against follower chain `j` on the transition
+/// `t → t+1`): chain `i` of the leader is flagged at frame `t + 1` when any `flags[t, i, ·]`
+/// is, chain `j` of the follower when any `flags[t, ·, j]` is. Frame 0 is never flagged.
+/// Returns `(leader [T, 6], follower [T, 6])`.
+pub fn limb_flags(flags: ArrayView3<bool>, frames: usize) -> Result<(Array2<bool>, Array2<bool>)> {
+    check_flags(flags, frames)?;
+    let mut leader = Array2::from_elem((frames, CHAINS), false);
+    let mut follower = Array2::from_elem((frames, CHAINS), false);
+    for t in 0..frames.saturating_sub(1) {
+        for i in 0..CHAINS {
+            for j in 0..CHAINS {
+                if flags[[t, i, j]] {
+                    leader[[t + 1, i]] = true;
+                    follower[[t + 1, j]] = true;
+                }
+            }
+        }
+    }
+    Ok((leader, follower))
+}
+
+/// The chain (0..6) a bone `(p, c)` belongs to, or `None` when it is in no chain.
+fn bone_chain(layout: &Layout, p: usize, c: usize) -> Option<usize> {
+    layout.chains.iter().position(|chain| {
+        chain
+            .windows(2)
+            .any(|w| (w[0], w[1]) == (p, c) || (w[0], w[1]) == (c, p))
+    })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Kind {
+    Time,
+    Rotation,
+    Translation,
+    Color,
+    Position,
+    Normal,
+    Joints,
+    Weights,
+    Indices,
+    InverseBind,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Time => "times",
+            Kind::Rotation => "rotations",
+            Kind::Translation => "translations",
+            Kind::Color => "colors",
+            Kind::Position => "positions",
+            Kind::Normal => "normals",
+            Kind::Joints => "joints",
+            Kind::Weights => "weights",
+            Kind::Indices => "indices",
+            Kind::InverseBind => "inverse_bind_matrices",
+        }
+    }
+
+    /// `(byteStride, target)` of the kind's buffer view.
+    fn view_layout(self) -> (Option<usize>, Option<json::buffer::Target>) {
+        use json::buffer::Target::*;
+        match self {
+            Kind::Position | Kind::Normal => (Some(12), Some(ArrayBuffer)),
+            Kind::Joints => (Some(4), Some(ArrayBuffer)),
+            Kind::Weights => (Some(16), Some(ArrayBuffer)),
+            Kind::Indices => (None, Some(ElementArrayBuffer)),
+            _ => (None, None),
+        }
+    }
+}
+
+/// Accumulates binary data per kind and the glTF document.
+struct Builder {
+    root: json::Root,
+    sections: Vec<(Kind, Vec<u8>)>,
+    view_of: HashMap<Kind, usize>,
+}
+
+enum Elem {
+    F32(json::accessor::Type),
+    U8Vec4,
+    U16Scalar,
+}
+
+impl Builder {
+    fn new() -> Self {
+        Builder {
+            root: json::Root {
+                asset: json::Asset {
+                    generator: Some(format!("topoformer-gltf {}", env!("CARGO_PKG_VERSION"))),
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            sections: Vec::new(),
+            view_of: HashMap::new(),
+        }
+    }
+
+    fn section(&mut self, kind: Kind) -> usize {
+        if let Some(&v) = self.view_of.get(&kind) {
+            return v;
+        }
+        let (stride, target) = kind.view_layout();
+        let view = self.root.buffer_views.len();
+        self.root.buffer_views.push(json::buffer::View {
+            buffer: Index::new(0),
+            byte_length: USize64(0),
+            byte_offset: None,
+            byte_stride: stride.map(json::buffer::Stride),
+            name: Some(kind.name().to_string()),
+            target: target.map(Valid),
+            extensions: None,
+            extras: Default::default(),
+        });
+        self.sections.push((kind, Vec::new()));
+        self.view_of.insert(kind, view);
+        view
+    }
+
+    /// Appends an accessor's bytes to its kind's buffer view and records the accessor.
+    #[allow(clippy::too_many_arguments)]
+    fn accessor(
+        &mut self,
+        kind: Kind,
+        bytes: &[u8],
+        count: usize,
+        elem: Elem,
+        min: Option<Value>,
+        max: Option<Value>,
+    ) -> Index<json::Accessor> {
+        use json::accessor::{ComponentType, GenericComponentType, Type};
+        let view = self.section(kind);
+        let data = &mut self.sections[view].1;
+        let offset = data.len();
+        data.extend_from_slice(bytes);
+        while data.len() % 4 != 0 {
+            data.push(0);
+        }
+        let (component, type_, normalized) = match elem {
+            Elem::F32(t) => (ComponentType::F32, t, false),
+            Elem::U8Vec4 => (ComponentType::U8, Type::Vec4, false),
+            Elem::U16Scalar => (ComponentType::U16, Type::Scalar, false),
+        };
+        self.root.push(json::Accessor {
+            buffer_view: Some(Index::new(view as u32)),
+            byte_offset: Some(USize64(offset as u64)),
+            count: USize64(count as u64),
+            component_type: Valid(GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(type_),
+            min,
+            max,
+            name: None,
+            normalized,
+            sparse: None,
+        })
+    }
+
+    fn f32s(
+        &mut self,
+        kind: Kind,
+        values: &[f32],
+        type_: json::accessor::Type,
+        width: usize,
+        bounds: bool,
+    ) -> Index<json::Accessor> {
+        let count = values.len() / width;
+        let (min, max) = if bounds {
+            let mut lo = vec![f32::INFINITY; width];
+            let mut hi = vec![f32::NEG_INFINITY; width];
+            for chunk in values.chunks_exact(width) {
+                for k in 0..width {
+                    lo[k] = lo[k].min(chunk[k]);
+                    hi[k] = hi[k].max(chunk[k]);
+                }
+            }
+            (Some(jv!(lo)), Some(jv!(hi)))
+        } else {
+            (None, None)
+        };
+        let mut bytes = Vec::with_capacity(values.len() * 4);
+        for v in values {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        self.accessor(kind, &bytes, count, Elem::F32(type_), min, max)
+    }
+
+    /// Finishes the document: lays the sections out in one buffer and returns the GLB bytes
+    /// after `patch` has edited the JSON (for what gltf-json cannot express).
+    fn finish(mut self, patch: impl FnOnce(&mut Value)) -> Result<Vec<u8>> {
+        let mut bin = Vec::new();
+        for (view, (_, data)) in self.sections.iter().enumerate() {
+            let v = &mut self.root.buffer_views[view];
+            v.byte_offset = Some(USize64(bin.len() as u64));
+            v.byte_length = USize64(data.len() as u64);
+            bin.extend_from_slice(data);
+        }
+        self.root.buffers.push(json::Buffer {
+            byte_length: USize64(bin.len() as u64),
+            name: None,
+            uri: None,
+            extensions: None,
+            extras: Default::default(),
+        });
+        let mut doc = serde_json::to_value(&self.root)
+            .map_err(|e| Error::InvalidInput(format!("glTF JSON serialisation failed: {e}")))?;
+        patch(&mut doc);
+        let mut text = serde_json::to_vec(&doc)
+            .map_err(|e| Error::InvalidInput(format!("glTF JSON serialisation failed: {e}")))?;
+        while text.len() % 4 != 0 {
+            text.push(b' ');
+        }
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        let total = 12 + 8 + text.len() + 8 + bin.len();
+        if total > u32::MAX as usize {
+            return Err(Error::InvalidInput(format!(
+                "GLB would be {total} bytes, more than the format's 4 GiB limit"
+            )));
+        }
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&(total as u32).to_le_bytes());
+        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&text);
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin);
+        Ok(out)
+    }
+}
+
+/// One person's open cylinders, grouped by material slot (`0..6` chains, `6` other).
+struct LimbGeometry {
+    positions: Vec<f32>,
+    normals: Vec<f32>,
+    joints: Vec<u8>,
+    weights: Vec<f32>,
+    indices: Vec<u16>,
+}
+
+fn limb_geometry(
+    layout: &Layout,
+    rest: &RestPose,
+    slot: usize,
+    opts: &ExportOptions,
+) -> Option<LimbGeometry> {
+    let sides = opts.sides;
+    let mut g = LimbGeometry {
+        positions: Vec::new(),
+        normals: Vec::new(),
+        joints: Vec::new(),
+        weights: Vec::new(),
+        indices: Vec::new(),
+    };
+    for &(p, c) in layout.bones {
+        let s = bone_chain(layout, p, c).unwrap_or(CHAINS);
+        if s != slot {
+            continue;
+        }
+        let (a, b) = (rest.heads[p], rest.heads[c]);
+        let axis = b - a;
+        let dir = if axis.length() > 1e-6 {
+            axis.normalize()
+        } else {
+            rest.directions[p]
+        };
+        let u = dir.any_orthonormal_vector();
+        let v = dir.cross(u);
+        let base = (g.positions.len() / 3) as u16;
+        for (end, joint) in [(a, p), (b, c)] {
+            for k in 0..sides {
+                let ang = std::f32::consts::TAU * k as f32 / sides as f32;
+                let n: Vec3 = (u * ang.cos() + v * ang.sin()).normalize();
+                let pos = end + n * opts.limb_radius;
+                g.positions.extend_from_slice(&pos.to_array());
+                g.normals.extend_from_slice(&n.to_array());
+                g.joints.extend_from_slice(&[joint as u8, 0, 0, 0]);
+                g.weights.extend_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+            }
+        }
+        let s16 = sides as u16;
+        for k in 0..s16 {
+            let k1 = (k + 1) % s16;
+            let (a0, a1, b0, b1) = (base + k, base + k1, base + s16 + k, base + s16 + k1);
+            g.indices.extend_from_slice(&[a0, a1, b1, a0, b1, b0]);
+        }
+    }
+    (!g.indices.is_empty()).then_some(g)
+}
+
+/// Canonical right-handed Z-up (Blender) to glTF's right-handed Y-up: `(x, y, z) → (x, z, −y)`,
+/// a rotation of −90° about X (importers such as Blender's apply the inverse).
+pub fn to_gltf_axes(motion: &ndarray::Array3<f32>) -> ndarray::Array3<f32> {
+    let mut out = motion.clone();
+    for mut p in out.rows_mut() {
+        let (y, z) = (p[1], p[2]);
+        p[1] = z;
+        p[2] = -y;
+    }
+    out
+}
+
+/// Builds the GLB of `interaction`. `flags` are the `[T−1, 6, 6]` interpenetration flags
+/// (leader chain × follower chain per transition) that colour the limbs; without them the
+/// file has no colour animation and no flags in its extras.
+pub fn glb_bytes(
+    interaction: &Interaction,
+    flags: Option<ArrayView3<bool>>,
+    opts: &ExportOptions,
+) -> Result<Vec<u8>> {
+    interaction.validate()?;
+    if !(opts.limb_radius.is_finite() && opts.limb_radius > 0.0) || opts.sides < 3 {
+        return Err(Error::InvalidInput(format!(
+            "limb radius must be positive and sides >= 3, got {} and {}",
+            opts.limb_radius, opts.sides
+        )));
+    }
+    let layout = interaction.layout();
+    let frames = interaction.frames();
+    let n = layout.joint_count();
+    if n > 255 {
+        return Err(Error::InvalidInput(format!(
+            "{n} joints exceed the 255 of a GLB skin here"
+        )));
+    }
+    let limbs = match flags {
+        Some(f) => Some(limb_flags(f, frames)?),
+        None => None,
+    };
+
+    use json::accessor::Type;
+    let mut b = Builder::new();
+    let times: Vec<f32> = (0..frames)
+        .map(|t| (t as f64 / interaction.fps as f64) as f32)
+        .collect();
+    let time_acc = b.f32s(Kind::Time, &times, Type::Scalar, 1, true);
+
+    let mut scene_nodes = Vec::new();
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    // (material index, person, chain) of every chain material, for the colour channels.
+    let mut chain_materials: Vec<(usize, usize, usize)> = Vec::new();
+
+    for (person, name) in PERSONS.iter().enumerate() {
+        let motion = to_gltf_axes(if person == 0 {
+            &interaction.leader
+        } else {
+            &interaction.follower
+        });
+        let rest = rig::rest_pose(layout, motion.view())?;
+        let trs = rig::local_trs(layout, &rest, motion.view())?;
+
+        // Joint nodes, rest pose: identity rotations, offsets between rest heads.
+        let first_node = b.root.nodes.len() as u32;
+        for j in 0..n {
+            let offset = match rest.parents[j] {
+                None => rest.heads[j],
+                Some(p) => rest.heads[j] - rest.heads[p],
+            };
+            let children: Vec<Index<json::Node>> = layout
+                .bones
+                .iter()
+                .filter(|&&(p, _)| p == j)
+                .map(|&(_, c)| Index::new(first_node + c as u32))
+                .collect();
+            b.root.nodes.push(json::Node {
+                children: (!children.is_empty()).then_some(children),
+                name: Some(layout.joints[j].to_string()),
+                translation: Some(offset.to_array()),
+                ..Default::default()
+            });
+        }
+        let joint_index = |j: usize| Index::<json::Node>::new(first_node + j as u32);
+
+        // Inverse bind matrices: the bind pose is the rest pose (pure translations).
+        let ibm: Vec<f32> = rest
+            .heads
+            .iter()
+            .flat_map(|h| Mat4::from_translation(-*h).to_cols_array())
+            .collect();
+        let ibm_acc = b.f32s(Kind::InverseBind, &ibm, Type::Mat4, 16, false);
+        let skin = b.root.push(json::Skin {
+            extensions: None,
+            extras: Default::default(),
+            inverse_bind_matrices: Some(ibm_acc),
+            joints: (0..n).map(joint_index).collect(),
+            name: Some(format!("{name}_skin")),
+            skeleton: Some(joint_index(layout.root)),
+        });
+
+        // Materials and limb primitives.
+        let mut primitives = Vec::new();
+        for slot in 0..=CHAINS {
+            let Some(g) = limb_geometry(layout, &rest, slot, opts) else {
+                continue;
+            };
+            let (mat_name, color) = match CHAIN_NAMES.get(slot) {
+                Some(chain) => (format!("{name}_{chain}"), chain_color(person, slot)),
+                None => (format!("{name}_other"), tint(person, OTHER_COLOR)),
+            };
+            let material = b.root.push(json::Material {
+                name: Some(mat_name),
+                double_sided: true,
+                pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                    base_color_factor: json::material::PbrBaseColorFactor(color),
+                    metallic_factor: json::material::StrengthFactor(0.0),
+                    roughness_factor: json::material::StrengthFactor(0.7),
+                    ..Default::default()
+                },
+                ..Default::default()
+            });
+            if slot < CHAINS {
+                chain_materials.push((material.value(), person, slot));
+            }
+            let pos = b.f32s(Kind::Position, &g.positions, Type::Vec3, 3, true);
+            let nor = b.f32s(Kind::Normal, &g.normals, Type::Vec3, 3, false);
+            let jnt = b.accessor(
+                Kind::Joints,
+                &g.joints,
+                g.joints.len() / 4,
+                Elem::U8Vec4,
+                None,
+                None,
+            );
+            let wgt = b.f32s(Kind::Weights, &g.weights, Type::Vec4, 4, false);
+            let idx_bytes: Vec<u8> = g.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+            let idx = b.accessor(
+                Kind::Indices,
+                &idx_bytes,
+                g.indices.len(),
+                Elem::U16Scalar,
+                None,
+                None,
+            );
+            use json::mesh::Semantic;
+            let mut attributes = std::collections::BTreeMap::new();
+            attributes.insert(Valid(Semantic::Positions), pos);
+            attributes.insert(Valid(Semantic::Normals), nor);
+            attributes.insert(Valid(Semantic::Joints(0)), jnt);
+            attributes.insert(Valid(Semantic::Weights(0)), wgt);
+            primitives.push(json::mesh::Primitive {
+                attributes,
+                extensions: None,
+                extras: Default::default(),
+                indices: Some(idx),
+                material: Some(material),
+                mode: Valid(json::mesh::Mode::Triangles),
+                targets: None,
+            });
+        }
+        let mesh = b.root.push(json::Mesh {
+            extensions: None,
+            extras: Default::default(),
+            name: Some(format!("{name}_limbs")),
+            primitives,
+            weights: None,
+        });
+        // The skinned mesh node is a scene root (glTF ignores its parents' transforms).
+        let mesh_node = b.root.push(json::Node {
+            mesh: Some(mesh),
+            skin: Some(skin),
+            name: Some(format!("{name}_limbs")),
+            ..Default::default()
+        });
+        // The armature: a group node named after the person holding the joint tree.
+        let arm_node = b.root.push(json::Node {
+            children: Some(vec![joint_index(layout.root)]),
+            name: Some(name.to_string()),
+            ..Default::default()
+        });
+        scene_nodes.push(arm_node);
+        scene_nodes.push(mesh_node);
+
+        // Motion channels.
+        let (tr, rot) = (trs.translation, trs.rotation);
+        for j in 0..n {
+            let t_vals: Vec<f32> = tr.slice(ndarray::s![.., j, ..]).iter().copied().collect();
+            let r_vals: Vec<f32> = rot.slice(ndarray::s![.., j, ..]).iter().copied().collect();
+            let t_acc = b.f32s(Kind::Translation, &t_vals, Type::Vec3, 3, false);
+            let r_acc = b.f32s(Kind::Rotation, &r_vals, Type::Vec4, 4, false);
+            for (acc, path) in [
+                (t_acc, json::animation::Property::Translation),
+                (r_acc, json::animation::Property::Rotation),
+            ] {
+                let sampler = Index::new(samplers.len() as u32);
+                samplers.push(json::animation::Sampler {
+                    extensions: None,
+                    extras: Default::default(),
+                    input: time_acc,
+                    interpolation: Valid(json::animation::Interpolation::Linear),
+                    output: acc,
+                });
+                channels.push(json::animation::Channel {
+                    sampler,
+                    target: json::animation::Target {
+                        extensions: None,
+                        extras: Default::default(),
+                        node: joint_index(j),
+                        path: Valid(path),
+                    },
+                    extensions: None,
+                    extras: Default::default(),
+                });
+            }
+        }
+    }
+
+    // Colour channels (raw JSON: gltf-json has no `pointer` target path).
+    let mut pointer_channels = Vec::new();
+    if let Some((leader, follower)) = &limbs {
+        for &(material, person, chain) in &chain_materials {
+            let per_frame = if person == 0 { leader } else { follower };
+            let base = chain_color(person, chain);
+            let colors: Vec<f32> = (0..frames)
+                .flat_map(|t| {
+                    if per_frame[[t, chain]] {
+                        FLAG_COLOR
+                    } else {
+                        base
+                    }
+                })
+                .collect();
+            let acc = b.f32s(Kind::Color, &colors, Type::Vec4, 4, false);
+            let sampler = samplers.len();
+            samplers.push(json::animation::Sampler {
+                extensions: None,
+                extras: Default::default(),
+                input: time_acc,
+                interpolation: Valid(json::animation::Interpolation::Step),
+                output: acc,
+            });
+            pointer_channels.push(jv!({
+                "sampler": sampler,
+                "target": {
+                    "path": "pointer",
+                    "extensions": { ANIMATION_POINTER: {
+                        "pointer": format!("/materials/{material}/pbrMetallicRoughness/baseColorFactor")
+                    }}
+                }
+            }));
+        }
+    }
+
+    let animation_name = if interaction.action.is_empty() {
+        "interaction".to_string()
+    } else {
+        interaction.action.clone()
+    };
+    b.root.push(json::Animation {
+        extensions: None,
+        extras: Default::default(),
+        channels,
+        name: Some(animation_name),
+        samplers,
+    });
+    let scene = b.root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("interaction".to_string()),
+        nodes: scene_nodes,
+    });
+    b.root.scene = Some(scene);
+
+    // Extras: metadata and the flags as plain data.
+    let mut extras = jv!({
+        "layout": layout.id.as_str(),
+        "fps": interaction.fps,
+        "frames": frames,
+        "action": interaction.action,
+        "source": interaction.source,
+        "persons": PERSONS,
+        "chain_names": CHAIN_NAMES,
+    });
+    if let Some(f) = flags {
+        // Per transition t → t+1: the flagged (leader chain, follower chain) pairs.
+        let per_transition: Vec<Vec<[usize; 2]>> = (0..frames.saturating_sub(1))
+            .map(|t| {
+                let mut pairs = Vec::new();
+                for i in 0..CHAINS {
+                    for j in 0..CHAINS {
+                        if f[[t, i, j]] {
+                            pairs.push([i, j]);
+                        }
+                    }
+                }
+                pairs
+            })
+            .collect();
+        extras["flags"] = jv!(per_transition);
+        extras["flags_doc"] = jv!(
+            "flags[t] lists the [leader chain, follower chain] pairs flagged on the transition from frame t to t+1"
+        );
+    }
+    if let Some(aif) = opts.aif {
+        extras["aif"] = jv!(aif);
+    }
+    let has_pointer = !pointer_channels.is_empty();
+    b.finish(move |doc| {
+        if has_pointer {
+            if let Some(ch) = doc["animations"][0]["channels"].as_array_mut() {
+                ch.extend(pointer_channels);
+            }
+            doc["extensionsUsed"] = jv!([ANIMATION_POINTER]);
+        }
+        doc["extras"] = jv!({ "topoformer": extras });
+    })
+}
+
+/// Writes the GLB of `interaction` to `path` atomically (a temporary file in the same folder,
+/// then a rename).
+pub fn write_glb(
+    path: &Path,
+    interaction: &Interaction,
+    flags: Option<ArrayView3<bool>>,
+    opts: &ExportOptions,
+) -> Result<()> {
+    let bytes = glb_bytes(interaction, flags, opts)?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes `bytes` to `path` through a temporary sibling file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| Error::InvalidInput(format!("{}: not a file path", path.display())))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        file_name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, e));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::Array3;
+    use topoformer_core::LayoutId;
+
+    fn wave(layout: &Layout, frames: usize, shift: f32) -> Array3<f32> {
+        // A standing figure swinging its limbs, built from the bone list.
+        let n = layout.joint_count();
+        let mut m = Array3::<f32>::zeros((frames, n, 3));
+        for t in 0..frames {
+            let ph = t as f32 * 0.1;
+            m[[t, layout.root, 0]] = shift + 0.01 * t as f32;
+            m[[t, layout.root, 2]] = 1.0;
+            for (k, &(p, c)) in layout.bones.iter().enumerate() {
+                let a = ph + k as f32;
+                let d = Vec3::new(
+                    0.2 * a.sin(),
+                    0.2 * a.cos(),
+                    if k % 2 == 0 { 1.0 } else { -1.0 },
+                )
+                .normalize()
+                    * (0.2 + 0.02 * (ph * 2.0 + k as f32).sin());
+                for x in 0..3 {
+                    m[[t, c, x]] = m[[t, p, x]] + d[x];
+                }
+            }
+        }
+        m
+    }
+
+    fn sample(id: LayoutId, frames: usize) -> Interaction {
+        let layout = id.layout();
+        Interaction::new(
+            id,
+            25.0,
+            "test",
+            "unit",
+            wave(layout, frames, 0.0),
+            wave(layout, frames, 1.0),
+        )
+        .unwrap()
+    }
+
+    fn parse(bytes: &[u8]) -> Value {
+        assert_eq!(&bytes[0..4], b"glTF");
+        let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+        assert_eq!(&bytes[16..20], b"JSON");
+        serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+    }
+
+    #[test]
+    fn document_structure() {
+        for id in LayoutId::ALL {
+            let it = sample(id, 12);
+            let mut flags = ndarray::Array3::from_elem((11, 6, 6), false);
+            flags[[3, 2, 4]] = true;
+            let bytes = glb_bytes(&it, Some(flags.view()), &ExportOptions::default()).unwrap();
+            assert_eq!(bytes.len() % 4, 0);
+            let doc = parse(&bytes);
+            let n = id.layout().joint_count();
+            assert_eq!(doc["skins"].as_array().unwrap().len(), 2);
+            assert_eq!(doc["skins"][0]["joints"].as_array().unwrap().len(), n);
+            assert_eq!(doc["extensionsUsed"][0], ANIMATION_POINTER);
+            assert!(doc.get("extensionsRequired").is_none());
+            let names: Vec<&str> = doc["nodes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|n| n["name"].as_str())
+                .collect();
+            assert!(names.contains(&"leader") && names.contains(&"follower"));
+            assert_eq!(doc["extras"]["topoformer"]["flags"][3][0], jv!([2, 4]));
+            let ch = doc["animations"][0]["channels"].as_array().unwrap();
+            assert_eq!(ch.len(), 4 * n + 12);
+            // One buffer view per kind: no two views share a name.
+            let views: Vec<&str> = doc["bufferViews"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v["name"].as_str().unwrap())
+                .collect();
+            let mut uniq = views.clone();
+            uniq.sort();
+            uniq.dedup();
+            assert_eq!(uniq.len(), views.len());
+        }
+    }
+
+    #[test]
+    fn limb_flags_mark_the_frame_after_the_transition() {
+        let mut flags = ndarray::Array3::from_elem((4, 6, 6), false);
+        flags[[1, 0, 5]] = true;
+        let (l, f) = limb_flags(flags.view(), 5).unwrap();
+        assert!(l[[2, 0]] && f[[2, 5]]);
+        assert_eq!(l.iter().filter(|&&x| x).count(), 1);
+        assert_eq!(f.iter().filter(|&&x| x).count(), 1);
+        assert!(limb_flags(flags.view(), 7).is_err());
+    }
+
+    #[test]
+    fn without_flags_no_pointer_extension() {
+        let it = sample(LayoutId::Kinect15, 3);
+        let doc = parse(&glb_bytes(&it, None, &ExportOptions::default()).unwrap());
+        assert!(doc.get("extensionsUsed").is_none());
+        assert!(doc["extras"]["topoformer"].get("flags").is_none());
+    }
+
+    #[test]
+    fn atomic_write_and_errors() {
+        let dir = std::env::temp_dir().join(format!("tf-gltf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let it = sample(LayoutId::Expi, 5);
+        let path = dir.join("a.glb");
+        write_glb(&path, &it, None, &ExportOptions::default()).unwrap();
+        assert!(std::fs::metadata(&path).unwrap().len() > 100);
+        let leftovers: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+            .collect();
+        assert!(leftovers.is_empty());
+        let err = write_glb(
+            &dir.join("missing/x.glb"),
+            &it,
+            None,
+            &ExportOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("missing"), "{err}");
+        let bad = ndarray::Array3::from_elem((2, 6, 6), false);
+        assert!(glb_bytes(&it, Some(bad.view()), &ExportOptions::default()).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,1 +1,28 @@
-//! The TopoFormer network (filled in by the model work).
+//! The TopoFormer network in Burn: model, training, evaluation, checkpoints.
+//!
+//! - [`config`]: hyper-parameters as data ([`TopoFormerConfig::paper`] is the default) and
+//!   the paper's ablations.
+//! - [`network`]: TST block, SR-MSA blocks, Transformer decoder; [`Decoding`] modes.
+//! - [`prep`]: normalisation into the leader's body frame, GLI features, srRPE buckets.
+//! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
+//! - [`predictor`]: the public inference API ([`Predictor`]).
+//! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
+//! - [`evaluate`]: AME / JME / AIF tables for models and baselines.
+
+pub mod backend;
+pub mod batch;
+pub mod checkpoint;
+pub mod config;
+pub mod data;
+pub mod error;
+pub mod network;
+pub mod predictor;
+pub mod prep;
+pub mod train;
+
+pub use backend::CpuBackend;
+pub use burn;
+pub use config::{Ablation, RelativeEncoding, SrRpeParams, TopoFormerConfig};
+pub use error::{ModelError, Result};
+pub use network::{Decoding, TopoFormer};
+pub use predictor::Predictor;

@@ -1,1 +1,752 @@
-//! Python module (filled in by the bindings work).
+//! The `topoformer` Python module: the Rust core (layouts, readers, GLI, srRPE, metrics,
+//! rig, glTF) and the model, for the Blender add-on, the scripts and users' own code.
+//!
+//! Conventions: motions are numpy arrays `[T, J, 3]` (float32, metres, right-handed Z up);
+//! interactions are dicts `{layout, fps, action, source, leader, follower}`. The GIL is
+//! released during heavy work. Errors: `OSError` for files that cannot be read or written,
+//! `topoformer.TopoformerError` (a `ValueError`) for everything else, with the CLI's
+//! message; a Rust panic is caught and raised as `TopoformerError`, never an abort.
+//! The API is documented in `topoformer.pyi` and `docs/python.md`.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::PathBuf;
+
+use ndarray::{Array1, Array2, Array3};
+use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use topoformer_core::datasets::{self, bvh, Format};
+use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
+use topoformer_core::{features, gli as core_gli, metrics, rig, Error, Interaction, LayoutId};
+use topoformer_gltf::ExportOptions;
+
+pyo3::create_exception!(
+    topoformer,
+    TopoformerError,
+    PyValueError,
+    "Invalid input or data for TopoFormer (bad file content, shapes, values or arguments)."
+);
+
+/// A failure inside a computation, converted to a Python exception after the GIL is back.
+#[cfg_attr(not(feature = "model"), allow(dead_code))]
+enum Fail {
+    Core(Error),
+    Other(String),
+}
+
+impl From<Error> for Fail {
+    fn from(e: Error) -> Self {
+        Fail::Core(e)
+    }
+}
+
+fn core_err(e: Error) -> PyErr {
+    match e {
+        Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        other => TopoformerError::new_err(other.to_string()),
+    }
+}
+
+fn fail_err(f: Fail) -> PyErr {
+    match f {
+        Fail::Core(e) => core_err(e),
+        Fail::Other(msg) => TopoformerError::new_err(msg),
+    }
+}
+
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".to_string()
+    }
+}
+
+/// Runs `f` without the GIL, catching panics.
+fn heavy<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    T: Send,
+    F: FnOnce() -> Result<T, Fail> + Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(|p| {
+            TopoformerError::new_err(format!(
+                "internal error in topoformer (please report): {}",
+                panic_message(p)
+            ))
+        })?
+        .map_err(fail_err)
+}
+
+// ---------------------------------------------------------------------------------------
+// Argument conversion
+// ---------------------------------------------------------------------------------------
+
+fn layout_arg(name: &str) -> PyResult<&'static Layout> {
+    LayoutId::parse(name)
+        .map(LayoutId::layout)
+        .map_err(core_err)
+}
+
+fn as_f32_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+    let py = obj.py();
+    let np = py.import("numpy")?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", "float32")?;
+    let arr = np
+        .call_method("ascontiguousarray", (obj,), Some(&kwargs))
+        .map_err(|e| TopoformerError::new_err(format!("{what}: not a numeric array ({e})")))?;
+    arr.cast_into::<PyArrayDyn<f32>>()
+        .map_err(|e| TopoformerError::new_err(format!("{what}: {e}")))
+}
+
+fn shape_err(what: &str, want: &str, shape: &[usize]) -> PyErr {
+    TopoformerError::new_err(format!(
+        "{what} must be a {want} array, got shape {shape:?}"
+    ))
+}
+
+/// Copies a contiguous numpy array into the core's ndarray (numpy's ndarray crate version
+/// may differ from the core's, so data moves through a `Vec`).
+fn dyn_vec<T: numpy::Element + Copy>(
+    ro: &PyReadonlyArrayDyn<'_, T>,
+) -> PyResult<(Vec<usize>, Vec<T>)> {
+    let shape = ro.shape().to_vec();
+    let data = ro
+        .as_slice()
+        .map_err(|e| TopoformerError::new_err(format!("array is not contiguous: {e}")))?
+        .to_vec();
+    Ok((shape, data))
+}
+
+fn array3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Array3<f32>> {
+    let arr = as_f32_array(obj, what)?;
+    let (shape, data) = dyn_vec(&arr.readonly())?;
+    if shape.len() != 3 {
+        return Err(shape_err(what, "[T, J, 3]", &shape));
+    }
+    Array3::from_shape_vec((shape[0], shape[1], shape[2]), data)
+        .map_err(|_| shape_err(what, "[T, J, 3]", &shape))
+}
+
+fn array2(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Array2<f32>> {
+    let arr = as_f32_array(obj, what)?;
+    let (shape, data) = dyn_vec(&arr.readonly())?;
+    if shape.len() != 2 {
+        return Err(shape_err(what, "2-D", &shape));
+    }
+    Array2::from_shape_vec((shape[0], shape[1]), data).map_err(|_| shape_err(what, "2-D", &shape))
+}
+
+fn bool3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Array3<bool>> {
+    let py = obj.py();
+    let np = py.import("numpy")?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", "bool")?;
+    let arr = np
+        .call_method("ascontiguousarray", (obj,), Some(&kwargs))
+        .map_err(|e| TopoformerError::new_err(format!("{what}: not a boolean array ({e})")))?;
+    let arr = arr
+        .cast_into::<PyArrayDyn<bool>>()
+        .map_err(|e| TopoformerError::new_err(format!("{what}: {e}")))?;
+    let (shape, data) = dyn_vec(&arr.readonly())?;
+    if shape.len() != 3 {
+        return Err(shape_err(what, "[T-1, 6, 6]", &shape));
+    }
+    Array3::from_shape_vec((shape[0], shape[1], shape[2]), data)
+        .map_err(|_| shape_err(what, "[T-1, 6, 6]", &shape))
+}
+
+/// Core ndarray (any dimension) to a numpy array of the same shape.
+fn np<'py, T, D>(py: Python<'py>, a: ndarray::Array<T, D>) -> PyResult<Bound<'py, PyAny>>
+where
+    T: numpy::Element + Clone,
+    D: ndarray::Dimension,
+{
+    let shape = a.shape().to_vec();
+    let data: Vec<T> = if a.is_standard_layout() {
+        a.into_raw_vec_and_offset().0
+    } else {
+        a.iter().cloned().collect()
+    };
+    let flat = numpy::PyArray1::from_vec(py, data);
+    Ok(flat.reshape(shape)?.into_any())
+}
+
+fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(key)?
+        .ok_or_else(|| TopoformerError::new_err(format!("interaction dict has no '{key}' entry")))
+}
+
+fn interaction_arg(obj: &Bound<'_, PyAny>) -> PyResult<Interaction> {
+    let d = obj.cast::<PyDict>().map_err(|_| {
+        TopoformerError::new_err(
+            "interaction must be a dict with layout, fps, action, source, leader, follower",
+        )
+    })?;
+    let layout: String = item(d, "layout")?
+        .extract()
+        .map_err(|_| TopoformerError::new_err("interaction 'layout' must be a layout name"))?;
+    let layout = LayoutId::parse(&layout).map_err(core_err)?;
+    let fps: f32 = item(d, "fps")?
+        .extract()
+        .map_err(|_| TopoformerError::new_err("interaction 'fps' must be a number"))?;
+    let text = |key: &str| -> PyResult<String> {
+        match d.get_item(key)? {
+            None => Ok(String::new()),
+            Some(v) if v.is_none() => Ok(String::new()),
+            Some(v) => v.extract().map_err(|_| {
+                TopoformerError::new_err(format!("interaction '{key}' must be a str"))
+            }),
+        }
+    };
+    let leader = array3(&item(d, "leader")?, "leader")?;
+    let follower = array3(&item(d, "follower")?, "follower")?;
+    Interaction::new(
+        layout,
+        fps,
+        text("action")?,
+        text("source")?,
+        leader,
+        follower,
+    )
+    .map_err(core_err)
+}
+
+fn interaction_dict<'py>(py: Python<'py>, it: Interaction) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("layout", it.layout.as_str())?;
+    d.set_item("fps", it.fps)?;
+    d.set_item("action", it.action)?;
+    d.set_item("source", it.source)?;
+    d.set_item("leader", np(py, it.leader)?)?;
+    d.set_item("follower", np(py, it.follower)?)?;
+    Ok(d)
+}
+
+fn check_same_layout(layout: &Layout, m: &Array3<f32>, what: &str) -> Result<(), Fail> {
+    topoformer_core::interaction::check_motion(m.view(), layout.joint_count(), what)?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Layouts and readers
+// ---------------------------------------------------------------------------------------
+
+/// Names of the built-in layouts.
+#[pyfunction]
+fn layouts() -> Vec<&'static str> {
+    LayoutId::ALL.iter().map(|id| id.as_str()).collect()
+}
+
+/// A layout as a dict: name, title, joints, bones, parents, chains, chain_names, mirror,
+/// root, fps (native), intra_pairs.
+#[pyfunction]
+fn layout<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(name)?;
+    let d = PyDict::new(py);
+    d.set_item("name", l.id.as_str())?;
+    d.set_item("title", l.name)?;
+    d.set_item("joints", l.joints.to_vec())?;
+    d.set_item("bones", l.bones.to_vec())?;
+    d.set_item("parents", l.parents())?;
+    d.set_item(
+        "chains",
+        l.chains.iter().map(|c| c.to_vec()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("chain_names", CHAIN_NAMES.to_vec())?;
+    d.set_item("mirror", l.mirror.to_vec())?;
+    d.set_item("root", l.root)?;
+    d.set_item("fps", l.native_fps)?;
+    d.set_item("intra_pairs", INTRA_PAIR_INDEX.to_vec())?;
+    Ok(d)
+}
+
+/// Reads one interaction file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, two-skeleton
+/// BVH, interchange .json). `format` None detects it.
+#[pyfunction]
+#[pyo3(signature = (path, format=None))]
+fn read<'py>(py: Python<'py>, path: PathBuf, format: Option<&str>) -> PyResult<Bound<'py, PyDict>> {
+    let format = format.map(Format::parse).transpose().map_err(core_err)?;
+    let it = heavy(py, move || Ok(datasets::read(&path, format)?))?;
+    interaction_dict(py, it)
+}
+
+/// Reads two one-person BVH files of one capture (leader, follower).
+#[pyfunction]
+#[pyo3(signature = (leader, follower, layout="kinect15", unit_to_metres=0.01, up="y"))]
+fn read_bvh_pair<'py>(
+    py: Python<'py>,
+    leader: PathBuf,
+    follower: PathBuf,
+    layout: &str,
+    unit_to_metres: f64,
+    up: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let layout = LayoutId::parse(layout).map_err(core_err)?;
+    let up = match up.to_ascii_lowercase().as_str() {
+        "x" => Axis::X,
+        "y" => Axis::Y,
+        "z" => Axis::Z,
+        other => {
+            return Err(TopoformerError::new_err(format!(
+                "up axis must be x, y or z, got '{other}'"
+            )))
+        }
+    };
+    let options = bvh::BvhOptions {
+        layout,
+        unit_to_metres,
+        up,
+    };
+    let it = heavy(py, move || {
+        Ok(bvh::read_pair(&leader, &follower, &options)?)
+    })?;
+    interaction_dict(py, it)
+}
+
+/// Writes an interaction dict in the project's interchange format (atomic).
+#[pyfunction]
+fn write_interaction(
+    py: Python<'_>,
+    path: PathBuf,
+    interaction: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    let it = interaction_arg(interaction)?;
+    heavy(py, move || Ok(datasets::interchange::write(&path, &it)?))
+}
+
+/// The built-in procedural (synthetic, not real data) approach-and-handshake sample.
+#[pyfunction]
+fn synthetic_sample(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let it = heavy(py, || Ok(datasets::synthetic::handshake()?))?;
+    interaction_dict(py, it)
+}
+
+// ---------------------------------------------------------------------------------------
+// GLI and features
+// ---------------------------------------------------------------------------------------
+
+fn points(a: &Array2<f32>, what: &str) -> PyResult<Vec<[f64; 3]>> {
+    if a.shape()[1] != 3 {
+        return Err(TopoformerError::new_err(format!(
+            "{what} must be [N, 3], got {:?}",
+            a.shape()
+        )));
+    }
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(TopoformerError::new_err(format!(
+            "non-finite value in {what}"
+        )));
+    }
+    Ok(a.outer_iter()
+        .map(|r| [r[0] as f64, r[1] as f64, r[2] as f64])
+        .collect())
+}
+
+/// Gauss linking integral of two polylines `[N, 3]`, `[M, 3]` (f64 arithmetic).
+#[pyfunction]
+fn gli(chain1: &Bound<'_, PyAny>, chain2: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let p = points(&array2(chain1, "chain1")?, "chain1")?;
+    let q = points(&array2(chain2, "chain2")?, "chain2")?;
+    Ok(core_gli::gli_polylines(&p, &q))
+}
+
+/// The 15 intra-person chain-pair GLIs per frame, `[T, 15]` float64.
+#[pyfunction]
+fn intra_gli<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let out = heavy(py, move || {
+        check_same_layout(l, &m, "motion")?;
+        Ok(core_gli::intra_gli(l, m.mapv(|v| v as f64).view())?)
+    })?;
+    np(py, out)
+}
+
+/// The cross-person 6 × 6 GLI matrix per frame, `[T, 6, 6]` float64 (`[t, i, j]`: chain i
+/// of `a` against chain j of `b`).
+#[pyfunction]
+fn cross_gli<'py>(
+    py: Python<'py>,
+    layout: &str,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let l = layout_arg(layout)?;
+    let a = array3(a, "a")?;
+    let b = array3(b, "b")?;
+    let out = heavy(py, move || {
+        check_same_layout(l, &a, "a")?;
+        check_same_layout(l, &b, "b")?;
+        Ok(core_gli::cross_gli(
+            l,
+            a.mapv(|v| v as f64).view(),
+            b.mapv(|v| v as f64).view(),
+        )?)
+    })?;
+    np(py, out)
+}
+
+/// srRPE per frame and intra-person chain pair, `[T, 15]`: the minimum joint distances in
+/// metres (float32), or with `buckets=True` the integer buckets g(x) (int64).
+#[pyfunction]
+#[pyo3(signature = (layout, motion, buckets=false))]
+fn srrpe<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+    buckets: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let d = heavy(py, move || Ok(features::min_chain_distances(l, m.view())?))?;
+    if buckets {
+        let params = features::SrRpeParams::default();
+        let b = d.mapv(|x| features::srrpe_bucket(x, &params));
+        np(py, b)
+    } else {
+        np(py, d)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Metrics
+// ---------------------------------------------------------------------------------------
+
+fn per_frame_dict<'py>(py: Python<'py>, v: Array1<f32>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mean = if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
+    };
+    d.set_item("mean", mean)?;
+    d.set_item("per_frame", np(py, v)?)?;
+    Ok(d)
+}
+
+/// AME: per-frame MPJPE after the best rigid alignment of each frame. Returns
+/// `{per_frame [T], mean}` (metres).
+#[pyfunction]
+fn ame<'py>(
+    py: Python<'py>,
+    pred: &Bound<'py, PyAny>,
+    gt: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let p = array3(pred, "pred")?;
+    let g = array3(gt, "gt")?;
+    let v = heavy(py, move || Ok(metrics::ame_per_frame(p.view(), g.view())?))?;
+    per_frame_dict(py, v)
+}
+
+/// JME: per-frame plain MPJPE. Returns `{per_frame [T], mean}` (metres).
+#[pyfunction]
+fn jme<'py>(
+    py: Python<'py>,
+    pred: &Bound<'py, PyAny>,
+    gt: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let p = array3(pred, "pred")?;
+    let g = array3(gt, "gt")?;
+    let v = heavy(py, move || {
+        Ok(metrics::mpjpe_per_frame(p.view(), g.view())?)
+    })?;
+    per_frame_dict(py, v)
+}
+
+fn aif_dict<'py>(py: Python<'py>, a: metrics::Aif) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("mean", a.mean)?;
+    d.set_item("threshold", a.threshold)?;
+    d.set_item("per_frame", np(py, a.counts)?)?;
+    d.set_item("flags", np(py, a.flags)?)?;
+    Ok(d)
+}
+
+/// AIF of a predicted interaction against ground truth. Returns `{mean, threshold,
+/// per_frame [T-1] (flagged pairs per transition), flags [T-1, 6, 6] bool}`.
+#[pyfunction]
+#[pyo3(signature = (layout, pred_leader, pred_follower, gt_leader, gt_follower, threshold=metrics::DEFAULT_AIF_THRESHOLD))]
+fn aif<'py>(
+    py: Python<'py>,
+    layout: &str,
+    pred_leader: &Bound<'py, PyAny>,
+    pred_follower: &Bound<'py, PyAny>,
+    gt_leader: &Bound<'py, PyAny>,
+    gt_follower: &Bound<'py, PyAny>,
+    threshold: f32,
+) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(layout)?;
+    let pa = array3(pred_leader, "pred_leader")?;
+    let pb = array3(pred_follower, "pred_follower")?;
+    let ga = array3(gt_leader, "gt_leader")?;
+    let gb = array3(gt_follower, "gt_follower")?;
+    let a = heavy(py, move || {
+        Ok(metrics::aif(
+            l,
+            pa.view(),
+            pb.view(),
+            ga.view(),
+            gb.view(),
+            threshold,
+        )?)
+    })?;
+    aif_dict(py, a)
+}
+
+/// Ground-truth-free interpenetration flags of a two-person motion. Returns `{mean,
+/// threshold, per_frame [T-1], flags [T-1, 6, 6] bool}`.
+#[pyfunction]
+#[pyo3(signature = (layout, a, b, threshold=metrics::DEFAULT_AIF_THRESHOLD))]
+fn interpenetration_flags<'py>(
+    py: Python<'py>,
+    layout: &str,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    threshold: f32,
+) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(layout)?;
+    let a = array3(a, "a")?;
+    let b = array3(b, "b")?;
+    let r = heavy(py, move || {
+        Ok(metrics::interpenetration_flags(
+            l,
+            a.view(),
+            b.view(),
+            threshold,
+        )?)
+    })?;
+    aif_dict(py, r)
+}
+
+/// Per-frame colouring flags from pair flags `[T-1, 6, 6]`: `{leader [T, 6], follower
+/// [T, 6]}` bool; frame `t+1` of a chain is flagged when the transition `t → t+1` flags any
+/// pair with that chain. Frame 0 is never flagged.
+#[pyfunction]
+fn limb_flags<'py>(
+    py: Python<'py>,
+    layout: &str,
+    flags: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    layout_arg(layout)?;
+    let f = bool3(flags, "flags")?;
+    let frames = f.shape()[0] + 1;
+    let (l, fo) = topoformer_gltf::limb_flags(f.view(), frames).map_err(core_err)?;
+    let d = PyDict::new(py);
+    d.set_item("leader", np(py, l)?)?;
+    d.set_item("follower", np(py, fo)?)?;
+    d.set_item("chain_names", CHAIN_NAMES.to_vec())?;
+    Ok(d)
+}
+
+// ---------------------------------------------------------------------------------------
+// Rig
+// ---------------------------------------------------------------------------------------
+
+fn vec3s(v: &[glam::Vec3]) -> Array2<f32> {
+    Array2::from_shape_fn((v.len(), 3), |(j, k)| v[j][k])
+}
+
+/// The rest armature of a motion (see `docs/rig.md`): `{names, parents (None for the
+/// root), heads [J,3], tails [J,3], rolls [J] (all 0), matrices [J,4,4] (Blender's
+/// bone.matrix_local, row-major), directions [J,3], lengths [J]}`.
+#[pyfunction]
+fn rest_armature<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let rest = heavy(py, move || Ok(rig::rest_pose(l, m.view())?))?;
+    let n = rest.joint_count();
+    let mats = rest.matrices();
+    let matrices =
+        Array3::from_shape_fn((n, 4, 4), |(j, r, c)| glam::Mat4::from(mats[j]).col(c)[r]);
+    let d = PyDict::new(py);
+    d.set_item("names", rest.names.clone())?;
+    d.set_item("parents", rest.parents.clone())?;
+    d.set_item("heads", np(py, vec3s(&rest.heads))?)?;
+    d.set_item("tails", np(py, vec3s(&rest.tails))?)?;
+    d.set_item("rolls", np(py, Array1::from(rest.rolls()))?)?;
+    d.set_item("matrices", np(py, matrices)?)?;
+    d.set_item("directions", np(py, vec3s(&rest.directions))?)?;
+    d.set_item("lengths", np(py, Array1::from(rest.lengths.clone()))?)?;
+    Ok(d)
+}
+
+/// Blender pose-bone basis per frame for the armature of `rest_armature(layout,
+/// rest_motion or motion)`: `{location [T,J,3], rotation [T,J,4] (w, x, y, z)}`.
+#[pyfunction]
+#[pyo3(signature = (layout, motion, rest_motion=None))]
+fn pose_basis<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+    rest_motion: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let r = rest_motion.map(|r| array3(r, "rest_motion")).transpose()?;
+    let basis = heavy(py, move || {
+        let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
+        Ok(rig::pose_basis(l, &rest, m.view())?)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("location", np(py, basis.location)?)?;
+    d.set_item("rotation", np(py, basis.rotation)?)?;
+    Ok(d)
+}
+
+/// glTF-style local node TRS per frame (the numbers the GLB export writes):
+/// `{translation [T,J,3], rotation [T,J,4] (x, y, z, w)}`.
+#[pyfunction]
+#[pyo3(signature = (layout, motion, rest_motion=None))]
+fn local_trs<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+    rest_motion: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let r = rest_motion.map(|r| array3(r, "rest_motion")).transpose()?;
+    let trs = heavy(py, move || {
+        let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
+        Ok(rig::local_trs(l, &rest, m.view())?)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("translation", np(py, trs.translation)?)?;
+    d.set_item("rotation", np(py, trs.rotation)?)?;
+    Ok(d)
+}
+
+// ---------------------------------------------------------------------------------------
+// glTF
+// ---------------------------------------------------------------------------------------
+
+/// Writes an interaction as one GLB (atomic). `flags` `[T-1, 6, 6]` bool colour the limbs
+/// (e.g. `aif(...)["flags"]` or `interpenetration_flags(...)["flags"]`); None = no colour
+/// animation. `aif` is stored in the file's extras when given.
+#[pyfunction]
+#[pyo3(signature = (path, interaction, flags=None, aif=None, limb_radius=0.03))]
+fn export_gltf(
+    py: Python<'_>,
+    path: PathBuf,
+    interaction: &Bound<'_, PyAny>,
+    flags: Option<&Bound<'_, PyAny>>,
+    aif: Option<f64>,
+    limb_radius: f32,
+) -> PyResult<()> {
+    let it = interaction_arg(interaction)?;
+    let flags = match flags {
+        Some(f) if !f.is_none() => Some(bool3(f, "flags")?),
+        _ => None,
+    };
+    let opts = ExportOptions {
+        limb_radius,
+        aif,
+        ..ExportOptions::default()
+    };
+    heavy(py, move || {
+        Ok(topoformer_gltf::write_glb(
+            &path,
+            &it,
+            flags.as_ref().map(|f| f.view()),
+            &opts,
+        )?)
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Model
+// ---------------------------------------------------------------------------------------
+
+/// The checkpoint shipped with the module: `$TOPOFORMER_CHECKPOINT` if set, else the first
+/// `*.safetensors` in the `checkpoints/` folder next to the installed module.
+#[pyfunction]
+fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
+    if let Ok(p) = std::env::var("TOPOFORMER_CHECKPOINT") {
+        if std::path::Path::new(&p).is_file() {
+            return Ok(p);
+        }
+        return Err(PyOSError::new_err(format!(
+            "TOPOFORMER_CHECKPOINT is set to {p}, which is not a file"
+        )));
+    }
+    let module = py.import("topoformer")?;
+    let file: String = module.getattr("__file__")?.extract()?;
+    let dir = std::path::Path::new(&file)
+        .parent()
+        .map(|d| d.join("checkpoints"))
+        .unwrap_or_else(|| PathBuf::from("checkpoints"));
+    let mut found: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+                .collect()
+        })
+        .unwrap_or_default();
+    found.sort();
+    match found.into_iter().next() {
+        Some(p) => Ok(p.to_string_lossy().into_owned()),
+        None => Err(PyOSError::new_err(format!(
+            "no default checkpoint: TOPOFORMER_CHECKPOINT is not set and {} holds no *.safetensors",
+            dir.display()
+        ))),
+    }
+}
+
+#[cfg(feature = "model")]
+mod model;
+
+/// Whether this build includes the model (`Model`, prediction).
+#[pyfunction]
+fn has_model() -> bool {
+    cfg!(feature = "model")
+}
+
+// ---------------------------------------------------------------------------------------
+
+#[pymodule]
+fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("TopoformerError", m.py().get_type::<TopoformerError>())?;
+    m.add("CHAINS", CHAINS)?;
+    m.add("CHAIN_NAMES", PyList::new(m.py(), CHAIN_NAMES)?)?;
+    m.add("DEFAULT_AIF_THRESHOLD", metrics::DEFAULT_AIF_THRESHOLD)?;
+    m.add_function(wrap_pyfunction!(layouts, m)?)?;
+    m.add_function(wrap_pyfunction!(layout, m)?)?;
+    m.add_function(wrap_pyfunction!(read, m)?)?;
+    m.add_function(wrap_pyfunction!(read_bvh_pair, m)?)?;
+    m.add_function(wrap_pyfunction!(write_interaction, m)?)?;
+    m.add_function(wrap_pyfunction!(synthetic_sample, m)?)?;
+    m.add_function(wrap_pyfunction!(gli, m)?)?;
+    m.add_function(wrap_pyfunction!(intra_gli, m)?)?;
+    m.add_function(wrap_pyfunction!(cross_gli, m)?)?;
+    m.add_function(wrap_pyfunction!(srrpe, m)?)?;
+    m.add_function(wrap_pyfunction!(ame, m)?)?;
+    m.add_function(wrap_pyfunction!(jme, m)?)?;
+    m.add_function(wrap_pyfunction!(aif, m)?)?;
+    m.add_function(wrap_pyfunction!(interpenetration_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(limb_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(rest_armature, m)?)?;
+    m.add_function(wrap_pyfunction!(pose_basis, m)?)?;
+    m.add_function(wrap_pyfunction!(local_trs, m)?)?;
+    m.add_function(wrap_pyfunction!(export_gltf, m)?)?;
+    m.add_function(wrap_pyfunction!(default_checkpoint, m)?)?;
+    m.add_function(wrap_pyfunction!(has_model, m)?)?;
+    #[cfg(feature = "model")]
+    model::register(m)?;
+    Ok(())
+}

@@ -1,7 +1,93 @@
-// Placeholder until the owner of `export_gltf` fills it in; never shipped as done.
-#[derive(clap::Args)]
-pub struct Args {}
+//! `topoformer export-gltf`: both people of a motion file as one skinned, animated GLB, with
+//! the interpenetration flags as animated limb colours and in the file's extras.
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`export_gltf` is not implemented yet")
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use topoformer_core::datasets::{self, Format};
+use topoformer_core::metrics::{self, DEFAULT_AIF_THRESHOLD};
+use topoformer_gltf::{write_glb, ExportOptions};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Motion file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, BVH, interchange .json).
+    pub input: PathBuf,
+    /// Output GLB file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Input format (default: detected from the file).
+    #[arg(long)]
+    pub input_format: Option<String>,
+    /// Ground-truth interaction (same layout and frames): colour the AIF flags of the input
+    /// against it and store the AIF. Without it, the ground-truth-free flags are used.
+    #[arg(long)]
+    pub ground_truth: Option<PathBuf>,
+    /// GLI jump above which a chain pair is flagged.
+    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD)]
+    pub threshold: f32,
+    /// Write no flags (no colour animation, no flags in the extras).
+    #[arg(long)]
+    pub no_flags: bool,
+    /// Radius of the limb cylinders in metres.
+    #[arg(long, default_value_t = 0.03)]
+    pub limb_radius: f32,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let format = args
+        .input_format
+        .as_deref()
+        .map(Format::parse)
+        .transpose()?;
+    let interaction = datasets::read(&args.input, format)?;
+    let layout = interaction.layout();
+    let frames = interaction.frames();
+    let mut opts = ExportOptions {
+        limb_radius: args.limb_radius,
+        ..ExportOptions::default()
+    };
+    let flags = if args.no_flags || frames < 2 {
+        if !args.no_flags {
+            eprintln!("note: {frames} frame(s): no frame transitions, so no flags");
+        }
+        None
+    } else if let Some(gt_path) = &args.ground_truth {
+        let gt = datasets::read(gt_path, None)?;
+        if gt.layout != interaction.layout {
+            bail!(
+                "{}: layout {} differs from the input's {}",
+                gt_path.display(),
+                gt.layout,
+                interaction.layout
+            );
+        }
+        let aif = metrics::aif(
+            layout,
+            interaction.leader.view(),
+            interaction.follower.view(),
+            gt.leader.view(),
+            gt.follower.view(),
+            args.threshold,
+        )
+        .with_context(|| format!("AIF against {}", gt_path.display()))?;
+        opts.aif = Some(aif.mean as f64);
+        Some(aif.flags)
+    } else {
+        let f = metrics::interpenetration_flags(
+            layout,
+            interaction.leader.view(),
+            interaction.follower.view(),
+            args.threshold,
+        )?;
+        Some(f.flags)
+    };
+    write_glb(
+        &args.output,
+        &interaction,
+        flags.as_ref().map(|f| f.view()),
+        &opts,
+    )
+    .with_context(|| format!("exporting {}", args.input.display()))?;
+    println!("{}", args.output.display());
+    Ok(())
 }

@@ -1,7 +1,121 @@
-// Placeholder until the owner of `metrics` fills it in; never shipped as done.
-#[derive(clap::Args)]
-pub struct Args {}
+//! `topoformer metrics`: AME / JME / AIF of a predicted follower against ground truth.
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`metrics` is not implemented yet")
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use serde::Serialize;
+use topoformer_core::datasets;
+use topoformer_core::metrics::{self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The prediction (any readable file; its follower is the predicted person).
+    #[arg(long)]
+    pub prediction: PathBuf,
+    /// The ground truth (same layout, frame count and frame rate).
+    #[arg(long)]
+    pub ground_truth: PathBuf,
+    /// GLI jump above which a chain pair counts as interpenetrating (AIF).
+    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD)]
+    pub threshold: f32,
+    /// Print JSON (with the per-frame, per-pair AIF flags) instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct MetricsOutput {
+    layout: String,
+    fps: f32,
+    frames: usize,
+    errors: ErrorReport,
+    aif: metrics::Aif,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let pred = datasets::read(&args.prediction, None)?;
+    let gt = datasets::read(&args.ground_truth, None)?;
+    if pred.layout != gt.layout {
+        bail!(
+            "{} uses layout {} but {} uses {}",
+            args.prediction.display(),
+            pred.layout,
+            args.ground_truth.display(),
+            gt.layout
+        );
+    }
+    if pred.frames() != gt.frames() {
+        bail!(
+            "{} has {} frames but {} has {}",
+            args.prediction.display(),
+            pred.frames(),
+            args.ground_truth.display(),
+            gt.frames()
+        );
+    }
+    if (pred.fps - gt.fps).abs() > 1e-3 {
+        bail!(
+            "{} is at {} fps but {} at {} fps",
+            args.prediction.display(),
+            pred.fps,
+            args.ground_truth.display(),
+            gt.fps
+        );
+    }
+    let errors = SequenceErrors::new(pred.follower.view(), gt.follower.view(), gt.fps)?;
+    let report = metrics::error_report(std::slice::from_ref(&errors), &HORIZONS_S)?;
+    let aif = metrics::aif(
+        gt.layout(),
+        pred.leader.view(),
+        pred.follower.view(),
+        gt.leader.view(),
+        gt.follower.view(),
+        args.threshold,
+    )?;
+    let out = MetricsOutput {
+        layout: gt.layout.to_string(),
+        fps: gt.fps,
+        frames: gt.frames(),
+        errors: report,
+        aif,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        print_table(&out);
+    }
+    Ok(())
+}
+
+fn mm(v: Option<f32>) -> String {
+    v.map_or_else(|| "-".to_string(), |v| format!("{:.1}", v * 1000.0))
+}
+
+fn print_table(out: &MetricsOutput) {
+    println!(
+        "{} frames at {} fps, layout {}",
+        out.frames, out.fps, out.layout
+    );
+    println!(
+        "whole sequence: AME {} mm, JME {} mm, AIF {:.5} ({} flagged pair-transitions)",
+        mm(out.errors.ame_mean),
+        mm(out.errors.jme_mean),
+        out.aif.mean,
+        out.aif.total()
+    );
+    println!();
+    println!("| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) |");
+    println!("| --- | --- | --- | --- |");
+    for row in &out.errors.horizons {
+        if row.sequences == 0 {
+            continue;
+        }
+        println!(
+            "| {:.1} | {} | {} | {} |",
+            row.horizon_s,
+            mm(row.ame_at),
+            mm(row.ame_upto),
+            mm(row.jme_at)
+        );
+    }
 }

@@ -1,7 +1,234 @@
-// Placeholder until the owner of `train` fills it in; never shipped as done.
-#[derive(clap::Args)]
-pub struct Args {}
+//! `topoformer train`: trains TopoFormer on a dataset protocol (paper section 4.2 defaults).
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`train` is not implemented yet")
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use topoformer_core::datasets::Protocol;
+use topoformer_model::checkpoint::{CheckpointMeta, Precision, NORMALISATION};
+use topoformer_model::config::{Ablation, TopoFormerConfig};
+use topoformer_model::data::{hold_out, items, load_protocol};
+use topoformer_model::train::{train, Event, Outputs, TrainOptions};
+use topoformer_model::{CpuBackend, Decoding};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset folder (e.g. ../shared/data/sbu-kinect).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct.
+    #[arg(long, default_value = "sbu-interformer")]
+    pub protocol: String,
+    /// Output checkpoint (.safetensors); the log goes to <stem>.log.jsonl and the resume
+    /// state to <stem>.state/.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Ablation: full, no-tst, no-srrpe, no-srrpe-query, no-srrpe-key, no-srrpe-value, mlp-pe.
+    #[arg(long, default_value = "full")]
+    pub ablation: String,
+    /// Model width N_d (paper: 256).
+    #[arg(long)]
+    pub d_model: Option<usize>,
+    /// Encoder blocks (paper: 6).
+    #[arg(long)]
+    pub blocks: Option<usize>,
+    /// Decoder layers (default 6).
+    #[arg(long)]
+    pub decoder_layers: Option<usize>,
+    /// Feed-forward width of encoder and decoder (default 1024).
+    #[arg(long)]
+    pub d_ff: Option<usize>,
+    /// Epochs (paper: 50).
+    #[arg(long, default_value_t = 50)]
+    pub epochs: usize,
+    /// Batch size (paper: 6).
+    #[arg(long, default_value_t = 6)]
+    pub batch_size: usize,
+    /// Adam learning rate (paper: 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// Longest training window in frames.
+    #[arg(long, default_value_t = 64)]
+    pub window: usize,
+    /// Seed of every RNG (a CPU run is reproducible).
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Share of training steps decoded in parallel (the rest teacher-forced).
+    #[arg(long, default_value_t = 0.5)]
+    pub parallel_prob: f64,
+    /// Share of training sequences held out for per-epoch validation.
+    #[arg(long, default_value_t = 0.1)]
+    pub val_fraction: f64,
+    /// Default decoding stored in the checkpoint: parallel or autoregressive.
+    #[arg(long, default_value = "parallel")]
+    pub decoding: String,
+    /// Store weights as f16 (half the file size).
+    #[arg(long)]
+    pub f16: bool,
+    /// CPU backend: flex or ndarray (default: this build's default).
+    #[arg(long)]
+    pub backend: Option<String>,
+    /// Continue a killed run from <stem>.state/.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop after this many optimizer steps (smoke tests).
+    #[arg(long)]
+    pub max_steps: Option<usize>,
+    /// No progress bar (log lines only).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let command: Vec<String> = std::env::args().collect();
+    let protocol = Protocol::parse(&args.protocol)?;
+    let ablation = Ablation::parse(&args.ablation)
+        .with_context(|| format!("unknown ablation {:?}", args.ablation))?;
+    let decoding = Decoding::parse(&args.decoding)
+        .with_context(|| format!("unknown decoding {:?}", args.decoding))?;
+    let backend = match &args.backend {
+        Some(b) => CpuBackend::parse(b)?,
+        None => CpuBackend::default_backend()?,
+    };
+    let device = backend.device()?;
+
+    eprintln!("loading {} ({:?})", args.data.display(), protocol);
+    let data = load_protocol(&args.data, protocol)
+        .with_context(|| format!("loading {}", args.data.display()))?;
+    let joints = data.layout.layout().joint_count();
+    let mut config = TopoFormerConfig::paper(joints, data.labels.len());
+    if let Some(d) = args.d_model {
+        config.d_model = d;
+    }
+    if let Some(b) = args.blocks {
+        config.encoder.blocks = b;
+    }
+    if let Some(l) = args.decoder_layers {
+        config.decoder.layers = l;
+    }
+    if let Some(f) = args.d_ff {
+        config.encoder.d_ff = f;
+        config.decoder.d_ff = f;
+    }
+    let config = ablation.apply(config);
+    if let Err(e) = config.validate() {
+        bail!("invalid model configuration: {e}");
+    }
+    let all = items(&data.train, &data.labels, &config.encoder.srrpe)?;
+    let (train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
+    eprintln!(
+        "{} training, {} validation sequences ({} test sequences not used for training); \
+         {} classes, {} joints, backend {}",
+        train_items.len(),
+        val_items.len(),
+        data.test.len(),
+        data.labels.len(),
+        joints,
+        backend.as_str()
+    );
+
+    let options = TrainOptions {
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        learning_rate: args.lr,
+        window: args.window,
+        seed: args.seed,
+        parallel_prob: args.parallel_prob,
+        precision: if args.f16 {
+            Precision::F16
+        } else {
+            Precision::F32
+        },
+        max_steps: args.max_steps,
+    };
+    let meta = CheckpointMeta {
+        config: config.clone(),
+        layout: data.layout,
+        labels: data.labels.clone(),
+        fps: data.fps,
+        normalisation: NORMALISATION.to_string(),
+        decoding,
+        data: serde_json::json!({
+            "dataset": protocol.dataset().as_str(),
+            "root": args.data.display().to_string(),
+            "protocol": protocol,
+            "train_sequences": train_items.len(),
+            "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
+        }),
+        training: serde_json::json!({
+            "command": command.join(" "),
+            "ablation": ablation.as_str(),
+            "backend": backend.as_str(),
+        }),
+        eval: serde_json::json!({}),
+    };
+    let outputs = Outputs::beside(&args.output);
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} steps  ETA {eta_precise}  {msg}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let mut epochs_total = args.epochs;
+    let report = train(
+        &config,
+        &options,
+        &train_items,
+        &val_items,
+        &meta,
+        &outputs,
+        &device,
+        args.resume,
+        |event| match event {
+            Event::Start {
+                epoch,
+                epochs,
+                steps_per_epoch,
+            } => {
+                epochs_total = *epochs;
+                let total = (epochs * steps_per_epoch) as u64;
+                let total = args.max_steps.map_or(total, |m| total.min(m as u64));
+                bar.set_length(total);
+                bar.set_position((epoch * steps_per_epoch) as u64);
+                bar.reset_eta();
+            }
+            Event::Step { epoch, loss, .. } => {
+                bar.inc(1);
+                bar.set_message(format!(
+                    "epoch {}/{epochs_total}  loss {:.1} mm",
+                    epoch + 1,
+                    loss * 1000.0
+                ));
+            }
+            Event::Epoch(r) => {
+                let mm = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
+                bar.println(format!(
+                    "epoch {:>3}: train {:.1} mm | val tf {} / parallel {} / autoregressive {} mm | {:.0} s",
+                    r.epoch,
+                    r.train_loss * 1000.0,
+                    mm(r.val_teacher_forced),
+                    mm(r.val_parallel),
+                    mm(r.val_autoregressive),
+                    r.elapsed_s
+                ));
+            }
+        },
+    )?;
+    bar.finish_and_clear();
+    eprintln!(
+        "trained {} steps in {:.0} s; checkpoint {}; log {}",
+        report.steps,
+        report.elapsed_s,
+        outputs.checkpoint.display(),
+        outputs.log.display()
+    );
+    Ok(())
 }

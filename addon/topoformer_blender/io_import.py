@@ -1,0 +1,185 @@
+"""File ▸ Import ▸ Two-person interaction (ExPI, CHI3D, SBU, BVH pair, interchange JSON)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import bpy
+import numpy as np
+from bpy.props import CollectionProperty, EnumProperty, StringProperty
+from bpy_extras.io_utils import ImportHelper
+
+from . import bridge, scene
+
+FORMATS = [
+    ("AUTO", "Detect", "Detect the format from the file name and contents"),
+    ("expi", "ExPI (.tsv)", "ExPI mocap_cleaned.tsv"),
+    ("chi3d", "CHI3D (.json)", "CHI3D joints3d_25/<Action N>.json"),
+    ("sbu", "SBU Kinect (skeleton_pos.txt)", "SBU Kinect Interaction skeleton_pos.txt"),
+    (
+        "bvh",
+        "BVH",
+        "One BVH with two skeletons, or two one-person BVH files (leader, follower)",
+    ),
+    ("interchange", "Interchange (.json)", "The project's JSON interchange format"),
+]
+
+
+def read_interaction(paths: list[str], fmt: str = "AUTO", layout: str = "") -> dict:
+    """Read one file (or a BVH pair: leader, follower) with the core's readers."""
+    tf = bridge.module()
+    for p in paths:
+        if not os.path.isfile(p):
+            raise FileNotFoundError(f"no such file: {p}")
+    if len(paths) == 2:
+        kwargs = {"layout": layout} if layout else {}
+        return tf.read_bvh_pair(paths[0], paths[1], **kwargs)
+    if len(paths) != 1:
+        raise ValueError(f"select one file, or two BVH files (got {len(paths)})")
+    return tf.read(paths[0], format=None if fmt == "AUTO" else fmt)
+
+
+def add_interaction(
+    context,
+    data: dict,
+    paths: list[str] | None = None,
+    fmt: str = "AUTO",
+    name: str = "",
+    frame_start: int = 1,
+):
+    """Create the Leader and Follower armatures of an interaction dict in the scene.
+
+    ``paths``/``fmt`` are what the data was read from (kept so the ground truth can be
+    re-read for AIF; ``fmt='synthetic'`` for the built-in sample). Sets the scene's frame
+    rate and range from the data. Returns (leader, follower).
+    """
+    leader_motion = np.ascontiguousarray(data["leader"], dtype=np.float32)
+    follower_motion = np.ascontiguousarray(data["follower"], dtype=np.float32)
+    layout_name = str(data["layout"])
+    frames = leader_motion.shape[0]
+    label = str(data.get("action", "") or "")
+    paths = [os.path.abspath(p) for p in (paths or [])]
+    base = name or (label if label else "Interaction")
+    collection = bpy.data.collections.new(f"TopoFormer {base}")
+    context.scene.collection.children.link(collection)
+    leader = scene.build_person(
+        context,
+        "Leader",
+        "LEADER",
+        layout_name,
+        leader_motion,
+        frame_start,
+        collection,
+        f"Leader {base}",
+    )
+    follower = scene.build_person(
+        context,
+        "Follower",
+        "FOLLOWER",
+        layout_name,
+        follower_motion,
+        frame_start,
+        collection,
+        f"Follower {base}",
+    )
+    for obj in (leader, follower):
+        obj.topoformer.source = paths[0] if paths else ""
+        obj.topoformer.source_follower = paths[1] if len(paths) > 1 else ""
+        obj.topoformer.source_format = "" if fmt == "AUTO" else fmt
+        obj.topoformer.action_label = label
+    leader.topoformer.partner = follower
+    follower.topoformer.partner = leader
+    sc = context.scene
+    fps = float(data.get("fps", 30.0))
+    sc.render.fps = max(1, round(fps))
+    sc.render.fps_base = sc.render.fps / fps if fps > 0 else 1.0
+    sc.frame_start = frame_start
+    sc.frame_end = frame_start + frames - 1
+    sc.frame_set(frame_start)
+    props = sc.topoformer
+    props.leader = leader
+    props.frame_start = sc.frame_start
+    props.frame_end = sc.frame_end
+    return leader, follower
+
+
+class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
+    """Import a two-person interaction as Leader and Follower armatures"""
+
+    bl_idname = "import_scene.topoformer_interaction"
+    bl_label = "Import Two-person Interaction"
+    bl_options = {"REGISTER", "UNDO", "PRESET"}  # noqa: RUF012
+
+    filter_glob: StringProperty(
+        default="*.tsv;*.json;*.txt;*.bvh", options={"HIDDEN"}, maxlen=255
+    )
+    files: CollectionProperty(
+        type=bpy.types.OperatorFileListElement, options={"HIDDEN"}
+    )
+    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN"})
+    format: EnumProperty(name="Format", items=FORMATS, default="AUTO")
+    follower_filepath: StringProperty(
+        name="Follower BVH",
+        description="Second one-person BVH file (the follower); or select two BVH files",
+        subtype="FILE_PATH",
+    )
+    bvh_layout: StringProperty(
+        name="BVH layout",
+        description="Target layout for one-person BVH files (empty = the reader's default)",
+    )
+
+    def _paths(self) -> list[str]:
+        names = [f.name for f in self.files if f.name]
+        if len(names) > 1:
+            # Two selected BVH files: sorted by name, the first is the leader.
+            return [os.path.join(self.directory, n) for n in sorted(names)]
+        paths = [self.filepath]
+        if self.follower_filepath:
+            paths.append(bpy.path.abspath(self.follower_filepath))
+        return paths
+
+    def execute(self, context):
+        started = time.perf_counter()
+        try:
+            paths = self._paths()
+            data = read_interaction(paths, self.format, self.bvh_layout)
+            add_interaction(context, data, paths, self.format)
+        except Exception as exc:  # noqa: BLE001 - every error becomes a report
+            self.report({"ERROR"}, f"TopoFormer import failed: {exc}")
+            return {"CANCELLED"}
+        frames = np.asarray(data["leader"]).shape[0]
+        self.report(
+            {"INFO"},
+            f"Imported {os.path.basename(paths[0])}: {data['layout']}, {frames} frames at "
+            f"{float(data['fps']):g} fps in {time.perf_counter() - started:.2f} s",
+        )
+        return {"FINISHED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "format")
+        if self.format in {"AUTO", "bvh"}:
+            layout.prop(self, "follower_filepath")
+            layout.prop(self, "bvh_layout")
+
+
+def menu_import(self, context):
+    self.layout.operator(
+        TOPOFORMER_OT_import_interaction.bl_idname, text="Two-person interaction"
+    )
+
+
+classes = (TOPOFORMER_OT_import_interaction,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.TOPBAR_MT_file_import.append(menu_import)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_import.remove(menu_import)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

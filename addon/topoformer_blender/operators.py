@@ -1,0 +1,419 @@
+"""Operators: Predict Reaction, Show/Clear interpenetrations, bone-mapping helpers."""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+
+import bpy
+import numpy as np
+from bpy.props import IntProperty, StringProperty
+
+from . import bridge, scene
+
+
+# --------------------------------------------------------------------------- helpers
+def frame_range(context) -> tuple[int, int]:
+    sc = context.scene
+    props = sc.topoformer
+    if props.use_scene_range:
+        start, end = sc.frame_start, sc.frame_end
+    else:
+        start, end = props.frame_start, props.frame_end
+    if end < start:
+        raise ValueError(f"frame range {start}–{end} is empty")
+    return start, end
+
+
+def leader_object(context, name: str = "") -> bpy.types.Object:
+    obj = bpy.data.objects.get(name) if name else context.scene.topoformer.leader
+    if obj is None:
+        what = f"'{name}'" if name else "(none chosen)"
+        raise ValueError(
+            f"leader armature {what} not found: choose it in the TopoFormer panel"
+        )
+    if obj.type != "ARMATURE":
+        raise ValueError(f"'{obj.name}' is a {obj.type.lower()}, not an armature")
+    return obj
+
+
+def person_flags(tf, layout: str, pair_flags) -> tuple[np.ndarray, np.ndarray]:
+    """Per-person per-chain flags ``[T, 6]`` from the core's ``limb_flags`` (frame t+1 of a
+    chain is flagged when the transition t → t+1 flags a pair with that chain)."""
+    res = tf.limb_flags(layout, pair_flags)
+    return np.asarray(res["leader"], dtype=bool), np.asarray(
+        res["follower"], dtype=bool
+    )
+
+
+def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
+    """Ground truth (leader, follower) for ``frames``, re-read from the leader's source with
+    the core's readers, or (None, reason) where there is none."""
+    from . import io_import
+
+    props = leader.topoformer
+    tf = bridge.module()
+    if props.source_format == "synthetic":
+        data = tf.synthetic_sample()
+    elif props.source:
+        paths = [bpy.path.abspath(props.source)]
+        if props.source_follower:
+            paths.append(bpy.path.abspath(props.source_follower))
+        missing = [p for p in paths if not os.path.isfile(p)]
+        if missing:
+            return None, f"its source file {missing[0]} is missing"
+        data = io_import.read_interaction(paths, props.source_format or "AUTO")
+    else:
+        return None, "the leader was not imported from a dataset file"
+    offset = frames - props.frame_start
+    total = np.asarray(data["leader"]).shape[0]
+    if offset.min() < 0 or offset.max() >= total:
+        return (
+            None,
+            f"frames {frames[0]}–{frames[-1]} lie outside the source's {total} frames",
+        )
+    return (
+        np.asarray(data["leader"])[offset],
+        np.asarray(data["follower"])[offset],
+    ), ""
+
+
+def interaction_flags(context, leader: bpy.types.Object, follower: bpy.types.Object):
+    """Evaluate both people over the frame range and ask the core for flags.
+
+    AIF definition (prediction vs ground truth) where the follower holds a prediction and
+    the leader's source file gives ground truth; the ground-truth-free variant otherwise.
+    Returns a dict: frames, leader/follower ``[T, 6]`` per-chain flags aligned to frames,
+    pair flags, mean, kind ("aif" or "ground-truth-free"), note, and the sampled motions.
+    """
+    tf = bridge.module()
+    start, end = frame_range(context)
+    frames = np.arange(start, end + 1)
+    layout, _, _ = scene.joint_sources(leader)
+    flayout, _, _ = scene.joint_sources(follower)
+    if layout != flayout:
+        raise ValueError(f"leader layout {layout} and follower layout {flayout} differ")
+    a, b = scene.sample_joints(context, [leader, follower], frames)
+    note = ""
+    gt = None
+    if follower.topoformer.predicted:
+        gt, note = ground_truth(leader, frames)
+    if gt is not None:
+        res = tf.aif(layout, a, b, gt[0], gt[1])
+        kind = "aif"
+    else:
+        res = tf.interpenetration_flags(layout, a, b)
+        kind = "ground-truth-free"
+    la, fa = person_flags(tf, layout, res["flags"])
+    # Flags of frame transitions (T-1 rows) mark the later frame of each transition.
+    pad = len(frames) - la.shape[0]
+    if pad < 0:
+        raise ValueError(
+            f"core returned {la.shape[0]} flag rows for {len(frames)} frames"
+        )
+    la = np.concatenate([np.zeros((pad, la.shape[1]), bool), la])
+    fa = np.concatenate([np.zeros((pad, fa.shape[1]), bool), fa])
+    return {
+        "frames": frames,
+        "leader": la,
+        "follower": fa,
+        "pair_flags": np.asarray(res["flags"], dtype=bool),
+        "mean": float(res["mean"]),
+        "kind": kind,
+        "note": note,
+        "motion": (a, b),
+        "layout": layout,
+    }
+
+
+def show_interpenetrations(context) -> dict:
+    props = context.scene.topoformer
+    leader = leader_object(context)
+    follower = leader.topoformer.partner
+    if follower is None:
+        raise ValueError(
+            f"'{leader.name}' has no follower yet: import or predict one first"
+        )
+    res = interaction_flags(context, leader, follower)
+    for obj, flags in ((leader, res["leader"]), (follower, res["follower"])):
+        mats = scene.person_materials(obj)
+        if len(mats) != flags.shape[1]:
+            raise ValueError(
+                f"'{obj.name}' has {len(mats)} chain materials, expected {flags.shape[1]} "
+                "(only armatures built by TopoFormer can be coloured)"
+            )
+        for k, mat in enumerate(mats):
+            scene.key_flag_colors(mat, res["frames"], flags[:, k])
+    n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
+    props.status = (
+        f"{res['kind']} flags: mean {res['mean']:.4f}, {n} flagged person-frames"
+    )
+    if res["note"]:
+        props.status += f" (no ground truth: {res['note']})"
+    return res
+
+
+def clear_interpenetrations(context) -> None:
+    leader = leader_object(context)
+    for obj in (leader, leader.topoformer.partner):
+        if obj is not None:
+            for mat in scene.person_materials(obj):
+                scene.clear_flag_colors(mat)
+    context.scene.topoformer.status = "Interpenetration colours cleared"
+
+
+def _key_follower(context, leader, layout, pred, start, action):
+    """Create the follower, or give the existing one a NEW action, for ``pred``."""
+    follower = leader.topoformer.partner
+    name = f"Follower predicted {action}"
+    if (
+        follower is None
+        or follower.type != "ARMATURE"
+        or not follower.topoformer.layout
+    ):
+        collection = leader.users_collection[0] if leader.users_collection else None
+        collection = collection or context.scene.collection
+        follower = scene.build_person(
+            context, "Follower", "FOLLOWER", layout, pred, start, collection, name
+        )
+        follower.topoformer.partner = leader
+        leader.topoformer.partner = follower
+    else:
+        scene.update_person(context, follower, layout, pred, start, name)
+    follower.topoformer.predicted = True
+    follower.topoformer.action_label = action
+    return follower
+
+
+def predict(
+    context, leader_name="", checkpoint="", action="", start=None, end=None
+) -> dict:
+    """Predict the follower for the leader armature; create/update the follower armature
+    with a NEW action. Returns timing and metric figures."""
+    t0 = time.perf_counter()
+    props = context.scene.topoformer
+    tf = bridge.module()
+    leader = leader_object(context, leader_name)
+    layout, _, _ = scene.joint_sources(leader)
+    model = bridge.load_model(checkpoint or props.checkpoint)
+    if str(model.layout) != layout:
+        raise ValueError(
+            f"checkpoint is for the {model.layout} layout but leader '{leader.name}' is "
+            f"{layout}: choose a matching checkpoint"
+        )
+    sc = context.scene
+    scene_fps = sc.render.fps / sc.render.fps_base
+    model_fps = float(model.fps)
+    if abs(scene_fps - model_fps) > 0.01 * model_fps:
+        raise ValueError(
+            f"the scene runs at {scene_fps:g} fps but the checkpoint expects {model_fps:g} fps "
+            "and reads one pose per frame: resample the leader's motion to the checkpoint's "
+            "rate first"
+        )
+    labels = list(model.labels)
+    action = action or props.action
+    if action not in labels:
+        raise ValueError(
+            f"interaction class '{action}' is not in the checkpoint (labels: {', '.join(labels)})"
+        )
+    if start is None or end is None:
+        start, end = frame_range(context)
+    frames = np.arange(start, end + 1)
+    wm = context.window_manager
+    wm.progress_begin(0, 100)
+    try:
+        (motion,) = scene.sample_joints(
+            context, [leader], frames, progress=lambda x: wm.progress_update(50 * x)
+        )
+        t1 = time.perf_counter()
+        wm.progress_update(50)
+        pred = np.ascontiguousarray(model.predict(motion, action), dtype=np.float32)
+        t2 = time.perf_counter()
+        wm.progress_update(80)
+        follower = _key_follower(context, leader, layout, pred, int(start), action)
+        action_block = follower.animation_data.action
+        action_block["topoformer_checkpoint"] = bridge.resolve_checkpoint(
+            checkpoint or props.checkpoint
+        )
+        action_block["topoformer_action"] = action
+        wm.progress_update(100)
+    finally:
+        wm.progress_end()
+    t3 = time.perf_counter()
+    gt, note = ground_truth(leader, frames)
+    if gt is not None:
+        metric = tf.aif(layout, motion, pred, gt[0], gt[1])
+        kind = "AIF"
+    else:
+        metric = tf.interpenetration_flags(layout, motion, pred)
+        kind = "ground-truth-free interpenetration"
+    return {
+        "follower": follower,
+        "prediction": pred,
+        "leader_motion": motion,
+        "frames": frames,
+        "kind": kind,
+        "mean": float(metric["mean"]),
+        "note": note,
+        "seconds": time.perf_counter() - t0,
+        "seconds_sample": t1 - t0,
+        "seconds_model": t2 - t1,
+        "seconds_keys": t3 - t2,
+        "action": follower.animation_data.action.name,
+    }
+
+
+# --------------------------------------------------------------------------- operators
+class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
+    """Predict the follower's reaction to the leader armature with the TopoFormer model"""
+
+    bl_idname = "topoformer.predict_reaction"
+    bl_label = "Predict Reaction"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
+
+    leader: StringProperty(
+        name="Leader", description="Leader armature (empty = panel's)"
+    )
+    checkpoint: StringProperty(
+        name="Checkpoint",
+        description="Checkpoint (empty = panel's / shipped)",
+        subtype="FILE_PATH",
+    )
+    action: StringProperty(
+        name="Interaction", description="Class label (empty = panel's)"
+    )
+    frame_start: IntProperty(name="Start", default=-1, description="-1 = panel's range")
+    frame_end: IntProperty(name="End", default=-1, description="-1 = panel's range")
+
+    def execute(self, context):
+        try:
+            start = self.frame_start if self.frame_start >= 0 else None
+            end = self.frame_end if self.frame_end >= 0 else None
+            res = predict(
+                context, self.leader, self.checkpoint, self.action, start, end
+            )
+        except Exception as exc:  # noqa: BLE001 - every error becomes a report
+            self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
+            return {"CANCELLED"}
+        msg = (
+            f"Predicted {len(res['frames'])} frames in {res['seconds']:.2f} s "
+            f"(model {res['seconds_model']:.2f} s); {res['kind']} {res['mean']:.4f}"
+        )
+        if res["note"]:
+            msg += f" (no ground truth: {res['note']})"
+        context.scene.topoformer.status = msg
+        self.report({"INFO"}, msg)
+        return {"FINISHED"}
+
+
+class TOPOFORMER_OT_show_interpenetrations(bpy.types.Operator):
+    """Key limb colours red on the frames where the core flags their chain pair"""
+
+    bl_idname = "topoformer.show_interpenetrations"
+    bl_label = "Show Interpenetrations"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
+
+    def execute(self, context):
+        try:
+            show_interpenetrations(context)
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, f"Show interpenetrations failed: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, context.scene.topoformer.status)
+        return {"FINISHED"}
+
+
+class TOPOFORMER_OT_clear_interpenetrations(bpy.types.Operator):
+    """Remove the interpenetration colours"""
+
+    bl_idname = "topoformer.clear_interpenetrations"
+    bl_label = "Clear Interpenetrations"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
+
+    def execute(self, context):
+        try:
+            clear_interpenetrations(context)
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, f"Clear interpenetrations failed: {exc}")
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
+class TOPOFORMER_OT_mapping_autofill(bpy.types.Operator):
+    """Fill the bone mapping of the leader armature by matching joint and bone names"""
+
+    bl_idname = "topoformer.mapping_autofill"
+    bl_label = "Auto-fill Mapping"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
+
+    def execute(self, context):
+        try:
+            obj = leader_object(context)
+            props = obj.topoformer
+            if not props.layout:
+                raise ValueError("choose the armature's layout first")
+            joints = list(bridge.module().layout(props.layout)["joints"])
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, f"Auto-fill failed: {exc}")
+            return {"CANCELLED"}
+        bones = {_norm(b.name): b.name for b in obj.data.bones}
+        old = {item.joint: (item.bone, item.use_tail) for item in props.mapping}
+        props.mapping.clear()
+        missing = []
+        for j in joints:
+            item = props.mapping.add()
+            item.joint = j
+            bone, tail = old.get(j, ("", False))
+            if not bone:
+                bone = bones.get(_norm(j), "")
+            item.bone, item.use_tail = bone, tail
+            if not bone:
+                missing.append(j)
+        if missing:
+            self.report(
+                {"WARNING"},
+                f"No bone found for: {', '.join(missing)}; pick them by hand",
+            )
+        else:
+            self.report({"INFO"}, f"Mapped all {len(joints)} joints")
+        return {"FINISHED"}
+
+
+class TOPOFORMER_OT_mapping_clear(bpy.types.Operator):
+    """Clear the bone mapping (bones named after the layout's joints are then used)"""
+
+    bl_idname = "topoformer.mapping_clear"
+    bl_label = "Clear Mapping"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
+
+    def execute(self, context):
+        try:
+            leader_object(context).topoformer.mapping.clear()
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+classes = (
+    TOPOFORMER_OT_predict_reaction,
+    TOPOFORMER_OT_show_interpenetrations,
+    TOPOFORMER_OT_clear_interpenetrations,
+    TOPOFORMER_OT_mapping_autofill,
+    TOPOFORMER_OT_mapping_clear,
+)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

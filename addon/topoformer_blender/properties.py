@@ -1,0 +1,162 @@
+"""Properties: per scene (the panel's settings) and per armature (role, layout, mapping)."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+from . import bridge
+
+# Blender needs the strings of dynamic enum items kept alive by Python.
+_ACTION_ITEMS: list[tuple[str, str, str]] = []
+
+
+def _action_items(self, context):
+    _ACTION_ITEMS.clear()
+    labels = bridge.cached_labels(self.checkpoint)
+    if labels:
+        _ACTION_ITEMS.extend(
+            (label, label, f"Interaction class '{label}'") for label in labels
+        )
+    else:
+        _ACTION_ITEMS.append(
+            ("NONE", "(no checkpoint)", "The checkpoint could not be loaded")
+        )
+    return _ACTION_ITEMS
+
+
+def _layout_search(self, context, edit_text):
+    try:
+        return [name for name in bridge.module().layouts() if edit_text.lower() in name]
+    except bridge.TopoformerUnavailable:
+        return []
+
+
+def _is_armature(self, obj):
+    return obj.type == "ARMATURE"
+
+
+def _show_update(self, context):
+    # The toggle calls the same code as the operators (never raises into the UI).
+    from . import operators
+
+    try:
+        if self.show_interpenetrations:
+            operators.show_interpenetrations(context)
+        else:
+            operators.clear_interpenetrations(context)
+    except Exception as exc:  # noqa: BLE001 - shown in the panel's status line
+        self.status = f"Error: {exc}"
+
+
+class TOPOFORMER_PG_bone_map(bpy.types.PropertyGroup):
+    joint: StringProperty(name="Joint", description="Joint of the TopoFormer layout")
+    bone: StringProperty(
+        name="Bone", description="Bone of this armature that gives the joint"
+    )
+    use_tail: BoolProperty(
+        name="Tail",
+        description="Use the bone's tail instead of its head (e.g. a BVH end site)",
+        default=False,
+    )
+
+
+class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
+    layout: StringProperty(
+        name="Layout",
+        description="TopoFormer skeleton layout of this armature (expi, chi3d, kinect15)",
+        search=_layout_search,
+    )
+    role: EnumProperty(
+        name="Role",
+        items=[
+            ("NONE", "None", "Not part of an interaction"),
+            ("LEADER", "Leader", "The person whose motion drives the prediction"),
+            ("FOLLOWER", "Follower", "The reacting person"),
+        ],
+        default="NONE",
+    )
+    source: StringProperty(
+        name="Source",
+        description="File this person was imported from",
+        subtype="FILE_PATH",
+    )
+    source_follower: StringProperty(
+        name="Follower source",
+        description="Second file of a BVH pair (the follower's)",
+        subtype="FILE_PATH",
+    )
+    source_format: StringProperty(
+        name="Source format",
+        description="Reader format of the source ('' = detected; 'synthetic' = built-in sample)",
+    )
+    action_label: StringProperty(
+        name="Interaction class", description="Label from the source"
+    )
+    frame_start: IntProperty(name="First frame", default=1)
+    partner: PointerProperty(
+        name="Partner",
+        type=bpy.types.Object,
+        poll=_is_armature,
+        description="The other person",
+    )
+    predicted: BoolProperty(name="Predicted", default=False)
+    mapping: CollectionProperty(type=TOPOFORMER_PG_bone_map)
+    mapping_index: IntProperty(default=0)
+
+
+class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
+    leader: PointerProperty(
+        name="Leader",
+        type=bpy.types.Object,
+        poll=_is_armature,
+        description="Armature of the leader (built-in layout, or mapped by bone names)",
+    )
+    checkpoint: StringProperty(
+        name="Checkpoint",
+        description="TopoFormer checkpoint (.safetensors); empty = the shipped default",
+        subtype="FILE_PATH",
+    )
+    action: EnumProperty(
+        name="Interaction",
+        description="Interaction class to predict",
+        items=_action_items,
+    )
+    use_scene_range: BoolProperty(
+        name="Scene range",
+        description="Predict over the scene's frame range",
+        default=True,
+    )
+    frame_start: IntProperty(name="Start", default=1, min=0)
+    frame_end: IntProperty(name="End", default=250, min=0)
+    show_interpenetrations: BoolProperty(
+        name="Show interpenetrations",
+        description="Colour limbs red on the frames where the core flags their chain pair",
+        default=False,
+        update=_show_update,
+    )
+    status: StringProperty(name="Status", default="")
+
+
+classes = (TOPOFORMER_PG_bone_map, TOPOFORMER_PG_object, TOPOFORMER_PG_scene)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.topoformer = PointerProperty(type=TOPOFORMER_PG_scene)
+    bpy.types.Object.topoformer = PointerProperty(type=TOPOFORMER_PG_object)
+
+
+def unregister():
+    del bpy.types.Object.topoformer
+    del bpy.types.Scene.topoformer
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

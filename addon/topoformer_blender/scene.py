@@ -1,0 +1,466 @@
+"""Moving arrays between the ``topoformer`` module and Blender data-blocks.
+
+Nothing here computes geometry: rest bones and pose bases come from
+``topoformer.rest_armature`` / ``topoformer.pose_basis``, flags from the metric functions.
+This file only creates armatures, limb meshes, materials and actions, keys them in bulk,
+and reads evaluated bone heads back.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import bmesh
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from . import compat
+from .bridge import module
+
+#: Own colours (linear RGBA) of the six chains, per role.  Red is reserved for flags.
+PALETTE = {
+    "LEADER": [
+        (0.10, 0.25, 0.80, 1.0),
+        (0.15, 0.35, 0.70, 1.0),
+        (0.05, 0.55, 0.75, 1.0),
+        (0.30, 0.20, 0.85, 1.0),
+        (0.05, 0.65, 0.55, 1.0),
+        (0.40, 0.45, 0.90, 1.0),
+    ],
+    "FOLLOWER": [
+        (0.85, 0.55, 0.05, 1.0),
+        (0.80, 0.65, 0.15, 1.0),
+        (0.90, 0.75, 0.10, 1.0),
+        (0.65, 0.80, 0.10, 1.0),
+        (0.75, 0.45, 0.20, 1.0),
+        (0.95, 0.85, 0.45, 1.0),
+    ],
+}
+FLAG_COLOR = (1.0, 0.0, 0.0, 1.0)
+LIMB_RADIUS = 0.045
+FLAGS_ACTION_PREFIX = "TopoFormer flags"
+
+
+# --------------------------------------------------------------------------- layouts
+def layout_info(name: str) -> dict:
+    return module().layout(name)
+
+
+def segment_chain(layout: dict) -> dict[tuple[int, int], int]:
+    """Chain index of every bone segment ``(parent, child)`` of a layout.
+
+    A segment belongs to the chain in which its two joints are consecutive; a segment in no
+    chain belongs to the chain that holds its child joint, else to chain 0 (torso).
+    """
+    out = {}
+    chains = [list(c) for c in layout["chains"]]
+    for p, c in layout["bones"]:
+        found = None
+        for k, chain in enumerate(chains):
+            for a, b in itertools.pairwise(chain):
+                if {a, b} == {p, c}:
+                    found = k
+                    break
+            if found is not None:
+                break
+        if found is None:
+            found = next((k for k, chain in enumerate(chains) if c in chain), 0)
+        out[(int(p), int(c))] = found
+    return out
+
+
+# --------------------------------------------------------------------------- materials
+def ensure_materials(
+    prefix: str, role: str, chain_names: list[str]
+) -> list[bpy.types.Material]:
+    mats = []
+    for k, chain in enumerate(chain_names):
+        name = f"{prefix}.{chain}"
+        mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+        compat.use_material_nodes(mat)
+        color = PALETTE[role][k % len(PALETTE[role])]
+        mat["topoformer_color"] = list(color)
+        mat["topoformer_chain"] = k
+        mat.diffuse_color = color
+        socket = compat.principled_base_color_input(mat)
+        if socket is not None:
+            socket.default_value = color
+        mats.append(mat)
+    return mats
+
+
+# --------------------------------------------------------------------------- armatures
+def _ensure_object_mode(context) -> None:
+    obj = context.view_layer.objects.active
+    if obj is not None and obj.mode != "OBJECT":
+        bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def build_rest(context, obj: bpy.types.Object, rest: dict) -> None:
+    """(Re)build the edit bones of ``obj`` from ``topoformer.rest_armature`` output."""
+    names = list(rest["names"])
+    heads = np.asarray(rest["heads"], dtype=np.float64)
+    tails = np.asarray(rest["tails"], dtype=np.float64)
+    rolls = np.asarray(rest.get("rolls", np.zeros(len(names))), dtype=np.float64)
+    parents = [int(p) if p is not None else -1 for p in rest["parents"]]
+    _ensure_object_mode(context)
+    view_layer = context.view_layer
+    previous = view_layer.objects.active
+    view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        ebs = obj.data.edit_bones
+        for eb in list(ebs):
+            ebs.remove(eb)
+        created = []
+        for j, name in enumerate(names):
+            eb = ebs.new(name)
+            eb.head = heads[j]
+            eb.tail = tails[j]
+            eb.roll = rolls[j]
+            eb.use_connect = False
+            created.append(eb)
+        for j, p in enumerate(parents):
+            if p >= 0:
+                created[j].parent = created[p]
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+        view_layer.objects.active = previous
+    for pb in obj.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+
+
+def new_armature(context, name: str, collection) -> bpy.types.Object:
+    arm = bpy.data.armatures.new(name)
+    arm.display_type = "STICK"
+    obj = bpy.data.objects.new(name, arm)
+    obj.show_in_front = True
+    collection.objects.link(obj)
+    return obj
+
+
+def key_pose(
+    obj: bpy.types.Object, names: list[str], basis: dict, frames, action_name: str
+):
+    """A NEW action on ``obj`` keyed from ``topoformer.pose_basis`` output. Returns it."""
+    loc = np.asarray(basis["location"], dtype=np.float32)
+    rot = np.asarray(basis["rotation"], dtype=np.float32)
+    frames = np.asarray(frames, dtype=np.float32)
+    if loc.shape[0] != frames.shape[0] or rot.shape[:2] != loc.shape[:2]:
+        raise ValueError(
+            f"pose basis shapes {loc.shape}/{rot.shape} do not match {frames.shape[0]} frames"
+        )
+    target = compat.new_action(action_name, "OBJECT", obj.name)
+    for j, name in enumerate(names):
+        bone_path = f'pose.bones["{bpy.utils.escape_identifier(name)}"]'
+        for k in range(3):
+            fc = target.new_fcurve(f"{bone_path}.location", k, name)
+            compat.set_keyframes(fc, frames, loc[:, j, k], "LINEAR")
+        for k in range(4):
+            fc = target.new_fcurve(f"{bone_path}.rotation_quaternion", k, name)
+            compat.set_keyframes(fc, frames, rot[:, j, k], "LINEAR")
+    compat.assign_action(obj, target)
+    target.action["topoformer"] = True
+    return target.action
+
+
+def build_limbs(
+    obj: bpy.types.Object, layout: dict, materials, role: str, collection
+) -> None:
+    """One cylinder per bone segment, parented to the parent joint's bone and stretched to
+    the child joint's bone head by a Stretch To constraint (Blender evaluates both)."""
+    prefix = obj.name
+    chain_of = segment_chain(layout)
+    joints = list(layout["joints"])
+    meshes = {}
+    for k, mat in enumerate(materials):
+        mesh_name = f"{prefix}.{layout['chain_names'][k]}.limb"
+        mesh = bpy.data.meshes.get(mesh_name)
+        if mesh is None:
+            mesh = bpy.data.meshes.new(mesh_name)
+            bm = bmesh.new()
+            bmesh.ops.create_cone(
+                bm,
+                cap_ends=True,
+                segments=10,
+                radius1=LIMB_RADIUS,
+                radius2=LIMB_RADIUS,
+                depth=1.0,
+            )
+            # Unit cylinder from the origin along +Y (a bone's axis).
+            bmesh.ops.translate(bm, vec=(0.0, 0.0, 0.5), verts=bm.verts)
+            bmesh.ops.rotate(
+                bm, matrix=Matrix.Rotation(-math.pi / 2, 3, "X"), verts=bm.verts
+            )
+            bm.to_mesh(mesh)
+            bm.free()
+            mesh.materials.append(mat)
+        meshes[k] = mesh
+    bones = obj.data.bones
+    for (p, c), k in chain_of.items():
+        pname, cname = joints[p], joints[c]
+        name = f"{prefix}.{pname}-{cname}"
+        limb = bpy.data.objects.new(name, meshes[k])
+        collection.objects.link(limb)
+        limb.parent = obj
+        limb.parent_type = "BONE"
+        limb.parent_bone = pname
+        limb.matrix_parent_inverse = Matrix.Identity(4)
+        # Bone parenting puts the child at the bone's tail; move the origin to the head.
+        limb.location = (0.0, -bones[pname].length, 0.0)
+        con = limb.constraints.new("STRETCH_TO")
+        con.target = obj
+        con.subtarget = cname
+        con.head_tail = 0.0
+        con.rest_length = 1.0
+        con.volume = "NO_VOLUME"
+        limb["topoformer_chain"] = k
+        limb["topoformer_role"] = role
+
+
+def limb_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
+    return [c for c in obj.children if "topoformer_chain" in c]
+
+
+def person_materials(obj: bpy.types.Object) -> list[bpy.types.Material]:
+    """The six chain materials of an armature built by the add-on, in chain order."""
+    mats: dict[int, bpy.types.Material] = {}
+    for limb in limb_objects(obj):
+        for slot in limb.material_slots:
+            if slot.material is not None and "topoformer_chain" in slot.material:
+                mats[int(slot.material["topoformer_chain"])] = slot.material
+    return [mats[k] for k in sorted(mats)]
+
+
+def build_person(
+    context,
+    name: str,
+    role: str,
+    layout_name: str,
+    motion: np.ndarray,
+    frame_start: int,
+    collection,
+    action_name: str,
+) -> bpy.types.Object:
+    """A new armature + limbs + action for one person of an interaction."""
+    tf = module()
+    layout = layout_info(layout_name)
+    rest = tf.rest_armature(layout_name, motion)
+    basis = tf.pose_basis(layout_name, motion)
+    obj = new_armature(context, name, collection)
+    build_rest(context, obj, rest)
+    frames = frame_start + np.arange(motion.shape[0])
+    key_pose(obj, list(rest["names"]), basis, frames, action_name)
+    mats = ensure_materials(obj.name, role, list(layout["chain_names"]))
+    build_limbs(obj, layout, mats, role, collection)
+    props = obj.topoformer
+    props.layout = layout_name
+    props.role = role
+    props.frame_start = frame_start
+    return obj
+
+
+def update_person(
+    context, obj: bpy.types.Object, layout_name: str, motion, frame_start, name
+):
+    """Give an existing add-on armature a NEW action for ``motion``.
+
+    The action that was assigned before is kept (fake user), never overwritten.  If the new
+    motion's rest pose differs from the armature's, the armature gets new armature data
+    (the old data-block is kept with a fake user too) and new limbs.
+    """
+    tf = module()
+    rest = tf.rest_armature(layout_name, motion)
+    basis = tf.pose_basis(layout_name, motion)
+    old = compat.assigned_action(obj)
+    if old is not None:
+        old.action.use_fake_user = True
+    if not _same_rest(obj, rest):
+        old_data = obj.data
+        old_data.use_fake_user = True
+        obj.data = old_data.copy()
+        obj.data.name = f"{obj.name}"
+        build_rest(context, obj, rest)
+        # Limb offsets depend on the bone lengths: rebuild them.
+        layout = layout_info(layout_name)
+        mats = person_materials(obj) or ensure_materials(
+            obj.name, obj.topoformer.role, list(layout["chain_names"])
+        )
+        collection = (
+            obj.users_collection[0] if obj.users_collection else context.collection
+        )
+        for limb in limb_objects(obj):
+            bpy.data.objects.remove(limb)
+        build_limbs(obj, layout, mats, obj.topoformer.role, collection)
+    frames = frame_start + np.arange(motion.shape[0])
+    action = key_pose(obj, list(rest["names"]), basis, frames, name)
+    obj.topoformer.layout = layout_name
+    obj.topoformer.frame_start = frame_start
+    return action
+
+
+def _same_rest(obj, rest, tol=1e-5) -> bool:
+    bones = obj.data.bones
+    names = list(rest["names"])
+    if len(bones) != len(names) or any(n not in bones for n in names):
+        return False
+    heads = np.asarray(rest["heads"], dtype=np.float64)
+    tails = np.asarray(rest["tails"], dtype=np.float64)
+    for j, n in enumerate(names):
+        b = bones[n]
+        if np.abs(np.array(b.head_local) - heads[j]).max() > tol:
+            return False
+        if np.abs(np.array(b.tail_local) - tails[j]).max() > tol:
+            return False
+    return True
+
+
+# --------------------------------------------------------------------------- sampling
+def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
+    """The layout of an armature and, per layout joint, the bone (and head/tail) giving it.
+
+    Add-on armatures have a bone per joint named after it.  Any other armature (e.g. from
+    Blender's BVH importer) uses the editable mapping table ``obj.topoformer.mapping``.
+    """
+    props = obj.topoformer
+    if not props.layout:
+        raise ValueError(
+            f"armature '{obj.name}' has no TopoFormer layout: choose one in the TopoFormer "
+            "panel and fill its bone mapping"
+        )
+    layout = layout_info(props.layout)
+    joints = list(layout["joints"])
+    bones = obj.pose.bones
+    if len(props.mapping) == 0:
+        missing = [j for j in joints if j not in bones]
+        if missing:
+            raise ValueError(
+                f"armature '{obj.name}' has no bones named {', '.join(missing[:5])}"
+                f"{' …' if len(missing) > 5 else ''}: fill its bone mapping "
+                "(TopoFormer panel ▸ Auto-fill mapping)"
+            )
+        return props.layout, joints, [False] * len(joints)
+    by_joint = {item.joint: item for item in props.mapping}
+    names, tails = [], []
+    for j in joints:
+        item = by_joint.get(j)
+        if item is None or not item.bone:
+            raise ValueError(f"bone mapping of '{obj.name}': joint '{j}' has no bone")
+        if item.bone not in bones:
+            raise ValueError(
+                f"bone mapping of '{obj.name}': joint '{j}' maps to '{item.bone}', "
+                "which is not a bone of this armature"
+            )
+        names.append(item.bone)
+        tails.append(bool(item.use_tail))
+    return props.layout, names, tails
+
+
+def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
+    """World positions ``[T, J, 3]`` (float32) of each armature's layout joints at ``frames``.
+
+    Evaluates the scene at each frame (``frame_set``), so constraints, NLA and drivers are
+    honoured, and reads bone heads in bulk with ``foreach_get``.  ``progress`` (a callable
+    taking the finished fraction) is called every 25 frames; without it, clips longer than
+    200 frames show Blender's own progress indicator.
+    """
+    scene = context.scene
+    frames = [int(f) for f in frames]
+    plans = []
+    for obj in objects:
+        _, names, tails = joint_sources(obj)
+        idx = np.array([obj.pose.bones.find(n) for n in names], dtype=np.int64)
+        plans.append((obj, idx, np.array(tails, dtype=bool), len(obj.pose.bones)))
+    out = [np.empty((len(frames), len(p[1]), 3), dtype=np.float32) for p in plans]
+    current = scene.frame_current
+    wm = context.window_manager
+    long = progress is None and len(frames) > 200
+    if long:
+        wm.progress_begin(0, len(frames))
+    try:
+        for t, f in enumerate(frames):
+            scene.frame_set(f)
+            depsgraph = context.evaluated_depsgraph_get()
+            for k, (obj, idx, use_tail, nb) in enumerate(plans):
+                ev = obj.evaluated_get(depsgraph)
+                heads = np.empty(nb * 3, dtype=np.float32)
+                ev.pose.bones.foreach_get("head", heads)
+                pts = heads.reshape(nb, 3)[idx]
+                if use_tail.any():
+                    tl = np.empty(nb * 3, dtype=np.float32)
+                    ev.pose.bones.foreach_get("tail", tl)
+                    pts = np.where(use_tail[:, None], tl.reshape(nb, 3)[idx], pts)
+                # Armature space to world space (the object's own transform).
+                m = np.array(ev.matrix_world, dtype=np.float32)
+                out[k][t] = pts @ m[:3, :3].T + m[:3, 3]
+            if t % 25 == 0:
+                if long:
+                    wm.progress_update(t)
+                elif progress is not None:
+                    progress(t / len(frames))
+    finally:
+        if long:
+            wm.progress_end()
+        scene.frame_set(current)
+    return out
+
+
+# --------------------------------------------------------------------------- colours
+def _color_targets(mat: bpy.types.Material):
+    """(id, data path) pairs whose colour is keyed for a material."""
+    targets = [(mat, "diffuse_color")]
+    socket = compat.principled_base_color_input(mat)
+    if socket is not None:
+        targets.append((mat.node_tree, socket.path_from_id("default_value")))
+    return targets
+
+
+def clear_flag_colors(mat: bpy.types.Material) -> None:
+    """Remove the add-on's flag keys from a material and restore its own colour."""
+    for id_block, _ in _color_targets(mat):
+        target = compat.assigned_action(id_block)
+        if target is not None and target.action.name.startswith(FLAGS_ACTION_PREFIX):
+            action = target.action
+            id_block.animation_data.action = None
+            if action.users == 0:
+                bpy.data.actions.remove(action)
+    color = tuple(mat.get("topoformer_color", mat.diffuse_color))
+    mat.diffuse_color = color
+    socket = compat.principled_base_color_input(mat)
+    if socket is not None:
+        socket.default_value = color
+
+
+def key_flag_colors(
+    mat: bpy.types.Material, frames: np.ndarray, flagged: np.ndarray
+) -> None:
+    """Key a material's colour to red where ``flagged`` and its own colour elsewhere
+    (CONSTANT interpolation, one key per frame)."""
+    clear_flag_colors(mat)
+    own = np.array(mat.get("topoformer_color", mat.diffuse_color), dtype=np.float32)
+    red = np.array(FLAG_COLOR, dtype=np.float32)
+    colors = np.where(np.asarray(flagged, dtype=bool)[:, None], red, own)
+    for id_block, path in _color_targets(mat):
+        id_type = "MATERIAL" if id_block == mat else "NODETREE"
+        target = compat.new_action(
+            f"{FLAGS_ACTION_PREFIX} {mat.name}", id_type, mat.name
+        )
+        for k in range(4):
+            fc = target.new_fcurve(path, k)
+            compat.set_keyframes(fc, frames, colors[:, k], "CONSTANT")
+        compat.assign_action(id_block, target)
+
+
+def flagged_frames(mat: bpy.types.Material) -> np.ndarray | None:
+    """Frames on which a material is keyed to the flag colour (for tests and the UI)."""
+    target = compat.assigned_action(mat)
+    if target is None or not target.action.name.startswith(FLAGS_ACTION_PREFIX):
+        return None
+    red_g = target.find_fcurve("diffuse_color", 1)
+    frames, g = compat.fcurve_values(red_g)
+    r = compat.fcurve_values(target.find_fcurve("diffuse_color", 0))[1]
+    b = compat.fcurve_values(target.find_fcurve("diffuse_color", 2))[1]
+    red = (np.abs(r - FLAG_COLOR[0]) < 1e-6) & (np.abs(g) < 1e-6) & (np.abs(b) < 1e-6)
+    return frames[red]

@@ -1,0 +1,145 @@
+//! End-to-end tests of the `topoformer` binary's core commands.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use topoformer_core::datasets::{interchange, synthetic};
+use topoformer_core::gli::cross_gli;
+
+fn topoformer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_topoformer"))
+        .args(args)
+        .output()
+        .expect("the topoformer binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("topoformer-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn sample_file(dir: &Path) -> PathBuf {
+    let path = dir.join("sample.json");
+    interchange::write(&path, &synthetic::handshake().unwrap()).unwrap();
+    path
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn every_command_has_help() {
+    let out = topoformer(&["--help"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    for command in ["info", "convert", "gli", "metrics", "export-gltf"] {
+        assert!(text.contains(command), "top-level help lists {command}");
+        let sub = topoformer(&[command, "--help"]);
+        assert!(sub.status.success(), "{command} --help: {}", stderr(&sub));
+        assert!(String::from_utf8_lossy(&sub.stdout).contains("Usage"));
+    }
+}
+
+#[test]
+fn bad_input_is_one_line_error_and_nonzero_exit() {
+    let dir = scratch("bad");
+    let bad = dir.join("skeleton_pos.txt");
+    std::fs::write(&bad, "1,0.5,0.5\n").unwrap();
+    for args in [
+        vec!["info", "/definitely/not/here.tsv"],
+        vec!["info", bad.to_str().unwrap()],
+        vec!["gli", bad.to_str().unwrap()],
+        vec!["convert", bad.to_str().unwrap(), "-o", "/tmp/never-written.json"],
+    ] {
+        let out = topoformer(&args);
+        assert!(!out.status.success(), "{args:?} must fail");
+        let err = stderr(&out);
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: one line, got {err:?}");
+        assert!(err.starts_with("error: "), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let err = stderr(&topoformer(&["info", bad.to_str().unwrap()]));
+    assert!(err.contains("skeleton_pos.txt") && err.contains("line 1"), "{err}");
+}
+
+#[test]
+fn convert_then_info_round_trip() {
+    let dir = scratch("convert");
+    let input = sample_file(&dir);
+    let output = dir.join("converted.json");
+    let out = topoformer(&["convert", input.to_str().unwrap(), "-o", output.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let original = interchange::read(&input).unwrap();
+    let converted = interchange::read(&output).unwrap();
+    assert_eq!(original.leader, converted.leader);
+    assert_eq!(original.follower, converted.follower);
+
+    let info = topoformer(&["info", output.to_str().unwrap(), "--json"]);
+    assert!(info.status.success(), "{}", stderr(&info));
+    let summary: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(summary["layout"], "kinect15");
+    assert_eq!(summary["frames"], original.frames());
+}
+
+#[test]
+fn gli_json_matches_the_library() {
+    let dir = scratch("gli");
+    let input = sample_file(&dir);
+    let out = topoformer(&["gli", input.to_str().unwrap(), "--format", "json", "--pairs", "cross"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let interaction = interchange::read(&input).unwrap();
+    let leader = interaction.leader.mapv(f64::from);
+    let follower = interaction.follower.mapv(f64::from);
+    let expected = cross_gli(interaction.layout(), leader.view(), follower.view()).unwrap();
+    let data = report["cross"]["data"].as_array().expect("ndarray serde layout");
+    assert_eq!(data.len(), expected.len());
+    for (got, want) in data.iter().zip(expected.iter()) {
+        assert!((got.as_f64().unwrap() - want).abs() < 1e-12);
+    }
+    assert!(report.get("leader_intra").is_none());
+
+    let csv = topoformer(&["gli", input.to_str().unwrap(), "--pairs", "intra"]);
+    let text = String::from_utf8_lossy(&csv.stdout).into_owned();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), interaction.frames() + 1);
+    assert_eq!(lines[0].split(',').count(), 1 + 2 * 15);
+}
+
+#[test]
+fn metrics_of_ground_truth_against_itself_are_zero_and_of_a_shift_are_not() {
+    let dir = scratch("metrics");
+    let input = sample_file(&dir);
+    let mut shifted = interchange::read(&input).unwrap();
+    shifted.follower.mapv_inplace(|v| v + 0.01);
+    let shifted_path = dir.join("shifted.json");
+    interchange::write(&shifted_path, &shifted).unwrap();
+
+    let out = topoformer(&[
+        "metrics",
+        "--prediction",
+        shifted_path.to_str().unwrap(),
+        "--ground-truth",
+        input.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ame = report["errors"]["ame_mean"].as_f64().unwrap();
+    let jme = report["errors"]["jme_mean"].as_f64().unwrap();
+    // A pure translation of every joint by (1, 1, 1) cm: rigid alignment removes it.
+    assert!(ame < 1e-4, "AME {ame}");
+    assert!((jme - 0.01 * 3f64.sqrt()).abs() < 1e-5, "JME {jme}");
+
+    let table = topoformer(&[
+        "metrics",
+        "--prediction",
+        input.to_str().unwrap(),
+        "--ground-truth",
+        input.to_str().unwrap(),
+    ]);
+    assert!(table.status.success());
+    assert!(String::from_utf8_lossy(&table.stdout).contains("AME 0.0 mm"));
+}

@@ -1,0 +1,335 @@
+//! Dataset readers and protocols.
+//!
+//! Every reader returns an [`Interaction`]: leader and follower `[T, J, 3]` in metres, in the
+//! canonical right-handed Z-up frame, converted from each source's native axes and units.
+//! Readers build everything first and return only complete results; a malformed file gives an
+//! [`Error::Format`] naming the file and the line/field (or JSON key) and what was expected.
+//!
+//! - [`expi`]: ExPI `acro{1,2}/<action><n>/mocap_cleaned.tsv`.
+//! - [`chi3d`]: CHI3D `train/<sXX>/joints3d_25/<Action N>.json`.
+//! - [`sbu`]: SBU Kinect Interaction `sXXsYY/<class>/<take>/skeleton_pos.txt`.
+//! - [`bvh`]: BVH (one or two files of one capture), forward kinematics + name mapping.
+//! - [`interchange`]: the project's own versioned JSON format (`docs/formats.md`).
+//! - [`synthetic`]: a small procedural approach-and-handshake sample.
+//! - [`protocol`]: dataset enumeration, train/test splits and [`describe`].
+
+pub mod bvh;
+pub mod chi3d;
+pub mod expi;
+pub mod interchange;
+pub mod protocol;
+pub mod sbu;
+pub mod synthetic;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::interaction::Interaction;
+
+pub use protocol::{
+    describe, detect_dataset, enumerate, labels, load_all, load_split, load_split_with, Dataset,
+    Description, LoadOptions, Protocol, Sequence, SequenceRef, Split,
+};
+
+/// A file format the readers understand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// ExPI `mocap_cleaned.tsv` (comma-separated, header line, millimetres, Z up).
+    Expi,
+    /// CHI3D `joints3d_25/<Action N>.json` (metres, up axis detected from the data).
+    Chi3d,
+    /// SBU Kinect `skeleton_pos.txt` (normalised Kinect coordinates).
+    Sbu,
+    /// BVH motion capture (a file holding two skeletons; one-person files via
+    /// [`read_bvh_pair`]).
+    Bvh,
+    /// The project's own JSON interchange format.
+    Interchange,
+}
+
+impl Format {
+    pub const ALL: [Format; 5] = [
+        Format::Expi,
+        Format::Chi3d,
+        Format::Sbu,
+        Format::Bvh,
+        Format::Interchange,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Format::Expi => "expi",
+            Format::Chi3d => "chi3d",
+            Format::Sbu => "sbu",
+            Format::Bvh => "bvh",
+            Format::Interchange => "interchange",
+        }
+    }
+
+    /// Parses a format name (case-insensitive; `json` and `topoformer` mean interchange).
+    pub fn parse(name: &str) -> Result<Format> {
+        match name.to_ascii_lowercase().as_str() {
+            "expi" => Ok(Format::Expi),
+            "chi3d" => Ok(Format::Chi3d),
+            "sbu" | "kinect" => Ok(Format::Sbu),
+            "bvh" => Ok(Format::Bvh),
+            "interchange" | "json" | "topoformer" => Ok(Format::Interchange),
+            other => Err(Error::InvalidInput(format!(
+                "unknown format '{other}' (expected expi, chi3d, sbu, bvh or interchange)"
+            ))),
+        }
+    }
+
+    /// Detects the format of one file from its name and, for JSON, its top-level keys.
+    pub fn detect(path: &Path) -> Result<Format> {
+        if path.is_dir() {
+            return Err(Error::InvalidInput(format!(
+                "{} is a folder, not a file (use a dataset protocol or `describe` for folders)",
+                path.display()
+            )));
+        }
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        match ext.as_str() {
+            "tsv" => return Ok(Format::Expi),
+            "bvh" => return Ok(Format::Bvh),
+            "txt" if name == "skeleton_pos.txt" => return Ok(Format::Sbu),
+            "json" => {
+                let text = read_text(path)?;
+                let value = parse_json(path, &text)?;
+                return json_format(path, &value);
+            }
+            _ => {}
+        }
+        // Unknown extension: sniff the first bytes.
+        let text = read_text(path)?;
+        let trimmed = text.trim_start();
+        if trimmed.starts_with("HIERARCHY") {
+            Ok(Format::Bvh)
+        } else if trimmed.starts_with('{') {
+            let value = parse_json(path, &text)?;
+            json_format(path, &value)
+        } else if let Some(first) = trimmed.lines().next() {
+            let fields = first.split(',').count();
+            if fields == sbu::FIELDS {
+                Ok(Format::Sbu)
+            } else if fields == expi::COLUMNS {
+                Ok(Format::Expi)
+            } else {
+                Err(Error::format(
+                    path,
+                    "line 1",
+                    format!(
+                        "cannot tell the format: not BVH, not JSON, and {fields} comma-separated \
+                         fields (SBU has {}, ExPI {}); pass the format explicitly",
+                        sbu::FIELDS,
+                        expi::COLUMNS
+                    ),
+                ))
+            }
+        } else {
+            Err(Error::format(path, "line 1", "empty file"))
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+fn json_format(path: &Path, value: &serde_json::Value) -> Result<Format> {
+    let obj = value
+        .as_object()
+        .ok_or_else(|| Error::format(path, "top level", "expected a JSON object"))?;
+    if obj.contains_key("format") {
+        Ok(Format::Interchange)
+    } else if obj.contains_key(chi3d::KEY) {
+        Ok(Format::Chi3d)
+    } else {
+        Err(Error::format(
+            path,
+            "top level",
+            format!(
+                "a JSON object with neither \"format\" (interchange) nor \"{}\" (CHI3D)",
+                chi3d::KEY
+            ),
+        ))
+    }
+}
+
+/// Reads one file into an [`Interaction`]; `format` `None` detects it ([`Format::detect`]).
+///
+/// BVH files must hold two skeletons here; for one skeleton per file use [`read_bvh_pair`].
+pub fn read(path: impl AsRef<Path>, format: Option<Format>) -> Result<Interaction> {
+    let path = path.as_ref();
+    let is_json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if is_json && matches!(format, None | Some(Format::Chi3d | Format::Interchange)) {
+        // Parse JSON once for detection and reading.
+        let text = read_text(path)?;
+        let value = parse_json(path, &text)?;
+        let format = match format {
+            Some(f) => f,
+            None => json_format(path, &value)?,
+        };
+        return match format {
+            Format::Chi3d => chi3d::from_value(
+                path,
+                &value,
+                &chi3d::action_of(path),
+                &path.display().to_string(),
+            )
+            .map(|(i, _)| i),
+            _ => interchange::from_value(path, &value),
+        };
+    }
+    let format = match format {
+        Some(f) => f,
+        None => Format::detect(path)?,
+    };
+    match format {
+        Format::Expi => expi::read(path),
+        Format::Chi3d => chi3d::read(path),
+        Format::Sbu => sbu::read(path),
+        Format::Bvh => bvh::read(path, &bvh::BvhOptions::default()),
+        Format::Interchange => interchange::read(path),
+    }
+}
+
+/// Reads two one-person BVH files of one capture (leader, follower) with default options
+/// (Kinect-15 target layout, centimetre offsets); see [`bvh::read_pair`] for options.
+pub fn read_bvh_pair(leader: impl AsRef<Path>, follower: impl AsRef<Path>) -> Result<Interaction> {
+    bvh::read_pair(
+        leader.as_ref(),
+        follower.as_ref(),
+        &bvh::BvhOptions::default(),
+    )
+}
+
+// ---------------------------------------------------------------------------------------
+// Shared helpers.
+
+pub(crate) fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let upto = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+        Error::format(path, format!("line {line}"), "not valid UTF-8 text")
+    })
+}
+
+pub(crate) fn parse_json(path: &Path, text: &str) -> Result<serde_json::Value> {
+    serde_json::from_str(text).map_err(|e| {
+        Error::format(
+            path,
+            format!("line {}, column {}", e.line(), e.column()),
+            format!("invalid JSON: {e}"),
+        )
+    })
+}
+
+/// Parses one finite number of a text field.
+pub(crate) fn parse_number(path: &Path, line: usize, field: usize, text: &str) -> Result<f64> {
+    let t = text.trim();
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(Error::format(
+            path,
+            format!("line {line}, field {field}"),
+            format!("expected a finite number, got '{t}'"),
+        )),
+        Err(_) => Err(Error::format(
+            path,
+            format!("line {line}, field {field}"),
+            format!("expected a number, got '{t}'"),
+        )),
+    }
+}
+
+/// A proper rotation that takes a native frame with the given up axis (`axis` 0/1/2 = X/Y/Z,
+/// `positive` its sign) to the canonical Z-up frame. Rows are the canonical axes.
+pub(crate) fn up_to_z(axis: usize, positive: bool) -> [[f64; 3]; 3] {
+    match (axis, positive) {
+        (2, true) => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        (2, false) => [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+        // Y up: (x, y, z) -> (x, -z, y), the usual Y-up to Z-up rotation about X.
+        (1, true) => [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
+        (1, false) => [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]],
+        // X up: (x, y, z) -> (-z, y, x).
+        (0, true) => [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+        _ => [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],
+    }
+}
+
+pub(crate) fn apply(m: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
+    [
+        m[0][0] * p[0] + m[0][1] * p[1] + m[0][2] * p[2],
+        m[1][0] * p[0] + m[1][1] * p[1] + m[1][2] * p[2],
+        m[2][0] * p[0] + m[2][1] * p[1] + m[2][2] * p[2],
+    ]
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed, then
+/// renamed over the target.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::InvalidInput(format!("{} has no file name", path.display())))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}-{}",
+        name.to_string_lossy(),
+        std::process::id(),
+        unique_counter()
+    ));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        file.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
+        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        drop(file);
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn unique_counter() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    COUNTER.fetch_add(1, Ordering::Relaxed)
+}
+
+/// Sum over frames and joints of the distance each joint travels (`[T, J, 3]`).
+pub(crate) fn travel(motion: &ndarray::Array3<f32>) -> f64 {
+    let (t, j, _) = motion.dim();
+    let mut total = 0.0f64;
+    for f in 1..t {
+        for k in 0..j {
+            let mut d2 = 0.0f64;
+            for c in 0..3 {
+                let d = f64::from(motion[[f, k, c]] - motion[[f - 1, k, c]]);
+                d2 += d * d;
+            }
+            total += d2.sqrt();
+        }
+    }
+    total
+}

@@ -1,0 +1,754 @@
+//! Dataset folders: enumeration, class labels, train/test protocols and summaries.
+//!
+//! Protocols (decisions in `docs/formats.md`):
+//! - [`Protocol::ExpiCrossSubject`]: ExPI's "common action split", exactly as published
+//!   (train on acro2, test on acro1, listed trials of the 7 common actions).
+//! - [`Protocol::ExpiCrossTrial`]: both couples, the 7 common actions, 7:3 per action.
+//! - [`Protocol::Chi3dCrossTrial`]: all subject pairs, 7:3 per action.
+//! - [`Protocol::SbuInterformer`]: InterFormer's published split (`annotations.csv`).
+//! - [`Protocol::SbuFold`]: the dataset's 5-fold protocol by subject pair (fold `k` tests).
+//!
+//! The 7:3 cross-trial rule: per action, sort the sequences by (trial number, group) — so
+//! the couples / subject pairs interleave — and put the first `round(0.7 · n)` (half up)
+//! into train, the rest into test. Later trials are tested; every action is in both parts
+//! when it has at least two sequences.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::interaction::Interaction;
+use crate::skeleton::LayoutId;
+
+use super::{chi3d, expi, read, read_text, sbu, Format};
+
+/// A dataset with a folder structure the project knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dataset {
+    Expi,
+    Chi3d,
+    Sbu,
+}
+
+impl Dataset {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Dataset::Expi => "expi",
+            Dataset::Chi3d => "chi3d",
+            Dataset::Sbu => "sbu",
+        }
+    }
+
+    pub fn layout(self) -> LayoutId {
+        match self {
+            Dataset::Expi => LayoutId::Expi,
+            Dataset::Chi3d => LayoutId::Chi3d,
+            Dataset::Sbu => LayoutId::Kinect15,
+        }
+    }
+}
+
+impl std::fmt::Display for Dataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The class labels of a dataset, in a stable order (the index is the class id).
+/// ExPI: the 7 common actions, then the couples' own actions; CHI3D: the 8 actions as
+/// spelled in its file names; SBU: `01-approaching` … `08-punching` (no 06 in this copy).
+pub fn labels(dataset: Dataset) -> Vec<String> {
+    match dataset {
+        Dataset::Expi => expi::ACTIONS.iter().map(|s| s.to_string()).collect(),
+        Dataset::Chi3d => chi3d::ACTIONS.iter().map(|s| s.to_string()).collect(),
+        Dataset::Sbu => sbu::CLASSES.iter().map(|(_, l)| l.to_string()).collect(),
+    }
+}
+
+/// One sequence of a dataset folder, not yet loaded.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SequenceRef {
+    /// Stable id inside the dataset: `acro1/a-frame3`, `s03/Grab 1`, `s01s02/05/001`.
+    pub id: String,
+    pub path: PathBuf,
+    pub dataset: Dataset,
+    /// Couple (`acro1`), subject (`s03`) or subject pair (`s01s02`).
+    pub group: String,
+    /// Class label (see [`labels`]).
+    pub action: String,
+    /// Trial / take number.
+    pub trial: u32,
+}
+
+/// A loaded sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequence {
+    pub id: String,
+    pub interaction: Interaction,
+}
+
+/// Train and test sequences of a protocol.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Split {
+    pub train: Vec<Sequence>,
+    pub test: Vec<Sequence>,
+}
+
+/// A train/test protocol. Serialised as e.g. `"expi_cross_subject"` or `{"sbu_fold": 3}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    ExpiCrossSubject,
+    ExpiCrossTrial,
+    Chi3dCrossTrial,
+    SbuInterformer,
+    /// Fold 1–5 of the SBU 5-fold protocol is the test part.
+    SbuFold(u8),
+}
+
+impl Protocol {
+    pub fn dataset(self) -> Dataset {
+        match self {
+            Protocol::ExpiCrossSubject | Protocol::ExpiCrossTrial => Dataset::Expi,
+            Protocol::Chi3dCrossTrial => Dataset::Chi3d,
+            Protocol::SbuInterformer | Protocol::SbuFold(_) => Dataset::Sbu,
+        }
+    }
+
+    /// Every protocol, folds 1–5 included.
+    pub fn all() -> Vec<Protocol> {
+        let mut v = vec![
+            Protocol::ExpiCrossSubject,
+            Protocol::ExpiCrossTrial,
+            Protocol::Chi3dCrossTrial,
+            Protocol::SbuInterformer,
+        ];
+        v.extend((1..=5).map(Protocol::SbuFold));
+        v
+    }
+
+    /// Parses `expi-cs`, `expi-ct`, `chi3d-ct`, `sbu-interformer`, `sbu-fold1` … `sbu-fold5`
+    /// (also the snake-case serde names, `_` or `-`, case-insensitive).
+    pub fn parse(name: &str) -> Result<Protocol> {
+        let n = name.to_ascii_lowercase().replace('_', "-");
+        let p = match n.as_str() {
+            "expi-cs" | "expi-cross-subject" => Protocol::ExpiCrossSubject,
+            "expi-ct" | "expi-cross-trial" => Protocol::ExpiCrossTrial,
+            "chi3d-ct" | "chi3d-cross-trial" => Protocol::Chi3dCrossTrial,
+            "sbu-interformer" | "sbu" => Protocol::SbuInterformer,
+            other => match other
+                .strip_prefix("sbu-fold")
+                .map(|k| k.trim_start_matches('-'))
+            {
+                Some(k) => match k.parse::<u8>() {
+                    Ok(k @ 1..=5) => Protocol::SbuFold(k),
+                    _ => {
+                        return Err(Error::InvalidInput(format!(
+                            "SBU fold must be 1 to 5, got '{k}'"
+                        )))
+                    }
+                },
+                None => {
+                    return Err(Error::InvalidInput(format!(
+                        "unknown protocol '{name}' (expected expi-cs, expi-ct, chi3d-ct, \
+                         sbu-interformer or sbu-fold1 … sbu-fold5)"
+                    )))
+                }
+            },
+        };
+        Ok(p)
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Protocol::ExpiCrossSubject => f.write_str("expi-cs"),
+            Protocol::ExpiCrossTrial => f.write_str("expi-ct"),
+            Protocol::Chi3dCrossTrial => f.write_str("chi3d-ct"),
+            Protocol::SbuInterformer => f.write_str("sbu-interformer"),
+            Protocol::SbuFold(k) => write!(f, "sbu-fold{k}"),
+        }
+    }
+}
+
+fn dir_entries(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        out.push((
+            entry.file_name().to_string_lossy().into_owned(),
+            entry.path(),
+        ));
+    }
+    out.sort();
+    Ok(out)
+}
+
+fn is_couple(name: &str) -> bool {
+    name.strip_prefix("acro")
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+fn is_subject(name: &str) -> bool {
+    name.len() >= 2 && name.starts_with('s') && name[1..].bytes().all(|b| b.is_ascii_digit())
+}
+
+/// The CHI3D folder holding the subject folders: `<root>/train` if present, else `<root>`.
+fn chi3d_subjects_dir(root: &Path) -> PathBuf {
+    let train = root.join("train");
+    if train.is_dir() {
+        train
+    } else {
+        root.to_path_buf()
+    }
+}
+
+/// Recognises a dataset folder by its structure: `acroN/` (ExPI), `[train/]sXX/joints3d_25/`
+/// (CHI3D) or `sXXsYY/` (SBU).
+pub fn detect_dataset(root: &Path) -> Option<Dataset> {
+    let entries = dir_entries(root).ok()?;
+    if entries.iter().any(|(n, p)| is_couple(n) && p.is_dir()) {
+        return Some(Dataset::Expi);
+    }
+    if entries
+        .iter()
+        .any(|(n, p)| sbu::is_pair_name(n) && p.is_dir())
+    {
+        return Some(Dataset::Sbu);
+    }
+    let subjects = dir_entries(&chi3d_subjects_dir(root)).ok()?;
+    if subjects
+        .iter()
+        .any(|(n, p)| is_subject(n) && p.join("joints3d_25").is_dir())
+    {
+        return Some(Dataset::Chi3d);
+    }
+    None
+}
+
+/// Lists the sequences of a dataset folder, sorted by id.
+pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
+    let mut out = Vec::new();
+    match dataset {
+        Dataset::Expi => {
+            for (couple, dir) in dir_entries(root)? {
+                if !(is_couple(&couple) && dir.is_dir()) {
+                    continue;
+                }
+                for (name, seq_dir) in dir_entries(&dir)? {
+                    let Some((action, trial)) = expi::parse_folder_name(&name) else {
+                        continue;
+                    };
+                    if !seq_dir.is_dir() {
+                        continue;
+                    }
+                    let path = seq_dir.join(expi::FILE_NAME);
+                    if !path.is_file() {
+                        return Err(Error::InvalidInput(format!(
+                            "ExPI sequence folder {} has no {}",
+                            seq_dir.display(),
+                            expi::FILE_NAME
+                        )));
+                    }
+                    out.push(SequenceRef {
+                        id: format!("{couple}/{name}"),
+                        path,
+                        dataset,
+                        group: couple.clone(),
+                        action,
+                        trial,
+                    });
+                }
+            }
+        }
+        Dataset::Chi3d => {
+            for (subject, dir) in dir_entries(&chi3d_subjects_dir(root))? {
+                let joints = dir.join("joints3d_25");
+                if !(is_subject(&subject) && joints.is_dir()) {
+                    continue;
+                }
+                for (name, path) in dir_entries(&joints)? {
+                    let Some(stem) = name.strip_suffix(".json") else {
+                        continue;
+                    };
+                    let (action, trial) = chi3d::parse_file_stem(stem).ok_or_else(|| {
+                        Error::InvalidInput(format!(
+                            "CHI3D file {} is not named '<Action> <N>.json'",
+                            path.display()
+                        ))
+                    })?;
+                    out.push(SequenceRef {
+                        id: format!("{subject}/{stem}"),
+                        path,
+                        dataset,
+                        group: subject.clone(),
+                        action,
+                        trial,
+                    });
+                }
+            }
+        }
+        Dataset::Sbu => {
+            for (pair, dir) in dir_entries(root)? {
+                if !(sbu::is_pair_name(&pair) && dir.is_dir()) {
+                    continue;
+                }
+                for (class, class_dir) in dir_entries(&dir)? {
+                    if !class_dir.is_dir() {
+                        continue;
+                    }
+                    let label = sbu::class_label(&class).ok_or_else(|| {
+                        Error::InvalidInput(format!(
+                            "SBU class folder {} is not one of 01–05, 07, 08",
+                            class_dir.display()
+                        ))
+                    })?;
+                    for (take, take_dir) in dir_entries(&class_dir)? {
+                        if !take_dir.is_dir() {
+                            continue;
+                        }
+                        let path = take_dir.join(sbu::FILE_NAME);
+                        if !path.is_file() {
+                            return Err(Error::InvalidInput(format!(
+                                "SBU take folder {} has no {}",
+                                take_dir.display(),
+                                sbu::FILE_NAME
+                            )));
+                        }
+                        let trial = take.parse().map_err(|_| {
+                            Error::InvalidInput(format!(
+                                "SBU take folder {} is not a number",
+                                take_dir.display()
+                            ))
+                        })?;
+                        out.push(SequenceRef {
+                            id: format!("{pair}/{class}/{take}"),
+                            path,
+                            dataset,
+                            group: pair.clone(),
+                            action: label.to_string(),
+                            trial,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "{} holds no {dataset} sequences",
+            root.display()
+        )));
+    }
+    out.sort_by(|a, b| a.id.cmp(&b.id));
+    Ok(out)
+}
+
+/// Loads one enumerated sequence (SBU actors from `annotations`, where given).
+fn load(
+    r: &SequenceRef,
+    annotations: Option<&BTreeMap<String, sbu::Annotation>>,
+) -> Result<Sequence> {
+    let source = format!("{}/{}", r.dataset, r.id);
+    let interaction = match r.dataset {
+        Dataset::Expi => {
+            let text = read_text(&r.path)?;
+            expi::parse(&r.path, &text, &r.action, &source)?
+        }
+        Dataset::Chi3d => {
+            let text = read_text(&r.path)?;
+            chi3d::parse(&r.path, &text, &r.action, &source)?.0
+        }
+        Dataset::Sbu => {
+            let actor = annotations.and_then(|a| a.get(&r.id)).and_then(|a| a.actor);
+            sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
+        }
+    };
+    Ok(Sequence {
+        id: r.id.clone(),
+        interaction,
+    })
+}
+
+fn sbu_annotations(
+    root: &Path,
+    required: bool,
+) -> Result<Option<BTreeMap<String, sbu::Annotation>>> {
+    let path = root.join(sbu::ANNOTATIONS);
+    if path.is_file() {
+        sbu::read_annotations(&path).map(Some)
+    } else if required {
+        Err(Error::InvalidInput(format!(
+            "{} is missing; the SBU InterFormer split needs it",
+            path.display()
+        )))
+    } else {
+        Ok(None)
+    }
+}
+
+/// Loads every sequence of a dataset folder (sorted by id).
+pub fn load_all(root: &Path, dataset: Dataset) -> Result<Vec<Sequence>> {
+    let refs = enumerate(root, dataset)?;
+    let ann = if dataset == Dataset::Sbu {
+        sbu_annotations(root, false)?
+    } else {
+        None
+    };
+    refs.iter().map(|r| load(r, ann.as_ref())).collect()
+}
+
+/// ExPI's common action split: (couple, action, trials) for train, then for test.
+pub const EXPI_CROSS_SUBJECT_TRAIN: [(&str, &str, &[u32]); 7] = [
+    ("acro2", "a-frame", &[1, 2, 3, 4, 5]),
+    ("acro2", "around-the-back", &[3, 4, 5, 6, 7]),
+    ("acro2", "coochie", &[1, 2, 3, 4, 5]),
+    ("acro2", "frog-classic", &[3, 4, 5, 6, 7]),
+    ("acro2", "noser", &[1, 2, 3, 4, 5]),
+    ("acro2", "toss-out", &[1, 2, 3, 4, 5]),
+    ("acro2", "cartwheel", &[2, 3, 4, 5, 6]),
+];
+/// See [`EXPI_CROSS_SUBJECT_TRAIN`].
+pub const EXPI_CROSS_SUBJECT_TEST: [(&str, &str, &[u32]); 7] = [
+    ("acro1", "a-frame", &[1, 2, 3, 4, 5]),
+    ("acro1", "around-the-back", &[1, 2, 3, 4, 5]),
+    ("acro1", "coochie", &[1, 2, 3, 4, 5]),
+    ("acro1", "frog-classic", &[1, 2, 4, 5, 6]),
+    ("acro1", "noser", &[1, 2, 3, 4, 6]),
+    ("acro1", "toss-out", &[1, 2, 3, 4, 5]),
+    ("acro1", "cartwheel", &[3, 4, 5, 6, 7]),
+];
+
+/// The 7:3 cross-trial assignment: per action, sorted by (trial, group), the first
+/// `round(0.7 n)` train. Returns (train, test) ids in id order.
+pub fn cross_trial(refs: &[SequenceRef]) -> (Vec<&SequenceRef>, Vec<&SequenceRef>) {
+    let mut by_action: BTreeMap<&str, Vec<&SequenceRef>> = BTreeMap::new();
+    for r in refs {
+        by_action.entry(r.action.as_str()).or_default().push(r);
+    }
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    for (_, mut v) in by_action {
+        v.sort_by(|a, b| (a.trial, &a.group, &a.id).cmp(&(b.trial, &b.group, &b.id)));
+        let n_train = (7 * v.len() + 5) / 10;
+        for (k, r) in v.into_iter().enumerate() {
+            if k < n_train {
+                train.push(r);
+            } else {
+                test.push(r);
+            }
+        }
+    }
+    train.sort_by(|a, b| a.id.cmp(&b.id));
+    test.sort_by(|a, b| a.id.cmp(&b.id));
+    (train, test)
+}
+
+/// The sequence refs of a protocol's train and test parts (nothing loaded yet).
+pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, Vec<SequenceRef>)> {
+    let dataset = protocol.dataset();
+    let refs = enumerate(root, dataset)?;
+    let cloned = |v: Vec<&SequenceRef>| v.into_iter().cloned().collect::<Vec<_>>();
+    match protocol {
+        Protocol::ExpiCrossSubject => {
+            let pick = |list: &[(&str, &str, &[u32])]| -> Result<Vec<SequenceRef>> {
+                let mut out = Vec::new();
+                let mut missing = Vec::new();
+                for (couple, action, trials) in list {
+                    for t in trials.iter() {
+                        let id = format!("{couple}/{action}{t}");
+                        match refs.iter().find(|r| r.id == id) {
+                            Some(r) => out.push(r.clone()),
+                            None => missing.push(id),
+                        }
+                    }
+                }
+                if missing.is_empty() {
+                    Ok(out)
+                } else {
+                    Err(Error::InvalidInput(format!(
+                        "{}: the ExPI cross-subject split needs {} missing sequence(s): {}",
+                        root.display(),
+                        missing.len(),
+                        missing.join(", ")
+                    )))
+                }
+            };
+            Ok((
+                pick(&EXPI_CROSS_SUBJECT_TRAIN)?,
+                pick(&EXPI_CROSS_SUBJECT_TEST)?,
+            ))
+        }
+        Protocol::ExpiCrossTrial => {
+            let common: Vec<SequenceRef> = refs
+                .iter()
+                .filter(|r| expi::COMMON_ACTIONS.contains(&r.action.as_str()))
+                .filter(|r| r.group == "acro1" || r.group == "acro2")
+                .cloned()
+                .collect();
+            for couple in ["acro1", "acro2"] {
+                for action in expi::COMMON_ACTIONS {
+                    if !common
+                        .iter()
+                        .any(|r| r.group == couple && r.action == action)
+                    {
+                        return Err(Error::InvalidInput(format!(
+                            "{}: the ExPI cross-trial split needs {couple}'s {action} \
+                             sequences, found none",
+                            root.display()
+                        )));
+                    }
+                }
+            }
+            let (train, test) = cross_trial(&common);
+            Ok((cloned(train), cloned(test)))
+        }
+        Protocol::Chi3dCrossTrial => {
+            let (train, test) = cross_trial(&refs);
+            Ok((cloned(train), cloned(test)))
+        }
+        Protocol::SbuInterformer => {
+            let ann = sbu_annotations(root, true)?.unwrap_or_default();
+            let (mut train, mut test) = (Vec::new(), Vec::new());
+            for r in &refs {
+                match ann.get(&r.id).and_then(|a| a.split) {
+                    Some(sbu::InterformerSplit::Train) => train.push(r.clone()),
+                    Some(sbu::InterformerSplit::Test) => test.push(r.clone()),
+                    None => {}
+                }
+            }
+            for (id, a) in &ann {
+                if a.split.is_some() && !refs.iter().any(|r| &r.id == id) {
+                    return Err(Error::InvalidInput(format!(
+                        "{}: {} lists {id} in the InterFormer split, but the folder has no \
+                         such sequence",
+                        root.display(),
+                        sbu::ANNOTATIONS
+                    )));
+                }
+            }
+            Ok((train, test))
+        }
+        Protocol::SbuFold(k) => {
+            if !(1..=5).contains(&k) {
+                return Err(Error::InvalidInput(format!(
+                    "SBU fold must be 1 to 5, got {k}"
+                )));
+            }
+            let fold = sbu::FOLDS[usize::from(k - 1)];
+            let (mut train, mut test) = (Vec::new(), Vec::new());
+            for r in &refs {
+                if !sbu::FOLDS.iter().any(|f| f.contains(&r.group.as_str())) {
+                    return Err(Error::InvalidInput(format!(
+                        "{}: subject pair {} is in none of the 5 SBU folds",
+                        root.display(),
+                        r.group
+                    )));
+                }
+                if fold.contains(&r.group.as_str()) {
+                    test.push(r.clone());
+                } else {
+                    train.push(r.clone());
+                }
+            }
+            Ok((train, test))
+        }
+    }
+}
+
+/// Loads a protocol's train and test sequences from a dataset folder (raw: native frame
+/// rate and size, converted to metres and the canonical frame).
+pub fn load_split(root: impl AsRef<Path>, protocol: Protocol) -> Result<Split> {
+    let root = root.as_ref();
+    let (train, test) = split_refs(root, protocol)?;
+    let ann = if protocol.dataset() == Dataset::Sbu {
+        sbu_annotations(root, false)?
+    } else {
+        None
+    };
+    let train = train
+        .iter()
+        .map(|r| load(r, ann.as_ref()))
+        .collect::<Result<Vec<_>>>()?;
+    let test = test
+        .iter()
+        .map(|r| load(r, ann.as_ref()))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Split { train, test })
+}
+
+/// Optional preprocessing applied by [`load_split_with`] after reading (readers stay raw).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LoadOptions {
+    /// Resample every sequence to this frame rate ([`crate::features::resample_interaction`]).
+    pub fps: Option<f32>,
+    /// Scale every sequence so its leader (the first subject) is this tall, head to toe
+    /// ([`crate::features::scale_interaction`]).
+    pub height_m: Option<f32>,
+}
+
+impl LoadOptions {
+    /// The paper's preprocessing for a protocol: CHI3D is resampled 50 → 25 fps and scaled so
+    /// that the first subject is 1.70 m tall; ExPI and SBU are used as recorded.
+    pub fn paper(protocol: Protocol) -> LoadOptions {
+        match protocol.dataset() {
+            Dataset::Chi3d => LoadOptions {
+                fps: Some(25.0),
+                height_m: Some(1.70),
+            },
+            Dataset::Expi | Dataset::Sbu => LoadOptions::default(),
+        }
+    }
+
+    /// Applies the options to one interaction.
+    pub fn apply(&self, interaction: Interaction) -> Result<Interaction> {
+        let mut out = interaction;
+        if let Some(fps) = self.fps {
+            if fps != out.fps {
+                out = crate::features::resample_interaction(&out, fps)?;
+            }
+        }
+        if let Some(h) = self.height_m {
+            out = crate::features::scale_interaction(&out, h)?.0;
+        }
+        Ok(out)
+    }
+}
+
+/// [`load_split`] followed by [`LoadOptions::apply`] on every sequence.
+pub fn load_split_with(
+    root: impl AsRef<Path>,
+    protocol: Protocol,
+    options: &LoadOptions,
+) -> Result<Split> {
+    let split = load_split(root, protocol)?;
+    let apply = |v: Vec<Sequence>| -> Result<Vec<Sequence>> {
+        v.into_iter()
+            .map(|s| {
+                Ok(Sequence {
+                    interaction: options.apply(s.interaction).map_err(|e| match e {
+                        Error::InvalidInput(m) => Error::InvalidInput(format!("{}: {m}", s.id)),
+                        other => other,
+                    })?,
+                    id: s.id,
+                })
+            })
+            .collect()
+    };
+    Ok(Split {
+        train: apply(split.train)?,
+        test: apply(split.test)?,
+    })
+}
+
+/// A summary of a dataset folder or one file, for `topoformer info`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Description {
+    pub path: PathBuf,
+    /// The dataset, for a dataset folder.
+    pub dataset: Option<Dataset>,
+    /// The file format, for one file.
+    pub format: Option<Format>,
+    pub layout: LayoutId,
+    pub joints: usize,
+    /// Persons per sequence (always 2: leader and follower).
+    pub persons: usize,
+    pub sequences: usize,
+    /// Total frames over all sequences, and the shortest and longest sequence.
+    pub frames: usize,
+    pub min_frames: usize,
+    pub max_frames: usize,
+    pub fps: f32,
+    /// Sequences per action label (empty label = unknown).
+    pub actions: BTreeMap<String, usize>,
+}
+
+impl std::fmt::Display for Description {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "path:      {}", self.path.display())?;
+        match (self.dataset, self.format) {
+            (Some(d), _) => writeln!(f, "dataset:   {d}")?,
+            (None, Some(fmt)) => writeln!(f, "format:    {fmt}")?,
+            _ => {}
+        }
+        writeln!(f, "layout:    {} ({} joints)", self.layout, self.joints)?;
+        writeln!(f, "persons:   {} (leader, follower)", self.persons)?;
+        writeln!(f, "sequences: {}", self.sequences)?;
+        if self.sequences > 1 {
+            writeln!(
+                f,
+                "frames:    {} in all, {} to {} per sequence",
+                self.frames, self.min_frames, self.max_frames
+            )?;
+        } else {
+            writeln!(f, "frames:    {}", self.frames)?;
+        }
+        writeln!(
+            f,
+            "fps:       {} ({:.2} s{})",
+            self.fps,
+            self.frames as f32 / self.fps,
+            if self.sequences > 1 { " in all" } else { "" }
+        )?;
+        let actions: Vec<String> = self
+            .actions
+            .iter()
+            .map(|(a, n)| {
+                let a = if a.is_empty() { "(none)" } else { a };
+                if self.sequences > 1 {
+                    format!("{a} ×{n}")
+                } else {
+                    a.to_string()
+                }
+            })
+            .collect();
+        write!(f, "actions:   {}", actions.join(", "))
+    }
+}
+
+/// Summarises a dataset folder (every sequence is loaded, so errors surface) or one file.
+pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
+    let path = path.as_ref();
+    let (dataset, format, interactions): (Option<Dataset>, Option<Format>, Vec<Interaction>) =
+        if path.is_dir() {
+            let dataset = detect_dataset(path).ok_or_else(|| {
+                Error::InvalidInput(format!(
+                    "{} is not a dataset folder (expected acroN/ for ExPI, [train/]sXX/joints3d_25/ \
+                     for CHI3D or sXXsYY/ for SBU)",
+                    path.display()
+                ))
+            })?;
+            let all = load_all(path, dataset)?;
+            (
+                Some(dataset),
+                None,
+                all.into_iter().map(|s| s.interaction).collect(),
+            )
+        } else {
+            let format = Format::detect(path)?;
+            (None, Some(format), vec![read(path, Some(format))?])
+        };
+    let first = &interactions[0];
+    let mut actions = BTreeMap::new();
+    for i in &interactions {
+        *actions.entry(i.action.clone()).or_insert(0) += 1;
+    }
+    let lengths: Vec<usize> = interactions.iter().map(Interaction::frames).collect();
+    Ok(Description {
+        path: path.to_path_buf(),
+        dataset,
+        format,
+        layout: first.layout,
+        joints: first.layout().joint_count(),
+        persons: 2,
+        sequences: interactions.len(),
+        frames: lengths.iter().sum(),
+        min_frames: lengths.iter().copied().min().unwrap_or(0),
+        max_frames: lengths.iter().copied().max().unwrap_or(0),
+        fps: first.fps,
+        actions,
+    })
+}

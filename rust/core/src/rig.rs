@@ -1,0 +1,631 @@
+//! Bone rotations and root translation from joint positions: the one rig shared by the
+//! Blender add-on (pose-bone keyframes) and the glTF writer (node TRS channels).
+//!
+//! A bone (glTF node) per joint. Joint `j`'s bone has its head at joint `j`, its parent is
+//! the bone of `j`'s parent joint, and it points toward `j`'s first child (first in
+//! `layout.bones` order). A leaf's bone points along its parent's bone.
+//!
+//! - **Rest pose** ([`rest_pose`]): the root head at the root joint of frame 0; every other
+//!   head at its parent's head plus the bone's *mean length over the motion* along its
+//!   *frame-0 direction*. Bone directions are the frame-0 directions (`j` → first child).
+//! - **Per frame** ([`pose`]): the world rotation `W_j` of a bone is the minimal (swing)
+//!   rotation that takes the parent-carried rest direction `W_parent · d_j` to the current
+//!   direction (the root: its rest direction to its current one); a leaf or a degenerate
+//!   (zero-length) bone inherits its parent's rotation. Local rotation
+//!   `q_j = W_parent⁻¹ · W_j`, local translation `t_j = W_parent⁻¹ · (p_j − p_parent)`, root
+//!   translation `p_root`. Because the translation carries the actual offset, forward
+//!   kinematics reproduces every joint exactly even though bone lengths vary per frame.
+//! - [`LocalTrs`] is glTF's node TRS (rest node rotations are identity, bind pose = the rest
+//!   heads); [`PoseBasis`] is Blender's pose-bone basis (`location`, `rotation_quaternion`
+//!   in w, x, y, z) for edit bones built from [`RestPose::heads`], [`RestPose::tails`] and
+//!   roll 0 ([`RestPose::matrices`] is the `bone.matrix_local` Blender then computes).
+//!
+//! Decisions and their reasons: `docs/rig.md`.
+
+use glam::{Affine3A, Mat3, Quat, Vec3, Vec3A};
+use ndarray::{Array3, ArrayView3};
+
+use crate::error::{Error, Result};
+use crate::interaction::check_motion;
+use crate::skeleton::Layout;
+
+/// Segments shorter than this (metres) have no usable direction.
+const DEGENERATE: f32 = 1e-6;
+/// Shortest rest length given to a bone (metres), so that a bone is never zero-length in
+/// Blender (which deletes zero-length bones).
+pub const MIN_BONE_LENGTH: f32 = 0.02;
+
+/// The rest (bind) pose of one person's armature, in armature space (metres, Z up).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestPose {
+    /// Joint (bone) names, in joint order.
+    pub names: Vec<&'static str>,
+    /// Parent bone of each bone (`None` for the root).
+    pub parents: Vec<Option<usize>>,
+    /// The child joint each bone points to (`None` for leaves).
+    pub first_child: Vec<Option<usize>>,
+    /// Bone heads `[J]`.
+    pub heads: Vec<Vec3>,
+    /// Bone tails `[J]`: `head + length · direction`.
+    pub tails: Vec<Vec3>,
+    /// Unit rest directions `[J]`.
+    pub directions: Vec<Vec3>,
+    /// Rest lengths `[J]` (≥ [`MIN_BONE_LENGTH`]).
+    pub lengths: Vec<f32>,
+    /// Processing order: parents before children (the root first).
+    pub order: Vec<usize>,
+}
+
+impl RestPose {
+    pub fn joint_count(&self) -> usize {
+        self.heads.len()
+    }
+
+    /// Blender's roll of every edit bone: always 0 (the rest matrices below assume it).
+    pub fn rolls(&self) -> Vec<f32> {
+        vec![0.0; self.joint_count()]
+    }
+
+    /// The armature-space rest matrix of each bone as Blender computes it from head, tail
+    /// and roll 0 (`bone.matrix_local`): Y along the bone, translation at the head.
+    pub fn matrices(&self) -> Vec<Affine3A> {
+        self.heads
+            .iter()
+            .zip(&self.directions)
+            .map(|(&h, &d)| Affine3A::from_mat3_translation(blender_bone_matrix(d), h))
+            .collect()
+    }
+}
+
+/// glTF-style local TRS of each node per frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalTrs {
+    /// `[T, J, 3]` local translation (root: world position of the root joint).
+    pub translation: Array3<f32>,
+    /// `[T, J, 4]` local rotation quaternion, **x, y, z, w** (glTF order).
+    pub rotation: Array3<f32>,
+}
+
+/// Blender pose-bone basis per frame (bones with `use_connect = False`, default inherit
+/// settings and local location).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseBasis {
+    /// `[T, J, 3]` `pose_bone.location`.
+    pub location: Array3<f32>,
+    /// `[T, J, 4]` `pose_bone.rotation_quaternion`, **w, x, y, z** (Blender order).
+    pub rotation: Array3<f32>,
+}
+
+/// Per-frame pose: world rotation of each bone and the joint positions it came from.
+#[derive(Debug, Clone)]
+pub struct Pose {
+    /// `[T][J]` world rotations (relative to the rest pose, whose node rotations are identity).
+    pub world: Vec<Vec<Quat>>,
+}
+
+fn first_children(layout: &Layout) -> Vec<Option<usize>> {
+    let mut first = vec![None; layout.joint_count()];
+    for &(p, c) in layout.bones {
+        if first[p].is_none() {
+            first[p] = Some(c);
+        }
+    }
+    first
+}
+
+fn order(layout: &Layout) -> Vec<usize> {
+    let mut order = Vec::with_capacity(layout.joint_count());
+    order.push(layout.root);
+    order.extend(layout.bones.iter().map(|&(_, c)| c));
+    order
+}
+
+#[inline]
+fn joint(motion: &ArrayView3<f32>, t: usize, j: usize) -> Vec3 {
+    Vec3::new(motion[[t, j, 0]], motion[[t, j, 1]], motion[[t, j, 2]])
+}
+
+/// Computes the rest pose of `motion` (`[T, J, 3]`, metres) for `layout`.
+pub fn rest_pose(layout: &Layout, motion: ArrayView3<f32>) -> Result<RestPose> {
+    check_motion(motion, layout.joint_count(), "motion")?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let parents = layout.parents();
+    let first_child = first_children(layout);
+    let order = order(layout);
+
+    // Mean length of every parent→child segment over the motion.
+    let mut seg_len = vec![0.0f64; n]; // indexed by child joint
+    for t in 0..frames {
+        for &(p, c) in layout.bones {
+            seg_len[c] += (joint(&motion, t, c) - joint(&motion, t, p)).length() as f64;
+        }
+    }
+    let seg_len: Vec<f32> = seg_len.iter().map(|s| (s / frames as f64) as f32).collect();
+
+    let mut directions = vec![Vec3::Z; n];
+    let mut lengths = vec![MIN_BONE_LENGTH; n];
+    for &j in &order {
+        let inherited = parents[j].map(|p| directions[p]).unwrap_or(Vec3::Z);
+        match first_child[j] {
+            Some(c) => {
+                let v = joint(&motion, 0, c) - joint(&motion, 0, j);
+                directions[j] = if v.length() > DEGENERATE {
+                    v.normalize()
+                } else {
+                    inherited
+                };
+                lengths[j] = seg_len[c].max(MIN_BONE_LENGTH);
+            }
+            None => {
+                directions[j] = inherited;
+                lengths[j] = seg_len[j].max(MIN_BONE_LENGTH);
+            }
+        }
+    }
+
+    let mut heads = vec![Vec3::ZERO; n];
+    heads[layout.root] = joint(&motion, 0, layout.root);
+    for &(p, c) in layout.bones {
+        let v = joint(&motion, 0, c) - joint(&motion, 0, p);
+        let dir = if v.length() > DEGENERATE {
+            v.normalize()
+        } else {
+            directions[p]
+        };
+        heads[c] = heads[p] + dir * seg_len[c];
+    }
+    let tails = heads
+        .iter()
+        .zip(directions.iter().zip(&lengths))
+        .map(|(&h, (&d, &l))| h + d * l)
+        .collect();
+
+    Ok(RestPose {
+        names: layout.joints.to_vec(),
+        parents,
+        first_child,
+        heads,
+        tails,
+        directions,
+        lengths,
+        order,
+    })
+}
+
+fn check_rest(layout: &Layout, rest: &RestPose) -> Result<()> {
+    if rest.joint_count() != layout.joint_count() {
+        return Err(Error::Shape(format!(
+            "rest pose has {} bones, layout {} has {} joints",
+            rest.joint_count(),
+            layout.id,
+            layout.joint_count()
+        )));
+    }
+    Ok(())
+}
+
+/// World rotation of every bone at every frame.
+pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<Pose> {
+    check_motion(motion, layout.joint_count(), "motion")?;
+    check_rest(layout, rest)?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let mut world = Vec::with_capacity(frames);
+    for t in 0..frames {
+        let mut w = vec![Quat::IDENTITY; n];
+        for &j in &rest.order {
+            let parent_rot = rest.parents[j].map(|p| w[p]).unwrap_or(Quat::IDENTITY);
+            w[j] = match rest.first_child[j] {
+                Some(c) => {
+                    let v = joint(&motion, t, c) - joint(&motion, t, j);
+                    if v.length() > DEGENERATE {
+                        let carried = parent_rot * rest.directions[j];
+                        (Quat::from_rotation_arc(carried.normalize(), v.normalize()) * parent_rot)
+                            .normalize()
+                    } else {
+                        parent_rot
+                    }
+                }
+                None => parent_rot,
+            };
+        }
+        world.push(w);
+    }
+    Ok(Pose { world })
+}
+
+/// Flips quaternion signs so consecutive frames lie in the same hemisphere (smooth
+/// interpolation in glTF viewers and Blender F-curves).
+fn continuous(prev: Option<Quat>, q: Quat) -> Quat {
+    match prev {
+        Some(p) if p.dot(q) < 0.0 => -q,
+        _ => q,
+    }
+}
+
+/// glTF local TRS of each node per frame.
+pub fn local_trs(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<LocalTrs> {
+    let pose = pose(layout, rest, motion)?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let mut translation = Array3::<f32>::zeros((frames, n, 3));
+    let mut rotation = Array3::<f32>::zeros((frames, n, 4));
+    let mut prev: Vec<Option<Quat>> = vec![None; n];
+    for (t, w) in pose.world.iter().enumerate() {
+        for j in 0..n {
+            let (tr, q) = match rest.parents[j] {
+                None => (joint(&motion, t, j), w[j]),
+                Some(p) => {
+                    let inv = w[p].conjugate();
+                    (
+                        inv * (joint(&motion, t, j) - joint(&motion, t, p)),
+                        (inv * w[j]).normalize(),
+                    )
+                }
+            };
+            let q = continuous(prev[j], q);
+            prev[j] = Some(q);
+            translation
+                .slice_mut(ndarray::s![t, j, ..])
+                .assign(&ndarray::arr1(&tr.to_array()));
+            rotation
+                .slice_mut(ndarray::s![t, j, ..])
+                .assign(&ndarray::arr1(&q.to_array()));
+        }
+    }
+    Ok(LocalTrs {
+        translation,
+        rotation,
+    })
+}
+
+/// Blender's pose-bone basis per frame for an armature built from `rest`.
+pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<PoseBasis> {
+    let pose = pose(layout, rest, motion)?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let rest_m = rest.matrices();
+    // parent_rest⁻¹ · rest, constant over the motion (root: the rest matrix itself).
+    let rel: Vec<Affine3A> = (0..n)
+        .map(|j| match rest.parents[j] {
+            None => rest_m[j],
+            Some(p) => rest_m[p].inverse() * rest_m[j],
+        })
+        .collect();
+    let rest_rot: Vec<Quat> = rest_m
+        .iter()
+        .map(|m| Quat::from_mat3a(&m.matrix3).normalize())
+        .collect();
+    let mut location = Array3::<f32>::zeros((frames, n, 3));
+    let mut rotation = Array3::<f32>::zeros((frames, n, 4));
+    let mut prev: Vec<Option<Quat>> = vec![None; n];
+    let mut posed = vec![Affine3A::IDENTITY; n];
+    for (t, w) in pose.world.iter().enumerate() {
+        for &j in &rest.order {
+            // Target armature-space pose matrix: rotation W_j · rest rotation, head at p_j.
+            let target = Affine3A::from_rotation_translation(
+                (w[j] * rest_rot[j]).normalize(),
+                joint(&motion, t, j),
+            );
+            let base = match rest.parents[j] {
+                None => rel[j],
+                Some(p) => posed[p] * rel[j],
+            };
+            let basis = base.inverse() * target;
+            let q = continuous(prev[j], Quat::from_mat3a(&basis.matrix3).normalize());
+            prev[j] = Some(q);
+            let loc = Vec3::from(basis.translation);
+            for k in 0..3 {
+                location[[t, j, k]] = loc[k];
+            }
+            rotation[[t, j, 0]] = q.w;
+            rotation[[t, j, 1]] = q.x;
+            rotation[[t, j, 2]] = q.y;
+            rotation[[t, j, 3]] = q.z;
+            posed[j] = base * Affine3A::from_rotation_translation(q, loc);
+        }
+    }
+    Ok(PoseBasis { location, rotation })
+}
+
+/// Forward kinematics of glTF local TRS: joint world positions `[T, J, 3]`.
+pub fn forward_kinematics(layout: &Layout, rest: &RestPose, trs: &LocalTrs) -> Result<Array3<f32>> {
+    check_rest(layout, rest)?;
+    let (frames, n) = (trs.translation.shape()[0], trs.translation.shape()[1]);
+    if n != layout.joint_count() || trs.rotation.shape() != [frames, n, 4] {
+        return Err(Error::Shape(format!(
+            "local TRS has shapes {:?} and {:?} for a {}-joint layout",
+            trs.translation.shape(),
+            trs.rotation.shape(),
+            layout.joint_count()
+        )));
+    }
+    let mut out = Array3::<f32>::zeros((frames, n, 3));
+    let mut rot = vec![Quat::IDENTITY; n];
+    let mut pos = vec![Vec3::ZERO; n];
+    for t in 0..frames {
+        for &j in &rest.order {
+            let tr = Vec3::new(
+                trs.translation[[t, j, 0]],
+                trs.translation[[t, j, 1]],
+                trs.translation[[t, j, 2]],
+            );
+            let q = Quat::from_xyzw(
+                trs.rotation[[t, j, 0]],
+                trs.rotation[[t, j, 1]],
+                trs.rotation[[t, j, 2]],
+                trs.rotation[[t, j, 3]],
+            );
+            match rest.parents[j] {
+                None => {
+                    pos[j] = tr;
+                    rot[j] = q;
+                }
+                Some(p) => {
+                    pos[j] = pos[p] + rot[p] * tr;
+                    rot[j] = rot[p] * q;
+                }
+            }
+            for k in 0..3 {
+                out[[t, j, k]] = pos[j][k];
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Forward kinematics of Blender pose bases: pose-bone head positions `[T, J, 3]` in
+/// armature space, exactly as Blender evaluates them.
+pub fn blender_forward_kinematics(
+    layout: &Layout,
+    rest: &RestPose,
+    basis: &PoseBasis,
+) -> Result<Array3<f32>> {
+    check_rest(layout, rest)?;
+    let (frames, n) = (basis.location.shape()[0], basis.location.shape()[1]);
+    if n != layout.joint_count() || basis.rotation.shape() != [frames, n, 4] {
+        return Err(Error::Shape(format!(
+            "pose basis has shapes {:?} and {:?} for a {}-joint layout",
+            basis.location.shape(),
+            basis.rotation.shape(),
+            layout.joint_count()
+        )));
+    }
+    let rest_m = rest.matrices();
+    let mut out = Array3::<f32>::zeros((frames, n, 3));
+    let mut posed = vec![Affine3A::IDENTITY; n];
+    for t in 0..frames {
+        for &j in &rest.order {
+            let loc = Vec3::new(
+                basis.location[[t, j, 0]],
+                basis.location[[t, j, 1]],
+                basis.location[[t, j, 2]],
+            );
+            let q = Quat::from_xyzw(
+                basis.rotation[[t, j, 1]],
+                basis.rotation[[t, j, 2]],
+                basis.rotation[[t, j, 3]],
+                basis.rotation[[t, j, 0]],
+            )
+            .normalize();
+            let local = Affine3A::from_rotation_translation(q, loc);
+            posed[j] = match rest.parents[j] {
+                None => rest_m[j] * local,
+                Some(p) => posed[p] * (rest_m[p].inverse() * rest_m[j]) * local,
+            };
+            let head = posed[j].translation;
+            out[[t, j, 0]] = head.x;
+            out[[t, j, 1]] = head.y;
+            out[[t, j, 2]] = head.z;
+        }
+    }
+    Ok(out)
+}
+
+/// Blender's `vec_roll_to_mat3_normalized(nor, roll = 0)`: the rest rotation of a bone whose
+/// Y axis is `nor` (columns X, Y, Z).
+pub fn blender_bone_matrix(nor: Vec3) -> Mat3 {
+    const SAFE_THRESHOLD: f32 = 6.1e-3;
+    const CRITICAL_THRESHOLD: f32 = 2.5e-4;
+    let (x, y, z) = (nor.x, nor.y, nor.z);
+    let mut theta = 1.0 + y;
+    let theta_alt = x * x + z * z;
+    if theta > SAFE_THRESHOLD || theta_alt > CRITICAL_THRESHOLD * CRITICAL_THRESHOLD {
+        if theta <= SAFE_THRESHOLD {
+            theta = theta_alt * 0.5 + theta_alt * theta_alt * 0.125;
+        }
+        Mat3::from_cols(
+            Vec3::new(1.0 - x * x / theta, -x, -x * z / theta),
+            Vec3::new(x, y, z),
+            Vec3::new(-x * z / theta, -z, 1.0 - z * z / theta),
+        )
+    } else {
+        Mat3::from_cols(
+            Vec3::new(-1.0, 0.0, 0.0),
+            Vec3::new(0.0, -1.0, 0.0),
+            Vec3::Z,
+        )
+    }
+}
+
+/// Largest distance between two `[T, J, 3]` arrays (for tests and checks).
+pub fn max_distance(a: ArrayView3<f32>, b: ArrayView3<f32>) -> f32 {
+    let mut worst = 0.0f32;
+    for (pa, pb) in a.outer_iter().zip(b.outer_iter()) {
+        for (ja, jb) in pa.outer_iter().zip(pb.outer_iter()) {
+            let d = Vec3A::new(ja[0] - jb[0], ja[1] - jb[1], ja[2] - jb[2]).length();
+            worst = worst.max(d);
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton::LayoutId;
+
+    /// Small deterministic generator (xorshift64*), so tests need no extra crates.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f32 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            let v = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+            (v >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn sym(&mut self) -> f32 {
+            2.0 * self.next() - 1.0
+        }
+        fn unit(&mut self) -> Vec3 {
+            loop {
+                let v = Vec3::new(self.sym(), self.sym(), self.sym());
+                if v.length() > 0.1 && v.length() <= 1.0 {
+                    return v.normalize();
+                }
+            }
+        }
+    }
+
+    /// A random motion: every bone a random direction per frame, lengths varying by ±30 %.
+    fn random_motion(layout: &Layout, frames: usize, seed: u64) -> Array3<f32> {
+        let mut rng = Rng(seed);
+        let n = layout.joint_count();
+        let base: Vec<f32> = (0..n).map(|_| 0.1 + 0.4 * rng.next()).collect();
+        let mut m = Array3::<f32>::zeros((frames, n, 3));
+        for t in 0..frames {
+            let root = Vec3::new(rng.sym(), rng.sym(), 1.0 + rng.sym() * 0.2);
+            m.slice_mut(ndarray::s![t, layout.root, ..])
+                .assign(&ndarray::arr1(&root.to_array()));
+            for &(p, c) in layout.bones {
+                let len = base[c] * (1.0 + 0.3 * rng.sym());
+                let pp = joint(&m.view(), t, p);
+                let pc = pp + rng.unit() * len;
+                m.slice_mut(ndarray::s![t, c, ..])
+                    .assign(&ndarray::arr1(&pc.to_array()));
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn gltf_fk_reproduces_joints() {
+        for (k, id) in LayoutId::ALL.into_iter().enumerate() {
+            let layout = id.layout();
+            let motion = random_motion(layout, 200, 7 + k as u64);
+            let rest = rest_pose(layout, motion.view()).unwrap();
+            let trs = local_trs(layout, &rest, motion.view()).unwrap();
+            let fk = forward_kinematics(layout, &rest, &trs).unwrap();
+            let err = max_distance(fk.view(), motion.view());
+            assert!(err < 1e-5, "{id}: FK error {err} m");
+        }
+    }
+
+    #[test]
+    fn blender_fk_reproduces_joints() {
+        for (k, id) in LayoutId::ALL.into_iter().enumerate() {
+            let layout = id.layout();
+            let motion = random_motion(layout, 200, 99 + k as u64);
+            let rest = rest_pose(layout, motion.view()).unwrap();
+            let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+            let fk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
+            let err = max_distance(fk.view(), motion.view());
+            assert!(err < 1e-5, "{id}: Blender FK error {err} m");
+        }
+    }
+
+    #[test]
+    fn bones_point_at_their_first_child() {
+        let layout = LayoutId::Kinect15.layout();
+        let motion = random_motion(layout, 50, 3);
+        let rest = rest_pose(layout, motion.view()).unwrap();
+        let p = pose(layout, &rest, motion.view()).unwrap();
+        for t in 0..50 {
+            for j in 0..layout.joint_count() {
+                let dir = p.world[t][j] * rest.directions[j];
+                match rest.first_child[j] {
+                    Some(c) => {
+                        let v =
+                            (joint(&motion.view(), t, c) - joint(&motion.view(), t, j)).normalize();
+                        assert!(dir.dot(v) > 1.0 - 1e-5, "bone {j} frame {t}");
+                    }
+                    None => {
+                        let parent = rest.parents[j].unwrap();
+                        assert!((p.world[t][j].dot(p.world[t][parent]).abs() - 1.0).abs() < 1e-6);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rest_pose_of_a_static_motion_is_identity() {
+        let layout = LayoutId::Chi3d.layout();
+        let one = random_motion(layout, 1, 5);
+        let motion =
+            ndarray::concatenate(ndarray::Axis(0), &[one.view(), one.view(), one.view()]).unwrap();
+        let rest = rest_pose(layout, motion.view()).unwrap();
+        // Heads equal the (constant) joints; every rotation is the identity.
+        for j in 0..layout.joint_count() {
+            assert!((rest.heads[j] - joint(&one.view(), 0, j)).length() < 1e-5);
+        }
+        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        for q in trs
+            .rotation
+            .outer_iter()
+            .flat_map(|f| f.outer_iter().map(|r| r[3]).collect::<Vec<_>>())
+        {
+            assert!((q.abs() - 1.0).abs() < 1e-5);
+        }
+        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        assert!(basis.location.iter().all(|v| v.abs() < 1e-5));
+    }
+
+    #[test]
+    fn blender_matrix_is_orthonormal_with_y_along_bone() {
+        let mut rng = Rng(11);
+        let mut dirs: Vec<Vec3> = (0..1000).map(|_| rng.unit()).collect();
+        dirs.extend([Vec3::NEG_Y, Vec3::Y, Vec3::new(1e-4, -1.0, 0.0).normalize()]);
+        for d in dirs {
+            let m = blender_bone_matrix(d);
+            // Blender snaps directions within 2.5e-4 of -Y onto -Y.
+            assert!((m.y_axis - d).length() < 3e-4, "{d}");
+            assert!((m * m.transpose() - Mat3::IDENTITY).abs_diff_eq(Mat3::ZERO, 1e-4));
+            assert!((m.determinant() - 1.0).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn degenerate_bones_do_not_break_fk() {
+        let layout = LayoutId::Kinect15.layout();
+        let mut motion = random_motion(layout, 20, 8);
+        // Collapse the left elbow onto the left shoulder in every frame.
+        for t in 0..20 {
+            for k in 0..3 {
+                motion[[t, 4, k]] = motion[[t, 3, k]];
+            }
+        }
+        let rest = rest_pose(layout, motion.view()).unwrap();
+        assert!(rest.lengths.iter().all(|&l| l >= MIN_BONE_LENGTH));
+        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        assert!(trs.rotation.iter().all(|v| v.is_finite()));
+        let fk = forward_kinematics(layout, &rest, &trs).unwrap();
+        assert!(max_distance(fk.view(), motion.view()) < 1e-5);
+        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        let bfk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
+        assert!(max_distance(bfk.view(), motion.view()) < 1e-5);
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let layout = LayoutId::Kinect15.layout();
+        let wrong = Array3::<f32>::zeros((4, 14, 3));
+        assert!(rest_pose(layout, wrong.view()).is_err());
+        let mut nan = random_motion(layout, 4, 1);
+        nan[[2, 3, 1]] = f32::NAN;
+        let err = rest_pose(layout, nan.view()).unwrap_err().to_string();
+        assert!(err.contains("frame 2"), "{err}");
+    }
+}

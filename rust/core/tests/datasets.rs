@@ -1,0 +1,1237 @@
+//! Dataset readers in their exact on-disk formats: every test writes its fixtures (header
+//! lines, file names with spaces, shapes, units) into a fresh temporary folder and reads
+//! them back through the public API.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the [t, j, c] maths
+
+use std::path::{Path, PathBuf};
+
+use ndarray::Array3;
+use topoformer_core::datasets::{
+    self, bvh, chi3d, expi, interchange, sbu, synthetic, Dataset, Format, LoadOptions, Protocol,
+};
+use topoformer_core::skeleton::{CHI3D, EXPI, KINECT15};
+use topoformer_core::{Error, Interaction, LayoutId};
+
+/// A fresh, empty temporary folder, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "topoformer-datasets-{name}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+
+    fn write(&self, rel: &str, text: &str) -> PathBuf {
+        let p = self.0.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn format_error(e: Error) -> (PathBuf, String, String) {
+    match e {
+        Error::Format {
+            path,
+            location,
+            message,
+        } => (path, location, message),
+        other => panic!("expected a format error, got {other:?}"),
+    }
+}
+
+fn close(a: f32, b: f64, tol: f64) -> bool {
+    (f64::from(a) - b).abs() <= tol
+}
+
+// ---------------------------------------------------------------------------------------
+// ExPI
+
+/// ExPI value (mm) of frame `t`, person `p`, joint `j`, axis `c`: distinct per position.
+fn expi_value(t: usize, p: usize, j: usize, c: usize) -> f64 {
+    1000.0 * p as f64 + 10.0 * j as f64 + c as f64 + 0.25 * t as f64 - 3.5
+}
+
+fn expi_text(frames: usize) -> String {
+    let mut header = Vec::new();
+    for prefix in ["m", "f"] {
+        for name in EXPI.joints {
+            for c in ["x", "y", "z"] {
+                header.push(format!("{prefix}-{name}.{c}"));
+            }
+        }
+    }
+    let mut s = header.join(",") + "\n";
+    for t in 0..frames {
+        let row: Vec<String> = (0..2)
+            .flat_map(|p| {
+                (0..18)
+                    .flat_map(move |j| (0..3).map(move |c| format!("{}", expi_value(t, p, j, c))))
+            })
+            .collect();
+        s += &row.join(",");
+        s += "\n";
+    }
+    s
+}
+
+#[test]
+fn expi_reads_comma_separated_tsv_in_millimetres() {
+    let dir = TempDir::new("expi");
+    let path = dir.write("acro1/around-the-back5/mocap_cleaned.tsv", &expi_text(4));
+    let i = datasets::read(&path, None).unwrap();
+    assert_eq!(i.layout, LayoutId::Expi);
+    assert_eq!(i.fps, 25.0);
+    assert_eq!(i.action, "around-the-back");
+    assert_eq!(i.leader.dim(), (4, 18, 3));
+    for t in 0..4 {
+        for j in 0..18 {
+            for c in 0..3 {
+                assert!(close(
+                    i.leader[[t, j, c]],
+                    expi_value(t, 0, j, c) * 1e-3,
+                    1e-6
+                ));
+                assert!(close(
+                    i.follower[[t, j, c]],
+                    expi_value(t, 1, j, c) * 1e-3,
+                    1e-6
+                ));
+            }
+        }
+    }
+    // The writer used by round trips produces the same on-disk format.
+    let again = expi::parse(&path, &expi::to_text(&i).unwrap(), "x", "y").unwrap();
+    assert!(again
+        .leader
+        .iter()
+        .zip(i.leader.iter())
+        .all(|(a, b)| (a - b).abs() < 1e-6));
+}
+
+#[test]
+fn expi_bad_number_names_file_line_and_field() {
+    let dir = TempDir::new("expi-bad");
+    let mut text = expi_text(3);
+    // Line 3 is the second frame; replace its 7th field.
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut fields: Vec<String> = lines[2].split(',').map(str::to_string).collect();
+    fields[6] = "abc".into();
+    lines[2] = fields.join(",");
+    text = lines.join("\n");
+    let path = dir.write("acro2/noser1/mocap_cleaned.tsv", &text);
+    let err = datasets::read(&path, Some(Format::Expi)).unwrap_err();
+    let shown = err.to_string();
+    let (p, loc, msg) = format_error(err);
+    assert_eq!(p, path);
+    assert_eq!(loc, "line 3, field 7");
+    assert!(msg.contains("'abc'"), "{msg}");
+    assert!(shown.contains("mocap_cleaned.tsv") && shown.contains("line 3, field 7"));
+
+    // A short row.
+    let mut lines: Vec<String> = expi_text(2).lines().map(str::to_string).collect();
+    lines[1] = lines[1].rsplit_once(',').unwrap().0.to_string();
+    let path = dir.write("acro2/noser2/mocap_cleaned.tsv", &lines.join("\n"));
+    let (_, loc, msg) = format_error(expi::read(&path).unwrap_err());
+    assert_eq!(loc, "line 2");
+    assert!(
+        msg.contains("expected 108") && msg.contains("got 107"),
+        "{msg}"
+    );
+
+    // Header only.
+    let path = dir.write("acro2/noser3/mocap_cleaned.tsv", "m-fhead.x\n");
+    let (_, loc, _) = format_error(expi::read(&path).unwrap_err());
+    assert_eq!(loc, "line 2");
+}
+
+fn write_expi_sequence(dir: &TempDir, couple: &str, action: &str, trial: u32) {
+    dir.write(
+        &format!("{couple}/{action}{trial}/mocap_cleaned.tsv"),
+        &expi_text(2),
+    );
+}
+
+#[test]
+fn expi_cross_subject_is_the_common_action_split() {
+    let dir = TempDir::new("expi-cs");
+    let trials: [(&str, [u32; 5], [u32; 5]); 7] = [
+        ("a-frame", [1, 2, 3, 4, 5], [1, 2, 3, 4, 5]),
+        ("around-the-back", [3, 4, 5, 6, 7], [1, 2, 3, 4, 5]),
+        ("coochie", [1, 2, 3, 4, 5], [1, 2, 3, 4, 5]),
+        ("frog-classic", [3, 4, 5, 6, 7], [1, 2, 4, 5, 6]),
+        ("noser", [1, 2, 3, 4, 5], [1, 2, 3, 4, 6]),
+        ("toss-out", [1, 2, 3, 4, 5], [1, 2, 3, 4, 5]),
+        ("cartwheel", [2, 3, 4, 5, 6], [3, 4, 5, 6, 7]),
+    ];
+    for (action, train, test) in &trials {
+        for t in train {
+            write_expi_sequence(&dir, "acro2", action, *t);
+        }
+        for t in test {
+            write_expi_sequence(&dir, "acro1", action, *t);
+        }
+    }
+    // Sequences outside the split are ignored by it.
+    write_expi_sequence(&dir, "acro1", "big-ben", 1);
+    write_expi_sequence(&dir, "acro1", "noser", 5);
+    assert_eq!(datasets::detect_dataset(dir.path()), Some(Dataset::Expi));
+    let split = datasets::load_split(dir.path(), Protocol::ExpiCrossSubject).unwrap();
+    assert_eq!((split.train.len(), split.test.len()), (35, 35));
+    assert!(split.train.iter().all(|s| s.id.starts_with("acro2/")));
+    assert!(split.test.iter().all(|s| s.id.starts_with("acro1/")));
+    assert!(split.test.iter().any(|s| s.id == "acro1/frog-classic6"));
+    assert!(!split.test.iter().any(|s| s.id == "acro1/noser5"));
+    assert!(split.train.iter().any(|s| s.id == "acro2/cartwheel6"));
+    assert_eq!(split.train[0].interaction.source, "expi/acro2/a-frame1");
+
+    // A missing sequence is named.
+    std::fs::remove_dir_all(dir.path().join("acro1/cartwheel7")).unwrap();
+    let err = datasets::load_split(dir.path(), Protocol::ExpiCrossSubject).unwrap_err();
+    assert!(err.to_string().contains("acro1/cartwheel7"), "{err}");
+
+    // describe() of the folder.
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.dataset, Some(Dataset::Expi));
+    assert_eq!(d.sequences, 71);
+    assert_eq!(d.frames, 142);
+    assert_eq!(d.actions["big-ben"], 1);
+    assert!(d.to_string().contains("expi (18 joints)"), "{d}");
+}
+
+#[test]
+fn expi_cross_trial_is_seven_to_three_per_action() {
+    let dir = TempDir::new("expi-ct");
+    for couple in ["acro1", "acro2"] {
+        for action in expi::COMMON_ACTIONS {
+            for t in 1..=5 {
+                write_expi_sequence(&dir, couple, action, t);
+            }
+        }
+    }
+    write_expi_sequence(&dir, "acro2", "ninja-kick", 1);
+    let split = datasets::load_split(dir.path(), Protocol::ExpiCrossTrial).unwrap();
+    assert_eq!((split.train.len(), split.test.len()), (49, 21));
+    for action in expi::COMMON_ACTIONS {
+        let mut test: Vec<&str> = split
+            .test
+            .iter()
+            .filter(|s| s.interaction.action == action)
+            .map(|s| s.id.as_str())
+            .collect();
+        test.sort();
+        let expected = [
+            format!("acro1/{action}5"),
+            format!("acro2/{action}4"),
+            format!("acro2/{action}5"),
+        ];
+        assert_eq!(
+            test,
+            expected.iter().map(String::as_str).collect::<Vec<_>>()
+        );
+    }
+    assert!(!split
+        .train
+        .iter()
+        .chain(&split.test)
+        .any(|s| s.interaction.action == "ninja-kick"));
+    // Deterministic.
+    let again = datasets::load_split(dir.path(), Protocol::ExpiCrossTrial).unwrap();
+    assert_eq!(again, split);
+    // Needs both couples.
+    std::fs::remove_dir_all(dir.path().join("acro1")).unwrap();
+    let err = datasets::load_split(dir.path(), Protocol::ExpiCrossTrial).unwrap_err();
+    assert!(err.to_string().contains("acro1"), "{err}");
+}
+
+// ---------------------------------------------------------------------------------------
+// CHI3D
+
+/// A plausible Human3.6M-25 pose in the canonical frame (Z up, person faces +X, so the
+/// person's left is +Y), at horizontal offset `x0`, slightly varying with `t`.
+fn chi3d_pose(x0: f64, t: usize) -> [[f64; 3]; 25] {
+    let w = 0.01 * t as f64;
+    let mut p = [[0.0; 3]; 25];
+    let mut set = |j: usize, x: f64, y: f64, z: f64| p[j] = [x0 + x, y, z];
+    set(0, 0.0, 0.0, 0.95); // pelvis
+    set(1, 0.0, -0.10, 0.93); // rhip
+    set(2, 0.02, -0.11, 0.50); // rknee
+    set(3, 0.0, -0.11, 0.08); // rankle
+    set(4, 0.0, 0.10, 0.93); // lhip
+    set(5, 0.02 + w, 0.11, 0.50); // lknee
+    set(6, 0.0, 0.11, 0.08); // lankle
+    set(7, 0.0, 0.0, 1.20); // spine
+    set(8, 0.0, 0.0, 1.45); // thorax
+    set(9, 0.10, 0.0, 1.58); // nose (ahead of the head–thorax line)
+    set(10, 0.0, 0.0, 1.70); // head top
+    set(11, 0.0, 0.18, 1.42); // lshoulder
+    set(12, 0.0, 0.22, 1.15); // lelbow
+    set(13, 0.05 + w, 0.24, 0.90); // lwrist
+    set(14, 0.0, -0.18, 1.42); // rshoulder
+    set(15, 0.0, -0.22, 1.15); // relbow
+    set(16, 0.05, -0.24, 0.90); // rwrist
+    set(17, 0.17, -0.11, 0.02); // rankle → toe
+    set(18, -0.06, -0.11, 0.02); // rankle → heel
+    set(19, 0.17, 0.11, 0.02); // lankle → toe
+    set(20, -0.06, 0.11, 0.02); // lankle → heel
+    set(21, 0.08, 0.25, 0.82); // wrist points
+    set(22, 0.04, 0.27, 0.82);
+    set(23, 0.08, -0.25, 0.82);
+    set(24, 0.04, -0.27, 0.82);
+    p
+}
+
+/// Canonical → a native frame whose up is `-Y` (camera-like), a proper rotation:
+/// canonical (x, y, z) = (x, -z_n... ) inverse of the reader's `up_to_z(Y, negative)`:
+/// native = (x, -z, y).
+fn to_native_minus_y(p: [f64; 3]) -> [f64; 3] {
+    [p[0], -p[2], p[1]]
+}
+
+const H36_MIRROR_25: [usize; 25] = [
+    0, 4, 5, 6, 1, 2, 3, 7, 8, 9, 10, 14, 15, 16, 11, 12, 13, 19, 20, 17, 18, 23, 24, 21, 22,
+];
+
+fn chi3d_json(frames: usize, mirrored_labels: bool, native: fn([f64; 3]) -> [f64; 3]) -> String {
+    let persons: Vec<Vec<Vec<[f64; 3]>>> = [(-0.5, false), (0.5, true)]
+        .iter()
+        .map(|&(x0, turn)| {
+            (0..frames)
+                .map(|t| {
+                    let pose = chi3d_pose(0.0, t);
+                    (0..25)
+                        .map(|j| {
+                            let src = if mirrored_labels { H36_MIRROR_25[j] } else { j };
+                            let mut q = pose[src];
+                            if turn {
+                                // The second person faces -X: rotate 180° about Z.
+                                q = [-q[0], -q[1], q[2]];
+                            }
+                            q[0] += x0;
+                            native(q)
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    serde_json::json!({ "joints3d_25": persons, "other_key": 1 }).to_string()
+}
+
+fn check_chi3d_canonical(i: &Interaction) {
+    // Leader faces +X at x = -0.5: left joints on +Y, head up, heels kept.
+    let expected = chi3d_pose(0.0, 1);
+    let keep: [usize; 19] = [
+        0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 18, 20,
+    ];
+    for (j, &k) in keep.iter().enumerate() {
+        for c in 0..3 {
+            let want = expected[k][c] + if c == 0 { -0.5 } else { 0.0 };
+            assert!(
+                close(i.leader[[1, j, c]], want, 1e-6),
+                "joint {} axis {c}: {} vs {want}",
+                CHI3D.joints[j],
+                i.leader[[1, j, c]]
+            );
+        }
+    }
+    let lhip = CHI3D.joint_index("lhip").unwrap();
+    let rheel = CHI3D.joint_index("rheel").unwrap();
+    assert!(i.leader[[0, lhip, 1]] > 0.0);
+    assert!(
+        i.follower[[0, lhip, 1]] < 0.0,
+        "follower faces -X, its left is -Y"
+    );
+    assert!(close(i.leader[[0, rheel, 0]], -0.56, 1e-6));
+}
+
+#[test]
+fn chi3d_reads_files_with_spaces_and_decides_from_geometry() {
+    let dir = TempDir::new("chi3d");
+    let path = dir.write(
+        "chi3d/train/s03/joints3d_25/Grab 1.json",
+        &chi3d_json(3, false, to_native_minus_y),
+    );
+    let (i, g) = chi3d::read_with_geometry(&path).unwrap();
+    assert_eq!(i.layout, LayoutId::Chi3d);
+    assert_eq!(i.fps, 50.0);
+    assert_eq!(i.action, "Grab");
+    assert_eq!(i.leader.dim(), (3, 19, 3));
+    assert_eq!((g.up_axis, g.up_positive), (1, false));
+    assert_eq!(g.heel_points, [18, 20]);
+    assert!(!g.sides_swapped);
+    check_chi3d_canonical(&i);
+    // Detection by content.
+    let j = datasets::read(&path, None).unwrap();
+    assert_eq!(i, j);
+}
+
+#[test]
+fn chi3d_mirrored_labels_and_other_up_axes_are_corrected() {
+    let dir = TempDir::new("chi3d-mirror");
+    let p1 = dir.write(
+        "train/s02/joints3d_25/Hug 10.json",
+        &chi3d_json(4, true, to_native_minus_y),
+    );
+    let (i, g) = chi3d::read_with_geometry(&p1).unwrap();
+    assert!(g.sides_swapped);
+    assert_eq!(
+        g.heel_points,
+        [18, 20],
+        "heels are found per foot, before the side swap"
+    );
+    assert_eq!(i.action, "Hug");
+    check_chi3d_canonical(&i);
+    // Native Z up (identity) reads the same.
+    let p2 = dir.write(
+        "train/s02/joints3d_25/Hug 11.json",
+        &chi3d_json(4, false, |p| p),
+    );
+    let (i2, g2) = chi3d::read_with_geometry(&p2).unwrap();
+    assert_eq!((g2.up_axis, g2.up_positive), (2, true));
+    check_chi3d_canonical(&i2);
+    // Native Y up: (x, y, z)_canonical = (x, -z, y)_native  ⇔  native = (x, z, -y).
+    let p3 = dir.write(
+        "train/s02/joints3d_25/Hug 12.json",
+        &chi3d_json(4, false, |p| [p[0], p[2], -p[1]]),
+    );
+    let (i3, g3) = chi3d::read_with_geometry(&p3).unwrap();
+    assert_eq!((g3.up_axis, g3.up_positive), (1, true));
+    check_chi3d_canonical(&i3);
+}
+
+#[test]
+fn chi3d_bad_shapes_name_the_key_path() {
+    let dir = TempDir::new("chi3d-bad");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&chi3d_json(2, false, to_native_minus_y)).unwrap();
+    v["joints3d_25"][1][0].as_array_mut().unwrap().pop();
+    let path = dir.write("train/s04/joints3d_25/Push 2.json", &v.to_string());
+    let (p, loc, msg) = format_error(chi3d::read(&path).unwrap_err());
+    assert_eq!(p, path);
+    assert_eq!(loc, "key joints3d_25[1][0]");
+    assert!(msg.contains("expected 25 joints, got 24"), "{msg}");
+
+    let mut v: serde_json::Value =
+        serde_json::from_str(&chi3d_json(2, false, to_native_minus_y)).unwrap();
+    v["joints3d_25"][0][1][7][2] = serde_json::json!("x");
+    let path = dir.write("train/s04/joints3d_25/Push 3.json", &v.to_string());
+    let (_, loc, _) = format_error(chi3d::read(&path).unwrap_err());
+    assert_eq!(loc, "key joints3d_25[0][1][7][2]");
+
+    let path = dir.write(
+        "train/s04/joints3d_25/Push 4.json",
+        "{\"joints3d_25\": [[], []",
+    );
+    let (_, loc, msg) = format_error(datasets::read(&path, Some(Format::Chi3d)).unwrap_err());
+    assert!(loc.starts_with("line 1, column"), "{loc}");
+    assert!(msg.contains("invalid JSON"));
+
+    let path = dir.write("train/s04/joints3d_25/Push 5.json", "{\"joints\": 1}");
+    let err = datasets::read(&path, None).unwrap_err();
+    assert!(err.to_string().contains("joints3d_25"), "{err}");
+}
+
+#[test]
+fn chi3d_cross_trial_split_and_paper_options() {
+    let dir = TempDir::new("chi3d-ct");
+    for s in ["s02", "s03", "s04"] {
+        for action in ["Grab", "HoldingHands"] {
+            for t in 1..=4 {
+                dir.write(
+                    &format!("chi3d/train/{s}/joints3d_25/{action} {t}.json"),
+                    &chi3d_json(5, false, to_native_minus_y),
+                );
+            }
+        }
+    }
+    let root = dir.path().join("chi3d");
+    assert_eq!(datasets::detect_dataset(&root), Some(Dataset::Chi3d));
+    let refs = datasets::enumerate(&root, Dataset::Chi3d).unwrap();
+    assert_eq!(refs.len(), 24);
+    assert_eq!(refs[0].id, "s02/Grab 1");
+    let split = datasets::load_split(&root, Protocol::Chi3dCrossTrial).unwrap();
+    // 12 per action: round(8.4) = 8 train, 4 test; trials sorted (1,s02),(1,s03),…
+    assert_eq!((split.train.len(), split.test.len()), (16, 8));
+    let test_ids: Vec<&str> = split.test.iter().map(|s| s.id.as_str()).collect();
+    assert!(test_ids.contains(&"s04/Grab 3") && test_ids.contains(&"s02/Grab 4"));
+    assert!(!test_ids.contains(&"s03/Grab 3"));
+
+    let options = LoadOptions::paper(Protocol::Chi3dCrossTrial);
+    let pre = datasets::load_split_with(&root, Protocol::Chi3dCrossTrial, &options).unwrap();
+    let s = &pre.train[0].interaction;
+    assert_eq!(s.fps, 25.0);
+    assert_eq!(s.frames(), 3, "5 frames at 50 fps → frames 0, 2, 4");
+    let head = CHI3D.joint_index("head").unwrap();
+    let lheel = CHI3D.joint_index("lheel").unwrap();
+    let height = (0..s.frames())
+        .map(|t| s.leader[[t, head, 2]] - s.leader[[t, lheel, 2]].min(s.leader[[t, 17, 2]]))
+        .fold(f32::MIN, f32::max);
+    assert!((height - 1.70).abs() < 1e-4, "scaled height {height}");
+}
+
+// ---------------------------------------------------------------------------------------
+// SBU Kinect
+
+fn sbu_line(frame: usize, values: &[[f64; 3]; 30]) -> String {
+    let mut f = vec![frame.to_string()];
+    for v in values {
+        for c in v {
+            f.push(format!("{c}"));
+        }
+    }
+    f.join(",")
+}
+
+fn sbu_values(t: usize, shift_second: f64) -> [[f64; 3]; 30] {
+    let mut v = [[0.0; 3]; 30];
+    for (k, p) in v.iter_mut().enumerate() {
+        let (person, j) = (k / 15, k % 15);
+        *p = [
+            0.2 + 0.5 * person as f64 + 0.01 * j as f64 + shift_second * person as f64 * t as f64,
+            0.3 + 0.05 * j as f64,
+            1.5 + 0.02 * j as f64,
+        ];
+    }
+    v
+}
+
+#[test]
+fn sbu_unnormalises_to_metres_z_up_with_the_annotated_actor() {
+    let dir = TempDir::new("sbu");
+    let text: String = (0..3)
+        .map(|t| sbu_line(55 + t, &sbu_values(t, 0.0)) + "\n")
+        .collect();
+    let path = dir.write("s01s02/05/001/skeleton_pos.txt", &text);
+    dir.write(
+        "s01s02/08/002/skeleton_pos.txt",
+        &(0..3)
+            .map(|t| sbu_line(t, &sbu_values(t, 0.01)) + "\n")
+            .collect::<String>(),
+    );
+    dir.write(
+        "annotations.csv",
+        "sequence,actor,interformer_split\ns01s02/05/001,2,train\ns01s02/08/002,,\n",
+    );
+    let i = datasets::read(&path, None).unwrap();
+    assert_eq!(i.layout, LayoutId::Kinect15);
+    assert_eq!(i.fps, 15.0);
+    assert_eq!(i.action, "05-shaking-hands");
+    // Actor 2 leads: the leader is the second person of the file.
+    let v = sbu_values(1, 0.0);
+    for j in 0..15 {
+        let [x, y, z] = v[15 + j];
+        let native = [
+            1280.0 - 2560.0 * x,
+            960.0 - 1920.0 * y,
+            10000.0 * z / 7.8125,
+        ];
+        let want = [native[0] * 1e-3, -native[2] * 1e-3, native[1] * 1e-3];
+        for c in 0..3 {
+            assert!(
+                close(i.leader[[1, j, c]], want[c], 1e-5),
+                "joint {j} axis {c}"
+            );
+        }
+    }
+    // Head above torso in the canonical frame (native Y up → Z up).
+    assert!(i.leader[[0, 0, 2]] > i.leader[[0, 2, 2]]);
+    // Blank actor: the person who travels farther (the second, which moves) leads.
+    let (moving, rule) = sbu::read_with_actor(
+        &dir.path().join("s01s02/08/002/skeleton_pos.txt"),
+        None,
+        "08-punching",
+        "x",
+    )
+    .unwrap();
+    assert_eq!(rule, sbu::LeaderRule::FartherTravel);
+    let direct = datasets::read(dir.path().join("s01s02/08/002/skeleton_pos.txt"), None).unwrap();
+    assert_eq!(direct.leader, moving.leader);
+    assert!(
+        moving.leader[[2, 0, 0]] != moving.leader[[0, 0, 0]],
+        "the moving person leads"
+    );
+    assert_eq!(moving.follower[[2, 0, 0]], moving.follower[[0, 0, 0]]);
+}
+
+#[test]
+fn sbu_bad_input_names_file_line_and_field() {
+    let dir = TempDir::new("sbu-bad");
+    let good = sbu_line(1, &sbu_values(0, 0.0));
+    let mut fields: Vec<&str> = good.split(',').collect();
+    fields[40] = "1.2.3";
+    let bad = fields.join(",");
+    let path = dir.write(
+        "s03s04/01/002/skeleton_pos.txt",
+        &format!("{good}\n{good}\n{bad}\n"),
+    );
+    let (p, loc, msg) = format_error(datasets::read(&path, None).unwrap_err());
+    assert_eq!(p, path);
+    assert_eq!(loc, "line 3, field 41");
+    assert!(msg.contains("'1.2.3'"), "{msg}");
+    let path = dir.write(
+        "s03s04/01/003/skeleton_pos.txt",
+        &format!("{good}\n1,2,3\n"),
+    );
+    let (_, loc, msg) = format_error(sbu::read(&path).unwrap_err());
+    assert_eq!(loc, "line 2");
+    assert!(
+        msg.contains("expected 91") && msg.contains("got 3"),
+        "{msg}"
+    );
+    let ann = dir.write(
+        "annotations.csv",
+        "sequence,actor,interformer_split\na,3,train\n",
+    );
+    let (p, loc, _) = format_error(sbu::read_annotations(&ann).unwrap_err());
+    assert_eq!((p, loc.as_str()), (ann, "line 2, field 2"));
+}
+
+/// The real SBU copy: `TOPOFORMER_SBU_DIR` or `<repo>/../shared/data/sbu-kinect`.
+fn sbu_root() -> Option<PathBuf> {
+    let dir = match std::env::var_os("TOPOFORMER_SBU_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/sbu-kinect"),
+    };
+    if dir.join("annotations.csv").is_file() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: real SBU Kinect data not found at {} (set TOPOFORMER_SBU_DIR)",
+            dir.display()
+        );
+        None
+    }
+}
+
+#[test]
+fn sbu_real_data_loads_all_261_sequences() {
+    let Some(root) = sbu_root() else { return };
+    assert_eq!(datasets::detect_dataset(&root), Some(Dataset::Sbu));
+    let all = datasets::load_all(&root, Dataset::Sbu).unwrap();
+    assert_eq!(all.len(), 261);
+    let frames: usize = all.iter().map(|s| s.interaction.frames()).sum();
+    assert_eq!(frames, 6179);
+    let labels = datasets::labels(Dataset::Sbu);
+    assert!(all.iter().all(|s| labels.contains(&s.interaction.action)));
+    for label in &labels {
+        assert!(
+            all.iter().any(|s| &s.interaction.action == label),
+            "{label}"
+        );
+    }
+    // Handedness and up axis in the canonical frame: facing the other person, LEFT_ joints
+    // are on the person's left ((forward × left) · up > 0) in most person-sequences, and the
+    // head is above the feet.
+    let (mut agree, mut total, mut upright, mut frames) = (0, 0, 0usize, 0usize);
+    for s in &all {
+        let i = &s.interaction;
+        for (me, other) in [(&i.leader, &i.follower), (&i.follower, &i.leader)] {
+            let mut vote = 0.0f64;
+            for t in 0..i.frames() {
+                let p = |a: &Array3<f32>, j: usize| {
+                    [
+                        a[[t, j, 0]] as f64,
+                        a[[t, j, 1]] as f64,
+                        a[[t, j, 2]] as f64,
+                    ]
+                };
+                let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+                let fwd = sub(p(other, 2), p(me, 2));
+                let left = sub(p(me, 3), p(me, 6));
+                let up = [0.0, 0.0, 1.0];
+                let cr = [
+                    fwd[1] * left[2] - fwd[2] * left[1],
+                    fwd[2] * left[0] - fwd[0] * left[2],
+                    fwd[0] * left[1] - fwd[1] * left[0],
+                ];
+                vote += (cr[0] * up[0] + cr[1] * up[1] + cr[2] * up[2]).signum();
+                frames += 1;
+                if me[[t, 0, 2]] > me[[t, 11, 2]] && me[[t, 0, 2]] > me[[t, 14, 2]] {
+                    upright += 1;
+                }
+            }
+            total += 1;
+            if vote > 0.0 {
+                agree += 1;
+            }
+        }
+    }
+    assert!(
+        agree * 10 >= total * 8,
+        "left on the left in {agree} of {total}"
+    );
+    // (A handful of frames have tracking glitches where a foot is above the head.)
+    assert!(
+        upright * 1000 >= frames * 999,
+        "head above the feet in {upright} of {frames}"
+    );
+    // Plausible size: head joint to foot joint 1.2–1.9 m on average.
+    let mean_height: f64 = all
+        .iter()
+        .map(|s| {
+            let a = &s.interaction.leader;
+            f64::from(a[[0, 0, 2]] - a[[0, 11, 2]].min(a[[0, 14, 2]]))
+        })
+        .sum::<f64>()
+        / all.len() as f64;
+    assert!(
+        (1.2..1.9).contains(&mean_height),
+        "mean height {mean_height}"
+    );
+}
+
+#[test]
+fn sbu_real_data_protocols() {
+    let Some(root) = sbu_root() else { return };
+    let split = datasets::load_split(&root, Protocol::SbuInterformer).unwrap();
+    assert_eq!((split.train.len(), split.test.len()), (195, 30));
+    let mut tested = std::collections::BTreeSet::new();
+    for k in 1..=5 {
+        let split = datasets::load_split(&root, Protocol::SbuFold(k)).unwrap();
+        assert_eq!(split.train.len() + split.test.len(), 261);
+        for s in &split.test {
+            assert!(tested.insert(s.id.clone()), "{} tested twice", s.id);
+            assert!(!split.train.iter().any(|t| t.id == s.id));
+        }
+    }
+    assert_eq!(tested.len(), 261);
+    // Annotated actors lead: s01s02/01/001 has actor 2.
+    let (i, rule) = sbu::read_with_actor(
+        &root.join("s01s02/01/001/skeleton_pos.txt"),
+        Some(2),
+        "01-approaching",
+        "t",
+    )
+    .unwrap();
+    assert_eq!(rule, sbu::LeaderRule::Annotated(2));
+    let auto = datasets::read(root.join("s01s02/01/001/skeleton_pos.txt"), None).unwrap();
+    assert_eq!(auto.leader, i.leader);
+    // The travel rule (used where the actor is blank) agrees with the annotated actor on
+    // 177 of the 225 annotated sequences (docs/formats.md).
+    let ann = sbu::read_annotations(&root.join("annotations.csv")).unwrap();
+    let (mut agree, mut annotated) = (0, 0);
+    for (id, a) in &ann {
+        let Some(actor) = a.actor else { continue };
+        let path = root.join(id).join("skeleton_pos.txt");
+        let (by_actor, _) = sbu::read_with_actor(&path, Some(actor), "", "").unwrap();
+        let (by_travel, _) = sbu::read_with_actor(&path, None, "", "").unwrap();
+        annotated += 1;
+        if by_actor.leader == by_travel.leader {
+            agree += 1;
+        }
+    }
+    assert_eq!((agree, annotated), (177, 225));
+    let d = datasets::describe(&root).unwrap();
+    assert_eq!(
+        (d.sequences, d.frames, d.min_frames, d.max_frames),
+        (261, 6179, 10, 46)
+    );
+    println!("{d}");
+}
+
+// ---------------------------------------------------------------------------------------
+// BVH
+
+/// A one-person BVH with every Kinect-15 joint, in centimetres, with hand-checkable
+/// offsets. `prefix` is prepended to every name (e.g. `mixamorig:`).
+fn bvh_text(prefix: &str, frames: &[&str]) -> String {
+    let n = |s: &str| format!("{prefix}{s}");
+    format!(
+        "HIERARCHY
+ROOT {hips}
+{{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT {spine}
+  {{
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT {neck}
+    {{
+      OFFSET 0 40 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {head}
+      {{
+        OFFSET 0 15 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        End Site
+        {{
+          OFFSET 0 10 0
+        }}
+      }}
+      JOINT {larm}
+      {{
+        OFFSET 18 0 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT {lfore}
+        {{
+          OFFSET 30 0 0
+          CHANNELS 3 Zrotation Xrotation Yrotation
+          JOINT {lhand}
+          {{
+            OFFSET 25 0 0
+            CHANNELS 3 Zrotation Xrotation Yrotation
+            End Site
+            {{
+              OFFSET 5 0 0
+            }}
+          }}
+        }}
+      }}
+      JOINT {rarm}
+      {{
+        OFFSET -18 0 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT {rfore}
+        {{
+          OFFSET -30 0 0
+          CHANNELS 3 Zrotation Xrotation Yrotation
+          JOINT {rhand}
+          {{
+            OFFSET -25 0 0
+            CHANNELS 3 Zrotation Xrotation Yrotation
+          }}
+        }}
+      }}
+    }}
+  }}
+  JOINT {lup}
+  {{
+    OFFSET 10 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT {lleg}
+    {{
+      OFFSET 0 -45 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {lfoot}
+      {{
+        OFFSET 0 -42 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+      }}
+    }}
+  }}
+  JOINT {rup}
+  {{
+    OFFSET -10 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT {rleg}
+    {{
+      OFFSET 0 -45 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {rfoot}
+      {{
+        OFFSET 0 -42 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+      }}
+    }}
+  }}
+}}
+MOTION
+Frames: {count}
+Frame Time: 0.0333333
+{lines}
+",
+        hips = n("Hips"),
+        spine = n("Spine"),
+        neck = n("Neck"),
+        head = n("Head"),
+        larm = n("LeftArm"),
+        lfore = n("LeftForeArm"),
+        lhand = n("LeftHand"),
+        rarm = n("RightArm"),
+        rfore = n("RightForeArm"),
+        rhand = n("RightHand"),
+        lup = n("LeftUpLeg"),
+        lleg = n("LeftLeg"),
+        lfoot = n("LeftFoot"),
+        rup = n("RightUpLeg"),
+        rleg = n("RightLeg"),
+        rfoot = n("RightFoot"),
+        count = frames.len(),
+        lines = frames.join("\n"),
+    )
+}
+
+/// 6 root channels + 15 joints × 3 rotations = 51 values.
+fn bvh_frame(root: [f64; 6], overrides: &[(usize, [f64; 3])]) -> String {
+    let mut joints = vec![[0.0; 3]; 15];
+    for &(k, r) in overrides {
+        joints[k] = r;
+    }
+    let mut v: Vec<String> = root.iter().map(|x| x.to_string()).collect();
+    for r in joints {
+        v.extend(r.iter().map(|x| x.to_string()));
+    }
+    v.join(" ")
+}
+
+/// BVH (x, y, z) centimetres, Y up → canonical metres, Z up.
+fn canon(p: [f64; 3]) -> [f64; 3] {
+    [p[0] * 0.01, -p[2] * 0.01, p[1] * 0.01]
+}
+
+fn assert_joint(i: &Array3<f32>, t: usize, name: &str, want_bvh: [f64; 3]) {
+    let j = KINECT15.joint_index(name).unwrap();
+    let want = canon(want_bvh);
+    for c in 0..3 {
+        assert!(
+            close(i[[t, j, c]], want[c], 1e-5),
+            "frame {t} {name} axis {c}: {} vs {}",
+            i[[t, j, c]],
+            want[c]
+        );
+    }
+}
+
+#[test]
+fn bvh_forward_kinematics_by_hand() {
+    let dir = TempDir::new("bvh");
+    // Frame 0: rest pose at root (0, 90, 0). Frame 1: root at (10, 90, 5), turned 90° about
+    // Y; left elbow (LeftForeArm) bent 90° about Z. Non-root joints in file order: Spine 0,
+    // Neck 1, Head 2, LeftArm 3, LeftForeArm 4, LeftHand 5, RightArm 6, ...
+    let frames = [
+        bvh_frame([0.0, 90.0, 0.0, 0.0, 0.0, 0.0], &[]),
+        bvh_frame([10.0, 90.0, 5.0, 0.0, 0.0, 90.0], &[(4, [90.0, 0.0, 0.0])]),
+        // Frame 2: root Zrotation 90 then Xrotation 90 (declared order Z X Y): R = Rz · Rx.
+        bvh_frame([0.0, 90.0, 0.0, 90.0, 90.0, 0.0], &[]),
+    ];
+    let frames: Vec<&str> = frames.iter().map(String::as_str).collect();
+    let a = dir.write("take_a.bvh", &bvh_text("", &frames));
+    let b = dir.write("take_b.bvh", &bvh_text("mixamorig:", &frames));
+    let i = datasets::read_bvh_pair(&a, &b).unwrap();
+    assert_eq!(i.layout, LayoutId::Kinect15);
+    assert!((i.fps - 30.0).abs() < 1e-3);
+    assert_eq!(
+        i.leader, i.follower,
+        "Mixamo-prefixed names map to the same joints"
+    );
+    // Rest pose: offsets accumulate.
+    assert_joint(&i.leader, 0, "TORSO", [0.0, 100.0, 0.0]);
+    assert_joint(&i.leader, 0, "NECK", [0.0, 140.0, 0.0]);
+    assert_joint(&i.leader, 0, "HEAD", [0.0, 155.0, 0.0]);
+    assert_joint(&i.leader, 0, "LEFT_SHOULDER", [18.0, 140.0, 0.0]);
+    assert_joint(&i.leader, 0, "LEFT_HAND", [73.0, 140.0, 0.0]);
+    assert_joint(&i.leader, 0, "RIGHT_FOOT", [-10.0, 3.0, 0.0]);
+    // Frame 1: Ry(90°) maps an offset (x, y, z) to (z, y, -x).
+    // LeftArm offset (18, 0, 0) → (0, 0, -18); LeftForeArm → (0, 0, -48).
+    // The hand offset (25, 0, 0) is first rotated by the elbow's Rz(90°) → (0, 25, 0), then
+    // by Ry(90°) → (0, 25, 0).
+    let root = [10.0, 90.0, 5.0];
+    let at = |d: [f64; 3]| [root[0] + d[0], root[1] + d[1], root[2] + d[2]];
+    assert_joint(&i.leader, 1, "TORSO", at([0.0, 10.0, 0.0]));
+    assert_joint(&i.leader, 1, "LEFT_SHOULDER", at([0.0, 50.0, -18.0]));
+    assert_joint(&i.leader, 1, "LEFT_ELBOW", at([0.0, 50.0, -48.0]));
+    assert_joint(&i.leader, 1, "LEFT_HAND", at([0.0, 75.0, -48.0]));
+    assert_joint(&i.leader, 1, "RIGHT_HIP", at([0.0, 0.0, 10.0]));
+    assert_joint(&i.leader, 1, "RIGHT_FOOT", at([0.0, -87.0, 10.0]));
+    // Frame 2: Rx(90°) takes (0, 10, 0) to (0, 0, 10), which Rz(90°) leaves; (10, 0, 0) stays
+    // under Rx and goes to (0, 10, 0) under Rz. (The reverse order would give (-10, 0, 0).)
+    assert_joint(&i.leader, 2, "TORSO", [0.0, 90.0, 10.0]);
+    assert_joint(&i.leader, 2, "NECK", [0.0, 90.0, 50.0]);
+    assert_joint(&i.leader, 2, "LEFT_HIP", [0.0, 100.0, 0.0]);
+
+    // One two-person file (two ROOTs) reads as leader + follower.
+    let one = bvh_text("", &frames);
+    let (hier, motion) = one.split_once("MOTION").unwrap();
+    let second = bvh_text("B:", &frames);
+    let (hier2, _) = second.split_once("MOTION").unwrap();
+    let hier2 = hier2.trim_start().strip_prefix("HIERARCHY").unwrap();
+    let mut lines: Vec<String> = Vec::new();
+    for l in motion.lines().skip(3) {
+        if !l.trim().is_empty() {
+            lines.push(format!("{l} {l}"));
+        }
+    }
+    let two = format!(
+        "{hier}{hier2}MOTION\nFrames: 3\nFrame Time: 0.0333333\n{}\n",
+        lines.join("\n")
+    );
+    let p = dir.write("duo.bvh", &two);
+    let d = datasets::read(&p, None).unwrap();
+    assert_eq!(d.leader, i.leader);
+    assert_eq!(d.follower, i.leader);
+    // A one-person file alone is refused with a pointer to the pair reader.
+    let err = datasets::read(&a, None).unwrap_err();
+    assert!(err.to_string().contains("pair"), "{err}");
+}
+
+#[test]
+fn bvh_bad_input_names_file_and_line() {
+    let dir = TempDir::new("bvh-bad");
+    let good = bvh_frame([0.0; 6], &[]);
+    let short = "0 0 0";
+    let text = bvh_text("", &[&good, short]);
+    let p = dir.write("bad.bvh", &text);
+    let line = text.lines().position(|l| l == short).unwrap() + 1;
+    let (path, loc, msg) = format_error(bvh::read_bvh(&p).unwrap_err());
+    assert_eq!(path, p);
+    assert_eq!(loc, format!("line {line}"));
+    assert!(
+        msg.contains("expected 51 values") && msg.contains("got 3"),
+        "{msg}"
+    );
+
+    let text = bvh_text("", &[&good]).replace("OFFSET 0 -45 0", "OFFSET 0 -4x5 0");
+    let p = dir.write("bad2.bvh", &text);
+    let line = text.lines().position(|l| l.contains("-4x5")).unwrap() + 1;
+    let (_, loc, msg) = format_error(bvh::read_bvh(&p).unwrap_err());
+    assert_eq!(loc, format!("line {line}"));
+    assert!(msg.contains("'-4x5'"), "{msg}");
+
+    // Names that do not map.
+    let text = bvh_text("", &[&good]).replace("LeftForeArm", "LeftElbowThing");
+    let p = dir.write("names.bvh", &text);
+    let q = dir.write("ok.bvh", &bvh_text("", &[&good]));
+    let err = datasets::read_bvh_pair(&p, &q).unwrap_err();
+    assert!(err.to_string().contains("LEFT_ELBOW"), "{err}");
+    // Frame-count mismatch.
+    let r = dir.write("two.bvh", &bvh_text("", &[&good, &good]));
+    let err = datasets::read_bvh_pair(&q, &r).unwrap_err();
+    assert!(err.to_string().contains("frames"), "{err}");
+}
+
+// ---------------------------------------------------------------------------------------
+// Interchange
+
+#[test]
+fn interchange_round_trip_is_exact_and_atomic() {
+    let dir = TempDir::new("interchange");
+    let sample = synthetic::handshake().unwrap();
+    let path = dir.path().join("sample.json");
+    interchange::write(&path, &sample).unwrap();
+    let entries: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(entries.len(), 1, "no temporary file left behind");
+    let back = datasets::read(&path, None).unwrap();
+    assert_eq!(back, sample);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(v["format"], "topoformer-interaction");
+    assert_eq!(v["version"], 1);
+    assert_eq!(v["layout"], "kinect15");
+    assert_eq!(v["action"], "05-shaking-hands");
+    // Overwriting works.
+    interchange::write(&path, &back).unwrap();
+    assert_eq!(interchange::read(&path).unwrap(), sample);
+}
+
+#[test]
+fn interchange_rejects_unknown_versions_and_bad_shapes() {
+    let dir = TempDir::new("interchange-bad");
+    let sample = synthetic::handshake().unwrap();
+    let text = interchange::to_string(&sample).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["version"] = serde_json::json!(2);
+    let p = dir.write("v2.json", &v.to_string());
+    let (path, loc, msg) = format_error(datasets::read(&p, None).unwrap_err());
+    assert_eq!((path, loc.as_str()), (p, "key version"));
+    assert!(msg.contains("unsupported version 2"), "{msg}");
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["leader"][3].as_array_mut().unwrap().pop();
+    let p = dir.write("short.json", &v.to_string());
+    let (_, loc, msg) = format_error(interchange::read(&p).unwrap_err());
+    assert_eq!(loc, "key leader[3]");
+    assert!(
+        msg.contains("15 joints") && msg.contains("14 entries"),
+        "{msg}"
+    );
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["follower"].as_array_mut().unwrap().pop();
+    let p = dir.write("frames.json", &v.to_string());
+    let (_, loc, _) = format_error(interchange::read(&p).unwrap_err());
+    assert_eq!(loc, "key follower");
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["layout"] = serde_json::json!("smpl");
+    let p = dir.write("layout.json", &v.to_string());
+    let (_, loc, _) = format_error(interchange::read(&p).unwrap_err());
+    assert_eq!(loc, "key layout");
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["format"] = serde_json::json!("something-else");
+    let p = dir.write("fmt.json", &v.to_string());
+    let (_, loc, _) = format_error(interchange::read(&p).unwrap_err());
+    assert_eq!(loc, "key format");
+}
+
+#[test]
+fn every_layout_round_trips_through_interchange() {
+    let dir = TempDir::new("interchange-layouts");
+    for layout in LayoutId::ALL {
+        let j = layout.layout().joint_count();
+        let a = Array3::from_shape_fn((3, j, 3), |(t, k, c)| {
+            (t * 100 + k * 3 + c) as f32 * 0.01 - 0.3
+        });
+        let b = a.mapv(|v| v + 0.123_456_7);
+        let i = Interaction::new(layout, 25.0, "a-frame", "test", a, b).unwrap();
+        let p = dir.path().join(format!("{layout} seq.json"));
+        interchange::write(&p, &i).unwrap();
+        assert_eq!(interchange::read(&p).unwrap(), i);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Formats, labels, synthetic
+
+#[test]
+fn formats_and_protocols_parse() {
+    for f in Format::ALL {
+        assert_eq!(Format::parse(f.as_str()).unwrap(), f);
+    }
+    assert!(Format::parse("fbx").is_err());
+    for p in Protocol::all() {
+        assert_eq!(Protocol::parse(&p.to_string()).unwrap(), p);
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(serde_json::from_str::<Protocol>(&json).unwrap(), p);
+    }
+    assert_eq!(
+        serde_json::to_string(&Protocol::SbuFold(3)).unwrap(),
+        "{\"sbu_fold\":3}"
+    );
+    assert!(Protocol::parse("sbu-fold6").is_err());
+    assert_eq!(datasets::labels(Dataset::Expi).len(), 16);
+    assert_eq!(
+        datasets::labels(Dataset::Expi)[..7],
+        expi::COMMON_ACTIONS.map(String::from)
+    );
+    assert_eq!(datasets::labels(Dataset::Chi3d).len(), 8);
+    assert_eq!(
+        datasets::labels(Dataset::Sbu),
+        [
+            "01-approaching",
+            "02-departing",
+            "03-kicking",
+            "04-pushing",
+            "05-shaking-hands",
+            "07-exchanging",
+            "08-punching"
+        ]
+    );
+    let dir = TempDir::new("detect");
+    let p = dir.write("x.dat", "HIERARCHY\n");
+    assert_eq!(Format::detect(&p).unwrap(), Format::Bvh);
+    let p = dir.write("y.dat", "1,2,3\n");
+    let err = Format::detect(&p).unwrap_err();
+    assert!(err.to_string().contains("cannot tell"), "{err}");
+    assert!(Format::detect(dir.path()).is_err());
+}
+
+fn dist(a: &Array3<f32>, t: usize, i: usize, b: &Array3<f32>, s: usize, j: usize) -> f32 {
+    (0..3)
+        .map(|c| (a[[t, i, c]] - b[[s, j, c]]).powi(2))
+        .sum::<f32>()
+        .sqrt()
+}
+
+#[test]
+fn synthetic_handshake_is_plausible_and_deterministic() {
+    let i = synthetic::handshake().unwrap();
+    assert_eq!(i, synthetic::handshake().unwrap());
+    assert_eq!(i.layout, LayoutId::Kinect15);
+    assert_eq!(i.fps, 15.0);
+    assert_eq!(i.source, "synthetic");
+    assert!(datasets::labels(Dataset::Sbu).contains(&i.action));
+    let t_end = i.frames() - 1;
+    assert!((3.0..=4.0).contains(&(i.frames() as f32 / i.fps)));
+    // Constant bone lengths.
+    for person in [&i.leader, &i.follower] {
+        for &(p, c) in KINECT15.bones {
+            let l0 = dist(person, 0, p, person, 0, c);
+            assert!(l0 > 0.05 && l0 < 0.6, "bone {p}-{c} length {l0}");
+            for t in 0..i.frames() {
+                let l = dist(person, t, p, person, t, c);
+                assert!((l - l0).abs() < 1e-4, "bone {p}-{c} at {t}: {l} vs {l0}");
+            }
+        }
+    }
+    let rh = KINECT15.joint_index("RIGHT_HAND").unwrap();
+    let torso = KINECT15.joint_index("TORSO").unwrap();
+    // Far apart at the start, right hands together during the shake, apart again at the end.
+    assert!(dist(&i.leader, 0, torso, &i.follower, 0, torso) > 2.5);
+    let shake = (2.5 * i.fps) as usize;
+    assert!(dist(&i.leader, shake, rh, &i.follower, shake, rh) < 0.08);
+    assert!(dist(&i.leader, t_end, rh, &i.follower, t_end, rh) > 0.2);
+    // The hand moves up and down while shaking.
+    let zs: Vec<f32> = (33..45).map(|t| i.leader[[t, rh, 2]]).collect();
+    let span =
+        zs.iter().cloned().fold(f32::MIN, f32::max) - zs.iter().cloned().fold(f32::MAX, f32::min);
+    assert!(span > 0.04, "shake amplitude {span}");
+    // Left is on the left: the leader faces +X, so LEFT_ joints have larger Y.
+    let (ls, rs) = (3, 6);
+    assert!(i.leader[[0, ls, 1]] > i.leader[[0, rs, 1]]);
+    assert!(i.follower[[0, ls, 1]] < i.follower[[0, rs, 1]]);
+    // Feet near the ground, head on top.
+    for t in 0..i.frames() {
+        for person in [&i.leader, &i.follower] {
+            assert!(person[[t, 11, 2]] > 0.0 && person[[t, 11, 2]] < 0.2);
+            assert!(person[[t, 0, 2]] > 1.5);
+        }
+    }
+    let _ = CHI3D.joint_count() + EXPI.joint_count();
+}
+
+#[test]
+fn chains_cover_every_bone_once() {
+    // docs/chains.md: every bone is in exactly one chain, except ExPI's two lateral
+    // head-marker bones fhead → lhead / rhead, which are in none.
+    for layout in LayoutId::ALL {
+        let l = layout.layout();
+        for &(p, c) in l.bones {
+            let uses = l
+                .chains
+                .iter()
+                .flat_map(|ch| ch.windows(2))
+                .filter(|w| (w[0], w[1]) == (p, c) || (w[1], w[0]) == (p, c))
+                .count();
+            let marker = layout == LayoutId::Expi
+                && l.joints[p] == "fhead"
+                && (l.joints[c] == "lhead" || l.joints[c] == "rhead");
+            let want = if marker { 0 } else { 1 };
+            assert_eq!(
+                uses, want,
+                "{layout}: bone {}–{} is in {uses} chains",
+                l.joints[p], l.joints[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn describe_one_file() {
+    let dir = TempDir::new("describe");
+    let path = dir.path().join("hand shake.json");
+    interchange::write(&path, &synthetic::handshake().unwrap()).unwrap();
+    let d = datasets::describe(&path).unwrap();
+    assert_eq!(d.format, Some(Format::Interchange));
+    assert_eq!((d.layout, d.joints, d.persons), (LayoutId::Kinect15, 15, 2));
+    assert_eq!((d.sequences, d.frames, d.fps), (1, 54, 15.0));
+    assert_eq!(d.actions.keys().collect::<Vec<_>>(), ["05-shaking-hands"]);
+    let text = d.to_string();
+    assert!(
+        text.contains("kinect15 (15 joints)") && text.contains("3.60 s"),
+        "{text}"
+    );
+    let err = datasets::describe(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("not a dataset folder"), "{err}");
+}

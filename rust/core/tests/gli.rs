@@ -1,0 +1,478 @@
+//! GLI correctness: topology (Hopf link, unlinked rings), symmetries, agreement with a
+//! brute-force Gauss–Legendre integration of eq. 1, degenerate and invalid input, backend
+//! agreement and f32 accuracy.
+
+use ndarray::{Array3, ArrayView3};
+use topoformer_core::error::Error;
+use topoformer_core::gli::{
+    cross_gli, gli_polylines, intra_gli, segment_pair, segment_pair_stable,
+    synthetic::{random_walk_pair, SplitMix64},
+    Backend, GliPlan,
+};
+use topoformer_core::skeleton::{LayoutId, CHAINS, INTRA_PAIRS, INTRA_PAIR_INDEX, EXPI};
+
+type V = [f64; 3];
+
+fn sub(a: V, b: V) -> V {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: V, b: V) -> V {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn dot(a: V, b: V) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn norm(a: V) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Gauss–Legendre nodes and weights on [0, 1] (Newton on the Legendre recurrence).
+fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        let mut dp = 0.0;
+        for _ in 0..100 {
+            let (mut p0, mut p1) = (1.0, x);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
+            let dx = p1 / dp;
+            x -= dx;
+            if dx.abs() < 1e-15 {
+                break;
+            }
+        }
+        let w = 2.0 / ((1.0 - x * x) * dp * dp);
+        out.push(((x + 1.0) / 2.0, w / 2.0));
+    }
+    out
+}
+
+/// Eq. 1 of the paper integrated numerically over one segment pair:
+/// `1/4π ∫∫ (dγ1 × dγ2) · (γ1 − γ2) / |γ1 − γ2|³`, γ1 on a→b, γ2 on c→d.
+fn numeric_pair(a: V, b: V, c: V, d: V, rule: &[(f64, f64)]) -> f64 {
+    let t1 = sub(b, a);
+    let t2 = sub(d, c);
+    let n = cross(t1, t2);
+    let mut total = 0.0;
+    for &(s, ws) in rule {
+        let p = [a[0] + s * t1[0], a[1] + s * t1[1], a[2] + s * t1[2]];
+        for &(t, wt) in rule {
+            let q = [c[0] + t * t2[0], c[1] + t * t2[1], c[2] + t * t2[2]];
+            let r = sub(p, q);
+            total += ws * wt * dot(n, r) / norm(r).powi(3);
+        }
+    }
+    total / (4.0 * std::f64::consts::PI)
+}
+
+fn numeric_polylines(p: &[V], q: &[V], rule: &[(f64, f64)]) -> f64 {
+    let mut total = 0.0;
+    for s in p.windows(2) {
+        for t in q.windows(2) {
+            total += numeric_pair(s[0], s[1], t[0], t[1], rule);
+        }
+    }
+    total
+}
+
+/// Closest distance between segments, sampled finely (only used to reject near-touching
+/// random pairs, where a fixed quadrature rule cannot resolve the integrand).
+fn segment_distance(a: V, b: V, c: V, d: V) -> f64 {
+    let mut best = f64::INFINITY;
+    let steps = 200;
+    for i in 0..=steps {
+        let s = i as f64 / steps as f64;
+        let p = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2])];
+        for j in 0..=steps {
+            let t = j as f64 / steps as f64;
+            let q = [c[0] + t * (d[0] - c[0]), c[1] + t * (d[1] - c[1]), c[2] + t * (d[2] - c[2])];
+            best = best.min(norm(sub(p, q)));
+        }
+    }
+    best
+}
+
+fn random_point(rng: &mut SplitMix64, scale: f64) -> V {
+    [scale * rng.normal(), scale * rng.normal(), scale * rng.normal()]
+}
+
+fn circle(center: V, e1: V, e2: V, radius: f64, n: usize) -> Vec<V> {
+    // Closed polygon: the last point repeats the first.
+    (0..=n)
+        .map(|k| {
+            let t = std::f64::consts::TAU * (k % n) as f64 / n as f64;
+            let (s, c) = t.sin_cos();
+            [
+                center[0] + radius * (c * e1[0] + s * e2[0]),
+                center[1] + radius * (c * e1[1] + s * e2[1]),
+                center[2] + radius * (c * e1[2] + s * e2[2]),
+            ]
+        })
+        .collect()
+}
+
+fn hopf() -> (Vec<V>, Vec<V>) {
+    let p = circle([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 1.0, 24);
+    let q = circle([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 24);
+    (p, q)
+}
+
+#[test]
+fn hopf_link_is_plus_or_minus_one_with_the_sign_of_eq1() {
+    let (p, q) = hopf();
+    let g = gli_polylines(&p, &q);
+    assert!((g.abs() - 1.0).abs() < 1e-9, "Hopf link GLI = {g}");
+    // The sign is the one of eq. 1: the numerical double integral decides.
+    let rule = gauss_legendre(24);
+    let numeric = numeric_polylines(&p, &q, &rule);
+    assert!((numeric - g).abs() < 1e-3, "numeric {numeric} vs analytic {g}");
+    // For this construction (circle in the xy plane, counter-clockwise seen from +z, threaded
+    // by a circle in the xz plane through its centre) eq. 1 gives -1.
+    assert!((g + 1.0).abs() < 1e-9, "expected -1, got {g}");
+    // The reference formula agrees.
+    let levitt: f64 = p
+        .windows(2)
+        .flat_map(|s| q.windows(2).map(move |t| segment_pair(s[0], s[1], t[0], t[1])))
+        .sum();
+    assert!((levitt - g).abs() < 1e-9, "Levitt {levitt} vs stable {g}");
+    // f32 too.
+    let p32: Vec<[f32; 3]> = p.iter().map(|v| v.map(|x| x as f32)).collect();
+    let q32: Vec<[f32; 3]> = q.iter().map(|v| v.map(|x| x as f32)).collect();
+    let g32 = gli_polylines(&p32, &q32);
+    assert!((g32 as f64 - g).abs() < 1e-4, "f32 Hopf {g32}");
+}
+
+#[test]
+fn unlinked_rings_are_zero() {
+    // Far apart, and interleaved but not linked (one ring beside the other's rim).
+    let p = circle([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 1.0, 24);
+    for center in [[5.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 0.0, 0.3]] {
+        let q = circle(center, [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 24);
+        let q = if center[2] != 0.0 {
+            // Parallel ring above: shift it so it does not thread the first.
+            circle(center, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.5, 24)
+        } else {
+            q
+        };
+        let g = gli_polylines(&p, &q);
+        assert!(g.abs() < 1e-9, "unlinked rings at {center:?}: GLI = {g}");
+    }
+}
+
+fn mirror(p: &[V]) -> Vec<V> {
+    p.iter().map(|v| [-v[0], v[1], v[2]]).collect()
+}
+
+fn random_chain(rng: &mut SplitMix64, n: usize, offset: V) -> Vec<V> {
+    let mut p = vec![[offset[0], offset[1], offset[2]]];
+    for _ in 0..n {
+        let last = p[p.len() - 1];
+        let step = random_point(rng, 0.4);
+        p.push([last[0] + step[0], last[1] + step[1], last[2] + step[2]]);
+    }
+    p
+}
+
+#[test]
+fn sign_flips_under_mirroring_and_reversal_and_is_symmetric_under_swap() {
+    let mut rng = SplitMix64::new(11);
+    let mut nontrivial = 0;
+    for _ in 0..200 {
+        let p = random_chain(&mut rng, 4, [0.0; 3]);
+        let q = random_chain(&mut rng, 4, [0.3, 0.0, 0.0]);
+        let g = gli_polylines(&p, &q);
+        if g.abs() > 0.05 {
+            nontrivial += 1;
+        }
+        let mirrored = gli_polylines(&mirror(&p), &mirror(&q));
+        assert!((mirrored + g).abs() < 1e-12, "mirror: {mirrored} vs {g}");
+        let rev: Vec<V> = q.iter().rev().copied().collect();
+        let reversed = gli_polylines(&p, &rev);
+        assert!((reversed + g).abs() < 1e-12, "reverse: {reversed} vs {g}");
+        let swapped = gli_polylines(&q, &p);
+        assert!((swapped - g).abs() < 1e-12, "swap: {swapped} vs {g}");
+    }
+    assert!(nontrivial > 20, "too few non-trivial random pairs: {nontrivial}");
+}
+
+#[test]
+fn agrees_with_numerical_integration_of_eq1() {
+    let rule = gauss_legendre(80);
+    let mut rng = SplitMix64::new(5);
+    let mut checked = 0;
+    let mut largest: f64 = 0.0;
+    while checked < 300 {
+        let (a, b, c, d) = (
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+        );
+        let longest = norm(sub(b, a)).max(norm(sub(d, c)));
+        // Non-degenerate pairs only: the integrand must be smooth for the fixed rule.
+        if segment_distance(a, b, c, d) < 0.25 * longest {
+            continue;
+        }
+        let numeric = numeric_pair(a, b, c, d, &rule);
+        let stable = segment_pair_stable(a, b, c, d);
+        let levitt = segment_pair(a, b, c, d);
+        assert!(
+            (numeric - stable).abs() < 1e-6,
+            "stable {stable} vs numeric {numeric} for {a:?} {b:?} {c:?} {d:?}"
+        );
+        assert!(
+            (numeric - levitt).abs() < 1e-6,
+            "Levitt {levitt} vs numeric {numeric}"
+        );
+        largest = largest.max(numeric.abs());
+        checked += 1;
+    }
+    assert!(largest > 0.02, "random pairs were all near zero (max {largest})");
+}
+
+#[test]
+fn stable_and_levitt_formulas_agree_to_rounding() {
+    let mut rng = SplitMix64::new(9);
+    for _ in 0..10_000 {
+        let (a, b, c, d) = (
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+            random_point(&mut rng, 1.0),
+        );
+        let s = segment_pair_stable(a, b, c, d);
+        let l = segment_pair(a, b, c, d);
+        assert!((s - l).abs() < 1e-9, "{s} vs {l} for {a:?} {b:?} {c:?} {d:?}");
+    }
+}
+
+#[test]
+fn crossing_segments_jump_by_one_half() {
+    // Two perpendicular segments crossing in projection, separated by ±h along z: the GLI
+    // tends to ∓1/2 and changes sign with h (the interpenetration signature).
+    for h in [1e-3f64, 1e-6] {
+        let up = segment_pair_stable([-1.0, 0.0, h], [1.0, 0.0, h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]);
+        let down =
+            segment_pair_stable([-1.0, 0.0, -h], [1.0, 0.0, -h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]);
+        assert!((up.abs() - 0.5).abs() < 2.0 * h, "h = {h}: {up}");
+        assert!((up + down).abs() < 1e-12, "h = {h}: {up} vs {down}");
+        let rule = gauss_legendre(200);
+        if h > 1e-4 {
+            // Resolvable by a fine rule at h = 1e-3 only roughly; the sign must match.
+            let numeric = numeric_pair([-1.0, 0.0, h], [1.0, 0.0, h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0], &rule);
+            assert_eq!(numeric.signum(), up.signum(), "numeric {numeric} vs {up}");
+        }
+    }
+}
+
+#[test]
+fn degenerate_segments_are_finite_and_zero() {
+    let o = [0.0, 0.0, 0.0];
+    let x = [1.0, 0.0, 0.0];
+    let y = [0.0, 1.0, 0.0];
+    let cases: Vec<(&str, V, V, V, V)> = vec![
+        ("touching at an endpoint", o, x, o, y),
+        ("touching, end to start", o, x, x, [1.0, 1.0, 1.0]),
+        ("collinear, disjoint", o, x, [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]),
+        ("collinear, overlapping", o, [2.0, 0.0, 0.0], x, [3.0, 0.0, 0.0]),
+        ("identical", o, x, o, x),
+        ("reversed identical", o, x, x, o),
+        ("zero-length first", o, o, y, [0.0, 1.0, 1.0]),
+        ("zero-length second", o, x, y, y),
+        ("both zero-length", o, o, y, y),
+        ("same point", o, o, o, o),
+        ("coplanar, crossing", [-1.0, 0.0, 0.0], x, [0.0, -1.0, 0.0], y),
+        ("coplanar, apart", o, x, [0.0, 1.0, 0.0], [1.0, 2.0, 0.0]),
+        ("T-junction", [-1.0, 0.0, 0.0], x, o, [0.0, 0.0, 1.0]),
+    ];
+    for (name, a, b, c, d) in cases {
+        let s = segment_pair_stable(a, b, c, d);
+        let l = segment_pair(a, b, c, d);
+        assert!(s.is_finite() && l.is_finite(), "{name}: {s} {l}");
+        assert!(s.abs() < 1e-12, "{name}: stable {s}");
+        assert!(l.abs() < 1e-12, "{name}: Levitt {l}");
+        let s32 = segment_pair_stable(a.map(|v| v as f32), b.map(|v| v as f32), c.map(|v| v as f32), d.map(|v| v as f32));
+        assert!(s32.abs() < 1e-6, "{name}: f32 {s32}");
+    }
+    // Tiny and huge (but valid) scales stay finite.
+    for scale in [1e-30f64, 1e-12, 1e12, 1e30] {
+        let a = [0.0, 0.0, 0.0];
+        let b = [scale, 0.0, 0.0];
+        let c = [0.5 * scale, -scale, 0.5 * scale];
+        let d = [0.5 * scale, scale, 0.5 * scale];
+        let s = segment_pair_stable(a, b, c, d);
+        let reference = segment_pair_stable([0.0; 3], [1.0, 0.0, 0.0], [0.5, -1.0, 0.5], [0.5, 1.0, 0.5]);
+        assert!((s - reference).abs() < 1e-12, "scale {scale}: {s} vs {reference}");
+    }
+}
+
+fn to_f32(x: &Array3<f64>) -> Array3<f32> {
+    x.mapv(|v| v as f32)
+}
+
+fn chain_points(m: ArrayView3<f64>, t: usize, chain: &[usize]) -> Vec<V> {
+    chain.iter().map(|&j| [m[[t, j, 0]], m[[t, j, 1]], m[[t, j, 2]]]).collect()
+}
+
+#[test]
+fn batched_matrices_match_per_polyline_sums_for_every_layout() {
+    for id in LayoutId::ALL {
+        let layout = id.layout();
+        for frames in [1usize, 7, 16, 17, 33] {
+            let (a, b) = random_walk_pair(layout, frames, 3, 0.3);
+            let cross = cross_gli(layout, a.view(), b.view()).unwrap();
+            let intra = intra_gli(layout, a.view()).unwrap();
+            assert_eq!(cross.shape(), &[frames, CHAINS, CHAINS]);
+            assert_eq!(intra.shape(), &[frames, INTRA_PAIRS]);
+            for t in 0..frames {
+                for i in 0..CHAINS {
+                    for j in 0..CHAINS {
+                        let p = chain_points(a.view(), t, layout.chains[i]);
+                        let q = chain_points(b.view(), t, layout.chains[j]);
+                        let expected = gli_polylines(&p, &q);
+                        let got = cross[[t, i, j]];
+                        assert!((got - expected).abs() < 1e-12, "{id} t{t} ({i},{j}): {got} vs {expected}");
+                    }
+                }
+                for (k, &(i, j)) in INTRA_PAIR_INDEX.iter().enumerate() {
+                    let p = chain_points(a.view(), t, layout.chains[i]);
+                    let q = chain_points(a.view(), t, layout.chains[j]);
+                    let expected = gli_polylines(&p, &q);
+                    assert!((intra[[t, k]] - expected).abs() < 1e-12, "{id} intra t{t} {k}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn cross_matrix_swaps_to_its_transpose_and_mirrors_to_its_negative() {
+    let (a, b) = random_walk_pair(&EXPI, 40, 21, 0.3);
+    let ab = cross_gli(&EXPI, a.view(), b.view()).unwrap();
+    let ba = cross_gli(&EXPI, b.view(), a.view()).unwrap();
+    let mut ma = a.clone();
+    let mut mb = b.clone();
+    ma.slice_mut(ndarray::s![.., .., 0]).mapv_inplace(|v| -v);
+    mb.slice_mut(ndarray::s![.., .., 0]).mapv_inplace(|v| -v);
+    let mirrored = cross_gli(&EXPI, ma.view(), mb.view()).unwrap();
+    let mut nontrivial = 0;
+    for t in 0..40 {
+        for i in 0..CHAINS {
+            for j in 0..CHAINS {
+                assert!((ab[[t, i, j]] - ba[[t, j, i]]).abs() < 1e-12);
+                assert!((ab[[t, i, j]] + mirrored[[t, i, j]]).abs() < 1e-12);
+                if ab[[t, i, j]].abs() > 0.05 {
+                    nontrivial += 1;
+                }
+            }
+        }
+    }
+    assert!(nontrivial > 10, "synthetic sequence too tame: {nontrivial} non-trivial entries");
+}
+
+#[test]
+fn every_backend_agrees_in_f32_and_f64() {
+    let (a, b) = random_walk_pair(&EXPI, 101, 4, 0.3);
+    let plan = GliPlan::cross(&EXPI);
+    let a64: Vec<f64> = a.iter().copied().collect();
+    let b64: Vec<f64> = b.iter().copied().collect();
+    let a32: Vec<f32> = a.iter().map(|&v| v as f32).collect();
+    let b32: Vec<f32> = b.iter().map(|&v| v as f32).collect();
+    let mut reference64 = vec![0.0; 101 * 36];
+    plan.compute_into_with(Backend::Portable, &a64, &b64, &mut reference64).unwrap();
+    let mut reference32 = vec![0.0f32; 101 * 36];
+    plan.compute_into_with(Backend::Portable, &a32, &b32, &mut reference32).unwrap();
+    for backend in [Backend::Auto, Backend::Avx2, Backend::Avx512] {
+        let mut out64 = vec![0.0; 101 * 36];
+        let mut out32 = vec![0.0f32; 101 * 36];
+        let r64 = plan.compute_into_with(backend, &a64, &b64, &mut out64);
+        let r32 = plan.compute_into_with(backend, &a32, &b32, &mut out32);
+        if !backend.is_available() {
+            assert!(matches!(r64, Err(Error::InvalidInput(_))), "{r64:?}");
+            assert!(matches!(r32, Err(Error::InvalidInput(_))), "{r32:?}");
+            eprintln!("backend {} not available here: only its error was checked", backend.name());
+            continue;
+        }
+        r64.unwrap();
+        r32.unwrap();
+        for (x, y) in out64.iter().zip(&reference64) {
+            assert!((x - y).abs() < 1e-12, "{}: {x} vs {y}", backend.name());
+        }
+        for (x, y) in out32.iter().zip(&reference32) {
+            assert!((x - y).abs() < 1e-5, "{} f32: {x} vs {y}", backend.name());
+        }
+    }
+}
+
+#[test]
+fn f32_error_against_f64_is_well_below_1e4() {
+    // f64 on the very same (f32-rounded) coordinates is the reference.
+    let (a, b) = random_walk_pair(&EXPI, 5000, 8, 0.3);
+    let a32 = to_f32(&a);
+    let b32 = to_f32(&b);
+    let a_back = a32.mapv(|v| v as f64);
+    let b_back = b32.mapv(|v| v as f64);
+    let c32 = cross_gli(&EXPI, a32.view(), b32.view()).unwrap();
+    let c64 = cross_gli(&EXPI, a_back.view(), b_back.view()).unwrap();
+    let i32_ = intra_gli(&EXPI, a32.view()).unwrap();
+    let i64_ = intra_gli(&EXPI, a_back.view()).unwrap();
+    let cross_err = c32.iter().zip(c64.iter()).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    let intra_err = i32_.iter().zip(i64_.iter()).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    eprintln!("max |f32 - f64|: cross {cross_err:e}, intra {intra_err:e}");
+    assert!(cross_err < 1e-5, "cross f32 error {cross_err}");
+    assert!(intra_err < 1e-5, "intra f32 error {intra_err}");
+}
+
+#[test]
+fn invalid_input_is_a_typed_error() {
+    let (a, b) = random_walk_pair(&EXPI, 5, 1, 0.3);
+    let mut bad = a.clone();
+    bad[[3, 7, 1]] = f64::NAN;
+    match cross_gli(&EXPI, bad.view(), b.view()) {
+        Err(Error::NonFinite(msg)) => assert!(msg.contains("frame 3") && msg.contains("joint 7"), "{msg}"),
+        other => panic!("expected NonFinite, got {other:?}"),
+    }
+    bad[[3, 7, 1]] = f64::INFINITY;
+    assert!(matches!(intra_gli(&EXPI, bad.view()), Err(Error::NonFinite(_))));
+    let mut huge = a.mapv(|v| v as f32);
+    huge[[2, 0, 0]] = 1e30;
+    match intra_gli(&EXPI, huge.view()) {
+        Err(Error::InvalidInput(msg)) => assert!(msg.contains("frame 2"), "{msg}"),
+        other => panic!("expected InvalidInput, got {other:?}"),
+    }
+    let short = b.slice(ndarray::s![..4, .., ..]);
+    assert!(matches!(cross_gli(&EXPI, a.view(), short), Err(Error::Shape(_))));
+    let wrong_joints = Array3::<f64>::zeros((5, 17, 3));
+    assert!(matches!(intra_gli(&EXPI, wrong_joints.view()), Err(Error::Shape(_))));
+    let plan = GliPlan::cross(&EXPI);
+    let flat: Vec<f64> = a.iter().copied().collect();
+    let mut out = vec![0.0; 4 * 36];
+    assert!(matches!(plan.compute_into(&flat, &flat, &mut out), Err(Error::Shape(_))));
+    assert!(matches!(GliPlan::new(3, vec![(vec![0, 1], vec![2, 3])]), Err(Error::InvalidInput(_))));
+    // All joints at one point: valid, and every GLI is 0.
+    let collapsed = Array3::<f64>::ones((3, 18, 3));
+    let g = cross_gli(&EXPI, collapsed.view(), collapsed.view()).unwrap();
+    assert!(g.iter().all(|v| *v == 0.0));
+    // Zero frames: empty output.
+    let empty = Array3::<f32>::zeros((0, 18, 3));
+    assert_eq!(cross_gli(&EXPI, empty.view(), empty.view()).unwrap().shape(), &[0, 6, 6]);
+}
+
+#[test]
+fn non_contiguous_views_are_accepted() {
+    let (a, b) = random_walk_pair(&EXPI, 20, 2, 0.3);
+    let every_other = a.slice(ndarray::s![..;2, .., ..]);
+    let b_every_other = b.slice(ndarray::s![..;2, .., ..]);
+    let g = cross_gli(&EXPI, every_other, b_every_other).unwrap();
+    let owned = cross_gli(&EXPI, every_other.to_owned().view(), b_every_other.to_owned().view()).unwrap();
+    assert_eq!(g, owned);
+}

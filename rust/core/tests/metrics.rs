@@ -1,0 +1,386 @@
+//! Hand-computed tests of `topoformer_core::metrics`.
+
+use ndarray::{arr1, Array1, Array2, Array3, Axis};
+use topoformer_core::metrics::*;
+use topoformer_core::skeleton::{Axis as UpAxis, Layout, LayoutId, Units};
+use topoformer_core::Error;
+
+/// A chiral (non-planar, no mirror symmetry) set of 5 points.
+fn chiral() -> Array2<f32> {
+    ndarray::arr2(&[
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 2.0, 0.0],
+        [0.0, 0.0, 3.0],
+        [0.5, 0.7, 0.2],
+    ])
+}
+
+fn rotate(pose: &Array2<f32>, axis: [f64; 3], angle: f64, t: [f64; 3]) -> Array2<f32> {
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    let k = [axis[0] / n, axis[1] / n, axis[2] / n];
+    let (s, c) = angle.sin_cos();
+    let mut out = pose.clone();
+    for mut p in out.outer_iter_mut() {
+        let v = [p[0] as f64, p[1] as f64, p[2] as f64];
+        let kxv = [
+            k[1] * v[2] - k[2] * v[1],
+            k[2] * v[0] - k[0] * v[2],
+            k[0] * v[1] - k[1] * v[0],
+        ];
+        let kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
+        for i in 0..3 {
+            p[i] = (v[i] * c + kxv[i] * s + k[i] * kv * (1.0 - c) + t[i]) as f32;
+        }
+    }
+    out
+}
+
+fn one_frame(p: &Array2<f32>) -> Array3<f32> {
+    p.clone().insert_axis(Axis(0))
+}
+
+fn stack(frames: &[Array2<f32>]) -> Array3<f32> {
+    let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
+    ndarray::stack(Axis(0), &views).unwrap()
+}
+
+#[test]
+fn known_offset_gives_known_mpjpe_and_zero_ame() {
+    let gt = one_frame(&chiral());
+    let pred = gt.clone() + &arr1(&[0.03f32, 0.04, 0.0]);
+    let jme = mpjpe_per_frame(pred.view(), gt.view()).unwrap();
+    assert!((jme[0] - 0.05).abs() < 1e-6, "{}", jme[0]);
+    let ame = ame_per_frame(pred.view(), gt.view()).unwrap();
+    assert!(ame[0] < 1e-6, "{}", ame[0]);
+    // One joint off by 1 m, four exact: MPJPE = 1/5.
+    let mut one = gt.clone();
+    one[[0, 3, 1]] += 1.0;
+    let j = mpjpe_per_frame(one.view(), gt.view()).unwrap();
+    assert!((j[0] - 0.2).abs() < 1e-6);
+}
+
+#[test]
+fn rotated_and_translated_copy_has_zero_ame_but_large_jme() {
+    let g = chiral();
+    // Including the 180° case, where the quaternion's scalar part is 0.
+    let cases = [
+        ([0.0, 0.0, 1.0], std::f64::consts::FRAC_PI_2),
+        ([1.0, -2.0, 0.5], 2.0),
+        ([0.3, 0.4, -1.0], std::f64::consts::PI),
+        ([1.0, 0.0, 0.0], 1e-4),
+    ];
+    for (axis, angle) in cases {
+        let p = rotate(&g, axis, angle, [1.0, -2.0, 0.5]);
+        let pred = one_frame(&p);
+        let gt = one_frame(&g);
+        let ame = ame_per_frame(pred.view(), gt.view()).unwrap();
+        assert!(ame[0] < 1e-5, "axis {axis:?} angle {angle}: AME {}", ame[0]);
+        // JME by hand: the mean joint displacement.
+        let expect: f32 = p
+            .outer_iter()
+            .zip(g.outer_iter())
+            .map(|(a, b)| (&a - &b).mapv(|v| v * v).sum().sqrt())
+            .sum::<f32>()
+            / 5.0;
+        let jme = mpjpe_per_frame(pred.view(), gt.view()).unwrap();
+        assert!((jme[0] - expect).abs() < 1e-5);
+        assert!(jme[0] > 0.5);
+        // The transform maps the prediction onto the ground truth.
+        let tr = best_rigid_transform(p.view(), g.view()).unwrap();
+        for (a, b) in p.outer_iter().zip(g.outer_iter()) {
+            let m = tr.apply_point([a[0] as f64, a[1] as f64, a[2] as f64]);
+            for c in 0..3 {
+                assert!((m[c] - b[c] as f64).abs() < 1e-5);
+            }
+        }
+    }
+}
+
+#[test]
+fn reflection_does_not_reduce_ame() {
+    let g = chiral();
+    let mut mirrored = g.clone();
+    mirrored.column_mut(0).mapv_inplace(|x| -x);
+    let gt = one_frame(&g);
+    let pred = one_frame(&mirrored);
+    // An aligner that allowed reflections would map the mirror image back exactly (AME 0).
+    let ame = ame_per_frame(pred.view(), gt.view()).unwrap();
+    assert!(ame[0] > 0.05, "reflection must not be used: AME {}", ame[0]);
+    let tr = best_rigid_transform(mirrored.view(), g.view()).unwrap();
+    let r = tr.rotation;
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    assert!((det - 1.0).abs() < 1e-9, "det {det}");
+}
+
+fn sse(tr: &topoformer_core::features::RigidTransform, p: &Array2<f32>, g: &Array2<f32>) -> f64 {
+    p.outer_iter()
+        .zip(g.outer_iter())
+        .map(|(a, b)| {
+            let m = tr.apply_point([a[0] as f64, a[1] as f64, a[2] as f64]);
+            (0..3).map(|c| (m[c] - b[c] as f64).powi(2)).sum::<f64>()
+        })
+        .sum()
+}
+
+#[test]
+fn alignment_is_least_squares_optimal() {
+    // Noisy copy: compare against many perturbations of the found rotation and translation.
+    let g = chiral();
+    let mut p = rotate(&g, [0.2, 1.0, 0.3], 1.1, [0.5, 0.1, -0.3]);
+    let noise = [0.05f32, -0.03, 0.02, 0.04, -0.06];
+    for (j, n) in noise.iter().enumerate() {
+        p[[j, 0]] += n;
+        p[[j, 2]] -= 0.5 * n;
+    }
+    let tr = best_rigid_transform(p.view(), g.view()).unwrap();
+    let best = sse(&tr, &p, &g);
+    assert!(best > 1e-4, "noise must leave a residual");
+    let mut state = 12345u64;
+    let mut rnd = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    for _ in 0..500 {
+        let aligned = ndarray::Array2::from_shape_fn((5, 3), |(j, c)| {
+            tr.apply_point([p[[j, 0]] as f64, p[[j, 1]] as f64, p[[j, 2]] as f64])[c] as f32
+        });
+        let delta = rotate(
+            &aligned,
+            [rnd(), rnd(), rnd()],
+            0.05 * rnd(),
+            [0.02 * rnd(), 0.02 * rnd(), 0.02 * rnd()],
+        );
+        let e: f64 = delta
+            .outer_iter()
+            .zip(g.outer_iter())
+            .map(|(a, b)| {
+                (0..3)
+                    .map(|c| (a[c] as f64 - b[c] as f64).powi(2))
+                    .sum::<f64>()
+            })
+            .sum();
+        assert!(
+            e >= best - 1e-6,
+            "perturbation {e} beats the optimum {best}"
+        );
+    }
+}
+
+#[test]
+fn metric_inputs_are_checked() {
+    let a = one_frame(&chiral());
+    let b = stack(&[chiral(), chiral()]);
+    assert!(matches!(
+        mpjpe_per_frame(a.view(), b.view()),
+        Err(Error::Shape(_))
+    ));
+    let mut nan = a.clone();
+    nan[[0, 1, 1]] = f32::NAN;
+    assert!(matches!(
+        ame_per_frame(nan.view(), a.view()),
+        Err(Error::NonFinite(_))
+    ));
+}
+
+// ---------------------------------------------------------------- horizons
+
+fn seq(frames: usize, fps: f32) -> SequenceErrors {
+    // Per-frame error = frame index (AME) and twice that (JME).
+    SequenceErrors {
+        fps,
+        ame: Array1::from_shape_fn(frames, |t| t as f32),
+        jme: Array1::from_shape_fn(frames, |t| 2.0 * t as f32),
+    }
+}
+
+#[test]
+fn horizons_average_only_the_sequences_that_reach_them() {
+    assert_eq!(horizon_frames(0.2, 25.0).unwrap(), 5);
+    assert_eq!(horizon_frames(0.6, 25.0).unwrap(), 15);
+    assert_eq!(horizon_frames(4.0, 25.0).unwrap(), 100);
+    assert_eq!(horizon_frames(0.2, 15.0).unwrap(), 3);
+    assert!(horizon_frames(0.01, 25.0).is_err());
+
+    let seqs = [seq(10, 25.0), seq(30, 25.0), seq(100, 25.0)];
+    let r = error_report(&seqs, &HORIZONS_S).unwrap();
+    assert_eq!(r.sequences, 3);
+    assert_eq!(r.frames, 140);
+    // Whole-sequence means 4.5, 14.5, 49.5 → 68.5 / 3.
+    assert!((r.ame_mean.unwrap() - 68.5 / 3.0).abs() < 1e-4);
+    assert!((r.jme_mean.unwrap() - 137.0 / 3.0).abs() < 1e-4);
+    let row = |h: f32| r.horizons.iter().find(|x| x.horizon_s == h).unwrap();
+    // 0.2 s = 5 frames: all three; the frame at the horizon is index 4; mean of 0..4 = 2.
+    let h = row(0.2);
+    assert_eq!(h.sequences, 3);
+    assert_eq!(h.ame_at, Some(4.0));
+    assert_eq!(h.jme_at, Some(8.0));
+    assert_eq!(h.ame_upto, Some(2.0));
+    assert_eq!(h.jme_upto, Some(4.0));
+    // 0.6 s = 15 frames: the 10-frame sequence drops out.
+    let h = row(0.6);
+    assert_eq!(h.sequences, 2);
+    assert_eq!(h.ame_at, Some(14.0));
+    assert_eq!(h.ame_upto, Some(7.0));
+    // 1.4 s = 35 frames and 4.0 s = 100 frames: only the longest.
+    assert_eq!(row(1.4).sequences, 1);
+    assert_eq!(row(4.0).sequences, 1);
+    assert_eq!(row(4.0).ame_at, Some(99.0));
+    assert_eq!(row(4.0).ame_upto, Some(49.5));
+    assert_eq!(r.horizons.len(), 10);
+    // A horizon nobody reaches.
+    let r = error_report(&seqs, &[10.0]).unwrap();
+    assert_eq!(r.horizons[0].sequences, 0);
+    assert_eq!(r.horizons[0].ame_at, None);
+    // Empty set.
+    let r = error_report(&[], &HORIZONS_S).unwrap();
+    assert_eq!(r.ame_mean, None);
+}
+
+#[test]
+fn sequence_errors_from_motions() {
+    let g = stack(&[chiral(), chiral(), chiral()]);
+    let p = g.clone() + &arr1(&[0.0f32, 0.0, 0.1]);
+    let s = SequenceErrors::new(p.view(), g.view(), 25.0).unwrap();
+    assert_eq!(s.frames(), 3);
+    assert!(s.jme.iter().all(|&v| (v - 0.1).abs() < 1e-6));
+    assert!(s.ame.iter().all(|&v| v < 1e-6));
+    assert!(SequenceErrors::new(p.view(), g.view(), 0.0).is_err());
+    let bad = SequenceErrors {
+        fps: 25.0,
+        ame: Array1::zeros(3),
+        jme: Array1::zeros(2),
+    };
+    assert!(error_report(&[bad], &HORIZONS_S).is_err());
+}
+
+// ---------------------------------------------------------------- AIF
+
+#[test]
+fn aif_from_gli_by_hand() {
+    // 4 frames → 3 transitions.
+    let mut pred = Array3::<f64>::zeros((4, 6, 6));
+    let mut gt = Array3::<f64>::zeros((4, 6, 6));
+    // Pair (2,3): prediction jumps by 0.9 at 0→1, the ground truth does not: flagged.
+    pred[[1, 2, 3]] = 0.9;
+    pred[[2, 2, 3]] = 0.9;
+    pred[[3, 2, 3]] = 0.9;
+    // Pair (0,0): both jump at 1→2: not flagged.
+    pred[[2, 0, 0]] = -0.8;
+    pred[[3, 0, 0]] = -0.8;
+    gt[[2, 0, 0]] = -0.7;
+    gt[[3, 0, 0]] = -0.7;
+    // Pair (5,1): prediction jumps exactly 0.5 (not > 0.5): not flagged.
+    pred[[3, 5, 1]] = 0.5;
+    // Pair (4,4): prediction jumps 0.75 at 2→3, ground truth exactly 0.5 (≤ 0.5): flagged.
+    pred[[3, 4, 4]] = 0.75;
+    gt[[3, 4, 4]] = 0.5;
+    let a = aif_from_gli(pred.view(), gt.view(), DEFAULT_AIF_THRESHOLD).unwrap();
+    assert_eq!(a.flags.shape(), &[3, 6, 6]);
+    assert_eq!(a.counts.to_vec(), vec![1, 0, 1]);
+    assert!(a.flags[[0, 2, 3]] && a.flags[[2, 4, 4]]);
+    assert_eq!(a.flags.iter().filter(|&&f| f).count(), 2);
+    assert!((a.mean - 2.0 / 3.0).abs() < 1e-7);
+    assert_eq!(a.transitions(), 3);
+    assert_eq!(a.total(), 2);
+    // A higher threshold removes both.
+    let b = aif_from_gli(pred.view(), gt.view(), 1.0).unwrap();
+    assert_eq!(b.total(), 0);
+    // Ground-truth-free: every prediction jump above 0.5 (pairs (2,3), (0,0), (4,4)).
+    let f = interpenetration_flags_from_gli(pred.view(), 0.5).unwrap();
+    assert_eq!(f.counts.to_vec(), vec![1, 1, 1]);
+    assert!(f.flags[[1, 0, 0]]);
+    // Pooled over two results: (2 + 3) events / (3 + 3) transitions.
+    assert!((pooled_aif(&[a, f]).unwrap() - 5.0 / 6.0).abs() < 1e-7);
+    assert_eq!(pooled_aif(&[]), None);
+    // Bad inputs.
+    assert!(aif_from_gli(pred.view(), gt.view(), -1.0).is_err());
+    assert!(aif_from_gli(pred.view(), gt.slice(ndarray::s![..3, .., ..]), 0.5).is_err());
+    let single = Array3::<f64>::zeros((1, 6, 6));
+    assert!(matches!(
+        aif_from_gli(single.view(), single.view(), 0.5),
+        Err(Error::Shape(_))
+    ));
+}
+
+/// A test skeleton whose six chains are single segments, so that the geometry of every
+/// chain pair is under control.
+static SEGMENTS: Layout = Layout {
+    id: LayoutId::Expi,
+    name: "six segments",
+    joints: &[
+        "a0", "b0", "a1", "b1", "a2", "b2", "a3", "b3", "a4", "b4", "a5", "b5",
+    ],
+    bones: &[],
+    root: 0,
+    chains: [&[0, 1], &[2, 3], &[4, 5], &[6, 7], &[8, 9], &[10, 11]],
+    mirror: &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11],
+    native_up: UpAxis::Z,
+    native_units: Units::Metres,
+    native_fps: 25.0,
+};
+
+/// Person A: chain k is a 2 m segment along Y at x = 100 k. Person B: chain k is a 2 m
+/// segment along X at x = 100 k + 50, y = 0, z = 40 (far from everything), except chain 3,
+/// which crosses above (z > 0) or below (z < 0) A's chain 2 at (200, 0, 0).
+fn people(b3_heights: &[f32]) -> (Array3<f32>, Array3<f32>) {
+    let t_n = b3_heights.len();
+    let mut a = Array3::zeros((t_n, 12, 3));
+    let mut b = Array3::zeros((t_n, 12, 3));
+    for t in 0..t_n {
+        for k in 0..6 {
+            let x = 100.0 * k as f32;
+            a[[t, 2 * k, 0]] = x;
+            a[[t, 2 * k, 1]] = -1.0;
+            a[[t, 2 * k + 1, 0]] = x;
+            a[[t, 2 * k + 1, 1]] = 1.0;
+            let (cx, z) = if k == 3 {
+                (200.0, b3_heights[t])
+            } else {
+                (x + 50.0, 40.0)
+            };
+            b[[t, 2 * k, 0]] = cx - 1.0;
+            b[[t, 2 * k, 2]] = z;
+            b[[t, 2 * k + 1, 0]] = cx + 1.0;
+            b[[t, 2 * k + 1, 2]] = z;
+        }
+    }
+    (a, b)
+}
+
+#[test]
+fn a_chain_passing_through_another_gives_exactly_one_flag() {
+    // Prediction: B's chain 3 passes through A's chain 2 between frames 0 and 1.
+    let (a, pred) = people(&[0.01, -0.01, -0.01]);
+    // Ground truth: it stays above.
+    let (_, gt) = people(&[0.01, 0.02, 0.02]);
+    // The crossing pair's GLI changes sign (about ±0.49, |ΔG| ≈ 0.98); the others barely move.
+    let g = topoformer_core::gli::cross_gli(&SEGMENTS, a.view(), pred.view()).unwrap();
+    assert!(g[[0, 2, 3]] * g[[1, 2, 3]] < 0.0);
+    assert!((g[[1, 2, 3]] - g[[0, 2, 3]]).abs() > 0.9, "{g:?}");
+    let r = aif(&SEGMENTS, a.view(), pred.view(), a.view(), gt.view(), 0.5).unwrap();
+    assert_eq!(r.flags.shape(), &[2, 6, 6]);
+    assert_eq!(r.counts.to_vec(), vec![1, 0]);
+    assert!(r.flags[[0, 2, 3]]);
+    assert_eq!(r.total(), 1);
+    assert!((r.mean - 0.5).abs() < 1e-7);
+    // When the ground truth passes through as well, nothing is flagged.
+    let r = aif(&SEGMENTS, a.view(), pred.view(), a.view(), pred.view(), 0.5).unwrap();
+    assert_eq!(r.total(), 0);
+    // Ground-truth-free: the pass-through is flagged in the prediction, not in the truth.
+    let f = interpenetration_flags(&SEGMENTS, a.view(), pred.view(), 0.5).unwrap();
+    assert_eq!(f.counts.to_vec(), vec![1, 0]);
+    assert!(f.flags[[0, 2, 3]]);
+    let f = interpenetration_flags(&SEGMENTS, a.view(), gt.view(), 0.5).unwrap();
+    assert_eq!(f.total(), 0);
+    // Flags are per ordered pair: swapping the people transposes the matrix.
+    let f = interpenetration_flags(&SEGMENTS, pred.view(), a.view(), 0.5).unwrap();
+    assert!(f.flags[[0, 3, 2]] && !f.flags[[0, 2, 3]]);
+    // One frame is not enough for AIF.
+    let one = a.slice(ndarray::s![..1, .., ..]).to_owned();
+    assert!(interpenetration_flags(&SEGMENTS, one.view(), one.view(), 0.5).is_err());
+}

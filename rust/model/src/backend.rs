@@ -1,0 +1,91 @@
+//! Backend selection. Burn 0.22 dispatches on the [`Device`]: the model code has no backend
+//! type parameter, and every backend enabled by a cargo feature is available at run time.
+
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+
+/// A compute backend this build may offer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CpuBackend {
+    /// Burn's pure-Rust `flex` CPU backend (feature `flex`, the default).
+    Flex,
+    /// `burn-ndarray` (feature `ndarray`; deprecated in Burn 0.22).
+    Ndarray,
+    /// WebGPU / Vulkan through wgpu (feature `wgpu`).
+    Wgpu,
+}
+
+impl CpuBackend {
+    /// Every backend compiled into this build, the default first.
+    pub fn available() -> Vec<CpuBackend> {
+        let mut v = Vec::new();
+        if cfg!(feature = "flex") {
+            v.push(CpuBackend::Flex);
+        }
+        if cfg!(feature = "ndarray") {
+            v.push(CpuBackend::Ndarray);
+        }
+        if cfg!(feature = "wgpu") {
+            v.push(CpuBackend::Wgpu);
+        }
+        v
+    }
+
+    /// The default backend of this build.
+    pub fn default_backend() -> Result<CpuBackend> {
+        Self::available().into_iter().next().ok_or_else(|| {
+            ModelError::Config("no backend compiled in: enable `flex` or `ndarray`".into())
+        })
+    }
+
+    /// The lowercase name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CpuBackend::Flex => "flex",
+            CpuBackend::Ndarray => "ndarray",
+            CpuBackend::Wgpu => "wgpu",
+        }
+    }
+
+    /// Parses a name.
+    pub fn parse(name: &str) -> Result<CpuBackend> {
+        let b = match name {
+            "flex" => CpuBackend::Flex,
+            "ndarray" => CpuBackend::Ndarray,
+            "wgpu" => CpuBackend::Wgpu,
+            other => {
+                return Err(ModelError::Config(format!(
+                    "unknown backend {other:?} (flex, ndarray, wgpu)"
+                )))
+            }
+        };
+        if Self::available().contains(&b) {
+            Ok(b)
+        } else {
+            Err(ModelError::Config(format!(
+                "backend {name} is not compiled into this build (cargo feature `{name}`)"
+            )))
+        }
+    }
+
+    /// The inference device of this backend.
+    pub fn device(self) -> Result<Device> {
+        match self {
+            #[cfg(feature = "flex")]
+            CpuBackend::Flex => Ok(Device::flex()),
+            #[cfg(feature = "ndarray")]
+            #[allow(deprecated)]
+            CpuBackend::Ndarray => Ok(Device::ndarray()),
+            #[cfg(feature = "wgpu")]
+            CpuBackend::Wgpu => Ok(Device::wgpu(Default::default())),
+            #[allow(unreachable_patterns)]
+            other => Err(ModelError::Config(format!(
+                "backend {} is not compiled into this build",
+                other.as_str()
+            ))),
+        }
+    }
+}

@@ -1,0 +1,337 @@
+//! Checkpoints: one `.safetensors` file holding the weights (f32 or f16) and, as metadata,
+//! everything needed to use them — model config, skeleton layout, class labels, fps,
+//! normalisation, data and protocol, the training command and evaluation figures.
+//!
+//! Files are written atomically (temporary file in the same folder, fsync, rename). Loading
+//! refuses truncated or corrupt files (safetensors framing + an FNV-1a checksum of the tensor
+//! bytes), foreign files (missing `format`), and weights that do not fit the stored config.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
+use burn::tensor::{Device, Tensor, TensorData};
+use safetensors::tensor::{Dtype, TensorView};
+use safetensors::SafeTensors;
+use serde::{Deserialize, Serialize};
+use topoformer_core::LayoutId;
+
+use crate::config::TopoFormerConfig;
+use crate::error::{ModelError, Result};
+use crate::network::{Decoding, TopoFormer};
+
+/// The `format` metadata value of this crate's checkpoints.
+pub const FORMAT: &str = "topoformer-checkpoint/1";
+
+/// Storage precision of the weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// 32-bit floats.
+    F32,
+    /// 16-bit floats (half the size; weights are widened to f32 on load).
+    F16,
+}
+
+/// Everything but the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// The network configuration.
+    pub config: TopoFormerConfig,
+    /// Skeleton layout of leader and follower.
+    pub layout: LayoutId,
+    /// Class labels, in one-hot order.
+    pub labels: Vec<String>,
+    /// Frame rate of the training data.
+    pub fps: f32,
+    /// How inputs are normalised (a description; the code is [`crate::prep::BodyFrame`]).
+    pub normalisation: String,
+    /// Default decoding mode at inference.
+    pub decoding: Decoding,
+    /// Data the model was trained on: dataset, root, protocol.
+    pub data: serde_json::Value,
+    /// Training: command line, epochs, seed, time, final losses.
+    pub training: serde_json::Value,
+    /// Evaluation figures (filled by `topoformer eval --write-checkpoint` or after training).
+    pub eval: serde_json::Value,
+}
+
+/// The normalisation every checkpoint of this version uses.
+pub const NORMALISATION: &str = "leader-first-frame: subtract the leader's root at frame 0, \
+rotate about +Z so the leader faces +Y at frame 0; metres, Z up; the follower shares the transform";
+
+fn fnv1a(hash: &mut u64, bytes: &[u8]) {
+    for b in bytes {
+        *hash ^= *b as u64;
+        *hash = hash.wrapping_mul(0x100000001b3);
+    }
+}
+
+/// Collects `(path, shape, values)` of every float parameter.
+struct Collect {
+    path: Vec<String>,
+    out: Vec<(String, Vec<usize>, Vec<f32>)>,
+}
+
+impl ModuleVisitor for Collect {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let t = param.val();
+        let shape = t.dims().to_vec();
+        let values = t
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        self.out.push((self.path.join("."), shape, values));
+    }
+}
+
+/// Replaces every float parameter by the stored tensor of the same path.
+struct Load<'a> {
+    path: Vec<String>,
+    tensors: &'a HashMap<String, (Vec<usize>, Vec<f32>)>,
+    device: Device,
+    used: usize,
+    errors: Vec<String>,
+}
+
+impl ModuleMapper for Load<'_> {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let name = self.path.join(".");
+        let expected = param.lazy_shape().dims::<D>().to_vec();
+        match self.tensors.get(&name) {
+            Some((shape, values)) if *shape == expected => {
+                self.used += 1;
+                let id = param.id;
+                let tensor =
+                    Tensor::<D>::from_data(TensorData::new(values.clone(), shape.clone()), &self.device);
+                param.transform_for_load(tensor, id)
+            }
+            Some((shape, _)) => {
+                self.errors
+                    .push(format!("{name}: stored shape {shape:?}, the config needs {expected:?}"));
+                param
+            }
+            None => {
+                self.errors.push(format!("{name}: missing"));
+                param
+            }
+        }
+    }
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(dir) = dir {
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "checkpoint".into());
+    let tmp: PathBuf = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(ModelError::io(path, e));
+    }
+    Ok(())
+}
+
+/// Serialises a model and its metadata to safetensors bytes.
+pub fn to_bytes(model: &TopoFormer, meta: &CheckpointMeta, precision: Precision) -> Result<Vec<u8>> {
+    let mut c = Collect {
+        path: Vec::new(),
+        out: Vec::new(),
+    };
+    model.visit(&mut c);
+    let mut buffers: BTreeMap<String, (Vec<usize>, Vec<u8>)> = BTreeMap::new();
+    let mut hash = 0xcbf29ce484222325u64;
+    for (name, shape, values) in c.out {
+        let bytes: Vec<u8> = match precision {
+            Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            Precision::F16 => values
+                .iter()
+                .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
+                .collect(),
+        };
+        if buffers.contains_key(&name) {
+            return Err(ModelError::Config(format!("duplicate parameter path {name}")));
+        }
+        buffers.insert(name, (shape, bytes));
+    }
+    for (name, (_, bytes)) in &buffers {
+        fnv1a(&mut hash, name.as_bytes());
+        fnv1a(&mut hash, bytes);
+    }
+    let dtype = match precision {
+        Precision::F32 => Dtype::F32,
+        Precision::F16 => Dtype::F16,
+    };
+    let views: Vec<(String, TensorView<'_>)> = buffers
+        .iter()
+        .map(|(n, (s, b))| {
+            TensorView::new(dtype, s.clone(), b)
+                .map(|v| (n.clone(), v))
+                .map_err(|e| ModelError::Config(format!("{n}: {e}")))
+        })
+        .collect::<Result<_>>()?;
+    let mut md = HashMap::new();
+    md.insert("format".to_string(), FORMAT.to_string());
+    md.insert(
+        "meta".to_string(),
+        serde_json::to_string(meta).map_err(|e| ModelError::Config(e.to_string()))?,
+    );
+    md.insert("checksum".to_string(), format!("{hash:016x}"));
+    safetensors::serialize(views, &Some(md)).map_err(|e| ModelError::Config(e.to_string()))
+}
+
+/// Saves a checkpoint atomically.
+pub fn save(path: &Path, model: &TopoFormer, meta: &CheckpointMeta, precision: Precision) -> Result<()> {
+    let bytes = to_bytes(model, meta, precision)?;
+    write_atomic(path, &bytes)
+}
+
+/// Reads only the metadata of a checkpoint (validating the framing and checksum).
+pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    Ok(parse(path, &bytes)?.0)
+}
+
+type Tensors = HashMap<String, (Vec<usize>, Vec<f32>)>;
+
+fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
+    let bad = |m: String| ModelError::checkpoint(path, m);
+    let (_, header) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| bad(format!("not a valid safetensors file (truncated or corrupt?): {e}")))?;
+    let st = SafeTensors::deserialize(bytes)
+        .map_err(|e| bad(format!("not a valid safetensors file (truncated or corrupt?): {e}")))?;
+    let md = header
+        .metadata()
+        .clone()
+        .ok_or_else(|| bad("no metadata: not a TopoFormer checkpoint".into()))?;
+    match md.get("format") {
+        Some(f) if f == FORMAT => {}
+        Some(f) => return Err(bad(format!("format {f:?}, this build reads {FORMAT:?}"))),
+        None => return Err(bad("no `format` metadata: not a TopoFormer checkpoint".into())),
+    }
+    let meta: CheckpointMeta = serde_json::from_str(
+        md.get("meta")
+            .ok_or_else(|| bad("no `meta` metadata".into()))?,
+    )
+    .map_err(|e| bad(format!("metadata `meta` does not parse: {e}")))?;
+    meta.config
+        .validate()
+        .map_err(|e| bad(format!("stored model config is invalid: {e}")))?;
+    if meta.labels.len() != meta.config.classes {
+        return Err(bad(format!(
+            "{} labels but the config has {} classes",
+            meta.labels.len(),
+            meta.config.classes
+        )));
+    }
+    if meta.layout.layout().joint_count() != meta.config.joints {
+        return Err(bad(format!(
+            "layout {} has {} joints but the config expects {}",
+            meta.layout,
+            meta.layout.layout().joint_count(),
+            meta.config.joints
+        )));
+    }
+    let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+    names.sort();
+    let mut hash = 0xcbf29ce484222325u64;
+    let mut tensors = HashMap::new();
+    for name in names {
+        let view = st
+            .tensor(&name)
+            .map_err(|e| bad(format!("tensor {name}: {e}")))?;
+        fnv1a(&mut hash, name.as_bytes());
+        fnv1a(&mut hash, view.data());
+        let values: Vec<f32> = match view.dtype() {
+            Dtype::F32 => view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+            Dtype::F16 => view
+                .data()
+                .chunks_exact(2)
+                .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+            other => return Err(bad(format!("tensor {name}: unsupported dtype {other:?}"))),
+        };
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(bad(format!("tensor {name} holds non-finite values")));
+        }
+        tensors.insert(name, (view.shape().to_vec(), values));
+    }
+    let stored = md
+        .get("checksum")
+        .ok_or_else(|| bad("no `checksum` metadata".into()))?;
+    if *stored != format!("{hash:016x}") {
+        return Err(bad(format!(
+            "checksum mismatch (stored {stored}, computed {hash:016x}): the file is corrupt"
+        )));
+    }
+    Ok((meta, tensors))
+}
+
+/// Loads a checkpoint from bytes onto `device`.
+pub fn from_bytes(path: &Path, bytes: &[u8], device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
+    let (meta, tensors) = parse(path, bytes)?;
+    let model = TopoFormer::new(&meta.config, device);
+    let mut loader = Load {
+        path: Vec::new(),
+        tensors: &tensors,
+        device: device.clone(),
+        used: 0,
+        errors: Vec::new(),
+    };
+    let model = model.map(&mut loader);
+    if !loader.errors.is_empty() {
+        return Err(ModelError::checkpoint(
+            path,
+            format!(
+                "weights do not match the stored config: {}",
+                loader.errors.join("; ")
+            ),
+        ));
+    }
+    if loader.used != tensors.len() {
+        return Err(ModelError::checkpoint(
+            path,
+            format!(
+                "{} stored tensors, the config uses {}: weights and config disagree",
+                tensors.len(),
+                loader.used
+            ),
+        ));
+    }
+    Ok((model, meta))
+}
+
+/// Loads a checkpoint file onto `device`.
+pub fn load(path: &Path, device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    from_bytes(path, &bytes, device)
+}

@@ -1,0 +1,96 @@
+//! Loading a dataset protocol into prepared training / evaluation items.
+
+use std::path::Path;
+
+use topoformer_core::datasets::{self, LoadOptions, Protocol, Sequence};
+use topoformer_core::{Interaction, LayoutId};
+
+use crate::config::SrRpeParams;
+use crate::error::{ModelError, Result};
+use crate::prep::prepare;
+use crate::train::{Item, SplitMix};
+
+/// A protocol's sequences, loaded with the paper's preprocessing.
+#[derive(Debug, Clone)]
+pub struct ProtocolData {
+    /// Skeleton layout.
+    pub layout: LayoutId,
+    /// Class labels (one-hot order).
+    pub labels: Vec<String>,
+    /// Frame rate.
+    pub fps: f32,
+    /// Training sequences.
+    pub train: Vec<Sequence>,
+    /// Test sequences.
+    pub test: Vec<Sequence>,
+}
+
+/// Loads `protocol` from `root` (`LoadOptions::paper`: CHI3D resampled and scaled).
+pub fn load_protocol(root: &Path, protocol: Protocol) -> Result<ProtocolData> {
+    let dataset = protocol.dataset();
+    let split = datasets::protocol::load_split_with(root, protocol, &LoadOptions::paper(protocol))?;
+    let fps = split
+        .train
+        .first()
+        .or(split.test.first())
+        .map(|s| s.interaction.fps)
+        .ok_or_else(|| {
+            ModelError::Input(format!("{}: protocol {protocol:?} found no sequences", root.display()))
+        })?;
+    Ok(ProtocolData {
+        layout: dataset.layout(),
+        labels: datasets::labels(dataset),
+        fps,
+        train: split.train,
+        test: split.test,
+    })
+}
+
+/// The class index of `action` in `labels`.
+pub fn class_index(labels: &[String], action: &str) -> Result<usize> {
+    labels
+        .iter()
+        .position(|l| l == action)
+        .ok_or_else(|| ModelError::UnknownAction {
+            action: action.to_string(),
+            known: labels.to_vec(),
+        })
+}
+
+/// Prepares one interaction (leader + follower) for the network.
+pub fn item(id: &str, interaction: &Interaction, labels: &[String], srrpe: &SrRpeParams) -> Result<Item> {
+    let layout = interaction.layout.layout();
+    let prepared = prepare(
+        layout,
+        interaction.leader.view(),
+        Some(interaction.follower.view()),
+        srrpe,
+    )
+    .map_err(|e| ModelError::Input(format!("{id}: {e}")))?;
+    Ok(Item {
+        id: id.to_string(),
+        prepared,
+        class: class_index(labels, &interaction.action)?,
+    })
+}
+
+/// Prepares every sequence.
+pub fn items(seqs: &[Sequence], labels: &[String], srrpe: &SrRpeParams) -> Result<Vec<Item>> {
+    seqs.iter()
+        .map(|s| item(&s.id, &s.interaction, labels, srrpe))
+        .collect()
+}
+
+/// Splits `items` into (train, validation) with `fraction` of them (at least one when
+/// `fraction > 0` and there are two or more) held out, chosen by `seed`.
+pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, Vec<Item>) {
+    if fraction <= 0.0 || items.len() < 2 {
+        return (items, Vec::new());
+    }
+    let mut rng = SplitMix(seed ^ 0x5eed_0f_da7a);
+    rng.shuffle(&mut items);
+    let n = ((items.len() as f64 * fraction).round() as usize).clamp(1, items.len() - 1);
+    let val = items.split_off(items.len() - n);
+    items.sort_by(|a, b| a.id.cmp(&b.id));
+    (items, val)
+}

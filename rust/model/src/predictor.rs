@@ -1,0 +1,131 @@
+//! The public inference API: load a checkpoint, predict the follower for a leader motion.
+
+use std::path::Path;
+
+use burn::tensor::Device;
+use ndarray::{s, Array3, ArrayView3};
+use topoformer_core::LayoutId;
+
+use crate::backend::CpuBackend;
+use crate::batch::collate;
+use crate::checkpoint::{self, CheckpointMeta};
+use crate::data::class_index;
+use crate::error::{ModelError, Result};
+use crate::network::{Decoding, TopoFormer};
+use crate::prep::prepare;
+
+/// A loaded model, ready to predict.
+#[derive(Debug)]
+pub struct Predictor {
+    model: TopoFormer,
+    meta: CheckpointMeta,
+    device: Device,
+}
+
+impl Predictor {
+    /// Loads a checkpoint on the default CPU backend of this build.
+    pub fn load(path: impl AsRef<Path>) -> Result<Predictor> {
+        Self::load_on(path, CpuBackend::default_backend()?)
+    }
+
+    /// Loads a checkpoint on a given backend.
+    pub fn load_on(path: impl AsRef<Path>, backend: CpuBackend) -> Result<Predictor> {
+        let device = backend.device()?;
+        let (model, meta) = checkpoint::load(path.as_ref(), &device)?;
+        Ok(Predictor {
+            model,
+            meta,
+            device,
+        })
+    }
+
+    /// Wraps an in-memory model (e.g. straight after training).
+    pub fn from_parts(model: TopoFormer, meta: CheckpointMeta, device: Device) -> Predictor {
+        Predictor {
+            model,
+            meta,
+            device,
+        }
+    }
+
+    /// Skeleton layout the model expects and produces.
+    pub fn layout(&self) -> LayoutId {
+        self.meta.layout
+    }
+
+    /// Class labels (actions) the model knows.
+    pub fn labels(&self) -> &[String] {
+        &self.meta.labels
+    }
+
+    /// Frame rate of the training data (resample inputs to it).
+    pub fn fps(&self) -> f32 {
+        self.meta.fps
+    }
+
+    /// All checkpoint metadata.
+    pub fn meta(&self) -> &CheckpointMeta {
+        &self.meta
+    }
+
+    /// The network.
+    pub fn model(&self) -> &TopoFormer {
+        &self.model
+    }
+
+    /// The default decoding mode stored in the checkpoint.
+    pub fn decoding(&self) -> Decoding {
+        self.meta.decoding
+    }
+
+    /// Predicts the follower `[T, J, 3]` (metres, Z-up world, the leader's frame) for a
+    /// leader `[T, J, 3]` and an action label, with the checkpoint's default decoding.
+    pub fn predict(&self, leader: ArrayView3<f32>, action: &str) -> Result<Array3<f32>> {
+        self.predict_with(leader, action, self.meta.decoding)
+    }
+
+    /// [`Predictor::predict`] with an explicit decoding mode.
+    ///
+    /// Sequences longer than the model's `max_frames` are cut into consecutive windows of
+    /// `max_frames`, each normalised on its own first frame and predicted independently.
+    pub fn predict_with(
+        &self,
+        leader: ArrayView3<f32>,
+        action: &str,
+        mode: Decoding,
+    ) -> Result<Array3<f32>> {
+        let layout = self.meta.layout.layout();
+        topoformer_core::interaction::check_motion(leader, layout.joint_count(), "leader")?;
+        let t = leader.shape()[0];
+        if t == 0 {
+            return Err(ModelError::Input("the leader motion has no frames".into()));
+        }
+        let class = class_index(&self.meta.labels, action)?;
+        let window = self.meta.config.max_frames;
+        let j = layout.joint_count();
+        let mut out = Array3::zeros((t, j, 3));
+        let mut start = 0;
+        while start < t {
+            let len = window.min(t - start);
+            let part = leader.slice(s![start..start + len, .., ..]);
+            let prepared = prepare(layout, part, None, &self.meta.config.encoder.srrpe)?;
+            let batch = collate(&[(&prepared, class, (0, len))], self.meta.config.classes, &self.device);
+            let y = self.model.infer(&batch.input, mode).into_data();
+            let values: Vec<f32> = y
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .map_err(|e| ModelError::Input(format!("reading the prediction: {e:?}")))?;
+            let normalised = Array3::from_shape_vec((len, j, 3), values)
+                .map_err(|e| ModelError::Input(e.to_string()))?;
+            let world = prepared.transform.to_world(normalised.view())?;
+            if world.iter().any(|v| !v.is_finite()) {
+                return Err(ModelError::Input(
+                    "the model produced non-finite coordinates".into(),
+                ));
+            }
+            out.slice_mut(s![start..start + len, .., ..]).assign(&world);
+            start += len;
+        }
+        Ok(out)
+    }
+}

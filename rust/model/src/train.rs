@@ -1,0 +1,528 @@
+//! The training loop (section 4.2): Adam, learning rate 1e-4, batch 6, 50 epochs, windows of
+//! up to `window` frames, MPJPE loss, per-epoch validation, a JSONL log, atomic checkpoints
+//! and resumable state.
+//!
+//! Reproducibility: the shuffling RNG (SplitMix64) and Burn's device RNG (initialisation,
+//! dropout) are seeded from `seed` — the device RNG again at every epoch with
+//! `seed + epoch` — so a CPU run and a resumed run give the same weights.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device};
+use serde::{Deserialize, Serialize};
+
+use crate::batch::collate;
+use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
+use crate::config::TopoFormerConfig;
+use crate::error::{ModelError, Result};
+use crate::network::{mpjpe_loss, Decoding, TopoFormer};
+use crate::prep::Prepared;
+
+/// A small deterministic RNG (SplitMix64) for shuffling and window starts.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct SplitMix(pub u64);
+
+impl SplitMix {
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `0..n` (`n > 0`).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Fisher–Yates shuffle.
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            let j = self.below(i + 1);
+            v.swap(i, j);
+        }
+    }
+}
+
+/// One prepared training item: the sequence and its class index.
+#[derive(Debug, Clone)]
+pub struct Item {
+    /// Sequence id (for logs).
+    pub id: String,
+    /// Network inputs and the normalised follower.
+    pub prepared: Prepared,
+    /// Class index.
+    pub class: usize,
+}
+
+/// Training hyper-parameters (not part of the network).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Epochs (50).
+    pub epochs: usize,
+    /// Batch size (6).
+    pub batch_size: usize,
+    /// Adam learning rate (1e-4).
+    pub learning_rate: f64,
+    /// Longest training window (frames); longer sequences give a random window per epoch.
+    pub window: usize,
+    /// Seed of every RNG.
+    pub seed: u64,
+    /// Probability that a training step uses parallel decoding (all queries = start token)
+    /// instead of teacher forcing, so that both decoding modes are trained.
+    pub parallel_prob: f64,
+    /// Storage precision of the written checkpoint.
+    pub precision: Precision,
+    /// Stop after this many optimizer steps in total (tests, benchmarks); `None` = all epochs.
+    pub max_steps: Option<usize>,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self {
+            epochs: 50,
+            batch_size: 6,
+            learning_rate: 1e-4,
+            window: 64,
+            seed: 42,
+            parallel_prob: 0.5,
+            precision: Precision::F32,
+            max_steps: None,
+        }
+    }
+}
+
+/// What the loop reports to its caller (the CLI draws the progress bar from these).
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// Training starts (or resumes) at `epoch` with `steps_per_epoch`.
+    Start {
+        /// First epoch to run (0-based).
+        epoch: usize,
+        /// Total epochs.
+        epochs: usize,
+        /// Optimizer steps per epoch.
+        steps_per_epoch: usize,
+    },
+    /// One optimizer step.
+    Step {
+        /// Epoch (0-based).
+        epoch: usize,
+        /// Step within the epoch.
+        step: usize,
+        /// Loss of this batch (metres).
+        loss: f32,
+    },
+    /// End of an epoch.
+    Epoch(EpochRecord),
+}
+
+/// One line of the JSONL log.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// Epoch (1-based, as completed).
+    pub epoch: usize,
+    /// Mean training loss (MPJPE, metres, teacher-forced/parallel mix).
+    pub train_loss: f32,
+    /// Validation MPJPE in the normalised frame (metres), teacher forcing.
+    pub val_teacher_forced: Option<f32>,
+    /// Validation MPJPE, parallel decoding (leader + class only).
+    pub val_parallel: Option<f32>,
+    /// Validation MPJPE, autoregressive decoding (leader + class only).
+    pub val_autoregressive: Option<f32>,
+    /// Wall-clock seconds of training so far.
+    pub elapsed_s: f64,
+}
+
+/// Where training writes.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    /// The checkpoint (`.safetensors`), rewritten atomically after every epoch.
+    pub checkpoint: PathBuf,
+    /// The JSONL log (one [`EpochRecord`] per line, appended).
+    pub log: PathBuf,
+    /// Resume state folder (model + optimizer burnpacks and `state.json`).
+    pub state: PathBuf,
+}
+
+impl Outputs {
+    /// `checkpoint`, `<checkpoint>.log.jsonl` and `<checkpoint>.state/`.
+    pub fn beside(checkpoint: &Path) -> Self {
+        let s = checkpoint.to_string_lossy();
+        let stem = s.strip_suffix(".safetensors").unwrap_or(&s);
+        Self {
+            checkpoint: checkpoint.to_path_buf(),
+            log: PathBuf::from(format!("{stem}.log.jsonl")),
+            state: PathBuf::from(format!("{stem}.state")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ResumeState {
+    config: TopoFormerConfig,
+    options: TrainOptions,
+    epochs_done: usize,
+    steps_done: usize,
+    rng: SplitMix,
+    elapsed_s: f64,
+    model_file: String,
+    optim_file: String,
+    history: Vec<EpochRecord>,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct TrainReport {
+    /// Per-epoch records (including those of a resumed run's earlier part).
+    pub history: Vec<EpochRecord>,
+    /// Training time in seconds (summed over resumed parts).
+    pub elapsed_s: f64,
+    /// Total optimizer steps.
+    pub steps: usize,
+    /// The trained network (inference device).
+    pub model: TopoFormer,
+}
+
+fn windows(items: &[Item], window: usize, rng: &mut SplitMix) -> Vec<(usize, (usize, usize))> {
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, it)| {
+            let t = it.prepared.features.nrows();
+            let len = t.min(window);
+            let start = if t > len { rng.below(t - len + 1) } else { 0 };
+            (i, (start, len))
+        })
+        .collect()
+}
+
+/// Validation MPJPE (metres, normalised frame) with teacher forcing, parallel and
+/// autoregressive decoding; whole sequences up to `window` frames.
+pub fn validate(
+    model: &TopoFormer,
+    items: &[Item],
+    classes: usize,
+    window: usize,
+    batch_size: usize,
+    device: &Device,
+) -> (Option<f32>, Option<f32>, Option<f32>) {
+    if items.is_empty() {
+        return (None, None, None);
+    }
+    let (mut tf, mut par, mut ar, mut n) = (0f64, 0f64, 0f64, 0f64);
+    for chunk in items.chunks(batch_size.max(1)) {
+        let refs: Vec<_> = chunk
+            .iter()
+            .map(|it| (&it.prepared, it.class, (0, it.prepared.features.nrows().min(window))))
+            .collect();
+        let b = collate(&refs, classes, device);
+        let w = chunk.len() as f64;
+        let scalar = |t: burn::tensor::Tensor<1>| -> f64 {
+            t.into_data().convert::<f32>().as_slice::<f32>().map(|s| s[0] as f64).unwrap_or(f64::NAN)
+        };
+        tf += w * scalar(mpjpe_loss(
+            model.forward(&b.input, b.follower.clone(), false),
+            b.follower.clone(),
+            b.valid.clone(),
+        ));
+        par += w * scalar(mpjpe_loss(
+            model.infer(&b.input, Decoding::Parallel),
+            b.follower.clone(),
+            b.valid.clone(),
+        ));
+        ar += w * scalar(mpjpe_loss(
+            model.infer(&b.input, Decoding::Autoregressive),
+            b.follower.clone(),
+            b.valid.clone(),
+        ));
+        n += w;
+    }
+    (
+        Some((tf / n) as f32),
+        Some((par / n) as f32),
+        Some((ar / n) as f32),
+    )
+}
+
+/// Trains a network. `meta` is written into every checkpoint (its `training` field is
+/// completed with the options, epochs and time). With `resume`, continues from
+/// `outputs.state` when it exists (and refuses a state of another config).
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    config: &TopoFormerConfig,
+    options: &TrainOptions,
+    train_items: &[Item],
+    val_items: &[Item],
+    meta: &CheckpointMeta,
+    outputs: &Outputs,
+    device: &Device,
+    resume: bool,
+    mut on_event: impl FnMut(&Event),
+) -> Result<TrainReport> {
+    config.validate().map_err(ModelError::Config)?;
+    if train_items.is_empty() {
+        return Err(ModelError::Input("no training sequences".into()));
+    }
+    if options.batch_size == 0 || options.window < 2 || options.epochs == 0 {
+        return Err(ModelError::Config(
+            "batch size and epochs must be > 0 and the window at least 2 frames".into(),
+        ));
+    }
+    if options.window > config.max_frames {
+        return Err(ModelError::Config(format!(
+            "window {} exceeds the model's max_frames {}",
+            options.window, config.max_frames
+        )));
+    }
+    for it in train_items.iter().chain(val_items) {
+        if it.class >= config.classes {
+            return Err(ModelError::Input(format!(
+                "{}: class {} out of range (config has {})",
+                it.id, it.class, config.classes
+            )));
+        }
+        if it.prepared.follower.is_none() {
+            return Err(ModelError::Input(format!("{}: no follower motion", it.id)));
+        }
+    }
+    let ad = device.clone().autodiff();
+    ad.seed(options.seed);
+    let mut model = TopoFormer::new(config, &ad);
+    let mut optim = AdamConfig::new().init();
+    let mut rng = SplitMix(options.seed);
+    let mut epochs_done = 0;
+    let mut steps_done = 0;
+    let mut elapsed_before = 0.0;
+    let mut history = Vec::new();
+
+    let state_file = outputs.state.join("state.json");
+    if resume && state_file.exists() {
+        let text =
+            std::fs::read_to_string(&state_file).map_err(|e| ModelError::io(&state_file, e))?;
+        let st: ResumeState = serde_json::from_str(&text).map_err(|e| {
+            ModelError::checkpoint(&state_file, format!("resume state does not parse: {e}"))
+        })?;
+        if st.config != *config {
+            return Err(ModelError::checkpoint(
+                &state_file,
+                "resume state was written for a different model config",
+            ));
+        }
+        let read = |name: &str| -> Result<Bytes> {
+            let p = outputs.state.join(name);
+            let v = std::fs::read(&p).map_err(|e| ModelError::io(&p, e))?;
+            Ok(Bytes::from_bytes_vec(v))
+        };
+        let record = ModuleRecord::from_bytes(read(&st.model_file)?).map_err(|e| {
+            ModelError::checkpoint(outputs.state.join(&st.model_file), e.to_string())
+        })?;
+        model = model.try_load_record(record).map_err(|e| {
+            ModelError::checkpoint(outputs.state.join(&st.model_file), e.to_string())
+        })?;
+        optim = optim.from_bytes(read(&st.optim_file)?).map_err(|e| {
+            ModelError::checkpoint(outputs.state.join(&st.optim_file), e.to_string())
+        })?;
+        epochs_done = st.epochs_done;
+        steps_done = st.steps_done;
+        rng = st.rng;
+        elapsed_before = st.elapsed_s;
+        history = st.history;
+    } else if !resume {
+        // A fresh run starts a fresh log.
+        if outputs.log.exists() {
+            std::fs::remove_file(&outputs.log).map_err(|e| ModelError::io(&outputs.log, e))?;
+        }
+    }
+
+    let steps_per_epoch = train_items.len().div_ceil(options.batch_size);
+    on_event(&Event::Start {
+        epoch: epochs_done,
+        epochs: options.epochs,
+        steps_per_epoch,
+    });
+    let started = Instant::now();
+    let mut stop = false;
+    for epoch in epochs_done..options.epochs {
+        ad.seed(options.seed.wrapping_add(epoch as u64 + 1));
+        let mut order = windows(train_items, options.window, &mut rng);
+        rng.shuffle(&mut order);
+        let mut loss_sum = 0f64;
+        let mut loss_n = 0usize;
+        for (step, chunk) in order.chunks(options.batch_size).enumerate() {
+            let refs: Vec<_> = chunk
+                .iter()
+                .map(|&(i, w)| (&train_items[i].prepared, train_items[i].class, w))
+                .collect();
+            let batch = collate(&refs, config.classes, &ad);
+            let parallel = rng.unit() < options.parallel_prob;
+            let pred = model.forward(&batch.input, batch.follower.clone(), parallel);
+            let loss = mpjpe_loss(pred, batch.follower, batch.valid);
+            let value = loss
+                .clone()
+                .into_data()
+                .convert::<f32>()
+                .as_slice::<f32>()
+                .map(|s| s[0])
+                .unwrap_or(f32::NAN);
+            if !value.is_finite() {
+                return Err(ModelError::Input(format!(
+                    "training diverged: non-finite loss at epoch {} step {step}",
+                    epoch + 1
+                )));
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(options.learning_rate, model, grads);
+            loss_sum += value as f64;
+            loss_n += 1;
+            steps_done += 1;
+            on_event(&Event::Step {
+                epoch,
+                step,
+                loss: value,
+            });
+            if options.max_steps.is_some_and(|m| steps_done >= m) {
+                stop = true;
+                break;
+            }
+        }
+        let valid_model = model.valid();
+        let (tf, par, arv) = validate(
+            &valid_model,
+            val_items,
+            config.classes,
+            options.window,
+            options.batch_size,
+            device,
+        );
+        let elapsed = elapsed_before + started.elapsed().as_secs_f64();
+        let record = EpochRecord {
+            epoch: epoch + 1,
+            train_loss: (loss_sum / loss_n.max(1) as f64) as f32,
+            val_teacher_forced: tf,
+            val_parallel: par,
+            val_autoregressive: arv,
+            elapsed_s: elapsed,
+        };
+        history.push(record.clone());
+        append_jsonl(&outputs.log, &record)?;
+        on_event(&Event::Epoch(record));
+
+        // Checkpoint (weights + metadata), then the resume state; the state file is the
+        // commit point, so a kill at any moment leaves the previous consistent state.
+        let mut meta = meta.clone();
+        meta.config = config.clone();
+        meta.training = training_meta(&meta.training, options, &history, steps_done, elapsed);
+        checkpoint::save(&outputs.checkpoint, &valid_model, &meta, options.precision)?;
+        save_state(
+            outputs,
+            &model,
+            &optim,
+            ResumeState {
+                config: config.clone(),
+                options: options.clone(),
+                epochs_done: epoch + 1,
+                steps_done,
+                rng,
+                elapsed_s: elapsed,
+                model_file: format!("model-{:04}.bpk", epoch + 1),
+                optim_file: format!("optim-{:04}.bpk", epoch + 1),
+                history: history.clone(),
+            },
+        )?;
+        if stop {
+            break;
+        }
+    }
+    let elapsed = elapsed_before + started.elapsed().as_secs_f64();
+    Ok(TrainReport {
+        history,
+        elapsed_s: elapsed,
+        steps: steps_done,
+        model: model.valid(),
+    })
+}
+
+fn training_meta(
+    base: &serde_json::Value,
+    options: &TrainOptions,
+    history: &[EpochRecord],
+    steps: usize,
+    elapsed: f64,
+) -> serde_json::Value {
+    let mut v = match base {
+        serde_json::Value::Object(m) => m.clone(),
+        _ => serde_json::Map::new(),
+    };
+    v.insert(
+        "options".into(),
+        serde_json::to_value(options).unwrap_or_default(),
+    );
+    v.insert("epochs_done".into(), history.len().into());
+    v.insert("steps".into(), steps.into());
+    v.insert("elapsed_s".into(), elapsed.into());
+    if let Some(last) = history.last() {
+        v.insert(
+            "last_epoch".into(),
+            serde_json::to_value(last).unwrap_or_default(),
+        );
+    }
+    serde_json::Value::Object(v)
+}
+
+fn append_jsonl(path: &Path, record: &EpochRecord) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    }
+    let line = serde_json::to_string(record).map_err(|e| ModelError::Config(e.to_string()))?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| ModelError::io(path, e))?;
+    writeln!(f, "{line}").map_err(|e| ModelError::io(path, e))
+}
+
+fn save_state(
+    outputs: &Outputs,
+    model: &TopoFormer,
+    optim: &burn::optim::ModuleOptimizer,
+    state: ResumeState,
+) -> Result<()> {
+    let dir = &outputs.state;
+    std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    let model_bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| ModelError::checkpoint(dir, e.to_string()))?;
+    write_atomic(&dir.join(&state.model_file), &model_bytes)?;
+    let optim_bytes = optim
+        .into_bytes()
+        .map_err(|e| ModelError::checkpoint(dir, e.to_string()))?;
+    write_atomic(&dir.join(&state.optim_file), &optim_bytes)?;
+    let json = serde_json::to_vec_pretty(&state).map_err(|e| ModelError::Config(e.to_string()))?;
+    write_atomic(&dir.join("state.json"), &json)?;
+    // Older state files are no longer referenced.
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if (name.starts_with("model-") || name.starts_with("optim-"))
+                && name != state.model_file
+                && name != state.optim_file
+            {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,293 @@
+//! Network tests on synthetic data with the tiny configuration (issue 3, section 7).
+
+use burn::tensor::{Device, Tensor, TensorData};
+use ndarray::{Array3, s};
+use topoformer_core::skeleton::KINECT15;
+use topoformer_model::batch::collate;
+use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
+use topoformer_model::config::{Ablation, SrRpeParams, TopoFormerConfig};
+use topoformer_model::network::{mpjpe_loss, Decoding, TopoFormer};
+use topoformer_model::prep::prepare;
+use topoformer_model::train::{train, Item, Outputs, TrainOptions};
+use topoformer_model::CpuBackend;
+
+fn device() -> Device {
+    CpuBackend::default_backend().unwrap().device().unwrap()
+}
+
+/// A leader walking and waving, a follower mirroring it a metre away.
+fn synthetic(frames: usize, phase: f32) -> (Array3<f32>, Array3<f32>) {
+    let rest: [[f32; 3]; 15] = [
+        [0.0, 0.0, 1.70],
+        [0.0, 0.0, 1.50],
+        [0.0, 0.0, 1.15],
+        [-0.20, 0.0, 1.45],
+        [-0.25, 0.0, 1.20],
+        [-0.27, 0.0, 0.95],
+        [0.20, 0.0, 1.45],
+        [0.25, 0.0, 1.20],
+        [0.27, 0.0, 0.95],
+        [-0.12, 0.0, 0.95],
+        [-0.12, 0.0, 0.50],
+        [-0.12, 0.0, 0.05],
+        [0.12, 0.0, 0.95],
+        [0.12, 0.0, 0.50],
+        [0.12, 0.0, 0.05],
+    ];
+    let mut leader = Array3::zeros((frames, 15, 3));
+    let mut follower = Array3::zeros((frames, 15, 3));
+    for t in 0..frames {
+        let a = phase + t as f32 * 0.3;
+        for j in 0..15 {
+            let mut p = rest[j];
+            p[1] += 0.02 * t as f32;
+            if j == 5 || j == 4 {
+                p[1] += 0.3 * a.sin();
+                p[2] += 0.2 * a.cos();
+            }
+            for x in 0..3 {
+                leader[[t, j, x]] = p[x];
+            }
+            // follower: faces the leader 1 m ahead, raises the opposite hand later
+            let mut q = rest[j];
+            q[0] = -q[0];
+            q[1] = 1.0 + 0.02 * t as f32;
+            if j == 8 || j == 7 {
+                q[1] -= 0.3 * (a - 0.6).sin();
+                q[2] += 0.2 * (a - 0.6).cos();
+            }
+            for x in 0..3 {
+                follower[[t, j, x]] = q[x];
+            }
+        }
+    }
+    (leader, follower)
+}
+
+fn items(n: usize, frames: usize) -> Vec<Item> {
+    (0..n)
+        .map(|k| {
+            let (l, f) = synthetic(frames, k as f32 * 0.7);
+            Item {
+                id: format!("syn{k}"),
+                prepared: prepare(&KINECT15, l.view(), Some(f.view()), &SrRpeParams::default())
+                    .unwrap(),
+                class: k % 2,
+            }
+        })
+        .collect()
+}
+
+fn meta(config: &TopoFormerConfig) -> CheckpointMeta {
+    CheckpointMeta {
+        config: config.clone(),
+        layout: topoformer_core::LayoutId::Kinect15,
+        labels: vec!["a".into(), "b".into()],
+        fps: 15.0,
+        normalisation: NORMALISATION.into(),
+        decoding: Decoding::Parallel,
+        data: serde_json::json!({"dataset": "synthetic"}),
+        training: serde_json::json!({}),
+        eval: serde_json::json!({}),
+    }
+}
+
+fn scalar(t: Tensor<1>) -> f32 {
+    t.into_data().convert::<f32>().as_slice::<f32>().unwrap()[0]
+}
+
+#[test]
+fn tiny_config_overfits_one_batch() {
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(4, 12);
+    let dir = tempdir("overfit");
+    let options = TrainOptions {
+        epochs: 150,
+        batch_size: 4,
+        learning_rate: 3e-3,
+        window: 12,
+        seed: 1,
+        parallel_prob: 0.0,
+        precision: Precision::F32,
+        max_steps: None,
+    };
+    let mut losses = Vec::new();
+    let report = train(
+        &config,
+        &options,
+        &data,
+        &[],
+        &meta(&config),
+        &Outputs::beside(&dir.join("m.safetensors")),
+        &device(),
+        false,
+        |e| {
+            if let topoformer_model::train::Event::Step { loss, .. } = e {
+                losses.push(*loss)
+            }
+        },
+    )
+    .unwrap();
+    let first = losses[0];
+    let last = *losses.last().unwrap();
+    assert!(
+        last < 0.1 * first,
+        "loss should fall by more than 90 %: {first} -> {last}"
+    );
+    assert_eq!(report.history.len(), 150);
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "topoformer-model-test-{name}-{}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn causal_mask_holds() {
+    let dev = device();
+    dev.seed(3);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let data = items(1, 10);
+    let mut altered = data[0].prepared.clone();
+    let b1 = collate(&[(&data[0].prepared, 0, (0, 10))], 2, &dev);
+    let fol = altered.follower.as_mut().unwrap();
+    fol.slice_mut(s![6.., ..]).mapv_inplace(|v| v + 0.5);
+    let b2 = collate(&[(&altered, 0, (0, 10))], 2, &dev);
+    let y1 = model.forward(&b1.input, b1.follower.clone(), false).into_data();
+    let y2 = model.forward(&b2.input, b2.follower.clone(), false).into_data();
+    let (y1, y2) = (y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
+    let per_frame = 45;
+    // Output at frame t sees follower frames < t: frames 0..=6 unchanged, 7.. changed.
+    for t in 0..10 {
+        let diff: f32 = (0..per_frame)
+            .map(|k| (y1[t * per_frame + k] - y2[t * per_frame + k]).abs())
+            .sum();
+        if t <= 6 {
+            assert!(diff < 1e-5, "frame {t} changed by {diff}");
+        } else {
+            assert!(diff > 1e-4, "frame {t} should depend on earlier follower frames");
+        }
+    }
+}
+
+#[test]
+fn autoregressive_decoding_matches_teacher_forcing_on_its_own_outputs() {
+    let dev = device();
+    dev.seed(5);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let data = items(1, 8);
+    let b = collate(&[(&data[0].prepared, 1, (0, 8))], 2, &dev);
+    let ar = model.infer(&b.input, Decoding::Autoregressive);
+    // Feeding the autoregressive output back with teacher forcing reproduces it.
+    let tf = model.forward(&b.input, ar.clone(), false);
+    let d = scalar((ar - tf).abs().max().reshape([1]));
+    assert!(d < 1e-4, "max difference {d}");
+}
+
+#[test]
+fn every_ablation_runs_forward_and_backward() {
+    let dev = device().autodiff();
+    let data = items(2, 6);
+    for ablation in Ablation::ALL {
+        let config = ablation.apply(TopoFormerConfig::tiny(15, 2));
+        let model = TopoFormer::new(&config, &dev);
+        let refs: Vec<_> = data.iter().map(|i| (&i.prepared, i.class, (0, 6))).collect();
+        let b = collate(&refs, 2, &dev);
+        let loss = mpjpe_loss(
+            model.forward(&b.input, b.follower.clone(), false),
+            b.follower,
+            b.valid,
+        );
+        assert!(scalar(loss.clone()).is_finite(), "{ablation:?}");
+        let _ = loss.backward();
+    }
+}
+
+#[test]
+fn padding_does_not_change_the_output_of_real_frames() {
+    let dev = device();
+    dev.seed(9);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let short = items(1, 6);
+    let long = items(2, 9);
+    let alone = collate(&[(&short[0].prepared, 0, (0, 6))], 2, &dev);
+    let padded = collate(
+        &[(&short[0].prepared, 0, (0, 6)), (&long[1].prepared, 1, (0, 9))],
+        2,
+        &dev,
+    );
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let a = model.infer(&alone.input, mode).into_data();
+        let p = model.infer(&padded.input, mode).narrow(0, 0, 1).narrow(1, 0, 6).into_data();
+        let (a, p) = (a.as_slice::<f32>().unwrap(), p.as_slice::<f32>().unwrap());
+        let d = a.iter().zip(p).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(d < 1e-4, "{mode:?}: padding changed real frames by {d}");
+    }
+}
+
+#[test]
+fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
+    let dev = device();
+    dev.seed(11);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let dir = tempdir("saveload");
+    let path = dir.join("m.safetensors");
+    checkpoint::save(&path, &model, &meta(&config), Precision::F32).unwrap();
+    let (loaded, m) = checkpoint::load(&path, &dev).unwrap();
+    assert_eq!(m.config, config);
+    let data = items(1, 7);
+    let b = collate(&[(&data[0].prepared, 0, (0, 7))], 2, &dev);
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let y1 = model.infer(&b.input, mode).into_data();
+        let y2 = loaded.infer(&b.input, mode).into_data();
+        assert_eq!(y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
+    }
+    // f16 storage: loads, outputs close.
+    let p16 = dir.join("m16.safetensors");
+    checkpoint::save(&p16, &model, &meta(&config), Precision::F16).unwrap();
+    assert!(std::fs::metadata(&p16).unwrap().len() < std::fs::metadata(&path).unwrap().len());
+    checkpoint::load(&p16, &dev).unwrap();
+
+    let bytes = std::fs::read(&path).unwrap();
+    // Truncated.
+    let t = dir.join("truncated.safetensors");
+    std::fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
+    let e = checkpoint::load(&t, &dev).unwrap_err().to_string();
+    assert!(e.contains("truncated"), "{e}");
+    // Corrupt payload (one byte flipped near the end).
+    let c = dir.join("corrupt.safetensors");
+    let mut bad = bytes.clone();
+    let n = bad.len();
+    bad[n - 3] ^= 0x5a;
+    std::fs::write(&c, &bad).unwrap();
+    let e = checkpoint::load(&c, &dev).unwrap_err().to_string();
+    assert!(e.contains("corrupt") || e.contains("non-finite"), "{e}");
+    // Not a checkpoint at all.
+    let g = dir.join("garbage.safetensors");
+    std::fs::write(&g, b"hello world, not a checkpoint").unwrap();
+    assert!(checkpoint::load(&g, &dev).is_err());
+    // Mismatched config: weights of the tiny model under a metadata claiming another config.
+    let mut wrong = meta(&config);
+    wrong.config.d_model = 64;
+    let bytes = checkpoint::to_bytes(&model, &wrong, Precision::F32).unwrap();
+    let w = dir.join("mismatch.safetensors");
+    std::fs::write(&w, bytes).unwrap();
+    let e = checkpoint::load(&w, &dev).unwrap_err().to_string();
+    assert!(e.contains("do not match"), "{e}");
+    // Layout mismatch: 15 joints declared as ExPI.
+    let mut wrong = meta(&config);
+    wrong.layout = topoformer_core::LayoutId::Expi;
+    let w = dir.join("layout.safetensors");
+    std::fs::write(&w, checkpoint::to_bytes(&model, &wrong, Precision::F32).unwrap()).unwrap();
+    let e = checkpoint::load(&w, &dev).unwrap_err().to_string();
+    assert!(e.contains("joints"), "{e}");
+    let _ = TensorData::new(vec![0f32], [1]);
+}

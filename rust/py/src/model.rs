@@ -1,0 +1,101 @@
+//! `topoformer.Model`: a loaded checkpoint and `predict(leader, action)` (feature `model`).
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use pyo3::prelude::*;
+use topoformer_model::Predictor;
+
+use crate::{array3, heavy, np, Fail};
+
+/// A trained TopoFormer checkpoint, ready to predict followers.
+#[pyclass(module = "topoformer", name = "Model")]
+pub struct Model {
+    inner: Mutex<Predictor>,
+    path: String,
+    layout: String,
+    labels: Vec<String>,
+    fps: f32,
+}
+
+#[pymethods]
+impl Model {
+    /// Loads a checkpoint (`.safetensors` with its config and labels).
+    #[new]
+    fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let shown = path.display().to_string();
+        let predictor = heavy(py, move || {
+            Predictor::load(&path).map_err(|e| Fail::Other(e.to_string()))
+        })?;
+        let layout = predictor.layout().as_str().to_string();
+        let labels = predictor.labels().to_vec();
+        let fps = predictor.fps();
+        Ok(Model {
+            inner: Mutex::new(predictor),
+            path: shown,
+            layout,
+            labels,
+            fps,
+        })
+    }
+
+    /// Name of the skeleton layout the model was trained on.
+    #[getter]
+    fn layout(&self) -> &str {
+        &self.layout
+    }
+
+    /// Interaction class labels, in the model's class order.
+    #[getter]
+    fn labels(&self) -> Vec<String> {
+        self.labels.clone()
+    }
+
+    /// Frame rate the model works at (inputs must be sampled at it).
+    #[getter]
+    fn fps(&self) -> f32 {
+        self.fps
+    }
+
+    /// The checkpoint path.
+    #[getter]
+    fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Predicts the follower `[T, J, 3]` (float32, metres) for a leader motion `[T, J, 3]`
+    /// and an interaction class (one of `labels`).
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        leader: &Bound<'py, PyAny>,
+        action: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let leader = array3(leader, "leader")?;
+        let action = action.to_string();
+        let inner = &self.inner;
+        let out = heavy(py, move || {
+            let guard = inner
+                .lock()
+                .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
+            guard
+                .predict(leader.view(), &action)
+                .map_err(|e| Fail::Other(e.to_string()))
+        })?;
+        np(py, out)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Model(path={:?}, layout={:?}, labels={}, fps={})",
+            self.path,
+            self.layout,
+            self.labels.len(),
+            self.fps
+        )
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Model>()
+}

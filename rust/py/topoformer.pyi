@@ -1,0 +1,226 @@
+"""TopoFormer: reactive two-person motion prediction, Gauss linking integrals, rig and glTF.
+
+The Rust core behind the Blender add-on. Conventions:
+
+- A *motion* is a numpy array ``[T, J, 3]`` (converted to float32), metres, right-handed,
+  Z up (Blender's frame), in the joint order of its layout.
+- An *interaction* is a dict ``{"layout": str, "fps": float, "action": str, "source": str,
+  "leader": ndarray[T, J, 3] float32, "follower": ndarray[T, J, 3] float32}``.
+- A *layout* is named ``"expi"``, ``"chi3d"`` or ``"kinect15"`` (``"sbu"``, ``"kinect"``
+  are accepted for Kinect-15).
+- Pair flags are ``[T-1, 6, 6]`` bool: row ``t`` is the transition from frame ``t`` to
+  ``t+1``, ``[t, i, j]`` chain ``i`` of the first person (leader) against chain ``j`` of the
+  second (follower), chains in ``CHAIN_NAMES`` order.
+
+Errors: ``OSError`` when a file cannot be read or written; :class:`TopoformerError` (a
+``ValueError``) for bad content, shapes, values or arguments, with the same message as the
+``topoformer`` CLI. The GIL is released during heavy work.
+"""
+
+from os import PathLike
+from typing import Any, TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+#: Number of chains per person (6).
+CHAINS: int
+#: ``["torso", "pelvis", "left_arm", "right_arm", "left_leg", "right_leg"]``.
+CHAIN_NAMES: list[str]
+#: GLI jump above which a chain pair counts as interpenetrating (0.5).
+DEFAULT_AIF_THRESHOLD: float
+
+_Path = str | PathLike[str]
+_F32 = npt.NDArray[np.float32]
+_F64 = npt.NDArray[np.float64]
+_Bool = npt.NDArray[np.bool_]
+
+class TopoformerError(ValueError):
+    """Invalid input or data (bad file content, shapes, values or arguments)."""
+
+class Interaction(TypedDict):
+    layout: str
+    fps: float
+    action: str
+    source: str
+    leader: _F32
+    follower: _F32
+
+class LayoutInfo(TypedDict):
+    name: str
+    title: str
+    joints: list[str]
+    bones: list[tuple[int, int]]
+    parents: list[int | None]
+    chains: list[list[int]]
+    chain_names: list[str]
+    mirror: list[int]
+    root: int
+    fps: float
+    intra_pairs: list[tuple[int, int]]
+
+class PerFrame(TypedDict):
+    per_frame: _F32
+    mean: float
+
+class Flags(TypedDict):
+    mean: float
+    threshold: float
+    per_frame: npt.NDArray[np.uint32]
+    flags: _Bool
+
+class LimbFlags(TypedDict):
+    leader: _Bool
+    follower: _Bool
+    chain_names: list[str]
+
+class RestArmature(TypedDict):
+    names: list[str]
+    parents: list[int | None]
+    heads: _F32
+    tails: _F32
+    rolls: _F32
+    matrices: _F32
+    directions: _F32
+    lengths: _F32
+
+class PoseBasis(TypedDict):
+    location: _F32
+    rotation: _F32
+
+class LocalTrs(TypedDict):
+    translation: _F32
+    rotation: _F32
+
+def layouts() -> list[str]:
+    """Names of the built-in layouts: ``["expi", "chi3d", "kinect15"]``."""
+
+def layout(name: str) -> LayoutInfo:
+    """A layout: ``name`` (id), ``title``, ``joints``, ``bones`` ``(parent, child)``,
+    ``parents`` (None for the root), ``chains`` (joint polylines), ``chain_names``,
+    ``mirror``, ``root``, ``fps`` (native frame rate), ``intra_pairs`` (the 15 column pairs).
+    """
+
+def read(path: _Path, format: str | None = None) -> Interaction:
+    """Read an interaction file: ExPI ``.tsv``, CHI3D ``.json``, SBU ``skeleton_pos.txt``,
+    a two-skeleton BVH or the interchange ``.json``. ``format`` (``expi``, ``chi3d``, ``sbu``,
+    ``bvh``, ``interchange``) or None to detect it."""
+
+def read_bvh_pair(
+    leader: _Path,
+    follower: _Path,
+    layout: str = "kinect15",
+    unit_to_metres: float = 0.01,
+    up: str = "y",
+) -> Interaction:
+    """Read two one-person BVH files of one capture (joints mapped to ``layout`` by name)."""
+
+def write_interaction(path: _Path, interaction: Interaction) -> None:
+    """Write an interaction in the interchange format (atomic: temp file, then rename)."""
+
+def synthetic_sample() -> Interaction:
+    """The built-in procedural approach-and-handshake sample (Kinect-15; synthetic, not real
+    data)."""
+
+def gli(chain1: npt.ArrayLike, chain2: npt.ArrayLike) -> float:
+    """Gauss linking integral of two polylines ``[N, 3]`` and ``[M, 3]``."""
+
+def intra_gli(layout: str, motion: npt.ArrayLike) -> _F64:
+    """The 15 intra-person chain-pair GLIs per frame, ``[T, 15]`` (``layout()["intra_pairs"]``
+    column order)."""
+
+def cross_gli(layout: str, a: npt.ArrayLike, b: npt.ArrayLike) -> _F64:
+    """Cross-person GLI per frame, ``[T, 6, 6]``: ``[t, i, j]`` chain i of a vs chain j of b."""
+
+def srrpe(layout: str, motion: npt.ArrayLike, buckets: bool = False) -> npt.NDArray[Any]:
+    """srRPE per frame and intra-person chain pair ``[T, 15]``: minimum joint distances in
+    metres (float32), or with ``buckets=True`` the integer buckets g(x) (int64)."""
+
+def ame(pred: npt.ArrayLike, gt: npt.ArrayLike) -> PerFrame:
+    """AME: per-frame MPJPE after the best rigid alignment (metres); ``{per_frame, mean}``."""
+
+def jme(pred: npt.ArrayLike, gt: npt.ArrayLike) -> PerFrame:
+    """JME: per-frame plain MPJPE (metres); ``{per_frame, mean}``."""
+
+def aif(
+    layout: str,
+    pred_leader: npt.ArrayLike,
+    pred_follower: npt.ArrayLike,
+    gt_leader: npt.ArrayLike,
+    gt_follower: npt.ArrayLike,
+    threshold: float = 0.5,
+) -> Flags:
+    """AIF against ground truth: ``{mean, threshold, per_frame [T-1] (flagged pairs per
+    transition), flags [T-1, 6, 6]}``. Needs T >= 2."""
+
+def interpenetration_flags(
+    layout: str, a: npt.ArrayLike, b: npt.ArrayLike, threshold: float = 0.5
+) -> Flags:
+    """Ground-truth-free flags (GLI jump > threshold): same dict as :func:`aif`."""
+
+def limb_flags(layout: str, flags: npt.ArrayLike) -> LimbFlags:
+    """Per-frame chain colouring flags from pair flags ``[T-1, 6, 6]``: ``{leader [T, 6],
+    follower [T, 6], chain_names}``. Frame ``t+1`` of a chain is flagged when transition
+    ``t -> t+1`` flags any pair containing it; frame 0 never is."""
+
+def rest_armature(layout: str, motion: npt.ArrayLike) -> RestArmature:
+    """Rest armature of a motion (one bone per joint, head at the joint, pointing at its
+    first child): ``names``, ``parents`` (None for the root), ``heads``/``tails`` ``[J, 3]``,
+    ``rolls`` ``[J]`` (all 0), ``matrices`` ``[J, 4, 4]`` (row-major ``bone.matrix_local``
+    Blender computes from head, tail, roll), ``directions``, ``lengths``. Build edit bones
+    from heads, tails and rolls with ``use_connect = False``."""
+
+def pose_basis(
+    layout: str, motion: npt.ArrayLike, rest_motion: npt.ArrayLike | None = None
+) -> PoseBasis:
+    """Blender pose-bone basis per frame for the armature of ``rest_armature(layout,
+    rest_motion or motion)``: ``location [T, J, 3]`` and ``rotation [T, J, 4]`` (w, x, y, z),
+    to key as ``pose.bones[name].location`` / ``.rotation_quaternion``. Bone heads then
+    reproduce the joints exactly."""
+
+def local_trs(
+    layout: str, motion: npt.ArrayLike, rest_motion: npt.ArrayLike | None = None
+) -> LocalTrs:
+    """glTF-style local node TRS per frame (what :func:`export_gltf` writes):
+    ``translation [T, J, 3]``, ``rotation [T, J, 4]`` (x, y, z, w)."""
+
+def export_gltf(
+    path: _Path,
+    interaction: Interaction,
+    flags: npt.ArrayLike | None = None,
+    aif: float | None = None,
+    limb_radius: float = 0.03,
+) -> None:
+    """Write one GLB: both people as skinned armatures (``leader``, ``follower``), limb
+    cylinders with one material per chain and person, the motion, and — with ``flags``
+    ``[T-1, 6, 6]`` — the limb colours animated through ``KHR_animation_pointer`` plus the
+    flags (and ``aif``) in ``extras.topoformer``. Atomic write."""
+
+def default_checkpoint() -> str:
+    """The shipped checkpoint: ``$TOPOFORMER_CHECKPOINT`` if set, else the first
+    ``*.safetensors`` in ``checkpoints/`` next to the installed module. ``OSError`` if none."""
+
+def has_model() -> bool:
+    """Whether this build includes the model (built with the cargo feature ``model``)."""
+
+class Model:
+    """A trained TopoFormer checkpoint (only in builds with the ``model`` feature)."""
+
+    def __init__(self, path: _Path) -> None:
+        """Load a checkpoint."""
+    @property
+    def layout(self) -> str:
+        """The skeleton layout the model was trained on."""
+    @property
+    def labels(self) -> list[str]:
+        """Interaction class labels, in the model's class order."""
+    @property
+    def fps(self) -> float:
+        """The frame rate the model works at."""
+    @property
+    def path(self) -> str:
+        """The checkpoint path."""
+    def predict(self, leader: npt.ArrayLike, action: str) -> _F32:
+        """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
+        :attr:`fps` and an action from :attr:`labels`."""

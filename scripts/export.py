@@ -1,0 +1,59 @@
+"""Export an interaction (optionally after predicting the follower) as one GLB.
+
+    blender -b -P scripts/export.py -- --sample --predict --output out/interaction.glb
+    python scripts/export.py --blend out/prediction.blend --output out/interaction.glb
+
+Both people become skinned armatures with limb meshes; the interpenetration flags animate
+the limb colours (KHR_animation_pointer) and are stored in extras (see docs/addon.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "addon"))
+
+from topoformer_blender import headless
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="export.py",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
+    headless.add_input_arguments(p)
+    headless.add_predict_arguments(p)
+    p.add_argument("--predict", action="store_true", help="predict the follower first")
+    p.add_argument("--output", default="out/interaction.glb", help="GLB to write")
+    p.add_argument(
+        "--no-flags", action="store_true", help="no interpenetration colours"
+    )
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(headless.script_argv(argv))
+    import bpy
+
+    headless.load_scene(args)
+    if args.predict:
+        headless.run_predict(args)
+    out = Path(args.output).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        result = bpy.ops.export_scene.topoformer_gltf(
+            filepath=str(out), with_flags=not args.no_flags
+        )
+    except RuntimeError as exc:
+        raise SystemExit(str(exc)) from None
+    headless.check_reports(result, "glTF export")
+    print(f"glb: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,256 @@
+"""Render an interaction headlessly: PNG frames, an MP4 and a contact sheet of key frames.
+
+    blender -b -P scripts/render.py -- --sample --predict --output out/render
+    python scripts/render.py --blend out/prediction.blend --output out/render --samples 16
+
+Cycles on the CPU by default (works without a GPU or a display); ``--engine`` picks
+Workbench or EEVEE where an EGL/GL context exists.  Limbs show the interpenetration
+colours (red on flagged frames) unless ``--no-flags``.  The contact sheet is composed inside
+Blender from the rendered PNGs' pixel buffers (numpy), no imaging library needed.
+Writes ``<output>/frames/frame_####.png``, ``<output>/interaction.mp4`` and
+``<output>/contact_sheet.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "addon"))
+
+from topoformer_blender import headless
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="render.py",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
+    headless.add_input_arguments(p)
+    headless.add_predict_arguments(p)
+    p.add_argument("--predict", action="store_true", help="predict the follower first")
+    p.add_argument("--output", default="out/render", help="output folder")
+    p.add_argument(
+        "--engine",
+        default="CYCLES",
+        choices=["CYCLES", "WORKBENCH", "EEVEE"],
+        help="render engine (default: Cycles on the CPU)",
+    )
+    p.add_argument("--samples", type=int, default=8, help="Cycles samples (default 8)")
+    p.add_argument(
+        "--resolution", default="320x240", help="WIDTHxHEIGHT (default 320x240)"
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=24,
+        help="render at most this many frames, evenly spaced (default 24; 0 = all)",
+    )
+    p.add_argument(
+        "--sheet", type=int, default=8, help="key frames on the contact sheet"
+    )
+    p.add_argument("--sheet-columns", type=int, default=4)
+    p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument(
+        "--no-flags", action="store_true", help="no interpenetration colours"
+    )
+    return p
+
+
+def setup_stage(bpy, context, people):
+    """Floor, sun, world colour and a camera that frames every joint of the clip, looking
+    across the line between the two people (a side view of the interaction)."""
+    from mathutils import Euler, Vector
+
+    coords = np.concatenate([m.reshape(-1, 3) for m in people])
+    sc = context.scene
+    world = sc.world or bpy.data.worlds.new("World")
+    sc.world = world
+    world.color = (0.8, 0.8, 0.82)
+    if world.node_tree is not None:
+        for node in world.node_tree.nodes:
+            if node.type == "BACKGROUND":
+                node.inputs[0].default_value = (0.85, 0.86, 0.9, 1.0)
+                node.inputs[1].default_value = 0.7
+    floor_z = float(coords[:, 2].min())
+    mesh = bpy.data.meshes.new("Floor")
+    half = 20.0
+    verts = [(-half, -half, floor_z), (half, -half, floor_z), (half, half, floor_z)]
+    verts.append((-half, half, floor_z))
+    mesh.from_pydata(verts, [], [(0, 1, 2, 3)])
+    floor = bpy.data.objects.new("Floor", mesh)
+    mat = bpy.data.materials.new("Floor")
+    mat.diffuse_color = (0.5, 0.5, 0.5, 1.0)
+    mesh.materials.append(mat)
+    sc.collection.objects.link(floor)
+    sun_data = bpy.data.lights.new("Sun", "SUN")
+    sun_data.energy = 3.5
+    sun = bpy.data.objects.new("Sun", sun_data)
+    sun.rotation_euler = Euler((math.radians(35), math.radians(15), math.radians(40)))
+    sc.collection.objects.link(sun)
+    cam_data = bpy.data.cameras.new("Camera")
+    cam_data.lens = 40
+    cam = bpy.data.objects.new("Camera", cam_data)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    # Horizontal direction from one person's mean position to the other's.
+    centres = [Vector(m.reshape(-1, 3).mean(0).tolist()) for m in people]
+    across = (centres[-1] - centres[0]) if len(centres) > 1 else Vector((1.0, 0.0, 0.0))
+    across.z = 0.0
+    if across.length < 1e-6:
+        across = Vector((1.0, 0.0, 0.0))
+    view = Vector((-across.y, across.x, 0.0)).normalized()  # perpendicular, horizontal
+    view.z = -math.tan(math.radians(15))  # looking slightly down
+    cam.rotation_euler = view.to_track_quat("-Z", "Y").to_euler()
+    context.view_layer.update()
+    depsgraph = context.evaluated_depsgraph_get()
+    location, _scale = cam.camera_fit_coords(
+        depsgraph, [float(v) for v in coords.ravel()]
+    )
+    cam.location = location
+    # Step back 15 % so limbs are not cut at the border.
+    back = cam.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0))
+    distance = (cam.location - Vector(coords.mean(0).tolist())).length
+    cam.location = cam.location + back * (0.15 * distance)
+    return cam
+
+
+def compose_sheet(bpy, pngs, columns, path):
+    """Tile PNG renders into one image with numpy on Blender's pixel buffers."""
+    tiles = []
+    for png in pngs:
+        img = bpy.data.images.load(str(png))
+        w, h = img.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        img.pixels.foreach_get(px)
+        tiles.append(px.reshape(h, w, 4))
+        bpy.data.images.remove(img)
+    h, w = tiles[0].shape[:2]
+    cols = max(1, min(columns, len(tiles)))
+    rows = math.ceil(len(tiles) / cols)
+    gap = 4
+    sheet_h, sheet_w = rows * h + (rows + 1) * gap, cols * w + (cols + 1) * gap
+    sheet = np.ones((sheet_h, sheet_w, 4), dtype=np.float32)
+    for i, tile in enumerate(tiles):
+        r, c = divmod(i, cols)
+        # Blender's pixel rows run bottom to top: row 0 of the sheet is its bottom.
+        y0 = sheet_h - (r + 1) * (h + gap)
+        x0 = gap + c * (w + gap)
+        sheet[y0 : y0 + h, x0 : x0 + w] = tile
+    out = bpy.data.images.new("contact_sheet", sheet_w, sheet_h, alpha=True)
+    out.pixels.foreach_set(sheet.ravel())
+    out.filepath_raw = str(path)
+    out.file_format = "PNG"
+    out.save()
+    return path
+
+
+def encode_video(bpy, pngs, fps, path, compat):
+    """MP4 from the PNG sequence with the sequencer of a scratch scene."""
+    import os
+
+    sc = bpy.data.scenes.new("video")
+    first = bpy.data.images.load(str(pngs[0]))
+    sc.render.resolution_x, sc.render.resolution_y = first.size
+    bpy.data.images.remove(first)
+    sc.render.resolution_percentage = 100
+    sc.render.fps = max(1, round(fps))
+    sc.render.fps_base = sc.render.fps / fps
+    if not compat.ffmpeg_mp4(sc):
+        bpy.data.scenes.remove(sc)
+        return None
+    ed = sc.sequence_editor_create()
+    strips = compat.sequencer_strips(ed)
+    strip = strips.new_image("frames", str(pngs[0]), channel=1, frame_start=1)
+    for png in pngs[1:]:
+        strip.elements.append(os.path.basename(png))
+    sc.frame_start = 1
+    sc.frame_end = len(pngs)
+    sc.render.use_sequencer = True
+    sc.render.filepath = str(path)
+    with bpy.context.temp_override(scene=sc):
+        bpy.ops.render.render(animation=True, scene=sc.name)
+    bpy.data.scenes.remove(sc)
+    return path
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(headless.script_argv(argv))
+    import bpy
+    from topoformer_blender import compat, operators, scene
+
+    try:
+        width, height = (int(v) for v in args.resolution.lower().split("x"))
+    except ValueError:
+        raise SystemExit(
+            f"--resolution must be WIDTHxHEIGHT, got '{args.resolution}'"
+        ) from None
+    headless.load_scene(args)
+    if args.predict:
+        headless.run_predict(args)
+    context = bpy.context
+    sc = context.scene
+    props = sc.topoformer
+    leader = operators.leader_object(context)
+    follower = leader.topoformer.partner
+    people = [leader] + ([follower] if follower is not None else [])
+    if not args.no_flags and follower is not None:
+        try:
+            result = bpy.ops.topoformer.show_interpenetrations()
+        except RuntimeError as exc:
+            raise SystemExit(str(exc)) from None
+        headless.check_reports(result, "Show interpenetrations")
+        print(props.status)
+    start, end = operators.frame_range(context)
+    total = end - start + 1
+    step = 1 if args.max_frames <= 0 else max(1, math.ceil(total / args.max_frames))
+    frames = list(range(start, end + 1, step))
+    setup_stage(bpy, context, scene.sample_joints(context, people, frames))
+    out = Path(args.output).resolve()
+    (out / "frames").mkdir(parents=True, exist_ok=True)
+    if args.engine == "CYCLES":
+        compat.cycles_cpu(sc, args.samples)
+    elif args.engine == "EEVEE":
+        engines = {
+            i.identifier for i in sc.render.bl_rna.properties["engine"].enum_items
+        }
+        sc.render.engine = (
+            "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in engines else "BLENDER_EEVEE"
+        )
+    else:
+        sc.render.engine = "BLENDER_WORKBENCH"
+        sc.display.shading.color_type = "MATERIAL"
+    sc.render.resolution_x, sc.render.resolution_y = width, height
+    sc.render.resolution_percentage = 100
+    compat.png_output(sc)
+    sc.frame_start, sc.frame_end, sc.frame_step = start, end, step
+    sc.render.filepath = str(out / "frames" / "frame_")
+    bpy.ops.render.render(animation=True)
+    pngs = [out / "frames" / f"frame_{f:04d}.png" for f in frames]
+    missing = [p for p in pngs if not p.is_file()]
+    if missing:
+        raise SystemExit(f"render wrote no {missing[0]}")
+    print(f"frames: {out / 'frames'} ({len(pngs)} PNG)")
+    k = max(1, min(args.sheet, len(pngs)))
+    picks = [pngs[round(i * (len(pngs) - 1) / max(1, k - 1))] for i in range(k)]
+    sheet = compose_sheet(bpy, picks, args.sheet_columns, out / "contact_sheet.png")
+    print(f"contact sheet: {sheet}")
+    if not args.no_video:
+        fps = sc.render.fps / sc.render.fps_base / step
+        video = encode_video(bpy, pngs, fps, out / "interaction.mp4", compat)
+        print(
+            f"video: {video}"
+            if video
+            else "video: skipped (this Blender has no FFmpeg)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The project's test command. From a fresh clone it installs what it needs (scripts/setup.sh)
+# and runs every check: formatting, lints, the Rust tests and the Python / Blender tests.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
+
+bash scripts/setup.sh
+
+printf '\n==> formatting and lints\n'
+cargo fmt --all --check
+.venv/bin/ruff format --check addon scripts tests
+.venv/bin/ruff check addon scripts tests
+cargo clippy --workspace --all-targets --release -- -D warnings
+
+printf '\n==> Rust tests\n'
+cargo test --workspace --release
+
+printf '\n==> Python and Blender tests\n'
+export TOPOFORMER_CLI="$CARGO_TARGET_DIR/release/topoformer"
+.venv/bin/python -m pytest tests -ra

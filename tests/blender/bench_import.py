@@ -1,0 +1,49 @@
+"""Benchmark (not a test): import a 10,000-frame interaction, predict-style keying time.
+
+    .venv/bin/python tests/blender/bench_import.py [--frames 10000]
+
+Prints the wall time of the import operator (read + armatures + limbs + keyframes) and of
+sampling the joints back (frame_set per frame).  Figures go to docs/addon.md.
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[1] / "addon"))
+sys.path.insert(0, str(HERE))
+
+import bpy
+import fixtures
+import topoformer_blender
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--frames", type=int, default=10_000)
+    p.add_argument("--layout", default="kinect15", choices=["kinect15"])
+    args = p.parse_args()
+    topoformer_blender.register()
+    from topoformer_blender import scene
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = fixtures.write_interchange(Path(tmp) / "long.json", frames=args.frames)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        t0 = time.perf_counter()
+        bpy.ops.import_scene.topoformer_interaction(filepath=str(path))
+        t1 = time.perf_counter()
+    leader = bpy.data.objects["Leader"]
+    n = min(args.frames, 300)
+    t2 = time.perf_counter()
+    scene.sample_joints(bpy.context, [leader], range(1, n + 1))
+    t3 = time.perf_counter()
+    print(f"import {args.frames} frames (2 people, {args.layout}): {t1 - t0:.3f} s")
+    print(f"sample {n} frames of the leader (frame_set + foreach_get): {t3 - t2:.3f} s")
+    print(f"blender {bpy.app.version_string}")
+
+
+if __name__ == "__main__":
+    main()

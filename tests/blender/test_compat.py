@@ -1,0 +1,43 @@
+"""compat.py: actions, slots/channel bags, bulk keyframes on this Blender version."""
+
+import bpy
+import numpy as np
+from topoformer_blender import compat
+
+
+def test_bulk_keys_and_interpolation():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    obj = bpy.data.objects.new("E", None)
+    bpy.context.scene.collection.objects.link(obj)
+    target = compat.new_action("A", "OBJECT", "E")
+    fc = target.new_fcurve("location", 2, "grp")
+    frames = np.arange(1, 1001, dtype=np.float32)
+    values = np.sin(frames / 10.0).astype(np.float32)
+    compat.set_keyframes(fc, frames, values, "LINEAR")
+    compat.assign_action(obj, target)
+    got_f, got_v = compat.fcurve_values(fc)
+    np.testing.assert_array_equal(got_f, frames)
+    np.testing.assert_allclose(got_v, values, atol=1e-7)
+    linear = compat.interpolation_value("LINEAR")
+    assert (compat.keyframe_interpolations(fc) == linear).all()
+    for f in (1, 500, 1000):
+        bpy.context.scene.frame_set(f)
+        assert abs(obj.location.z - values[f - 1]) < 1e-6
+    # Halfway between keys, LINEAR interpolates.
+    bpy.context.scene.frame_set(10, subframe=0.5)
+    assert abs(obj.location.z - 0.5 * (values[9] + values[10])) < 1e-5
+    assert compat.assigned_action(obj).action == target.action
+    assert target.find_fcurve("location", 2) == fc
+    # Replacing keys clears the old ones.
+    compat.set_keyframes(fc, frames[:3], values[:3], "CONSTANT")
+    assert len(fc.keyframe_points) == 3
+    assert (
+        compat.keyframe_interpolations(fc) == compat.interpolation_value("CONSTANT")
+    ).all()
+
+
+def test_unknown_interpolation_is_an_error():
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown keyframe interpolation"):
+        compat.interpolation_value("WIGGLY")

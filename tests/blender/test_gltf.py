@@ -1,0 +1,79 @@
+"""GLB exported from the scene validates (Khronos validator) and re-imports into Blender."""
+
+import shutil
+import subprocess
+
+import bpy
+import numpy as np
+import pytest
+from conftest import ROOT
+
+
+def _validator():
+    script = ROOT / "scripts" / "validate_gltf.mjs"
+    node = shutil.which("node")
+    if node is None or not script.is_file():
+        pytest.skip("node or scripts/validate_gltf.mjs missing (CI installs them)")
+    if not (ROOT / "scripts" / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip("gltf-validator not installed: npm install --prefix scripts")
+    return [node, str(script)]
+
+
+def test_export_validates_and_reimports(scene, tf, fixture_dir, tmp_path):
+    cmd = _validator()
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixture_dir["overlap"])
+    ) == {"FINISHED"}
+    out = tmp_path / "scene.glb"
+    assert bpy.ops.export_scene.topoformer_gltf(filepath=str(out)) == {"FINISHED"}
+    assert out.stat().st_size > 1000
+    proc = subprocess.run([*cmd, str(out)], check=False, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "0 errors, 0 warnings" in proc.stdout
+    # Re-import with Blender's own glTF importer into an empty scene.
+    joints = len(tf.layout("kinect15")["joints"])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(out))
+    arms = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    assert len(arms) == 2, [o.name for o in bpy.data.objects]
+    for arm in arms:
+        assert len(arm.data.bones) == joints
+        # Blender 4.4+ puts one glTF animation in one action with a slot per object.
+        assert arm.animation_data is not None and arm.animation_data.action is not None
+
+
+def test_export_positions_match_scene(scene, tf, fixture_dir, tmp_path):
+    """The glTF importer's armatures reproduce the imported joints to 1 mm."""
+    path = fixture_dir["interchange"]
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(path))
+    out = tmp_path / "scene.glb"
+    assert bpy.ops.export_scene.topoformer_gltf(
+        filepath=str(out), with_flags=False
+    ) == {"FINISHED"}
+    data = tf.read(str(path))
+    names = list(tf.layout("kinect15")["joints"])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    # The glTF importer converts seconds to frames at the scene's rate: use the data's.
+    sc.render.fps, sc.render.fps_base = int(data["fps"]), 1.0
+    bpy.ops.import_scene.gltf(filepath=str(out))
+    arms = {o.name.lower(): o for o in bpy.data.objects if o.type == "ARMATURE"}
+    assert set(arms) >= {"leader", "follower"}, list(arms)
+    frames_total = np.asarray(data["leader"]).shape[0]
+    for key in ("leader", "follower"):
+        arm = arms[key]
+        first = round(arm.animation_data.action.frame_range[0])
+        want = np.asarray(data[key])
+        for t in (0, frames_total // 2, frames_total - 1):
+            sc.frame_set(first + t)
+            got = np.array([arm.matrix_world @ arm.pose.bones[n].head for n in names])
+            err = np.linalg.norm(got - want[t], axis=-1).max()
+            assert err < 1e-3, f"{key} frame {t}: {err * 1000:.2f} mm"
+
+
+def test_export_without_follower_is_a_report(scene, tf, fixture_dir, tmp_path):
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    bpy.data.objects["Leader"].topoformer.partner = None
+    with pytest.raises(RuntimeError, match="has no follower"):
+        bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "x.glb"))
+    assert not (tmp_path / "x.glb").exists()

@@ -1,0 +1,140 @@
+"""File ▸ Import ▸ Two-person interaction: every format, keys reproduce the joints to 1 mm."""
+
+import bpy
+import numpy as np
+import pytest
+from conftest import world_heads
+
+TOL = 1e-3  # metres
+
+
+def _import(path, **kwargs):
+    return bpy.ops.import_scene.topoformer_interaction(filepath=str(path), **kwargs)
+
+
+def _check_people(tf, data, leader, follower, sample=5):
+    layout = tf.layout(str(data["layout"]))
+    names = list(layout["joints"])
+    frames_total = np.asarray(data["leader"]).shape[0]
+    pick = np.unique(np.linspace(0, frames_total - 1, sample).round().astype(int))
+    start = bpy.context.scene.frame_start
+    for obj, key in ((leader, "leader"), (follower, "follower")):
+        got = world_heads(obj, names, start + pick)
+        want = np.asarray(data[key], dtype=np.float64)[pick]
+        err = np.linalg.norm(got - want, axis=-1).max()
+        assert err < TOL, f"{obj.name}: max joint error {err * 1000:.3f} mm"
+
+
+@pytest.mark.parametrize("fmt", ["expi", "chi3d", "sbu", "interchange"])
+def test_import_format(scene, tf, fixture_dir, fmt):
+    path = fixture_dir[fmt]
+    assert _import(path) == {"FINISHED"}
+    data = tf.read(str(path))
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    assert leader.type == follower.type == "ARMATURE"
+    frames = np.asarray(data["leader"]).shape[0]
+    sc = bpy.context.scene
+    assert (sc.frame_start, sc.frame_end) == (1, frames)
+    assert abs(sc.render.fps / sc.render.fps_base - float(data["fps"])) < 1e-4
+    layout = tf.layout(str(data["layout"]))
+    assert len(leader.data.bones) == len(layout["joints"])
+    # One limb object per bone segment, one material per chain and person.
+    for obj in (leader, follower):
+        limbs = [c for c in obj.children if c.type == "MESH"]
+        assert len(limbs) == len(layout["bones"])
+        mats = {s.material.name for c in limbs for s in c.material_slots}
+        assert len(mats) == 6
+    _check_people(tf, data, leader, follower)
+
+
+def test_import_explicit_format(scene, tf, fixture_dir):
+    assert _import(fixture_dir["expi"], format="expi") == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="TopoFormer import failed"):
+        _import(fixture_dir["expi"], format="chi3d")
+
+
+def test_import_bvh_pair(scene, tf, fixture_dir):
+    a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]
+    assert _import(a, follower_filepath=str(b)) == {"FINISHED"}
+    data = tf.read_bvh_pair(str(a), str(b))
+    _check_people(tf, data, bpy.data.objects["Leader"], bpy.data.objects["Follower"])
+
+
+def test_import_bvh_pair_by_selecting_two_files(scene, tf, fixture_dir):
+    a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]
+    # Selected files are taken in name order: follower.bvh < leader.bvh.
+    files = [{"name": b.name}, {"name": a.name}]
+    res = bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(a), directory=str(a.parent), files=files
+    )
+    assert res == {"FINISHED"}
+    data = tf.read_bvh_pair(str(b), str(a))
+    _check_people(tf, data, bpy.data.objects["Leader"], bpy.data.objects["Follower"])
+
+
+def test_import_sets_roles_and_partner(scene, fixture_dir):
+    _import(fixture_dir["sbu"])
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    assert leader.topoformer.role == "LEADER" and follower.topoformer.role == "FOLLOWER"
+    assert (
+        leader.topoformer.partner == follower and follower.topoformer.partner == leader
+    )
+    assert leader.topoformer.layout == "kinect15"
+    assert leader.topoformer.action_label == "05-shaking-hands"
+    assert bpy.context.scene.topoformer.leader == leader
+
+
+def test_keys_are_linear_and_bulk(scene, fixture_dir):
+    from topoformer_blender import compat
+
+    _import(fixture_dir["interchange"])
+    leader = bpy.data.objects["Leader"]
+    target = compat.assigned_action(leader)
+    curves = list(target.fcurves())
+    assert len(curves) == 7 * len(leader.data.bones)
+    linear = compat.interpolation_value("LINEAR")
+    for fc in curves:
+        assert (compat.keyframe_interpolations(fc) == linear).all()
+
+
+@pytest.mark.parametrize("bad", ["garbage.tsv", "missing.json", "empty.txt"])
+def test_bad_file_gives_a_report_not_a_traceback(scene, tmp_path, bad):
+    path = tmp_path / bad
+    if bad == "garbage.tsv":
+        path.write_text("header\n1,2,3\n", encoding="utf-8")
+    elif bad == "empty.txt":
+        path.write_text("", encoding="utf-8")
+    before = set(bpy.data.objects.keys())
+    with pytest.raises(RuntimeError) as err:
+        _import(path)
+    msg = str(err.value)
+    assert "TopoFormer import failed" in msg
+    assert "Traceback" not in msg
+    assert bad in msg  # the message names the file
+    assert set(bpy.data.objects.keys()) == before
+
+
+def test_leader_imported_with_blenders_bvh_importer_is_mapped(scene, tf, fixture_dir):
+    """Blender's own BVH importer + the editable mapping table give the core's joints."""
+    import fixtures
+    from topoformer_blender import scene as tscene
+
+    a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]
+    bpy.ops.import_anim.bvh(filepath=str(a), global_scale=0.01, update_scene_fps=True)
+    arm = bpy.context.view_layer.objects.active
+    assert arm.type == "ARMATURE"
+    arm.topoformer.layout = "kinect15"
+    with pytest.raises(ValueError, match="bone mapping|no bones named"):
+        tscene.joint_sources(arm)
+    bpy.context.scene.topoformer.leader = arm
+    bpy.ops.topoformer.mapping_autofill()
+    rows = {item.joint: item for item in arm.topoformer.mapping}
+    assert set(rows) == set(tf.layout("kinect15")["joints"])
+    for joint, bone in fixtures.BVH_MAPPING.items():  # the user edits the table
+        rows[joint].bone = bone
+    want = np.asarray(tf.read_bvh_pair(str(a), str(b))["leader"])
+    frames = np.arange(want.shape[0])
+    # Blender's importer keys BVH frame i at scene frame i + 1.
+    (got,) = tscene.sample_joints(bpy.context, [arm], frames + 1)
+    err = np.linalg.norm(got - want, axis=-1).max()
+    assert err < TOL, f"max joint error {err * 1000:.3f} mm"

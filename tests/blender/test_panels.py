@@ -1,0 +1,79 @@
+"""The sidebar panels draw without errors (with a recording stand-in for ``UILayout``)."""
+
+import bpy
+
+
+class Recorder:
+    """Records UILayout calls; every container call returns another recorder."""
+
+    def __init__(self, log):
+        self.log = log
+        self.enabled = True
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.log.append((name, args, kwargs))
+            if name in {"row", "column", "box", "split"}:
+                return Recorder(self.log)
+            return None
+
+        return call
+
+
+class FakePanel:
+    def __init__(self):
+        self.log = []
+        self.layout = Recorder(self.log)
+
+
+def _draw(cls):
+    panel = FakePanel()
+    cls.draw(panel, bpy.context)
+    return panel.log
+
+
+def _props_drawn(log):
+    return {args[1] for name, args, _ in log if name == "prop" and len(args) > 1}
+
+
+def test_main_panel_draws_every_setting(scene, fixture_dir):
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    log = _draw(bpy.types.TOPOFORMER_PT_main)
+    drawn = _props_drawn(log)
+    assert {
+        "leader",
+        "checkpoint",
+        "action",
+        "use_scene_range",
+        "show_interpenetrations",
+    } <= drawn
+    assert {"frame_start", "frame_end", "layout"} <= drawn
+    ops = {args[0] for name, args, _ in log if name == "operator"}
+    assert "topoformer.predict_reaction" in ops
+
+
+def test_mapping_panel_draws_the_table(scene, fixture_dir):
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    assert bpy.types.TOPOFORMER_PT_mapping.poll(bpy.context)
+    log = _draw(bpy.types.TOPOFORMER_PT_mapping)
+    assert any(name == "template_list" for name, _, _ in log)
+    ops = {args[0] for name, args, _ in log if name == "operator"}
+    assert {"topoformer.mapping_autofill", "topoformer.mapping_clear"} <= ops
+
+
+def test_action_enum_without_checkpoint_is_explicit(scene, tmp_path):
+    props = bpy.context.scene.topoformer
+    props.checkpoint = str(tmp_path / "missing.safetensors")
+    from topoformer_blender import properties
+
+    items = properties._action_items(props, bpy.context)
+    assert items == [("NONE", "(no checkpoint)", "The checkpoint could not be loaded")]
+
+
+def test_action_enum_lists_checkpoint_labels(scene, checkpoint, tf):
+    props = bpy.context.scene.topoformer
+    props.checkpoint = checkpoint
+    from topoformer_blender import properties
+
+    items = properties._action_items(props, bpy.context)
+    assert [i[0] for i in items] == list(tf.Model(checkpoint).labels)

@@ -1,0 +1,198 @@
+"""Predict Reaction: equals the CLI / module prediction, new action, reports, undo."""
+
+import json
+import os
+import shutil
+import subprocess
+
+import bpy
+import numpy as np
+import pytest
+from conftest import ROOT, world_heads
+from topoformer_blender import compat
+
+
+def _label(tf, checkpoint):
+    return next(iter(tf.Model(checkpoint).labels))
+
+
+def _sample_scene(tf):
+    from topoformer_blender import io_import
+
+    data = tf.synthetic_sample()
+    io_import.add_interaction(bpy.context, data, fmt="synthetic")
+    return data
+
+
+def _cli():
+    for cand in (
+        os.environ.get("TOPOFORMER_CLI"),
+        ROOT / "target" / "release" / "topoformer",
+        ROOT / "target" / "debug" / "topoformer",
+        shutil.which("topoformer"),
+    ):
+        if cand and os.path.isfile(cand):
+            return str(cand)
+    return None
+
+
+def test_predict_equals_module_and_keeps_user_actions(scene, tf, checkpoint):
+    data = _sample_scene(tf)
+    model = tf.Model(checkpoint)
+    if str(model.layout) != str(data["layout"]):
+        pytest.skip(
+            f"shipped checkpoint is {model.layout}, the sample {data['layout']}"
+        )
+    label = _label(tf, checkpoint)
+    follower = bpy.data.objects["Follower"]
+    user_action = follower.animation_data.action
+    res = bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label)
+    assert res == {"FINISHED"}
+    new_action = follower.animation_data.action
+    assert new_action != user_action
+    assert user_action.name in bpy.data.actions and user_action.use_fake_user
+    assert new_action["topoformer_action"] == label
+    assert follower.topoformer.predicted
+    want = np.asarray(model.predict(np.asarray(data["leader"], np.float32), label))
+    names = list(tf.layout(str(data["layout"]))["joints"])
+    frames = np.arange(want.shape[0])
+    pick = np.unique(np.linspace(0, len(frames) - 1, 6).round().astype(int))
+    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
+    err = np.linalg.norm(got - want[pick], axis=-1).max()
+    assert err < 1e-3, f"{err * 1000:.3f} mm"
+    status = bpy.context.scene.topoformer.status
+    assert "Predicted" in status and " s" in status
+
+
+def test_predict_equals_cli(scene, tf, checkpoint, tmp_path):
+    cli = _cli()
+    if cli is None:
+        pytest.skip(
+            "topoformer CLI binary not built (cargo build --release -p topoformer-cli)"
+        )
+    data = tf.synthetic_sample()
+    src = tmp_path / "sample.json"
+    tf.write_interaction(str(src), data)
+    label = _label(tf, checkpoint)
+    out = tmp_path / "cli.json"
+    proc = subprocess.run(
+        [
+            cli,
+            "predict",
+            str(src),
+            "--checkpoint",
+            checkpoint,
+            "--action",
+            label,
+            "-o",
+            str(out),
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    cli_pred = np.asarray(tf.read(str(out))["follower"])
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(src))
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    follower = bpy.data.objects["Follower"]
+    names = list(tf.layout(str(data["layout"]))["joints"])
+    pick = np.unique(np.linspace(0, cli_pred.shape[0] - 1, 6).round().astype(int))
+    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
+    err = np.linalg.norm(got - cli_pred[pick], axis=-1).max()
+    assert err < 1e-3, f"{err * 1000:.3f} mm"
+
+
+def test_predict_without_follower_creates_one(scene, tf, checkpoint, fixture_dir):
+    _sample_scene(tf)
+    leader = bpy.data.objects["Leader"]
+    for child in list(bpy.data.objects["Follower"].children):
+        bpy.data.objects.remove(child)
+    bpy.data.objects.remove(bpy.data.objects["Follower"])
+    leader.topoformer.partner = None
+    label = _label(tf, checkpoint)
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    follower = leader.topoformer.partner
+    assert follower is not None and follower.type == "ARMATURE"
+    assert len([c for c in follower.children if c.type == "MESH"]) > 0
+
+
+def test_mismatched_checkpoint_is_a_report(scene, tf, checkpoint, fixture_dir):
+    model = tf.Model(checkpoint)
+    other = next(
+        f
+        for f in ("expi", "chi3d", "sbu")
+        if tf.read(str(fixture_dir[f]))["layout"] != model.layout
+    )
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir[other]))
+    with pytest.raises(RuntimeError) as err:
+        bpy.ops.topoformer.predict_reaction(
+            checkpoint=checkpoint, action=_label(tf, checkpoint)
+        )
+    assert "Predict Reaction failed" in str(err.value)
+    assert "layout" in str(err.value) and "Traceback" not in str(err.value)
+
+
+def test_unknown_action_is_a_report(scene, tf, checkpoint):
+    _sample_scene(tf)
+    with pytest.raises(RuntimeError, match="not in the checkpoint"):
+        bpy.ops.topoformer.predict_reaction(
+            checkpoint=checkpoint, action="no-such-class"
+        )
+
+
+def test_bad_checkpoint_file_is_a_report(scene, tf, tmp_path, fixture_dir):
+    """Runs without a trained model: garbage or missing checkpoints are reported."""
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a checkpoint")
+    for path in (str(bad), str(tmp_path / "missing.safetensors")):
+        before = {a.name for a in bpy.data.actions}
+        with pytest.raises(RuntimeError) as err:
+            bpy.ops.topoformer.predict_reaction(checkpoint=path, action="x")
+        msg = str(err.value)
+        assert "Predict Reaction failed" in msg and "Traceback" not in msg
+        assert {a.name for a in bpy.data.actions} == before
+
+
+def test_predict_is_one_undo_step(scene, tf):
+    """Blender only builds an undo stack with a UI: in background mode `ed.undo` cannot run
+    (its poll fails). What makes one undo step restore the scene is checked instead: the
+    operator is registered with UNDO (Blender pushes one step per call), and it only adds
+    data-blocks and re-assigns the follower's action, keeping the old one (fake user)."""
+    op = bpy.types.TOPOFORMER_OT_predict_reaction
+    assert {"REGISTER", "UNDO"} <= set(op.bl_options)
+    assert not bpy.ops.ed.undo.poll(), (
+        "undo works headless here: replace this test by a real undo"
+    )
+
+
+def test_write_and_read_scene_interaction(scene, tf, fixture_dir, tmp_path):
+    """predict.py's output writer gives back the scene's motion through the core."""
+    from topoformer_blender import headless
+
+    path = fixture_dir["interchange"]
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(path))
+    out = tmp_path / "scene.json"
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    headless.write_scene_interaction(bpy.context, leader, follower, out)
+    back, src = tf.read(str(out)), tf.read(str(path))
+    for key in ("leader", "follower"):
+        assert np.abs(np.asarray(back[key]) - np.asarray(src[key])).max() < 1e-3
+    assert json.loads(out.read_text())["format"] == "topoformer-interaction"
+    assert compat.assigned_action(leader) is not None
+
+
+def test_frame_rate_mismatch_is_a_report(scene, tf, checkpoint):
+    _sample_scene(tf)
+    model = tf.Model(checkpoint)
+    sc = bpy.context.scene
+    sc.render.fps, sc.render.fps_base = round(model.fps * 2), 1.0
+    with pytest.raises(RuntimeError, match="fps"):
+        bpy.ops.topoformer.predict_reaction(
+            checkpoint=checkpoint, action=_label(tf, checkpoint)
+        )

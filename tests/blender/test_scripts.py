@@ -1,0 +1,104 @@
+"""Headless scripts: --help, render.py writes a non-blank image and an MP4, export.py a GLB,
+predict.py a prediction + .blend (with the checkpoint)."""
+
+import bpy
+import numpy as np
+import pytest
+from conftest import run_script
+
+SCRIPTS = ["predict.py", "render.py", "export.py"]
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_help(script):
+    proc = run_script(script, "--help", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (
+        "usage:" in proc.stdout
+        and "--input" in proc.stdout
+        and "--sample" in proc.stdout
+    )
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_args_after_double_dash(script):
+    """As under `blender -b -P script.py -- ARGS`: only the args after `--` are parsed."""
+    proc = run_script(script, "--not-mine", "--", "--help", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "usage:" in proc.stdout
+
+
+def test_bad_input_is_a_message(tmp_path):
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("nope\n1,2\n", encoding="utf-8")
+    proc = run_script(
+        "export.py", "--input", str(bad), "--output", str(tmp_path / "x.glb")
+    )
+    assert proc.returncode != 0
+    assert "bad.tsv" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _image_stats(path):
+    img = bpy.data.images.load(str(path))
+    w, h = img.size
+    px = np.empty(w * h * 4, dtype=np.float32)
+    img.pixels.foreach_get(px)
+    bpy.data.images.remove(img)
+    rgb = px.reshape(h, w, 4)[..., :3]
+    return w, h, rgb
+
+
+def test_render_writes_a_non_blank_image_and_video(tf, tmp_path, fixture_dir):
+    out = tmp_path / "render"
+    proc = run_script(
+        "render.py", "--input", str(fixture_dir["overlap"]), "--output", str(out),
+        "--resolution", "96x72", "--samples", "2", "--max-frames", "4", "--sheet", "4",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    frames = sorted((out / "frames").glob("frame_*.png"))
+    assert len(frames) == 4
+    w, h, rgb = _image_stats(out / "contact_sheet.png")
+    assert w > 96 * 3 and h >= 72
+    assert rgb.std() > 0.02, "contact sheet is blank"
+    # Limbs are drawn: some pixels are strongly coloured (not grey floor/background).
+    sat = rgb.max(axis=-1) - rgb.min(axis=-1)
+    assert (sat > 0.25).mean() > 0.001
+    assert "video:" in proc.stdout
+    if "skipped" not in proc.stdout:
+        assert (out / "interaction.mp4").stat().st_size > 1000
+
+
+def test_export_script_writes_glb(tf, tmp_path, fixture_dir):
+    out = tmp_path / "x.glb"
+    proc = run_script(
+        "export.py", "--input", str(fixture_dir["sbu"]), "--output", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert out.read_bytes()[:4] == b"glTF"
+
+
+def test_predict_script(tf, checkpoint, tmp_path):
+    labels = list(tf.Model(checkpoint).labels)
+    out = tmp_path / "pred"
+    proc = run_script(
+        "predict.py", "--sample", "--action", labels[0], "--checkpoint", checkpoint,
+        "--output", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = tf.read(str(out / "prediction.json"))
+    model = tf.Model(checkpoint)
+    want = np.asarray(
+        model.predict(np.asarray(tf.synthetic_sample()["leader"]), labels[0])
+    )
+    assert np.abs(np.asarray(data["follower"]) - want).max() < 1e-3
+    assert (out / "prediction.blend").stat().st_size > 10_000
+
+
+def test_script_argv():
+    from topoformer_blender import headless
+
+    assert headless.script_argv(
+        ["/opt/blender", "-b", "-P", "x.py", "--", "--sample"]
+    ) == ["--sample"]
+    assert headless.script_argv(["/opt/blender/blender", "-b", "-P", "x.py"]) == []
+    assert headless.script_argv(["scripts/x.py", "--sample"]) == ["--sample"]

@@ -1,0 +1,177 @@
+"""glTF export: validator-clean GLBs (0 errors, 0 warnings) with the documented content."""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from gltf_utils import accessor, read_glb
+
+
+@pytest.fixture(scope="module")
+def sample(tf):
+    return tf.synthetic_sample()
+
+
+@pytest.fixture(scope="module")
+def noisy(sample):
+    rng = np.random.default_rng(0)
+    pred = dict(sample)
+    pred["follower"] = (
+        sample["follower"] + rng.normal(0, 0.3, sample["follower"].shape)
+    ).astype(np.float32)
+    return pred
+
+
+def validate(validator, path) -> str:
+    res = subprocess.run(
+        [*validator, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert res.returncode == 0, f"glTF-Validator: {res.stdout}{res.stderr}"
+    assert " 0 errors, 0 warnings" in res.stdout, res.stdout
+    return res.stdout
+
+
+def test_export_is_valid_and_complete(tf, validator, noisy, tmp_path):
+    flags = tf.interpenetration_flags("kinect15", noisy["leader"], noisy["follower"])[
+        "flags"
+    ]
+    assert flags.any()
+    path = tmp_path / "out.glb"
+    tf.export_gltf(path, noisy, flags=flags, aif=0.25)
+    validate(validator, path)
+
+    doc, binary = read_glb(path)
+    names = [n.get("name") for n in doc["nodes"]]
+    assert "leader" in names and "follower" in names
+    assert len(doc["skins"]) == 2
+    joints = len(tf.layout("kinect15")["joints"])
+    assert all(len(s["joints"]) == joints for s in doc["skins"])
+    assert doc["extensionsUsed"] == ["KHR_animation_pointer"]
+    assert "extensionsRequired" not in doc
+    # One material per chain and person.
+    mats = [m["name"] for m in doc["materials"]]
+    for person in ("leader", "follower"):
+        for chain in tf.CHAIN_NAMES:
+            assert f"{person}_{chain}" in mats
+    # One buffer view per kind.
+    kinds = [v["name"] for v in doc["bufferViews"]]
+    assert len(kinds) == len(set(kinds))
+
+    extras = doc["extras"]["topoformer"]
+    assert extras["layout"] == "kinect15" and extras["aif"] == pytest.approx(0.25)
+    assert len(extras["flags"]) == flags.shape[0]
+    for t, pairs in enumerate(extras["flags"]):
+        assert sorted(map(tuple, pairs)) == sorted(
+            map(tuple, np.argwhere(flags[t]).tolist())
+        )
+
+    # Times at the source frame rate; colour channels are STEP and follow limb_flags.
+    anim = doc["animations"][0]
+    limb = tf.limb_flags("kinect15", flags)
+    seen = 0
+    for ch in anim["channels"]:
+        sampler = anim["samplers"][ch["sampler"]]
+        times = accessor(doc, binary, sampler["input"])[:, 0]
+        np.testing.assert_allclose(
+            times, np.arange(len(times)) / noisy["fps"], rtol=1e-6
+        )
+        if ch["target"]["path"] != "pointer":
+            continue
+        assert sampler["interpolation"] == "STEP"
+        pointer = ch["target"]["extensions"]["KHR_animation_pointer"]["pointer"]
+        m = int(pointer.split("/")[2])
+        assert pointer == f"/materials/{m}/pbrMetallicRoughness/baseColorFactor"
+        person, chain = doc["materials"][m]["name"].split("_", 1)
+        expected = limb[person][:, tf.CHAIN_NAMES.index(chain)]
+        colors = accessor(doc, binary, sampler["output"])
+        red = (colors[:, 0] > 0.9) & (colors[:, 1] < 0.1)
+        np.testing.assert_array_equal(red, expected)
+        base = doc["materials"][m]["pbrMetallicRoughness"]["baseColorFactor"]
+        np.testing.assert_allclose(
+            colors[~expected], np.tile(base, ((~expected).sum(), 1))
+        )
+        seen += 1
+    assert seen == 12
+
+
+@pytest.mark.parametrize("layout", ["expi", "chi3d"])
+def test_other_layouts_validate(tf, validator, tmp_path, layout):
+    from test_rig import random_motion
+
+    a = random_motion(tf, layout, 30, seed=4)
+    b = random_motion(tf, layout, 30, seed=5) + np.float32(1.0)
+    it = {
+        "layout": layout,
+        "fps": 25.0,
+        "action": "x",
+        "source": "test",
+        "leader": a,
+        "follower": b,
+    }
+    flags = tf.interpenetration_flags(layout, a, b)["flags"]
+    path = tmp_path / f"{layout}.glb"
+    tf.export_gltf(path, it, flags=flags)
+    validate(validator, path)
+    tf.export_gltf(tmp_path / "noflags.glb", it)
+    validate(validator, tmp_path / "noflags.glb")
+    doc, _ = read_glb(tmp_path / "noflags.glb")
+    assert "extensionsUsed" not in doc and "flags" not in doc["extras"]["topoformer"]
+
+
+def test_cli_export_matches_module(tf, cli, validator, sample, noisy, tmp_path):
+    pred, gt = tmp_path / "pred.json", tmp_path / "gt.json"
+    tf.write_interaction(pred, noisy)
+    tf.write_interaction(gt, sample)
+    out = tmp_path / "cli.glb"
+    res = run_cli(cli, "export-gltf", pred, "-o", out, "--ground-truth", gt)
+    assert res.returncode == 0, res.stderr
+    validate(validator, out)
+    a = tf.aif(
+        "kinect15",
+        noisy["leader"],
+        noisy["follower"],
+        sample["leader"],
+        sample["follower"],
+    )
+    mine = tmp_path / "py.glb"
+    tf.export_gltf(mine, noisy, flags=a["flags"], aif=a["mean"])
+    doc_cli, bin_cli = read_glb(out)
+    doc_py, bin_py = read_glb(mine)
+    assert doc_cli["extras"]["topoformer"]["aif"] == pytest.approx(a["mean"], rel=1e-6)
+    assert (
+        doc_cli["extras"]["topoformer"]["flags"]
+        == doc_py["extras"]["topoformer"]["flags"]
+    )
+    assert bin_cli == bin_py
+    # Without ground truth the CLI colours the ground-truth-free flags.
+    out2 = tmp_path / "cli_free.glb"
+    res = run_cli(cli, "export-gltf", pred, "-o", out2)
+    assert res.returncode == 0, res.stderr
+    free = tf.interpenetration_flags("kinect15", noisy["leader"], noisy["follower"])[
+        "flags"
+    ]
+    doc2, _ = read_glb(out2)
+    assert sum(len(p) for p in doc2["extras"]["topoformer"]["flags"]) == free.sum()
+
+
+def test_export_errors(tf, cli, sample, tmp_path):
+    with pytest.raises(OSError, match="no_such_dir"):
+        tf.export_gltf(tmp_path / "no_such_dir" / "x.glb", sample)
+    with pytest.raises(tf.TopoformerError, match="flags must be"):
+        tf.export_gltf(
+            tmp_path / "x.glb", sample, flags=np.zeros((3, 6, 6), dtype=bool)
+        )
+    with pytest.raises(tf.TopoformerError, match="limb radius"):
+        tf.export_gltf(tmp_path / "x.glb", sample, limb_radius=-1.0)
+    assert not list(tmp_path.glob("*.glb")) and not list(tmp_path.glob(".*tmp*"))
+    res = run_cli(
+        cli, "export-gltf", tmp_path / "missing.json", "-o", tmp_path / "y.glb"
+    )
+    assert res.returncode != 0 and "missing.json" in res.stderr

@@ -1,0 +1,108 @@
+"""Blender (``bpy``) checks: its glTF importer reads our GLB with both armatures, the right
+bone count and the motion to 1 mm; an armature built from ``rest_armature`` and posed with
+``pose_basis`` reproduces the joints to 1 mm (Blender's own evaluation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip(
+    "bpy", reason="the bpy module (Blender as a Python module) is needed"
+)
+
+from test_rig import random_motion
+
+
+def _fresh_scene(fps: int):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.fps = fps
+    scene.render.fps_base = 1.0
+    return scene
+
+
+def _heads(obj, names) -> np.ndarray:
+    mw = obj.matrix_world
+    return np.array([tuple(mw @ obj.pose.bones[n].head) for n in names])
+
+
+@pytest.mark.parametrize("case", ["synthetic", "chi3d_random"])
+def test_blender_imports_our_glb(tf, tmp_path, case):
+    if case == "synthetic":
+        it = tf.synthetic_sample()
+        flags = tf.interpenetration_flags(it["layout"], it["leader"], it["follower"])[
+            "flags"
+        ]
+    else:
+        # Random poses, bone lengths varying +-30 % per frame.
+        a = random_motion(tf, "chi3d", 40, seed=8)
+        b = random_motion(tf, "chi3d", 40, seed=9)
+        it = {
+            "layout": "chi3d",
+            "fps": 25.0,
+            "action": "",
+            "source": "t",
+            "leader": a,
+            "follower": b,
+        }
+        flags = tf.interpenetration_flags("chi3d", a, b)["flags"]
+    path = tmp_path / "x.glb"
+    tf.export_gltf(path, it, flags=flags)
+    names = tf.layout(it["layout"])["joints"]
+    frames = it["leader"].shape[0]
+
+    scene = _fresh_scene(int(it["fps"]))
+    result = bpy.ops.import_scene.gltf(filepath=str(path))
+    assert result == {"FINISHED"}
+    arms = {o.name: o for o in bpy.data.objects if o.type == "ARMATURE"}
+    assert set(arms) == {"leader", "follower"}
+    for role, obj in arms.items():
+        assert len(obj.data.bones) == len(names)
+        assert obj.animation_data is not None and obj.animation_data.action is not None
+    worst = 0.0
+    for frame in sorted({0, 1, frames // 3, frames // 2, frames - 1}):
+        scene.frame_set(frame)
+        for role, obj in arms.items():
+            err = np.abs(_heads(obj, names) - it[role][frame]).max()
+            worst = max(worst, err)
+    assert worst < 1e-3, f"joint positions differ by {worst * 1000:.3f} mm"
+
+
+def test_armature_from_rest_and_pose_basis(tf):
+    m = random_motion(tf, "kinect15", 12, seed=21)
+    rest = tf.rest_armature("kinect15", m)
+    basis = tf.pose_basis("kinect15", m)
+    _fresh_scene(15)
+    arm = bpy.data.armatures.new("rig")
+    obj = bpy.data.objects.new("rig", arm)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    bones = []
+    for j, name in enumerate(rest["names"]):
+        eb = arm.edit_bones.new(name)
+        eb.head = rest["heads"][j].tolist()
+        eb.tail = rest["tails"][j].tolist()
+        eb.roll = float(rest["rolls"][j])
+        bones.append(eb)
+    for j, p in enumerate(rest["parents"]):
+        if p is not None:
+            bones[j].parent = bones[p]
+            bones[j].use_connect = False
+    bpy.ops.object.mode_set(mode="OBJECT")
+    # Blender computes the same rest matrices as the core.
+    for j, name in enumerate(rest["names"]):
+        np.testing.assert_allclose(
+            np.array(arm.bones[name].matrix_local), rest["matrices"][j], atol=1e-4
+        )
+    worst = 0.0
+    for t in range(m.shape[0]):
+        for j, name in enumerate(rest["names"]):
+            pb = obj.pose.bones[name]
+            pb.rotation_mode = "QUATERNION"
+            pb.location = basis["location"][t, j].tolist()
+            pb.rotation_quaternion = basis["rotation"][t, j].tolist()
+        bpy.context.view_layer.update()
+        worst = max(worst, np.abs(_heads(obj, rest["names"]) - m[t]).max())
+    assert worst < 1e-3, f"pose-bone heads differ by {worst * 1000:.3f} mm"
