@@ -1,17 +1,18 @@
-#!/usr/bin/env python3
 """Times a vectorised NumPy GLI against the Rust kernel in one run, on the same data.
 
 The Rust example ``rust/core/examples/gli_bench.rs`` generates the seeded synthetic
 ExPI-layout sequence (10,000 frames by default), times the batched 6 x 6 cross-person
 kernel (f32 and f64, one thread) and dumps the sequence and its f32 result. This script then
 times two NumPy implementations of the same per-segment-pair formula on that very data
-(float32, batches of ~100 frames, one thread):
+(float32, batches of 25-200 frames, one thread):
 
 - ``levitt``: the paper's four-arcsine formula (appendix A.1), 225 segment pairs per frame;
 - ``atan2``: the formulation the Rust kernel uses (signed area of the spherical
   quadrilateral, unit vectors shared between segment pairs, one arctan2 per pair);
 
-checks both against the Rust result and prints frames/s and the Rust / best-NumPy ratio.
+checks both against the Rust result and prints frames per second of thread CPU time (and of
+wall-clock time) and the Rust / best-NumPy ratio. CPU time is the primary figure because the
+build machine is shared; both sides are timed the same way (best of ``--reps``).
 
     .venv/bin/python scripts/bench_gli_numpy.py [--frames 10000] [--batch 100] [--reps 10]
 """
@@ -30,15 +31,15 @@ for _var in (
 ):
     os.environ[_var] = "1"
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -97,55 +98,88 @@ class Pairs:
         self.count = len(col)
 
 
-def _dot(u, v):
-    return np.einsum("...k,...k->...", u, v)
+def _soa(x):
+    """[B, J, 3] -> three contiguous [J, B] coordinate arrays (gathers along J are rows)."""
+    t = np.ascontiguousarray(x.transpose(2, 1, 0))
+    return t[0], t[1], t[2]
+
+
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _unit(x, y, z):
+    n = np.sqrt(x * x + y * y + z * z)
+    inv = np.divide(1.0, n, out=np.zeros_like(n), where=n > 0)
+    return x * inv, y * inv, z * inv
 
 
 def gli_levitt(a, b, pairs: Pairs):
-    """Appendix A.1: Ω = Σ arcsin(n_i · n_j), signed by (r_cd × r_ab) · r_ac; / 4π."""
-    pa, pb = a[:, pairs.ia0], a[:, pairs.ia1]
-    pc, pd = b[:, pairs.ib0], b[:, pairs.ib1]
-    r_ac, r_ad, r_bc, r_bd = pc - pa, pd - pa, pc - pb, pd - pb
+    """Appendix A.1: Ω = Σ arcsin(n_i · n_j), signed by (r_cd × r_ab) · r_ac; / 4π.
 
-    def unit(v):
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
-        return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+    Structure of arrays: every quantity is a [225, B] float32 array per coordinate.
+    """
+    ax, ay, az = _soa(a)
+    bx, by, bz = _soa(b)
+    pa = ax[pairs.ia0], ay[pairs.ia0], az[pairs.ia0]
+    pb = ax[pairs.ia1], ay[pairs.ia1], az[pairs.ia1]
+    pc = bx[pairs.ib0], by[pairs.ib0], bz[pairs.ib0]
+    pd = bx[pairs.ib1], by[pairs.ib1], bz[pairs.ib1]
+    r_ac = [c - a_ for c, a_ in zip(pc, pa, strict=True)]
+    r_ad = [d - a_ for d, a_ in zip(pd, pa, strict=True)]
+    r_bc = [c - b_ for c, b_ in zip(pc, pb, strict=True)]
+    r_bd = [d - b_ for d, b_ in zip(pd, pb, strict=True)]
+    na = _unit(*_cross(*r_ac, *r_ad))
+    nb = _unit(*_cross(*r_ad, *r_bd))
+    nc = _unit(*_cross(*r_bd, *r_bc))
+    nd = _unit(*_cross(*r_bc, *r_ac))
 
-    na = unit(np.cross(r_ac, r_ad))
-    nb = unit(np.cross(r_ad, r_bd))
-    nc = unit(np.cross(r_bd, r_bc))
-    nd = unit(np.cross(r_bc, r_ac))
-    omega = (
-        np.arcsin(np.clip(_dot(na, nb), -1, 1))
-        + np.arcsin(np.clip(_dot(nb, nc), -1, 1))
-        + np.arcsin(np.clip(_dot(nc, nd), -1, 1))
-        + np.arcsin(np.clip(_dot(nd, na), -1, 1))
+    def asin_dot(u, v):
+        return np.arcsin(np.clip(u[0] * v[0] + u[1] * v[1] + u[2] * v[2], -1.0, 1.0))
+
+    omega = asin_dot(na, nb) + asin_dot(nb, nc) + asin_dot(nc, nd) + asin_dot(nd, na)
+    # (r_cd × r_ab) · r_ac = (r_ac × r_ad) · r_ab: reuse the first cross product.
+    n_ac_ad = _cross(*r_ac, *r_ad)
+    orient = (
+        n_ac_ad[0] * (pb[0] - pa[0])
+        + n_ac_ad[1] * (pb[1] - pa[1])
+        + n_ac_ad[2] * (pb[2] - pa[2])
     )
-    sign = np.sign(_dot(np.cross(pd - pc, pb - pa), r_ac))
-    w = (omega * sign).astype(np.float32) * np.float32(1.0 / (4.0 * np.pi))
-    return w @ pairs.reduce
+    w = np.copysign(omega, orient) * (orient != 0) * np.float32(1.0 / (4.0 * np.pi))
+    return (pairs.reduce.T @ w).T
 
 
 def gli_atan2(a, b, pairs: Pairs):
     """The Rust kernel's formula: two Van Oosterom-Strackee triangles, one arctan2."""
-    diff = b[:, None, :, :] - a[:, :, None, :]  # [B, Ja, Jb, 3]
-    r2 = _dot(diff, diff)
-    inv = np.zeros_like(r2)
-    np.divide(1.0, np.sqrt(r2), out=inv, where=r2 > 0)
-    u = diff * inv[..., None]
-    u1 = u[:, pairs.ia0, pairs.ib0]
-    u2 = u[:, pairs.ia0, pairs.ib1]
-    u3 = u[:, pairs.ia1, pairs.ib1]
-    u4 = u[:, pairs.ia1, pairs.ib0]
-    d13 = _dot(u1, u3)
-    e1 = 1.0 + _dot(u1, u2) + d13 + _dot(u2, u3)
-    e2 = 1.0 + d13 + _dot(u1, u4) + _dot(u3, u4)
-    n1 = _dot(u1, np.cross(u2, u3))
-    n2 = _dot(u1, np.cross(u3, u4))
+    ax, ay, az = _soa(a)
+    bx, by, bz = _soa(b)
+    # Unit vectors for every joint pair: [Ja, Jb, B] per coordinate, shared by segment pairs.
+    ux, uy, uz = _unit(
+        bx[None, :, :] - ax[:, None, :],
+        by[None, :, :] - ay[:, None, :],
+        bz[None, :, :] - az[:, None, :],
+    )
+
+    def gather(i, j):
+        return ux[i, j], uy[i, j], uz[i, j]
+
+    u1 = gather(pairs.ia0, pairs.ib0)
+    u2 = gather(pairs.ia0, pairs.ib1)
+    u3 = gather(pairs.ia1, pairs.ib1)
+    u4 = gather(pairs.ia1, pairs.ib0)
+
+    def dot(u, v):
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+    d13 = dot(u1, u3)
+    e1 = 1.0 + dot(u1, u2) + d13 + dot(u2, u3)
+    e2 = 1.0 + d13 + dot(u1, u4) + dot(u3, u4)
+    n1 = dot(u1, _cross(*u2, *u3))
+    n2 = dot(u1, _cross(*u3, *u4))
     y = n1 * e2 + n2 * e1
     x = e1 * e2 - n1 * n2
-    w = np.where(y == 0, np.float32(0), np.arctan2(y, x))
-    return (w * np.float32(-0.5 / np.pi)).astype(np.float32) @ pairs.reduce
+    w = np.arctan2(y, x) * (y != 0) * np.float32(-0.5 / np.pi)
+    return (pairs.reduce.T @ w).T
 
 
 def run_batched(fn, a, b, pairs, batch):
@@ -156,19 +190,26 @@ def run_batched(fn, a, b, pairs, batch):
 
 
 def best_time(fn, reps):
+    """Best wall time and best thread CPU time of `reps` runs (seconds)."""
     fn()  # warm-up
-    best = float("inf")
+    best_wall = best_cpu = float("inf")
     for _ in range(reps):
+        cpu = time.thread_time()
         start = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+        best_wall = min(best_wall, time.perf_counter() - start)
+        best_cpu = min(best_cpu, time.thread_time() - cpu)
+    return best_wall, best_cpu
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=10_000)
-    ap.add_argument("--batch", type=int, default=100)
+    ap.add_argument(
+        "--batch",
+        default="25,50,100,200",
+        help="comma-separated NumPy batch sizes (frames); each is timed, the best counts",
+    )
     ap.add_argument(
         "--reps", type=int, default=10, help="timed repetitions (best kept)"
     )
@@ -211,35 +252,56 @@ def main():
         )
 
     pairs = Pairs(meta["chains"])
-    results = {}
+    batches = [int(x) for x in args.batch.split(",")]
+    results = []
     for name, fn in (("levitt", gli_levitt), ("atan2", gli_atan2)):
-        out = run_batched(fn, a, b, pairs, args.batch)
-        err = float(np.max(np.abs(out - rust_gli)))
-        t = best_time(lambda fn=fn: run_batched(fn, a, b, pairs, args.batch), args.reps)
-        results[name] = {
-            "seconds": t,
-            "frames_per_s": args.frames / t,
-            "max_abs_diff_vs_rust": err,
-        }
+        err = float(np.max(np.abs(run_batched(fn, a, b, pairs, 100) - rust_gli)))
+        for batch in batches:
+            wall, cpu = best_time(
+                lambda fn=fn, batch=batch: run_batched(fn, a, b, pairs, batch),
+                args.reps,
+            )
+            results.append(
+                {
+                    "formula": name,
+                    "batch": batch,
+                    "wall_seconds": wall,
+                    "cpu_seconds": cpu,
+                    "frames_per_s": args.frames / wall,
+                    "frames_per_cpu_s": args.frames / cpu,
+                    "max_abs_diff_vs_rust": err,
+                }
+            )
 
-    best_np = max(r["frames_per_s"] for r in results.values())
-    ratio = rust["f32_frames_per_s"] / best_np
+    best = max(results, key=lambda r: r["frames_per_cpu_s"])
+    ratio = rust["f32_frames_per_cpu_s"] / best["frames_per_cpu_s"]
+    ratio_wall = rust["f32_frames_per_s"] / max(r["frames_per_s"] for r in results)
     print(
         f"data: {args.frames} frames, ExPI layout, {pairs.count} segment pairs per frame"
     )
     print(
-        f"rust ({rust['backend']}, 1 thread): f32 {rust['f32_frames_per_s']:,.0f} frames/s, "
-        f"f64 {rust['f64_frames_per_s']:,.0f} frames/s"
+        "figures: frames per second of thread CPU time (wall-clock in brackets), best of reps"
     )
-    for name, r in results.items():
+    print(
+        f"rust {rust['backend']}, 1 thread: f32 {rust['f32_frames_per_cpu_s']:,.0f} "
+        f"({rust['f32_frames_per_s']:,.0f}), f64 {rust['f64_frames_per_cpu_s']:,.0f} "
+        f"({rust['f64_frames_per_s']:,.0f})"
+    )
+    for r in results:
         print(
-            f"numpy {name:6s} (float32, batch {args.batch}, 1 thread): "
-            f"{r['frames_per_s']:,.0f} frames/s, max |numpy - rust| = "
-            f"{r['max_abs_diff_vs_rust']:.2e}"
+            f"numpy {r['formula']:6s} float32, batch {r['batch']:4d}, 1 thread: "
+            f"{r['frames_per_cpu_s']:>9,.0f} ({r['frames_per_s']:>9,.0f})   "
+            f"max |numpy - rust| = {r['max_abs_diff_vs_rust']:.2e}"
         )
-    print(f"ratio rust f32 / best numpy: {ratio:.1f}x")
+    print(
+        f"best numpy: {best['formula']} batch {best['batch']}, "
+        f"{best['frames_per_cpu_s']:,.0f} frames per CPU second"
+    )
+    print(f"ratio rust f32 / best numpy: {ratio:.1f}x (wall-clock: {ratio_wall:.1f}x)")
     if args.json:
-        print(json.dumps({"rust": rust, "numpy": results, "ratio": ratio}))
+        print(
+            json.dumps({"rust": rust, "numpy": results, "best": best, "ratio": ratio})
+        )
 
 
 if __name__ == "__main__":

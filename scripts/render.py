@@ -121,6 +121,26 @@ def setup_stage(bpy, context, people):
     return cam
 
 
+def key_frames(frames, flagged, count):
+    """Up to ``count`` rendered frames for the sheet: evenly spaced, with up to half of them
+    replaced by the first frame of each run of flagged frames, in frame order."""
+    count = max(1, min(count, len(frames)))
+    even = [
+        frames[round(i * (len(frames) - 1) / max(1, count - 1))] for i in range(count)
+    ]
+    rendered_flagged = [f for f in frames if f in flagged]
+    starts = [
+        f
+        for i, f in enumerate(rendered_flagged)
+        if i == 0 or rendered_flagged[i - 1] != frames[frames.index(f) - 1]
+    ]
+    chosen = starts[: count // 2] if count > 1 else starts[:1]
+    rest = [f for f in even if f not in chosen]
+    # Keep the evenly spaced frames farthest from a chosen flagged frame.
+    rest.sort(key=lambda f: -min((abs(f - c) for c in chosen), default=0))
+    return sorted(chosen + rest[: count - len(chosen)])
+
+
 def compose_sheet(bpy, pngs, columns, path):
     """Tile PNG renders into one image with numpy on Blender's pixel buffers."""
     tiles = []
@@ -237,9 +257,22 @@ def main(argv=None) -> int:
     if missing:
         raise SystemExit(f"render wrote no {missing[0]}")
     print(f"frames: {out / 'frames'} ({len(pngs)} PNG)")
-    k = max(1, min(args.sheet, len(pngs)))
-    picks = [pngs[round(i * (len(pngs) - 1) / max(1, k - 1))] for i in range(k)]
-    sheet = compose_sheet(bpy, picks, args.sheet_columns, out / "contact_sheet.png")
+    flagged = set()
+    for obj in people:
+        for mat in scene.person_materials(obj):
+            keyed = scene.flagged_frames(mat)
+            if keyed is not None:
+                flagged.update(int(f) for f in keyed)
+    picks = key_frames(frames, flagged, args.sheet)
+    print(
+        f"contact sheet frames: {picks} (flagged among rendered: {sorted(flagged & set(frames))})"
+    )
+    sheet = compose_sheet(
+        bpy,
+        [pngs[frames.index(f)] for f in picks],
+        args.sheet_columns,
+        out / "contact_sheet.png",
+    )
     print(f"contact sheet: {sheet}")
     if not args.no_video:
         fps = sc.render.fps / sc.render.fps_base / step

@@ -198,8 +198,9 @@ def export_gltf(
     flags (and ``aif``) in ``extras.topoformer``. Atomic write."""
 
 def default_checkpoint() -> str:
-    """The shipped checkpoint: ``$TOPOFORMER_CHECKPOINT`` if set, else the first
-    ``*.safetensors`` in ``checkpoints/`` next to the installed module. ``OSError`` if none."""
+    """The default checkpoint: ``$TOPOFORMER_CHECKPOINT`` if set; else the first
+    ``*.safetensors`` in ``checkpoints/`` inside the installed package; else, for a build from
+    a source checkout, the first in that checkout's ``models/``. ``OSError`` if none."""
 
 def has_model() -> bool:
     """Whether this build includes the model (built with the cargo feature ``model``)."""

@@ -76,21 +76,12 @@ def test_predict_equals_cli(scene, tf, checkpoint, tmp_path):
     label = _label(tf, checkpoint)
     out = tmp_path / "cli.json"
     proc = subprocess.run(
-        [
-            cli,
-            "predict",
-            str(src),
-            "--checkpoint",
-            checkpoint,
-            "--action",
-            label,
-            "-o",
-            str(out),
-        ],
+        [cli, "predict", "--checkpoint", checkpoint, "--input", str(src), "--action", label,
+         "-o", str(out)],
         check=False,
         capture_output=True,
         text=True,
-    )
+    )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     cli_pred = np.asarray(tf.read(str(out))["follower"])
     bpy.ops.import_scene.topoformer_interaction(filepath=str(src))
@@ -196,3 +187,37 @@ def test_frame_rate_mismatch_is_a_report(scene, tf, checkpoint):
         bpy.ops.topoformer.predict_reaction(
             checkpoint=checkpoint, action=_label(tf, checkpoint)
         )
+
+
+def test_update_person_keeps_the_users_action_and_data(scene, tf, fixture_dir):
+    """What Predict Reaction does to an existing follower, without a model: a NEW action;
+    the old action and (if the rest differs) the old armature data survive (fake users)."""
+    from topoformer_blender import scene as tscene
+
+    path = fixture_dir["interchange"]
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(path))
+    follower = bpy.data.objects["Follower"]
+    old_action, old_data = follower.animation_data.action, follower.data
+    data = tf.read(str(path))
+    new_motion = np.asarray(data["follower"], np.float32) * np.float32(
+        1.1
+    )  # other rest
+    action = tscene.update_person(
+        bpy.context, follower, "kinect15", new_motion, 1, "New"
+    )
+    assert follower.animation_data.action == action and action != old_action
+    assert old_action.name in bpy.data.actions and old_action.use_fake_user
+    assert follower.data != old_data and old_data.use_fake_user
+    assert old_data.name in bpy.data.armatures
+    names = list(tf.layout("kinect15")["joints"])
+    pick = np.array([0, 10, new_motion.shape[0] - 1])
+    got = world_heads(follower, names, 1 + pick)
+    assert np.linalg.norm(got - new_motion[pick], axis=-1).max() < 1e-3
+    # Same rest again: the armature data is reused, only a new action is added.
+    data_now = follower.data
+    again = tscene.update_person(
+        bpy.context, follower, "kinect15", new_motion, 1, "Again"
+    )
+    assert follower.data == data_now and again != action and action.use_fake_user
+    limbs = [c for c in follower.children if c.type == "MESH"]
+    assert len(limbs) == len(tf.layout("kinect15")["bones"])

@@ -102,3 +102,18 @@ def test_script_argv():
     ) == ["--sample"]
     assert headless.script_argv(["/opt/blender/blender", "-b", "-P", "x.py"]) == []
     assert headless.script_argv(["scripts/x.py", "--sample"]) == ["--sample"]
+
+
+def test_contact_sheet_includes_flagged_frames():
+    import sys
+
+    from conftest import ROOT
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import render
+
+    frames = list(range(1, 31))
+    assert render.key_frames(frames, set(), 4) == [1, 11, 20, 30]
+    picked = render.key_frames(frames, {7, 8, 9, 20}, 4)
+    assert len(picked) == 4 and {7, 20} <= set(picked)
+    assert render.key_frames([5], {5}, 8) == [5]

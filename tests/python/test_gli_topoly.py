@@ -1,10 +1,11 @@
 """The Rust GLI against an independent implementation, PyPI ``topoly`` (``topoly.gln``).
 
 The Rust side runs through the test-only example ``rust/core/examples/gli_json.rs`` (built
-once per session with cargo), so this test does not need the ``topoformer`` Python module.
-topoly is approximate for nearly coplanar segment pairs, so values are compared within 1e-3
-and, wherever the two differ by more than that, a numerical Gauss-Legendre double integral
-of eq. 1 of the paper arbitrates: it must agree with the Rust value to 1e-6.
+once per session with ``cargo build --release``, the profile ``scripts/test.sh`` uses), so
+this test does not need the ``topoformer`` Python module. topoly is approximate for nearly
+coplanar segment pairs, so values are compared within 1e-3; every pair where the two differ
+by more than 1e-4 is also integrated numerically (Gauss-Legendre double integral of eq. 1 of
+the paper), which must agree with the Rust value to 1e-6 and arbitrates beyond 1e-3.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def rust_gli():
         [
             cargo,
             "build",
+            "--release",
             "-q",
             "-p",
             "topoformer-core",

@@ -1,17 +1,18 @@
 //! Times the batched 6 × 6 cross-person GLI kernel on the seeded synthetic ExPI-layout
 //! sequence and prints one JSON object. `scripts/bench_gli_numpy.py` runs it so that the Rust
-//! and NumPy figures come from the same run (and, with `--dump`, the same data).
+//! and NumPy figures come from the same run (and, with `--dump`, the same data). Reports the
+//! best wall time and the best thread CPU time of `--reps` runs (the machine may be shared).
 //!
 //! ```text
 //! cargo run --release -p topoformer-core --example gli_bench -- \
 //!     [--frames 10000] [--reps 20] [--backend auto|portable|avx2|avx512] [--dump DIR]
 //! ```
-//! `--dump DIR` writes `leader.f32`, `follower.f32` (`[frames, 18, 3]` little-endian f32)
+//! `--dump DIR` writes `leader.f32`, `follower.f32` (`[frames, 18, 3]` little-endian f32),
 //! `gli_f32.f32` (the kernel's `[frames, 6, 6]` f32 result) and `meta.json` (frames, joints,
 //! the six ExPI chains) into DIR.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use topoformer_core::gli::{synthetic, Backend, GliPlan};
@@ -58,19 +59,38 @@ fn parse() -> Res<Opts> {
     Ok(o)
 }
 
-/// Best (minimum) wall time of `reps` runs, in seconds.
-fn best_time(reps: usize, mut f: impl FnMut() -> Res<()>) -> Res<f64> {
-    f()?; // warm-up
-    let mut best = f64::INFINITY;
-    for _ in 0..reps {
-        let start = Instant::now();
-        f()?;
-        best = best.min(start.elapsed().as_secs_f64());
+/// CPU time of the calling thread, in seconds.
+fn thread_cpu_time() -> Res<f64> {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec and CLOCK_THREAD_CPUTIME_ID is supported by
+    // Linux; clock_gettime writes only into `ts`.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Err("clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed".into());
     }
-    Ok(best)
+    Ok(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
 }
 
-fn write_f32(path: PathBuf, data: &[f32]) -> Res<()> {
+/// Best (minimum) wall time and best thread CPU time of `reps` runs, in seconds.
+fn best_time(reps: usize, mut f: impl FnMut() -> Res<()>) -> Res<(f64, f64)> {
+    f()?; // warm-up
+    let mut best_wall = f64::INFINITY;
+    let mut best_cpu = f64::INFINITY;
+    for _ in 0..reps {
+        let cpu = thread_cpu_time()?;
+        let start = Instant::now();
+        f()?;
+        best_wall = best_wall.min(start.elapsed().as_secs_f64());
+        best_cpu = best_cpu.min(thread_cpu_time()? - cpu);
+    }
+    Ok((best_wall, best_cpu))
+}
+
+/// Writes little-endian f32 values atomically (temporary file, then rename).
+fn write_f32(path: &Path, data: &[f32]) -> Res<()> {
     let tmp = path.with_extension("tmp");
     let mut file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
     for v in data {
@@ -78,7 +98,7 @@ fn write_f32(path: PathBuf, data: &[f32]) -> Res<()> {
     }
     file.flush()?;
     drop(file);
-    std::fs::rename(&tmp, &path)?;
+    std::fs::rename(&tmp, path)?;
     Ok(())
 }
 
@@ -103,25 +123,31 @@ fn main() -> Res<()> {
     })?;
     if let Some(dir) = &o.dump {
         std::fs::create_dir_all(dir)?;
-        write_f32(dir.join("leader.f32"), &a32)?;
-        write_f32(dir.join("follower.f32"), &b32)?;
-        write_f32(dir.join("gli_f32.f32"), &out32)?;
+        write_f32(&dir.join("leader.f32"), &a32)?;
+        write_f32(&dir.join("follower.f32"), &b32)?;
+        write_f32(&dir.join("gli_f32.f32"), &out32)?;
         let meta = serde_json::json!({
             "frames": o.frames,
             "joints": EXPI.joint_count(),
             "chains": EXPI.chains,
         });
-        std::fs::write(dir.join("meta.json"), meta.to_string())?;
+        let tmp = dir.join("meta.json.tmp");
+        std::fs::write(&tmp, meta.to_string())?;
+        std::fs::rename(&tmp, dir.join("meta.json"))?;
     }
-    println!(
-        "{{\"backend\":\"{}\",\"frames\":{},\"segment_pairs_per_frame\":{},\"f32_seconds\":{:e},\"f32_frames_per_s\":{:.1},\"f64_seconds\":{:e},\"f64_frames_per_s\":{:.1}}}",
-        o.backend.resolve().name(),
-        o.frames,
-        plan.segment_pairs(),
-        t32,
-        o.frames as f64 / t32,
-        t64,
-        o.frames as f64 / t64,
-    );
+    let report = serde_json::json!({
+        "backend": o.backend.resolve().name(),
+        "frames": o.frames,
+        "segment_pairs_per_frame": plan.segment_pairs(),
+        "f32_wall_seconds": t32.0,
+        "f32_cpu_seconds": t32.1,
+        "f32_frames_per_s": o.frames as f64 / t32.0,
+        "f32_frames_per_cpu_s": o.frames as f64 / t32.1,
+        "f64_wall_seconds": t64.0,
+        "f64_cpu_seconds": t64.1,
+        "f64_frames_per_s": o.frames as f64 / t64.0,
+        "f64_frames_per_cpu_s": o.frames as f64 / t64.1,
+    });
+    println!("{report}");
     Ok(())
 }

@@ -12,9 +12,11 @@ use topoformer_core::gli::{gli_polylines, segment_pair};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
+type Chain = Vec<[f64; 3]>;
+
 #[derive(serde::Deserialize)]
 struct Input {
-    pairs: Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>)>,
+    pairs: Vec<(Chain, Chain)>,
 }
 
 fn levitt(p: &[[f64; 3]], q: &[[f64; 3]]) -> f64 {

@@ -11,9 +11,9 @@
 pub mod datasets;
 pub mod error;
 pub mod features;
-pub mod metrics;
 pub mod gli;
 pub mod interaction;
+pub mod metrics;
 pub mod rig;
 pub mod skeleton;
 

@@ -96,11 +96,52 @@ pub struct PoseBasis {
     pub rotation: Array3<f32>,
 }
 
-/// Per-frame pose: world rotation of each bone and the joint positions it came from.
+/// Per-frame pose: the world rotation of each bone.
 #[derive(Debug, Clone)]
 pub struct Pose {
-    /// `[T][J]` world rotations (relative to the rest pose, whose node rotations are identity).
-    pub world: Vec<Vec<Quat>>,
+    joints: usize,
+    /// `T · J` world rotations, frame-major (relative to the rest pose, whose node rotations
+    /// are identity).
+    world: Vec<Quat>,
+}
+
+impl Pose {
+    /// World rotation of bone `j` at frame `t`.
+    pub fn world(&self, t: usize, j: usize) -> Quat {
+        self.world[t * self.joints + j]
+    }
+
+    /// The world rotations of frame `t`, `[J]`.
+    pub fn frame(&self, t: usize) -> &[Quat] {
+        &self.world[t * self.joints..(t + 1) * self.joints]
+    }
+
+    pub fn frames(&self) -> usize {
+        self.world.len() / self.joints.max(1)
+    }
+}
+
+/// A `[T, J, 3]` motion as one contiguous slice (copied only when not already contiguous).
+struct Flat<'a> {
+    data: std::borrow::Cow<'a, [f32]>,
+    joints: usize,
+}
+
+impl<'a> Flat<'a> {
+    fn new<'b: 'a>(motion: &'a ArrayView3<'b, f32>) -> Self {
+        let joints = motion.shape()[1];
+        let data = match motion.as_slice() {
+            Some(s) => std::borrow::Cow::Borrowed(s),
+            None => std::borrow::Cow::Owned(motion.iter().copied().collect()),
+        };
+        Flat { data, joints }
+    }
+
+    #[inline]
+    fn at(&self, t: usize, j: usize) -> Vec3 {
+        let i = (t * self.joints + j) * 3;
+        Vec3::new(self.data[i], self.data[i + 1], self.data[i + 2])
+    }
 }
 
 fn first_children(layout: &Layout) -> Vec<Option<usize>> {
@@ -120,16 +161,12 @@ fn order(layout: &Layout) -> Vec<usize> {
     order
 }
 
-#[inline]
-fn joint(motion: &ArrayView3<f32>, t: usize, j: usize) -> Vec3 {
-    Vec3::new(motion[[t, j, 0]], motion[[t, j, 1]], motion[[t, j, 2]])
-}
-
 /// Computes the rest pose of `motion` (`[T, J, 3]`, metres) for `layout`.
 pub fn rest_pose(layout: &Layout, motion: ArrayView3<f32>) -> Result<RestPose> {
     check_motion(motion, layout.joint_count(), "motion")?;
     let n = layout.joint_count();
     let frames = motion.shape()[0];
+    let flat = Flat::new(&motion);
     let parents = layout.parents();
     let first_child = first_children(layout);
     let order = order(layout);
@@ -138,7 +175,7 @@ pub fn rest_pose(layout: &Layout, motion: ArrayView3<f32>) -> Result<RestPose> {
     let mut seg_len = vec![0.0f64; n]; // indexed by child joint
     for t in 0..frames {
         for &(p, c) in layout.bones {
-            seg_len[c] += (joint(&motion, t, c) - joint(&motion, t, p)).length() as f64;
+            seg_len[c] += (flat.at(t, c) - flat.at(t, p)).length() as f64;
         }
     }
     let seg_len: Vec<f32> = seg_len.iter().map(|s| (s / frames as f64) as f32).collect();
@@ -149,7 +186,7 @@ pub fn rest_pose(layout: &Layout, motion: ArrayView3<f32>) -> Result<RestPose> {
         let inherited = parents[j].map(|p| directions[p]).unwrap_or(Vec3::Z);
         match first_child[j] {
             Some(c) => {
-                let v = joint(&motion, 0, c) - joint(&motion, 0, j);
+                let v = flat.at(0, c) - flat.at(0, j);
                 directions[j] = if v.length() > DEGENERATE {
                     v.normalize()
                 } else {
@@ -165,9 +202,9 @@ pub fn rest_pose(layout: &Layout, motion: ArrayView3<f32>) -> Result<RestPose> {
     }
 
     let mut heads = vec![Vec3::ZERO; n];
-    heads[layout.root] = joint(&motion, 0, layout.root);
+    heads[layout.root] = flat.at(0, layout.root);
     for &(p, c) in layout.bones {
-        let v = joint(&motion, 0, c) - joint(&motion, 0, p);
+        let v = flat.at(0, c) - flat.at(0, p);
         let dir = if v.length() > DEGENERATE {
             v.normalize()
         } else {
@@ -205,127 +242,227 @@ fn check_rest(layout: &Layout, rest: &RestPose) -> Result<()> {
     Ok(())
 }
 
-/// World rotation of every bone at every frame.
-pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<Pose> {
-    check_motion(motion, layout.joint_count(), "motion")?;
-    check_rest(layout, rest)?;
-    let n = layout.joint_count();
-    let frames = motion.shape()[0];
-    let mut world = Vec::with_capacity(frames);
-    for t in 0..frames {
-        let mut w = vec![Quat::IDENTITY; n];
-        for &j in &rest.order {
-            let parent_rot = rest.parents[j].map(|p| w[p]).unwrap_or(Quat::IDENTITY);
-            w[j] = match rest.first_child[j] {
-                Some(c) => {
-                    let v = joint(&motion, t, c) - joint(&motion, t, j);
-                    if v.length() > DEGENERATE {
-                        let carried = parent_rot * rest.directions[j];
-                        (Quat::from_rotation_arc(carried.normalize(), v.normalize()) * parent_rot)
-                            .normalize()
-                    } else {
-                        parent_rot
-                    }
+/// World rotations `w` `[J]` of frame `t`.
+#[inline]
+fn world_frame(rest: &RestPose, flat: &Flat, t: usize, w: &mut [Quat]) {
+    for &j in &rest.order {
+        let parent_rot = rest.parents[j].map(|p| w[p]).unwrap_or(Quat::IDENTITY);
+        w[j] = match rest.first_child[j] {
+            Some(c) => {
+                let v = flat.at(t, c) - flat.at(t, j);
+                let len = v.length();
+                if len > DEGENERATE {
+                    let carried = (parent_rot * rest.directions[j]).normalize();
+                    (Quat::from_rotation_arc(carried, v / len) * parent_rot).normalize()
+                } else {
+                    parent_rot
                 }
-                None => parent_rot,
-            };
-        }
-        world.push(w);
+            }
+            None => parent_rot,
+        };
     }
-    Ok(Pose { world })
 }
 
-/// Flips quaternion signs so consecutive frames lie in the same hemisphere (smooth
-/// interpolation in glTF viewers and Blender F-curves).
-fn continuous(prev: Option<Quat>, q: Quat) -> Quat {
-    match prev {
-        Some(p) if p.dot(q) < 0.0 => -q,
-        _ => q,
+fn check_inputs(layout: &Layout, rest: &RestPose, motion: &ArrayView3<f32>) -> Result<()> {
+    check_motion(motion.view(), layout.joint_count(), "motion")?;
+    check_rest(layout, rest)
+}
+
+/// World rotation of every bone at every frame.
+pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<Pose> {
+    check_inputs(layout, rest, &motion)?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let flat = Flat::new(&motion);
+    let mut world = vec![Quat::IDENTITY; frames * n];
+    par_frames(&mut world, n, |t, w| world_frame(rest, &flat, t, w));
+    Ok(Pose { joints: n, world })
+}
+
+/// Frames per thread below which the work stays on the calling thread.
+const FRAMES_PER_THREAD: usize = 2048;
+
+/// Runs `f(frame, items)` over every frame of `out` (`width` items per frame), splitting the
+/// frames over the available cores for long motions. Frames are independent.
+fn par_frames<T: Send>(out: &mut [T], width: usize, f: impl Fn(usize, &mut [T]) + Sync) {
+    if width == 0 {
+        return;
     }
+    let frames = out.len() / width;
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(8)
+        .min(frames / FRAMES_PER_THREAD)
+        .max(1);
+    if threads == 1 {
+        for (t, items) in out.chunks_exact_mut(width).enumerate() {
+            f(t, items);
+        }
+        return;
+    }
+    let per = frames.div_ceil(threads);
+    std::thread::scope(|scope| {
+        for (k, block) in out.chunks_mut(per * width).enumerate() {
+            let f = &f;
+            scope.spawn(move || {
+                for (i, items) in block.chunks_exact_mut(width).enumerate() {
+                    f(k * per + i, items);
+                }
+            });
+        }
+    });
 }
 
 /// glTF local TRS of each node per frame.
 pub fn local_trs(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<LocalTrs> {
-    let pose = pose(layout, rest, motion)?;
+    check_inputs(layout, rest, &motion)?;
     let n = layout.joint_count();
     let frames = motion.shape()[0];
-    let mut translation = Array3::<f32>::zeros((frames, n, 3));
-    let mut rotation = Array3::<f32>::zeros((frames, n, 4));
-    let mut prev: Vec<Option<Quat>> = vec![None; n];
-    for (t, w) in pose.world.iter().enumerate() {
-        for j in 0..n {
-            let (tr, q) = match rest.parents[j] {
-                None => (joint(&motion, t, j), w[j]),
+    let flat = Flat::new(&motion);
+    let mut local = vec![(Vec3::ZERO, Quat::IDENTITY); frames * n];
+    par_frames(&mut local, n, |t, out| {
+        let mut w = vec![Quat::IDENTITY; n];
+        world_frame(rest, &flat, t, &mut w);
+        for (j, slot) in out.iter_mut().enumerate() {
+            *slot = match rest.parents[j] {
+                None => (flat.at(t, j), w[j]),
                 Some(p) => {
                     let inv = w[p].conjugate();
                     (
-                        inv * (joint(&motion, t, j) - joint(&motion, t, p)),
+                        inv * (flat.at(t, j) - flat.at(t, p)),
                         (inv * w[j]).normalize(),
                     )
                 }
             };
-            let q = continuous(prev[j], q);
-            prev[j] = Some(q);
-            translation
-                .slice_mut(ndarray::s![t, j, ..])
-                .assign(&ndarray::arr1(&tr.to_array()));
-            rotation
-                .slice_mut(ndarray::s![t, j, ..])
-                .assign(&ndarray::arr1(&q.to_array()));
         }
+    });
+    let mut tr_out = Vec::with_capacity(frames * n * 3);
+    let mut rot_out = Vec::with_capacity(frames * n * 4);
+    for (i, &(tr, q)) in local.iter().enumerate() {
+        // Same hemisphere as this joint's (already corrected) quaternion of the previous frame.
+        let q = if i >= n {
+            let p = &rot_out[(i - n) * 4..(i - n) * 4 + 4];
+            if p[0] * q.x + p[1] * q.y + p[2] * q.z + p[3] * q.w < 0.0 {
+                -q
+            } else {
+                q
+            }
+        } else {
+            q
+        };
+        tr_out.extend_from_slice(&tr.to_array());
+        rot_out.extend_from_slice(&q.to_array());
     }
+    let translation =
+        Array3::from_shape_vec((frames, n, 3), tr_out).map_err(|e| Error::Shape(e.to_string()))?;
+    let rotation =
+        Array3::from_shape_vec((frames, n, 4), rot_out).map_err(|e| Error::Shape(e.to_string()))?;
     Ok(LocalTrs {
         translation,
         rotation,
     })
 }
 
-/// Blender's pose-bone basis per frame for an armature built from `rest`.
-pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<PoseBasis> {
-    let pose = pose(layout, rest, motion)?;
-    let n = layout.joint_count();
-    let frames = motion.shape()[0];
-    let rest_m = rest.matrices();
-    // parent_rest⁻¹ · rest, constant over the motion (root: the rest matrix itself).
-    let rel: Vec<Affine3A> = (0..n)
-        .map(|j| match rest.parents[j] {
-            None => rest_m[j],
-            Some(p) => rest_m[p].inverse() * rest_m[j],
-        })
-        .collect();
-    let rest_rot: Vec<Quat> = rest_m
-        .iter()
-        .map(|m| Quat::from_mat3a(&m.matrix3).normalize())
-        .collect();
-    let mut location = Array3::<f32>::zeros((frames, n, 3));
-    let mut rotation = Array3::<f32>::zeros((frames, n, 4));
-    let mut prev: Vec<Option<Quat>> = vec![None; n];
-    let mut posed = vec![Affine3A::IDENTITY; n];
-    for (t, w) in pose.world.iter().enumerate() {
-        for &j in &rest.order {
-            // Target armature-space pose matrix: rotation W_j · rest rotation, head at p_j.
-            let target = Affine3A::from_rotation_translation(
-                (w[j] * rest_rot[j]).normalize(),
-                joint(&motion, t, j),
-            );
-            let base = match rest.parents[j] {
-                None => rel[j],
-                Some(p) => posed[p] * rel[j],
-            };
-            let basis = base.inverse() * target;
-            let q = continuous(prev[j], Quat::from_mat3a(&basis.matrix3).normalize());
-            prev[j] = Some(q);
-            let loc = Vec3::from(basis.translation);
-            for k in 0..3 {
-                location[[t, j, k]] = loc[k];
-            }
-            rotation[[t, j, 0]] = q.w;
-            rotation[[t, j, 1]] = q.x;
-            rotation[[t, j, 2]] = q.y;
-            rotation[[t, j, 3]] = q.z;
-            posed[j] = base * Affine3A::from_rotation_translation(q, loc);
+/// A rigid transform as rotation + translation.
+#[derive(Debug, Clone, Copy)]
+struct Rigid {
+    q: Quat,
+    t: Vec3,
+}
+
+impl Rigid {
+    const IDENTITY: Rigid = Rigid {
+        q: Quat::IDENTITY,
+        t: Vec3::ZERO,
+    };
+
+    #[inline]
+    fn mul(self, o: Rigid) -> Rigid {
+        Rigid {
+            q: self.q * o.q,
+            t: self.t + self.q * o.t,
         }
     }
+
+    #[inline]
+    fn inverse(self) -> Rigid {
+        let qi = self.q.conjugate();
+        Rigid {
+            q: qi,
+            t: -(qi * self.t),
+        }
+    }
+}
+
+/// Blender's pose-bone basis per frame for an armature built from `rest`.
+pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<PoseBasis> {
+    check_inputs(layout, rest, &motion)?;
+    let n = layout.joint_count();
+    let frames = motion.shape()[0];
+    let rest_rigid: Vec<Rigid> = rest
+        .heads
+        .iter()
+        .zip(&rest.directions)
+        .map(|(&h, &d)| Rigid {
+            q: Quat::from_mat3(&blender_bone_matrix(d)).normalize(),
+            t: h,
+        })
+        .collect();
+    // parent_rest⁻¹ · rest, constant over the motion (root: the rest matrix itself).
+    let rel: Vec<Rigid> = (0..n)
+        .map(|j| match rest.parents[j] {
+            None => rest_rigid[j],
+            Some(p) => rest_rigid[p].inverse().mul(rest_rigid[j]),
+        })
+        .collect();
+    let flat = Flat::new(&motion);
+    let mut basis = vec![Rigid::IDENTITY; frames * n];
+    par_frames(&mut basis, n, |t, out| {
+        let mut w = vec![Quat::IDENTITY; n];
+        world_frame(rest, &flat, t, &mut w);
+        let mut posed = vec![Rigid::IDENTITY; n];
+        for &j in &rest.order {
+            // Target armature-space pose: rotation W_j · rest rotation, head at p_j.
+            let target = Rigid {
+                q: w[j] * rest_rigid[j].q,
+                t: flat.at(t, j),
+            };
+            let base = match rest.parents[j] {
+                None => rel[j],
+                Some(p) => posed[p].mul(rel[j]),
+            };
+            // basis = base⁻¹ · target.
+            let qi = base.q.conjugate();
+            out[j] = Rigid {
+                q: (qi * target.q).normalize(),
+                t: qi * (target.t - base.t),
+            };
+            posed[j] = target;
+        }
+    });
+    let mut loc_out = Vec::with_capacity(frames * n * 3);
+    let mut rot_out: Vec<f32> = Vec::with_capacity(frames * n * 4);
+    for (i, b) in basis.iter().enumerate() {
+        let q = b.q;
+        // Same hemisphere as this joint's (already corrected) quaternion of the previous frame.
+        let q = if i >= n {
+            let p = &rot_out[(i - n) * 4..(i - n) * 4 + 4];
+            if p[0] * q.w + p[1] * q.x + p[2] * q.y + p[3] * q.z < 0.0 {
+                -q
+            } else {
+                q
+            }
+        } else {
+            q
+        };
+        loc_out.extend_from_slice(&b.t.to_array());
+        rot_out.extend_from_slice(&[q.w, q.x, q.y, q.z]);
+    }
+    let location =
+        Array3::from_shape_vec((frames, n, 3), loc_out).map_err(|e| Error::Shape(e.to_string()))?;
+    let rotation =
+        Array3::from_shape_vec((frames, n, 4), rot_out).map_err(|e| Error::Shape(e.to_string()))?;
     Ok(PoseBasis { location, rotation })
 }
 
@@ -466,6 +603,10 @@ mod tests {
     use super::*;
     use crate::skeleton::LayoutId;
 
+    fn joint(motion: &ArrayView3<f32>, t: usize, j: usize) -> Vec3 {
+        Vec3::new(motion[[t, j, 0]], motion[[t, j, 1]], motion[[t, j, 2]])
+    }
+
     /// Small deterministic generator (xorshift64*), so tests need no extra crates.
     struct Rng(u64);
     impl Rng {
@@ -537,6 +678,28 @@ mod tests {
     }
 
     #[test]
+    fn long_motions_use_threads_and_stay_exact_and_continuous() {
+        let layout = LayoutId::Kinect15.layout();
+        let frames = 3 * FRAMES_PER_THREAD + 17;
+        let motion = random_motion(layout, frames, 42);
+        let rest = rest_pose(layout, motion.view()).unwrap();
+        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        let fk = forward_kinematics(layout, &rest, &trs).unwrap();
+        assert!(max_distance(fk.view(), motion.view()) < 1e-5);
+        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        let bfk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
+        assert!(max_distance(bfk.view(), motion.view()) < 1e-5);
+        for rot in [&trs.rotation, &basis.rotation] {
+            for t in 1..frames {
+                for j in 0..layout.joint_count() {
+                    let dot: f32 = (0..4).map(|k| rot[[t, j, k]] * rot[[t - 1, j, k]]).sum();
+                    assert!(dot >= 0.0, "sign flip at frame {t}, joint {j}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn bones_point_at_their_first_child() {
         let layout = LayoutId::Kinect15.layout();
         let motion = random_motion(layout, 50, 3);
@@ -544,7 +707,7 @@ mod tests {
         let p = pose(layout, &rest, motion.view()).unwrap();
         for t in 0..50 {
             for j in 0..layout.joint_count() {
-                let dir = p.world[t][j] * rest.directions[j];
+                let dir = p.world(t, j) * rest.directions[j];
                 match rest.first_child[j] {
                     Some(c) => {
                         let v =
@@ -553,7 +716,7 @@ mod tests {
                     }
                     None => {
                         let parent = rest.parents[j].unwrap();
-                        assert!((p.world[t][j].dot(p.world[t][parent]).abs() - 1.0).abs() < 1e-6);
+                        assert!((p.world(t, j).dot(p.world(t, parent)).abs() - 1.0).abs() < 1e-6);
                     }
                 }
             }

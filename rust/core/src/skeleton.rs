@@ -280,12 +280,12 @@ pub static CHI3D: Layout = Layout {
     ],
     root: 0,
     chains: [
-        &[10, 9, 8, 7, 0],  // torso: head → neck → thorax → spine → pelvis
-        &[4, 0, 1],         // pelvis: lhip → pelvis → rhip
-        &[8, 11, 12, 13],   // left arm: thorax → lshoulder → lelbow → lwrist
-        &[8, 14, 15, 16],   // right arm
-        &[4, 5, 6, 18],     // left leg: lhip → lknee → lankle → lheel
-        &[1, 2, 3, 17],     // right leg
+        &[10, 9, 8, 7, 0], // torso: head → neck → thorax → spine → pelvis
+        &[4, 0, 1],        // pelvis: lhip → pelvis → rhip
+        &[8, 11, 12, 13],  // left arm: thorax → lshoulder → lelbow → lwrist
+        &[8, 14, 15, 16],  // right arm
+        &[4, 5, 6, 18],    // left leg: lhip → lknee → lankle → lheel
+        &[1, 2, 3, 17],    // right leg
     ],
     mirror: &[
         0, 4, 5, 6, 1, 2, 3, 7, 8, 9, 10, 14, 15, 16, 11, 12, 13, 18, 17,
@@ -334,12 +334,12 @@ pub static KINECT15: Layout = Layout {
     ],
     root: 2,
     chains: [
-        &[0, 1, 2],     // torso: head → neck → torso
-        &[9, 2, 12],    // pelvis: left hip → torso → right hip
-        &[1, 3, 4, 5],  // left arm: neck → shoulder → elbow → hand
-        &[1, 6, 7, 8],  // right arm
-        &[9, 10, 11],   // left leg: hip → knee → foot
-        &[12, 13, 14],  // right leg
+        &[0, 1, 2],    // torso: head → neck → torso
+        &[9, 2, 12],   // pelvis: left hip → torso → right hip
+        &[1, 3, 4, 5], // left arm: neck → shoulder → elbow → hand
+        &[1, 6, 7, 8], // right arm
+        &[9, 10, 11],  // left leg: hip → knee → foot
+        &[12, 13, 14], // right leg
     ],
     mirror: &[0, 1, 2, 6, 7, 8, 3, 4, 5, 12, 13, 14, 9, 10, 11],
     native_up: Axis::Y,
@@ -388,8 +388,12 @@ mod tests {
             }
             // Left and right chains mirror onto each other.
             for (l, r) in [(2, 3), (4, 5)] {
-                let mirrored: Vec<usize> = layout.chains[l].iter().map(|&j| layout.mirror[j]).collect();
-                assert_eq!(mirrored, layout.chains[r], "{id}: chains {l} and {r} mirror");
+                let mirrored: Vec<usize> =
+                    layout.chains[l].iter().map(|&j| layout.mirror[j]).collect();
+                assert_eq!(
+                    mirrored, layout.chains[r],
+                    "{id}: chains {l} and {r} mirror"
+                );
             }
             for (j, name) in layout.joints.iter().enumerate() {
                 assert_eq!(layout.joint_index(name), Some(j));

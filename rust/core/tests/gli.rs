@@ -9,7 +9,7 @@ use topoformer_core::gli::{
     synthetic::{random_walk_pair, SplitMix64},
     Backend, GliPlan,
 };
-use topoformer_core::skeleton::{LayoutId, CHAINS, INTRA_PAIRS, INTRA_PAIR_INDEX, EXPI};
+use topoformer_core::skeleton::{LayoutId, CHAINS, EXPI, INTRA_PAIRS, INTRA_PAIR_INDEX};
 
 type V = [f64; 3];
 
@@ -91,10 +91,18 @@ fn segment_distance(a: V, b: V, c: V, d: V) -> f64 {
     let steps = 200;
     for i in 0..=steps {
         let s = i as f64 / steps as f64;
-        let p = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2])];
+        let p = [
+            a[0] + s * (b[0] - a[0]),
+            a[1] + s * (b[1] - a[1]),
+            a[2] + s * (b[2] - a[2]),
+        ];
         for j in 0..=steps {
             let t = j as f64 / steps as f64;
-            let q = [c[0] + t * (d[0] - c[0]), c[1] + t * (d[1] - c[1]), c[2] + t * (d[2] - c[2])];
+            let q = [
+                c[0] + t * (d[0] - c[0]),
+                c[1] + t * (d[1] - c[1]),
+                c[2] + t * (d[2] - c[2]),
+            ];
             best = best.min(norm(sub(p, q)));
         }
     }
@@ -102,7 +110,11 @@ fn segment_distance(a: V, b: V, c: V, d: V) -> f64 {
 }
 
 fn random_point(rng: &mut SplitMix64, scale: f64) -> V {
-    [scale * rng.normal(), scale * rng.normal(), scale * rng.normal()]
+    [
+        scale * rng.normal(),
+        scale * rng.normal(),
+        scale * rng.normal(),
+    ]
 }
 
 fn circle(center: V, e1: V, e2: V, radius: f64, n: usize) -> Vec<V> {
@@ -134,14 +146,20 @@ fn hopf_link_is_plus_or_minus_one_with_the_sign_of_eq1() {
     // The sign is the one of eq. 1: the numerical double integral decides.
     let rule = gauss_legendre(24);
     let numeric = numeric_polylines(&p, &q, &rule);
-    assert!((numeric - g).abs() < 1e-3, "numeric {numeric} vs analytic {g}");
+    assert!(
+        (numeric - g).abs() < 1e-6,
+        "numeric {numeric} vs analytic {g}"
+    );
     // For this construction (circle in the xy plane, counter-clockwise seen from +z, threaded
     // by a circle in the xz plane through its centre) eq. 1 gives -1.
     assert!((g + 1.0).abs() < 1e-9, "expected -1, got {g}");
     // The reference formula agrees.
     let levitt: f64 = p
         .windows(2)
-        .flat_map(|s| q.windows(2).map(move |t| segment_pair(s[0], s[1], t[0], t[1])))
+        .flat_map(|s| {
+            q.windows(2)
+                .map(move |t| segment_pair(s[0], s[1], t[0], t[1]))
+        })
         .sum();
     assert!((levitt - g).abs() < 1e-9, "Levitt {levitt} vs stable {g}");
     // f32 too.
@@ -153,19 +171,29 @@ fn hopf_link_is_plus_or_minus_one_with_the_sign_of_eq1() {
 
 #[test]
 fn unlinked_rings_are_zero() {
-    // Far apart, and interleaved but not linked (one ring beside the other's rim).
     let p = circle([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 1.0, 24);
-    for center in [[5.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 0.0, 0.3]] {
-        let q = circle(center, [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 24);
-        let q = if center[2] != 0.0 {
-            // Parallel ring above: shift it so it does not thread the first.
-            circle(center, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.5, 24)
-        } else {
-            q
-        };
+    let x = [1.0, 0.0, 0.0];
+    let y = [0.0, 1.0, 0.0];
+    let z = [0.0, 0.0, 1.0];
+    let cases = [
+        ("far apart", circle([5.0, 0.0, 0.0], x, z, 1.0, 24)),
+        (
+            "side by side, perpendicular",
+            circle([2.5, 0.0, 0.0], x, z, 1.0, 24),
+        ),
+        ("stacked, parallel", circle([0.0, 0.0, 0.3], x, y, 0.5, 24)),
+        (
+            "tilted, inside the cylinder",
+            circle([0.0, 0.0, 0.5], x, [0.0, 0.6, 0.8], 0.4, 24),
+        ),
+    ];
+    for (name, q) in cases {
         let g = gli_polylines(&p, &q);
-        assert!(g.abs() < 1e-9, "unlinked rings at {center:?}: GLI = {g}");
+        assert!(g.abs() < 1e-9, "{name}: GLI = {g}");
     }
+    // Control: moving the perpendicular ring so that it threads the first links them.
+    let linked = gli_polylines(&p, &circle([0.9, 0.0, 0.0], x, z, 1.0, 24));
+    assert!((linked.abs() - 1.0).abs() < 1e-9, "threaded ring: {linked}");
 }
 
 fn mirror(p: &[V]) -> Vec<V> {
@@ -201,7 +229,10 @@ fn sign_flips_under_mirroring_and_reversal_and_is_symmetric_under_swap() {
         let swapped = gli_polylines(&q, &p);
         assert!((swapped - g).abs() < 1e-12, "swap: {swapped} vs {g}");
     }
-    assert!(nontrivial > 20, "too few non-trivial random pairs: {nontrivial}");
+    assert!(
+        nontrivial > 20,
+        "too few non-trivial random pairs: {nontrivial}"
+    );
 }
 
 #[test]
@@ -236,7 +267,10 @@ fn agrees_with_numerical_integration_of_eq1() {
         largest = largest.max(numeric.abs());
         checked += 1;
     }
-    assert!(largest > 0.02, "random pairs were all near zero (max {largest})");
+    assert!(
+        largest > 0.02,
+        "random pairs were all near zero (max {largest})"
+    );
 }
 
 #[test]
@@ -251,7 +285,10 @@ fn stable_and_levitt_formulas_agree_to_rounding() {
         );
         let s = segment_pair_stable(a, b, c, d);
         let l = segment_pair(a, b, c, d);
-        assert!((s - l).abs() < 1e-9, "{s} vs {l} for {a:?} {b:?} {c:?} {d:?}");
+        assert!(
+            (s - l).abs() < 1e-9,
+            "{s} vs {l} for {a:?} {b:?} {c:?} {d:?}"
+        );
     }
 }
 
@@ -260,15 +297,30 @@ fn crossing_segments_jump_by_one_half() {
     // Two perpendicular segments crossing in projection, separated by ±h along z: the GLI
     // tends to ∓1/2 and changes sign with h (the interpenetration signature).
     for h in [1e-3f64, 1e-6] {
-        let up = segment_pair_stable([-1.0, 0.0, h], [1.0, 0.0, h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]);
-        let down =
-            segment_pair_stable([-1.0, 0.0, -h], [1.0, 0.0, -h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]);
+        let up = segment_pair_stable(
+            [-1.0, 0.0, h],
+            [1.0, 0.0, h],
+            [0.0, -1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        );
+        let down = segment_pair_stable(
+            [-1.0, 0.0, -h],
+            [1.0, 0.0, -h],
+            [0.0, -1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        );
         assert!((up.abs() - 0.5).abs() < 2.0 * h, "h = {h}: {up}");
         assert!((up + down).abs() < 1e-12, "h = {h}: {up} vs {down}");
         let rule = gauss_legendre(200);
         if h > 1e-4 {
             // Resolvable by a fine rule at h = 1e-3 only roughly; the sign must match.
-            let numeric = numeric_pair([-1.0, 0.0, h], [1.0, 0.0, h], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0], &rule);
+            let numeric = numeric_pair(
+                [-1.0, 0.0, h],
+                [1.0, 0.0, h],
+                [0.0, -1.0, 0.0],
+                [0.0, 1.0, 0.0],
+                &rule,
+            );
             assert_eq!(numeric.signum(), up.signum(), "numeric {numeric} vs {up}");
         }
     }
@@ -282,15 +334,33 @@ fn degenerate_segments_are_finite_and_zero() {
     let cases: Vec<(&str, V, V, V, V)> = vec![
         ("touching at an endpoint", o, x, o, y),
         ("touching, end to start", o, x, x, [1.0, 1.0, 1.0]),
-        ("collinear, disjoint", o, x, [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]),
-        ("collinear, overlapping", o, [2.0, 0.0, 0.0], x, [3.0, 0.0, 0.0]),
+        (
+            "collinear, disjoint",
+            o,
+            x,
+            [2.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0],
+        ),
+        (
+            "collinear, overlapping",
+            o,
+            [2.0, 0.0, 0.0],
+            x,
+            [3.0, 0.0, 0.0],
+        ),
         ("identical", o, x, o, x),
         ("reversed identical", o, x, x, o),
         ("zero-length first", o, o, y, [0.0, 1.0, 1.0]),
         ("zero-length second", o, x, y, y),
         ("both zero-length", o, o, y, y),
         ("same point", o, o, o, o),
-        ("coplanar, crossing", [-1.0, 0.0, 0.0], x, [0.0, -1.0, 0.0], y),
+        (
+            "coplanar, crossing",
+            [-1.0, 0.0, 0.0],
+            x,
+            [0.0, -1.0, 0.0],
+            y,
+        ),
         ("coplanar, apart", o, x, [0.0, 1.0, 0.0], [1.0, 2.0, 0.0]),
         ("T-junction", [-1.0, 0.0, 0.0], x, o, [0.0, 0.0, 1.0]),
     ];
@@ -300,7 +370,12 @@ fn degenerate_segments_are_finite_and_zero() {
         assert!(s.is_finite() && l.is_finite(), "{name}: {s} {l}");
         assert!(s.abs() < 1e-12, "{name}: stable {s}");
         assert!(l.abs() < 1e-12, "{name}: Levitt {l}");
-        let s32 = segment_pair_stable(a.map(|v| v as f32), b.map(|v| v as f32), c.map(|v| v as f32), d.map(|v| v as f32));
+        let s32 = segment_pair_stable(
+            a.map(|v| v as f32),
+            b.map(|v| v as f32),
+            c.map(|v| v as f32),
+            d.map(|v| v as f32),
+        );
         assert!(s32.abs() < 1e-6, "{name}: f32 {s32}");
     }
     // Tiny and huge (but valid) scales stay finite.
@@ -310,8 +385,12 @@ fn degenerate_segments_are_finite_and_zero() {
         let c = [0.5 * scale, -scale, 0.5 * scale];
         let d = [0.5 * scale, scale, 0.5 * scale];
         let s = segment_pair_stable(a, b, c, d);
-        let reference = segment_pair_stable([0.0; 3], [1.0, 0.0, 0.0], [0.5, -1.0, 0.5], [0.5, 1.0, 0.5]);
-        assert!((s - reference).abs() < 1e-12, "scale {scale}: {s} vs {reference}");
+        let reference =
+            segment_pair_stable([0.0; 3], [1.0, 0.0, 0.0], [0.5, -1.0, 0.5], [0.5, 1.0, 0.5]);
+        assert!(
+            (s - reference).abs() < 1e-12,
+            "scale {scale}: {s} vs {reference}"
+        );
     }
 }
 
@@ -320,7 +399,10 @@ fn to_f32(x: &Array3<f64>) -> Array3<f32> {
 }
 
 fn chain_points(m: ArrayView3<f64>, t: usize, chain: &[usize]) -> Vec<V> {
-    chain.iter().map(|&j| [m[[t, j, 0]], m[[t, j, 1]], m[[t, j, 2]]]).collect()
+    chain
+        .iter()
+        .map(|&j| [m[[t, j, 0]], m[[t, j, 1]], m[[t, j, 2]]])
+        .collect()
 }
 
 #[test]
@@ -340,14 +422,20 @@ fn batched_matrices_match_per_polyline_sums_for_every_layout() {
                         let q = chain_points(b.view(), t, layout.chains[j]);
                         let expected = gli_polylines(&p, &q);
                         let got = cross[[t, i, j]];
-                        assert!((got - expected).abs() < 1e-12, "{id} t{t} ({i},{j}): {got} vs {expected}");
+                        assert!(
+                            (got - expected).abs() < 1e-12,
+                            "{id} t{t} ({i},{j}): {got} vs {expected}"
+                        );
                     }
                 }
                 for (k, &(i, j)) in INTRA_PAIR_INDEX.iter().enumerate() {
                     let p = chain_points(a.view(), t, layout.chains[i]);
                     let q = chain_points(a.view(), t, layout.chains[j]);
                     let expected = gli_polylines(&p, &q);
-                    assert!((intra[[t, k]] - expected).abs() < 1e-12, "{id} intra t{t} {k}");
+                    assert!(
+                        (intra[[t, k]] - expected).abs() < 1e-12,
+                        "{id} intra t{t} {k}"
+                    );
                 }
             }
         }
@@ -376,7 +464,10 @@ fn cross_matrix_swaps_to_its_transpose_and_mirrors_to_its_negative() {
             }
         }
     }
-    assert!(nontrivial > 10, "synthetic sequence too tame: {nontrivial} non-trivial entries");
+    assert!(
+        nontrivial > 10,
+        "synthetic sequence too tame: {nontrivial} non-trivial entries"
+    );
 }
 
 #[test]
@@ -388,9 +479,11 @@ fn every_backend_agrees_in_f32_and_f64() {
     let a32: Vec<f32> = a.iter().map(|&v| v as f32).collect();
     let b32: Vec<f32> = b.iter().map(|&v| v as f32).collect();
     let mut reference64 = vec![0.0; 101 * 36];
-    plan.compute_into_with(Backend::Portable, &a64, &b64, &mut reference64).unwrap();
+    plan.compute_into_with(Backend::Portable, &a64, &b64, &mut reference64)
+        .unwrap();
     let mut reference32 = vec![0.0f32; 101 * 36];
-    plan.compute_into_with(Backend::Portable, &a32, &b32, &mut reference32).unwrap();
+    plan.compute_into_with(Backend::Portable, &a32, &b32, &mut reference32)
+        .unwrap();
     for backend in [Backend::Auto, Backend::Avx2, Backend::Avx512] {
         let mut out64 = vec![0.0; 101 * 36];
         let mut out32 = vec![0.0f32; 101 * 36];
@@ -399,7 +492,10 @@ fn every_backend_agrees_in_f32_and_f64() {
         if !backend.is_available() {
             assert!(matches!(r64, Err(Error::InvalidInput(_))), "{r64:?}");
             assert!(matches!(r32, Err(Error::InvalidInput(_))), "{r32:?}");
-            eprintln!("backend {} not available here: only its error was checked", backend.name());
+            eprintln!(
+                "backend {} not available here: only its error was checked",
+                backend.name()
+            );
             continue;
         }
         r64.unwrap();
@@ -425,8 +521,16 @@ fn f32_error_against_f64_is_well_below_1e4() {
     let c64 = cross_gli(&EXPI, a_back.view(), b_back.view()).unwrap();
     let i32_ = intra_gli(&EXPI, a32.view()).unwrap();
     let i64_ = intra_gli(&EXPI, a_back.view()).unwrap();
-    let cross_err = c32.iter().zip(c64.iter()).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
-    let intra_err = i32_.iter().zip(i64_.iter()).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    let cross_err = c32
+        .iter()
+        .zip(c64.iter())
+        .map(|(x, y)| (*x as f64 - y).abs())
+        .fold(0.0, f64::max);
+    let intra_err = i32_
+        .iter()
+        .zip(i64_.iter())
+        .map(|(x, y)| (*x as f64 - y).abs())
+        .fold(0.0, f64::max);
     eprintln!("max |f32 - f64|: cross {cross_err:e}, intra {intra_err:e}");
     assert!(cross_err < 1e-5, "cross f32 error {cross_err}");
     assert!(intra_err < 1e-5, "intra f32 error {intra_err}");
@@ -438,11 +542,26 @@ fn invalid_input_is_a_typed_error() {
     let mut bad = a.clone();
     bad[[3, 7, 1]] = f64::NAN;
     match cross_gli(&EXPI, bad.view(), b.view()) {
-        Err(Error::NonFinite(msg)) => assert!(msg.contains("frame 3") && msg.contains("joint 7"), "{msg}"),
+        Err(Error::NonFinite(msg)) => {
+            assert!(msg.contains("frame 3") && msg.contains("joint 7"), "{msg}")
+        }
+        other => panic!("expected NonFinite, got {other:?}"),
+    }
+    // Only the second person bad, late in a longer sequence (past the first SIMD blocks).
+    let (long_a, mut long_b) = random_walk_pair(&EXPI, 1000, 1, 0.3);
+    long_b[[777, 12, 2]] = f64::NEG_INFINITY;
+    match cross_gli(&EXPI, long_a.view(), long_b.view()) {
+        Err(Error::NonFinite(msg)) => assert!(
+            msg.contains("second person") && msg.contains("frame 777") && msg.contains("joint 12"),
+            "{msg}"
+        ),
         other => panic!("expected NonFinite, got {other:?}"),
     }
     bad[[3, 7, 1]] = f64::INFINITY;
-    assert!(matches!(intra_gli(&EXPI, bad.view()), Err(Error::NonFinite(_))));
+    assert!(matches!(
+        intra_gli(&EXPI, bad.view()),
+        Err(Error::NonFinite(_))
+    ));
     let mut huge = a.mapv(|v| v as f32);
     huge[[2, 0, 0]] = 1e30;
     match intra_gli(&EXPI, huge.view()) {
@@ -450,21 +569,38 @@ fn invalid_input_is_a_typed_error() {
         other => panic!("expected InvalidInput, got {other:?}"),
     }
     let short = b.slice(ndarray::s![..4, .., ..]);
-    assert!(matches!(cross_gli(&EXPI, a.view(), short), Err(Error::Shape(_))));
+    assert!(matches!(
+        cross_gli(&EXPI, a.view(), short),
+        Err(Error::Shape(_))
+    ));
     let wrong_joints = Array3::<f64>::zeros((5, 17, 3));
-    assert!(matches!(intra_gli(&EXPI, wrong_joints.view()), Err(Error::Shape(_))));
+    assert!(matches!(
+        intra_gli(&EXPI, wrong_joints.view()),
+        Err(Error::Shape(_))
+    ));
     let plan = GliPlan::cross(&EXPI);
     let flat: Vec<f64> = a.iter().copied().collect();
     let mut out = vec![0.0; 4 * 36];
-    assert!(matches!(plan.compute_into(&flat, &flat, &mut out), Err(Error::Shape(_))));
-    assert!(matches!(GliPlan::new(3, vec![(vec![0, 1], vec![2, 3])]), Err(Error::InvalidInput(_))));
+    assert!(matches!(
+        plan.compute_into(&flat, &flat, &mut out),
+        Err(Error::Shape(_))
+    ));
+    assert!(matches!(
+        GliPlan::new(3, vec![(vec![0, 1], vec![2, 3])]),
+        Err(Error::InvalidInput(_))
+    ));
     // All joints at one point: valid, and every GLI is 0.
     let collapsed = Array3::<f64>::ones((3, 18, 3));
     let g = cross_gli(&EXPI, collapsed.view(), collapsed.view()).unwrap();
     assert!(g.iter().all(|v| *v == 0.0));
     // Zero frames: empty output.
     let empty = Array3::<f32>::zeros((0, 18, 3));
-    assert_eq!(cross_gli(&EXPI, empty.view(), empty.view()).unwrap().shape(), &[0, 6, 6]);
+    assert_eq!(
+        cross_gli(&EXPI, empty.view(), empty.view())
+            .unwrap()
+            .shape(),
+        &[0, 6, 6]
+    );
 }
 
 #[test]
@@ -473,6 +609,146 @@ fn non_contiguous_views_are_accepted() {
     let every_other = a.slice(ndarray::s![..;2, .., ..]);
     let b_every_other = b.slice(ndarray::s![..;2, .., ..]);
     let g = cross_gli(&EXPI, every_other, b_every_other).unwrap();
-    let owned = cross_gli(&EXPI, every_other.to_owned().view(), b_every_other.to_owned().view()).unwrap();
+    let owned = cross_gli(
+        &EXPI,
+        every_other.to_owned().view(),
+        b_every_other.to_owned().view(),
+    )
+    .unwrap();
     assert_eq!(g, owned);
+}
+
+#[test]
+fn custom_plan_on_closed_rings_gives_the_linking_number_every_frame() {
+    // 48 joints: two 24-gons of the Hopf link; each chain closes by repeating its first joint.
+    let (p, q) = hopf();
+    let ring_a: Vec<usize> = (0..24).chain([0]).collect();
+    let ring_b: Vec<usize> = (24..48).chain([24]).collect();
+    let plan = GliPlan::new(
+        48,
+        vec![
+            (ring_a.clone(), ring_b.clone()),
+            (ring_b.clone(), ring_a.clone()),
+            (ring_a.clone(), ring_a.clone()),
+        ],
+    )
+    .unwrap();
+    assert_eq!((plan.joints(), plan.outputs()), (48, 3));
+    assert_eq!(plan.segment_pairs(), 3 * 24 * 24);
+    // 37 frames of rigid motions (rotation about a tilted axis + translation), plus a mirror
+    // on odd frames: the linking number is invariant under the rotation, flips under the
+    // mirror.
+    let frames = 37;
+    let mut motion = vec![0.0f64; frames * 48 * 3];
+    for t in 0..frames {
+        let angle = 0.3 * t as f64;
+        let (s, c) = angle.sin_cos();
+        let mirror = if t % 2 == 1 { -1.0 } else { 1.0 };
+        for (j, v) in p[..24].iter().chain(&q[..24]).enumerate() {
+            // Rotation about z, then a translation.
+            let x = c * v[0] - s * v[1] + 0.1 * t as f64;
+            let y = s * v[0] + c * v[1] - 2.0;
+            let z = v[2] + 0.5;
+            let base = (t * 48 + j) * 3;
+            motion[base] = mirror * x;
+            motion[base + 1] = y;
+            motion[base + 2] = z;
+        }
+    }
+    let mut out = vec![0.0; frames * 3];
+    plan.compute_into(&motion, &motion, &mut out).unwrap();
+    for t in 0..frames {
+        let expected = if t % 2 == 1 { 1.0 } else { -1.0 };
+        assert!(
+            (out[t * 3] - expected).abs() < 1e-9,
+            "frame {t}: {}",
+            out[t * 3]
+        );
+        assert!(
+            (out[t * 3 + 1] - expected).abs() < 1e-9,
+            "frame {t} swapped"
+        );
+        // A closed curve against itself: every pair is touching, identical or generic, and
+        // the self-linking sum is finite (the writhe of the polygon).
+        assert!(out[t * 3 + 2].is_finite());
+    }
+    // The same in f32 through every available backend.
+    let motion32: Vec<f32> = motion.iter().map(|&v| v as f32).collect();
+    for backend in [Backend::Portable, Backend::Avx2, Backend::Avx512] {
+        if !backend.is_available() {
+            continue;
+        }
+        let mut out32 = vec![0.0f32; frames * 3];
+        plan.compute_into_with(backend, &motion32, &motion32, &mut out32)
+            .unwrap();
+        for t in 0..frames {
+            let expected = if t % 2 == 1 { 1.0 } else { -1.0 };
+            assert!(
+                (out32[t * 3] - expected).abs() < 1e-4,
+                "{} frame {t}: {}",
+                backend.name(),
+                out32[t * 3]
+            );
+        }
+    }
+}
+
+#[test]
+fn kernel_is_finite_and_matches_scalar_on_degenerate_skeletons() {
+    // Random skeleton frames where joints are snapped onto other joints (of either person),
+    // segments collapse to points, and chains are flattened into one plane: the SIMD kernel
+    // must stay finite and equal to the scalar per-polyline sum.
+    let mut rng = SplitMix64::new(77);
+    let (mut a, mut b) = random_walk_pair(&EXPI, 64, 13, 0.2);
+    for t in 0..64 {
+        for _ in 0..6 {
+            let j = (rng.next_u64() % 18) as usize;
+            let k = (rng.next_u64() % 18) as usize;
+            let from_b = rng.uniform() < 0.5;
+            for c in 0..3 {
+                let v = if from_b { b[[t, k, c]] } else { a[[t, k, c]] };
+                a[[t, j, c]] = v;
+            }
+        }
+        if t % 4 == 0 {
+            // Everything in the plane z = 1.
+            for j in 0..18 {
+                a[[t, j, 2]] = 1.0;
+                b[[t, j, 2]] = 1.0;
+            }
+        }
+        if t % 7 == 0 {
+            // One person collapsed onto a single point.
+            for j in 0..18 {
+                for c in 0..3 {
+                    b[[t, j, c]] = 0.5;
+                }
+            }
+        }
+    }
+    for (x, y) in [(&a, &b), (&b, &a), (&a, &a)] {
+        let cross = cross_gli(&EXPI, x.view(), y.view()).unwrap();
+        assert!(cross.iter().all(|v| v.is_finite()));
+        let cross32 = cross_gli(&EXPI, to_f32(x).view(), to_f32(y).view()).unwrap();
+        assert!(cross32.iter().all(|v| v.is_finite()));
+        for t in 0..64 {
+            for i in 0..CHAINS {
+                for j in 0..CHAINS {
+                    let p = chain_points(x.view(), t, EXPI.chains[i]);
+                    let q = chain_points(y.view(), t, EXPI.chains[j]);
+                    let expected = gli_polylines(&p, &q);
+                    let got = cross[[t, i, j]];
+                    assert!(
+                        (got - expected).abs() < 1e-12,
+                        "t{t} ({i},{j}): {got} vs {expected}"
+                    );
+                    if t % 4 == 0 {
+                        assert!(got.abs() < 1e-12, "coplanar frame {t} ({i},{j}): {got}");
+                    }
+                }
+            }
+        }
+        let intra = intra_gli(&EXPI, x.view()).unwrap();
+        assert!(intra.iter().all(|v| v.is_finite()));
+    }
 }

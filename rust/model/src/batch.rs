@@ -27,7 +27,12 @@ pub fn collate(
     device: &Device,
 ) -> Batch {
     let b = items.len();
-    let t = items.iter().map(|(_, _, (_, l))| *l).max().unwrap_or(1).max(1);
+    let t = items
+        .iter()
+        .map(|(_, _, (_, l))| *l)
+        .max()
+        .unwrap_or(1)
+        .max(1);
     let d = items[0].0.features.ncols();
     let jv = d - topoformer_core::skeleton::INTRA_PAIRS;
     let mut features = vec![0f32; b * t * d];

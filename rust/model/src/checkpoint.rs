@@ -116,13 +116,16 @@ impl ModuleMapper for Load<'_> {
             Some((shape, values)) if *shape == expected => {
                 self.used += 1;
                 let id = param.id;
-                let tensor =
-                    Tensor::<D>::from_data(TensorData::new(values.clone(), shape.clone()), &self.device);
+                let tensor = Tensor::<D>::from_data(
+                    TensorData::new(values.clone(), shape.clone()),
+                    &self.device,
+                );
                 param.transform_for_load(tensor, id)
             }
             Some((shape, _)) => {
-                self.errors
-                    .push(format!("{name}: stored shape {shape:?}, the config needs {expected:?}"));
+                self.errors.push(format!(
+                    "{name}: stored shape {shape:?}, the config needs {expected:?}"
+                ));
                 param
             }
             None => {
@@ -158,7 +161,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Serialises a model and its metadata to safetensors bytes.
-pub fn to_bytes(model: &TopoFormer, meta: &CheckpointMeta, precision: Precision) -> Result<Vec<u8>> {
+pub fn to_bytes(
+    model: &TopoFormer,
+    meta: &CheckpointMeta,
+    precision: Precision,
+) -> Result<Vec<u8>> {
     let mut c = Collect {
         path: Vec::new(),
         out: Vec::new(),
@@ -175,7 +182,9 @@ pub fn to_bytes(model: &TopoFormer, meta: &CheckpointMeta, precision: Precision)
                 .collect(),
         };
         if buffers.contains_key(&name) {
-            return Err(ModelError::Config(format!("duplicate parameter path {name}")));
+            return Err(ModelError::Config(format!(
+                "duplicate parameter path {name}"
+            )));
         }
         buffers.insert(name, (shape, bytes));
     }
@@ -206,7 +215,12 @@ pub fn to_bytes(model: &TopoFormer, meta: &CheckpointMeta, precision: Precision)
 }
 
 /// Saves a checkpoint atomically.
-pub fn save(path: &Path, model: &TopoFormer, meta: &CheckpointMeta, precision: Precision) -> Result<()> {
+pub fn save(
+    path: &Path,
+    model: &TopoFormer,
+    meta: &CheckpointMeta,
+    precision: Precision,
+) -> Result<()> {
     let bytes = to_bytes(model, meta, precision)?;
     write_atomic(path, &bytes)
 }
@@ -221,10 +235,16 @@ type Tensors = HashMap<String, (Vec<usize>, Vec<f32>)>;
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
     let bad = |m: String| ModelError::checkpoint(path, m);
-    let (_, header) = SafeTensors::read_metadata(bytes)
-        .map_err(|e| bad(format!("not a valid safetensors file (truncated or corrupt?): {e}")))?;
-    let st = SafeTensors::deserialize(bytes)
-        .map_err(|e| bad(format!("not a valid safetensors file (truncated or corrupt?): {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| {
+        bad(format!(
+            "not a valid safetensors file (truncated or corrupt?): {e}"
+        ))
+    })?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| {
+        bad(format!(
+            "not a valid safetensors file (truncated or corrupt?): {e}"
+        ))
+    })?;
     let md = header
         .metadata()
         .clone()
@@ -232,7 +252,11 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
     match md.get("format") {
         Some(f) if f == FORMAT => {}
         Some(f) => return Err(bad(format!("format {f:?}, this build reads {FORMAT:?}"))),
-        None => return Err(bad("no `format` metadata: not a TopoFormer checkpoint".into())),
+        None => {
+            return Err(bad(
+                "no `format` metadata: not a TopoFormer checkpoint".into()
+            ))
+        }
     }
     let meta: CheckpointMeta = serde_json::from_str(
         md.get("meta")
@@ -297,7 +321,11 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
 }
 
 /// Loads a checkpoint from bytes onto `device`.
-pub fn from_bytes(path: &Path, bytes: &[u8], device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
+pub fn from_bytes(
+    path: &Path,
+    bytes: &[u8],
+    device: &Device,
+) -> Result<(TopoFormer, CheckpointMeta)> {
     let (meta, tensors) = parse(path, bytes)?;
     let model = TopoFormer::new(&meta.config, device);
     let mut loader = Load {

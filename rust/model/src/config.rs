@@ -243,7 +243,10 @@ impl TopoFormerConfig {
             problems.push("classes must be > 0".to_string());
         }
         if self.d_model == 0 || self.d_model % 2 != 0 {
-            problems.push(format!("d_model must be even and > 0, got {}", self.d_model));
+            problems.push(format!(
+                "d_model must be even and > 0, got {}",
+                self.d_model
+            ));
         }
         if self.encoder.heads == 0 || self.d_model % self.encoder.heads != 0 {
             problems.push(format!(
@@ -269,8 +272,7 @@ impl TopoFormerConfig {
         if self.tst.output == 0 {
             problems.push("tst.output must be > 0".to_string());
         }
-        if self.encoder.srrpe.alpha <= 0.0 || self.encoder.srrpe.gamma <= self.encoder.srrpe.alpha
-        {
+        if self.encoder.srrpe.alpha <= 0.0 || self.encoder.srrpe.gamma <= self.encoder.srrpe.alpha {
             problems.push("srrpe needs 0 < alpha < gamma".to_string());
         }
         if problems.is_empty() {

@@ -35,7 +35,10 @@ pub fn load_protocol(root: &Path, protocol: Protocol) -> Result<ProtocolData> {
         .or(split.test.first())
         .map(|s| s.interaction.fps)
         .ok_or_else(|| {
-            ModelError::Input(format!("{}: protocol {protocol:?} found no sequences", root.display()))
+            ModelError::Input(format!(
+                "{}: protocol {protocol:?} found no sequences",
+                root.display()
+            ))
         })?;
     Ok(ProtocolData {
         layout: dataset.layout(),
@@ -58,7 +61,12 @@ pub fn class_index(labels: &[String], action: &str) -> Result<usize> {
 }
 
 /// Prepares one interaction (leader + follower) for the network.
-pub fn item(id: &str, interaction: &Interaction, labels: &[String], srrpe: &SrRpeParams) -> Result<Item> {
+pub fn item(
+    id: &str,
+    interaction: &Interaction,
+    labels: &[String],
+    srrpe: &SrRpeParams,
+) -> Result<Item> {
     let layout = interaction.layout.layout();
     let prepared = prepare(
         layout,

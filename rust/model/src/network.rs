@@ -63,7 +63,9 @@ impl Decoding {
 pub fn nerf_encoding<const D: usize>(x: Tensor<D>, frequencies: usize) -> Tensor<D> {
     let mut parts = vec![x.clone()];
     for k in 0..frequencies {
-        let scaled = x.clone().mul_scalar(std::f32::consts::PI * (1u32 << k) as f32);
+        let scaled = x
+            .clone()
+            .mul_scalar(std::f32::consts::PI * (1u32 << k) as f32);
         parts.push(scaled.clone().sin());
         parts.push(scaled.cos());
     }
@@ -241,7 +243,8 @@ impl SrMsa {
 
     fn split_heads(&self, x: Tensor<3>) -> Tensor<4> {
         let [b, t, d] = x.dims();
-        x.reshape([b, t, self.heads, d / self.heads]).swap_dims(1, 2)
+        x.reshape([b, t, self.heads, d / self.heads])
+            .swap_dims(1, 2)
     }
 
     /// `x [B, T, N_d]`; `buckets [B, H, T, T]` (already expanded over heads); `pose [B, T, J·3]`;
@@ -269,7 +272,9 @@ impl SrMsa {
         if let Some(table) = &self.table_k {
             // k_j · r^k_{b(i,j)}: gather row j at b(j, i), then transpose to [i, j].
             let kr = k.clone().matmul(table.val().transpose().unsqueeze::<4>());
-            scores = scores + kr.gather(3, buckets.clone().swap_dims(2, 3)).swap_dims(2, 3);
+            scores = scores
+                + kr.gather(3, buckets.clone().swap_dims(2, 3))
+                    .swap_dims(2, 3);
         }
         if let Some(mlp) = &self.mlp_pe {
             // e_i = MLP(pose_i); bias_ij = q_i · e_j + k_j · e_i
@@ -331,7 +336,9 @@ impl TopoFormerBlock {
         pose: Tensor<3>,
         key_padding: Tensor<4, Bool>,
     ) -> Tensor<3> {
-        let a = self.attention.forward(x.clone(), buckets, pose, key_padding);
+        let a = self
+            .attention
+            .forward(x.clone(), buckets, pose, key_padding);
         let x = self.norm_attention.forward(x + self.dropout.forward(a));
         let f = self.ff_out.forward(relu(self.ff_in.forward(x.clone())));
         self.norm_ff.forward(x + self.dropout.forward(f))
@@ -369,17 +376,27 @@ impl TopoFormer {
             embedding: TstEmbedding::new(c, device),
             blocks,
             query_mlp: Mlp::new(&[c.joints * 3, c.decoder.query_hidden, d], device),
-            start: Param::from_tensor(Tensor::random(
-                [d],
-                Distribution::Normal(0.0, 0.02),
-                device,
-            )),
+            start: Param::from_tensor(Tensor::random([d], Distribution::Normal(0.0, 0.02), device)),
             decoder,
             head: LinearConfig::new(d, c.joints * 3).init(device),
             heads: c.encoder.heads,
             d_model: d,
             pose_values: c.joints * 3,
         }
+    }
+
+    /// The learned start token (also a cheap handle to force pending computation).
+    pub fn start_token(&self) -> Tensor<1> {
+        self.start.val()
+    }
+
+    /// Sets the output layer's bias to `mean` (`J·3` values: the mean normalised follower pose
+    /// of the training data), so training starts from the mean pose instead of the origin.
+    pub fn with_output_bias(mut self, mean: &[f32]) -> Self {
+        let device = self.start.val().device();
+        let t = Tensor::<1>::from_data(TensorData::new(mean.to_vec(), [mean.len()]), &device);
+        self.head.bias = Some(Param::from_tensor(t));
+        self
     }
 
     /// The encoder: TST embedding then the TopoFormer blocks → memory `[B, T, N_d]`.
@@ -391,12 +408,11 @@ impl TopoFormer {
             .clone()
             .unsqueeze_dim::<4>(1)
             .expand([b, self.heads, t, t]);
-        let key_padding = input.padding.clone().reshape([b, 1, 1, t]).expand([
-            b,
-            self.heads,
-            t,
-            t,
-        ]);
+        let key_padding = input
+            .padding
+            .clone()
+            .reshape([b, 1, 1, t])
+            .expand([b, self.heads, t, t]);
         let mut x = self
             .embedding
             .forward(input.features.clone(), input.class.clone());
@@ -509,4 +525,38 @@ pub fn mpjpe_loss(prediction: Tensor<3>, target: Tensor<3>, valid: Tensor<2>) ->
     let dist = dist.reshape([b, t, j]).mean_dim(2).reshape([b, t]); // per frame
     let total = (dist * valid.clone()).sum();
     total / valid.sum().clamp_min(1.0)
+}
+
+/// The training loss: MPJPE (eq. 3, Euclidean norm) split into the root-relative pose and the
+/// root's position, the latter weighted by `root_weight` (1.0 gives back plain MPJPE up to the
+/// split; smaller values keep the unpredictable global placement of the follower from
+/// dominating the gradient of the pose, which AME measures). Returns metres.
+pub fn pose_loss(
+    prediction: Tensor<3>,
+    target: Tensor<3>,
+    valid: Tensor<2>,
+    root: usize,
+    root_weight: f32,
+) -> Tensor<1> {
+    let [b, t, v] = prediction.dims();
+    let j = v / 3;
+    let p = prediction.reshape([b, t, j, 3]);
+    let g = target.reshape([b, t, j, 3]);
+    let p_root = p.clone().narrow(2, root, 1);
+    let g_root = g.clone().narrow(2, root, 1);
+    let rel = (p - p_root.clone()) - (g - g_root.clone());
+    let rel = rel.powf_scalar(2.0).sum_dim(3).add_scalar(1e-9).sqrt(); // [B, T, J, 1]
+    let rel = rel
+        .reshape([b, t, j])
+        .sum_dim(2)
+        .div_scalar((j - 1).max(1) as f32)
+        .reshape([b, t]);
+    let rootd = (p_root - g_root)
+        .powf_scalar(2.0)
+        .sum_dim(3)
+        .add_scalar(1e-9)
+        .sqrt()
+        .reshape([b, t]);
+    let per_frame = rel + rootd.mul_scalar(root_weight);
+    (per_frame * valid.clone()).sum() / valid.sum().clamp_min(1.0)
 }

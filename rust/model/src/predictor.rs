@@ -109,7 +109,11 @@ impl Predictor {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config.encoder.srrpe)?;
-            let batch = collate(&[(&prepared, class, (0, len))], self.meta.config.classes, &self.device);
+            let batch = collate(
+                &[(&prepared, class, (0, len))],
+                self.meta.config.classes,
+                &self.device,
+            );
             let y = self.model.infer(&batch.input, mode).into_data();
             let values: Vec<f32> = y
                 .convert::<f32>()

@@ -6,7 +6,9 @@
 //! interpretation (docs/model.md).
 
 use ndarray::{s, Array2, ArrayView3};
-use topoformer_core::features::{fit_normalisation, min_chain_distances, Normalisation, WindowTransform};
+use topoformer_core::features::{
+    fit_normalisation, min_chain_distances, Normalisation, WindowTransform,
+};
 use topoformer_core::skeleton::{Layout, INTRA_PAIRS};
 
 use crate::config::SrRpeParams;
@@ -59,9 +61,11 @@ pub fn prepare(
     let j = layout.joint_count();
     let gli = topoformer_core::gli::intra_gli(layout, lead.view()).map_err(ModelError::Core)?;
     let mut features = Array2::zeros((t, j * 3 + INTRA_PAIRS));
-    features
-        .slice_mut(s![.., ..j * 3])
-        .assign(&lead.to_shape((t, j * 3)).map_err(|e| ModelError::Input(e.to_string()))?);
+    features.slice_mut(s![.., ..j * 3]).assign(
+        &lead
+            .to_shape((t, j * 3))
+            .map_err(|e| ModelError::Input(e.to_string()))?,
+    );
     features.slice_mut(s![.., j * 3..]).assign(&gli);
     let buckets = srrpe_pair_buckets(&min_chain_distances(layout, lead.view())?, params);
     let follower = match follower {
@@ -125,7 +129,11 @@ mod tests {
         let m = pose();
         let p = prepare(&KINECT15, m.view(), Some(m.view()), &SrRpeParams::default()).unwrap();
         assert_eq!(p.features.dim(), (2, 15 * 3 + 15));
-        let f = p.follower.unwrap().into_shape_with_order((2, 15, 3)).unwrap();
+        let f = p
+            .follower
+            .unwrap()
+            .into_shape_with_order((2, 15, 3))
+            .unwrap();
         let back = p.transform.to_world(f.view()).unwrap();
         for (a, b) in m.iter().zip(back.iter()) {
             assert!((a - b).abs() < 1e-4);

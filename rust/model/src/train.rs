@@ -20,7 +20,7 @@ use crate::batch::collate;
 use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
 use crate::error::{ModelError, Result};
-use crate::network::{mpjpe_loss, Decoding, TopoFormer};
+use crate::network::{mpjpe_loss, pose_loss, Decoding, TopoFormer};
 use crate::prep::Prepared;
 
 /// A small deterministic RNG (SplitMix64) for shuffling and window starts.
@@ -82,6 +82,10 @@ pub struct TrainOptions {
     pub parallel_prob: f64,
     /// Storage precision of the written checkpoint.
     pub precision: Precision,
+    /// Weight of the root-position term of the loss ([`pose_loss`]); 1.0 ≈ plain MPJPE.
+    pub root_weight: f32,
+    /// Root joint of the layout (for the loss split).
+    pub root_joint: usize,
     /// Stop after this many optimizer steps in total (tests, benchmarks); `None` = all epochs.
     pub max_steps: Option<usize>,
 }
@@ -96,6 +100,8 @@ impl Default for TrainOptions {
             seed: 42,
             parallel_prob: 0.5,
             precision: Precision::F32,
+            root_weight: 0.1,
+            root_joint: 0,
             max_steps: None,
         }
     }
@@ -131,7 +137,7 @@ pub enum Event {
 pub struct EpochRecord {
     /// Epoch (1-based, as completed).
     pub epoch: usize,
-    /// Mean training loss (MPJPE, metres, teacher-forced/parallel mix).
+    /// Mean training loss (metres, [`pose_loss`], teacher-forced/parallel mix).
     pub train_loss: f32,
     /// Validation MPJPE in the normalised frame (metres), teacher forcing.
     pub val_teacher_forced: Option<f32>,
@@ -223,12 +229,22 @@ pub fn validate(
     for chunk in items.chunks(batch_size.max(1)) {
         let refs: Vec<_> = chunk
             .iter()
-            .map(|it| (&it.prepared, it.class, (0, it.prepared.features.nrows().min(window))))
+            .map(|it| {
+                (
+                    &it.prepared,
+                    it.class,
+                    (0, it.prepared.features.nrows().min(window)),
+                )
+            })
             .collect();
         let b = collate(&refs, classes, device);
         let w = chunk.len() as f64;
         let scalar = |t: burn::tensor::Tensor<1>| -> f64 {
-            t.into_data().convert::<f32>().as_slice::<f32>().map(|s| s[0] as f64).unwrap_or(f64::NAN)
+            t.into_data()
+                .convert::<f32>()
+                .as_slice::<f32>()
+                .map(|s| s[0] as f64)
+                .unwrap_or(f64::NAN)
         };
         tf += w * scalar(mpjpe_loss(
             model.forward(&b.input, b.follower.clone(), false),
@@ -297,7 +313,7 @@ pub fn train(
     }
     let ad = device.clone().autodiff();
     ad.seed(options.seed);
-    let mut model = TopoFormer::new(config, &ad);
+    let mut model = TopoFormer::new(config, &ad).with_output_bias(&mean_follower(train_items));
     let mut optim = AdamConfig::new().init();
     let mut rng = SplitMix(options.seed);
     let mut epochs_done = 0;
@@ -366,7 +382,13 @@ pub fn train(
             let batch = collate(&refs, config.classes, &ad);
             let parallel = rng.unit() < options.parallel_prob;
             let pred = model.forward(&batch.input, batch.follower.clone(), parallel);
-            let loss = mpjpe_loss(pred, batch.follower, batch.valid);
+            let loss = pose_loss(
+                pred,
+                batch.follower,
+                batch.valid,
+                options.root_joint,
+                options.root_weight,
+            );
             let value = loss
                 .clone()
                 .into_data()
@@ -450,6 +472,26 @@ pub fn train(
         steps: steps_done,
         model: model.valid(),
     })
+}
+
+/// The mean normalised follower pose `[J·3]` over every training frame.
+pub fn mean_follower(items: &[Item]) -> Vec<f32> {
+    let mut sum: Vec<f64> = Vec::new();
+    let mut n = 0f64;
+    for it in items {
+        if let Some(f) = &it.prepared.follower {
+            if sum.is_empty() {
+                sum = vec![0.0; f.ncols()];
+            }
+            for row in f.rows() {
+                for (s, v) in sum.iter_mut().zip(row.iter()) {
+                    *s += *v as f64;
+                }
+                n += 1.0;
+            }
+        }
+    }
+    sum.iter().map(|s| (s / n.max(1.0)) as f32).collect()
 }
 
 fn training_meta(

@@ -1,7 +1,7 @@
 //! Network tests on synthetic data with the tiny configuration (issue 3, section 7).
 
 use burn::tensor::{Device, Tensor, TensorData};
-use ndarray::{Array3, s};
+use ndarray::{s, Array3};
 use topoformer_core::skeleton::KINECT15;
 use topoformer_model::batch::collate;
 use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
@@ -109,6 +109,8 @@ fn tiny_config_overfits_one_batch() {
         seed: 1,
         parallel_prob: 0.0,
         precision: Precision::F32,
+        root_weight: 1.0,
+        root_joint: 2,
         max_steps: None,
     };
     let mut losses = Vec::new();
@@ -158,8 +160,12 @@ fn causal_mask_holds() {
     let fol = altered.follower.as_mut().unwrap();
     fol.slice_mut(s![6.., ..]).mapv_inplace(|v| v + 0.5);
     let b2 = collate(&[(&altered, 0, (0, 10))], 2, &dev);
-    let y1 = model.forward(&b1.input, b1.follower.clone(), false).into_data();
-    let y2 = model.forward(&b2.input, b2.follower.clone(), false).into_data();
+    let y1 = model
+        .forward(&b1.input, b1.follower.clone(), false)
+        .into_data();
+    let y2 = model
+        .forward(&b2.input, b2.follower.clone(), false)
+        .into_data();
     let (y1, y2) = (y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
     let per_frame = 45;
     // Output at frame t sees follower frames < t: frames 0..=6 unchanged, 7.. changed.
@@ -170,7 +176,10 @@ fn causal_mask_holds() {
         if t <= 6 {
             assert!(diff < 1e-5, "frame {t} changed by {diff}");
         } else {
-            assert!(diff > 1e-4, "frame {t} should depend on earlier follower frames");
+            assert!(
+                diff > 1e-4,
+                "frame {t} should depend on earlier follower frames"
+            );
         }
     }
 }
@@ -197,7 +206,10 @@ fn every_ablation_runs_forward_and_backward() {
     for ablation in Ablation::ALL {
         let config = ablation.apply(TopoFormerConfig::tiny(15, 2));
         let model = TopoFormer::new(&config, &dev);
-        let refs: Vec<_> = data.iter().map(|i| (&i.prepared, i.class, (0, 6))).collect();
+        let refs: Vec<_> = data
+            .iter()
+            .map(|i| (&i.prepared, i.class, (0, 6)))
+            .collect();
         let b = collate(&refs, 2, &dev);
         let loss = mpjpe_loss(
             model.forward(&b.input, b.follower.clone(), false),
@@ -219,15 +231,26 @@ fn padding_does_not_change_the_output_of_real_frames() {
     let long = items(2, 9);
     let alone = collate(&[(&short[0].prepared, 0, (0, 6))], 2, &dev);
     let padded = collate(
-        &[(&short[0].prepared, 0, (0, 6)), (&long[1].prepared, 1, (0, 9))],
+        &[
+            (&short[0].prepared, 0, (0, 6)),
+            (&long[1].prepared, 1, (0, 9)),
+        ],
         2,
         &dev,
     );
     for mode in [Decoding::Parallel, Decoding::Autoregressive] {
         let a = model.infer(&alone.input, mode).into_data();
-        let p = model.infer(&padded.input, mode).narrow(0, 0, 1).narrow(1, 0, 6).into_data();
+        let p = model
+            .infer(&padded.input, mode)
+            .narrow(0, 0, 1)
+            .narrow(1, 0, 6)
+            .into_data();
         let (a, p) = (a.as_slice::<f32>().unwrap(), p.as_slice::<f32>().unwrap());
-        let d = a.iter().zip(p).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        let d = a
+            .iter()
+            .zip(p)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max);
         assert!(d < 1e-4, "{mode:?}: padding changed real frames by {d}");
     }
 }
@@ -286,8 +309,73 @@ fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
     let mut wrong = meta(&config);
     wrong.layout = topoformer_core::LayoutId::Expi;
     let w = dir.join("layout.safetensors");
-    std::fs::write(&w, checkpoint::to_bytes(&model, &wrong, Precision::F32).unwrap()).unwrap();
+    std::fs::write(
+        &w,
+        checkpoint::to_bytes(&model, &wrong, Precision::F32).unwrap(),
+    )
+    .unwrap();
     let e = checkpoint::load(&w, &dev).unwrap_err().to_string();
     assert!(e.contains("joints"), "{e}");
     let _ = TensorData::new(vec![0f32], [1]);
+}
+
+#[test]
+fn resumed_run_matches_an_uninterrupted_one() {
+    let config = TopoFormerConfig {
+        dropout: 0.1,
+        ..TopoFormerConfig::tiny(15, 2)
+    };
+    let data = items(5, 9);
+    let options = TrainOptions {
+        epochs: 3,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 8,
+        seed: 7,
+        parallel_prob: 0.5,
+        precision: Precision::F32,
+        root_weight: 0.1,
+        root_joint: 2,
+        max_steps: None,
+    };
+    let dev = device();
+    let run = |dir: &std::path::Path, stop_after: Option<usize>, resume: bool| {
+        let mut o = options.clone();
+        if let Some(e) = stop_after {
+            o.epochs = e;
+        }
+        train(
+            &config,
+            &o,
+            &data,
+            &data[..1],
+            &meta(&config),
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            resume,
+            |_| {},
+        )
+        .unwrap()
+    };
+    let a = tempdir("straight");
+    let straight = run(&a, None, false);
+    let b = tempdir("resumed");
+    run(&b, Some(1), false); // "killed" after one epoch
+    let resumed = run(&b, None, true);
+    assert_eq!(resumed.history.len(), 3);
+    let probe = collate(&[(&data[2].prepared, 0, (0, 9))], 2, &dev);
+    let y1 = straight.model.infer(&probe.input, Decoding::Parallel).into_data();
+    let y2 = resumed.model.infer(&probe.input, Decoding::Parallel).into_data();
+    let (y1, y2) = (y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
+    let d = y1.iter().zip(y2).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d < 1e-5, "resumed run differs by {d}");
+    // Same seed, fresh run: reproducible.
+    let c = tempdir("again");
+    let again = run(&c, None, false);
+    let y3 = again.model.infer(&probe.input, Decoding::Parallel).into_data();
+    assert_eq!(y1, y3.as_slice::<f32>().unwrap());
+    // The checkpoint written after the last epoch loads and matches the returned model.
+    let (loaded, _) = checkpoint::load(&a.join("m.safetensors"), &dev).unwrap();
+    let y4 = loaded.infer(&probe.input, Decoding::Parallel).into_data();
+    assert_eq!(y1, y4.as_slice::<f32>().unwrap());
 }

@@ -33,6 +33,8 @@ pyo3::create_exception!(
 #[cfg_attr(not(feature = "model"), allow(dead_code))]
 enum Fail {
     Core(Error),
+    /// A file-system failure outside the core (raised as `OSError`).
+    Io(String),
     Other(String),
 }
 
@@ -52,6 +54,7 @@ fn core_err(e: Error) -> PyErr {
 fn fail_err(f: Fail) -> PyErr {
     match f {
         Fail::Core(e) => core_err(e),
+        Fail::Io(msg) => PyOSError::new_err(msg),
         Fail::Other(msg) => TopoformerError::new_err(msg),
     }
 }
@@ -671,8 +674,21 @@ fn export_gltf(
 // Model
 // ---------------------------------------------------------------------------------------
 
-/// The checkpoint shipped with the module: `$TOPOFORMER_CHECKPOINT` if set, else the first
-/// `*.safetensors` in the `checkpoints/` folder next to the installed module.
+/// First `*.safetensors` (sorted by name) in `dir`, if any.
+fn first_checkpoint(dir: &std::path::Path) -> Option<PathBuf> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "safetensors"))
+        .collect();
+    found.sort();
+    found.into_iter().next()
+}
+
+/// The default checkpoint: `$TOPOFORMER_CHECKPOINT` if set; else the first `*.safetensors`
+/// in `checkpoints/` inside the installed package; else, for a build from a source checkout,
+/// the first in that checkout's `models/`. `OSError` naming the places searched otherwise.
 #[pyfunction]
 fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
     if let Ok(p) = std::env::var("TOPOFORMER_CHECKPOINT") {
@@ -685,26 +701,22 @@ fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
     }
     let module = py.import("topoformer")?;
     let file: String = module.getattr("__file__")?.extract()?;
-    let dir = std::path::Path::new(&file)
+    let package = std::path::Path::new(&file)
         .parent()
         .map(|d| d.join("checkpoints"))
         .unwrap_or_else(|| PathBuf::from("checkpoints"));
-    let mut found: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map(|rd| {
-            rd.filter_map(|e| e.ok())
-                .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
-                .collect()
-        })
-        .unwrap_or_default();
-    found.sort();
-    match found.into_iter().next() {
-        Some(p) => Ok(p.to_string_lossy().into_owned()),
-        None => Err(PyOSError::new_err(format!(
-            "no default checkpoint: TOPOFORMER_CHECKPOINT is not set and {} holds no *.safetensors",
-            dir.display()
-        ))),
+    let checkout = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+    for dir in [&package, &checkout] {
+        if let Some(p) = first_checkpoint(dir) {
+            return Ok(p.to_string_lossy().into_owned());
+        }
     }
+    Err(PyOSError::new_err(format!(
+        "no default checkpoint: TOPOFORMER_CHECKPOINT is not set and neither {} nor {} holds a \
+         *.safetensors file",
+        package.display(),
+        checkout.display()
+    )))
 }
 
 #[cfg(feature = "model")]
@@ -718,6 +730,8 @@ fn has_model() -> bool {
 
 // ---------------------------------------------------------------------------------------
 
+/// TopoFormer: reactive two-person motion prediction, Gauss linking integrals, rig and glTF
+/// export (the Rust core). See `topoformer.pyi` / `docs/python.md`.
 #[pymodule]
 fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

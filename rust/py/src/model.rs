@@ -4,9 +4,19 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 
 use pyo3::prelude::*;
-use topoformer_model::Predictor;
+use topoformer_model::{ModelError, Predictor};
 
 use crate::{array3, heavy, np, Fail};
+
+/// Model errors as Python exceptions: file-system failures `OSError`, the rest
+/// `TopoformerError`, with the CLI's message.
+fn model_fail(e: ModelError) -> Fail {
+    match e {
+        ModelError::Core(core) => Fail::Core(core),
+        io @ ModelError::Io { .. } => Fail::Io(io.to_string()),
+        other => Fail::Other(other.to_string()),
+    }
+}
 
 /// A trained TopoFormer checkpoint, ready to predict followers.
 #[pyclass(module = "topoformer", name = "Model")]
@@ -24,9 +34,7 @@ impl Model {
     #[new]
     fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let shown = path.display().to_string();
-        let predictor = heavy(py, move || {
-            Predictor::load(&path).map_err(|e| Fail::Other(e.to_string()))
-        })?;
+        let predictor = heavy(py, move || Predictor::load(&path).map_err(model_fail))?;
         let layout = predictor.layout().as_str().to_string();
         let labels = predictor.labels().to_vec();
         let fps = predictor.fps();
@@ -78,9 +86,7 @@ impl Model {
             let guard = inner
                 .lock()
                 .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
-            guard
-                .predict(leader.view(), &action)
-                .map_err(|e| Fail::Other(e.to_string()))
+            guard.predict(leader.view(), &action).map_err(model_fail)
         })?;
         np(py, out)
     }

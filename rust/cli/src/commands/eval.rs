@@ -1,7 +1,224 @@
-// Placeholder until the owner of `eval` fills it in; never shipped as done.
-#[derive(clap::Args)]
-pub struct Args {}
+//! `topoformer eval`: the paper's tables (AME at horizons with counts, whole-sequence AME,
+//! JME, AIF) for checkpoints, their decoding modes and two baselines, on a protocol's test
+//! sequences; printed, and written as markdown and JSON.
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`eval` is not implemented yet")
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use topoformer_core::datasets::Protocol;
+use topoformer_model::checkpoint::{self, Precision};
+use topoformer_model::data::load_protocol;
+use topoformer_model::evaluate::{markdown, score, MeanPoseBaseline, MethodResult, MirrorBaseline};
+use topoformer_model::{CpuBackend, Decoding, Predictor};
+
+use super::write_output;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Protocol (sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct).
+    #[arg(long, default_value = "sbu-interformer")]
+    pub protocol: String,
+    /// A checkpoint to evaluate, optionally named: `NAME=PATH`. Repeatable.
+    #[arg(long = "checkpoint", short = 'c')]
+    pub checkpoints: Vec<String>,
+    /// Decoding modes: both, parallel or autoregressive.
+    #[arg(long, default_value = "both")]
+    pub decoding: String,
+    /// Skip the two baselines (mean training pose, mirrored leader).
+    #[arg(long)]
+    pub no_baselines: bool,
+    /// Write the tables as markdown here.
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+    /// Write every figure as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the first checkpoint again, with these evaluation figures in its metadata
+    /// (e.g. the shipped model under models/).
+    #[arg(long)]
+    pub export: Option<PathBuf>,
+    /// Store the exported checkpoint's weights as f16.
+    #[arg(long)]
+    pub f16: bool,
+    /// Default decoding of the exported checkpoint (default: the one with the lower
+    /// whole-sequence AME).
+    #[arg(long)]
+    pub export_decoding: Option<String>,
+    /// CPU backend (flex or ndarray).
+    #[arg(long)]
+    pub backend: Option<String>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let protocol = Protocol::parse(&args.protocol)?;
+    let modes: Vec<Decoding> = match args.decoding.as_str() {
+        "both" => vec![Decoding::Parallel, Decoding::Autoregressive],
+        other => {
+            vec![Decoding::parse(other).with_context(|| format!("unknown decoding {other:?}"))?]
+        }
+    };
+    let backend = match &args.backend {
+        Some(b) => CpuBackend::parse(b)?,
+        None => CpuBackend::default_backend()?,
+    };
+    let data = load_protocol(&args.data, protocol)
+        .with_context(|| format!("loading {}", args.data.display()))?;
+    let layout = data.layout.layout();
+    let mut results: Vec<MethodResult> = Vec::new();
+    let mut per_checkpoint: Vec<(String, PathBuf, Vec<(Decoding, MethodResult)>)> = Vec::new();
+
+    for spec in &args.checkpoints {
+        let (name, path) = match spec.split_once('=') {
+            Some((n, p)) => (n.to_string(), PathBuf::from(p)),
+            None => {
+                let p = PathBuf::from(spec);
+                let n = p
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().to_string())
+                    .unwrap_or_else(|| spec.clone());
+                (n, p)
+            }
+        };
+        let predictor = Predictor::load_on(&path, backend)
+            .with_context(|| format!("loading checkpoint {}", path.display()))?;
+        if predictor.layout() != data.layout {
+            bail!(
+                "{}: the model is for layout {}, the data is {}",
+                path.display(),
+                predictor.layout(),
+                data.layout
+            );
+        }
+        let mut mine = Vec::new();
+        for &mode in &modes {
+            let started = Instant::now();
+            let preds = data
+                .test
+                .iter()
+                .map(|s| {
+                    predictor
+                        .predict_with(s.interaction.leader.view(), &s.interaction.action, mode)
+                        .with_context(|| format!("predicting {}", s.id))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let secs = started.elapsed().as_secs_f64();
+            let r = score(
+                &format!("{name} ({})", mode.as_str()),
+                layout,
+                &data.test,
+                &preds,
+                secs,
+            )?;
+            eprintln!(
+                "{}: whole-sequence AME {:.1} mm, AIF {:?} ({:.1} s)",
+                r.name,
+                r.report.ame_mean.unwrap_or(f32::NAN) * 1000.0,
+                r.aif,
+                secs
+            );
+            results.push(r.clone());
+            mine.push((mode, r));
+        }
+        per_checkpoint.push((name, path, mine));
+    }
+
+    if !args.no_baselines {
+        let started = Instant::now();
+        let mean = MeanPoseBaseline::fit(layout, &data.train)?;
+        let preds = data
+            .test
+            .iter()
+            .map(|s| mean.predict(layout, s.interaction.leader.view()))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        results.push(score(
+            "baseline: mean training pose",
+            layout,
+            &data.test,
+            &preds,
+            started.elapsed().as_secs_f64(),
+        )?);
+        let started = Instant::now();
+        let mirror = MirrorBaseline::fit(layout, &data.train)?;
+        let preds = data
+            .test
+            .iter()
+            .map(|s| mirror.predict(layout, s.interaction.leader.view()))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        results.push(score(
+            "baseline: mirrored leader",
+            layout,
+            &data.test,
+            &preds,
+            started.elapsed().as_secs_f64(),
+        )?);
+    }
+    if results.is_empty() {
+        bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
+    }
+
+    let title = format!(
+        "{:?} — {} test sequences, {} fps",
+        protocol,
+        data.test.len(),
+        data.fps
+    );
+    let md = markdown(&title, &results);
+    println!("{md}");
+    let json = serde_json::json!({
+        "protocol": protocol,
+        "data": args.data.display().to_string(),
+        "test_sequences": data.test.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
+        "fps": data.fps,
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "results": results,
+    });
+    if let Some(p) = &args.markdown {
+        write_output(Some(p), |w| Ok(w.write_all(md.as_bytes())?))?;
+    }
+    if let Some(p) = &args.json {
+        write_output(Some(p), |w| {
+            Ok(serde_json::to_writer_pretty(&mut *w, &json)?)
+        })?;
+    }
+    if let Some(out) = &args.export {
+        let Some((_, path, mine)) = per_checkpoint.first() else {
+            bail!("--export needs a --checkpoint");
+        };
+        let device = backend.device()?;
+        let (model, mut meta) = checkpoint::load(path, &device)?;
+        meta.decoding = match &args.export_decoding {
+            Some(d) => Decoding::parse(d).with_context(|| format!("unknown decoding {d:?}"))?,
+            None => mine
+                .iter()
+                .min_by(|a, b| {
+                    let x = a.1.report.ame_mean.unwrap_or(f32::INFINITY);
+                    let y = b.1.report.ame_mean.unwrap_or(f32::INFINITY);
+                    x.total_cmp(&y)
+                })
+                .map(|m| m.0)
+                .unwrap_or(meta.decoding),
+        };
+        meta.eval = serde_json::json!({
+            "protocol": protocol,
+            "command": std::env::args().collect::<Vec<_>>().join(" "),
+            "results": mine.iter().map(|m| &m.1).collect::<Vec<_>>(),
+        });
+        let precision = if args.f16 {
+            Precision::F16
+        } else {
+            Precision::F32
+        };
+        checkpoint::save(out, &model, &meta, precision)?;
+        eprintln!(
+            "wrote {} ({:?}, default decoding {})",
+            out.display(),
+            precision,
+            meta.decoding.as_str()
+        );
+    }
+    Ok(())
 }

@@ -1,7 +1,102 @@
-// Placeholder until the owner of `predict` fills it in; never shipped as done.
-#[derive(clap::Args)]
-pub struct Args {}
+//! `topoformer predict`: the follower for one leader motion, written in the interchange format.
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`predict` is not implemented yet")
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use topoformer_core::datasets::{self, interchange, Format};
+use topoformer_core::features::resample;
+use topoformer_core::Interaction;
+use topoformer_model::{CpuBackend, Decoding, Predictor};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Trained checkpoint (.safetensors).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Motion file holding the leader (any format `topoformer info` reads); its leader is used
+    /// and its follower, if any, ignored.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Input format (default: detected).
+    #[arg(long)]
+    pub format: Option<String>,
+    /// Use the file's second person as the leader.
+    #[arg(long)]
+    pub second_person: bool,
+    /// Interaction class (one of the checkpoint's labels; default: the file's own action).
+    #[arg(long)]
+    pub action: Option<String>,
+    /// Output interchange file (.json): the leader as given and the predicted follower.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// parallel or autoregressive (default: the checkpoint's).
+    #[arg(long)]
+    pub decoding: Option<String>,
+    /// CPU backend (flex or ndarray).
+    #[arg(long)]
+    pub backend: Option<String>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let backend = match &args.backend {
+        Some(b) => CpuBackend::parse(b)?,
+        None => CpuBackend::default_backend()?,
+    };
+    let predictor = Predictor::load_on(&args.checkpoint, backend)
+        .with_context(|| format!("loading {}", args.checkpoint.display()))?;
+    let format = args.format.as_deref().map(Format::parse).transpose()?;
+    let input = datasets::read(&args.input, format)
+        .with_context(|| format!("reading {}", args.input.display()))?;
+    if input.layout != predictor.layout() {
+        bail!(
+            "{} is in layout {}, the model expects {}",
+            args.input.display(),
+            input.layout,
+            predictor.layout()
+        );
+    }
+    let action = match &args.action {
+        Some(a) => a.clone(),
+        None if !input.action.is_empty() => input.action.clone(),
+        None => bail!(
+            "{} names no action; pass --action (one of {:?})",
+            args.input.display(),
+            predictor.labels()
+        ),
+    };
+    let mut leader = if args.second_person {
+        input.follower.clone()
+    } else {
+        input.leader.clone()
+    };
+    let fps = predictor.fps();
+    if (input.fps - fps).abs() > 1e-3 {
+        eprintln!(
+            "resampling the leader from {} to the model's {} fps",
+            input.fps, fps
+        );
+        leader = resample(leader.view(), input.fps, fps)?;
+    }
+    let mode = match &args.decoding {
+        Some(d) => Decoding::parse(d).with_context(|| format!("unknown decoding {d:?}"))?,
+        None => predictor.decoding(),
+    };
+    let follower = predictor.predict_with(leader.view(), &action, mode)?;
+    let out = Interaction::new(
+        predictor.layout(),
+        fps,
+        action,
+        format!(
+            "topoformer predict --checkpoint {} ({}) from {}",
+            args.checkpoint.display(),
+            mode.as_str(),
+            args.input.display()
+        ),
+        leader,
+        follower,
+    )?;
+    interchange::write(&args.output, &out)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!("wrote {} ({} frames)", args.output.display(), out.frames());
+    Ok(())
 }

@@ -72,6 +72,9 @@ pub struct Args {
     /// Continue a killed run from <stem>.state/.
     #[arg(long)]
     pub resume: bool,
+    /// Weight of the root-position term in the loss (1.0 ≈ the paper's plain MPJPE).
+    #[arg(long, default_value_t = 0.1)]
+    pub root_weight: f32,
     /// Stop after this many optimizer steps (smoke tests).
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -140,6 +143,8 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             Precision::F32
         },
+        root_weight: args.root_weight,
+        root_joint: data.layout.layout().root,
         max_steps: args.max_steps,
     };
     let meta = CheckpointMeta {
@@ -209,8 +214,9 @@ pub fn run(args: Args) -> Result<()> {
                 ));
             }
             Event::Epoch(r) => {
-                let mm = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
-                bar.println(format!(
+                let mm =
+                    |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
+                let line = format!(
                     "epoch {:>3}: train {:.1} mm | val tf {} / parallel {} / autoregressive {} mm | {:.0} s",
                     r.epoch,
                     r.train_loss * 1000.0,
@@ -218,7 +224,12 @@ pub fn run(args: Args) -> Result<()> {
                     mm(r.val_parallel),
                     mm(r.val_autoregressive),
                     r.elapsed_s
-                ));
+                );
+                if args.quiet {
+                    eprintln!("{line}");
+                } else {
+                    bar.println(line);
+                }
             }
         },
     )?;

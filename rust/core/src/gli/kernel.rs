@@ -196,7 +196,11 @@ fn atan2<F: Float, const FMA: bool>(y: F, x: F, k: &Consts<F>) -> F {
     // Horner; the branch is on the type (a constant after monomorphisation).
     let c = &k.poly;
     let p = if std::mem::size_of::<F>() <= 4 {
-        madd::<F, FMA>(madd::<F, FMA>(madd::<F, FMA>(c[3], z, c[2]), z, c[1]), z, c[0])
+        madd::<F, FMA>(
+            madd::<F, FMA>(madd::<F, FMA>(c[3], z, c[2]), z, c[1]),
+            z,
+            c[0],
+        )
     } else {
         let mut p = c[8];
         p = madd::<F, FMA>(p, z, c[7]);
@@ -260,7 +264,8 @@ pub(crate) fn segment_pair_scalar<F: Float>(a: [F; 3], b: [F; 3], c: [F; 3], d: 
 }
 
 /// Evaluates every chain pair for every frame. `a`, `b`: `[frames, joints, 3]` row-major;
-/// `out`: `[frames, pairs]` row-major. Inputs are validated by the caller.
+/// `out`: `[frames, pairs]` row-major. Returns whether every coordinate was finite and within
+/// `limit` (the results are meaningless otherwise, but the kernel never panics).
 #[inline(always)]
 fn run_blocks<F: Float, const L: usize, const FMA: bool>(
     plan: &Pairs,
@@ -268,8 +273,10 @@ fn run_blocks<F: Float, const L: usize, const FMA: bool>(
     b: &[F],
     frames: usize,
     out: &mut [F],
-) {
+) -> bool {
     let k = Consts::<F>::new();
+    let limit = super::max_coordinate::<F>();
+    let mut valid = [true; L];
     let j3 = plan.joints * 3;
     let np = plan.pairs.len();
     let mut pa = vec![[F::zero(); L]; j3];
@@ -291,6 +298,11 @@ fn run_blocks<F: Float, const L: usize, const FMA: bool>(
                 dst[l] = v;
             }
         }
+        for lanes in pa.iter().chain(pb.iter()) {
+            for l in 0..L {
+                valid[l] &= lanes[l].abs() <= limit;
+            }
+        }
         for (col, (ca, cb)) in plan.pairs.iter().enumerate() {
             let nb = cb.len();
             // Unit vectors between every joint of chain a and every joint of chain b.
@@ -303,11 +315,8 @@ fn run_blocks<F: Float, const L: usize, const FMA: bool>(
                     let (uy, uz) = rest.split_at_mut(1);
                     let (ux, uy, uz) = (&mut ux[0], &mut uy[0], &mut uz[0]);
                     for l in 0..L {
-                        let v = unit_dir::<F, FMA>(
-                            [ax[l], ay[l], az[l]],
-                            [bx[l], by[l], bz[l]],
-                            &k,
-                        );
+                        let v =
+                            unit_dir::<F, FMA>([ax[l], ay[l], az[l]], [bx[l], by[l], bz[l]], &k);
                         ux[l] = v[0];
                         uy[l] = v[1];
                         uz[l] = v[2];
@@ -343,9 +352,10 @@ fn run_blocks<F: Float, const L: usize, const FMA: bool>(
         }
         t0 += L;
     }
+    valid.iter().all(|&v| v)
 }
 
-fn run_portable<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &mut [F]) {
+fn run_portable<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &mut [F]) -> bool {
     if std::mem::size_of::<F>() <= 4 {
         run_blocks::<F, 8, false>(plan, a, b, frames, out)
     } else {
@@ -357,27 +367,30 @@ fn run_portable<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &m
 /// The CPU must support AVX2 and FMA ([`Backend::Avx2`]`.is_available()`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &mut [F]) {
-    if std::mem::size_of::<F>() <= 4 {
-        run_blocks::<F, 16, true>(plan, a, b, frames, out)
-    } else {
-        run_blocks::<F, 16, true>(plan, a, b, frames, out)
-    }
+unsafe fn run_avx2<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &mut [F]) -> bool {
+    // 16 lanes in both precisions: one zmm of f32 or two of f64 (with 8 f64 lanes the
+    // unit-vector loop is unrolled instead of vectorised).
+    run_blocks::<F, 16, true>(plan, a, b, frames, out)
 }
 
 /// # Safety
 /// The CPU must support AVX-512 F/VL/DQ and FMA ([`Backend::Avx512`]`.is_available()`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-unsafe fn run_avx512<F: Float>(plan: &Pairs, a: &[F], b: &[F], frames: usize, out: &mut [F]) {
-    if std::mem::size_of::<F>() <= 4 {
-        run_blocks::<F, 16, true>(plan, a, b, frames, out)
-    } else {
-        run_blocks::<F, 16, true>(plan, a, b, frames, out)
-    }
+unsafe fn run_avx512<F: Float>(
+    plan: &Pairs,
+    a: &[F],
+    b: &[F],
+    frames: usize,
+    out: &mut [F],
+) -> bool {
+    // 16 lanes in both precisions: one zmm of f32 or two of f64 (with 8 f64 lanes the
+    // unit-vector loop is unrolled instead of vectorised).
+    run_blocks::<F, 16, true>(plan, a, b, frames, out)
 }
 
-/// Runs the kernel on a concrete, available backend (checked by the caller).
+/// Runs the kernel on an available backend (checked by the caller). Returns `false` when
+/// some coordinate is NaN, infinite or beyond [`super::max_coordinate`].
 pub(crate) fn run<F: Float>(
     backend: Backend,
     plan: &Pairs,
@@ -385,7 +398,7 @@ pub(crate) fn run<F: Float>(
     b: &[F],
     frames: usize,
     out: &mut [F],
-) {
+) -> bool {
     debug_assert!(a.len() >= frames * plan.joints * 3 && b.len() >= frames * plan.joints * 3);
     debug_assert!(out.len() >= frames * plan.pairs.len());
     match backend.resolve() {

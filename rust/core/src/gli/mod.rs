@@ -208,7 +208,8 @@ impl GliPlan {
 
     /// GLI of every chain pair for every frame. `a` and `b` are `[frames, joints, 3]`
     /// row-major (the same slice twice for intra-person pairs); `out` is `[frames, outputs]`
-    /// row-major. Uses the fastest backend of this CPU.
+    /// row-major. Uses the fastest backend of this CPU. On error the content of `out` is
+    /// unspecified (frames before the offending chunk may have been written).
     pub fn compute_into<F: Float>(&self, a: &[F], b: &[F], out: &mut [F]) -> Result<()> {
         self.compute_into_with(Backend::Auto, a, b, out)
     }
@@ -220,6 +221,18 @@ impl GliPlan {
         a: &[F],
         b: &[F],
         out: &mut [F],
+    ) -> Result<()> {
+        self.compute_named(backend, a, b, out, ["first motion", "second motion"])
+    }
+
+    /// The checks and the kernel; `names` label the two inputs in error messages.
+    fn compute_named<F: Float>(
+        &self,
+        backend: Backend,
+        a: &[F],
+        b: &[F],
+        out: &mut [F],
+        names: [&str; 2],
     ) -> Result<()> {
         if !backend.is_available() {
             return Err(Error::InvalidInput(format!(
@@ -247,11 +260,16 @@ impl GliPlan {
                 out.len()
             )));
         }
-        validate(a, self.inner.joints, "first motion")?;
-        if !std::ptr::eq(a, b) {
-            validate(b, self.inner.joints, "second motion")?;
+        // The kernel checks every coordinate it loads (|x| <= max_coordinate, false for NaN)
+        // while the data is in registers; only when that fails does the slow pass below run
+        // to name the first offending frame and joint.
+        if !kernel::run(backend, &self.inner, a, b, frames, out) {
+            validate(a, self.inner.joints, names[0])?;
+            validate(b, self.inner.joints, names[1])?;
+            return Err(Error::InvalidInput(
+                "GLI input has a non-finite or out-of-range coordinate".into(),
+            ));
         }
-        kernel::run(backend, &self.inner, a, b, frames, out);
         Ok(())
     }
 }
@@ -259,12 +277,9 @@ impl GliPlan {
 /// Rejects NaN, infinities and coordinates beyond [`max_coordinate`], naming frame and joint.
 fn validate<F: Float>(x: &[F], joints: usize, what: &str) -> Result<()> {
     let limit = max_coordinate::<F>();
-    // A fast pass over everything; the slow search only runs when something is wrong.
-    let ok = x.iter().fold(true, |ok, v| ok & (v.abs() <= limit));
-    if ok {
+    let Some(pos) = x.iter().position(|v| v.is_nan() || v.abs() > limit) else {
         return Ok(());
-    }
-    let pos = x.iter().position(|v| !(v.abs() <= limit)).unwrap_or(0);
+    };
     let (frame, joint) = (pos / (3 * joints), (pos % (3 * joints)) / 3);
     if x[pos].is_finite() {
         Err(Error::InvalidInput(format!(
@@ -273,7 +288,9 @@ fn validate<F: Float>(x: &[F], joints: usize, what: &str) -> Result<()> {
             limit.to_f64().unwrap_or(f64::NAN)
         )))
     } else {
-        Err(Error::NonFinite(format!("{what} at frame {frame}, joint {joint}")))
+        Err(Error::NonFinite(format!(
+            "{what} at frame {frame}, joint {joint}"
+        )))
     }
 }
 
@@ -302,7 +319,7 @@ pub fn intra_gli<F: Float>(layout: &Layout, motion: ArrayView3<F>) -> Result<Arr
     let o = out
         .as_slice_mut()
         .ok_or_else(|| Error::Shape("output is not contiguous".into()))?;
-    GliPlan::intra(layout).compute_into(m, m, o)?;
+    GliPlan::intra(layout).compute_named(Backend::Auto, m, m, o, ["motion", "motion"])?;
     Ok(out)
 }
 
@@ -335,6 +352,12 @@ pub fn cross_gli<F: Float>(
     let o = out
         .as_slice_mut()
         .ok_or_else(|| Error::Shape("output is not contiguous".into()))?;
-    GliPlan::cross(layout).compute_into(sa, sb, o)?;
+    GliPlan::cross(layout).compute_named(
+        Backend::Auto,
+        sa,
+        sb,
+        o,
+        ["first person", "second person"],
+    )?;
     Ok(out)
 }

@@ -50,10 +50,19 @@ impl SplitMix64 {
     }
 }
 
-fn random_walk(layout: &Layout, frames: usize, origin: [f64; 3], rng: &mut SplitMix64) -> Array3<f64> {
+fn random_walk(
+    layout: &Layout,
+    frames: usize,
+    origin: [f64; 3],
+    rng: &mut SplitMix64,
+) -> Array3<f64> {
     let joints = layout.joint_count();
     let mut dirs: Vec<[f64; 3]> = layout.bones.iter().map(|_| rng.unit()).collect();
-    let lengths: Vec<f64> = layout.bones.iter().map(|_| 0.15 + 0.25 * rng.uniform()).collect();
+    let lengths: Vec<f64> = layout
+        .bones
+        .iter()
+        .map(|_| 0.15 + 0.25 * rng.uniform())
+        .collect();
     let mut root = origin;
     let mut out = Array3::zeros((frames, joints, 3));
     for t in 0..frames {

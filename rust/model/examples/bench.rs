@@ -1,0 +1,107 @@
+//! Speed of the paper configuration on the CPU backends (issue 3, section 8).
+//!
+//! `cargo run --release -p topoformer-model --features ndarray --example bench -- [iters]`
+//!
+//! Times, per compiled backend: one training step (forward + backward + Adam) at batch 6 for
+//! T = 50 and T = 100, and inference at batch 1, T = 100, parallel and autoregressive.
+//! Prints one JSON object per measurement (median seconds over `iters` runs after one
+//! warm-up run). Shapes: Kinect-15 (J = 15, 60 features), 7 classes, the paper's config.
+
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Bool, Device, Distribution, Int, Tensor};
+use topoformer_model::config::TopoFormerConfig;
+use topoformer_model::network::{mpjpe_loss, ModelInput};
+use topoformer_model::{CpuBackend, Decoding, TopoFormer};
+
+fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInput, Tensor<3>) {
+    let d = c.frame_features();
+    let k = c.encoder.srrpe.buckets() as i64;
+    let mut class = vec![0f32; b * c.classes];
+    for i in 0..b {
+        class[i * c.classes + i % c.classes] = 1.0;
+    }
+    let buckets: Vec<i64> = (0..b * t * t).map(|i| (i as i64 * 7919) % k).collect();
+    (
+        ModelInput {
+            features: Tensor::random([b, t, d], Distribution::Normal(0.0, 0.5), device),
+            class: Tensor::from_data(burn::tensor::TensorData::new(class, [b, c.classes]), device),
+            buckets: Tensor::<3, Int>::from_data(
+                burn::tensor::TensorData::new(buckets, [b, t, t]),
+                device,
+            ),
+            padding: Tensor::<2, Bool>::from_data(
+                burn::tensor::TensorData::new(vec![false; b * t], [b, t]),
+                device,
+            ),
+        },
+        Tensor::random([b, t, c.joints * 3], Distribution::Normal(0.0, 0.5), device),
+    )
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn sync(t: Tensor<3>) {
+    let _ = t.into_data();
+}
+
+fn main() {
+    let iters: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let c = TopoFormerConfig::paper(15, 7);
+    for backend in CpuBackend::available() {
+        if backend == CpuBackend::Wgpu {
+            continue;
+        }
+        let device = backend.device().expect("backend");
+        let ad = device.clone().autodiff();
+        ad.seed(0);
+        let mut model = TopoFormer::new(&c, &ad);
+        let mut optim = AdamConfig::new().init();
+        for t in [50usize, 100] {
+            let (inp, target) = input(6, t, &c, &ad);
+            let valid = Tensor::<2>::ones([6, t], &ad);
+            let mut times = Vec::new();
+            for i in 0..=iters {
+                let start = Instant::now();
+                let pred = model.forward(&inp, target.clone(), false);
+                let loss = mpjpe_loss(pred, target.clone(), valid.clone());
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(1e-4, model, grads);
+                let _ = model.start_token().into_data();
+                if i > 0 {
+                    times.push(start.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{{\"backend\":\"{}\",\"what\":\"train_step\",\"batch\":6,\"frames\":{t},\"median_s\":{:.4}}}",
+                backend.as_str(),
+                median(times)
+            );
+        }
+        let inference = TopoFormer::new(&c, &device);
+        let (inp, _) = input(1, 100, &c, &device);
+        for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+            let mut times = Vec::new();
+            for i in 0..=iters {
+                let start = Instant::now();
+                sync(inference.infer(&inp, mode));
+                if i > 0 {
+                    times.push(start.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{{\"backend\":\"{}\",\"what\":\"inference_{}\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
+                backend.as_str(),
+                mode.as_str(),
+                median(times)
+            );
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! Evaluation (paper section 4.3): AME at the horizons, whole-sequence AME, JME and AIF of a
+//! model or a baseline on a protocol's test sequences, using the core's metrics.
+
+use ndarray::{s, Array2, Array3, ArrayView3};
+use serde::{Deserialize, Serialize};
+use topoformer_core::datasets::Sequence;
+use topoformer_core::features::{fit_normalisation, Normalisation};
+use topoformer_core::metrics::{
+    aif, error_report, pooled_aif, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
+};
+use topoformer_core::skeleton::Layout;
+
+use crate::error::{ModelError, Result};
+
+/// The figures of one method on one test set.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MethodResult {
+    /// Method name (checkpoint + decoding, or baseline).
+    pub name: String,
+    /// AME / JME report (metres) with per-horizon sequence counts.
+    pub report: ErrorReport,
+    /// Pooled AIF (flagged cross-pair GLI jumps per frame transition).
+    pub aif: Option<f32>,
+    /// Seconds spent predicting the whole test set.
+    pub predict_s: f64,
+}
+
+/// Scores predictions `preds[k]` (world frame) against `test[k]`'s follower.
+pub fn score(
+    name: &str,
+    layout: &Layout,
+    test: &[Sequence],
+    preds: &[Array3<f32>],
+    predict_s: f64,
+) -> Result<MethodResult> {
+    if test.len() != preds.len() {
+        return Err(ModelError::Input(format!(
+            "{} test sequences but {} predictions",
+            test.len(),
+            preds.len()
+        )));
+    }
+    let mut errors = Vec::with_capacity(test.len());
+    let mut aifs = Vec::with_capacity(test.len());
+    for (seq, pred) in test.iter().zip(preds) {
+        let it = &seq.interaction;
+        errors.push(
+            SequenceErrors::new(pred.view(), it.follower.view(), it.fps)
+                .map_err(|e| ModelError::Input(format!("{}: {e}", seq.id)))?,
+        );
+        if it.frames() >= 2 {
+            aifs.push(
+                aif(
+                    layout,
+                    it.leader.view(),
+                    pred.view(),
+                    it.leader.view(),
+                    it.follower.view(),
+                    DEFAULT_AIF_THRESHOLD,
+                )
+                .map_err(|e| ModelError::Input(format!("{}: {e}", seq.id)))?,
+            );
+        }
+    }
+    Ok(MethodResult {
+        name: name.to_string(),
+        report: error_report(&errors, &HORIZONS_S)?,
+        aif: pooled_aif(&aifs),
+        predict_s,
+    })
+}
+
+/// Transform of the leader's frame `t` alone (root to the origin, facing +Y).
+fn frame_transform(
+    layout: &Layout,
+    leader: ArrayView3<f32>,
+    t: usize,
+) -> Result<topoformer_core::features::WindowTransform> {
+    Ok(fit_normalisation(
+        layout,
+        leader.slice(s![t..t + 1, .., ..]),
+        Normalisation::FirstPersonFacing,
+    )?)
+}
+
+/// Baseline: the mean training follower pose, expressed in the leader's body frame of each
+/// frame, placed relative to the leader frame by frame.
+#[derive(Debug, Clone)]
+pub struct MeanPoseBaseline {
+    /// Mean follower `[J, 3]` in the leader's per-frame body frame.
+    pub pose: Array2<f32>,
+}
+
+impl MeanPoseBaseline {
+    /// Averages every training frame.
+    pub fn fit(layout: &Layout, train: &[Sequence]) -> Result<Self> {
+        let j = layout.joint_count();
+        let mut sum = Array2::<f64>::zeros((j, 3));
+        let mut n = 0f64;
+        for seq in train {
+            let it = &seq.interaction;
+            for t in 0..it.frames() {
+                let tr = frame_transform(layout, it.leader.view(), t)?;
+                let f = tr.to_normalised(it.follower.slice(s![t..t + 1, .., ..]))?;
+                sum += &f.index_axis(ndarray::Axis(0), 0).mapv(|v| v as f64);
+                n += 1.0;
+            }
+        }
+        if n == 0.0 {
+            return Err(ModelError::Input(
+                "no training frames for the mean pose".into(),
+            ));
+        }
+        Ok(Self {
+            pose: (sum / n).mapv(|v| v as f32),
+        })
+    }
+
+    /// Places the mean pose relative to every leader frame.
+    pub fn predict(&self, layout: &Layout, leader: ArrayView3<f32>) -> Result<Array3<f32>> {
+        let t = leader.shape()[0];
+        let j = layout.joint_count();
+        let mut out = Array3::zeros((t, j, 3));
+        let pose = self
+            .pose
+            .clone()
+            .into_shape_with_order((1, j, 3))
+            .map_err(|e| ModelError::Input(e.to_string()))?;
+        for f in 0..t {
+            let tr = frame_transform(layout, leader, f)?;
+            out.slice_mut(s![f..f + 1, .., ..])
+                .assign(&tr.to_world(pose.view())?);
+        }
+        Ok(out)
+    }
+}
+
+/// Baseline: the leader reflected in a mirror plane in front of it (facing it), with left
+/// and right joints swapped so the labels stay anatomical. The plane sits at half the mean
+/// training leader–follower distance along the leader's facing direction.
+#[derive(Debug, Clone)]
+pub struct MirrorBaseline {
+    /// Distance from the leader's root to the mirror plane (metres).
+    pub plane: f32,
+}
+
+impl MirrorBaseline {
+    /// Fits the plane distance on the training data.
+    pub fn fit(layout: &Layout, train: &[Sequence]) -> Result<Self> {
+        let (mut sum, mut n) = (0f64, 0f64);
+        for seq in train {
+            let it = &seq.interaction;
+            for t in 0..it.frames() {
+                let tr = frame_transform(layout, it.leader.view(), t)?;
+                let f = tr.to_normalised(it.follower.slice(s![t..t + 1, .., ..]))?;
+                sum += f[[0, layout.root, 1]] as f64;
+                n += 1.0;
+            }
+        }
+        if n == 0.0 {
+            return Err(ModelError::Input(
+                "no training frames for the mirror baseline".into(),
+            ));
+        }
+        Ok(Self {
+            plane: (sum / n / 2.0) as f32,
+        })
+    }
+
+    /// Mirrors every leader frame.
+    pub fn predict(&self, layout: &Layout, leader: ArrayView3<f32>) -> Result<Array3<f32>> {
+        let t = leader.shape()[0];
+        let j = layout.joint_count();
+        let mut out = Array3::zeros((t, j, 3));
+        for f in 0..t {
+            let tr = frame_transform(layout, leader, f)?;
+            let l = tr.to_normalised(leader.slice(s![f..f + 1, .., ..]))?;
+            let mut m = Array3::zeros((1, j, 3));
+            for k in 0..j {
+                let src = layout.mirror[k];
+                m[[0, k, 0]] = l[[0, src, 0]];
+                m[[0, k, 1]] = 2.0 * self.plane - l[[0, src, 1]];
+                m[[0, k, 2]] = l[[0, src, 2]];
+            }
+            out.slice_mut(s![f..f + 1, .., ..])
+                .assign(&tr.to_world(m.view())?);
+        }
+        Ok(out)
+    }
+}
+
+fn mm(v: Option<f32>) -> String {
+    v.map_or("–".to_string(), |v| format!("{:.1}", v * 1000.0))
+}
+
+/// The paper's tables as markdown: AME at each horizon (with the number of sequences that
+/// reach it), whole-sequence AME and JME, AIF.
+pub fn markdown(title: &str, results: &[MethodResult]) -> String {
+    let mut s = format!("### {title}\n\n");
+    let Some(first) = results.first() else {
+        return s + "(no results)\n";
+    };
+    let hs = &first.report.horizons;
+    s.push_str("AME (mm) at the prediction horizon (error of the frame at h, Kabsch-aligned):\n\n");
+    s.push_str("| method |");
+    for h in hs {
+        s.push_str(&format!(" {:.1} s |", h.horizon_s));
+    }
+    s.push_str(" whole seq. AME | JME | AIF |\n|---|");
+    for _ in hs {
+        s.push_str("---:|");
+    }
+    s.push_str("---:|---:|---:|\n");
+    s.push_str("| *sequences* |");
+    for h in hs {
+        s.push_str(&format!(" *{}* |", h.sequences));
+    }
+    s.push_str(&format!(" *{}* | | |\n", first.report.sequences));
+    for r in results {
+        s.push_str(&format!("| {} |", r.name));
+        for h in &r.report.horizons {
+            s.push_str(&format!(" {} |", mm(h.ame_at)));
+        }
+        s.push_str(&format!(
+            " {} | {} | {} |\n",
+            mm(r.report.ame_mean),
+            mm(r.report.jme_mean),
+            r.aif.map_or("–".into(), |a| format!("{a:.5}"))
+        ));
+    }
+    s.push_str("\nAME (mm) averaged over the first h seconds:\n\n| method |");
+    for h in hs {
+        s.push_str(&format!(" {:.1} s |", h.horizon_s));
+    }
+    s.push_str("\n|---|");
+    for _ in hs {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+    for r in results {
+        s.push_str(&format!("| {} |", r.name));
+        for h in &r.report.horizons {
+            s.push_str(&format!(" {} |", mm(h.ame_upto)));
+        }
+        s.push('\n');
+    }
+    s
+}

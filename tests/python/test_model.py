@@ -1,0 +1,99 @@
+"""Checkpoint lookup and, in builds with the ``model`` feature, ``Model`` against the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO, read_interchange_json, run_cli
+
+
+def test_default_checkpoint_env(tf, tmp_path, monkeypatch):
+    ckpt = tmp_path / "mine.safetensors"
+    ckpt.write_bytes(b"x")
+    monkeypatch.setenv("TOPOFORMER_CHECKPOINT", str(ckpt))
+    assert tf.default_checkpoint() == str(ckpt)
+    monkeypatch.setenv("TOPOFORMER_CHECKPOINT", str(tmp_path / "missing.safetensors"))
+    with pytest.raises(OSError, match="missing.safetensors"):
+        tf.default_checkpoint()
+
+
+def test_default_checkpoint_search(tf, monkeypatch):
+    monkeypatch.delenv("TOPOFORMER_CHECKPOINT", raising=False)
+    package = Path(tf.__file__).parent / "checkpoints"
+    candidates = sorted(package.glob("*.safetensors")) or sorted(
+        (REPO / "models").glob("*.safetensors")
+    )
+    if candidates:
+        assert Path(tf.default_checkpoint()).resolve() == candidates[0].resolve()
+    else:
+        with pytest.raises(OSError, match="no default checkpoint"):
+            tf.default_checkpoint()
+
+
+def _checkpoint(tf) -> str:
+    if not tf.has_model():
+        pytest.skip("module built without the `model` feature (--no-default-features)")
+    try:
+        return tf.default_checkpoint()
+    except OSError as exc:
+        pytest.skip(f"no checkpoint to test with: {exc}")
+
+
+def test_model_loads_and_predicts_like_the_cli(tf, cli, tmp_path):
+    path = _checkpoint(tf)
+    model = tf.Model(path)
+    assert model.layout in tf.layouts()
+    assert model.labels and all(isinstance(x, str) for x in model.labels)
+    assert model.fps > 0
+    lay = tf.layout(model.layout)
+    sample = tf.synthetic_sample()
+    if sample["layout"] != model.layout:
+        pytest.skip(
+            f"the checkpoint is for {model.layout}, the sample is {sample['layout']}"
+        )
+    action = sample["action"] if sample["action"] in model.labels else model.labels[0]
+    pred = model.predict(sample["leader"], action)
+    assert pred.dtype == np.float32
+    assert pred.shape == (sample["leader"].shape[0], len(lay["joints"]), 3)
+    assert np.isfinite(pred).all()
+
+    help_text = run_cli(cli, "predict", "--help")
+    if help_text.returncode != 0:
+        pytest.skip("the CLI binary was built without the model (no `predict` command)")
+    if abs(sample["fps"] - model.fps) > 1e-6:
+        pytest.skip(f"the sample is at {sample['fps']} fps, the model at {model.fps}")
+    src = tmp_path / "in.json"
+    tf.write_interaction(src, sample)
+    out = tmp_path / "out.json"
+    res = run_cli(
+        cli,
+        "predict",
+        "--checkpoint",
+        path,
+        "--input",
+        src,
+        "--action",
+        action,
+        "--output",
+        out,
+    )
+    assert res.returncode == 0, res.stderr
+    doc = read_interchange_json(out)
+    np.testing.assert_allclose(pred, doc["follower"], atol=1e-3)
+    assert json.loads(out.read_text())["layout"] == model.layout
+
+
+def test_model_errors(tf, tmp_path):
+    if not tf.has_model():
+        assert not hasattr(tf, "Model")
+        pytest.skip("module built without the `model` feature")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises((tf.TopoformerError, OSError)) as info:
+        tf.Model(bad)
+    assert "bad.safetensors" in str(info.value)
+    with pytest.raises(OSError):
+        tf.Model(tmp_path / "missing.safetensors")
