@@ -32,6 +32,16 @@ def _cli():
         shutil.which("topoformer"),
     ):
         if cand and os.path.isfile(cand):
+            probe = subprocess.run(
+                [str(cand), "predict", "--help"],
+                check=False,
+                capture_output=True,
+                text=True,
+            )
+            if probe.returncode != 0:
+                pytest.skip(
+                    f"{cand} has no `predict` (built without the model feature)"
+                )
             return str(cand)
     return None
 

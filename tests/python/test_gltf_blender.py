@@ -106,3 +106,34 @@ def test_armature_from_rest_and_pose_basis(tf):
         bpy.context.view_layer.update()
         worst = max(worst, np.abs(_heads(obj, rest["names"]) - m[t]).max())
     assert worst < 1e-3, f"pose-bone heads differ by {worst * 1000:.3f} mm"
+
+
+def test_real_sbu_sequence_round_trips_through_blender(
+    tf, sbu_dir, validator, tmp_path
+):
+    import subprocess
+
+    path = min(sbu_dir.rglob("skeleton_pos.txt"))
+    it = tf.read(path)
+    flags = tf.interpenetration_flags(it["layout"], it["leader"], it["follower"])[
+        "flags"
+    ]
+    out = tmp_path / "sbu.glb"
+    tf.export_gltf(out, it, flags=flags)
+    res = subprocess.run(
+        [*validator, str(out)], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert res.returncode == 0 and " 0 errors, 0 warnings" in res.stdout, res.stdout
+    scene = _fresh_scene(round(it["fps"]))
+    scene.render.fps_base = round(it["fps"]) / it["fps"]
+    assert bpy.ops.import_scene.gltf(filepath=str(out)) == {"FINISHED"}
+    names = tf.layout("kinect15")["joints"]
+    arms = {o.name: o for o in bpy.data.objects if o.type == "ARMATURE"}
+    assert set(arms) == {"leader", "follower"}
+    frames = it["leader"].shape[0]
+    worst = 0.0
+    for frame in (0, frames // 2, frames - 1):
+        scene.frame_set(frame)
+        for role, obj in arms.items():
+            worst = max(worst, np.abs(_heads(obj, names) - it[role][frame]).max())
+    assert worst < 1e-3, f"{path}: joints differ by {worst * 1000:.3f} mm"

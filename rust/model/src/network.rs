@@ -527,11 +527,44 @@ pub fn mpjpe_loss(prediction: Tensor<3>, target: Tensor<3>, valid: Tensor<2>) ->
     total / valid.sum().clamp_min(1.0)
 }
 
-/// The training loss: MPJPE (eq. 3, Euclidean norm) split into the root-relative pose and the
-/// root's position, the latter weighted by `root_weight` (1.0 gives back plain MPJPE up to the
-/// split; smaller values keep the unpredictable global placement of the follower from
-/// dominating the gradient of the pose, which AME measures). Returns metres.
+/// The training loss: a rigid-motion-invariant pose term plus `mpjpe_weight` × MPJPE (eq. 3,
+/// Euclidean norm). The pose term is the mean absolute difference of the J × J joint–joint
+/// distance matrices of prediction and target, per frame: it measures the pose itself
+/// (which AME measures) and not where the follower stands or which way it faces — on SBU
+/// the placement is largely unpredictable from the leader and, under plain MPJPE, dominates
+/// the gradient. `mpjpe_weight` keeps placement and heading trained. Returns metres.
 pub fn pose_loss(
+    prediction: Tensor<3>,
+    target: Tensor<3>,
+    valid: Tensor<2>,
+    mpjpe_weight: f32,
+) -> Tensor<1> {
+    let [b, t, v] = prediction.dims();
+    let j = v / 3;
+    let distances = |x: Tensor<3>| -> Tensor<4> {
+        let x = x.reshape([b, t, j, 3]);
+        let d = x.clone().unsqueeze_dim::<5>(3) - x.unsqueeze_dim::<5>(2); // [B, T, J, J, 3]
+        d.powf_scalar(2.0)
+            .sum_dim(4)
+            .add_scalar(1e-9)
+            .sqrt()
+            .reshape([b, t, j, j])
+    };
+    let dp = distances(prediction.clone());
+    let dg = distances(target.clone());
+    let pairs = (j * j - j).max(1) as f32;
+    let shape = (dp - dg).abs().sum_dim(3).sum_dim(2).reshape([b, t]).div_scalar(pairs);
+    let shape = (shape * valid.clone()).sum() / valid.clone().sum().clamp_min(1.0);
+    if mpjpe_weight > 0.0 {
+        shape + mpjpe_loss(prediction, target, valid).mul_scalar(mpjpe_weight)
+    } else {
+        shape
+    }
+}
+
+/// Root-relative MPJPE plus `root_weight` × the root joint's position error (metres): the
+/// follower's pose relative to its root, and where the root is.
+pub fn root_relative_loss(
     prediction: Tensor<3>,
     target: Tensor<3>,
     valid: Tensor<2>,

@@ -20,7 +20,7 @@ use crate::batch::collate;
 use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
 use crate::error::{ModelError, Result};
-use crate::network::{mpjpe_loss, pose_loss, Decoding, TopoFormer};
+use crate::network::{mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer};
 use crate::prep::Prepared;
 
 /// A small deterministic RNG (SplitMix64) for shuffling and window starts.
@@ -64,6 +64,44 @@ pub struct Item {
     pub class: usize,
 }
 
+/// The training loss (docs/model.md, "Loss").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    /// Eq. 3: MPJPE (Euclidean norm) of the absolute joints.
+    Mpjpe,
+    /// Root-relative MPJPE + `root_weight` × root error ([`root_relative_loss`]).
+    RootRelative {
+        /// Root joint index of the layout.
+        root: usize,
+        /// Weight of the root term.
+        root_weight: f32,
+    },
+    /// Joint–joint distance-matrix error + `mpjpe_weight` × MPJPE ([`pose_loss`]).
+    Distance {
+        /// Weight of the MPJPE term.
+        mpjpe_weight: f32,
+    },
+}
+
+impl Loss {
+    /// Evaluates the loss (metres).
+    pub fn compute(
+        &self,
+        prediction: burn::tensor::Tensor<3>,
+        target: burn::tensor::Tensor<3>,
+        valid: burn::tensor::Tensor<2>,
+    ) -> burn::tensor::Tensor<1> {
+        match *self {
+            Loss::Mpjpe => mpjpe_loss(prediction, target, valid),
+            Loss::RootRelative { root, root_weight } => {
+                root_relative_loss(prediction, target, valid, root, root_weight)
+            }
+            Loss::Distance { mpjpe_weight } => pose_loss(prediction, target, valid, mpjpe_weight),
+        }
+    }
+}
+
 /// Training hyper-parameters (not part of the network).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
@@ -82,10 +120,10 @@ pub struct TrainOptions {
     pub parallel_prob: f64,
     /// Storage precision of the written checkpoint.
     pub precision: Precision,
-    /// Weight of the root-position term of the loss ([`pose_loss`]); 1.0 ≈ plain MPJPE.
-    pub root_weight: f32,
-    /// Root joint of the layout (for the loss split).
-    pub root_joint: usize,
+    /// Linear learning-rate warm-up over this many steps (0 = constant rate, the paper's).
+    pub warmup_steps: usize,
+    /// The training loss.
+    pub loss: Loss,
     /// Stop after this many optimizer steps in total (tests, benchmarks); `None` = all epochs.
     pub max_steps: Option<usize>,
 }
@@ -100,8 +138,11 @@ impl Default for TrainOptions {
             seed: 42,
             parallel_prob: 0.5,
             precision: Precision::F32,
-            root_weight: 0.1,
-            root_joint: 0,
+            warmup_steps: 0,
+            loss: Loss::RootRelative {
+                root: 0,
+                root_weight: 0.1,
+            },
             max_steps: None,
         }
     }
@@ -382,13 +423,7 @@ pub fn train(
             let batch = collate(&refs, config.classes, &ad);
             let parallel = rng.unit() < options.parallel_prob;
             let pred = model.forward(&batch.input, batch.follower.clone(), parallel);
-            let loss = pose_loss(
-                pred,
-                batch.follower,
-                batch.valid,
-                options.root_joint,
-                options.root_weight,
-            );
+            let loss = options.loss.compute(pred, batch.follower, batch.valid);
             let value = loss
                 .clone()
                 .into_data()
@@ -403,7 +438,12 @@ pub fn train(
                 )));
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(options.learning_rate, model, grads);
+            let lr = if options.warmup_steps > 0 {
+                options.learning_rate * ((steps_done + 1) as f64 / options.warmup_steps as f64).min(1.0)
+            } else {
+                options.learning_rate
+            };
+            model = optim.step(lr, model, grads);
             loss_sum += value as f64;
             loss_n += 1;
             steps_done += 1;

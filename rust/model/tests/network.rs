@@ -109,8 +109,8 @@ fn tiny_config_overfits_one_batch() {
         seed: 1,
         parallel_prob: 0.0,
         precision: Precision::F32,
-        root_weight: 1.0,
-        root_joint: 2,
+        warmup_steps: 0,
+        loss: topoformer_model::train::Loss::Distance { mpjpe_weight: 1.0 },
         max_steps: None,
     };
     let mut losses = Vec::new();
@@ -334,8 +334,11 @@ fn resumed_run_matches_an_uninterrupted_one() {
         seed: 7,
         parallel_prob: 0.5,
         precision: Precision::F32,
-        root_weight: 0.1,
-        root_joint: 2,
+        warmup_steps: 2,
+        loss: topoformer_model::train::Loss::RootRelative {
+            root: 2,
+            root_weight: 0.1,
+        },
         max_steps: None,
     };
     let dev = device();

@@ -9,7 +9,7 @@ use topoformer_core::datasets::Protocol;
 use topoformer_model::checkpoint::{CheckpointMeta, Precision, NORMALISATION};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::data::{hold_out, items, load_protocol};
-use topoformer_model::train::{train, Event, Outputs, TrainOptions};
+use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::{CpuBackend, Decoding};
 
 #[derive(clap::Args)]
@@ -72,9 +72,16 @@ pub struct Args {
     /// Continue a killed run from <stem>.state/.
     #[arg(long)]
     pub resume: bool,
-    /// Weight of the root-position term in the loss (1.0 ≈ the paper's plain MPJPE).
+    /// Linear learning-rate warm-up steps (0: constant, the paper's).
+    #[arg(long, default_value_t = 0)]
+    pub warmup_steps: usize,
+    /// Training loss: root-relative (root-relative MPJPE + w × root error), distance
+    /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
+    #[arg(long, default_value = "root-relative")]
+    pub loss: String,
+    /// The weight w of the loss's second term.
     #[arg(long, default_value_t = 0.1)]
-    pub root_weight: f32,
+    pub loss_weight: f32,
     /// Stop after this many optimizer steps (smoke tests).
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -143,8 +150,18 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             Precision::F32
         },
-        root_weight: args.root_weight,
-        root_joint: data.layout.layout().root,
+        warmup_steps: args.warmup_steps,
+        loss: match args.loss.as_str() {
+            "root-relative" => Loss::RootRelative {
+                root: data.layout.layout().root,
+                root_weight: args.loss_weight,
+            },
+            "distance" => Loss::Distance {
+                mpjpe_weight: args.loss_weight,
+            },
+            "mpjpe" => Loss::Mpjpe,
+            other => bail!("unknown loss {other:?} (root-relative, distance, mpjpe)"),
+        },
         max_steps: args.max_steps,
     };
     let meta = CheckpointMeta {
