@@ -12,6 +12,7 @@ autoregressive loop re-runs the decoder on the growing prefix; PyTorch's decoder
 key/value cache).
 """
 
+import itertools
 import json
 import math
 import sys
@@ -54,7 +55,7 @@ class Tst(nn.Module):
     def __init__(self):
         super().__init__()
         widths = [(1 + 2 * L) + D_FEAT * (1 + 2 * L)] + [256] * 7 + [50]
-        self.mlp = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths, widths[1:]))
+        self.mlp = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
         self.project = nn.Linear(50 + CLASSES + D, D)
 
     def forward(self, feats, cls):
@@ -64,7 +65,9 @@ class Tst(nn.Module):
         for layer in self.mlp:
             x = torch.relu(layer(x))
         pe = sinusoidal(t, D).expand(b, t, D)
-        return self.project(torch.cat([x, cls[:, None, :].expand(b, t, CLASSES), pe], -1))
+        return self.project(
+            torch.cat([x, cls[:, None, :].expand(b, t, CLASSES), pe], -1)
+        )
 
 
 class SrMsa(nn.Module):
@@ -72,7 +75,9 @@ class SrMsa(nn.Module):
         super().__init__()
         self.q, self.k, self.v, self.o = (nn.Linear(D, D) for _ in range(4))
         dh = D // HEADS
-        self.tq, self.tk, self.tv = (nn.Parameter(torch.randn(BUCKETS, dh) * 0.02) for _ in range(3))
+        self.tq, self.tk, self.tv = (
+            nn.Parameter(torch.randn(BUCKETS, dh) * 0.02) for _ in range(3)
+        )
 
     def forward(self, x, buckets):
         b, t, _ = x.shape
@@ -85,7 +90,9 @@ class SrMsa(nn.Module):
         idx = buckets[:, None].expand(b, HEADS, t, t)
         scores = q @ k.transpose(2, 3)
         scores = scores + torch.gather(q @ self.tq.T, 3, idx)
-        scores = scores + torch.gather(k @ self.tk.T, 3, idx.transpose(2, 3)).transpose(2, 3)
+        scores = scores + torch.gather(k @ self.tk.T, 3, idx.transpose(2, 3)).transpose(
+            2, 3
+        )
         attn = torch.softmax(scores / math.sqrt(dh), -1)
         y = attn @ v
         per_bucket = torch.zeros(b, HEADS, t, BUCKETS).scatter_add(3, idx, attn)
@@ -190,7 +197,18 @@ def main():
             opt.step()
             if i > 0:
                 times.append(time.perf_counter() - start)
-        print(json.dumps({"backend": f"torch-{torch.__version__}", "what": "train_step", "batch": 6, "frames": t, "median_s": round(median(times), 4), "params": params}))
+        print(
+            json.dumps(
+                {
+                    "backend": f"torch-{torch.__version__}",
+                    "what": "train_step",
+                    "batch": 6,
+                    "frames": t,
+                    "median_s": round(median(times), 4),
+                    "params": params,
+                }
+            )
+        )
     model.eval()
     feats, cls, buckets, _ = inputs(1, 100)
     for parallel in (True, False):
@@ -201,7 +219,17 @@ def main():
             if i > 0:
                 times.append(time.perf_counter() - start)
         what = "inference_parallel" if parallel else "inference_autoregressive"
-        print(json.dumps({"backend": f"torch-{torch.__version__}", "what": what, "batch": 1, "frames": 100, "median_s": round(median(times), 4)}))
+        print(
+            json.dumps(
+                {
+                    "backend": f"torch-{torch.__version__}",
+                    "what": what,
+                    "batch": 1,
+                    "frames": 100,
+                    "median_s": round(median(times), 4),
+                }
+            )
+        )
 
 
 if __name__ == "__main__":

@@ -95,7 +95,7 @@ pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, V
     if fraction <= 0.0 || items.len() < 2 {
         return (items, Vec::new());
     }
-    let mut rng = SplitMix(seed ^ 0x5eed_0f_da7a);
+    let mut rng = SplitMix(seed ^ 0x005e_ed0f_da7a);
     rng.shuffle(&mut items);
     let n = ((items.len() as f64 * fraction).round() as usize).clamp(1, items.len() - 1);
     let val = items.split_off(items.len() - n);

@@ -553,7 +553,12 @@ pub fn pose_loss(
     let dp = distances(prediction.clone());
     let dg = distances(target.clone());
     let pairs = (j * j - j).max(1) as f32;
-    let shape = (dp - dg).abs().sum_dim(3).sum_dim(2).reshape([b, t]).div_scalar(pairs);
+    let shape = (dp - dg)
+        .abs()
+        .sum_dim(3)
+        .sum_dim(2)
+        .reshape([b, t])
+        .div_scalar(pairs);
     let shape = (shape * valid.clone()).sum() / valid.clone().sum().clamp_min(1.0);
     if mpjpe_weight > 0.0 {
         shape + mpjpe_loss(prediction, target, valid).mul_scalar(mpjpe_weight)

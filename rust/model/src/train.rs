@@ -439,7 +439,8 @@ pub fn train(
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             let lr = if options.warmup_steps > 0 {
-                options.learning_rate * ((steps_done + 1) as f64 / options.warmup_steps as f64).min(1.0)
+                options.learning_rate
+                    * ((steps_done + 1) as f64 / options.warmup_steps as f64).min(1.0)
             } else {
                 options.learning_rate
             };

@@ -11,6 +11,13 @@ use topoformer_model::prep::prepare;
 use topoformer_model::train::{train, Item, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
 
+/// Burn's device RNG is process-global: tests that seed it or train run one at a time.
+static RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn device() -> Device {
     CpuBackend::default_backend().unwrap().device().unwrap()
 }
@@ -98,6 +105,7 @@ fn scalar(t: Tensor<1>) -> f32 {
 
 #[test]
 fn tiny_config_overfits_one_batch() {
+    let _serial = serial();
     let config = TopoFormerConfig::tiny(15, 2);
     let data = items(4, 12);
     let dir = tempdir("overfit");
@@ -150,6 +158,7 @@ fn tempdir(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn causal_mask_holds() {
+    let _serial = serial();
     let dev = device();
     dev.seed(3);
     let config = TopoFormerConfig::tiny(15, 2);
@@ -186,6 +195,7 @@ fn causal_mask_holds() {
 
 #[test]
 fn autoregressive_decoding_matches_teacher_forcing_on_its_own_outputs() {
+    let _serial = serial();
     let dev = device();
     dev.seed(5);
     let config = TopoFormerConfig::tiny(15, 2);
@@ -201,6 +211,7 @@ fn autoregressive_decoding_matches_teacher_forcing_on_its_own_outputs() {
 
 #[test]
 fn every_ablation_runs_forward_and_backward() {
+    let _serial = serial();
     let dev = device().autodiff();
     let data = items(2, 6);
     for ablation in Ablation::ALL {
@@ -223,6 +234,7 @@ fn every_ablation_runs_forward_and_backward() {
 
 #[test]
 fn padding_does_not_change_the_output_of_real_frames() {
+    let _serial = serial();
     let dev = device();
     dev.seed(9);
     let config = TopoFormerConfig::tiny(15, 2);
@@ -257,6 +269,7 @@ fn padding_does_not_change_the_output_of_real_frames() {
 
 #[test]
 fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
+    let _serial = serial();
     let dev = device();
     dev.seed(11);
     let config = TopoFormerConfig::tiny(15, 2);
@@ -321,6 +334,7 @@ fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
 
 #[test]
 fn resumed_run_matches_an_uninterrupted_one() {
+    let _serial = serial();
     let config = TopoFormerConfig {
         dropout: 0.1,
         ..TopoFormerConfig::tiny(15, 2)
@@ -367,15 +381,28 @@ fn resumed_run_matches_an_uninterrupted_one() {
     let resumed = run(&b, None, true);
     assert_eq!(resumed.history.len(), 3);
     let probe = collate(&[(&data[2].prepared, 0, (0, 9))], 2, &dev);
-    let y1 = straight.model.infer(&probe.input, Decoding::Parallel).into_data();
-    let y2 = resumed.model.infer(&probe.input, Decoding::Parallel).into_data();
+    let y1 = straight
+        .model
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data();
+    let y2 = resumed
+        .model
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data();
     let (y1, y2) = (y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
-    let d = y1.iter().zip(y2).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let d = y1
+        .iter()
+        .zip(y2)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
     assert!(d < 1e-5, "resumed run differs by {d}");
     // Same seed, fresh run: reproducible.
     let c = tempdir("again");
     let again = run(&c, None, false);
-    let y3 = again.model.infer(&probe.input, Decoding::Parallel).into_data();
+    let y3 = again
+        .model
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data();
     assert_eq!(y1, y3.as_slice::<f32>().unwrap());
     // The checkpoint written after the last epoch loads and matches the returned model.
     let (loaded, _) = checkpoint::load(&a.join("m.safetensors"), &dev).unwrap();

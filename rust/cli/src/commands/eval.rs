@@ -53,6 +53,9 @@ pub struct Args {
     pub backend: Option<String>,
 }
 
+/// The results of one checkpoint per decoding mode.
+type ModeResults = Vec<(Decoding, MethodResult)>;
+
 pub fn run(args: Args) -> Result<()> {
     let protocol = Protocol::parse(&args.protocol)?;
     let modes: Vec<Decoding> = match args.decoding.as_str() {
@@ -69,7 +72,7 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("loading {}", args.data.display()))?;
     let layout = data.layout.layout();
     let mut results: Vec<MethodResult> = Vec::new();
-    let mut per_checkpoint: Vec<(String, PathBuf, Vec<(Decoding, MethodResult)>)> = Vec::new();
+    let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
 
     for spec in &args.checkpoints {
         let (name, path) = match spec.split_once('=') {
