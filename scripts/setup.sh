@@ -2,10 +2,9 @@
 # Installs everything the project needs on a fresh machine, idempotently:
 #   - a Python 3.11 virtual environment in .venv with bpy, numpy, pytest, maturin, topoly, ruff
 #   - node packages for the Khronos glTF validator (scripts/node_modules)
-#   - the release build of the `topoformer` CLI and the `topoformer` Python wheel, installed
-#     into the venv
-# Rust crates come from crates.io through cargo. One cargo target dir is shared by the CLI,
-# the tests and the wheel so nothing is compiled twice.
+#   - the `topoformer` Python wheel (release build, with the model), installed into the venv
+# Rust crates come from crates.io through cargo. The CLI is built by `cargo build --release
+# -p topoformer-cli` (or by the tests, scripts/test.sh) into the same target dir.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -38,9 +37,6 @@ if [ -f scripts/package.json ]; then
   log "installing node packages for the glTF validator"
   (cd scripts && if [ -f package-lock.json ]; then npm ci --silent --no-audit --no-fund; else npm install --silent --no-audit --no-fund; fi)
 fi
-
-log "building the topoformer CLI (release)"
-cargo build --release -p topoformer-cli
 
 if [ -f rust/py/pyproject.toml ]; then
   log "building and installing the topoformer Python wheel"

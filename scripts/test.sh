@@ -8,14 +8,18 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
 
 bash scripts/setup.sh
 
-printf '\n==> formatting and lints\n'
+printf '\n==> formatting\n'
 cargo fmt --all --check
 .venv/bin/ruff format --check addon scripts tests
 .venv/bin/ruff check addon scripts tests
-cargo clippy --workspace --all-targets --release -- -D warnings
 
+# Release mode: Burn is very slow unoptimised, and this build also produces the CLI binary
+# (target/release/topoformer) that the Python and Blender tests compare against.
 printf '\n==> Rust tests\n'
 cargo test --workspace --release
+
+printf '\n==> lints\n'
+cargo clippy --workspace --all-targets --release -- -D warnings
 
 printf '\n==> Python and Blender tests\n'
 export TOPOFORMER_CLI="$CARGO_TARGET_DIR/release/topoformer"

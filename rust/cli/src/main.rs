@@ -6,7 +6,11 @@ use clap::{Parser, Subcommand};
 mod commands;
 
 #[derive(Parser)]
-#[command(name = "topoformer", version, about = "TopoFormer: reactive motion prediction for two-person interactions")]
+#[command(
+    name = "topoformer",
+    version,
+    about = "TopoFormer: reactive motion prediction for two-person interactions"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -51,17 +51,29 @@ fn bad_input_is_one_line_error_and_nonzero_exit() {
         vec!["info", "/definitely/not/here.tsv"],
         vec!["info", bad.to_str().unwrap()],
         vec!["gli", bad.to_str().unwrap()],
-        vec!["convert", bad.to_str().unwrap(), "-o", "/tmp/never-written.json"],
+        vec![
+            "convert",
+            bad.to_str().unwrap(),
+            "-o",
+            "/tmp/never-written.json",
+        ],
     ] {
         let out = topoformer(&args);
         assert!(!out.status.success(), "{args:?} must fail");
         let err = stderr(&out);
-        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: one line, got {err:?}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{args:?}: one line, got {err:?}"
+        );
         assert!(err.starts_with("error: "), "{err}");
         assert!(!err.contains("panicked"), "{err}");
     }
     let err = stderr(&topoformer(&["info", bad.to_str().unwrap()]));
-    assert!(err.contains("skeleton_pos.txt") && err.contains("line 1"), "{err}");
+    assert!(
+        err.contains("skeleton_pos.txt") && err.contains("line 1"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -69,7 +81,12 @@ fn convert_then_info_round_trip() {
     let dir = scratch("convert");
     let input = sample_file(&dir);
     let output = dir.join("converted.json");
-    let out = topoformer(&["convert", input.to_str().unwrap(), "-o", output.to_str().unwrap()]);
+    let out = topoformer(&[
+        "convert",
+        input.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let original = interchange::read(&input).unwrap();
     let converted = interchange::read(&output).unwrap();
@@ -87,14 +104,23 @@ fn convert_then_info_round_trip() {
 fn gli_json_matches_the_library() {
     let dir = scratch("gli");
     let input = sample_file(&dir);
-    let out = topoformer(&["gli", input.to_str().unwrap(), "--format", "json", "--pairs", "cross"]);
+    let out = topoformer(&[
+        "gli",
+        input.to_str().unwrap(),
+        "--format",
+        "json",
+        "--pairs",
+        "cross",
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let interaction = interchange::read(&input).unwrap();
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);
     let expected = cross_gli(interaction.layout(), leader.view(), follower.view()).unwrap();
-    let data = report["cross"]["data"].as_array().expect("ndarray serde layout");
+    let data = report["cross"]["data"]
+        .as_array()
+        .expect("ndarray serde layout");
     assert_eq!(data.len(), expected.len());
     for (got, want) in data.iter().zip(expected.iter()) {
         assert!((got.as_f64().unwrap() - want).abs() < 1e-12);

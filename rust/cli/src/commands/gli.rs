@@ -101,7 +101,10 @@ fn write_csv(out: &mut dyn Write, report: &GliReport) -> Result<()> {
     writeln!(out, "{}", header.join(","))?;
     for t in 0..report.frames {
         let mut row = vec![t.to_string()];
-        for intra in [&report.leader_intra, &report.follower_intra].into_iter().flatten() {
+        for intra in [&report.leader_intra, &report.follower_intra]
+            .into_iter()
+            .flatten()
+        {
             row.extend(intra.row(t).iter().map(|v| format!("{v:.9}")));
         }
         if let Some(cross) = &report.cross {

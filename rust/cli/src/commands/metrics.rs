@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use serde::Serialize;
 use topoformer_core::datasets;
-use topoformer_core::metrics::{self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S};
+use topoformer_core::metrics::{
+    self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
+};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -1,10 +1,10 @@
 pub mod convert;
+#[cfg(feature = "model")]
+pub mod eval;
 pub mod export_gltf;
 pub mod gli;
 pub mod info;
 pub mod metrics;
-#[cfg(feature = "model")]
-pub mod eval;
 #[cfg(feature = "model")]
 pub mod predict;
 #[cfg(feature = "model")]
@@ -38,8 +38,7 @@ pub fn write_output(
     };
     let tmp = temp_path(path);
     let result = (|| {
-        let file =
-            fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let file = fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         let mut out = BufWriter::new(file);
         write(&mut out)?;
         out.into_inner()
