@@ -16,8 +16,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1] / "addon"))
 sys.path.insert(0, str(HERE))
 
+import blender_fixtures as fixtures
 import bpy
-import fixtures
 import topoformer_blender
 
 

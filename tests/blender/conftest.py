@@ -86,7 +86,7 @@ def checkpoint(tf):
 
 @pytest.fixture(scope="session")
 def fixture_dir(tmp_path_factory):
-    import fixtures
+    import blender_fixtures as fixtures
 
     d = tmp_path_factory.mktemp("fixtures")
     files = {

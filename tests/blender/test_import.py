@@ -116,7 +116,7 @@ def test_bad_file_gives_a_report_not_a_traceback(scene, tmp_path, bad):
 
 def test_leader_imported_with_blenders_bvh_importer_is_mapped(scene, tf, fixture_dir):
     """Blender's own BVH importer + the editable mapping table give the core's joints."""
-    import fixtures
+    import blender_fixtures as fixtures
     from topoformer_blender import scene as tscene
 
     a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import read_interchange_json, run_cli
-from fixtures import write_bvh, write_chi3d, write_expi, write_sbu
+from module_fixtures import write_bvh, write_chi3d, write_expi, write_sbu
 
 
 def _assert_same(a: dict, b: dict) -> None:
