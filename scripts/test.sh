@@ -23,4 +23,6 @@ cargo clippy --workspace --all-targets --release -- -D warnings
 
 printf '\n==> Python and Blender tests\n'
 export TOPOFORMER_CLI="$CARGO_TARGET_DIR/release/topoformer"
+TOPOFORMER_WHEEL="$(ls -t "$CARGO_TARGET_DIR"/wheels/topoformer-*.whl | head -n 1)"
+export TOPOFORMER_WHEEL
 .venv/bin/python -m pytest tests -ra

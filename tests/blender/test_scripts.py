@@ -4,7 +4,7 @@ predict.py a prediction + .blend (with the checkpoint)."""
 import bpy
 import numpy as np
 import pytest
-from conftest import run_script
+from conftest import ROOT, run_script
 
 SCRIPTS = ["predict.py", "render.py", "export.py"]
 
@@ -106,8 +106,6 @@ def test_script_argv():
 
 def test_contact_sheet_includes_flagged_frames():
     import sys
-
-    from conftest import ROOT
 
     sys.path.insert(0, str(ROOT / "scripts"))
     import render
