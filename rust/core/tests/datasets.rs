@@ -4,6 +4,8 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the [t, j, c] maths
 
+mod common;
+use common::sbu_root;
 use std::path::{Path, PathBuf};
 
 use ndarray::Array3;
@@ -604,23 +606,6 @@ fn sbu_bad_input_names_file_line_and_field() {
     );
     let (p, loc, _) = format_error(sbu::read_annotations(&ann).unwrap_err());
     assert_eq!((p, loc.as_str()), (ann, "line 2, field 2"));
-}
-
-/// The real SBU copy: `TOPOFORMER_SBU_DIR` or `<repo>/../shared/data/sbu-kinect`.
-fn sbu_root() -> Option<PathBuf> {
-    let dir = match std::env::var_os("TOPOFORMER_SBU_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/sbu-kinect"),
-    };
-    if dir.join("annotations.csv").is_file() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: real SBU Kinect data not found at {} (set TOPOFORMER_SBU_DIR)",
-            dir.display()
-        );
-        None
-    }
 }
 
 #[test]

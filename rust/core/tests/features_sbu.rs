@@ -1,28 +1,13 @@
 //! Features and metrics on the real SBU Kinect Interaction data (261 sequences), when it is
 //! present at `TOPOFORMER_SBU_DIR` or `<repo>/../shared/data/sbu-kinect`; skipped otherwise.
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::sbu_root;
 use ndarray::Axis;
 use topoformer_core::datasets::{self, Dataset};
 use topoformer_core::features::*;
 use topoformer_core::metrics::interpenetration_flags;
-
-fn sbu_root() -> Option<PathBuf> {
-    let dir = match std::env::var_os("TOPOFORMER_SBU_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/sbu-kinect"),
-    };
-    if dir.join("annotations.csv").is_file() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: real SBU Kinect data not found at {} (set TOPOFORMER_SBU_DIR)",
-            dir.display()
-        );
-        None
-    }
-}
 
 #[test]
 fn features_and_metrics_on_real_sbu_sequences() {
