@@ -587,6 +587,22 @@ fn rest_armature<'py>(
     Ok(d)
 }
 
+/// The arguments `pose_basis` and `local_trs` share: the layout, the motion and the
+/// optional motion whose rest pose to use (default: the motion itself).
+type RigArgs = (&'static Layout, Array3<f32>, Option<Array3<f32>>);
+
+fn rig_args(
+    layout: &str,
+    motion: &Bound<'_, PyAny>,
+    rest_motion: Option<&Bound<'_, PyAny>>,
+) -> PyResult<RigArgs> {
+    Ok((
+        layout_arg(layout)?,
+        array3(motion, "motion")?,
+        rest_motion.map(|r| array3(r, "rest_motion")).transpose()?,
+    ))
+}
+
 /// Blender pose-bone basis per frame for the armature of `rest_armature(layout,
 /// rest_motion or motion)`: `{location [T,J,3], rotation [T,J,4] (w, x, y, z)}`.
 #[pyfunction]
@@ -597,9 +613,7 @@ fn pose_basis<'py>(
     motion: &Bound<'py, PyAny>,
     rest_motion: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let l = layout_arg(layout)?;
-    let m = array3(motion, "motion")?;
-    let r = rest_motion.map(|r| array3(r, "rest_motion")).transpose()?;
+    let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let basis = heavy(py, move || {
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
         Ok(rig::pose_basis(l, &rest, m.view())?)
@@ -620,9 +634,7 @@ fn local_trs<'py>(
     motion: &Bound<'py, PyAny>,
     rest_motion: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let l = layout_arg(layout)?;
-    let m = array3(motion, "motion")?;
-    let r = rest_motion.map(|r| array3(r, "rest_motion")).transpose()?;
+    let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let trs = heavy(py, move || {
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
         Ok(rig::local_trs(l, &rest, m.view())?)
