@@ -26,3 +26,14 @@ export TOPOFORMER_CLI="$CARGO_TARGET_DIR/release/topoformer"
 TOPOFORMER_WHEEL="$(ls -t "$CARGO_TARGET_DIR"/wheels/topoformer-*.whl | head -n 1)"
 export TOPOFORMER_WHEEL
 .venv/bin/python -m pytest tests -ra
+
+# The add-on supports Blender 4.2 LTS, 4.5 LTS and 5.0 (bpy 5.0.1 above): the Blender tests
+# again on the two LTS lines, each in its own venv under target/bpy-venvs.
+# TOPOFORMER_LTS_VERSIONS="" skips this step.
+LTS_VERSIONS="${TOPOFORMER_LTS_VERSIONS-4.2 4.5}"
+if [ -n "$LTS_VERSIONS" ]; then
+  printf '\n==> Blender tests on bpy %s\n' "$LTS_VERSIONS"
+  # shellcheck disable=SC2086
+  .venv/bin/python tests/blender/run_versions.py --versions $LTS_VERSIONS \
+    --wheel "$TOPOFORMER_WHEEL" -- -q -ra
+fi

@@ -55,6 +55,12 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
     grp.add_argument(
         "--frames", default="", help="frame range START:END (default: all)"
     )
+    grp.add_argument(
+        "--decoding",
+        default="",
+        choices=("", "autoregressive", "parallel"),
+        help="decoder mode (default: the checkpoint's)",
+    )
 
 
 def parse_frames(text: str) -> tuple[int, int] | None:
@@ -121,7 +127,11 @@ def run_predict(args) -> dict:
 
     frames = parse_frames(args.frames)
     checkpoint = os.path.abspath(args.checkpoint) if args.checkpoint else ""
-    kwargs = {"action": args.action, "checkpoint": checkpoint}
+    kwargs = {
+        "action": args.action,
+        "checkpoint": checkpoint,
+        "decoding": args.decoding,
+    }
     if frames:
         kwargs["frame_start"], kwargs["frame_end"] = frames
     leader = bpy.context.scene.topoformer.leader

@@ -187,10 +187,17 @@ def _key_follower(context, leader, layout, pred, start, action):
 
 
 def predict(
-    context, leader_name="", checkpoint="", action="", start=None, end=None
+    context,
+    leader_name="",
+    checkpoint="",
+    action="",
+    start=None,
+    end=None,
+    decoding="",
 ) -> dict:
     """Predict the follower for the leader armature; create/update the follower armature
-    with a NEW action. Returns timing and metric figures."""
+    with a NEW action. `decoding` is "autoregressive", "parallel" or "" (the panel's
+    choice). Returns timing and metric figures."""
     t0 = time.perf_counter()
     props = context.scene.topoformer
     tf = bridge.module()
@@ -228,7 +235,11 @@ def predict(
         )
         t1 = time.perf_counter()
         wm.progress_update(50)
-        pred = np.ascontiguousarray(model.predict(motion, action), dtype=np.float32)
+        if not decoding and props.decoding != "CHECKPOINT":
+            decoding = props.decoding.lower()
+        pred = np.ascontiguousarray(
+            model.predict(motion, action, decoding or None), dtype=np.float32
+        )
         t2 = time.perf_counter()
         wm.progress_update(80)
         follower = _key_follower(context, leader, layout, pred, int(start), action)
@@ -261,6 +272,7 @@ def predict(
         "seconds_model": t2 - t1,
         "seconds_keys": t3 - t2,
         "action": follower.animation_data.action.name,
+        "decoding": decoding or model.decoding,
     }
 
 
@@ -285,20 +297,31 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
     )
     frame_start: IntProperty(name="Start", default=-1, description="-1 = panel's range")
     frame_end: IntProperty(name="End", default=-1, description="-1 = panel's range")
+    decoding: StringProperty(
+        name="Decoding",
+        description="autoregressive or parallel (empty = panel's)",
+    )
 
     def execute(self, context):
         try:
             start = self.frame_start if self.frame_start >= 0 else None
             end = self.frame_end if self.frame_end >= 0 else None
             res = predict(
-                context, self.leader, self.checkpoint, self.action, start, end
+                context,
+                self.leader,
+                self.checkpoint,
+                self.action,
+                start,
+                end,
+                self.decoding,
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
             return {"CANCELLED"}
         msg = (
             f"Predicted {len(res['frames'])} frames in {res['seconds']:.2f} s "
-            f"(model {res['seconds_model']:.2f} s); {res['kind']} {res['mean']:.4f}"
+            f"(model {res['seconds_model']:.2f} s, {res['decoding']}); "
+            f"{res['kind']} {res['mean']:.4f}"
         )
         if res["note"]:
             msg += f" (no ground truth: {res['note']})"

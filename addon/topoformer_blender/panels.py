@@ -48,6 +48,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
                 text=f"Default: {shipped.name if shipped else 'module default'}"
             )
         layout.prop(props, "action")
+        layout.prop(props, "decoding")
         row = layout.row(align=True)
         row.prop(props, "use_scene_range")
         sub = row.row(align=True)

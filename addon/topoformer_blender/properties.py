@@ -129,6 +129,24 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         description="Interaction class to predict",
         items=_action_items,
     )
+    decoding: EnumProperty(
+        name="Decoding",
+        description="How the model's decoder produces the follower",
+        items=(
+            (
+                "CHECKPOINT",
+                "Checkpoint default",
+                "The mode the checkpoint was evaluated best with",
+            ),
+            (
+                "AUTOREGRESSIVE",
+                "Autoregressive",
+                "One frame at a time, each predicted pose feeding the next",
+            ),
+            ("PARALLEL", "Parallel", "All frames in one pass (fastest)"),
+        ),
+        default="CHECKPOINT",
+    )
     use_scene_range: BoolProperty(
         name="Scene range",
         description="Predict over the scene's frame range",

@@ -222,6 +222,12 @@ class Model:
     @property
     def path(self) -> str:
         """The checkpoint path."""
-    def predict(self, leader: npt.ArrayLike, action: str) -> _F32:
+    @property
+    def decoding(self) -> str:
+        """The checkpoint's default decoding: ``"autoregressive"`` or ``"parallel"``."""
+    def predict(
+        self, leader: npt.ArrayLike, action: str, decoding: str | None = None
+    ) -> _F32:
         """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
-        :attr:`fps` and an action from :attr:`labels`."""
+        :attr:`fps` and an action from :attr:`labels`; ``decoding`` is
+        ``"autoregressive"`` or ``"parallel"`` (default: :attr:`decoding`)."""

@@ -231,3 +231,24 @@ def test_update_person_keeps_the_users_action_and_data(scene, tf, fixture_dir):
     assert follower.data == data_now and again != action and action.use_fake_user
     limbs = [c for c in follower.children if c.type == "MESH"]
     assert len(limbs) == len(tf.layout("kinect15")["bones"])
+
+
+def test_panel_decoding_choice_is_used(scene, tf, checkpoint):
+    data = _sample_scene(tf)
+    model = tf.Model(checkpoint)
+    label = _label(tf, checkpoint)
+    leader = np.asarray(data["leader"], np.float32)
+    parallel = np.asarray(model.predict(leader, label, "parallel"))
+    autoregressive = np.asarray(model.predict(leader, label, "autoregressive"))
+    assert np.abs(parallel - autoregressive).max() > 1e-3, "modes should differ"
+    bpy.context.scene.topoformer.decoding = "PARALLEL"
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "parallel" in bpy.context.scene.topoformer.status
+    follower = bpy.data.objects["Follower"]
+    names = list(tf.layout(str(data["layout"]))["joints"])
+    pick = np.unique(np.linspace(0, parallel.shape[0] - 1, 6).round().astype(int))
+    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
+    err = np.linalg.norm(got - parallel[pick], axis=-1).max()
+    assert err < 1e-3, f"{err * 1000:.3f} mm"

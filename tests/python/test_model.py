@@ -59,6 +59,14 @@ def test_model_loads_and_predicts_like_the_cli(tf, cli, tmp_path):
     assert pred.dtype == np.float32
     assert pred.shape == (sample["leader"].shape[0], len(lay["joints"]), 3)
     assert np.isfinite(pred).all()
+    assert model.decoding in ("autoregressive", "parallel")
+    np.testing.assert_array_equal(
+        pred, model.predict(sample["leader"], action, model.decoding)
+    )
+    other = "parallel" if model.decoding == "autoregressive" else "autoregressive"
+    assert np.abs(pred - model.predict(sample["leader"], action, other)).max() > 1e-3
+    with pytest.raises(ValueError, match="unknown decoding"):
+        model.predict(sample["leader"], action, "beam")
 
     help_text = run_cli(cli, "predict", "--help")
     if help_text.returncode != 0:

@@ -51,6 +51,31 @@ impl Interaction {
         self.leader.shape()[0]
     }
 
+    /// The same interaction seen in a mirror: every point reflected in the world's x = 0
+    /// plane and each joint swapped with its left/right counterpart (`Layout::mirror`), so
+    /// labels stay anatomical (a right-hand handshake becomes a left-hand one). Used to
+    /// augment training data; the reflection commutes with the body-frame normalisation.
+    pub fn mirrored(&self) -> Interaction {
+        let mirror = self.layout().mirror;
+        let reflect = |motion: &Array3<f32>| {
+            let mut out = motion.clone();
+            for (joint, &source) in mirror.iter().enumerate() {
+                for t in 0..motion.shape()[0] {
+                    out[[t, joint, 0]] = -motion[[t, source, 0]];
+                    out[[t, joint, 1]] = motion[[t, source, 1]];
+                    out[[t, joint, 2]] = motion[[t, source, 2]];
+                }
+            }
+            out
+        };
+        Interaction {
+            leader: reflect(&self.leader),
+            follower: reflect(&self.follower),
+            source: format!("{} (mirrored)", self.source),
+            ..self.clone()
+        }
+    }
+
     /// Checks the invariants every consumer relies on.
     pub fn validate(&self) -> Result<()> {
         let joints = self.layout().joint_count();

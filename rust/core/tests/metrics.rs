@@ -384,3 +384,34 @@ fn a_chain_passing_through_another_gives_exactly_one_flag() {
     let one = a.slice(ndarray::s![..1, .., ..]).to_owned();
     assert!(interpenetration_flags(&SEGMENTS, one.view(), one.view(), 0.5).is_err());
 }
+
+#[test]
+fn mirroring_an_interaction_is_an_involution_that_keeps_the_errors() {
+    let original = topoformer_core::datasets::synthetic::handshake().unwrap();
+    let mirrored = original.mirrored();
+    mirrored.validate().unwrap();
+    assert_eq!(mirrored.mirrored().leader, original.leader);
+    assert_eq!(mirrored.mirrored().follower, original.follower);
+    // The right hand (Kinect-15 joint 8) of the mirror is the reflected left hand (joint 5).
+    let (t, right, left) = (3, 8, 5);
+    assert_eq!(
+        mirrored.leader[[t, right, 0]],
+        -original.leader[[t, left, 0]]
+    );
+    assert_eq!(
+        mirrored.leader[[t, right, 2]],
+        original.leader[[t, left, 2]]
+    );
+    assert_ne!(mirrored.leader, original.leader);
+    // Distances are kept, so both error measures of the follower against the leader are.
+    let before = mpjpe_per_frame(original.follower.view(), original.leader.view()).unwrap();
+    let after = mpjpe_per_frame(mirrored.follower.view(), mirrored.leader.view()).unwrap();
+    for (a, b) in before.iter().zip(after.iter()) {
+        assert!((a - b).abs() < 1e-5, "MPJPE {a} vs {b}");
+    }
+    let before = ame_per_frame(original.follower.view(), original.leader.view()).unwrap();
+    let after = ame_per_frame(mirrored.follower.view(), mirrored.leader.view()).unwrap();
+    for (a, b) in before.iter().zip(after.iter()) {
+        assert!((a - b).abs() < 1e-4, "AME {a} vs {b}");
+    }
+}

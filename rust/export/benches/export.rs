@@ -3,32 +3,12 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ndarray::Array3;
+use topoformer_core::datasets::synthetic::swinging_motion;
 use topoformer_core::rig;
-use topoformer_core::skeleton::Layout;
 use topoformer_core::{Interaction, LayoutId};
 use topoformer_gltf::{glb_bytes, ExportOptions};
 
 const FRAMES: usize = 10_000;
-
-fn motion(layout: &Layout, frames: usize, shift: f32) -> Array3<f32> {
-    let n = layout.joint_count();
-    let mut m = Array3::<f32>::zeros((frames, n, 3));
-    for t in 0..frames {
-        let ph = t as f32 * 0.05;
-        m[[t, layout.root, 0]] = shift + 0.3 * ph.sin();
-        m[[t, layout.root, 2]] = 1.0;
-        for (k, &(p, c)) in layout.bones.iter().enumerate() {
-            let a = ph + k as f32;
-            let dz = if k % 2 == 0 { 1.0 } else { -1.0 };
-            let d = [0.3 * a.sin(), 0.3 * a.cos(), dz];
-            let len = 0.25 * (1.0 + 0.05 * (2.0 * a).sin()) / (0.09 + 1.0f32).sqrt();
-            for x in 0..3 {
-                m[[t, c, x]] = m[[t, p, x]] + d[x] * len;
-            }
-        }
-    }
-    m
-}
 
 fn bench(c: &mut Criterion) {
     let id = LayoutId::Chi3d;
@@ -38,8 +18,8 @@ fn bench(c: &mut Criterion) {
         50.0,
         "bench",
         "bench",
-        motion(layout, FRAMES, 0.0),
-        motion(layout, FRAMES, 1.0),
+        swinging_motion(layout, FRAMES, 0.0),
+        swinging_motion(layout, FRAMES, 1.0),
     )
     .expect("valid bench interaction");
     let flags = Array3::from_shape_fn((FRAMES - 1, 6, 6), |(t, i, j)| (t + i + j) % 17 == 0);

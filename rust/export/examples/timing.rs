@@ -5,30 +5,10 @@
 use std::time::{Duration, Instant};
 
 use ndarray::Array3;
+use topoformer_core::datasets::synthetic::swinging_motion;
 use topoformer_core::rig;
-use topoformer_core::skeleton::Layout;
 use topoformer_core::{Interaction, LayoutId};
 use topoformer_gltf::{glb_bytes, ExportOptions};
-
-fn motion(layout: &Layout, frames: usize, shift: f32) -> Array3<f32> {
-    let n = layout.joint_count();
-    let mut m = Array3::<f32>::zeros((frames, n, 3));
-    for t in 0..frames {
-        let ph = t as f32 * 0.05;
-        m[[t, layout.root, 0]] = shift + 0.3 * ph.sin();
-        m[[t, layout.root, 2]] = 1.0;
-        for (k, &(p, c)) in layout.bones.iter().enumerate() {
-            let a = ph + k as f32;
-            let dz = if k % 2 == 0 { 1.0 } else { -1.0 };
-            let d = [0.3 * a.sin(), 0.3 * a.cos(), dz];
-            let len = 0.25 * (1.0 + 0.05 * (2.0 * a).sin());
-            for x in 0..3 {
-                m[[t, c, x]] = m[[t, p, x]] + d[x] * len;
-            }
-        }
-    }
-    m
-}
 
 fn best(runs: usize, mut f: impl FnMut()) -> Duration {
     (0..runs)
@@ -50,8 +30,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         50.0,
         "timing",
         "timing",
-        motion(layout, frames, 0.0),
-        motion(layout, frames, 1.0),
+        swinging_motion(layout, frames, 0.0),
+        swinging_motion(layout, frames, 1.0),
     )?;
     let flags = Array3::from_shape_fn((frames - 1, 6, 6), |(t, i, j)| (t + i + j) % 17 == 0);
     let people = [&it.leader, &it.follower];

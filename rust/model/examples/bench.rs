@@ -1,9 +1,14 @@
 //! Speed of the paper configuration on the CPU backends (issue 3, section 8).
 //!
-//! `cargo run --release -p topoformer-model --features ndarray --example bench -- [iters]`
+//! `cargo run --release -p topoformer-model --example bench -- [iters] [only]`
+//!
+//! `only` keeps the measurements whose `backend/what` contains it (e.g. `flex/inference_p`,
+//! for a profiler).
 //!
 //! Times, per compiled backend: one training step (forward + backward + Adam) at batch 6 for
-//! T = 50 and T = 100, and inference at batch 1, T = 100, parallel and autoregressive.
+//! T = 50 and T = 100 with the default training loss, and inference at batch 1, T = 100:
+//! parallel, autoregressive (the key/value-cached decoder) and autoregressive through Burn's
+//! own decoder cache (the path it replaced).
 //! Prints one JSON object per measurement (median seconds over `iters` runs after one
 //! warm-up run). Shapes: Kinect-15 (J = 15, 60 features), 7 classes, the paper's config.
 
@@ -12,7 +17,8 @@ use std::time::Instant;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Bool, Device, Distribution, Int, Tensor};
 use topoformer_model::config::TopoFormerConfig;
-use topoformer_model::network::{mpjpe_loss, ModelInput};
+use topoformer_model::network::ModelInput;
+use topoformer_model::train::TrainOptions;
 use topoformer_model::{CpuBackend, Decoding, TopoFormer};
 
 fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInput, Tensor<3>) {
@@ -54,24 +60,30 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
+    let only = std::env::args().nth(2).unwrap_or_default();
     let c = TopoFormerConfig::paper(15, 7);
+    let loss_fn = TrainOptions::default().loss;
     for backend in CpuBackend::available() {
         if backend == CpuBackend::Wgpu {
             continue;
         }
+        let wanted = |what: &str| format!("{}/{what}", backend.as_str()).contains(only.as_str());
         let device = backend.device().expect("backend");
         let ad = device.clone().autodiff();
         ad.seed(0);
         let mut model = TopoFormer::new(&c, &ad);
         let mut optim = AdamConfig::new().init();
         for t in [50usize, 100] {
+            if !wanted("train_step") {
+                continue;
+            }
             let (inp, target) = input(6, t, &c, &ad);
             let valid = Tensor::<2>::ones([6, t], &ad);
             let mut times = Vec::new();
             for i in 0..=iters {
                 let start = Instant::now();
                 let pred = model.forward(&inp, target.clone(), false);
-                let loss = mpjpe_loss(pred, target.clone(), valid.clone());
+                let loss = loss_fn.compute(pred, target.clone(), valid.clone());
                 let grads = GradientsParams::from_grads(loss.backward(), &model);
                 model = optim.step(1e-4, model, grads);
                 let _ = model.start_token().into_data();
@@ -88,6 +100,9 @@ fn main() {
         let inference = TopoFormer::new(&c, &device);
         let (inp, _) = input(1, 100, &c, &device);
         for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+            if !wanted(&format!("inference_{}", mode.as_str())) {
+                continue;
+            }
             let mut times = Vec::new();
             for i in 0..=iters {
                 let start = Instant::now();
@@ -103,5 +118,21 @@ fn main() {
                 median(times)
             );
         }
+        if !wanted("inference_autoregressive_burn_cache") {
+            continue;
+        }
+        let mut times = Vec::new();
+        for i in 0..=iters.min(3) {
+            let start = Instant::now();
+            sync(inference.infer_autoregressive_burn_cache(&inp));
+            if i > 0 {
+                times.push(start.elapsed().as_secs_f64());
+            }
+        }
+        println!(
+            "{{\"backend\":\"{}\",\"what\":\"inference_autoregressive_burn_cache\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
+            backend.as_str(),
+            median(times)
+        );
     }
 }

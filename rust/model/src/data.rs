@@ -89,6 +89,27 @@ pub fn items(seqs: &[Sequence], labels: &[String], srrpe: &SrRpeParams) -> Resul
         .collect()
 }
 
+/// Mirrored copies ([`Interaction::mirrored`]) of the sequences behind `train`, to augment
+/// the training set; ids get a ` (mirrored)` suffix. Validation items are not mirrored.
+pub fn mirrored_items(
+    seqs: &[Sequence],
+    train: &[Item],
+    labels: &[String],
+    srrpe: &SrRpeParams,
+) -> Result<Vec<Item>> {
+    seqs.iter()
+        .filter(|s| train.iter().any(|i| i.id == s.id))
+        .map(|s| {
+            item(
+                &format!("{} (mirrored)", s.id),
+                &s.interaction.mirrored(),
+                labels,
+                srrpe,
+            )
+        })
+        .collect()
+}
+
 /// Splits `items` into (train, validation) with `fraction` of them (at least one when
 /// `fraction > 0` and there are two or more) held out, chosen by `seed`.
 pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, Vec<Item>) {

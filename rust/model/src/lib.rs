@@ -4,6 +4,7 @@
 //!   the paper's ablations.
 //! - [`network`]: TST block, SR-MSA blocks, Transformer decoder; [`Decoding`] modes.
 //! - [`prep`]: normalisation into the leader's body frame, GLI features, srRPE buckets.
+//! - [`incremental`]: autoregressive decoding with a key/value cache.
 //! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
 //! - [`predictor`]: the public inference API ([`Predictor`]).
 //! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
@@ -16,6 +17,7 @@ pub mod config;
 pub mod data;
 pub mod error;
 pub mod evaluate;
+pub mod incremental;
 pub mod network;
 pub mod predictor;
 pub mod prep;

@@ -14,6 +14,7 @@ use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Distribution, IndexingUpdateOp, Int, Tensor, TensorData};
 
 use crate::config::{RelativeEncoding, TopoFormerConfig};
+use crate::incremental::IncrementalDecoder;
 
 /// One batch of network inputs (everything is derived from the leader and the class label).
 #[derive(Debug, Clone)]
@@ -493,25 +494,52 @@ impl TopoFormer {
         match decoding {
             Decoding::Parallel => self.decode_full(input, memory, None, b, t),
             Decoding::Autoregressive => {
-                let device = memory.device();
-                let mut cache = self.decoder.new_autoregressive_cache();
+                let positions = sinusoidal(t, self.d_model, &memory.device());
+                let mut decoder =
+                    IncrementalDecoder::new(&self.decoder, memory, self.memory_padding(input));
+                let mut token =
+                    self.start
+                        .val()
+                        .reshape([1, 1, self.d_model])
+                        .expand([b, 1, self.d_model]);
                 let mut outputs: Vec<Tensor<3>> = Vec::with_capacity(t);
-                for i in 1..=t {
-                    let previous = (i > 1).then(|| Tensor::cat(outputs.clone(), 1));
-                    let queries = self.queries(previous, i, b);
-                    let mask = generate_autoregressive_mask(b, i, &device);
-                    let decoded = self.decoder.forward_autoregressive_inference(
-                        TransformerDecoderInput::new(queries, memory.clone())
-                            .target_mask_attn(mask)
-                            .memory_mask_pad(self.memory_padding(input)),
-                        &mut cache,
-                    );
-                    let last = decoded.narrow(1, i - 1, 1);
-                    outputs.push(self.head.forward(last));
+                for i in 0..t {
+                    let position = positions
+                        .clone()
+                        .narrow(0, i, 1)
+                        .reshape([1, 1, self.d_model])
+                        .expand([b, 1, self.d_model]);
+                    let pose = self.head.forward(decoder.step(token + position));
+                    token = self.query_mlp.forward(pose.clone(), false);
+                    outputs.push(pose);
                 }
                 Tensor::cat(outputs, 1)
             }
         }
+    }
+
+    /// Autoregressive decoding through Burn's own decoder cache, which re-attends with every
+    /// query row at each step (`O(T³)`). Kept as the reference that [`IncrementalDecoder`]
+    /// is tested and benchmarked against; [`TopoFormer::infer`] does not use it.
+    pub fn infer_autoregressive_burn_cache(&self, input: &ModelInput) -> Tensor<3> {
+        let memory = self.encode(input);
+        let [b, t, _] = memory.dims();
+        let device = memory.device();
+        let mut cache = self.decoder.new_autoregressive_cache();
+        let mut outputs: Vec<Tensor<3>> = Vec::with_capacity(t);
+        for i in 1..=t {
+            let previous = (i > 1).then(|| Tensor::cat(outputs.clone(), 1));
+            let queries = self.queries(previous, i, b);
+            let mask = generate_autoregressive_mask(b, i, &device);
+            let decoded = self.decoder.forward_autoregressive_inference(
+                TransformerDecoderInput::new(queries, memory.clone())
+                    .target_mask_attn(mask)
+                    .memory_mask_pad(self.memory_padding(input)),
+                &mut cache,
+            );
+            outputs.push(self.head.forward(decoded.narrow(1, i - 1, 1)));
+        }
+        Tensor::cat(outputs, 1)
     }
 }
 
@@ -597,4 +625,66 @@ pub fn root_relative_loss(
         .reshape([b, t]);
     let per_frame = rel + rootd.mul_scalar(root_weight);
     (per_frame * valid.clone()).sum() / valid.sum().clamp_min(1.0)
+}
+
+/// AME as a loss: the MPJPE of each predicted frame after the rigid transform (rotation +
+/// translation, no scale) that best maps it onto the ground-truth frame — the paper's
+/// evaluation metric — plus `mpjpe_weight` × MPJPE, which keeps the follower's placement and
+/// heading trained. The transforms come from the core's closed-form alignment on the current
+/// prediction and are held fixed in the backward pass: they minimise the squared error, so
+/// by the envelope theorem their own derivative would add nothing to that error's gradient
+/// (for the mean distance measured here it is a close approximation). Returns metres.
+pub fn aligned_loss(
+    prediction: Tensor<3>,
+    target: Tensor<3>,
+    valid: Tensor<2>,
+    mpjpe_weight: f32,
+) -> Tensor<1> {
+    let [b, t, v] = prediction.dims();
+    let j = v / 3;
+    let device = prediction.device();
+    let host = |x: &Tensor<3>| -> Vec<f32> {
+        x.clone()
+            .detach()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default()
+    };
+    let (p, g) = (host(&prediction), host(&target));
+    let mut rotations = Vec::with_capacity(b * t * 9);
+    let mut translations = Vec::with_capacity(b * t * 3);
+    let complete = p.len() == b * t * v && g.len() == b * t * v;
+    for frame in 0..b * t {
+        // Padding and non-finite frames keep the identity: padding is masked out below, and
+        // a non-finite loss stops training with its own error.
+        let mut transform = topoformer_core::features::RigidTransform::IDENTITY;
+        if complete {
+            let span = frame * v..(frame + 1) * v;
+            let pf = ndarray::ArrayView2::from_shape((j, 3), &p[span.clone()]);
+            let gf = ndarray::ArrayView2::from_shape((j, 3), &g[span]);
+            if let (Ok(pf), Ok(gf)) = (pf, gf) {
+                if let Ok(best) = topoformer_core::metrics::best_rigid_transform(pf, gf) {
+                    transform = best;
+                }
+            }
+        }
+        // Row vectors: aligned = p · Rᵀ + t.
+        for row in 0..3 {
+            for col in 0..3 {
+                rotations.push(transform.rotation[col][row] as f32);
+            }
+        }
+        translations.extend(transform.translation.map(|x| x as f32));
+    }
+    let rotations = Tensor::<4>::from_data(TensorData::new(rotations, [b, t, 3, 3]), &device);
+    let translations = Tensor::<4>::from_data(TensorData::new(translations, [b, t, 1, 3]), &device);
+    let aligned = prediction.clone().reshape([b, t, j, 3]).matmul(rotations)
+        + translations.expand([b, t, j, 3]);
+    let pose = mpjpe_loss(aligned.reshape([b, t, v]), target.clone(), valid.clone());
+    if mpjpe_weight > 0.0 {
+        pose + mpjpe_loss(prediction, target, valid).mul_scalar(mpjpe_weight)
+    } else {
+        pose
+    }
 }

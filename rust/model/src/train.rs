@@ -20,7 +20,9 @@ use crate::batch::collate;
 use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
 use crate::error::{ModelError, Result};
-use crate::network::{mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer};
+use crate::network::{
+    aligned_loss, mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer,
+};
 use crate::prep::Prepared;
 
 /// A small deterministic RNG (SplitMix64) for shuffling and window starts.
@@ -82,6 +84,11 @@ pub enum Loss {
         /// Weight of the MPJPE term.
         mpjpe_weight: f32,
     },
+    /// Rigidly aligned MPJPE (AME) + `mpjpe_weight` × MPJPE ([`aligned_loss`]).
+    Aligned {
+        /// Weight of the MPJPE term.
+        mpjpe_weight: f32,
+    },
 }
 
 impl Loss {
@@ -98,6 +105,7 @@ impl Loss {
                 root_relative_loss(prediction, target, valid, root, root_weight)
             }
             Loss::Distance { mpjpe_weight } => pose_loss(prediction, target, valid, mpjpe_weight),
+            Loss::Aligned { mpjpe_weight } => aligned_loss(prediction, target, valid, mpjpe_weight),
         }
     }
 }
@@ -178,7 +186,7 @@ pub enum Event {
 pub struct EpochRecord {
     /// Epoch (1-based, as completed).
     pub epoch: usize,
-    /// Mean training loss (metres, [`pose_loss`], teacher-forced/parallel mix).
+    /// Mean training loss (metres, [`Loss`], teacher-forced/parallel mix).
     pub train_loss: f32,
     /// Validation MPJPE in the normalised frame (metres), teacher forcing.
     pub val_teacher_forced: Option<f32>,
@@ -186,6 +194,10 @@ pub struct EpochRecord {
     pub val_parallel: Option<f32>,
     /// Validation MPJPE, autoregressive decoding (leader + class only).
     pub val_autoregressive: Option<f32>,
+    /// Validation AME (per-frame rigidly aligned MPJPE, the paper's metric; metres),
+    /// autoregressive decoding. Absent in logs written before it was recorded.
+    #[serde(default)]
+    pub val_ame_autoregressive: Option<f32>,
     /// Wall-clock seconds of training so far.
     pub elapsed_s: f64,
 }
@@ -253,8 +265,22 @@ fn windows(items: &[Item], window: usize, rng: &mut SplitMix) -> Vec<(usize, (us
         .collect()
 }
 
+/// Validation figures of one epoch (metres).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Validation {
+    /// MPJPE with teacher forcing.
+    pub teacher_forced: Option<f32>,
+    /// MPJPE, parallel decoding.
+    pub parallel: Option<f32>,
+    /// MPJPE, autoregressive decoding.
+    pub autoregressive: Option<f32>,
+    /// AME (rigidly aligned MPJPE), autoregressive decoding.
+    pub ame_autoregressive: Option<f32>,
+}
+
 /// Validation MPJPE (metres, normalised frame) with teacher forcing, parallel and
-/// autoregressive decoding; whole sequences up to `window` frames.
+/// autoregressive decoding, and the autoregressive AME; whole sequences up to `window`
+/// frames.
 pub fn validate(
     model: &TopoFormer,
     items: &[Item],
@@ -262,11 +288,11 @@ pub fn validate(
     window: usize,
     batch_size: usize,
     device: &Device,
-) -> (Option<f32>, Option<f32>, Option<f32>) {
+) -> Validation {
     if items.is_empty() {
-        return (None, None, None);
+        return Validation::default();
     }
-    let (mut tf, mut par, mut ar, mut n) = (0f64, 0f64, 0f64, 0f64);
+    let (mut tf, mut par, mut ar, mut ame, mut n) = (0f64, 0f64, 0f64, 0f64, 0f64);
     for chunk in items.chunks(batch_size.max(1)) {
         let refs: Vec<_> = chunk
             .iter()
@@ -297,18 +323,27 @@ pub fn validate(
             b.follower.clone(),
             b.valid.clone(),
         ));
+        let autoregressive = model.infer(&b.input, Decoding::Autoregressive);
         ar += w * scalar(mpjpe_loss(
-            model.infer(&b.input, Decoding::Autoregressive),
+            autoregressive.clone(),
             b.follower.clone(),
             b.valid.clone(),
         ));
+        // The aligned loss without its MPJPE term is the AME (frame-weighted in the batch).
+        ame += w * scalar(aligned_loss(
+            autoregressive,
+            b.follower.clone(),
+            b.valid.clone(),
+            0.0,
+        ));
         n += w;
     }
-    (
-        Some((tf / n) as f32),
-        Some((par / n) as f32),
-        Some((ar / n) as f32),
-    )
+    Validation {
+        teacher_forced: Some((tf / n) as f32),
+        parallel: Some((par / n) as f32),
+        autoregressive: Some((ar / n) as f32),
+        ame_autoregressive: Some((ame / n) as f32),
+    }
 }
 
 /// Trains a network. `meta` is written into every checkpoint (its `training` field is
@@ -459,7 +494,7 @@ pub fn train(
             }
         }
         let valid_model = model.valid();
-        let (tf, par, arv) = validate(
+        let val = validate(
             &valid_model,
             val_items,
             config.classes,
@@ -471,9 +506,10 @@ pub fn train(
         let record = EpochRecord {
             epoch: epoch + 1,
             train_loss: (loss_sum / loss_n.max(1) as f64) as f32,
-            val_teacher_forced: tf,
-            val_parallel: par,
-            val_autoregressive: arv,
+            val_teacher_forced: val.teacher_forced,
+            val_parallel: val.parallel,
+            val_autoregressive: val.autoregressive,
+            val_ame_autoregressive: val.ame_autoregressive,
             elapsed_s: elapsed,
         };
         history.push(record.clone());

@@ -6,7 +6,7 @@ use topoformer_core::skeleton::KINECT15;
 use topoformer_model::batch::collate;
 use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
 use topoformer_model::config::{Ablation, SrRpeParams, TopoFormerConfig};
-use topoformer_model::network::{mpjpe_loss, Decoding, TopoFormer};
+use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
 use topoformer_model::prep::prepare;
 use topoformer_model::train::{train, Item, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
@@ -205,8 +205,12 @@ fn autoregressive_decoding_matches_teacher_forcing_on_its_own_outputs() {
     let ar = model.infer(&b.input, Decoding::Autoregressive);
     // Feeding the autoregressive output back with teacher forcing reproduces it.
     let tf = model.forward(&b.input, ar.clone(), false);
-    let d = scalar((ar - tf).abs().max().reshape([1]));
+    let d = scalar((ar.clone() - tf).abs().max().reshape([1]));
     assert!(d < 1e-4, "max difference {d}");
+    // The key/value-cached decoder equals Burn's own (re-attending) decoder cache.
+    let burn = model.infer_autoregressive_burn_cache(&b.input);
+    let d = scalar((ar - burn).abs().max().reshape([1]));
+    assert!(d < 1e-4, "incremental vs Burn's cache: max difference {d}");
 }
 
 #[test]
@@ -408,4 +412,171 @@ fn resumed_run_matches_an_uninterrupted_one() {
     let (loaded, _) = checkpoint::load(&a.join("m.safetensors"), &dev).unwrap();
     let y4 = loaded.infer(&probe.input, Decoding::Parallel).into_data();
     assert_eq!(y1, y4.as_slice::<f32>().unwrap());
+}
+
+/// `[1, T, 45]` follower frames: the synthetic leader's motion.
+fn poses(frames: usize) -> Tensor<3> {
+    let (leader, _) = synthetic(frames, 0.3);
+    let values: Vec<f32> = leader.iter().copied().collect();
+    Tensor::from_data(TensorData::new(values, [1, frames, 45]), &device())
+}
+
+#[test]
+fn aligned_loss_is_the_ame_metric_and_ignores_rigid_motion() {
+    let frames = 5;
+    let target = poses(frames);
+    let valid = Tensor::<2>::ones([1, frames], &device());
+    // A rigid motion of every frame: rotation about z by 0.7 rad, then a shift.
+    let (c, s) = (0.7f32.cos(), 0.7f32.sin());
+    let rotation = Tensor::<2>::from_data(
+        TensorData::new(vec![c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0], [3, 3]),
+        &device(),
+    );
+    let moved = target
+        .clone()
+        .reshape([frames, 15, 3])
+        .matmul(rotation.unsqueeze_dim::<3>(0).expand([frames, 3, 3]))
+        .add_scalar(0.4)
+        .reshape([1, frames, 45]);
+    let rigid = scalar(aligned_loss(
+        moved.clone(),
+        target.clone(),
+        valid.clone(),
+        0.0,
+    ));
+    assert!(rigid < 1e-4, "a rigid motion costs {rigid} m");
+    let plain = scalar(mpjpe_loss(moved.clone(), target.clone(), valid.clone()));
+    assert!(
+        plain > 0.3,
+        "the rigid motion should move the joints ({plain} m)"
+    );
+
+    // A deformed pose: the loss is the core's AME.
+    let deformed = moved + poses(frames).mul_scalar(0.1).sin();
+    let loss = scalar(aligned_loss(
+        deformed.clone(),
+        target.clone(),
+        valid.clone(),
+        0.0,
+    ));
+    let to_array = |x: Tensor<3>| {
+        Array3::from_shape_vec(
+            (frames, 15, 3),
+            x.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap(),
+        )
+        .unwrap()
+    };
+    let ame =
+        topoformer_core::metrics::ame_per_frame(to_array(deformed).view(), to_array(target).view())
+            .unwrap()
+            .mean()
+            .unwrap();
+    assert!((loss - ame).abs() < 1e-4, "loss {loss} vs AME {ame}");
+}
+
+#[test]
+fn aligned_loss_gradient_descends() {
+    let frames = 4;
+    let target = poses(frames).autodiff();
+    let valid = Tensor::<2>::ones([1, frames], &device()).autodiff();
+    let mut prediction = poses(frames).mul_scalar(0.5).add_scalar(0.2);
+    let mut losses = Vec::new();
+    for _ in 0..60 {
+        let x = prediction.clone().autodiff().require_grad();
+        let loss = aligned_loss(x.clone(), target.clone(), valid.clone(), 0.0);
+        losses.push(scalar(loss.clone()));
+        let grads = loss.backward();
+        let grad = x.grad(&grads).expect("a gradient for the prediction");
+        prediction = prediction - grad.mul_scalar(0.5);
+    }
+    let (first, last) = (losses[0], *losses.last().unwrap());
+    assert!(last < 0.2 * first, "aligned loss {first} -> {last}");
+}
+
+#[test]
+fn every_cpu_backend_predicts_the_same_and_trains() {
+    let _serial = serial();
+    let backends: Vec<CpuBackend> = CpuBackend::available()
+        .into_iter()
+        .filter(|b| *b != CpuBackend::Wgpu)
+        .collect();
+    assert!(
+        backends.contains(&CpuBackend::Flex) && backends.contains(&CpuBackend::Ndarray),
+        "both CPU backends are built by default: {backends:?}"
+    );
+    let reference_device = device();
+    reference_device.seed(13);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &reference_device);
+    let dir = tempdir("backends");
+    let path = dir.join("m.safetensors");
+    checkpoint::save(&path, &model, &meta(&config), Precision::F32).unwrap();
+    let data = items(2, 9);
+    let mut outputs: Vec<(CpuBackend, Vec<f32>)> = Vec::new();
+    for &backend in &backends {
+        let dev = backend.device().unwrap();
+        let (loaded, _) = checkpoint::load(&path, &dev).unwrap();
+        let b = collate(&[(&data[0].prepared, 1, (0, 9))], 2, &dev);
+        let mut values = Vec::new();
+        for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+            values.extend(
+                loaded
+                    .infer(&b.input, mode)
+                    .into_data()
+                    .convert::<f32>()
+                    .try_into_vec::<f32>()
+                    .unwrap(),
+            );
+        }
+        outputs.push((backend, values));
+
+        // A few training steps run and lower the loss on this backend too.
+        let options = TrainOptions {
+            epochs: 20,
+            batch_size: 2,
+            learning_rate: 3e-3,
+            window: 9,
+            seed: 3,
+            parallel_prob: 0.0,
+            precision: Precision::F32,
+            warmup_steps: 0,
+            loss: topoformer_model::train::Loss::Mpjpe,
+            max_steps: None,
+        };
+        let mut losses = Vec::new();
+        train(
+            &config,
+            &options,
+            &data,
+            &[],
+            &meta(&config),
+            &Outputs::beside(&dir.join(format!("{}.safetensors", backend.as_str()))),
+            &dev,
+            false,
+            |e| {
+                if let topoformer_model::train::Event::Step { loss, .. } = e {
+                    losses.push(*loss)
+                }
+            },
+        )
+        .unwrap();
+        let (first, last) = (losses[0], *losses.last().unwrap());
+        assert!(last < 0.5 * first, "{backend:?}: loss {first} -> {last}");
+    }
+    let (_, reference) = &outputs[0];
+    for (backend, values) in &outputs[1..] {
+        let d = reference
+            .iter()
+            .zip(values)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        assert!(
+            d < 1e-4,
+            "{backend:?} differs from {:?} by {d}",
+            outputs[0].0
+        );
+    }
 }

@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use topoformer_model::{ModelError, Predictor};
+use topoformer_model::{Decoding, ModelError, Predictor};
 
 use crate::{array3, heavy, np, Fail};
 
@@ -26,6 +27,7 @@ pub struct Model {
     layout: String,
     labels: Vec<String>,
     fps: f32,
+    decoding: Decoding,
 }
 
 #[pymethods]
@@ -38,12 +40,14 @@ impl Model {
         let layout = predictor.layout().as_str().to_string();
         let labels = predictor.labels().to_vec();
         let fps = predictor.fps();
+        let decoding = predictor.decoding();
         Ok(Model {
             inner: Mutex::new(predictor),
             path: shown,
             layout,
             labels,
             fps,
+            decoding,
         })
     }
 
@@ -65,6 +69,12 @@ impl Model {
         self.fps
     }
 
+    /// The checkpoint's default decoding mode: `autoregressive` or `parallel`.
+    #[getter]
+    fn decoding(&self) -> &'static str {
+        self.decoding.as_str()
+    }
+
     /// The checkpoint path.
     #[getter]
     fn path(&self) -> &str {
@@ -72,21 +82,34 @@ impl Model {
     }
 
     /// Predicts the follower `[T, J, 3]` (float32, metres) for a leader motion `[T, J, 3]`
-    /// and an interaction class (one of `labels`).
+    /// and an interaction class (one of `labels`), decoded `autoregressive` or `parallel`
+    /// (default: the checkpoint's `decoding`).
+    #[pyo3(signature = (leader, action, decoding=None))]
     fn predict<'py>(
         &self,
         py: Python<'py>,
         leader: &Bound<'py, PyAny>,
         action: &str,
+        decoding: Option<&str>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let leader = array3(leader, "leader")?;
         let action = action.to_string();
+        let mode = match decoding {
+            None => self.decoding,
+            Some(name) => Decoding::parse(name).ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "unknown decoding {name:?} (autoregressive, parallel)"
+                ))
+            })?,
+        };
         let inner = &self.inner;
         let out = heavy(py, move || {
             let guard = inner
                 .lock()
                 .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
-            guard.predict(leader.view(), &action).map_err(model_fail)
+            guard
+                .predict_with(leader.view(), &action, mode)
+                .map_err(model_fail)
         })?;
         np(py, out)
     }

@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::datasets::Protocol;
 use topoformer_model::checkpoint::{CheckpointMeta, Precision, NORMALISATION};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
-use topoformer_model::data::{hold_out, items, load_protocol};
+use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items};
 use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::{CpuBackend, Decoding};
 
@@ -75,13 +75,17 @@ pub struct Args {
     /// Linear learning-rate warm-up steps (0: constant, the paper's).
     #[arg(long, default_value_t = 0)]
     pub warmup_steps: usize,
-    /// Training loss: root-relative (root-relative MPJPE + w × root error), distance
-    /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
+    /// Training loss: root-relative (root-relative MPJPE + w × root error), aligned
+    /// (rigidly aligned MPJPE, i.e. AME, + w × MPJPE), distance (joint-distance matrices +
+    /// w × MPJPE) or mpjpe (eq. 3 alone).
     #[arg(long, default_value = "root-relative")]
     pub loss: String,
     /// The weight w of the loss's second term.
     #[arg(long, default_value_t = 0.1)]
     pub loss_weight: f32,
+    /// Add a left/right mirrored copy of every training sequence (not of the validation ones).
+    #[arg(long)]
+    pub mirror: bool,
     /// Stop after this many optimizer steps (smoke tests).
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -126,7 +130,16 @@ pub fn run(args: Args) -> Result<()> {
         bail!("invalid model configuration: {e}");
     }
     let all = items(&data.train, &data.labels, &config.encoder.srrpe)?;
-    let (train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
+    let (mut train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
+    if args.mirror {
+        let mirrored = mirrored_items(
+            &data.train,
+            &train_items,
+            &data.labels,
+            &config.encoder.srrpe,
+        )?;
+        train_items.extend(mirrored);
+    }
     eprintln!(
         "{} training, {} validation sequences ({} test sequences not used for training); \
          {} classes, {} joints, backend {}",
@@ -159,8 +172,11 @@ pub fn run(args: Args) -> Result<()> {
             "distance" => Loss::Distance {
                 mpjpe_weight: args.loss_weight,
             },
+            "aligned" => Loss::Aligned {
+                mpjpe_weight: args.loss_weight,
+            },
             "mpjpe" => Loss::Mpjpe,
-            other => bail!("unknown loss {other:?} (root-relative, distance, mpjpe)"),
+            other => bail!("unknown loss {other:?} (root-relative, aligned, distance, mpjpe)"),
         },
         max_steps: args.max_steps,
     };
@@ -234,12 +250,13 @@ pub fn run(args: Args) -> Result<()> {
                 let mm =
                     |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
                 let line = format!(
-                    "epoch {:>3}: train {:.1} mm | val tf {} / parallel {} / autoregressive {} mm | {:.0} s",
+                    "epoch {:>3}: train {:.1} mm | val MPJPE tf {} / parallel {} / autoregressive {} mm, AME {} mm | {:.0} s",
                     r.epoch,
                     r.train_loss * 1000.0,
                     mm(r.val_teacher_forced),
                     mm(r.val_parallel),
                     mm(r.val_autoregressive),
+                    mm(r.val_ame_autoregressive),
                     r.elapsed_s
                 );
                 if args.quiet {

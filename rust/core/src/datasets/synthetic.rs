@@ -200,3 +200,26 @@ pub fn handshake() -> Result<Interaction> {
     }
     Interaction::new(LayoutId::Kinect15, FPS, ACTION, "synthetic", a, b)
 }
+
+/// A long, cheap, deterministic motion for benchmarks of any layout: the root swaying at
+/// `shift` metres along x, every bone swinging with its own phase and a slightly varying
+/// length (so rigs and exports see changing bone lengths). Not a plausible body motion.
+pub fn swinging_motion(layout: &crate::skeleton::Layout, frames: usize, shift: f32) -> Array3<f32> {
+    let n = layout.joint_count();
+    let mut m = Array3::<f32>::zeros((frames, n, 3));
+    for t in 0..frames {
+        let phase = t as f32 * 0.05;
+        m[[t, layout.root, 0]] = shift + 0.3 * phase.sin();
+        m[[t, layout.root, 2]] = 1.0;
+        for (k, &(parent, child)) in layout.bones.iter().enumerate() {
+            let a = phase + k as f32;
+            let dz = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let direction = [0.3 * a.sin(), 0.3 * a.cos(), dz];
+            let length = 0.25 * (1.0 + 0.05 * (2.0 * a).sin()) / (0.09 + 1.0f32).sqrt();
+            for x in 0..3 {
+                m[[t, child, x]] = m[[t, parent, x]] + direction[x] * length;
+            }
+        }
+    }
+    m
+}
