@@ -643,32 +643,24 @@ pub fn aligned_loss(
     let [b, t, v] = prediction.dims();
     let j = v / 3;
     let device = prediction.device();
-    let host = |x: &Tensor<3>| -> Vec<f32> {
-        x.clone()
+    let host = |x: &Tensor<3>| -> ndarray::Array3<f32> {
+        let values = x
+            .clone()
             .detach()
             .into_data()
             .convert::<f32>()
             .try_into_vec::<f32>()
-            .unwrap_or_default()
+            .expect("f32 tensor data after convert");
+        ndarray::Array3::from_shape_vec((b * t, j, 3), values).expect("[B, T, J·3] tensor")
     };
     let (p, g) = (host(&prediction), host(&target));
     let mut rotations = Vec::with_capacity(b * t * 9);
     let mut translations = Vec::with_capacity(b * t * 3);
-    let complete = p.len() == b * t * v && g.len() == b * t * v;
-    for frame in 0..b * t {
-        // Padding and non-finite frames keep the identity: padding is masked out below, and
-        // a non-finite loss stops training with its own error.
-        let mut transform = topoformer_core::features::RigidTransform::IDENTITY;
-        if complete {
-            let span = frame * v..(frame + 1) * v;
-            let pf = ndarray::ArrayView2::from_shape((j, 3), &p[span.clone()]);
-            let gf = ndarray::ArrayView2::from_shape((j, 3), &g[span]);
-            if let (Ok(pf), Ok(gf)) = (pf, gf) {
-                if let Ok(best) = topoformer_core::metrics::best_rigid_transform(pf, gf) {
-                    transform = best;
-                }
-            }
-        }
+    for (pf, gf) in p.outer_iter().zip(g.outer_iter()) {
+        // A non-finite frame keeps the identity: its loss is non-finite anyway, and training
+        // stops on it with its own error. Padding frames are masked out below.
+        let transform = topoformer_core::metrics::best_rigid_transform(pf, gf)
+            .unwrap_or(topoformer_core::features::RigidTransform::IDENTITY);
         // Row vectors: aligned = p · Rᵀ + t.
         for row in 0..3 {
             for col in 0..3 {
