@@ -24,6 +24,16 @@ def _sample_scene(tf):
     return data
 
 
+def _assert_follower_follows(tf, layout, expected):
+    """The Follower armature's joints equal `expected [T, J, 3]` to 1 mm at 6 frames."""
+    follower = bpy.data.objects["Follower"]
+    names = list(tf.layout(str(layout))["joints"])
+    pick = np.unique(np.linspace(0, expected.shape[0] - 1, 6).round().astype(int))
+    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
+    err = np.linalg.norm(got - expected[pick], axis=-1).max()
+    assert err < 1e-3, f"{err * 1000:.3f} mm"
+
+
 def _cli():
     for cand in (
         os.environ.get("TOPOFORMER_CLI"),
@@ -64,12 +74,7 @@ def test_predict_equals_module_and_keeps_user_actions(scene, tf, checkpoint):
     assert new_action["topoformer_action"] == label
     assert follower.topoformer.predicted
     want = np.asarray(model.predict(np.asarray(data["leader"], np.float32), label))
-    names = list(tf.layout(str(data["layout"]))["joints"])
-    frames = np.arange(want.shape[0])
-    pick = np.unique(np.linspace(0, len(frames) - 1, 6).round().astype(int))
-    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
-    err = np.linalg.norm(got - want[pick], axis=-1).max()
-    assert err < 1e-3, f"{err * 1000:.3f} mm"
+    _assert_follower_follows(tf, data["layout"], want)
     status = bpy.context.scene.topoformer.status
     assert "Predicted" in status and " s" in status
 
@@ -98,12 +103,7 @@ def test_predict_equals_cli(scene, tf, checkpoint, tmp_path):
     assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
         "FINISHED"
     }
-    follower = bpy.data.objects["Follower"]
-    names = list(tf.layout(str(data["layout"]))["joints"])
-    pick = np.unique(np.linspace(0, cli_pred.shape[0] - 1, 6).round().astype(int))
-    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
-    err = np.linalg.norm(got - cli_pred[pick], axis=-1).max()
-    assert err < 1e-3, f"{err * 1000:.3f} mm"
+    _assert_follower_follows(tf, data["layout"], cli_pred)
 
 
 def test_predict_without_follower_creates_one(scene, tf, checkpoint, fixture_dir):
@@ -246,9 +246,4 @@ def test_panel_decoding_choice_is_used(scene, tf, checkpoint):
         "FINISHED"
     }
     assert "parallel" in bpy.context.scene.topoformer.status
-    follower = bpy.data.objects["Follower"]
-    names = list(tf.layout(str(data["layout"]))["joints"])
-    pick = np.unique(np.linspace(0, parallel.shape[0] - 1, 6).round().astype(int))
-    got = world_heads(follower, names, bpy.context.scene.frame_start + pick)
-    err = np.linalg.norm(got - parallel[pick], axis=-1).max()
-    assert err < 1e-3, f"{err * 1000:.3f} mm"
+    _assert_follower_follows(tf, data["layout"], parallel)

@@ -588,11 +588,7 @@ pub fn pose_loss(
         .reshape([b, t])
         .div_scalar(pairs);
     let shape = (shape * valid.clone()).sum() / valid.clone().sum().clamp_min(1.0);
-    if mpjpe_weight > 0.0 {
-        shape + mpjpe_loss(prediction, target, valid).mul_scalar(mpjpe_weight)
-    } else {
-        shape
-    }
+    plus_mpjpe(shape, prediction, target, valid, mpjpe_weight)
 }
 
 /// Root-relative MPJPE plus `root_weight` × the root joint's position error (metres): the
@@ -674,9 +670,20 @@ pub fn aligned_loss(
     let aligned = prediction.clone().reshape([b, t, j, 3]).matmul(rotations)
         + translations.expand([b, t, j, 3]);
     let pose = mpjpe_loss(aligned.reshape([b, t, v]), target.clone(), valid.clone());
-    if mpjpe_weight > 0.0 {
-        pose + mpjpe_loss(prediction, target, valid).mul_scalar(mpjpe_weight)
+    plus_mpjpe(pose, prediction, target, valid, mpjpe_weight)
+}
+
+/// `loss + weight × MPJPE` (the MPJPE term skipped at weight 0).
+fn plus_mpjpe(
+    loss: Tensor<1>,
+    prediction: Tensor<3>,
+    target: Tensor<3>,
+    valid: Tensor<2>,
+    weight: f32,
+) -> Tensor<1> {
+    if weight > 0.0 {
+        loss + mpjpe_loss(prediction, target, valid).mul_scalar(weight)
     } else {
-        pose
+        loss
     }
 }
