@@ -572,7 +572,7 @@ def main():
         "--loss",
         choices=["root-relative", "mpjpe"],
         default="root-relative",
-        help="training loss (default root-relative, the project's default)",
+        help="training loss (default root-relative, the Burn bench's: TrainOptions::default)",
     )
     parser.add_argument(
         "--adam",

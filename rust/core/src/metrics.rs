@@ -5,7 +5,7 @@
 //! variant. Errors are in the unit of the input (metres throughout the project). The
 //! decisions (horizon frame, denominators, pooling) are in `docs/metrics.md`.
 
-use ndarray::{Array1, Array3, ArrayView2, ArrayView3};
+use ndarray::{Array1, Array2, Array3, ArrayView2, ArrayView3};
 use num_traits::Float;
 use serde::{Deserialize, Serialize};
 
@@ -197,6 +197,56 @@ pub fn best_rigid_transform(
         rotation: r,
         translation: t,
     })
+}
+
+/// The Procrustes mean of poses `frames[k] [J, 3]`: the pose that the poses, each rigidly
+/// aligned onto it ([`best_rigid_transform`]), average to — found by `iterations` rounds
+/// of align-then-average from the plain mean — placed (rigidly) where the plain mean
+/// stands. A plain average of poses seen from different angles blurs them; this one keeps
+/// the shape, and is the best single pose under a rigidly aligned error such as AME (up to
+/// the difference between the squared and the plain distance).
+pub fn procrustes_mean(frames: &[ArrayView2<f32>], iterations: usize) -> Result<Array2<f32>> {
+    let Some(first) = frames.first() else {
+        return Err(Error::Shape(
+            "the Procrustes mean needs at least one pose".into(),
+        ));
+    };
+    if first.ncols() != 3 || frames.iter().any(|f| f.shape() != first.shape()) {
+        return Err(Error::Shape(format!(
+            "the Procrustes mean needs poses of one shape [J, 3], the first is {:?}",
+            first.shape()
+        )));
+    }
+    let average = |poses: &mut dyn Iterator<Item = Array2<f32>>| {
+        let mut sum = Array2::<f64>::zeros(first.raw_dim());
+        for p in poses {
+            sum += &p.mapv(f64::from);
+        }
+        (sum / frames.len() as f64).mapv(|v| v as f32)
+    };
+    let placed = average(&mut frames.iter().map(|f| f.to_owned()));
+    let mut shape = placed.clone();
+    for _ in 0..iterations {
+        let aligned = frames
+            .iter()
+            .map(|f| rigidly_aligned(f.view(), shape.view()))
+            .collect::<Result<Vec<_>>>()?;
+        shape = average(&mut aligned.into_iter());
+    }
+    rigidly_aligned(shape.view(), placed.view())
+}
+
+/// `source` moved by the rigid transform that best maps it onto `target`.
+pub fn rigidly_aligned(source: ArrayView2<f32>, target: ArrayView2<f32>) -> Result<Array2<f32>> {
+    let tr = best_rigid_transform(source, target)?;
+    let mut out = source.to_owned();
+    for mut row in out.outer_iter_mut() {
+        let p = tr.apply_point([row[0] as f64, row[1] as f64, row[2] as f64]);
+        for (dst, v) in row.iter_mut().zip(p) {
+            *dst = v as f32;
+        }
+    }
+    Ok(out)
 }
 
 fn frame_ame(p: &ArrayView2<f32>, g: &ArrayView2<f32>) -> Result<f64> {

@@ -415,3 +415,45 @@ fn mirroring_an_interaction_is_an_involution_that_keeps_the_errors() {
         assert!((a - b).abs() < 1e-4, "AME {a} vs {b}");
     }
 }
+
+#[test]
+fn procrustes_mean_recovers_a_shape_seen_from_many_angles() {
+    // One pose under very different rotations: the plain average is a blur, the Procrustes
+    // mean is the pose itself (AME 0 against every copy).
+    let pose = chiral();
+    let copies: Vec<Array2<f32>> = (0..8)
+        .map(|k| {
+            rotate(
+                &pose,
+                [0.2, 0.3 + k as f64, 1.0],
+                0.7 * k as f64,
+                [k as f64 * 0.1, 0.0, -0.05],
+            )
+        })
+        .collect();
+    let views: Vec<_> = copies.iter().map(|c| c.view()).collect();
+    let mean = procrustes_mean(&views, 4).unwrap();
+    let plain = copies
+        .iter()
+        .fold(Array2::<f32>::zeros((5, 3)), |a, c| a + c)
+        / 8.0;
+    let ame_of =
+        |p: &Array2<f32>| ame_per_frame(one_frame(p).view(), one_frame(&pose).view()).unwrap()[0];
+    assert!(
+        ame_of(&mean) < 1e-4,
+        "Procrustes mean AME {}",
+        ame_of(&mean)
+    );
+    assert!(
+        ame_of(&plain) > 0.1,
+        "the plain mean should be a blur, AME {}",
+        ame_of(&plain)
+    );
+    // Placed where the plain mean stands: the centroids agree.
+    let centroid = |p: &Array2<f32>| p.mean_axis(Axis(0)).unwrap();
+    assert!((centroid(&mean) - centroid(&plain)).mapv(f32::abs).sum() < 1e-4);
+    // Bad input is refused.
+    assert!(procrustes_mean(&[], 2).is_err());
+    let odd = Array2::<f32>::zeros((4, 3));
+    assert!(procrustes_mean(&[pose.view(), odd.view()], 2).is_err());
+}

@@ -19,7 +19,7 @@ use burn::tensor::{Bool, Device, Distribution, Int, Tensor};
 use topoformer_model::config::TopoFormerConfig;
 use topoformer_model::network::ModelInput;
 use topoformer_model::train::TrainOptions;
-use topoformer_model::{CpuBackend, Decoding, TopoFormer};
+use topoformer_model::{on_compute_thread, CpuBackend, Decoding, TopoFormer};
 
 fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInput, Tensor<3>) {
     let d = c.frame_features();
@@ -79,18 +79,24 @@ fn main() {
             }
             let (inp, target) = input(6, t, &c, &ad);
             let valid = Tensor::<2>::ones([6, t], &ad);
-            let mut times = Vec::new();
-            for i in 0..=iters {
-                let start = Instant::now();
-                let pred = model.forward(&inp, target.clone(), false);
-                let loss = loss_fn.compute(pred, target.clone(), valid.clone());
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(1e-4, model, grads);
-                let _ = model.start_token().into_data();
-                if i > 0 {
-                    times.push(start.elapsed().as_secs_f64());
+            // On a pool thread, as `train::train` runs.
+            let (trained, times) = on_compute_thread(|| {
+                let mut model = model;
+                let mut times = Vec::new();
+                for i in 0..=iters {
+                    let start = Instant::now();
+                    let pred = model.forward(&inp, target.clone(), false);
+                    let loss = loss_fn.compute(pred, target.clone(), valid.clone());
+                    let grads = GradientsParams::from_grads(loss.backward(), &model);
+                    model = optim.step(1e-4, model, grads);
+                    let _ = model.start_token().into_data();
+                    if i > 0 {
+                        times.push(start.elapsed().as_secs_f64());
+                    }
                 }
-            }
+                (model, times)
+            });
+            model = trained;
             println!(
                 "{{\"backend\":\"{}\",\"what\":\"train_step\",\"batch\":6,\"frames\":{t},\"median_s\":{:.4}}}",
                 backend.as_str(),
@@ -106,7 +112,7 @@ fn main() {
             let mut times = Vec::new();
             for i in 0..=iters {
                 let start = Instant::now();
-                sync(inference.infer(&inp, mode));
+                on_compute_thread(|| sync(inference.infer(&inp, mode)));
                 if i > 0 {
                     times.push(start.elapsed().as_secs_f64());
                 }
@@ -115,6 +121,23 @@ fn main() {
                 "{{\"backend\":\"{}\",\"what\":\"inference_{}\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
                 backend.as_str(),
                 mode.as_str(),
+                median(times)
+            );
+        }
+        if wanted("inference_parallel_from_caller_thread") {
+            // The same pass called from outside the backends' thread pool (how it ran before
+            // `on_compute_thread`), for the side-by-side ratio.
+            let mut times = Vec::new();
+            for i in 0..=iters {
+                let start = Instant::now();
+                sync(inference.infer(&inp, Decoding::Parallel));
+                if i > 0 {
+                    times.push(start.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{{\"backend\":\"{}\",\"what\":\"inference_parallel_from_caller_thread\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
+                backend.as_str(),
                 median(times)
             );
         }

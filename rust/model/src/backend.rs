@@ -89,3 +89,15 @@ impl CpuBackend {
         }
     }
 }
+
+/// Runs `work` on a thread of the CPU backends' rayon pool and returns its result.
+///
+/// The CPU backends split large operations across rayon's pool. Called from a thread outside
+/// the pool, every such operation hands its work to a pool thread and puts the caller to
+/// sleep until it is done — thousands of cross-thread wake-ups per forward pass, about a third
+/// of the parallel inference time on this project's 2-core machine (docs/benchmarks.md).
+/// From a pool thread the same operations run in place and only split when another thread is
+/// idle. Wrap whole forward passes, training steps or loops in it.
+pub fn on_compute_thread<R: Send>(work: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| work())
+}

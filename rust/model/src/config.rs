@@ -180,6 +180,12 @@ pub struct TopoFormerConfig {
     pub encoder: EncoderConfig,
     /// Decoder.
     pub decoder: DecoderConfig,
+    /// Add a learnable per-class pose to the output, initialised with the class's Procrustes
+    /// mean follower pose of the training data, the output layer starting at zero: the
+    /// network then predicts a correction to what the class alone predicts. Not in the
+    /// paper (docs/model.md, "Class prior"); absent from older checkpoints (off).
+    #[serde(default)]
+    pub class_prior: bool,
 }
 
 impl TopoFormerConfig {
@@ -194,6 +200,7 @@ impl TopoFormerConfig {
             tst: TstConfig::default(),
             encoder: EncoderConfig::default(),
             decoder: DecoderConfig::default(),
+            class_prior: false,
         }
     }
 
@@ -225,6 +232,7 @@ impl TopoFormerConfig {
                 d_ff: 64,
                 query_hidden: 32,
             },
+            class_prior: false,
         }
     }
 

@@ -1,12 +1,15 @@
 //! Evaluation (paper section 4.3): AME at the horizons, whole-sequence AME, JME and AIF of a
 //! model or a baseline on a protocol's test sequences, using the core's metrics.
 
+use std::collections::BTreeMap;
+
 use ndarray::{s, Array2, Array3, ArrayView3};
 use serde::{Deserialize, Serialize};
 use topoformer_core::datasets::Sequence;
 use topoformer_core::features::{fit_normalisation, Normalisation};
 use topoformer_core::metrics::{
-    aif, error_report, pooled_aif, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
+    aif, error_report, pooled_aif, procrustes_mean, ErrorReport, SequenceErrors,
+    DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
 use topoformer_core::skeleton::Layout;
 
@@ -134,6 +137,83 @@ impl MeanPoseBaseline {
         Ok(out)
     }
 }
+
+/// Baseline: the mean follower pose of the sequence's class, placed in the leader's body
+/// frame frame by frame.
+///
+/// Unlike [`MeanPoseBaseline`], whose plain average blurs poses seen from different angles,
+/// the pose is the Procrustes mean of the class's training frames (core
+/// `metrics::procrustes_mean`), the best a single pose can do under a rigidly aligned error
+/// like AME, placed where the class's plain mean stands. It measures what the class label
+/// alone predicts: a model has learnt from the leader's motion only what it gains over it.
+#[derive(Debug, Clone)]
+pub struct ClassMeanPoseBaseline {
+    /// Per class label, the mean follower `[J, 3]` in the leader's per-frame body frame.
+    pub poses: BTreeMap<String, Array2<f32>>,
+}
+
+impl ClassMeanPoseBaseline {
+    /// Averages the training frames of every class.
+    pub fn fit(layout: &Layout, train: &[Sequence]) -> Result<Self> {
+        let mut frames: BTreeMap<String, Vec<Array2<f32>>> = BTreeMap::new();
+        for seq in train {
+            let it = &seq.interaction;
+            let class = frames.entry(it.action.clone()).or_default();
+            for t in 0..it.frames() {
+                let tr = frame_transform(layout, it.leader.view(), t)?;
+                let f = tr.to_normalised(it.follower.slice(s![t..t + 1, .., ..]))?;
+                class.push(f.index_axis(ndarray::Axis(0), 0).to_owned());
+            }
+        }
+        if frames.is_empty() {
+            return Err(ModelError::Input(
+                "no training frames for the class mean pose".into(),
+            ));
+        }
+        let poses = frames
+            .into_iter()
+            .map(|(action, frames)| {
+                let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
+                let pose = procrustes_mean(&views, PROCRUSTES_ITERATIONS).map_err(|e| {
+                    ModelError::Input(format!("class mean pose of {action:?}: {e}"))
+                })?;
+                Ok((action, pose))
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self { poses })
+    }
+
+    /// Places the pose of `action` relative to every leader frame.
+    pub fn predict(
+        &self,
+        layout: &Layout,
+        leader: ArrayView3<f32>,
+        action: &str,
+    ) -> Result<Array3<f32>> {
+        let pose = self.poses.get(action).ok_or_else(|| {
+            ModelError::Input(format!(
+                "class mean pose: no training sequence of class {action:?}"
+            ))
+        })?;
+        let t = leader.shape()[0];
+        let j = layout.joint_count();
+        let pose = pose
+            .view()
+            .into_shape_with_order((1, j, 3))
+            .map_err(|e| ModelError::Input(e.to_string()))?;
+        let mut out = Array3::zeros((t, j, 3));
+        for f in 0..t {
+            let tr = frame_transform(layout, leader, f)?;
+            out.slice_mut(s![f..f + 1, .., ..])
+                .assign(&tr.to_world(pose)?);
+        }
+        Ok(out)
+    }
+}
+
+/// Align-then-average rounds of the Procrustes means (the mean moves by well under a
+/// millimetre after the third on SBU).
+pub const PROCRUSTES_ITERATIONS: usize = 4;
 
 /// Baseline: the leader reflected in a mirror plane in front of it (facing it), with left
 /// and right joints swapped so the labels stay anatomical. The plane sits at half the mean

@@ -23,7 +23,7 @@ pub mod predictor;
 pub mod prep;
 pub mod train;
 
-pub use backend::CpuBackend;
+pub use backend::{on_compute_thread, CpuBackend};
 pub use burn;
 pub use config::{Ablation, RelativeEncoding, SrRpeParams, TopoFormerConfig};
 pub use error::{ModelError, Result};

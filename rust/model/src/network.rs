@@ -181,6 +181,64 @@ impl TstEmbedding {
     }
 }
 
+/// The srRPE buckets of a batch laid out for the lookups of every SR-MSA block, built once
+/// per forward pass.
+///
+/// Each lookup is a gather or scatter along the bucket axis of a `[B, H, T, ·]` tensor. They
+/// run on 2-D views `[B·H·T, ·]` with contiguous index matrices because the CPU backends'
+/// 2-D gather/scatter is a row loop, while their N-d path decomposes every element's
+/// coordinates and re-materialises the head-expanded indices on every call (a sixth of the
+/// parallel forward pass, docs/benchmarks.md).
+pub struct BucketIndex {
+    /// `[B·H·T, T]`: row `(b, h, i)` holds `b(i, j)` for every key frame `j`.
+    by_query: Tensor<2, Int>,
+    /// `[B·H·T, T]`: row `(b, h, j)` holds `b(i, j)` for every query frame `i`.
+    by_key: Tensor<2, Int>,
+    dims: [usize; 3],
+}
+
+impl BucketIndex {
+    /// `buckets [B, T, T]` expanded over `heads`.
+    pub fn new(buckets: &Tensor<3, Int>, heads: usize) -> Self {
+        let [b, t, _] = buckets.dims();
+        let rows = |x: Tensor<3, Int>| {
+            x.unsqueeze_dim::<4>(1)
+                .expand([b, heads, t, t])
+                .reshape([b * heads * t, t])
+        };
+        Self {
+            by_query: rows(buckets.clone()),
+            by_key: rows(buckets.clone().swap_dims(1, 2)),
+            dims: [b, heads, t],
+        }
+    }
+
+    /// `per_bucket [B, H, T, K]` → `[B, H, T, T]`: entry `(r, c)` of `per_bucket` row `r` at
+    /// bucket `index[r, c]`.
+    fn gather_rows(&self, per_bucket: Tensor<4>, index: &Tensor<2, Int>) -> Tensor<4> {
+        let [b, h, t] = self.dims;
+        let k = per_bucket.dims()[3];
+        per_bucket
+            .reshape([b * h * t, k])
+            .gather(1, index.clone())
+            .reshape([b, h, t, t])
+    }
+
+    /// `weights [B, H, T, T]` → `[B, H, T, K]`: for every query row, the sum of its weights
+    /// per bucket of `b(i, j)`.
+    fn sum_per_bucket(&self, weights: Tensor<4>, buckets: usize) -> Tensor<4> {
+        let [b, h, t] = self.dims;
+        Tensor::<2>::zeros([b * h * t, buckets], &weights.device())
+            .scatter(
+                1,
+                self.by_query.clone(),
+                weights.reshape([b * h * t, t]),
+                IndexingUpdateOp::Add,
+            )
+            .reshape([b, h, t, buckets])
+    }
+}
+
 /// Spatial Relation-aware Multi-head Self-Attention (section 3.4), contextual iRPE form.
 #[derive(Module, Debug)]
 pub struct SrMsa {
@@ -248,12 +306,12 @@ impl SrMsa {
             .swap_dims(1, 2)
     }
 
-    /// `x [B, T, N_d]`; `buckets [B, H, T, T]` (already expanded over heads); `pose [B, T, J·3]`;
-    /// `key_padding [B, 1, 1, T]` → `[B, T, N_d]`.
+    /// `x [B, T, N_d]`; `index`: the srRPE buckets prepared once per forward pass;
+    /// `pose [B, T, J·3]`; `key_padding [B, H, T, T]` → `[B, T, N_d]`.
     pub fn forward(
         &self,
         x: Tensor<3>,
-        buckets: Tensor<4, Int>,
+        index: &BucketIndex,
         pose: Tensor<3>,
         key_padding: Tensor<4, Bool>,
     ) -> Tensor<3> {
@@ -268,14 +326,12 @@ impl SrMsa {
         if let Some(table) = &self.table_q {
             // q_i · r^q_{b(i,j)}: project q on every bucket once, then gather per (i, j).
             let qr = q.clone().matmul(table.val().transpose().unsqueeze::<4>());
-            scores = scores + qr.gather(3, buckets.clone());
+            scores = scores + index.gather_rows(qr, &index.by_query);
         }
         if let Some(table) = &self.table_k {
-            // k_j · r^k_{b(i,j)}: gather row j at b(j, i), then transpose to [i, j].
+            // k_j · r^k_{b(i,j)}: gather in row j (the key's own row), then transpose to [i, j].
             let kr = k.clone().matmul(table.val().transpose().unsqueeze::<4>());
-            scores = scores
-                + kr.gather(3, buckets.clone().swap_dims(2, 3))
-                    .swap_dims(2, 3);
+            scores = scores + index.gather_rows(kr, &index.by_key).swap_dims(2, 3);
         }
         if let Some(mlp) = &self.mlp_pe {
             // e_i = MLP(pose_i); bias_ij = q_i · e_j + k_j · e_i
@@ -292,13 +348,7 @@ impl SrMsa {
         let mut y = attn.clone().matmul(v);
         if let Some(table) = &self.table_v {
             // Σ_j a_ij r^v_{b(i,j)} = Σ_k (Σ_{j: b(i,j)=k} a_ij) r^v_k
-            let kb = table.val().dims()[0];
-            let per_bucket = Tensor::<4>::zeros([b, self.heads, t, kb], &attn.device()).scatter(
-                3,
-                buckets,
-                attn,
-                IndexingUpdateOp::Add,
-            );
+            let per_bucket = index.sum_per_bucket(attn, table.val().dims()[0]);
             y = y + per_bucket.matmul(table.val().unsqueeze::<4>());
         }
         let y = y.swap_dims(1, 2).reshape([b, t, d]);
@@ -333,13 +383,11 @@ impl TopoFormerBlock {
     fn forward(
         &self,
         x: Tensor<3>,
-        buckets: Tensor<4, Int>,
+        index: &BucketIndex,
         pose: Tensor<3>,
         key_padding: Tensor<4, Bool>,
     ) -> Tensor<3> {
-        let a = self
-            .attention
-            .forward(x.clone(), buckets, pose, key_padding);
+        let a = self.attention.forward(x.clone(), index, pose, key_padding);
         let x = self.norm_attention.forward(x + self.dropout.forward(a));
         let f = self.ff_out.forward(relu(self.ff_in.forward(x.clone())));
         self.norm_ff.forward(x + self.dropout.forward(f))
@@ -357,6 +405,8 @@ pub struct TopoFormer {
     start: Param<Tensor<1>>,
     decoder: TransformerDecoder,
     head: Linear,
+    /// Per-class pose `[C, J·3]` added to the output (`TopoFormerConfig::class_prior`).
+    class_prior: Option<Param<Tensor<2>>>,
     heads: usize,
     d_model: usize,
     pose_values: usize,
@@ -380,6 +430,9 @@ impl TopoFormer {
             start: Param::from_tensor(Tensor::random([d], Distribution::Normal(0.0, 0.02), device)),
             decoder,
             head: LinearConfig::new(d, c.joints * 3).init(device),
+            class_prior: c
+                .class_prior
+                .then(|| Param::from_tensor(Tensor::zeros([c.classes, c.joints * 3], device))),
             heads: c.encoder.heads,
             d_model: d,
             pose_values: c.joints * 3,
@@ -400,15 +453,51 @@ impl TopoFormer {
         self
     }
 
+    /// Starts the class prior at `poses[c]` (`J·3` values per class: the class's mean
+    /// normalised follower pose) and the output layer at zero, so the untrained network
+    /// predicts exactly the class's mean pose. Without a class prior in the config this is
+    /// [`TopoFormer::with_output_bias`] of the poses' average.
+    pub fn with_class_poses(mut self, poses: &[Vec<f32>]) -> Self {
+        let device = self.start.val().device();
+        let (classes, values) = (poses.len(), self.pose_values);
+        if self.class_prior.is_none() {
+            let mean: Vec<f32> = (0..values)
+                .map(|v| poses.iter().map(|p| p[v]).sum::<f32>() / classes.max(1) as f32)
+                .collect();
+            return self.with_output_bias(&mean);
+        }
+        let flat: Vec<f32> = poses.iter().flatten().copied().collect();
+        let prior = Tensor::<2>::from_data(TensorData::new(flat, [classes, values]), &device);
+        self.class_prior = Some(Param::from_tensor(prior));
+        self.head.weight = Param::from_tensor(self.head.weight.val().zeros_like());
+        self.head.bias = self
+            .head
+            .bias
+            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        self
+    }
+
+    /// The decoder output `[B, T, N_d]` → poses `[B, T, J·3]`: the output layer, plus the
+    /// class prior of each sequence's class.
+    fn poses(&self, decoded: Tensor<3>, class: &Tensor<2>) -> Tensor<3> {
+        let out = self.head.forward(decoded);
+        match &self.class_prior {
+            Some(prior) => {
+                let [b, _] = class.dims();
+                out + class
+                    .clone()
+                    .matmul(prior.val())
+                    .reshape([b, 1, self.pose_values])
+            }
+            None => out,
+        }
+    }
+
     /// The encoder: TST embedding then the TopoFormer blocks → memory `[B, T, N_d]`.
     pub fn encode(&self, input: &ModelInput) -> Tensor<3> {
         let [b, t, _] = input.features.dims();
         let pose = input.features.clone().narrow(2, 0, self.pose_values);
-        let buckets = input
-            .buckets
-            .clone()
-            .unsqueeze_dim::<4>(1)
-            .expand([b, self.heads, t, t]);
+        let index = BucketIndex::new(&input.buckets, self.heads);
         let key_padding = input
             .padding
             .clone()
@@ -418,7 +507,7 @@ impl TopoFormer {
             .embedding
             .forward(input.features.clone(), input.class.clone());
         for block in &self.blocks {
-            x = block.forward(x, buckets.clone(), pose.clone(), key_padding.clone());
+            x = block.forward(x, &index, pose.clone(), key_padding.clone());
         }
         x
     }
@@ -484,7 +573,7 @@ impl TopoFormer {
                 .target_mask_attn(mask)
                 .memory_mask_pad(self.memory_padding(input)),
         );
-        self.head.forward(decoded)
+        self.poses(decoded, &input.class)
     }
 
     /// Inference from the leader and the class only: `[B, T, J·3]`.
@@ -509,7 +598,7 @@ impl TopoFormer {
                         .narrow(0, i, 1)
                         .reshape([1, 1, self.d_model])
                         .expand([b, 1, self.d_model]);
-                    let pose = self.head.forward(decoder.step(token + position));
+                    let pose = self.poses(decoder.step(token + position), &input.class);
                     token = self.query_mlp.forward(pose.clone(), false);
                     outputs.push(pose);
                 }
@@ -537,7 +626,7 @@ impl TopoFormer {
                     .memory_mask_pad(self.memory_padding(input)),
                 &mut cache,
             );
-            outputs.push(self.head.forward(decoded.narrow(1, i - 1, 1)));
+            outputs.push(self.poses(decoded.narrow(1, i - 1, 1), &input.class));
         }
         Tensor::cat(outputs, 1)
     }
@@ -685,5 +774,99 @@ fn plus_mpjpe(
         loss + mpjpe_loss(prediction, target, valid).mul_scalar(weight)
     } else {
         loss
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::CpuBackend;
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap()
+    }
+
+    /// SR-MSA through the bucket index equals the contextual iRPE formula written out per
+    /// (i, j): a_ij = softmax_j((q_i·k_j + q_i·r^q_b + k_j·r^k_b) / √N_h), y_i = Σ_j a_ij
+    /// (v_j + r^v_b) with b = b(i, j) — with asymmetric buckets, so that the key table's row
+    /// (the key frame's) and the orientation of every lookup are checked.
+    #[test]
+    fn sr_msa_matches_the_per_pair_formula() {
+        let device = CpuBackend::default_backend().unwrap().device().unwrap();
+        let c = TopoFormerConfig::tiny(15, 3);
+        let msa = SrMsa::new(&c, &device);
+        let (b, t, d, h) = (2usize, 6usize, c.d_model, c.encoder.heads);
+        let dh = d / h;
+        let k = c.encoder.srrpe.buckets();
+        let x = Tensor::<3>::random([b, t, d], Distribution::Normal(0.0, 1.0), &device);
+        let raw: Vec<i64> = (0..b * t * t)
+            .map(|n| ((n * 7 + n / 5) % k) as i64)
+            .collect();
+        let buckets = Tensor::<3, Int>::from_data(TensorData::new(raw.clone(), [b, t, t]), &device);
+        let index = BucketIndex::new(&buckets, h);
+        let no_padding = Tensor::<4, Bool>::from_data(
+            TensorData::new(vec![false; b * h * t * t], [b, h, t, t]),
+            &device,
+        );
+        let pose = x.clone().narrow(2, 0, 3);
+        let got = values(msa.forward(x.clone(), &index, pose, no_padding));
+
+        let q = values(msa.query.forward(x.clone()));
+        let kk = values(msa.key.forward(x.clone()));
+        let v = values(msa.value.forward(x.clone()));
+        let table = |p: &Option<Param<Tensor<2>>>| values(p.as_ref().unwrap().val());
+        let (rq, rk, rv) = (
+            table(&msa.table_q),
+            table(&msa.table_k),
+            table(&msa.table_v),
+        );
+        let at = |m: &[f32], n: usize, i: usize, head: usize, e: usize| {
+            m[(n * t + i) * d + head * dh + e]
+        };
+        let mut context = vec![0f32; b * t * d];
+        for n in 0..b {
+            for head in 0..h {
+                for i in 0..t {
+                    let bucket = |j: usize| raw[(n * t + i) * t + j] as usize;
+                    let score: Vec<f32> = (0..t)
+                        .map(|j| {
+                            (0..dh)
+                                .map(|e| {
+                                    let qi = at(&q, n, i, head, e);
+                                    let kj = at(&kk, n, j, head, e);
+                                    qi * kj
+                                        + qi * rq[bucket(j) * dh + e]
+                                        + kj * rk[bucket(j) * dh + e]
+                                })
+                                .sum::<f32>()
+                                / (dh as f32).sqrt()
+                        })
+                        .collect();
+                    let max = score.iter().cloned().fold(f32::MIN, f32::max);
+                    let exp: Vec<f32> = score.iter().map(|s| (s - max).exp()).collect();
+                    let total: f32 = exp.iter().sum();
+                    for j in 0..t {
+                        for e in 0..dh {
+                            context[(n * t + i) * d + head * dh + e] +=
+                                exp[j] / total * (at(&v, n, j, head, e) + rv[bucket(j) * dh + e]);
+                        }
+                    }
+                }
+            }
+        }
+        let context = Tensor::<3>::from_data(TensorData::new(context, [b, t, d]), &device);
+        let expected = values(msa.output.forward(context));
+        let worst = got
+            .iter()
+            .zip(&expected)
+            .map(|(a, e)| (a - e).abs())
+            .fold(0f32, f32::max);
+        assert!(
+            worst < 1e-4,
+            "SR-MSA differs from the per-pair formula by {worst}"
+        );
     }
 }

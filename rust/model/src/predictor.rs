@@ -6,7 +6,7 @@ use burn::tensor::Device;
 use ndarray::{s, Array3, ArrayView3};
 use topoformer_core::LayoutId;
 
-use crate::backend::CpuBackend;
+use crate::backend::{on_compute_thread, CpuBackend};
 use crate::batch::collate;
 use crate::checkpoint::{self, CheckpointMeta};
 use crate::data::class_index;
@@ -114,7 +114,7 @@ impl Predictor {
                 self.meta.config.classes,
                 &self.device,
             );
-            let y = self.model.infer(&batch.input, mode).into_data();
+            let y = on_compute_thread(|| self.model.infer(&batch.input, mode).into_data());
             let values: Vec<f32> = y
                 .convert::<f32>()
                 .try_to_vec::<f32>()

@@ -14,12 +14,16 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
+use ndarray::Array2;
 use serde::{Deserialize, Serialize};
+use topoformer_core::metrics::procrustes_mean;
 
+use crate::backend::on_compute_thread;
 use crate::batch::collate;
 use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
 use crate::error::{ModelError, Result};
+use crate::evaluate::PROCRUSTES_ITERATIONS;
 use crate::network::{
     aligned_loss, mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer,
 };
@@ -359,6 +363,33 @@ pub fn train(
     outputs: &Outputs,
     device: &Device,
     resume: bool,
+    on_event: impl FnMut(&Event) + Send,
+) -> Result<TrainReport> {
+    on_compute_thread(|| {
+        train_on_this_thread(
+            config,
+            options,
+            train_items,
+            val_items,
+            meta,
+            outputs,
+            device,
+            resume,
+            on_event,
+        )
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_on_this_thread(
+    config: &TopoFormerConfig,
+    options: &TrainOptions,
+    train_items: &[Item],
+    val_items: &[Item],
+    meta: &CheckpointMeta,
+    outputs: &Outputs,
+    device: &Device,
+    resume: bool,
     mut on_event: impl FnMut(&Event),
 ) -> Result<TrainReport> {
     config.validate().map_err(ModelError::Config)?;
@@ -389,7 +420,16 @@ pub fn train(
     }
     let ad = device.clone().autodiff();
     ad.seed(options.seed);
-    let mut model = TopoFormer::new(config, &ad).with_output_bias(&mean_follower(train_items));
+    let mut model = TopoFormer::new(config, &ad);
+    model = if config.class_prior {
+        model.with_class_poses(&class_mean_followers(
+            train_items,
+            config.classes,
+            config.joints,
+        )?)
+    } else {
+        model.with_output_bias(&mean_follower(train_items))
+    };
     let mut optim = AdamConfig::new().init();
     let mut rng = SplitMix(options.seed);
     let mut epochs_done = 0;
@@ -549,6 +589,49 @@ pub fn train(
         steps: steps_done,
         model: model.valid(),
     })
+}
+
+/// Per class, the Procrustes mean (core `metrics::procrustes_mean`) of the normalised
+/// follower frames of the training windows, `J·3` values; a class without training frames
+/// gets the mean over all classes.
+pub fn class_mean_followers(
+    items: &[Item],
+    classes: usize,
+    joints: usize,
+) -> Result<Vec<Vec<f32>>> {
+    let mut frames: Vec<Vec<Array2<f32>>> = vec![Vec::new(); classes];
+    for it in items {
+        if let Some(f) = &it.prepared.follower {
+            for row in f.rows() {
+                let pose = Array2::from_shape_vec((joints, 3), row.to_vec())
+                    .map_err(|e| ModelError::Input(format!("{}: {e}", it.id)))?;
+                frames[it.class].push(pose);
+            }
+        }
+    }
+    let mean = |frames: &[&Array2<f32>]| -> Result<Vec<f32>> {
+        let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
+        let pose = procrustes_mean(&views, PROCRUSTES_ITERATIONS)
+            .map_err(|e| ModelError::Input(format!("class mean follower: {e}")))?;
+        Ok(pose.into_iter().collect())
+    };
+    let all: Vec<&Array2<f32>> = frames.iter().flatten().collect();
+    if all.is_empty() {
+        return Err(ModelError::Input(
+            "no follower frames in the training data".into(),
+        ));
+    }
+    let overall = mean(&all)?;
+    frames
+        .iter()
+        .map(|class| {
+            if class.is_empty() {
+                Ok(overall.clone())
+            } else {
+                mean(&class.iter().collect::<Vec<_>>())
+            }
+        })
+        .collect()
 }
 
 /// The mean normalised follower pose `[J·3]` over every training frame.

@@ -580,3 +580,86 @@ fn every_cpu_backend_predicts_the_same_and_trains() {
         );
     }
 }
+
+#[test]
+fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
+    let _serial = serial();
+    let dev = device();
+    dev.seed(5);
+    let config = TopoFormerConfig {
+        class_prior: true,
+        ..TopoFormerConfig::tiny(15, 2)
+    };
+    let data = items(4, 9);
+    let poses = topoformer_model::train::class_mean_followers(&data, 2, 15).unwrap();
+    assert_eq!((poses.len(), poses[0].len()), (2, 45));
+    assert_ne!(poses[0], poses[1], "the two synthetic classes differ");
+    // Untrained: every frame is exactly the class's pose, in both decodings.
+    let model = TopoFormer::new(&config, &dev).with_class_poses(&poses);
+    for class in 0..2 {
+        let b = collate(&[(&data[class].prepared, class, (0, 9))], 2, &dev);
+        for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+            let y = model.infer(&b.input, mode).into_data();
+            for frame in y.as_slice::<f32>().unwrap().chunks(45) {
+                let gap = frame
+                    .iter()
+                    .zip(&poses[class])
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0f32, f32::max);
+                assert!(
+                    gap < 1e-6,
+                    "class {class}, {mode:?}: off the class pose by {gap}"
+                );
+            }
+        }
+    }
+    // Training moves it, and the checkpoint (prior included) reloads to the same outputs.
+    let dir = tempdir("classprior");
+    let outputs = Outputs::beside(&dir.join("m.safetensors"));
+    let options = TrainOptions {
+        epochs: 2,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 9,
+        ..TrainOptions::default()
+    };
+    let report = train(
+        &config,
+        &options,
+        &data,
+        &[],
+        &meta(&config),
+        &outputs,
+        &dev,
+        false,
+        |_| {},
+    )
+    .unwrap();
+    checkpoint::save(
+        &outputs.checkpoint,
+        &report.model,
+        &meta(&config),
+        Precision::F32,
+    )
+    .unwrap();
+    let (loaded, m) = checkpoint::load(&outputs.checkpoint, &dev).unwrap();
+    assert!(m.config.class_prior);
+    let b = collate(&[(&data[0].prepared, 0, (0, 9))], 2, &dev);
+    let trained = report.model.infer(&b.input, Decoding::Parallel).into_data();
+    let reloaded = loaded.infer(&b.input, Decoding::Parallel).into_data();
+    assert_eq!(
+        trained.as_slice::<f32>().unwrap(),
+        reloaded.as_slice::<f32>().unwrap()
+    );
+    let moved = trained
+        .as_slice::<f32>()
+        .unwrap()
+        .iter()
+        .zip(poses[0].iter().cycle())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        moved > 1e-4,
+        "training left the prediction at the class pose"
+    );
+}

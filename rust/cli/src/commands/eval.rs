@@ -9,7 +9,9 @@ use anyhow::{bail, Context, Result};
 use topoformer_core::datasets::Protocol;
 use topoformer_model::checkpoint::{self, Precision};
 use topoformer_model::data::load_protocol;
-use topoformer_model::evaluate::{markdown, score, MeanPoseBaseline, MethodResult, MirrorBaseline};
+use topoformer_model::evaluate::{
+    markdown, score, ClassMeanPoseBaseline, MeanPoseBaseline, MethodResult, MirrorBaseline,
+};
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
 use super::write_output;
@@ -139,6 +141,20 @@ pub fn run(args: Args) -> Result<()> {
             .collect::<std::result::Result<Vec<_>, _>>()?;
         results.push(score(
             "baseline: mean training pose",
+            layout,
+            &data.test,
+            &preds,
+            started.elapsed().as_secs_f64(),
+        )?);
+        let started = Instant::now();
+        let class_mean = ClassMeanPoseBaseline::fit(layout, &data.train)?;
+        let preds = data
+            .test
+            .iter()
+            .map(|s| class_mean.predict(layout, s.interaction.leader.view(), &s.interaction.action))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        results.push(score(
+            "baseline: class mean pose",
             layout,
             &data.test,
             &preds,

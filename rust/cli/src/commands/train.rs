@@ -39,6 +39,9 @@ pub struct Args {
     /// Feed-forward width of encoder and decoder (default 1024).
     #[arg(long)]
     pub d_ff: Option<usize>,
+    /// Dropout in the encoder and decoder (paper config: 0.1).
+    #[arg(long)]
+    pub dropout: Option<f64>,
     /// Epochs (paper: 50).
     #[arg(long, default_value_t = 50)]
     pub epochs: usize,
@@ -75,14 +78,18 @@ pub struct Args {
     /// Linear learning-rate warm-up steps (0: constant, the paper's).
     #[arg(long, default_value_t = 0)]
     pub warmup_steps: usize,
-    /// Training loss: root-relative (root-relative MPJPE + w × root error), aligned
-    /// (rigidly aligned MPJPE, i.e. AME, + w × MPJPE), distance (joint-distance matrices +
-    /// w × MPJPE) or mpjpe (eq. 3 alone).
-    #[arg(long, default_value = "root-relative")]
+    /// Training loss: aligned (rigidly aligned MPJPE, i.e. AME, + w × MPJPE; the shipped
+    /// model's), root-relative (root-relative MPJPE + w × root error), distance
+    /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
+    #[arg(long, default_value = "aligned")]
     pub loss: String,
     /// The weight w of the loss's second term.
     #[arg(long, default_value_t = 0.1)]
     pub loss_weight: f32,
+    /// Leave out the learnable per-class pose added to the output (started at the class's
+    /// mean follower pose; docs/model.md, "Class prior") — the paper's head exactly.
+    #[arg(long)]
+    pub no_class_prior: bool,
     /// Add a left/right mirrored copy of every training sequence (not of the validation ones).
     #[arg(long)]
     pub mirror: bool,
@@ -125,6 +132,10 @@ pub fn run(args: Args) -> Result<()> {
         config.encoder.d_ff = f;
         config.decoder.d_ff = f;
     }
+    if let Some(p) = args.dropout {
+        config.dropout = p;
+    }
+    config.class_prior = !args.no_class_prior;
     let config = ablation.apply(config);
     if let Err(e) = config.validate() {
         bail!("invalid model configuration: {e}");
