@@ -169,3 +169,92 @@ fn metrics_of_ground_truth_against_itself_are_zero_and_of_a_shift_are_not() {
     assert!(table.status.success());
     assert!(String::from_utf8_lossy(&table.stdout).contains("AME 0.0 mm"));
 }
+
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+
+/// `train` with its defaults (the shipped recipe: aligned loss, class prior) on the real SBU
+/// data, cut to a tiny network and three steps, then `eval` of the result beside the
+/// baselines. Skips where the data is absent.
+#[test]
+fn train_with_the_default_recipe_then_eval_on_sbu() {
+    let Some(sbu) = common::sbu_root() else {
+        return;
+    };
+    let dir = scratch("train-eval");
+    let checkpoint = dir.join("tiny.safetensors");
+    let sbu = sbu.to_str().unwrap();
+    let out = topoformer(&[
+        "train",
+        "--data",
+        sbu,
+        "--output",
+        checkpoint.to_str().unwrap(),
+        "--d-model",
+        "32",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--epochs",
+        "1",
+        "--max-steps",
+        "3",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "train failed: {}", stderr(&out));
+    let json = dir.join("eval.json");
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        sbu,
+        "-c",
+        &format!("tiny={}", checkpoint.display()),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "eval failed: {}", stderr(&out));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let names: Vec<&str> = report["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    for expected in [
+        "tiny (parallel)",
+        "tiny (autoregressive)",
+        "baseline: mean training pose",
+        "baseline: class mean pose",
+        "baseline: mirrored leader",
+    ] {
+        assert!(
+            names.contains(&expected),
+            "{expected} missing from {names:?}"
+        );
+    }
+    // Three steps from the class prior: close to the class mean pose, far below the plain
+    // mean pose (whole-sequence AME, metres).
+    let ame = |name: &str| {
+        report["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == name)
+            .unwrap()["report"]["ame_mean"]
+            .as_f64()
+            .unwrap()
+    };
+    let (tiny, class_mean, mean) = (
+        ame("tiny (parallel)"),
+        ame("baseline: class mean pose"),
+        ame("baseline: mean training pose"),
+    );
+    assert!(
+        (tiny - class_mean).abs() < 0.01 && tiny < mean - 0.01,
+        "tiny {tiny}, class mean {class_mean}, mean pose {mean}"
+    );
+}

@@ -14,6 +14,7 @@ use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Distribution, IndexingUpdateOp, Int, Tensor, TensorData};
 
 use crate::config::{RelativeEncoding, TopoFormerConfig};
+use crate::error::ModelError;
 use crate::incremental::IncrementalDecoder;
 
 /// One batch of network inputs (everything is derived from the leader and the class label).
@@ -213,9 +214,20 @@ impl BucketIndex {
         }
     }
 
-    /// `per_bucket [B, H, T, K]` → `[B, H, T, T]`: entry `(r, c)` of `per_bucket` row `r` at
-    /// bucket `index[r, c]`.
-    fn gather_rows(&self, per_bucket: Tensor<4>, index: &Tensor<2, Int>) -> Tensor<4> {
+    /// `per_bucket [B, H, T, K]`, a value per query frame `i` and bucket → `[B, H, T, T]`
+    /// holding `per_bucket[i, b(i, j)]` at `(i, j)`.
+    fn by_query(&self, per_bucket: Tensor<4>) -> Tensor<4> {
+        self.gather(per_bucket, &self.by_query)
+    }
+
+    /// `per_bucket [B, H, T, K]`, a value per key frame `j` and bucket → `[B, H, T, T]`
+    /// holding `per_bucket[j, b(i, j)]` at `(i, j)`.
+    fn by_key(&self, per_bucket: Tensor<4>) -> Tensor<4> {
+        self.gather(per_bucket, &self.by_key).swap_dims(2, 3)
+    }
+
+    /// Row `r` of `per_bucket`'s 2-D view picked at the buckets of `index`'s row `r`.
+    fn gather(&self, per_bucket: Tensor<4>, index: &Tensor<2, Int>) -> Tensor<4> {
         let [b, h, t] = self.dims;
         let k = per_bucket.dims()[3];
         per_bucket
@@ -326,12 +338,12 @@ impl SrMsa {
         if let Some(table) = &self.table_q {
             // q_i · r^q_{b(i,j)}: project q on every bucket once, then gather per (i, j).
             let qr = q.clone().matmul(table.val().transpose().unsqueeze::<4>());
-            scores = scores + index.gather_rows(qr, &index.by_query);
+            scores = scores + index.by_query(qr);
         }
         if let Some(table) = &self.table_k {
-            // k_j · r^k_{b(i,j)}: gather in row j (the key's own row), then transpose to [i, j].
+            // k_j · r^k_{b(i,j)}: project k on every bucket once, then gather per (i, j).
             let kr = k.clone().matmul(table.val().transpose().unsqueeze::<4>());
-            scores = scores + index.gather_rows(kr, &index.by_key).swap_dims(2, 3);
+            scores = scores + index.by_key(kr);
         }
         if let Some(mlp) = &self.mlp_pe {
             // e_i = MLP(pose_i); bias_ij = q_i · e_j + k_j · e_i
@@ -457,14 +469,24 @@ impl TopoFormer {
     /// normalised follower pose) and the output layer at zero, so the untrained network
     /// predicts exactly the class's mean pose. Without a class prior in the config this is
     /// [`TopoFormer::with_output_bias`] of the poses' average.
-    pub fn with_class_poses(mut self, poses: &[Vec<f32>]) -> Self {
+    pub fn with_class_poses(mut self, poses: &[Vec<f32>]) -> Result<Self, ModelError> {
         let device = self.start.val().device();
         let (classes, values) = (poses.len(), self.pose_values);
+        let expected = match &self.class_prior {
+            Some(prior) => prior.val().dims()[0],
+            None => classes.max(1),
+        };
+        if classes != expected || poses.iter().any(|p| p.len() != values) {
+            return Err(ModelError::Config(format!(
+                "class poses: expected {expected} poses of {values} values, got {classes} of {:?}",
+                poses.first().map(Vec::len)
+            )));
+        }
         if self.class_prior.is_none() {
             let mean: Vec<f32> = (0..values)
                 .map(|v| poses.iter().map(|p| p[v]).sum::<f32>() / classes.max(1) as f32)
                 .collect();
-            return self.with_output_bias(&mean);
+            return Ok(self.with_output_bias(&mean));
         }
         let flat: Vec<f32> = poses.iter().flatten().copied().collect();
         let prior = Tensor::<2>::from_data(TensorData::new(flat, [classes, values]), &device);
@@ -474,7 +496,7 @@ impl TopoFormer {
             .head
             .bias
             .map(|b| Param::from_tensor(b.val().zeros_like()));
-        self
+        Ok(self)
     }
 
     /// The decoder output `[B, T, N_d]` → poses `[B, T, J·3]`: the output layer, plus the

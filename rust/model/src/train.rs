@@ -426,7 +426,7 @@ fn train_on_this_thread(
             train_items,
             config.classes,
             config.joints,
-        )?)
+        )?)?
     } else {
         model.with_output_bias(&mean_follower(train_items))
     };
@@ -601,6 +601,12 @@ pub fn class_mean_followers(
 ) -> Result<Vec<Vec<f32>>> {
     let mut frames: Vec<Vec<Array2<f32>>> = vec![Vec::new(); classes];
     for it in items {
+        if it.class >= classes {
+            return Err(ModelError::Input(format!(
+                "{}: class {} out of range ({classes} classes)",
+                it.id, it.class
+            )));
+        }
         if let Some(f) = &it.prepared.follower {
             for row in f.rows() {
                 let pose = Array2::from_shape_vec((joints, 3), row.to_vec())

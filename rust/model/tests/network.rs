@@ -595,7 +595,13 @@ fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
     assert_eq!((poses.len(), poses[0].len()), (2, 45));
     assert_ne!(poses[0], poses[1], "the two synthetic classes differ");
     // Untrained: every frame is exactly the class's pose, in both decodings.
-    let model = TopoFormer::new(&config, &dev).with_class_poses(&poses);
+    let model = TopoFormer::new(&config, &dev)
+        .with_class_poses(&poses)
+        .unwrap();
+    // Poses that do not fit the network are refused.
+    assert!(TopoFormer::new(&config, &dev)
+        .with_class_poses(&poses[..1])
+        .is_err());
     for class in 0..2 {
         let b = collate(&[(&data[class].prepared, class, (0, 9))], 2, &dev);
         for mode in [Decoding::Parallel, Decoding::Autoregressive] {
