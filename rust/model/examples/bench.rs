@@ -8,7 +8,8 @@
 //! Times, per compiled backend: one training step (forward + backward + Adam) at batch 6 for
 //! T = 50 and T = 100 with the default training loss, and inference at batch 1, T = 100:
 //! parallel, autoregressive (the key/value-cached decoder) and autoregressive through Burn's
-//! own decoder cache (the path it replaced).
+//! own decoder cache (the path it replaced); parallel through the fused path (`fused.rs`, what
+//! `Predictor` runs) and from a thread outside the backends' pool.
 //! Prints one JSON object per measurement (median seconds over `iters` runs after one
 //! warm-up run). Shapes: Kinect-15 (J = 15, 60 features), 7 classes, the paper's config.
 
@@ -17,6 +18,7 @@ use std::time::Instant;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Bool, Device, Distribution, Int, Tensor};
 use topoformer_model::config::TopoFormerConfig;
+use topoformer_model::fused::FusedParallel;
 use topoformer_model::network::ModelInput;
 use topoformer_model::train::TrainOptions;
 use topoformer_model::{on_compute_thread, CpuBackend, Decoding, TopoFormer};
@@ -43,6 +45,24 @@ fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInp
             ),
         },
         Tensor::random([b, t, c.joints * 3], Distribution::Normal(0.0, 0.5), device),
+    )
+}
+
+/// The batch-1 input as the host buffers the fused path reads.
+fn host_input(input: &ModelInput) -> (Vec<f32>, Vec<i64>, usize) {
+    let features = input.features.clone().into_data().convert::<f32>();
+    let buckets = input.buckets.clone().into_data().convert::<i64>();
+    let class = input.class.clone().into_data().convert::<f32>();
+    let class = class
+        .as_slice::<f32>()
+        .expect("f32")
+        .iter()
+        .position(|&v| v == 1.0)
+        .expect("one-hot class");
+    (
+        features.try_to_vec::<f32>().expect("f32"),
+        buckets.try_to_vec::<i64>().expect("i64"),
+        class,
     )
 }
 
@@ -121,6 +141,26 @@ fn main() {
                 "{{\"backend\":\"{}\",\"what\":\"inference_{}\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
                 backend.as_str(),
                 mode.as_str(),
+                median(times)
+            );
+        }
+        if wanted("inference_parallel_fused") {
+            // The fused path `Predictor` takes for parallel decoding (`fused.rs`).
+            let fused = FusedParallel::new(&inference).expect("the paper config is covered");
+            let (features, buckets, class) = host_input(&inp);
+            let frames = 100;
+            let mut times = Vec::new();
+            for i in 0..=iters {
+                let start = Instant::now();
+                let out = on_compute_thread(|| fused.predict(&features, frames, &buckets, class));
+                assert_eq!(out.len(), frames * c.joints * 3);
+                if i > 0 {
+                    times.push(start.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{{\"backend\":\"{}\",\"what\":\"inference_parallel_fused\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
+                backend.as_str(),
                 median(times)
             );
         }

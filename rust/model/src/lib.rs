@@ -5,6 +5,8 @@
 //! - [`network`]: TST block, SR-MSA blocks, Transformer decoder; [`Decoding`] modes.
 //! - [`prep`]: normalisation into the leader's body frame, GLI features, srRPE buckets.
 //! - [`incremental`]: autoregressive decoding with a key/value cache.
+//! - [`fused`]: parallel decoding of one sequence on plain buffers (the fast path
+//!   [`Predictor`] takes; equal to the Burn forward pass).
 //! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
 //! - [`predictor`]: the public inference API ([`Predictor`]).
 //! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
@@ -17,6 +19,7 @@ pub mod config;
 pub mod data;
 pub mod error;
 pub mod evaluate;
+pub mod fused;
 pub mod incremental;
 pub mod network;
 pub mod predictor;

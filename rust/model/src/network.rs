@@ -76,6 +76,14 @@ pub fn nerf_encoding<const D: usize>(x: Tensor<D>, frequencies: usize) -> Tensor
 
 /// Standard sinusoidal positional encoding `[T, d]` (Vaswani et al.).
 pub fn sinusoidal(frames: usize, d: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(
+        TensorData::new(sinusoidal_values(frames, d), [frames, d]),
+        device,
+    )
+}
+
+/// The values of [`sinusoidal`], row-major `[T, d]`.
+pub fn sinusoidal_values(frames: usize, d: usize) -> Vec<f32> {
     let mut v = Vec::with_capacity(frames * d);
     for t in 0..frames {
         for i in 0..d {
@@ -84,13 +92,13 @@ pub fn sinusoidal(frames: usize, d: usize, device: &Device) -> Tensor<2> {
             v.push(if i % 2 == 0 { angle.sin() } else { angle.cos() });
         }
     }
-    Tensor::from_data(TensorData::new(v, [frames, d]), device)
+    v
 }
 
 /// A stack of Linear + ReLU layers.
 #[derive(Module, Debug)]
 pub struct Mlp {
-    layers: Vec<Linear>,
+    pub(crate) layers: Vec<Linear>,
 }
 
 impl Mlp {
@@ -122,13 +130,13 @@ impl Mlp {
 #[derive(Module, Debug)]
 pub struct TstEmbedding {
     /// The 8-layer MLP (or, for the "no TST" ablation, one linear layer of the pose).
-    mlp: Mlp,
-    project: Linear,
-    enabled: bool,
-    frequencies: usize,
-    pose_values: usize,
-    max_frames: usize,
-    d_model: usize,
+    pub(crate) mlp: Mlp,
+    pub(crate) project: Linear,
+    pub(crate) enabled: bool,
+    pub(crate) frequencies: usize,
+    pub(crate) pose_values: usize,
+    pub(crate) max_frames: usize,
+    pub(crate) d_model: usize,
 }
 
 impl TstEmbedding {
@@ -254,18 +262,18 @@ impl BucketIndex {
 /// Spatial Relation-aware Multi-head Self-Attention (section 3.4), contextual iRPE form.
 #[derive(Module, Debug)]
 pub struct SrMsa {
-    query: Linear,
-    key: Linear,
-    value: Linear,
-    output: Linear,
+    pub(crate) query: Linear,
+    pub(crate) key: Linear,
+    pub(crate) value: Linear,
+    pub(crate) output: Linear,
     /// srRPE lookup tables `[K, N_h]`, shared by the heads of this block.
-    table_q: Option<Param<Tensor<2>>>,
-    table_k: Option<Param<Tensor<2>>>,
-    table_v: Option<Param<Tensor<2>>>,
+    pub(crate) table_q: Option<Param<Tensor<2>>>,
+    pub(crate) table_k: Option<Param<Tensor<2>>>,
+    pub(crate) table_v: Option<Param<Tensor<2>>>,
     /// MLP positional encoding of the pose (ablation).
-    mlp_pe: Option<Mlp>,
-    dropout: Dropout,
-    heads: usize,
+    pub(crate) mlp_pe: Option<Mlp>,
+    pub(crate) dropout: Dropout,
+    pub(crate) heads: usize,
 }
 
 impl SrMsa {
@@ -372,12 +380,12 @@ impl SrMsa {
 /// a LayerNorm after it (post-norm, "LayerNorm after each SR-MSA block").
 #[derive(Module, Debug)]
 pub struct TopoFormerBlock {
-    attention: SrMsa,
-    norm_attention: LayerNorm,
-    ff_in: Linear,
-    ff_out: Linear,
-    norm_ff: LayerNorm,
-    dropout: Dropout,
+    pub(crate) attention: SrMsa,
+    pub(crate) norm_attention: LayerNorm,
+    pub(crate) ff_in: Linear,
+    pub(crate) ff_out: Linear,
+    pub(crate) norm_ff: LayerNorm,
+    pub(crate) dropout: Dropout,
 }
 
 impl TopoFormerBlock {
@@ -409,19 +417,19 @@ impl TopoFormerBlock {
 /// TopoFormer: leader motion + class → follower motion.
 #[derive(Module, Debug)]
 pub struct TopoFormer {
-    embedding: TstEmbedding,
-    blocks: Vec<TopoFormerBlock>,
+    pub(crate) embedding: TstEmbedding,
+    pub(crate) blocks: Vec<TopoFormerBlock>,
     /// Follower pose (J × 3) → decoder query token.
-    query_mlp: Mlp,
+    pub(crate) query_mlp: Mlp,
     /// The learned start token `[N_d]`.
-    start: Param<Tensor<1>>,
-    decoder: TransformerDecoder,
-    head: Linear,
+    pub(crate) start: Param<Tensor<1>>,
+    pub(crate) decoder: TransformerDecoder,
+    pub(crate) head: Linear,
     /// Per-class pose `[C, J·3]` added to the output (`TopoFormerConfig::class_prior`).
-    class_prior: Option<Param<Tensor<2>>>,
-    heads: usize,
-    d_model: usize,
-    pose_values: usize,
+    pub(crate) class_prior: Option<Param<Tensor<2>>>,
+    pub(crate) heads: usize,
+    pub(crate) d_model: usize,
+    pub(crate) pose_values: usize,
 }
 
 impl TopoFormer {

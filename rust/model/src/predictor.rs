@@ -11,15 +11,26 @@ use crate::batch::collate;
 use crate::checkpoint::{self, CheckpointMeta};
 use crate::data::class_index;
 use crate::error::{ModelError, Result};
+use crate::fused::FusedParallel;
 use crate::network::{Decoding, TopoFormer};
 use crate::prep::prepare;
 
 /// A loaded model, ready to predict.
-#[derive(Debug)]
 pub struct Predictor {
     model: TopoFormer,
+    /// The weights laid out for the fused parallel-decoding path, where it covers the model.
+    fused: Option<FusedParallel>,
     meta: CheckpointMeta,
     device: Device,
+}
+
+impl std::fmt::Debug for Predictor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Predictor")
+            .field("meta", &self.meta)
+            .field("fused_parallel", &self.fused.is_some())
+            .finish_non_exhaustive()
+    }
 }
 
 impl Predictor {
@@ -32,16 +43,13 @@ impl Predictor {
     pub fn load_on(path: impl AsRef<Path>, backend: CpuBackend) -> Result<Predictor> {
         let device = backend.device()?;
         let (model, meta) = checkpoint::load(path.as_ref(), &device)?;
-        Ok(Predictor {
-            model,
-            meta,
-            device,
-        })
+        Ok(Self::from_parts(model, meta, device))
     }
 
     /// Wraps an in-memory model (e.g. straight after training).
     pub fn from_parts(model: TopoFormer, meta: CheckpointMeta, device: Device) -> Predictor {
         Predictor {
+            fused: FusedParallel::new(&model),
             model,
             meta,
             device,
@@ -109,16 +117,29 @@ impl Predictor {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config.encoder.srrpe)?;
-            let batch = collate(
-                &[(&prepared, class, (0, len))],
-                self.meta.config.classes,
-                &self.device,
-            );
-            let y = on_compute_thread(|| self.model.infer(&batch.input, mode).into_data());
-            let values: Vec<f32> = y
-                .convert::<f32>()
-                .try_to_vec::<f32>()
-                .map_err(|e| ModelError::Input(format!("reading the prediction: {e:?}")))?;
+            let values = match (&self.fused, mode) {
+                (Some(fused), Decoding::Parallel) => {
+                    let features = prepared.features.as_standard_layout();
+                    let buckets = prepared.buckets.as_standard_layout();
+                    // Standard layout is contiguous, so both views are slices.
+                    let (Some(features), Some(buckets)) = (features.as_slice(), buckets.as_slice())
+                    else {
+                        return Err(ModelError::Input("non-contiguous network inputs".into()));
+                    };
+                    on_compute_thread(|| fused.predict(features, len, buckets, class))
+                }
+                _ => {
+                    let batch = collate(
+                        &[(&prepared, class, (0, len))],
+                        self.meta.config.classes,
+                        &self.device,
+                    );
+                    let y = on_compute_thread(|| self.model.infer(&batch.input, mode).into_data());
+                    y.convert::<f32>()
+                        .try_to_vec::<f32>()
+                        .map_err(|e| ModelError::Input(format!("reading the prediction: {e:?}")))?
+                }
+            };
             let normalised = Array3::from_shape_vec((len, j, 3), values)
                 .map_err(|e| ModelError::Input(e.to_string()))?;
             let world = prepared.transform.to_world(normalised.view())?;
