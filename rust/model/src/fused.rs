@@ -81,19 +81,16 @@ impl Dense {
 
 /// `out [m, n] += a [m, k] · b [k, n]`, all row-major.
 fn matmul_add(a: &[f32], b: &[f32], out: &mut [f32], m: usize, k: usize, n: usize) {
-    let (a, b) = (
-        Strided {
-            data: a,
-            row: k,
-            col: 1,
-        },
-        Strided {
-            data: b,
-            row: n,
-            col: 1,
-        },
+    matmul_strided(
+        Strided::rows(a, k),
+        Strided::rows(b, n),
+        out,
+        n,
+        m,
+        k,
+        n,
+        true,
     );
-    matmul_strided(a, b, out, n, m, k, n, true);
 }
 
 /// A matrix inside a buffer: element `(r, c)` at `data[r · row + c · col]`.
@@ -213,9 +210,9 @@ fn split_rows(
         return;
     }
     // SAFETY: every element the product reads or writes lies inside its buffer —
-    // `matmul_strided`, the only caller, asserts it for the whole product (last row and
-    // column; strides are non-negative), and a row block's views start inside it and are
-    // shorter — and `out` is `&mut`, so it aliases neither input.
+    // `matmul_strided` asserts it for the whole product (last row and column; strides are
+    // non-negative) before the first call here, and a row block is a part of it — and
+    // `out` is `&mut`, so it aliases neither input.
     unsafe {
         gemm::gemm(
             m,
