@@ -66,6 +66,19 @@ fn host_input(input: &ModelInput) -> (Vec<f32>, Vec<i64>, usize) {
     )
 }
 
+/// The median time of `iters` runs of `run` after one warm-up run.
+fn median_time(iters: usize, mut run: impl FnMut()) -> f64 {
+    let mut times = Vec::with_capacity(iters);
+    for i in 0..=iters {
+        let start = Instant::now();
+        run();
+        if i > 0 {
+            times.push(start.elapsed().as_secs_f64());
+        }
+    }
+    median(times)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -125,77 +138,50 @@ fn main() {
         }
         let inference = TopoFormer::new(&c, &device);
         let (inp, _) = input(1, 100, &c, &device);
-        for mode in [Decoding::Parallel, Decoding::Autoregressive] {
-            if !wanted(&format!("inference_{}", mode.as_str())) {
-                continue;
-            }
-            let mut times = Vec::new();
-            for i in 0..=iters {
-                let start = Instant::now();
-                on_compute_thread(|| sync(inference.infer(&inp, mode)));
-                if i > 0 {
-                    times.push(start.elapsed().as_secs_f64());
-                }
-            }
+        let report = |what: &str, seconds: f64| {
             println!(
-                "{{\"backend\":\"{}\",\"what\":\"inference_{}\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
-                backend.as_str(),
-                mode.as_str(),
-                median(times)
+                "{{\"backend\":\"{}\",\"what\":\"{what}\",\"batch\":1,\"frames\":100,\"median_s\":{seconds:.4}}}",
+                backend.as_str()
             );
+        };
+        for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+            let what = format!("inference_{}", mode.as_str());
+            if wanted(&what) {
+                report(
+                    &what,
+                    median_time(iters, || {
+                        on_compute_thread(|| sync(inference.infer(&inp, mode)))
+                    }),
+                );
+            }
         }
         if wanted("inference_parallel_fused") {
             // The fused path `Predictor` takes for parallel decoding (`fused.rs`).
             let fused = FusedParallel::new(&inference).expect("the paper config is covered");
             let (features, buckets, class) = host_input(&inp);
-            let frames = 100;
-            let mut times = Vec::new();
-            for i in 0..=iters {
-                let start = Instant::now();
-                let out = on_compute_thread(|| fused.predict(&features, frames, &buckets, class));
-                assert_eq!(out.len(), frames * c.joints * 3);
-                if i > 0 {
-                    times.push(start.elapsed().as_secs_f64());
-                }
-            }
-            println!(
-                "{{\"backend\":\"{}\",\"what\":\"inference_parallel_fused\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
-                backend.as_str(),
-                median(times)
+            report(
+                "inference_parallel_fused",
+                median_time(iters, || {
+                    let out = on_compute_thread(|| fused.predict(&features, 100, &buckets, class));
+                    assert_eq!(out.len(), 100 * c.joints * 3);
+                }),
             );
         }
         if wanted("inference_parallel_from_caller_thread") {
             // The same pass called from outside the backends' thread pool (how it ran before
             // `on_compute_thread`), for the side-by-side ratio.
-            let mut times = Vec::new();
-            for i in 0..=iters {
-                let start = Instant::now();
-                sync(inference.infer(&inp, Decoding::Parallel));
-                if i > 0 {
-                    times.push(start.elapsed().as_secs_f64());
-                }
-            }
-            println!(
-                "{{\"backend\":\"{}\",\"what\":\"inference_parallel_from_caller_thread\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
-                backend.as_str(),
-                median(times)
+            report(
+                "inference_parallel_from_caller_thread",
+                median_time(iters, || sync(inference.infer(&inp, Decoding::Parallel))),
             );
         }
-        if !wanted("inference_autoregressive_burn_cache") {
-            continue;
+        if wanted("inference_autoregressive_burn_cache") {
+            report(
+                "inference_autoregressive_burn_cache",
+                median_time(iters.min(3), || {
+                    sync(inference.infer_autoregressive_burn_cache(&inp))
+                }),
+            );
         }
-        let mut times = Vec::new();
-        for i in 0..=iters.min(3) {
-            let start = Instant::now();
-            sync(inference.infer_autoregressive_burn_cache(&inp));
-            if i > 0 {
-                times.push(start.elapsed().as_secs_f64());
-            }
-        }
-        println!(
-            "{{\"backend\":\"{}\",\"what\":\"inference_autoregressive_burn_cache\",\"batch\":1,\"frames\":100,\"median_s\":{:.4}}}",
-            backend.as_str(),
-            median(times)
-        );
     }
 }

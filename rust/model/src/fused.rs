@@ -552,10 +552,9 @@ impl DecoderLayer {
     /// Mirrors `TransformerDecoderLayer::forward` (as `incremental::layer_step` does for one
     /// row) with a causal self-attention mask and an unpadded memory.
     fn forward(&self, x: &mut [f32], t: usize, memory_kv: &(Vec<f32>, Vec<f32>)) {
+        // Self-attention; post-norm applies `norm_3` at the end instead.
         let input = if self.norm_first {
-            let mut n = x.to_vec();
-            self.norm_3.apply(&mut n);
-            n
+            normalised(&self.norm_3, x)
         } else {
             x.to_vec()
         };
@@ -563,27 +562,13 @@ impl DecoderLayer {
         let a = self.self_attn.forward(&input, t, &k, &v, true);
         add_into(x, &a);
 
-        let input = if self.norm_first {
-            let mut n = x.to_vec();
-            self.norm_1.apply(&mut n);
-            n
-        } else {
-            self.norm_1.apply(x);
-            x.to_vec()
-        };
+        let input = self.sublayer_input(&self.norm_1, x);
         let c = self
             .cross_attn
             .forward(&input, t, &memory_kv.0, &memory_kv.1, false);
         add_into(x, &c);
 
-        let input = if self.norm_first {
-            let mut n = x.to_vec();
-            self.norm_2.apply(&mut n);
-            n
-        } else {
-            self.norm_2.apply(x);
-            x.to_vec()
-        };
+        let input = self.sublayer_input(&self.norm_2, x);
         let mut hidden = self.inner.forward(&input, t);
         let width = self.inner.outputs;
         hidden
@@ -595,6 +580,27 @@ impl DecoderLayer {
             self.norm_3.apply(x);
         }
     }
+}
+
+impl DecoderLayer {
+    /// The input of a sublayer that `norm` precedes: pre-norm normalises a copy of the
+    /// residual stream `x`; post-norm normalises `x` itself (closing the previous sublayer)
+    /// and feeds it on.
+    fn sublayer_input(&self, norm: &Norm, x: &mut [f32]) -> Vec<f32> {
+        if self.norm_first {
+            normalised(norm, x)
+        } else {
+            norm.apply(x);
+            x.to_vec()
+        }
+    }
+}
+
+/// A normalised copy of `x`.
+fn normalised(norm: &Norm, x: &[f32]) -> Vec<f32> {
+    let mut copy = x.to_vec();
+    norm.apply(&mut copy);
+    copy
 }
 
 /// GELU with the exact error function, as Burn's `Gelu` computes it.

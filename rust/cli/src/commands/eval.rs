@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use topoformer_core::datasets::Protocol;
+use ndarray::Array3;
+use topoformer_core::datasets::{Protocol, Sequence};
 use topoformer_model::checkpoint::{self, Precision};
 use topoformer_model::data::load_protocol;
 use topoformer_model::evaluate::{
@@ -132,48 +133,38 @@ pub fn run(args: Args) -> Result<()> {
     }
 
     if !args.no_baselines {
-        let started = Instant::now();
+        // Fits one baseline on the training split and scores it on the test split.
+        let mut baseline =
+            |name: &str,
+             predict: &dyn Fn(&Sequence) -> topoformer_model::Result<Array3<f32>>|
+             -> Result<()> {
+                let started = Instant::now();
+                let preds = data
+                    .test
+                    .iter()
+                    .map(predict)
+                    .collect::<std::result::Result<Vec<_>, _>>()?;
+                results.push(score(
+                    name,
+                    layout,
+                    &data.test,
+                    &preds,
+                    started.elapsed().as_secs_f64(),
+                )?);
+                Ok(())
+            };
         let mean = MeanPoseBaseline::fit(layout, &data.train)?;
-        let preds = data
-            .test
-            .iter()
-            .map(|s| mean.predict(layout, s.interaction.leader.view()))
-            .collect::<std::result::Result<Vec<_>, _>>()?;
-        results.push(score(
-            "baseline: mean training pose",
-            layout,
-            &data.test,
-            &preds,
-            started.elapsed().as_secs_f64(),
-        )?);
-        let started = Instant::now();
+        baseline("baseline: mean training pose", &|s| {
+            mean.predict(layout, s.interaction.leader.view())
+        })?;
         let class_mean = ClassMeanPoseBaseline::fit(layout, &data.train)?;
-        let preds = data
-            .test
-            .iter()
-            .map(|s| class_mean.predict(layout, s.interaction.leader.view(), &s.interaction.action))
-            .collect::<std::result::Result<Vec<_>, _>>()?;
-        results.push(score(
-            "baseline: class mean pose",
-            layout,
-            &data.test,
-            &preds,
-            started.elapsed().as_secs_f64(),
-        )?);
-        let started = Instant::now();
+        baseline("baseline: class mean pose", &|s| {
+            class_mean.predict(layout, s.interaction.leader.view(), &s.interaction.action)
+        })?;
         let mirror = MirrorBaseline::fit(layout, &data.train)?;
-        let preds = data
-            .test
-            .iter()
-            .map(|s| mirror.predict(layout, s.interaction.leader.view()))
-            .collect::<std::result::Result<Vec<_>, _>>()?;
-        results.push(score(
-            "baseline: mirrored leader",
-            layout,
-            &data.test,
-            &preds,
-            started.elapsed().as_secs_f64(),
-        )?);
+        baseline("baseline: mirrored leader", &|s| {
+            mirror.predict(layout, s.interaction.leader.view())
+        })?;
     }
     if results.is_empty() {
         bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
