@@ -18,8 +18,10 @@ use crate::prep::prepare;
 /// A loaded model, ready to predict.
 pub struct Predictor {
     model: TopoFormer,
-    /// The weights laid out for the fused parallel-decoding path, where it covers the model.
-    fused: Option<FusedParallel>,
+    /// The weights laid out for the fused parallel-decoding path, where it covers the model;
+    /// copied out on the first parallel prediction, so a model only ever decoded
+    /// autoregressively does not hold its weights twice.
+    fused: std::sync::OnceLock<Option<FusedParallel>>,
     meta: CheckpointMeta,
     device: Device,
 }
@@ -28,7 +30,7 @@ impl std::fmt::Debug for Predictor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Predictor")
             .field("meta", &self.meta)
-            .field("fused_parallel", &self.fused.is_some())
+            .field("fused_parallel", &self.fused.get().map(Option::is_some))
             .finish_non_exhaustive()
     }
 }
@@ -49,7 +51,7 @@ impl Predictor {
     /// Wraps an in-memory model (e.g. straight after training).
     pub fn from_parts(model: TopoFormer, meta: CheckpointMeta, device: Device) -> Predictor {
         Predictor {
-            fused: FusedParallel::new(&model),
+            fused: std::sync::OnceLock::new(),
             model,
             meta,
             device,
@@ -117,7 +119,14 @@ impl Predictor {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config.encoder.srrpe)?;
-            let values = match (&self.fused, mode) {
+            let fused = match mode {
+                Decoding::Parallel => self
+                    .fused
+                    .get_or_init(|| FusedParallel::new(&self.model))
+                    .as_ref(),
+                Decoding::Autoregressive => None,
+            };
+            let values = match (fused, mode) {
                 (Some(fused), Decoding::Parallel) => {
                     let features = prepared.features.as_standard_layout();
                     let buckets = prepared.buckets.as_standard_layout();
