@@ -6,7 +6,9 @@
 //! for a profiler).
 //!
 //! Times, per compiled backend: one training step (forward + backward + Adam) at batch 6 for
-//! T = 50 and T = 100 with the default training loss, and inference at batch 1, T = 100:
+//! T = 50 and T = 100 with the default training loss — as `train` runs it (`train_step`:
+//! the batch in two concurrent shards) and in one pass (`one_shard_train_step`) —, and
+//! inference at batch 1, T = 100:
 //! parallel, autoregressive (the key/value-cached decoder) and autoregressive through Burn's
 //! own decoder cache (the path it replaced); parallel through the fused path (`fused.rs`, what
 //! `Predictor` runs) and from a thread outside the backends' pool.
@@ -15,12 +17,13 @@
 
 use std::time::Instant;
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::tensor::{Bool, Device, Distribution, Int, Tensor};
+use topoformer_model::batch::Batch;
 use topoformer_model::config::TopoFormerConfig;
 use topoformer_model::fused::FusedParallel;
 use topoformer_model::network::ModelInput;
-use topoformer_model::train::TrainOptions;
+use topoformer_model::train::{batch_gradients, TrainOptions, BATCH_SHARDS};
 use topoformer_model::{on_compute_thread, CpuBackend, Decoding, TopoFormer};
 
 fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInput, Tensor<3>) {
@@ -46,6 +49,24 @@ fn input(b: usize, t: usize, c: &TopoFormerConfig, device: &Device) -> (ModelInp
         },
         Tensor::random([b, t, c.joints * 3], Distribution::Normal(0.0, 0.5), device),
     )
+}
+
+/// A training batch of `b` random sequences of `t` frames, in `shards` shards.
+fn batch(b: usize, t: usize, c: &TopoFormerConfig, device: &Device, shards: usize) -> Vec<Batch> {
+    let per = b.div_ceil(shards);
+    (0..b)
+        .step_by(per)
+        .map(|first| {
+            let n = per.min(b - first);
+            let (input, follower) = input(n, t, c, device);
+            Batch {
+                input,
+                follower,
+                valid: Tensor::ones([n, t], device),
+                lengths: vec![t; n],
+            }
+        })
+        .collect()
 }
 
 /// The batch-1 input as the host buffers the fused path reads.
@@ -105,36 +126,38 @@ fn main() {
         let ad = device.clone().autodiff();
         ad.seed(0);
         let mut model = TopoFormer::new(&c, &ad);
-        let mut optim = AdamConfig::new().init();
-        for t in [50usize, 100] {
-            if !wanted("train_step") {
-                continue;
-            }
-            let (inp, target) = input(6, t, &c, &ad);
-            let valid = Tensor::<2>::ones([6, t], &ad);
-            // On a pool thread, as `train::train` runs.
-            let (trained, times) = on_compute_thread(|| {
-                let mut model = model;
-                let mut times = Vec::new();
-                for i in 0..=iters {
-                    let start = Instant::now();
-                    let pred = model.forward(&inp, target.clone(), false);
-                    let loss = loss_fn.compute(pred, target.clone(), valid.clone());
-                    let grads = GradientsParams::from_grads(loss.backward(), &model);
-                    model = optim.step(1e-4, model, grads);
-                    let _ = model.start_token().into_data();
-                    if i > 0 {
-                        times.push(start.elapsed().as_secs_f64());
-                    }
+        // `train_step` is what `train::train` runs (the batch in `BATCH_SHARDS` concurrent
+        // shards); `one_shard_train_step` the whole batch in one pass, for the ratio.
+        for (what, shards) in [("train_step", BATCH_SHARDS), ("one_shard_train_step", 1)] {
+            let mut optim = AdamConfig::new().init();
+            for t in [50usize, 100] {
+                if !wanted(what) {
+                    continue;
                 }
-                (model, times)
-            });
-            model = trained;
-            println!(
-                "{{\"backend\":\"{}\",\"what\":\"train_step\",\"batch\":6,\"frames\":{t},\"median_s\":{:.4}}}",
-                backend.as_str(),
-                median(times)
-            );
+                let batches = batch(6, t, &c, &ad, shards);
+                // On a pool thread, as `train::train` runs.
+                let (trained, times) = on_compute_thread(|| {
+                    let mut model = model;
+                    let mut times = Vec::new();
+                    for i in 0..=iters {
+                        let start = Instant::now();
+                        let (grads, _) =
+                            batch_gradients(&model, &batches, false, &loss_fn, i as u64);
+                        model = optim.step(1e-4, model, grads);
+                        let _ = model.start_token().into_data();
+                        if i > 0 {
+                            times.push(start.elapsed().as_secs_f64());
+                        }
+                    }
+                    (model, times)
+                });
+                model = trained;
+                println!(
+                    "{{\"backend\":\"{}\",\"what\":\"{what}\",\"batch\":6,\"frames\":{t},\"median_s\":{:.4}}}",
+                    backend.as_str(),
+                    median(times)
+                );
+            }
         }
         let inference = TopoFormer::new(&c, &device);
         let (inp, _) = input(1, 100, &c, &device);

@@ -9,13 +9,13 @@
 //! cross-attention reads keys and values of the encoder memory projected once. The result
 //! equals the full teacher-forced pass on the same queries (tested in `tests/network.rs`).
 //!
-//! Inference only: dropout is not applied.
+//! Inference only: the attention helpers are [`crate::decoder`]'s, whose dropout is off
+//! outside training.
 
-use burn::nn::attention::MultiHeadAttention;
 use burn::nn::transformer::{TransformerDecoder, TransformerDecoderLayer};
-use burn::nn::Linear;
-use burn::tensor::activation::{quiet_softmax, softmax};
 use burn::tensor::{Bool, Tensor};
+
+use crate::decoder::{attend, split_heads, Masks};
 
 /// The cached keys and values of one decoder layer, `[B, H, S, d_k]` each.
 struct LayerCache {
@@ -94,7 +94,7 @@ fn layer_step(
         split_heads(sa, &sa.key, input.clone()),
     );
     let values = append(cache.self_values.take(), split_heads(sa, &sa.value, input));
-    let context = attend(sa, query, keys.clone(), values.clone(), None);
+    let context = attend(sa, query, keys.clone(), values.clone(), Masks::none());
     cache.self_keys = Some(keys);
     cache.self_values = Some(values);
     let mut x = x + context;
@@ -113,7 +113,7 @@ fn layer_step(
         query,
         cache.memory_keys.clone(),
         cache.memory_values.clone(),
-        Some(memory_padding.clone()),
+        Masks::padding(memory_padding.clone()),
     );
     let mut x = x + context;
 
@@ -131,48 +131,9 @@ fn layer_step(
     x
 }
 
-/// `x [B, S, N_d]` through `linear`, split into heads: `[B, H, S, d_k]`.
-fn split_heads(mha: &MultiHeadAttention, linear: &Linear, x: Tensor<3>) -> Tensor<4> {
-    let [batch, frames, _] = x.dims();
-    linear
-        .forward(x)
-        .reshape([batch, frames, mha.n_heads, mha.d_k])
-        .swap_dims(1, 2)
-}
-
 fn append(cached: Option<Tensor<4>>, new: Tensor<4>) -> Tensor<4> {
     match cached {
         Some(cached) => Tensor::cat(vec![cached, new], 2),
         None => new,
     }
-}
-
-/// Scaled dot-product attention of one query row, with `mha`'s scaling, masking value and
-/// softmax: `query [B, H, 1, d_k]`, `keys`/`values [B, H, S, d_k]` → `[B, 1, N_d]` after the
-/// output projection.
-fn attend(
-    mha: &MultiHeadAttention,
-    query: Tensor<4>,
-    keys: Tensor<4>,
-    values: Tensor<4>,
-    key_padding: Option<Tensor<2, Bool>>,
-) -> Tensor<3> {
-    let [batch, _, _, _] = query.dims();
-    let mut scores = query
-        .matmul(keys.transpose())
-        .div_scalar((mha.d_k as f32).sqrt());
-    if let Some(padding) = key_padding {
-        let [b, s] = padding.dims();
-        scores = scores.mask_fill(padding.reshape([b, 1, 1, s]), mha.min_float);
-    }
-    let weights = if mha.quiet_softmax {
-        quiet_softmax(scores, 3)
-    } else {
-        softmax(scores, 3)
-    };
-    let context = weights
-        .matmul(values)
-        .swap_dims(1, 2)
-        .reshape([batch, 1, mha.d_model]);
-    mha.output.forward(context)
 }

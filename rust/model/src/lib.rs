@@ -4,6 +4,8 @@
 //!   the paper's ablations.
 //! - [`network`]: TST block, SR-MSA blocks, Transformer decoder; [`Decoding`] modes.
 //! - [`prep`]: normalisation into the leader's body frame, GLI features, srRPE buckets.
+//! - [`decoder`]: the decoder's full-sequence pass over Burn's decoder weights.
+//! - [`dropout`]: inverted dropout with a cheap counter-based mask.
 //! - [`incremental`]: autoregressive decoding with a key/value cache.
 //! - [`fused`]: parallel decoding of one sequence on plain buffers (the fast path
 //!   [`Predictor`] takes; equal to the Burn forward pass).
@@ -17,6 +19,8 @@ pub mod batch;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod decoder;
+pub mod dropout;
 pub mod error;
 pub mod evaluate;
 pub mod fused;

@@ -16,6 +16,7 @@ use burn::tensor::{Bool, Device, Distribution, IndexingUpdateOp, Int, Tensor, Te
 use crate::config::{RelativeEncoding, TopoFormerConfig};
 use crate::error::ModelError;
 use crate::incremental::IncrementalDecoder;
+use crate::{decoder, dropout};
 
 /// One batch of network inputs (everything is derived from the leader and the class label).
 #[derive(Debug, Clone)]
@@ -363,7 +364,7 @@ impl SrMsa {
         let scores = scores
             .div_scalar((dh as f32).sqrt())
             .mask_fill(key_padding, -1.0e9);
-        let attn = self.dropout.forward(softmax(scores, 3));
+        let attn = dropout::apply(&self.dropout, softmax(scores, 3));
 
         let mut y = attn.clone().matmul(v);
         if let Some(table) = &self.table_v {
@@ -408,9 +409,11 @@ impl TopoFormerBlock {
         key_padding: Tensor<4, Bool>,
     ) -> Tensor<3> {
         let a = self.attention.forward(x.clone(), index, pose, key_padding);
-        let x = self.norm_attention.forward(x + self.dropout.forward(a));
+        let x = self
+            .norm_attention
+            .forward(x + dropout::apply(&self.dropout, a));
         let f = self.ff_out.forward(relu(self.ff_in.forward(x.clone())));
-        self.norm_ff.forward(x + self.dropout.forward(f))
+        self.norm_ff.forward(x + dropout::apply(&self.dropout, f))
     }
 }
 
@@ -598,10 +601,12 @@ impl TopoFormer {
         let device = memory.device();
         let queries = self.queries(previous, t, b);
         let mask = generate_autoregressive_mask(b, t, &device);
-        let decoded = self.decoder.forward(
-            TransformerDecoderInput::new(queries, memory)
-                .target_mask_attn(mask)
-                .memory_mask_pad(self.memory_padding(input)),
+        let decoded = decoder::forward(
+            &self.decoder,
+            queries,
+            memory,
+            mask,
+            self.memory_padding(input),
         );
         self.poses(decoded, &input.class)
     }

@@ -2,26 +2,28 @@
 //! up to `window` frames, MPJPE loss, per-epoch validation, a JSONL log, atomic checkpoints
 //! and resumable state.
 //!
-//! Reproducibility: the shuffling RNG (SplitMix64) and Burn's device RNG (initialisation,
-//! dropout) are seeded from `seed` — the device RNG again at every epoch with
-//! `seed + epoch` — so a CPU run and a resumed run give the same weights.
+//! Reproducibility: the shuffling RNG (SplitMix64), Burn's device RNG (initialisation) and
+//! the dropout mask stream ([`crate::dropout`]) are seeded from `seed` — the last two again
+//! at every epoch with `seed + epoch` — so a CPU run and a resumed run give the same weights.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use ndarray::Array2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use topoformer_core::metrics::procrustes_mean;
 
 use crate::backend::on_compute_thread;
-use crate::batch::collate;
+use crate::batch::{collate, Batch};
 use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
+use crate::dropout;
 use crate::error::{ModelError, Result};
 use crate::evaluate::PROCRUSTES_ITERATIONS;
 use crate::network::{
@@ -112,6 +114,74 @@ impl Loss {
             Loss::Aligned { mpjpe_weight } => aligned_loss(prediction, target, valid, mpjpe_weight),
         }
     }
+}
+
+/// A batch is cut into this many shards, whose forward and backward passes run
+/// concurrently on the compute threads (Burn's operations alone keep the second core mostly
+/// idle during training: docs/benchmarks.md). Fixed rather than the thread count, so that a
+/// seeded run gives the same weights on any machine.
+pub const BATCH_SHARDS: usize = 2;
+
+/// Collates `items` into up to [`BATCH_SHARDS`] batches of consecutive items.
+pub fn shard_batches(
+    items: &[(&Prepared, usize, (usize, usize))],
+    classes: usize,
+    device: &Device,
+) -> Vec<Batch> {
+    items
+        .chunks(items.len().div_ceil(BATCH_SHARDS).max(1))
+        .map(|shard| collate(shard, classes, device))
+        .collect()
+}
+
+/// The loss of one batch given as `shards`, and its gradients: each shard's loss weighted
+/// by its share of the batch's real frames, so that the sum is the loss (and the summed
+/// gradients the gradients) of the whole batch — every loss is a mean over real frames.
+/// Shard k draws its dropout masks from the stream `seed + k`.
+pub fn batch_gradients(
+    model: &TopoFormer,
+    shards: &[Batch],
+    parallel: bool,
+    loss: &Loss,
+    seed: u64,
+) -> (GradientsParams, f32) {
+    let frames_in = |b: &Batch| b.lengths.iter().sum::<usize>();
+    let frames = shards.iter().map(frames_in).sum::<usize>().max(1);
+    let per_shard: Vec<(GradientsParams, f32)> = shards
+        .par_iter()
+        .enumerate()
+        .map(|(k, shard)| {
+            dropout::scoped(seed.wrapping_add(k as u64), || {
+                // Fresh autodiff leaves for the parameters (same parameter ids): the shards'
+                // graphs then share no node, so Burn keeps them apart instead of merging them
+                // into one graph whose backward pass holds its lock against the other shard.
+                let replica = model.clone().fork(&shard.valid.device());
+                let share = frames_in(shard) as f32 / frames as f32;
+                let pred = replica.forward(&shard.input, shard.follower.clone(), parallel);
+                let value = loss
+                    .compute(pred, shard.follower.clone(), shard.valid.clone())
+                    .mul_scalar(share);
+                let scalar = value
+                    .clone()
+                    .into_data()
+                    .convert::<f32>()
+                    .as_slice::<f32>()
+                    .map(|s| s[0])
+                    .unwrap_or(f32::NAN);
+                (
+                    GradientsParams::from_grads(value.backward(), &replica),
+                    scalar,
+                )
+            })
+        })
+        .collect();
+    let mut sum = GradientsAccumulator::new();
+    let mut total = 0.0;
+    for (grads, value) in per_shard {
+        sum.accumulate(model, grads);
+        total += value;
+    }
+    (sum.grads(), total)
 }
 
 /// Training hyper-parameters (not part of the network).
@@ -495,24 +565,16 @@ fn train_on_this_thread(
                 .iter()
                 .map(|&(i, w)| (&train_items[i].prepared, train_items[i].class, w))
                 .collect();
-            let batch = collate(&refs, config.classes, &ad);
+            let shards = shard_batches(&refs, config.classes, &ad);
             let parallel = rng.unit() < options.parallel_prob;
-            let pred = model.forward(&batch.input, batch.follower.clone(), parallel);
-            let loss = options.loss.compute(pred, batch.follower, batch.valid);
-            let value = loss
-                .clone()
-                .into_data()
-                .convert::<f32>()
-                .as_slice::<f32>()
-                .map(|s| s[0])
-                .unwrap_or(f32::NAN);
+            let (grads, value) =
+                batch_gradients(&model, &shards, parallel, &options.loss, rng.next_u64());
             if !value.is_finite() {
                 return Err(ModelError::Input(format!(
                     "training diverged: non-finite loss at epoch {} step {step}",
                     epoch + 1
                 )));
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
             let lr = if options.warmup_steps > 0 {
                 options.learning_rate
                     * ((steps_done + 1) as f64 / options.warmup_steps as f64).min(1.0)

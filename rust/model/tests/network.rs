@@ -1,5 +1,6 @@
 //! Network tests on synthetic data with the tiny configuration (issue 3, section 7).
 
+use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use ndarray::{s, Array3};
 use topoformer_core::skeleton::KINECT15;
@@ -668,4 +669,109 @@ fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
         moved > 1e-4,
         "training left the prediction at the class pose"
     );
+}
+
+/// A dropout scope's masks depend only on its seed and its own calls: the same seed gives
+/// the same masks (also with another scope nested in between), the next call a new one; the
+/// masks keep the expected share, scaled by `1 / keep`; outside autodiff it is the identity.
+#[test]
+fn dropout_masks_repeat_within_a_seeded_scope() {
+    use topoformer_model::burn::nn::DropoutConfig;
+    use topoformer_model::dropout::{apply, scoped};
+    let values = |t: Tensor<2>| t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+    let ad = device().autodiff();
+    let config = DropoutConfig::new(0.5).init();
+    let ones = Tensor::<2>::ones([16, 64], &ad);
+    let (first, second) = scoped(3, || {
+        let first = values(apply(&config, ones.clone()));
+        (first, values(apply(&config, ones.clone())))
+    });
+    let (again, after_nested) = scoped(3, || {
+        let again = values(apply(&config, ones.clone()));
+        let _other = scoped(4, || values(apply(&config, ones.clone())));
+        (again, values(apply(&config, ones.clone())))
+    });
+    assert_eq!(first, again);
+    assert_eq!(second, after_nested);
+    assert_ne!(first, second);
+    assert_ne!(first, scoped(4, || values(apply(&config, ones.clone()))));
+    assert!(first.iter().all(|&v| v == 0.0 || v == 2.0));
+    let kept = first.iter().filter(|&&v| v == 2.0).count();
+    assert!((400..=624).contains(&kept), "kept {kept} of 1024");
+    let plain = Tensor::<2>::ones([16, 64], &device());
+    assert!(values(apply(&config, plain)).iter().all(|&v| v == 1.0));
+}
+
+/// A batch cut into shards (of unequal lengths, so with different padding) gives the loss
+/// and, after an optimizer step, the model of the whole batch in one piece — for every loss.
+#[test]
+fn sharded_batch_gives_the_whole_batch_gradients() {
+    use topoformer_model::burn::optim::SgdConfig;
+    use topoformer_model::train::{batch_gradients, shard_batches, Loss, BATCH_SHARDS};
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(5, 12);
+    let windows = [(0, 12), (2, 7), (1, 10), (0, 5), (3, 9)];
+    let refs: Vec<_> = data
+        .iter()
+        .zip(windows)
+        .map(|(it, w)| (&it.prepared, it.class, w))
+        .collect();
+    let ad = device().autodiff();
+    ad.seed(21);
+    let model = TopoFormer::new(&config, &ad);
+    let whole = vec![collate(&refs, config.classes, &ad)];
+    let shards = shard_batches(&refs, config.classes, &ad);
+    assert_eq!(shards.len(), BATCH_SHARDS);
+    let probe = collate(&refs, config.classes, &device());
+    let after = |batches: &[topoformer_model::batch::Batch], loss: &Loss| {
+        let (grads, value) = batch_gradients(&model, batches, false, loss, 1);
+        let stepped = SgdConfig::new().init().step(0.5, model.clone(), grads);
+        let out = stepped.valid().infer(&probe.input, Decoding::Parallel);
+        (
+            value,
+            out.into_data()
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .unwrap(),
+        )
+    };
+    let before = model
+        .valid()
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap();
+    for loss in [
+        Loss::Aligned { mpjpe_weight: 0.1 },
+        Loss::RootRelative {
+            root: 2,
+            root_weight: 0.1,
+        },
+        Loss::Mpjpe,
+    ] {
+        let (loss_whole, out_whole) = after(&whole, &loss);
+        let (loss_sharded, out_sharded) = after(&shards, &loss);
+        assert!(
+            (loss_whole - loss_sharded).abs() < 1e-5 * loss_whole.abs().max(1.0),
+            "{loss:?}: loss {loss_whole} whole, {loss_sharded} sharded"
+        );
+        let gap = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0f32, f32::max)
+        };
+        let moved = gap(&before, &out_whole);
+        assert!(
+            moved > 1e-3,
+            "{loss:?}: the step should move the output ({moved})"
+        );
+        let differ = gap(&out_whole, &out_sharded);
+        assert!(
+            differ < 1e-3 * moved,
+            "{loss:?}: sharded step differs by {differ} (the step moved {moved})"
+        );
+    }
 }

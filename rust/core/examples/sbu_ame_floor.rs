@@ -1,0 +1,312 @@
+//! What a static follower pose can reach under AME on an SBU protocol, and how much of it
+//! the leader reveals (docs/results.md, "What limits AME on SBU").
+//!
+//! `cargo run --release -p topoformer-core --example sbu_ame_floor -- ../shared/data/sbu-kinect sbu-interformer`
+//!
+//! Whole-sequence AME (mm, mean over test sequences) of one pose per sequence:
+//! - the class's Procrustes mean follower pose (the eval table's `baseline: class mean pose`);
+//! - the same pose rebuilt with the test follower's own bone lengths (an oracle for body
+//!   size: what knowing the follower's body would add);
+//! - the test follower's own Procrustes mean pose (an oracle: the best single pose for the
+//!   take, so the rest of the error is motion within the take);
+//! - the class pose plus a ridge regression of the take's pose offset on the leader's
+//!   per-sequence features — its bone lengths and mean pose, or where it stands and faces in
+//!   the sensor's frame — for a sweep of the ridge weight: reading off the best of the
+//!   sweep chooses it on the test set, an optimistic bound for a linear map.
+
+use std::path::PathBuf;
+
+use ndarray::{s, Array2, Array3, ArrayView2};
+use topoformer_core::datasets::protocol::{load_split, Protocol, Sequence};
+use topoformer_core::metrics::{procrustes_mean, rigidly_aligned};
+use topoformer_core::skeleton::Layout;
+
+fn poses(motion: &Array3<f32>) -> Vec<Array2<f32>> {
+    (0..motion.shape()[0])
+        .map(|f| motion.slice(s![f, .., ..]).to_owned())
+        .collect()
+}
+
+fn mean_pose(frames: &[Array2<f32>]) -> Array2<f32> {
+    let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
+    procrustes_mean(&views, 4).expect("poses of one shape")
+}
+
+/// Whole-sequence AME (m) of holding `pose` against the frames `truth`.
+fn ame(pose: ArrayView2<f32>, truth: &[Array2<f32>]) -> f64 {
+    let per_frame = |g: &Array2<f32>| {
+        let a = rigidly_aligned(pose, g.view()).expect("same shape");
+        let sum: f32 = (&a - g)
+            .outer_iter()
+            .map(|d| d.iter().map(|v| v * v).sum::<f32>().sqrt())
+            .sum();
+        (sum / g.nrows() as f32) as f64
+    };
+    truth.iter().map(per_frame).sum::<f64>() / truth.len() as f64
+}
+
+fn bone_lengths(layout: &Layout, pose: &Array2<f32>) -> Vec<f32> {
+    layout
+        .parents()
+        .iter()
+        .enumerate()
+        .map(|(j, parent)| match parent {
+            Some(p) => (&pose.row(j) - &pose.row(*p)).mapv(|v| v * v).sum().sqrt(),
+            None => 0.0,
+        })
+        .collect()
+}
+
+/// `pose` with each bone's direction kept and its length set to `lengths[j]` (root to
+/// leaves; parents come before children in the layouts).
+fn with_bone_lengths(layout: &Layout, pose: &Array2<f32>, lengths: &[f32]) -> Array2<f32> {
+    let mut out = pose.clone();
+    for (j, parent) in layout.parents().iter().enumerate() {
+        if let Some(p) = parent {
+            let bone = &pose.row(j) - &pose.row(*p);
+            let norm = bone.mapv(|v| v * v).sum().sqrt().max(1e-6);
+            let placed = &out.row(*p) + &(bone * (lengths[j] / norm));
+            out.row_mut(j).assign(&placed);
+        }
+    }
+    out
+}
+
+fn median(mut v: Vec<f32>) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+/// A training sample: features, targets.
+type Sample = (Vec<f64>, Vec<f64>);
+
+/// Per-sequence features.
+type Features<'a> = &'a dyn Fn(&Sequence) -> Vec<f64>;
+
+/// Ridge regressions of targets on standardised features, one per ridge weight λ.
+struct Ridge {
+    samples: usize,
+    mean_x: Vec<f64>,
+    std_x: Vec<f64>,
+    mean_y: Vec<f64>,
+    weights: Vec<Vec<Vec<f64>>>,
+}
+
+impl Ridge {
+    fn fit(train: &[Sample], lambdas: &[f64]) -> Ridge {
+        let n = train.len() as f64;
+        let (dims, values) = (train[0].0.len(), train[0].1.len());
+        let mean = |pick: &dyn Fn(&Sample) -> f64| train.iter().map(pick).sum::<f64>() / n;
+        let mean_x: Vec<f64> = (0..dims).map(|k| mean(&|t| t.0[k])).collect();
+        let std_x: Vec<f64> = (0..dims)
+            .map(|k| mean(&|t| (t.0[k] - mean_x[k]).powi(2)).sqrt().max(1e-9))
+            .collect();
+        let mean_y: Vec<f64> = (0..values).map(|k| mean(&|t| t.1[k])).collect();
+        let xs: Vec<Vec<f64>> = train
+            .iter()
+            .map(|t| (0..dims).map(|k| (t.0[k] - mean_x[k]) / std_x[k]).collect())
+            .collect();
+        let ys: Vec<Vec<f64>> = train
+            .iter()
+            .map(|t| t.1.iter().zip(&mean_y).map(|(v, m)| v - m).collect())
+            .collect();
+        let weights = lambdas.iter().map(|&l| solve_ridge(&xs, &ys, l)).collect();
+        Ridge {
+            samples: train.len(),
+            mean_x,
+            std_x,
+            mean_y,
+            weights,
+        }
+    }
+
+    /// The prediction of every λ's regression for features `x`.
+    fn predict(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        let xs: Vec<f64> = x
+            .iter()
+            .zip(self.mean_x.iter().zip(&self.std_x))
+            .map(|(v, (m, s))| (v - m) / s)
+            .collect();
+        self.weights
+            .iter()
+            .map(|w| {
+                (0..self.mean_y.len())
+                    .map(|k| {
+                        self.mean_y[k] + xs.iter().zip(w).map(|(x, row)| x * row[k]).sum::<f64>()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// Solves `(XᵀX + λI) W = XᵀY` by Gauss–Jordan elimination (small systems).
+fn solve_ridge(x: &[Vec<f64>], y: &[Vec<f64>], lambda: f64) -> Vec<Vec<f64>> {
+    let (d, o) = (x[0].len(), y[0].len());
+    let mut a = vec![vec![0.0; d + o]; d];
+    for (xi, yi) in x.iter().zip(y) {
+        for p in 0..d {
+            for q in 0..d {
+                a[p][q] += xi[p] * xi[q];
+            }
+            for q in 0..o {
+                a[p][d + q] += xi[p] * yi[q];
+            }
+        }
+    }
+    for (p, row) in a.iter_mut().enumerate() {
+        row[p] += lambda;
+    }
+    for i in 0..d {
+        let pivot = a[i][i];
+        a[i].iter_mut().for_each(|v| *v /= pivot);
+        let row_i = a[i].clone();
+        for (r, row) in a.iter_mut().enumerate() {
+            if r != i && row[i] != 0.0 {
+                let f = row[i];
+                row.iter_mut().zip(&row_i).for_each(|(v, w)| *v -= f * w);
+            }
+        }
+    }
+    a.into_iter().map(|row| row[d..].to_vec()).collect()
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let root = PathBuf::from(args.next().unwrap_or("../shared/data/sbu-kinect".into()));
+    let protocol = Protocol::parse(&args.next().unwrap_or("sbu-interformer".into()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let split = load_split(&root, protocol).unwrap_or_else(|e| panic!("{e}"));
+    let layout = split.train[0].interaction.layout.layout();
+    let class_of = |q: &Sequence| q.interaction.action.clone();
+    let mut classes: Vec<String> = split.train.iter().map(class_of).collect();
+    classes.sort();
+    classes.dedup();
+    let class_pose = |class: &str| {
+        let frames: Vec<_> = split
+            .train
+            .iter()
+            .filter(|q| q.interaction.action == class)
+            .flat_map(|q| poses(&q.interaction.follower))
+            .collect();
+        mean_pose(&frames)
+    };
+    let class_poses: Vec<_> = classes.iter().map(|c| class_pose(c)).collect();
+    let index = |q: &Sequence| classes.iter().position(|c| *c == q.interaction.action);
+
+    // Leader features per sequence: bone lengths, then the mean pose aligned onto a template.
+    let template = mean_pose(
+        &split
+            .train
+            .iter()
+            .flat_map(|q| poses(&q.interaction.leader))
+            .step_by(5)
+            .collect::<Vec<_>>(),
+    );
+    let static_features = |q: &Sequence| -> Vec<f64> {
+        let lead = mean_pose(&poses(&q.interaction.leader));
+        let aligned = rigidly_aligned(lead.view(), template.view()).expect("same shape");
+        bone_lengths(layout, &lead)
+            .into_iter()
+            .chain(aligned.iter().copied())
+            .map(f64::from)
+            .collect()
+    };
+    // Where the leader stands and faces in the sensor's frame: mean torso position and
+    // mean shoulder-to-shoulder vector (Kinect-15 joints 2, 3 and 6).
+    let placement_features = |q: &Sequence| -> Vec<f64> {
+        let lead = &q.interaction.leader;
+        let frames = lead.shape()[0] as f64;
+        let mean = |f: &dyn Fn(usize, usize) -> f32| -> Vec<f64> {
+            (0..3)
+                .map(|k| (0..lead.shape()[0]).map(|t| f(t, k) as f64).sum::<f64>() / frames)
+                .collect()
+        };
+        let mut v = mean(&|t, k| lead[[t, 2, k]]);
+        v.extend(mean(&|t, k| lead[[t, 3, k]] - lead[[t, 6, k]]));
+        v
+    };
+    // The take's pose offset from its class pose, both rigidly aligned.
+    let offset = |q: &Sequence, c: usize| -> Vec<f64> {
+        let own = mean_pose(&poses(&q.interaction.follower));
+        let aligned = rigidly_aligned(own.view(), class_poses[c].view()).expect("same shape");
+        (&aligned - &class_poses[c])
+            .iter()
+            .map(|&v| v as f64)
+            .collect()
+    };
+    let lambdas = [10.0, 100.0, 1000.0, 10_000.0];
+    let feature_sets: [(&str, Features); 2] = [
+        (
+            "the leader's static features (bone lengths, mean pose)",
+            &static_features,
+        ),
+        (
+            "the leader's placement in the sensor frame",
+            &placement_features,
+        ),
+    ];
+    let models: Vec<_> = feature_sets
+        .iter()
+        .map(|(name, features)| {
+            let train: Vec<Sample> = split
+                .train
+                .iter()
+                .filter_map(|q| index(q).map(|c| (features(q), offset(q, c))))
+                .collect();
+            (*name, *features, Ridge::fit(&train, &lambdas))
+        })
+        .collect();
+    let training = models[0].2.samples;
+
+    let mut rows: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut add = |name: String, value: f64| match rows.iter_mut().find(|r| r.0 == name) {
+        Some(r) => r.1.push(value),
+        None => rows.push((name, vec![value])),
+    };
+    let mut skipped = 0;
+    for q in &split.test {
+        let Some(c) = index(q) else {
+            skipped += 1;
+            continue;
+        };
+        let truth = poses(&q.interaction.follower);
+        let lengths: Vec<f32> = (0..layout.joint_count())
+            .map(|j| median(truth.iter().map(|g| bone_lengths(layout, g)[j]).collect()))
+            .collect();
+        add("class mean pose".into(), ame(class_poses[c].view(), &truth));
+        let body = with_bone_lengths(layout, &class_poses[c], &lengths);
+        add(
+            "class mean pose, follower's own bone lengths (oracle)".into(),
+            ame(body.view(), &truth),
+        );
+        add(
+            "follower's own static pose (oracle)".into(),
+            ame(mean_pose(&truth).view(), &truth),
+        );
+        for (name, features, ridge) in &models {
+            for (lambda, offset) in lambdas.iter().zip(ridge.predict(&features(q))) {
+                let mut pose = class_poses[c].clone();
+                pose.iter_mut()
+                    .zip(offset)
+                    .for_each(|(v, r)| *v += r as f32);
+                add(
+                    format!("class pose + ridge on {name}, λ = {lambda}"),
+                    ame(pose.view(), &truth),
+                );
+            }
+        }
+    }
+    println!(
+        "{} test sequences ({skipped} of a class absent from training skipped), {} training",
+        split.test.len() - skipped,
+        training
+    );
+    println!("| static pose | whole-seq. AME (mm) |\n|---|---:|");
+    for (name, v) in rows {
+        println!(
+            "| {name} | {:.1} |",
+            v.iter().sum::<f64>() / v.len() as f64 * 1000.0
+        );
+    }
+}
