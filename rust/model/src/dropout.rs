@@ -1,8 +1,8 @@
 //! Inverted dropout with a counter-based mask.
 //!
 //! Burn's `Dropout::forward` draws its mask from the backend's ChaCha RNG, one `f64` per
-//! element, and applies it in two multiplications (mask, then `1 / keep`). On the training
-//! step at batch 6 that was about 12 % of the time (docs/benchmarks.md). Here the mask is
+//! element, and applies it in two multiplications (mask, then `1 / keep`); switching it back
+//! in makes a training step at batch 6 10–32 % slower (docs/benchmarks.md). Here the mask is
 //! SplitMix64 of (call, element index) — two 32-bit draws per 64-bit hash — already holding
 //! `0` or `1 / keep`, and it is applied in one multiplication.
 //!
@@ -19,6 +19,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use burn::nn::Dropout;
 use burn::tensor::{Tensor, TensorData};
+
+use crate::train::SplitMix;
 
 static GLOBAL_STREAM: AtomicU64 = AtomicU64::new(0x5EED_D40B_0075_0001);
 
@@ -52,12 +54,9 @@ fn next_key() -> u64 {
     mix(scoped.unwrap_or_else(|| GLOBAL_STREAM.fetch_add(1, Ordering::Relaxed)))
 }
 
-/// SplitMix64's output function of `z` (the same mixer as `train::SplitMix`).
+/// SplitMix64's output for state `z`: a well-mixed 64-bit hash of a counter.
 fn mix(z: u64) -> u64 {
-    let mut z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    SplitMix(z).next_u64()
 }
 
 /// `n` mask values: `1 / keep` with probability `keep`, else `0`, drawn from `key`'s stream.

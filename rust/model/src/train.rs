@@ -2,9 +2,10 @@
 //! up to `window` frames, MPJPE loss, per-epoch validation, a JSONL log, atomic checkpoints
 //! and resumable state.
 //!
-//! Reproducibility: the shuffling RNG (SplitMix64), Burn's device RNG (initialisation) and
-//! the dropout mask stream ([`crate::dropout`]) are seeded from `seed` — the last two again
-//! at every epoch with `seed + epoch` — so a CPU run and a resumed run give the same weights.
+//! Reproducibility: the shuffling RNG (SplitMix64) and Burn's device RNG (initialisation;
+//! reseeded with `seed + epoch` at every epoch) are seeded from `seed`, and every step draws
+//! its dropout seed from the shuffling RNG ([`batch_gradients`]), so a CPU run and a resumed
+//! run give the same weights.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
