@@ -10,7 +10,7 @@
 
 use burn::nn::attention::MultiHeadAttention;
 use burn::nn::transformer::{TransformerDecoder, TransformerDecoderLayer};
-use burn::nn::Linear;
+use burn::nn::{LayerNorm, Linear};
 use burn::tensor::activation::{quiet_softmax, softmax};
 use burn::tensor::{Bool, Tensor};
 
@@ -61,12 +61,7 @@ fn layer_forward(
     let mut x = x + residual(context);
 
     // Cross-attention to the encoder memory.
-    let input = if norm_first {
-        layer.norm_1.forward(x.clone())
-    } else {
-        x = layer.norm_1.forward(x);
-        x.clone()
-    };
+    let input = sublayer_input(norm_first, &layer.norm_1, &mut x);
     let ca = &layer.cross_attn;
     let context = attend(
         ca,
@@ -78,12 +73,7 @@ fn layer_forward(
     let mut x = x + residual(context);
 
     // Position-wise feed-forward.
-    let input = if norm_first {
-        layer.norm_2.forward(x.clone())
-    } else {
-        x = layer.norm_2.forward(x);
-        x.clone()
-    };
+    let input = sublayer_input(norm_first, &layer.norm_2, &mut x);
     let ff = &layer.pwff;
     let hidden = dropout::apply(
         &ff.dropout,
@@ -94,6 +84,18 @@ fn layer_forward(
         x = layer.norm_3.forward(x);
     }
     x
+}
+
+/// The input of the cross-attention or feed-forward sublayer whose LayerNorm is `norm`:
+/// pre-norm normalises a copy of the residual stream `x`; post-norm normalises the stream
+/// itself (closing the previous sublayer), which is then also the input.
+pub(crate) fn sublayer_input(norm_first: bool, norm: &LayerNorm, x: &mut Tensor<3>) -> Tensor<3> {
+    if norm_first {
+        norm.forward(x.clone())
+    } else {
+        *x = norm.forward(x.clone());
+        x.clone()
+    }
 }
 
 /// `x [B, S, N_d]` through `linear`, split into heads: `[B, H, S, d_k]`.

@@ -15,7 +15,7 @@
 use burn::nn::transformer::{TransformerDecoder, TransformerDecoderLayer};
 use burn::tensor::{Bool, Tensor};
 
-use crate::decoder::{attend, split_heads, Masks};
+use crate::decoder::{attend, split_heads, sublayer_input, Masks};
 
 /// The cached keys and values of one decoder layer, `[B, H, S, d_k]` each.
 struct LayerCache {
@@ -100,12 +100,7 @@ fn layer_step(
     let mut x = x + context;
 
     // Cross-attention to the encoder memory.
-    let input = if norm_first {
-        layer.norm_1.forward(x.clone())
-    } else {
-        x = layer.norm_1.forward(x);
-        x.clone()
-    };
+    let input = sublayer_input(norm_first, &layer.norm_1, &mut x);
     let ca = &layer.cross_attn;
     let query = split_heads(ca, &ca.query, input);
     let context = attend(
@@ -118,12 +113,7 @@ fn layer_step(
     let mut x = x + context;
 
     // Position-wise feed-forward.
-    let input = if norm_first {
-        layer.norm_2.forward(x.clone())
-    } else {
-        x = layer.norm_2.forward(x);
-        x.clone()
-    };
+    let input = sublayer_input(norm_first, &layer.norm_2, &mut x);
     let mut x = x + layer.pwff.forward(input);
     if !norm_first {
         x = layer.norm_3.forward(x);
