@@ -8,7 +8,7 @@
 //! - the same pose rebuilt with the test follower's own bone lengths (an oracle for body
 //!   size: what knowing the follower's body would add);
 //! - the test follower's own Procrustes mean pose (an oracle: the best single pose for the
-//!   take, so the rest of the error is motion within the take);
+//!   take, so the rest of the error is motion within the take), also per class;
 //! - the class pose plus a ridge regression of the take's pose offset on the leader's
 //!   per-sequence features — its bone lengths and mean pose, or where it stands and faces in
 //!   the sensor's frame — for a sweep of the ridge weight: reading off the best of the
@@ -264,6 +264,8 @@ fn main() {
         Some(r) => r.1.push(value),
         None => rows.push((name, vec![value])),
     };
+    // Per class: sequences, class mean pose, the follower's own static pose.
+    let mut per_class: std::collections::BTreeMap<String, (usize, f64, f64)> = Default::default();
     let mut skipped = 0;
     for q in &split.test {
         let Some(c) = index(q) else {
@@ -274,16 +276,19 @@ fn main() {
         let lengths: Vec<f32> = (0..layout.joint_count())
             .map(|j| median(truth.iter().map(|g| bone_lengths(layout, g)[j]).collect()))
             .collect();
-        add("class mean pose".into(), ame(class_poses[c].view(), &truth));
+        let (class_ame, own_ame) = (
+            ame(class_poses[c].view(), &truth),
+            ame(mean_pose(&truth).view(), &truth),
+        );
+        let entry = per_class.entry(classes[c].clone()).or_default();
+        *entry = (entry.0 + 1, entry.1 + class_ame, entry.2 + own_ame);
+        add("class mean pose".into(), class_ame);
         let body = with_bone_lengths(layout, &class_poses[c], &lengths);
         add(
             "class mean pose, follower's own bone lengths (oracle)".into(),
             ame(body.view(), &truth),
         );
-        add(
-            "follower's own static pose (oracle)".into(),
-            ame(mean_pose(&truth).view(), &truth),
-        );
+        add("follower's own static pose (oracle)".into(), own_ame);
         for (name, features, ridge) in &models {
             for (lambda, offset) in lambdas.iter().zip(ridge.predict(&features(q))) {
                 let mut pose = class_poses[c].clone();
@@ -307,6 +312,17 @@ fn main() {
         println!(
             "| {name} | {:.1} |",
             v.iter().sum::<f64>() / v.len() as f64 * 1000.0
+        );
+    }
+    println!(
+        "\n| class | sequences | class mean pose | follower's own static pose (oracle) |\n|---|---:|---:|---:|"
+    );
+    for (class, (n, class_ame, own_ame)) in per_class {
+        let mean = |v: f64| v / n as f64 * 1000.0;
+        println!(
+            "| {class} | {n} | {:.1} | {:.1} |",
+            mean(class_ame),
+            mean(own_ame)
         );
     }
 }
