@@ -556,6 +556,9 @@ fn train_on_this_thread(
     let started = Instant::now();
     let mut stop = false;
     for epoch in epochs_done..options.epochs {
+        // Not dead although dropout no longer draws from the device RNG: Burn initialises
+        // most parameters lazily, on first use, so the first epoch's reseed decides their
+        // values (removing it changes the weights of a seeded run).
         ad.seed(options.seed.wrapping_add(epoch as u64 + 1));
         let mut order = windows(train_items, options.window, &mut rng);
         rng.shuffle(&mut order);
