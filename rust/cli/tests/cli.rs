@@ -229,6 +229,7 @@ fn train_with_the_default_recipe_then_eval_on_sbu() {
         "tiny (autoregressive)",
         "baseline: mean training pose",
         "baseline: class mean pose",
+        "baseline: class median pose",
         "baseline: mirrored leader",
     ] {
         assert!(

@@ -9,6 +9,12 @@
 //!   size: what knowing the follower's body would add);
 //! - the test follower's own Procrustes mean pose (an oracle: the best single pose for the
 //!   take, so the rest of the error is motion within the take), also per class;
+//! - the class's Procrustes median follower pose (the eval's `baseline: class median pose`),
+//!   the single pose of least mean joint distance — what AME measures;
+//! - retrieval: the Procrustes median of the followers of the k training takes of the class
+//!   whose leaders are nearest — by the leader's mean pose in its own body frame (what the
+//!   network sees), or by the way it faces in the sensor's frame (what it does not) — for
+//!   several k, reading off the best of which again chooses on the test set;
 //! - the class pose plus a ridge regression of the take's pose offset on the leader's
 //!   per-sequence features — its bone lengths and mean pose, or where it stands and faces in
 //!   the sensor's frame — for a sweep of the ridge weight: reading off the best of the
@@ -18,7 +24,7 @@ use std::path::PathBuf;
 
 use ndarray::{s, Array2, Array3, ArrayView2};
 use topoformer_core::datasets::protocol::{load_split, Protocol, Sequence};
-use topoformer_core::metrics::{procrustes_mean, rigidly_aligned};
+use topoformer_core::metrics::{procrustes_mean, procrustes_median, rigidly_aligned};
 use topoformer_core::skeleton::Layout;
 
 fn poses(motion: &Array3<f32>) -> Vec<Array2<f32>> {
@@ -30,6 +36,11 @@ fn poses(motion: &Array3<f32>) -> Vec<Array2<f32>> {
 fn mean_pose(frames: &[Array2<f32>]) -> Array2<f32> {
     let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
     procrustes_mean(&views, 4).expect("poses of one shape")
+}
+
+fn median_pose(frames: &[Array2<f32>]) -> Array2<f32> {
+    let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
+    procrustes_median(&views, 10).expect("poses of one shape")
 }
 
 /// Whole-sequence AME (m) of holding `pose` against the frames `truth`.
@@ -192,6 +203,18 @@ fn main() {
         mean_pose(&frames)
     };
     let class_poses: Vec<_> = classes.iter().map(|c| class_pose(c)).collect();
+    let class_medians: Vec<_> = classes
+        .iter()
+        .map(|class| {
+            let frames: Vec<_> = split
+                .train
+                .iter()
+                .filter(|q| q.interaction.action == *class)
+                .flat_map(|q| poses(&q.interaction.follower))
+                .collect();
+            median_pose(&frames)
+        })
+        .collect();
     let index = |q: &Sequence| classes.iter().position(|c| *c == q.interaction.action);
 
     // Leader features per sequence: bone lengths, then the mean pose aligned onto a template.
@@ -225,6 +248,52 @@ fn main() {
         let mut v = mean(&|t, k| lead[[t, 2, k]]);
         v.extend(mean(&|t, k| lead[[t, 3, k]] - lead[[t, 6, k]]));
         v
+    };
+    // Retrieval keys: the leader's mean pose in its own body frame (aligned onto the
+    // template), and the direction of its shoulder axis in the sensor's frame.
+    let body_frame_pose = |q: &Sequence| -> Vec<f64> {
+        let lead = mean_pose(&poses(&q.interaction.leader));
+        let aligned = rigidly_aligned(lead.view(), template.view()).expect("same shape");
+        aligned.iter().map(|&v| v as f64).collect()
+    };
+    let facing = |q: &Sequence| -> Vec<f64> {
+        let shoulders = placement_features(q)[3..6].to_vec();
+        let norm = shoulders
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt()
+            .max(1e-9);
+        shoulders.iter().map(|v| v / norm).collect()
+    };
+    let retrieval_keys: [(&str, Features); 2] = [
+        ("the leader's mean pose in its body frame", &body_frame_pose),
+        ("the leader's facing in the sensor frame", &facing),
+    ];
+    let neighbour_counts = [10, 15, 20];
+    // The Procrustes median of the followers of the `k` training takes of class `c` whose
+    // keys are nearest to `key`.
+    let retrieved = |key_of: Features, key: &[f64], c: usize, k: usize| -> Array2<f32> {
+        let mut candidates: Vec<(f64, &Sequence)> = split
+            .train
+            .iter()
+            .filter(|t| t.interaction.action == classes[c])
+            .map(|t| {
+                let d = key_of(t)
+                    .iter()
+                    .zip(key)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>();
+                (d, t)
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let frames: Vec<_> = candidates
+            .iter()
+            .take(k)
+            .flat_map(|(_, t)| poses(&t.interaction.follower))
+            .collect();
+        median_pose(&frames)
     };
     // The take's pose offset from its class pose, both rigidly aligned.
     let offset = |q: &Sequence, c: usize| -> Vec<f64> {
@@ -289,6 +358,19 @@ fn main() {
             ame(body.view(), &truth),
         );
         add("follower's own static pose (oracle)".into(), own_ame);
+        add(
+            "class median pose".into(),
+            ame(class_medians[c].view(), &truth),
+        );
+        for (name, key_of) in &retrieval_keys {
+            let key = key_of(q);
+            for &k in &neighbour_counts {
+                add(
+                    format!("median follower of the {k} takes of the class nearest by {name}"),
+                    ame(retrieved(*key_of, &key, c, k).view(), &truth),
+                );
+            }
+        }
         for (name, features, ridge) in &models {
             for (lambda, offset) in lambdas.iter().zip(ridge.predict(&features(q))) {
                 let mut pose = class_poses[c].clone();

@@ -203,35 +203,97 @@ pub fn best_rigid_transform(
 /// aligned onto it ([`best_rigid_transform`]), average to — found by `iterations` rounds
 /// of align-then-average from the plain mean — placed (rigidly) where the plain mean
 /// stands. A plain average of poses seen from different angles blurs them; this one keeps
-/// the shape, and is the best single pose under a rigidly aligned error such as AME (up to
-/// the difference between the squared and the plain distance).
+/// the shape. It minimises the mean *squared* joint distance after alignment; AME averages
+/// the plain distance, which [`procrustes_median`] minimises.
 pub fn procrustes_mean(frames: &[ArrayView2<f32>], iterations: usize) -> Result<Array2<f32>> {
+    procrustes_centre(frames, iterations, "Procrustes mean", &|aligned, _| {
+        let mut sum = Array2::<f64>::zeros(aligned[0].raw_dim());
+        for p in aligned {
+            sum += &p.mapv(f64::from);
+        }
+        (sum / aligned.len() as f64).mapv(|v| v as f32)
+    })
+}
+
+/// Weiszfeld steps per joint in each round of [`procrustes_median`]; the rounds continue
+/// from where the last one stopped, so a few suffice.
+const WEISZFELD_STEPS: usize = 5;
+
+/// Distances below this (metres, or the poses' unit) count as this much in a Weiszfeld
+/// step, so that a point on the median does not divide by zero.
+const WEISZFELD_FLOOR: f64 = 1e-6;
+
+/// The Procrustes median of poses `frames[k] [J, 3]`: like [`procrustes_mean`], but each
+/// round moves every joint to the geometric median of the aligned poses' joints (Weiszfeld
+/// steps) instead of their average. It approximates the single pose of least mean joint
+/// distance after rigid alignment — what AME measures — and, unlike the mean, is not
+/// pulled by a few frames far from the rest (tracking glitches, a limb flung out).
+pub fn procrustes_median(frames: &[ArrayView2<f32>], iterations: usize) -> Result<Array2<f32>> {
+    procrustes_centre(
+        frames,
+        iterations,
+        "Procrustes median",
+        &|aligned, current| {
+            let mut out = current.mapv(f64::from);
+            for (j, mut centre) in out.outer_iter_mut().enumerate() {
+                for _ in 0..WEISZFELD_STEPS {
+                    let (mut weighted, mut weights) = ([0.0f64; 3], 0.0f64);
+                    for p in aligned {
+                        let point = [p[[j, 0]] as f64, p[[j, 1]] as f64, p[[j, 2]] as f64];
+                        let distance = (0..3)
+                            .map(|k| (point[k] - centre[k]).powi(2))
+                            .sum::<f64>()
+                            .sqrt()
+                            .max(WEISZFELD_FLOOR);
+                        for k in 0..3 {
+                            weighted[k] += point[k] / distance;
+                        }
+                        weights += 1.0 / distance;
+                    }
+                    for k in 0..3 {
+                        centre[k] = weighted[k] / weights;
+                    }
+                }
+            }
+            out.mapv(|v| v as f32)
+        },
+    )
+}
+
+/// How a round of [`procrustes_centre`] combines the aligned poses, given the current
+/// shape, into the next shape.
+type Combine<'a> = &'a dyn Fn(&[Array2<f32>], &Array2<f32>) -> Array2<f32>;
+
+/// Rounds of align-onto-the-shape, then `combine` the aligned poses (given the current
+/// shape as a starting point) into the next shape, from the plain mean; the result is
+/// placed where the plain mean stands.
+fn procrustes_centre(
+    frames: &[ArrayView2<f32>],
+    iterations: usize,
+    what: &str,
+    combine: Combine,
+) -> Result<Array2<f32>> {
     let Some(first) = frames.first() else {
-        return Err(Error::Shape(
-            "the Procrustes mean needs at least one pose".into(),
-        ));
+        return Err(Error::Shape(format!("the {what} needs at least one pose")));
     };
     if first.ncols() != 3 || frames.iter().any(|f| f.shape() != first.shape()) {
         return Err(Error::Shape(format!(
-            "the Procrustes mean needs poses of one shape [J, 3], the first is {:?}",
+            "the {what} needs poses of one shape [J, 3], the first is {:?}",
             first.shape()
         )));
     }
-    let average = |poses: &mut dyn Iterator<Item = Array2<f32>>| {
-        let mut sum = Array2::<f64>::zeros(first.raw_dim());
-        for p in poses {
-            sum += &p.mapv(f64::from);
-        }
-        (sum / frames.len() as f64).mapv(|v| v as f32)
-    };
-    let placed = average(&mut frames.iter().map(|f| f.to_owned()));
+    let mut placed = Array2::<f64>::zeros(first.raw_dim());
+    for f in frames {
+        placed += &f.mapv(f64::from);
+    }
+    let placed = (placed / frames.len() as f64).mapv(|v| v as f32);
     let mut shape = placed.clone();
     for _ in 0..iterations {
         let aligned = frames
             .iter()
             .map(|f| rigidly_aligned(f.view(), shape.view()))
             .collect::<Result<Vec<_>>>()?;
-        shape = average(&mut aligned.into_iter());
+        shape = combine(&aligned, &shape);
     }
     rigidly_aligned(shape.view(), placed.view())
 }

@@ -457,3 +457,35 @@ fn procrustes_mean_recovers_a_shape_seen_from_many_angles() {
     let odd = Array2::<f32>::zeros((4, 3));
     assert!(procrustes_mean(&[pose.view(), odd.view()], 2).is_err());
 }
+
+#[test]
+fn procrustes_median_ignores_a_few_glitched_frames_that_pull_the_mean() {
+    // Nine views of one pose, and two where a tracker flung joint 4 five units away: the
+    // median is still the pose, the mean is pulled towards the glitch.
+    let pose = chiral();
+    let view = |k: usize, p: &Array2<f32>| {
+        rotate(
+            p,
+            [0.1 + k as f64, 0.4, 1.0],
+            0.5 * k as f64,
+            [0.0, k as f64 * 0.2, 0.1],
+        )
+    };
+    let mut glitched = pose.clone();
+    glitched[[4, 0]] += 5.0;
+    let frames: Vec<Array2<f32>> = (0..11)
+        .map(|k| view(k, if k < 9 { &pose } else { &glitched }))
+        .collect();
+    let views: Vec<_> = frames.iter().map(|c| c.view()).collect();
+    let ame_of =
+        |p: &Array2<f32>| ame_per_frame(one_frame(p).view(), one_frame(&pose).view()).unwrap()[0];
+    let median = procrustes_median(&views, 10).unwrap();
+    let mean = procrustes_mean(&views, 10).unwrap();
+    assert!(ame_of(&median) < 0.01, "median AME {}", ame_of(&median));
+    assert!(ame_of(&mean) > 0.1, "mean AME {}", ame_of(&mean));
+    // Of clean views alone it is the pose, like the mean.
+    let clean: Vec<_> = views[..9].to_vec();
+    let median = procrustes_median(&clean, 4).unwrap();
+    assert!(ame_of(&median) < 1e-4, "median AME {}", ame_of(&median));
+    assert!(procrustes_median(&[], 2).is_err());
+}

@@ -3,12 +3,12 @@
 
 use std::collections::BTreeMap;
 
-use ndarray::{s, Array2, Array3, ArrayView3};
+use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3};
 use serde::{Deserialize, Serialize};
 use topoformer_core::datasets::Sequence;
 use topoformer_core::features::{fit_normalisation, Normalisation};
 use topoformer_core::metrics::{
-    aif, error_report, pooled_aif, procrustes_mean, ErrorReport, SequenceErrors,
+    aif, error_report, pooled_aif, procrustes_mean, procrustes_median, ErrorReport, SequenceErrors,
     DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
 use topoformer_core::skeleton::Layout;
@@ -138,23 +138,57 @@ impl MeanPoseBaseline {
     }
 }
 
-/// Baseline: the mean follower pose of the sequence's class, placed in the leader's body
-/// frame frame by frame.
-///
-/// Unlike [`MeanPoseBaseline`], whose plain average blurs poses seen from different angles,
-/// the pose is the Procrustes mean of the class's training frames (core
-/// `metrics::procrustes_mean`), the best a single pose can do under a rigidly aligned error
-/// like AME, placed where the class's plain mean stands. It measures what the class label
-/// alone predicts: a model has learnt from the leader's motion only what it gains over it.
-#[derive(Debug, Clone)]
-pub struct ClassMeanPoseBaseline {
-    /// Per class label, the mean follower `[J, 3]` in the leader's per-frame body frame.
-    pub poses: BTreeMap<String, Array2<f32>>,
+/// Which single pose per class a [`ClassPoseBaseline`] holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClassPose {
+    /// The Procrustes mean of the class's training frames (core `metrics::procrustes_mean`).
+    #[default]
+    Mean,
+    /// Their Procrustes median (core `metrics::procrustes_median`): the pose of least mean
+    /// joint distance, what AME measures, so the best a single pose per class does on AME.
+    Median,
 }
 
-impl ClassMeanPoseBaseline {
-    /// Averages the training frames of every class.
+impl ClassPose {
+    /// This pose of `frames` (all `[J, 3]`).
+    pub fn of(self, frames: &[ArrayView2<f32>]) -> topoformer_core::Result<Array2<f32>> {
+        match self {
+            ClassPose::Mean => procrustes_mean(frames, PROCRUSTES_ITERATIONS),
+            ClassPose::Median => procrustes_median(frames, MEDIAN_ITERATIONS),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            ClassPose::Mean => "class mean pose",
+            ClassPose::Median => "class median pose",
+        }
+    }
+}
+
+/// Baseline: one follower pose per class, placed in the leader's body frame frame by frame.
+///
+/// Unlike [`MeanPoseBaseline`], whose plain average blurs poses seen from different angles,
+/// the pose is a Procrustes mean or median of the class's training frames ([`ClassPose`]),
+/// placed where the class's plain mean stands. It measures what the class label alone
+/// predicts: a model has learnt from the leader's motion only what it gains over it.
+#[derive(Debug, Clone)]
+pub struct ClassPoseBaseline {
+    /// Per class label, the follower `[J, 3]` in the leader's per-frame body frame.
+    pub poses: BTreeMap<String, Array2<f32>>,
+    /// Which pose it is.
+    pub kind: ClassPose,
+}
+
+impl ClassPoseBaseline {
+    /// The Procrustes mean of the training frames of every class.
     pub fn fit(layout: &Layout, train: &[Sequence]) -> Result<Self> {
+        Self::fit_kind(layout, train, ClassPose::Mean)
+    }
+
+    /// The pose `kind` of the training frames of every class.
+    pub fn fit_kind(layout: &Layout, train: &[Sequence], kind: ClassPose) -> Result<Self> {
         let mut frames: BTreeMap<String, Vec<Array2<f32>>> = BTreeMap::new();
         for seq in train {
             let it = &seq.interaction;
@@ -166,21 +200,22 @@ impl ClassMeanPoseBaseline {
             }
         }
         if frames.is_empty() {
-            return Err(ModelError::Input(
-                "no training frames for the class mean pose".into(),
-            ));
+            return Err(ModelError::Input(format!(
+                "no training frames for the {}",
+                kind.name()
+            )));
         }
         let poses = frames
             .into_iter()
             .map(|(action, frames)| {
                 let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
-                let pose = procrustes_mean(&views, PROCRUSTES_ITERATIONS).map_err(|e| {
-                    ModelError::Input(format!("class mean pose of {action:?}: {e}"))
+                let pose = kind.of(&views).map_err(|e| {
+                    ModelError::Input(format!("{} of {action:?}: {e}", kind.name()))
                 })?;
                 Ok((action, pose))
             })
             .collect::<Result<_>>()?;
-        Ok(Self { poses })
+        Ok(Self { poses, kind })
     }
 
     /// Places the pose of `action` relative to every leader frame.
@@ -192,7 +227,8 @@ impl ClassMeanPoseBaseline {
     ) -> Result<Array3<f32>> {
         let pose = self.poses.get(action).ok_or_else(|| {
             ModelError::Input(format!(
-                "class mean pose: no training sequence of class {action:?}"
+                "{}: no training sequence of class {action:?}",
+                self.kind.name()
             ))
         })?;
         let t = leader.shape()[0];
@@ -210,6 +246,11 @@ impl ClassMeanPoseBaseline {
         Ok(out)
     }
 }
+
+/// Rounds of the Procrustes median: each moves the joints by a few Weiszfeld steps, which
+/// converge more slowly than an average (on SBU the median moves by well under a
+/// millimetre after the eighth round).
+pub const MEDIAN_ITERATIONS: usize = 10;
 
 /// Align-then-average rounds of the Procrustes means (the mean moves by well under a
 /// millimetre after the third on SBU).

@@ -18,7 +18,6 @@ use burn::tensor::{Bytes, Device};
 use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use topoformer_core::metrics::procrustes_mean;
 
 use crate::backend::on_compute_thread;
 use crate::batch::{collate, Batch};
@@ -26,7 +25,7 @@ use crate::checkpoint::{self, write_atomic, CheckpointMeta, Precision};
 use crate::config::TopoFormerConfig;
 use crate::dropout;
 use crate::error::{ModelError, Result};
-use crate::evaluate::PROCRUSTES_ITERATIONS;
+use crate::evaluate::ClassPose;
 use crate::network::{
     aligned_loss, mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer,
 };
@@ -209,6 +208,11 @@ pub struct TrainOptions {
     pub loss: Loss,
     /// Stop after this many optimizer steps in total (tests, benchmarks); `None` = all epochs.
     pub max_steps: Option<usize>,
+    /// Where the class prior starts (with `TopoFormerConfig::class_prior`): each class's
+    /// Procrustes mean or median follower pose. Absent from the states of runs begun before
+    /// it existed, which started at the mean.
+    #[serde(default)]
+    pub prior_start: ClassPose,
 }
 
 impl Default for TrainOptions {
@@ -227,6 +231,7 @@ impl Default for TrainOptions {
                 root_weight: 0.1,
             },
             max_steps: None,
+            prior_start: ClassPose::Mean,
         }
     }
 }
@@ -493,10 +498,11 @@ fn train_on_this_thread(
     ad.seed(options.seed);
     let mut model = TopoFormer::new(config, &ad);
     model = if config.class_prior {
-        model.with_class_poses(&class_mean_followers(
+        model.with_class_poses(&class_followers(
             train_items,
             config.classes,
             config.joints,
+            options.prior_start,
         )?)?
     } else {
         model.with_output_bias(&mean_follower(train_items))
@@ -657,13 +663,14 @@ fn train_on_this_thread(
     })
 }
 
-/// Per class, the Procrustes mean (core `metrics::procrustes_mean`) of the normalised
-/// follower frames of the training windows, `J·3` values; a class without training frames
-/// gets the mean over all classes.
-pub fn class_mean_followers(
+/// Per class, the Procrustes mean or median (core `metrics::procrustes_mean`,
+/// `procrustes_median`) of the normalised follower frames of the training windows, `J·3`
+/// values; a class without training frames gets the pose of all classes' frames.
+pub fn class_followers(
     items: &[Item],
     classes: usize,
     joints: usize,
+    kind: ClassPose,
 ) -> Result<Vec<Vec<f32>>> {
     let mut frames: Vec<Vec<Array2<f32>>> = vec![Vec::new(); classes];
     for it in items {
@@ -681,10 +688,11 @@ pub fn class_mean_followers(
             }
         }
     }
-    let mean = |frames: &[&Array2<f32>]| -> Result<Vec<f32>> {
+    let centre = |frames: &[&Array2<f32>]| -> Result<Vec<f32>> {
         let views: Vec<_> = frames.iter().map(|f| f.view()).collect();
-        let pose = procrustes_mean(&views, PROCRUSTES_ITERATIONS)
-            .map_err(|e| ModelError::Input(format!("class mean follower: {e}")))?;
+        let pose = kind
+            .of(&views)
+            .map_err(|e| ModelError::Input(format!("class follower pose ({kind:?}): {e}")))?;
         Ok(pose.into_iter().collect())
     };
     let all: Vec<&Array2<f32>> = frames.iter().flatten().collect();
@@ -693,14 +701,14 @@ pub fn class_mean_followers(
             "no follower frames in the training data".into(),
         ));
     }
-    let overall = mean(&all)?;
+    let overall = centre(&all)?;
     frames
         .iter()
         .map(|class| {
             if class.is_empty() {
                 Ok(overall.clone())
             } else {
-                mean(&class.iter().collect::<Vec<_>>())
+                centre(&class.iter().collect::<Vec<_>>())
             }
         })
         .collect()

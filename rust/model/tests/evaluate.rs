@@ -6,7 +6,7 @@ use topoformer_core::datasets::Sequence;
 use topoformer_core::metrics::ame_per_frame;
 use topoformer_core::skeleton::KINECT15;
 use topoformer_core::{Interaction, LayoutId};
-use topoformer_model::evaluate::{ClassMeanPoseBaseline, MeanPoseBaseline};
+use topoformer_model::evaluate::{ClassPose, ClassPoseBaseline, MeanPoseBaseline};
 
 /// `pose` turned by `angle` about the vertical axis and moved by `shift` along x.
 fn turned(pose: &Array2<f32>, angle: f32, shift: f32) -> Array2<f32> {
@@ -39,7 +39,7 @@ fn sequence(id: &str, action: &str, pose: &Array2<f32>, frames: usize) -> Sequen
 }
 
 #[test]
-fn class_mean_pose_recovers_each_class_pose_where_the_plain_mean_blurs() {
+fn class_mean_and_median_poses_recover_each_class_pose_where_the_plain_mean_blurs() {
     let motion = swinging_motion(&KINECT15, 40, 0.0);
     let (pose_a, pose_b) = (
         motion.slice(s![0, .., ..]).to_owned(),
@@ -51,18 +51,26 @@ fn class_mean_pose_recovers_each_class_pose_where_the_plain_mean_blurs() {
         sequence("b1", "b", &pose_b, 10),
         sequence("b22", "b", &pose_b, 14),
     ];
-    let class_mean = ClassMeanPoseBaseline::fit(&KINECT15, &train).unwrap();
+    let class_mean = ClassPoseBaseline::fit(&KINECT15, &train).unwrap();
+    let class_median = ClassPoseBaseline::fit_kind(&KINECT15, &train, ClassPose::Median).unwrap();
     let mean = MeanPoseBaseline::fit(&KINECT15, &train).unwrap();
     for test in [
         sequence("a333", "a", &pose_a, 8),
         sequence("b333", "b", &pose_b, 8),
     ] {
         let it = &test.interaction;
-        let predicted = class_mean
-            .predict(&KINECT15, it.leader.view(), &it.action)
-            .unwrap();
-        let ame = ame_per_frame(predicted.view(), it.follower.view()).unwrap();
-        assert!(ame.iter().all(|&e| e < 1e-4), "{}: AME {ame:?}", it.action);
+        for class_pose in [&class_mean, &class_median] {
+            let predicted = class_pose
+                .predict(&KINECT15, it.leader.view(), &it.action)
+                .unwrap();
+            let ame = ame_per_frame(predicted.view(), it.follower.view()).unwrap();
+            assert!(
+                ame.iter().all(|&e| e < 1e-4),
+                "{:?} of {}: AME {ame:?}",
+                class_pose.kind,
+                it.action
+            );
+        }
         let blurred = mean.predict(&KINECT15, it.leader.view()).unwrap();
         let ame = ame_per_frame(blurred.view(), it.follower.view()).unwrap();
         assert!(
@@ -77,4 +85,8 @@ fn class_mean_pose_recovers_each_class_pose_where_the_plain_mean_blurs() {
         .predict(&KINECT15, leader.view(), "c")
         .unwrap_err();
     assert!(err.to_string().contains("\"c\""), "{err}");
+    let err = class_median
+        .predict(&KINECT15, leader.view(), "c")
+        .unwrap_err();
+    assert!(err.to_string().contains("class median pose"), "{err}");
 }

@@ -7,6 +7,7 @@ use topoformer_core::skeleton::KINECT15;
 use topoformer_model::batch::collate;
 use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
 use topoformer_model::config::{Ablation, SrRpeParams, TopoFormerConfig};
+use topoformer_model::evaluate::ClassPose;
 use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
 use topoformer_model::prep::prepare;
 use topoformer_model::train::{train, Item, Outputs, TrainOptions};
@@ -121,6 +122,7 @@ fn tiny_config_overfits_one_batch() {
         warmup_steps: 0,
         loss: topoformer_model::train::Loss::Distance { mpjpe_weight: 1.0 },
         max_steps: None,
+        prior_start: Default::default(),
     };
     let mut losses = Vec::new();
     let report = train(
@@ -359,6 +361,7 @@ fn resumed_run_matches_an_uninterrupted_one() {
             root_weight: 0.1,
         },
         max_steps: None,
+        prior_start: Default::default(),
     };
     let dev = device();
     let run = |dir: &std::path::Path, stop_after: Option<usize>, resume: bool| {
@@ -546,6 +549,7 @@ fn every_cpu_backend_predicts_the_same_and_trains() {
             warmup_steps: 0,
             loss: topoformer_model::train::Loss::Mpjpe,
             max_steps: None,
+            prior_start: Default::default(),
         };
         let mut losses = Vec::new();
         train(
@@ -592,7 +596,7 @@ fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
         ..TopoFormerConfig::tiny(15, 2)
     };
     let data = items(4, 9);
-    let poses = topoformer_model::train::class_mean_followers(&data, 2, 15).unwrap();
+    let poses = topoformer_model::train::class_followers(&data, 2, 15, ClassPose::Mean).unwrap();
     assert_eq!((poses.len(), poses[0].len()), (2, 45));
     assert_ne!(poses[0], poses[1], "the two synthetic classes differ");
     // Untrained: every frame is exactly the class's pose, in both decodings.
@@ -669,6 +673,59 @@ fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
         moved > 1e-4,
         "training left the prediction at the class pose"
     );
+}
+
+#[test]
+fn training_starts_the_class_prior_where_prior_start_says() {
+    let _serial = serial();
+    let dev = device();
+    let config = TopoFormerConfig {
+        class_prior: true,
+        ..TopoFormerConfig::tiny(15, 2)
+    };
+    let data = items(4, 9);
+    let pose = |kind| topoformer_model::train::class_followers(&data, 2, 15, kind).unwrap();
+    let (mean, median) = (pose(ClassPose::Mean), pose(ClassPose::Median));
+    let gap = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    };
+    assert!(
+        gap(&mean[0], &median[0]) > 1e-3,
+        "the synthetic class's mean and median poses should differ"
+    );
+    for (kind, expected) in [(ClassPose::Mean, &mean), (ClassPose::Median, &median)] {
+        // One step at learning rate 0 leaves the network where training started it.
+        let dir = tempdir("priorstart");
+        let options = TrainOptions {
+            learning_rate: 0.0,
+            batch_size: 2,
+            window: 9,
+            max_steps: Some(1),
+            prior_start: kind,
+            ..TrainOptions::default()
+        };
+        let report = train(
+            &config,
+            &options,
+            &data,
+            &[],
+            &meta(&config),
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            false,
+            |_| {},
+        )
+        .unwrap();
+        let b = collate(&[(&data[0].prepared, 0, (0, 9))], 2, &dev);
+        let y = report.model.infer(&b.input, Decoding::Parallel).into_data();
+        for frame in y.as_slice::<f32>().unwrap().chunks(45) {
+            let off = gap(frame, &expected[0]);
+            assert!(off < 1e-5, "{kind:?}: off the class pose by {off}");
+        }
+    }
 }
 
 /// A dropout scope's masks depend only on its seed and its own calls: the same seed gives

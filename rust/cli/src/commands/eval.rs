@@ -11,7 +11,7 @@ use topoformer_core::datasets::{Protocol, Sequence};
 use topoformer_model::checkpoint::{self, Precision};
 use topoformer_model::data::load_protocol;
 use topoformer_model::evaluate::{
-    markdown, score, ClassMeanPoseBaseline, MeanPoseBaseline, MethodResult, MirrorBaseline,
+    markdown, score, ClassPose, ClassPoseBaseline, MeanPoseBaseline, MethodResult, MirrorBaseline,
 };
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
@@ -31,7 +31,7 @@ pub struct Args {
     /// Decoding modes: both, parallel or autoregressive.
     #[arg(long, default_value = "both")]
     pub decoding: String,
-    /// Skip the two baselines (mean training pose, mirrored leader).
+    /// Skip the baselines (mean training pose, class mean and median pose, mirrored leader).
     #[arg(long)]
     pub no_baselines: bool,
     /// Write the tables as markdown here.
@@ -157,9 +157,13 @@ pub fn run(args: Args) -> Result<()> {
         baseline("baseline: mean training pose", &|s| {
             mean.predict(layout, s.interaction.leader.view())
         })?;
-        let class_mean = ClassMeanPoseBaseline::fit(layout, &data.train)?;
+        let class_mean = ClassPoseBaseline::fit(layout, &data.train)?;
         baseline("baseline: class mean pose", &|s| {
             class_mean.predict(layout, s.interaction.leader.view(), &s.interaction.action)
+        })?;
+        let class_median = ClassPoseBaseline::fit_kind(layout, &data.train, ClassPose::Median)?;
+        baseline("baseline: class median pose", &|s| {
+            class_median.predict(layout, s.interaction.leader.view(), &s.interaction.action)
         })?;
         let mirror = MirrorBaseline::fit(layout, &data.train)?;
         baseline("baseline: mirrored leader", &|s| {

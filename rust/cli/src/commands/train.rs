@@ -9,6 +9,7 @@ use topoformer_core::datasets::Protocol;
 use topoformer_model::checkpoint::{CheckpointMeta, Precision, NORMALISATION};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items};
+use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::{CpuBackend, Decoding};
 
@@ -90,6 +91,10 @@ pub struct Args {
     /// mean follower pose; docs/model.md, "Class prior") — the paper's head exactly.
     #[arg(long)]
     pub no_class_prior: bool,
+    /// Where the class prior starts: each class's Procrustes `mean` or `median` follower
+    /// pose (the median is the single pose of least AME).
+    #[arg(long, default_value = "mean")]
+    pub class_prior_start: String,
     /// Add a left/right mirrored copy of every training sequence (not of the validation ones).
     #[arg(long)]
     pub mirror: bool,
@@ -190,6 +195,11 @@ pub fn run(args: Args) -> Result<()> {
             other => bail!("unknown loss {other:?} (root-relative, aligned, distance, mpjpe)"),
         },
         max_steps: args.max_steps,
+        prior_start: match args.class_prior_start.as_str() {
+            "mean" => ClassPose::Mean,
+            "median" => ClassPose::Median,
+            other => bail!("unknown --class-prior-start {other:?} (mean, median)"),
+        },
     };
     let meta = CheckpointMeta {
         config: config.clone(),
