@@ -281,14 +281,40 @@ fn add_into(x: &mut [f32], y: &[f32]) {
 /// Softmax of `row` in place.
 fn softmax(row: &mut [f32]) {
     let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut total = 0.0;
     for v in row.iter_mut() {
-        *v = (*v - max).exp();
-        total += *v;
+        *v = exp(*v - max);
     }
+    let total: f32 = row.iter().sum();
+    let inverse = 1.0 / total;
     for v in row.iter_mut() {
-        *v /= total;
+        *v *= inverse;
     }
+}
+
+/// `e^x` in plain arithmetic, so that loops over it vectorise (the C library's `expf` is a
+/// call per value): `x = n ln 2 + r` with `|r| ≤ ln 2 / 2`, a degree-7 polynomial for `e^r`
+/// (Cephes' `expf`), `2^n` from the exponent bits. Relative error below 2e-7 on the
+/// softmax's range (`exp_matches_the_standard_library`); inputs are clamped to where
+/// `e^x` is a normal f32, so `x ≤ -87.3` gives about 1e-38 rather than 0.
+#[inline(always)]
+fn exp(x: f32) -> f32 {
+    const LOG2_E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 in two parts, so that n · LN2_HIGH is exact for the n that occur.
+    const LN2_HIGH: f32 = 0.693_359_4;
+    const LN2_LOW: f32 = -2.121_944_4e-4;
+    // Adding and subtracting 1.5 · 2^23 rounds to the nearest integer without a call.
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.clamp(-87.3, 88.3);
+    let n = (x * LOG2_E + ROUND) - ROUND;
+    let r = x - n * LN2_HIGH - n * LN2_LOW;
+    let p = 1.987_569_1e-4;
+    let p = p * r + 1.398_199_9e-3;
+    let p = p * r + 8.333_452e-3;
+    let p = p * r + 4.166_579_6e-2;
+    let p = p * r + 1.666_666_5e-1;
+    let p = p * r + 0.5;
+    let e_r = p * r * r + r + 1.0;
+    e_r * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
 /// One SR-MSA block's attention: projections and the srRPE tables `[K, N_h]`.
@@ -603,9 +629,33 @@ fn normalised(norm: &Norm, x: &[f32]) -> Vec<f32> {
     copy
 }
 
-/// GELU with the exact error function, as Burn's `Gelu` computes it.
+/// GELU with the error function, as Burn's `Gelu` computes it (to float rounding).
+#[inline(always)]
 fn gelu(x: f32) -> f32 {
-    0.5 * x * (1.0 + libm::erff(x / std::f32::consts::SQRT_2))
+    0.5 * x * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2))
+}
+
+/// The error function as a rational function of degree 13 / 8 on `[-4, 4]` (the
+/// approximation Eigen and XLA use; beyond ±4, erf is ±1 in f32), in plain arithmetic so
+/// that the GELU loop vectorises where `libm::erff` is a call per value. Absolute error
+/// below 5e-7 (`erf_matches_libm`).
+#[inline(always)]
+fn erf(x: f32) -> f32 {
+    let x = x.clamp(-4.0, 4.0);
+    let x2 = x * x;
+    let p = -2.726_142_3e-10;
+    let p = p * x2 + 2.770_681_4e-8;
+    let p = p * x2 - 2.101_024e-6;
+    let p = p * x2 - 5.692_506_4e-5;
+    let p = p * x2 - 7.349_906_3e-4;
+    let p = p * x2 - 2.954_600_2e-3;
+    let p = p * x2 - 1.609_603_3e-2;
+    let q = -1.456_607_2e-5;
+    let q = q * x2 - 2.133_740_6e-4;
+    let q = q * x2 - 1.682_827e-3;
+    let q = q * x2 - 7.373_329_2e-3;
+    let q = q * x2 - 1.426_473_9e-2;
+    x * p / q
 }
 
 /// The network's weights laid out for [`FusedParallel::predict`].
@@ -802,5 +852,37 @@ fn nerf_into(x: &[f32], frequencies: usize, out: &mut [f32]) {
             out[(1 + 2 * k) * n + i] = a.sin();
             out[(2 + 2 * k) * n + i] = a.cos();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{erf, exp};
+
+    #[test]
+    fn erf_matches_libm() {
+        let worst = (-60_000..=60_000)
+            .map(|i| i as f32 * 1e-4)
+            .map(|x| (erf(x) - libm::erff(x)).abs())
+            .fold(0f32, f32::max);
+        assert!(worst < 5e-7, "erf off libm by {worst}");
+        assert!(
+            (erf(f32::INFINITY) - 1.0).abs() < 5e-7
+                && erf(f32::NEG_INFINITY) == -erf(f32::INFINITY)
+        );
+    }
+
+    #[test]
+    fn exp_matches_the_standard_library() {
+        let worst = (-87_000..=20_000)
+            .map(|i| i as f32 * 1e-3)
+            .map(|x| ((exp(x) - x.exp()) / x.exp()).abs())
+            .fold(0f32, f32::max);
+        assert!(
+            worst < 2e-7,
+            "exp off the standard library by {worst} (relative)"
+        );
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(f32::NEG_INFINITY) < 1e-37);
     }
 }
