@@ -150,6 +150,28 @@ fn tiny_config_overfits_one_batch() {
     assert_eq!(report.history.len(), 150);
 }
 
+/// `train` on `data` with no validation sequences, no resume and no event handler.
+fn train_without_validation(
+    config: &TopoFormerConfig,
+    options: &TrainOptions,
+    data: &[Item],
+    outputs: &Outputs,
+    dev: &Device,
+) -> topoformer_model::train::TrainReport {
+    train(
+        config,
+        options,
+        data,
+        &[],
+        &meta(config),
+        outputs,
+        dev,
+        false,
+        |_| {},
+    )
+    .unwrap()
+}
+
 fn tempdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!(
         "topoformer-model-test-{name}-{}",
@@ -634,18 +656,7 @@ fn class_prior_starts_at_the_class_pose_trains_and_round_trips() {
         window: 9,
         ..TrainOptions::default()
     };
-    let report = train(
-        &config,
-        &options,
-        &data,
-        &[],
-        &meta(&config),
-        &outputs,
-        &dev,
-        false,
-        |_| {},
-    )
-    .unwrap();
+    let report = train_without_validation(&config, &options, &data, &outputs, &dev);
     checkpoint::save(
         &outputs.checkpoint,
         &report.model,
@@ -707,18 +718,8 @@ fn training_starts_the_class_prior_where_prior_start_says() {
             prior_start: kind,
             ..TrainOptions::default()
         };
-        let report = train(
-            &config,
-            &options,
-            &data,
-            &[],
-            &meta(&config),
-            &Outputs::beside(&dir.join("m.safetensors")),
-            &dev,
-            false,
-            |_| {},
-        )
-        .unwrap();
+        let outputs = Outputs::beside(&dir.join("m.safetensors"));
+        let report = train_without_validation(&config, &options, &data, &outputs, &dev);
         let b = collate(&[(&data[0].prepared, 0, (0, 9))], 2, &dev);
         let y = report.model.infer(&b.input, Decoding::Parallel).into_data();
         for frame in y.as_slice::<f32>().unwrap().chunks(45) {
