@@ -193,27 +193,21 @@ fn main() {
     let mut classes: Vec<String> = split.train.iter().map(class_of).collect();
     classes.sort();
     classes.dedup();
-    let class_pose = |class: &str| {
-        let frames: Vec<_> = split
+    let class_frames = |class: &str| -> Vec<Array2<f32>> {
+        split
             .train
             .iter()
             .filter(|q| q.interaction.action == class)
             .flat_map(|q| poses(&q.interaction.follower))
-            .collect();
-        mean_pose(&frames)
+            .collect()
     };
-    let class_poses: Vec<_> = classes.iter().map(|c| class_pose(c)).collect();
+    let class_poses: Vec<_> = classes
+        .iter()
+        .map(|c| mean_pose(&class_frames(c)))
+        .collect();
     let class_medians: Vec<_> = classes
         .iter()
-        .map(|class| {
-            let frames: Vec<_> = split
-                .train
-                .iter()
-                .filter(|q| q.interaction.action == *class)
-                .flat_map(|q| poses(&q.interaction.follower))
-                .collect();
-            median_pose(&frames)
-        })
+        .map(|c| median_pose(&class_frames(c)))
         .collect();
     let index = |q: &Sequence| classes.iter().position(|c| *c == q.interaction.action);
 
@@ -271,9 +265,8 @@ fn main() {
         ("the leader's facing in the sensor frame", &facing),
     ];
     let neighbour_counts = [10, 15, 20];
-    // The Procrustes median of the followers of the `k` training takes of class `c` whose
-    // keys are nearest to `key`.
-    let retrieved = |key_of: Features, key: &[f64], c: usize, k: usize| -> Array2<f32> {
+    // The training takes of class `c`, nearest to `key` first.
+    let nearest = |key_of: Features, key: &[f64], c: usize| -> Vec<&Sequence> {
         let mut candidates: Vec<(f64, &Sequence)> = split
             .train
             .iter()
@@ -288,12 +281,7 @@ fn main() {
             })
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let frames: Vec<_> = candidates
-            .iter()
-            .take(k)
-            .flat_map(|(_, t)| poses(&t.interaction.follower))
-            .collect();
-        median_pose(&frames)
+        candidates.into_iter().map(|(_, t)| t).collect()
     };
     // The take's pose offset from its class pose, both rigidly aligned.
     let offset = |q: &Sequence, c: usize| -> Vec<f64> {
@@ -363,11 +351,16 @@ fn main() {
             ame(class_medians[c].view(), &truth),
         );
         for (name, key_of) in &retrieval_keys {
-            let key = key_of(q);
+            let takes = nearest(*key_of, &key_of(q), c);
             for &k in &neighbour_counts {
+                let frames: Vec<_> = takes
+                    .iter()
+                    .take(k)
+                    .flat_map(|t| poses(&t.interaction.follower))
+                    .collect();
                 add(
                     format!("median follower of the {k} takes of the class nearest by {name}"),
-                    ame(retrieved(*key_of, &key, c, k).view(), &truth),
+                    ame(median_pose(&frames).view(), &truth),
                 );
             }
         }

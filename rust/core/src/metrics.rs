@@ -229,35 +229,34 @@ const WEISZFELD_FLOOR: f64 = 1e-6;
 /// distance after rigid alignment — what AME measures — and, unlike the mean, is not
 /// pulled by a few frames far from the rest (tracking glitches, a limb flung out).
 pub fn procrustes_median(frames: &[ArrayView2<f32>], iterations: usize) -> Result<Array2<f32>> {
-    procrustes_centre(
-        frames,
-        iterations,
-        "Procrustes median",
-        &|aligned, current| {
-            let mut out = current.mapv(f64::from);
-            for (j, mut centre) in out.outer_iter_mut().enumerate() {
-                for _ in 0..WEISZFELD_STEPS {
-                    let (mut weighted, mut weights) = ([0.0f64; 3], 0.0f64);
-                    for p in aligned {
-                        let point = [p[[j, 0]] as f64, p[[j, 1]] as f64, p[[j, 2]] as f64];
-                        let distance = (0..3)
-                            .map(|k| (point[k] - centre[k]).powi(2))
-                            .sum::<f64>()
-                            .sqrt()
-                            .max(WEISZFELD_FLOOR);
-                        for k in 0..3 {
-                            weighted[k] += point[k] / distance;
-                        }
-                        weights += 1.0 / distance;
-                    }
-                    for k in 0..3 {
-                        centre[k] = weighted[k] / weights;
-                    }
+    procrustes_centre(frames, iterations, "Procrustes median", &joint_medians)
+}
+
+/// Every joint of `current` moved [`WEISZFELD_STEPS`] Weiszfeld steps towards the geometric
+/// median of that joint in the `aligned` poses.
+fn joint_medians(aligned: &[Array2<f32>], current: &Array2<f32>) -> Array2<f32> {
+    let mut out = current.mapv(f64::from);
+    for (j, mut centre) in out.outer_iter_mut().enumerate() {
+        for _ in 0..WEISZFELD_STEPS {
+            let (mut weighted, mut weights) = ([0.0f64; 3], 0.0f64);
+            for p in aligned {
+                let point = [p[[j, 0]] as f64, p[[j, 1]] as f64, p[[j, 2]] as f64];
+                let distance = (0..3)
+                    .map(|k| (point[k] - centre[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    .max(WEISZFELD_FLOOR);
+                for k in 0..3 {
+                    weighted[k] += point[k] / distance;
                 }
+                weights += 1.0 / distance;
             }
-            out.mapv(|v| v as f32)
-        },
-    )
+            for k in 0..3 {
+                centre[k] = weighted[k] / weights;
+            }
+        }
+    }
+    out.mapv(|v| v as f32)
 }
 
 /// How a round of [`procrustes_centre`] combines the aligned poses, given the current
