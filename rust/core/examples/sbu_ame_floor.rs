@@ -10,7 +10,10 @@
 //! - the test follower's own Procrustes mean pose (an oracle: the best single pose for the
 //!   take, so the rest of the error is motion within the take), also per class;
 //! - the class's Procrustes median follower pose (the eval's `baseline: class median pose`),
-//!   the single pose of least mean joint distance — what AME measures;
+//!   the single pose of least mean joint distance — what AME measures; also with every
+//!   training take weighted equally (each resampled to 46 frames), as the test mean weighs
+//!   them, and one median per slice of the take's normalised time (not one pose: whether
+//!   the timing within the take adds anything);
 //! - retrieval: the Procrustes median of the followers of the k training takes of the class
 //!   whose leaders are nearest — by the leader's mean pose in its own body frame (what the
 //!   network sees), or by the way it faces in the sensor's frame (what it does not) — for
@@ -193,14 +196,17 @@ fn main() {
     let mut classes: Vec<String> = split.train.iter().map(class_of).collect();
     classes.sort();
     classes.dedup();
-    let class_frames = |class: &str| -> Vec<Array2<f32>> {
+    // The class's training follower frames, each take's frames chosen by `pick` (given the
+    // take's frames, it returns the ones to use).
+    let picked_class_frames = |class: &str, pick: &dyn Fn(Vec<Array2<f32>>) -> Vec<Array2<f32>>| {
         split
             .train
             .iter()
             .filter(|q| q.interaction.action == class)
-            .flat_map(|q| poses(&q.interaction.follower))
-            .collect()
+            .flat_map(|q| pick(poses(&q.interaction.follower)))
+            .collect::<Vec<_>>()
     };
+    let class_frames = |class: &str| picked_class_frames(class, &|all| all);
     let class_poses: Vec<_> = classes
         .iter()
         .map(|c| mean_pose(&class_frames(c)))
@@ -209,7 +215,42 @@ fn main() {
         .iter()
         .map(|c| median_pose(&class_frames(c)))
         .collect();
+    // Every take resampled to 46 frames (SBU's longest), so that each weighs the same, as
+    // in the test mean.
+    let resampled = |all: Vec<Array2<f32>>| -> Vec<Array2<f32>> {
+        (0..46).map(|i| all[i * all.len() / 46].clone()).collect()
+    };
+    let take_medians: Vec<_> = classes
+        .iter()
+        .map(|c| median_pose(&picked_class_frames(c, &resampled)))
+        .collect();
     let index = |q: &Sequence| classes.iter().position(|c| *c == q.interaction.action);
+    // A time-varying class pose: the class's median follower pose in each of `bins` equal
+    // slices of the take's normalised time, held over the test frames of that slice.
+    let bin_of = |t: usize, frames: usize, bins: usize| (t * bins / frames).min(bins - 1);
+    let bin_counts = [2, 3, 5];
+    let time_medians: Vec<Vec<Vec<Array2<f32>>>> = bin_counts
+        .iter()
+        .map(|&bins| {
+            classes
+                .iter()
+                .map(|c| {
+                    (0..bins)
+                        .map(|b| {
+                            let slice = |all: Vec<Array2<f32>>| {
+                                let n = all.len();
+                                (0..n)
+                                    .filter(|&t| bin_of(t, n, bins) == b)
+                                    .map(|t| all[t].clone())
+                                    .collect()
+                            };
+                            median_pose(&picked_class_frames(c, &slice))
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
 
     // Leader features per sequence: bone lengths, then the mean pose aligned onto a template.
     let template = mean_pose(
@@ -350,6 +391,28 @@ fn main() {
             "class median pose".into(),
             ame(class_medians[c].view(), &truth),
         );
+        add(
+            "class median pose, takes weighted equally".into(),
+            ame(take_medians[c].view(), &truth),
+        );
+        for (bins, medians) in bin_counts.iter().zip(&time_medians) {
+            let n = truth.len();
+            let per_frame: f64 = truth
+                .iter()
+                .enumerate()
+                .map(|(t, g)| {
+                    ame(
+                        medians[c][bin_of(t, n, *bins)].view(),
+                        std::slice::from_ref(g),
+                    )
+                })
+                .sum::<f64>()
+                / n as f64;
+            add(
+                format!("class median pose in {bins} time slices"),
+                per_frame,
+            );
+        }
         for (name, key_of) in &retrieval_keys {
             let takes = nearest(*key_of, &key_of(q), c);
             for &k in &neighbour_counts {
