@@ -538,19 +538,30 @@ fn sbu_unnormalises_to_metres_z_up_with_the_annotated_actor() {
     assert_eq!(i.layout, LayoutId::Kinect15);
     assert_eq!(i.fps, 15.0);
     assert_eq!(i.action, "05-shaking-hands");
-    // Actor 2 leads: the leader is the second person of the file.
+    // Actor 2 leads: the leader is the second person of the file. Its joints, relative to
+    // its head (the levelling's floor shift cancels), are the dataset's inverse in metres,
+    // (X, Y, Z) → (X, −Z, Y), then the sensor's tilt undone about X.
     let v = sbu_values(1, 0.0);
-    for j in 0..15 {
+    let canonical = |j: usize| {
         let [x, y, z] = v[15 + j];
         let native = [
             1280.0 - 2560.0 * x,
             960.0 - 1920.0 * y,
             10000.0 * z / 7.8125,
         ];
-        let want = [native[0] * 1e-3, -native[2] * 1e-3, native[1] * 1e-3];
+        let (y, z) = (-native[2] * 1e-3, native[1] * 1e-3);
+        let (sin, cos) = sbu::SENSOR_TILT_DEGREES.to_radians().sin_cos();
+        [native[0] * 1e-3, y * cos + z * sin, z * cos - y * sin]
+    };
+    for j in 0..15 {
+        let (want, head) = (canonical(j), canonical(0));
         for c in 0..3 {
             assert!(
-                close(i.leader[[1, j, c]], want[c], 1e-5),
+                close(
+                    i.leader[[1, j, c]] - i.leader[[1, 0, c]],
+                    want[c] - head[c],
+                    1e-5
+                ),
                 "joint {j} axis {c}"
             );
         }
@@ -573,6 +584,62 @@ fn sbu_unnormalises_to_metres_z_up_with_the_annotated_actor() {
         "the moving person leads"
     );
     assert_eq!(moving.follower[[2, 0, 0]], moving.follower[[0, 0, 0]]);
+}
+
+#[test]
+fn sbu_levels_a_tilted_sensor_and_puts_the_floor_at_zero() {
+    // Two people standing upright on a floor, seen by a sensor 1.3 m above it whose up axis
+    // is tilted by the dataset's tilt: written in the file's normalised values, read back
+    // upright (each head straight above its feet) with the feet on z = 0.
+    let (sin, cos) = sbu::SENSOR_TILT_DEGREES.to_radians().sin_cos();
+    let to_file = |world: [f64; 3]| {
+        // World (x right, y away from the sensor, z up), floor at z = 0 → the levelled
+        // canonical frame with the sensor at the origin → the tilted one → Kinect (X, Y, Z)
+        // in mm → the file's normalised values.
+        let (y, z) = (world[1], world[2] - 1.3);
+        let (y, z) = (y * cos - z * sin, z * cos + y * sin);
+        let native = [world[0] * 1e3, z * 1e3, -y * 1e3];
+        [
+            (1280.0 - native[0]) / 2560.0,
+            (960.0 - native[1]) / 1920.0,
+            native[2] * 7.8125 / 10000.0,
+        ]
+    };
+    let mut values = [[0.0; 3]; 30];
+    for (k, v) in values.iter_mut().enumerate() {
+        let (person, j) = (k / 15, k % 15);
+        // Joint j at height 1.6 m − 0.1 m · j, the foot joints 11 and 14 on the floor; the two
+        // people 2 and 3 m from the sensor.
+        let height = match j {
+            11 | 14 => 0.0,
+            _ => 1.6 - 0.1 * j as f64,
+        };
+        let x = 0.1 * (j % 3) as f64 - 0.4 + 0.8 * person as f64;
+        *v = to_file([x, -2.0 - person as f64, height]);
+    }
+    let dir = TempDir::new("sbu-level");
+    let text: String = (0..4).map(|t| sbu_line(t, &values) + "\n").collect();
+    let path = dir.write("take/skeleton_pos.txt", &text);
+    let (i, _) = sbu::read_with_actor(&path, Some(1), "", "").unwrap();
+    for person in [&i.leader, &i.follower] {
+        for j in [11, 14] {
+            assert!(close(person[[3, j, 2]], 0.0, 1e-4), "foot {j} on the floor");
+        }
+        assert!(close(person[[3, 0, 2]], 1.6, 1e-4), "head height");
+        // Upright: every joint at the person's depth (a 9.5° lean would move the head
+        // 0.26 m from the feet).
+        for j in 0..15 {
+            assert!(
+                close(person[[3, j, 1]], person[[3, 11, 1]].into(), 1e-4),
+                "joint {j} leans"
+            );
+        }
+    }
+    assert!(close(
+        i.follower[[0, 0, 1]] - i.leader[[0, 0, 1]],
+        -1.0,
+        1e-4
+    ));
 }
 
 #[test]
@@ -670,6 +737,38 @@ fn sbu_real_data_loads_all_261_sequences() {
         upright * 1000 >= frames * 999,
         "head above the feet in {upright} of {frames}"
     );
+    // Levelled (see `sbu::SENSOR_TILT_DEGREES`): the mean direction from the feet to the head
+    // is within 1° of the vertical (9.3° from it before levelling, 0.1° after), and the foot
+    // joints' height hardly changes with the distance from the sensor (a slope of 0.21
+    // before, 0.05 after: the tracked feet sink a little with distance; the bodies' axis is
+    // the reference for the vertical).
+    let (mut up, mut feet) = ([0.0f64; 3], Vec::new());
+    for s in &all {
+        let i = &s.interaction;
+        for p in [&i.leader, &i.follower] {
+            for t in 0..i.frames() {
+                let d: Vec<f64> = (0..3)
+                    .map(|c| f64::from(p[[t, 0, c]] - (p[[t, 11, c]] + p[[t, 14, c]]) / 2.0))
+                    .collect();
+                let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                (0..3).for_each(|c| up[c] += d[c] / norm);
+                feet.extend([11, 14].map(|j| (f64::from(p[[t, j, 1]]), f64::from(p[[t, j, 2]]))));
+            }
+        }
+    }
+    let tilt = up[1].atan2(up[2]).to_degrees();
+    assert!(tilt.abs() < 1.0, "the bodies lean {tilt}° about X");
+    let n = feet.len() as f64;
+    let (my, mz) = feet
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (y, z)| (a + y / n, b + z / n));
+    let slope = feet.iter().map(|(y, z)| (y - my) * (z - mz)).sum::<f64>()
+        / feet.iter().map(|(y, _)| (y - my).powi(2)).sum::<f64>();
+    assert!(
+        slope.abs() < 0.05,
+        "foot height changes with depth: {slope}"
+    );
+    assert!(mz.abs() < 0.1, "mean foot height {mz}");
     // Plausible size: head joint to foot joint 1.2–1.9 m on average.
     let mean_height: f64 = all
         .iter()

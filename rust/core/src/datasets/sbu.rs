@@ -8,6 +8,13 @@
 //! on all 261 real sequences, see `docs/formats.md`), so the conversion to the canonical frame
 //! is the proper rotation `(X, Y, Z) → (X, −Z, Y)` and millimetres → metres.
 //!
+//! The sensor was not level: read that way, the bodies lean 9.5° away from the camera on
+//! average and the floor is about 1.3 m below the sensor and falls away with depth. Each take
+//! is therefore levelled (`level`): rotated about the sensor's X axis by
+//! [`SENSOR_TILT_DEGREES`] and shifted so the floor is at `z = 0`, as every other reader's
+//! is — otherwise a model trained on SBU places its followers 1.3 m under any other scene's
+//! floor. The measurement is in `docs/formats.md`.
+//!
 //! The leader is the annotated actor (`annotations.csv` next to the subject-pair folders);
 //! where the actor is blank or unknown, the person whose joints travel farther in total.
 //! About 15 frames per second.
@@ -31,6 +38,13 @@ pub const FIELDS: usize = 1 + 2 * JOINTS * 3;
 pub const FILE_NAME: &str = "skeleton_pos.txt";
 /// The annotation file at the dataset root.
 pub const ANNOTATIONS: &str = "annotations.csv";
+
+/// How far the sensor's up axis is tilted from the vertical, about its X axis (degrees): the
+/// mean direction from the feet to the head over all 12,358 person-frames of the dataset,
+/// read without levelling, is 9.3° from the vertical toward the far side, from the hips to
+/// the shoulders 9.7° (`docs/formats.md`). One value for the whole dataset: per take the
+/// estimate scatters by 3–5° with how people lean, more than it varies between subject pairs.
+pub const SENSOR_TILT_DEGREES: f64 = 9.5;
 
 /// Class folder codes and the labels used for them (`<code>-<name>`), in code order.
 /// 06 hugging is not in the available copy and not listed.
@@ -260,10 +274,11 @@ pub fn parse(
         return Err(Error::format(path, "line 1", "no frames"));
     }
     let [a, b] = persons;
-    let a =
+    let mut a =
         Array3::from_shape_vec((frames, JOINTS, 3), a).map_err(|e| Error::Shape(e.to_string()))?;
-    let b =
+    let mut b =
         Array3::from_shape_vec((frames, JOINTS, 3), b).map_err(|e| Error::Shape(e.to_string()))?;
+    level(&mut a, &mut b);
     let rule = match actor {
         Some(n @ (1 | 2)) => LeaderRule::Annotated(n),
         Some(n) => {
@@ -289,3 +304,36 @@ pub fn parse(
     )?;
     Ok((interaction, rule))
 }
+
+/// Levels a take in place, both people by the same rigid motion: undoes the sensor's tilt
+/// ([`SENSOR_TILT_DEGREES`], a rotation about X that turns the tilted up axis to +Z), then
+/// moves the floor to `z = 0`. The floor of a take is the median over its frames of the
+/// lowest of the four foot joints: one foot stays down while the other kicks or steps.
+fn level(a: &mut Array3<f32>, b: &mut Array3<f32>) {
+    let (sin, cos) = SENSOR_TILT_DEGREES.to_radians().sin_cos();
+    for person in [&mut *a, &mut *b] {
+        for mut joint in person.rows_mut() {
+            let (y, z) = (f64::from(joint[1]), f64::from(joint[2]));
+            joint[1] = (y * cos + z * sin) as f32;
+            joint[2] = (z * cos - y * sin) as f32;
+        }
+    }
+    let mut lowest: Vec<f32> = (0..a.shape()[0])
+        .map(|t| {
+            [&*a, &*b]
+                .iter()
+                .flat_map(|p| FEET.map(|j| p[[t, j, 2]]))
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect();
+    lowest.sort_by(f32::total_cmp);
+    let floor = lowest[lowest.len() / 2];
+    for person in [a, b] {
+        person
+            .slice_mut(ndarray::s![.., .., 2])
+            .mapv_inplace(|z| z - floor);
+    }
+}
+
+/// LEFT_FOOT and RIGHT_FOOT in the Kinect-15 order.
+const FEET: [usize; 2] = [11, 14];
