@@ -259,3 +259,39 @@ fn train_with_the_default_recipe_then_eval_on_sbu() {
         "tiny {tiny}, class mean {class_mean}, mean pose {mean}"
     );
 }
+
+#[cfg(feature = "model")]
+#[test]
+fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let out = topoformer(&["info", shipped.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    for expected in [
+        "TopoFormer checkpoint",
+        "kinect15 (15 joints)",
+        "05-shaking-hands",
+        "AME",
+    ] {
+        assert!(text.contains(expected), "{expected:?} in {text}");
+    }
+    let out = topoformer(&["info", shipped.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["layout"], "kinect15");
+    assert_eq!(meta["labels"].as_array().map(Vec::len), Some(7));
+    // A download cut short: a one-line error naming the file, no panic.
+    let dir = scratch("truncated");
+    let cut = dir.join("cut.safetensors");
+    let bytes = std::fs::read(&shipped).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = topoformer(&["info", cut.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.starts_with("error: ")
+            && err.contains("cut.safetensors")
+            && err.trim_end().lines().count() == 1,
+        "{err}"
+    );
+}

@@ -1,13 +1,13 @@
-//! `topoformer info`: what a file or a dataset folder holds.
+//! `topoformer info`: what a motion file, a dataset folder or a checkpoint holds.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use topoformer_core::datasets;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A motion file or a dataset folder (ExPI, CHI3D, SBU Kinect).
+    /// A motion file, a dataset folder (ExPI, CHI3D, SBU Kinect) or a checkpoint (.safetensors).
     pub path: PathBuf,
     /// Print JSON instead of the human-readable summary.
     #[arg(long)]
@@ -15,6 +15,9 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if is_checkpoint(&args.path) {
+        return checkpoint(&args);
+    }
     let summary = datasets::describe(&args.path)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -22,4 +25,129 @@ pub fn run(args: Args) -> Result<()> {
         println!("{summary}");
     }
     Ok(())
+}
+
+fn is_checkpoint(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"))
+}
+
+#[cfg(not(feature = "model"))]
+fn checkpoint(args: &Args) -> Result<()> {
+    anyhow::bail!(
+        "{}: reading checkpoints needs the CLI built with its `model` feature",
+        args.path.display()
+    )
+}
+
+/// The checkpoint's metadata: everything but the weights (`--json`: all of it).
+#[cfg(feature = "model")]
+fn checkpoint(args: &Args) -> Result<()> {
+    let meta = topoformer_model::checkpoint::read_meta(&args.path)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&meta)?);
+    } else {
+        print!("{}", describe(&args.path, &meta));
+    }
+    Ok(())
+}
+
+#[cfg(feature = "model")]
+fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) -> String {
+    use std::fmt::Write;
+
+    use serde_json::Value;
+    use topoformer_model::config::RelativeEncoding;
+
+    let c = &meta.config;
+    let relative = match c.encoder.relative {
+        RelativeEncoding::SrRpe { query, key, value } => {
+            let tables: Vec<&str> = [(query, "query"), (key, "key"), (value, "value")]
+                .into_iter()
+                .filter_map(|(on, name)| on.then_some(name))
+                .collect();
+            format!("srRPE ({} tables)", tables.join(", "))
+        }
+        RelativeEncoding::MlpPe => "MLP positional encoding".into(),
+        RelativeEncoding::None => "no relative encoding".into(),
+    };
+    let text = |v: &Value| match v {
+        Value::String(s) => s.clone(),
+        Value::Null => "–".into(),
+        other => other.to_string(),
+    };
+    let (data, training) = (&meta.data, &meta.training);
+    let mut out = String::new();
+    let mut line = |label: &str, value: String| {
+        let _ = writeln!(out, "  {label:<12} {value}");
+    };
+    line(
+        "layout",
+        format!(
+            "{} ({} joints), {} fps",
+            meta.layout.as_str(),
+            c.joints,
+            meta.fps
+        ),
+    );
+    line(
+        "classes",
+        format!("{}: {}", meta.labels.len(), meta.labels.join(", ")),
+    );
+    line(
+        "network",
+        format!(
+            "N_d {}, TST {}, {} encoder blocks × {} heads with {relative}, {} decoder layers{}",
+            c.d_model,
+            if c.tst.enabled { "on" } else { "off" },
+            c.encoder.blocks,
+            c.encoder.heads,
+            c.decoder.layers,
+            if c.class_prior { ", class prior" } else { "" }
+        ),
+    );
+    line(
+        "decoding",
+        format!("{:?} by default", meta.decoding).to_lowercase(),
+    );
+    line(
+        "data",
+        format!(
+            "{}, protocol {}, {} training sequences",
+            text(&data["dataset"]),
+            text(&data["protocol"]),
+            text(&data["train_sequences"])
+        ),
+    );
+    line(
+        "training",
+        format!(
+            "{} epochs, {} steps, {:.0} s, seed {}",
+            text(&training["epochs_done"]),
+            text(&training["steps"]),
+            training["elapsed_s"].as_f64().unwrap_or(f64::NAN),
+            text(&training["options"]["seed"])
+        ),
+    );
+    line("command", text(&training["command"]));
+    let results = meta.eval["results"].as_array().cloned().unwrap_or_default();
+    if results.is_empty() {
+        line("evaluation", "none stored".into());
+    }
+    for (i, r) in results.iter().enumerate() {
+        let mm = |v: &Value| v.as_f64().map_or("–".into(), |m| format!("{:.1}", m * 1e3));
+        line(
+            if i == 0 { "evaluation" } else { "" },
+            format!(
+                "{}: AME {} mm, JME {} mm, AIF {} ({} sequences, {})",
+                text(&r["name"]),
+                mm(&r["report"]["ame_mean"]),
+                mm(&r["report"]["jme_mean"]),
+                r["aif"].as_f64().map_or("–".into(), |a| format!("{a:.4}")),
+                text(&r["report"]["sequences"]),
+                text(&meta.eval["protocol"])
+            ),
+        );
+    }
+    format!("{}: TopoFormer checkpoint\n{out}", path.display())
 }
