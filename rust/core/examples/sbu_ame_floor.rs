@@ -22,11 +22,16 @@
 //!   per-sequence features — its bone lengths and mean pose, or where it stands and faces in
 //!   the sensor's frame — for a sweep of the ridge weight: reading off the best of the
 //!   sweep chooses it on the test set, an optimistic bound for a linear map.
+//!
+//! Then placement: the whole-sequence JME of the class's mean follower placed relative to the
+//! leader's first frame, its mean over the window, or its current frame (docs/model.md,
+//! "Normalisation").
 
 use std::path::PathBuf;
 
 use ndarray::{s, Array2, Array3, ArrayView2};
 use topoformer_core::datasets::protocol::{load_split, Protocol, Sequence};
+use topoformer_core::features::{fit_normalisation, Normalisation, WindowTransform};
 use topoformer_core::metrics::{procrustes_mean, procrustes_median, rigidly_aligned};
 use topoformer_core::skeleton::Layout;
 
@@ -461,6 +466,85 @@ fn main() {
             "| {class} | {n} | {:.1} | {:.1} |",
             mean(class_ame),
             mean(own_ame)
+        );
+    }
+    placement(&split.train, &split.test, layout);
+}
+
+/// Where a class-level predictor puts the follower: JME (unaligned MPJPE, mm) of the class's
+/// plain mean follower, averaged in a frame fitted on the leader and placed back in the test
+/// leader's frame — the window's first frame (the paper's normalisation), the leader's mean
+/// over the window (`leadermeanfacing`), or each frame's own (what the eval's pose baselines
+/// use). docs/model.md, "Normalisation".
+fn placement(train: &[Sequence], test: &[Sequence], layout: &Layout) {
+    /// The leader frame of every frame of a take.
+    type Transforms<'a> = &'a dyn Fn(&Sequence) -> Vec<WindowTransform>;
+    let per_window = |mode: Normalisation| {
+        move |q: &Sequence| {
+            let tr = fit_normalisation(layout, q.interaction.leader.view(), mode).expect("fits");
+            vec![tr; q.interaction.frames()]
+        }
+    };
+    let per_frame = |q: &Sequence| {
+        let lead = &q.interaction.leader;
+        (0..q.interaction.frames())
+            .map(|t| {
+                fit_normalisation(
+                    layout,
+                    lead.slice(s![t..t + 1, .., ..]),
+                    Normalisation::FirstPersonFacing,
+                )
+                .expect("fits")
+            })
+            .collect()
+    };
+    let first = per_window(Normalisation::FirstPersonFacing);
+    let mean = per_window(Normalisation::LeaderMeanFacing);
+    let frames_of: [(&str, Transforms); 3] = [
+        ("the leader's first frame (paper)", &first),
+        ("the leader's mean over the window", &mean),
+        ("the leader's current frame", &per_frame),
+    ];
+    println!("\n| class mean follower placed in | whole-seq. JME (mm) |\n|---|---:|");
+    let frame = |m: &Array3<f32>, t: usize| m.slice(s![t..t + 1, .., ..]).to_owned();
+    for (name, transforms) in frames_of {
+        let mut sums: std::collections::BTreeMap<&str, (Array3<f32>, f32)> = Default::default();
+        for q in train {
+            let f = &q.interaction.follower;
+            for (t, tr) in transforms(q).iter().enumerate() {
+                let local = tr.to_normalised(frame(f, t).view()).expect("same shape");
+                let entry = sums
+                    .entry(q.interaction.action.as_str())
+                    .or_insert_with(|| (Array3::zeros(local.raw_dim()), 0.0));
+                entry.0 += &local;
+                entry.1 += 1.0;
+            }
+        }
+        let mut jme = Vec::new();
+        for q in test {
+            let Some((sum, n)) = sums.get(q.interaction.action.as_str()) else {
+                continue;
+            };
+            let pose = sum / *n;
+            let f = &q.interaction.follower;
+            let per_frame: Vec<f64> = transforms(q)
+                .iter()
+                .enumerate()
+                .map(|(t, tr)| {
+                    let placed = tr.to_world(pose.view()).expect("same shape");
+                    let d = &placed - &frame(f, t);
+                    let sum: f32 = d
+                        .outer_iter()
+                        .flat_map(|p| p.outer_iter().map(|v| v.dot(&v).sqrt()).collect::<Vec<_>>())
+                        .sum();
+                    (sum / f.shape()[1] as f32) as f64
+                })
+                .collect();
+            jme.push(per_frame.iter().sum::<f64>() / per_frame.len() as f64);
+        }
+        println!(
+            "| {name} | {:.1} |",
+            jme.iter().sum::<f64>() / jme.len() as f64 * 1000.0
         );
     }
 }

@@ -47,6 +47,14 @@ pub enum Normalisation {
     #[default]
     #[serde(alias = "first_person_facing")]
     FirstPersonFacing,
+    /// Like [`Normalisation::FirstPersonFacing`], one rigid transform per window about the
+    /// vertical axis, but fitted on the leader's *mean* pose over the window's frames
+    /// instead of its first frame: the mean hip midpoint moves to `x = y = 0`, the mean
+    /// left→right hip direction points along +X. Not in the paper: a follower's placement
+    /// relative to where the leader is over the whole window varies less than relative to
+    /// one frame (docs/model.md, "Normalisation").
+    #[serde(alias = "leader_mean_facing")]
+    LeaderMeanFacing,
     /// The official ExPI per-frame normalisation (Guo et al. 2022): for every frame, origin
     /// at the leader's hip midpoint, +X toward the right hip, the spine top (ExPI `back`) in
     /// the x–z plane with positive z. Full 3-D rotation, one transform per frame.
@@ -57,8 +65,9 @@ pub enum Normalisation {
 }
 
 impl Normalisation {
-    pub const ALL: [Normalisation; 3] = [
+    pub const ALL: [Normalisation; 4] = [
         Normalisation::FirstPersonFacing,
+        Normalisation::LeaderMeanFacing,
         Normalisation::ExpiPerFrame,
         Normalisation::None,
     ];
@@ -66,6 +75,7 @@ impl Normalisation {
     pub fn as_str(self) -> &'static str {
         match self {
             Normalisation::FirstPersonFacing => "firstpersonfacing",
+            Normalisation::LeaderMeanFacing => "leadermeanfacing",
             Normalisation::ExpiPerFrame => "expiperframe",
             Normalisation::None => "none",
         }
@@ -80,10 +90,12 @@ impl Normalisation {
             .to_ascii_lowercase();
         match key.as_str() {
             "firstpersonfacing" => Ok(Normalisation::FirstPersonFacing),
+            "leadermeanfacing" => Ok(Normalisation::LeaderMeanFacing),
             "expiperframe" | "expi" => Ok(Normalisation::ExpiPerFrame),
             "none" => Ok(Normalisation::None),
             _ => Err(Error::InvalidInput(format!(
-                "unknown normalisation '{name}' (expected firstpersonfacing, expiperframe or none)"
+                "unknown normalisation '{name}' (expected firstpersonfacing, leadermeanfacing, \
+                 expiperframe or none)"
             ))),
         }
     }
@@ -246,7 +258,12 @@ fn frame_joints(layout: &Layout) -> (usize, usize, usize) {
     (pelvis[0], pelvis[pelvis.len() - 1], layout.chains[2][0])
 }
 
-fn facing_transform(layout: &Layout, frame: &ArrayView2<f32>) -> Result<RigidTransform> {
+/// `which` names the pose in the error message ("the window's first frame").
+fn facing_transform(
+    layout: &Layout,
+    frame: &ArrayView2<f32>,
+    which: &str,
+) -> Result<RigidTransform> {
     let (lhip, rhip, _) = frame_joints(layout);
     let (l, r) = (joint(frame, lhip), joint(frame, rhip));
     let across = r - l;
@@ -255,8 +272,7 @@ fn facing_transform(layout: &Layout, frame: &ArrayView2<f32>) -> Result<RigidTra
     if span < MIN_AXIS_LENGTH_M {
         return Err(Error::InvalidInput(format!(
             "cannot normalise: the leader's hips ({} and {}) are {:.2} mm apart on the ground \
-             plane at the window's first frame (at least {} mm needed to define a facing \
-             direction)",
+             plane in {which} (at least {} mm needed to define a facing direction)",
             layout.joints[lhip],
             layout.joints[rhip],
             span * 1e3,
@@ -317,7 +333,18 @@ pub fn fit_normalisation(
         Normalisation::FirstPersonFacing => Ok(WindowTransform::Global(facing_transform(
             layout,
             &leader.index_axis(Axis(0), 0),
+            "the window's first frame",
         )?)),
+        Normalisation::LeaderMeanFacing => {
+            let mean = leader
+                .mean_axis(Axis(0))
+                .ok_or_else(|| Error::InvalidInput("cannot normalise an empty window".into()))?;
+            Ok(WindowTransform::Global(facing_transform(
+                layout,
+                &mean.view(),
+                "the window's mean pose (the leader faces every way equally often)",
+            )?))
+        }
         Normalisation::ExpiPerFrame => leader
             .outer_iter()
             .enumerate()

@@ -131,6 +131,41 @@ fn facing_normalisation_undoes_yaw_and_translation() {
 }
 
 #[test]
+fn leader_mean_facing_uses_the_window_mean_not_one_frame() {
+    // The leader turns by −0.3, 0 and +0.3 rad and steps from −0.2 to +0.2 m forward, around a pose yawed by 0.7 rad and shifted: the window's mean pose is the
+    // middle one, so that frame comes out canonical — wherever the window starts.
+    let pose = expi_pose();
+    let (yaw, shift) = (0.7f32, [3.0f32, -2.0, 0.0]);
+    let frame = |turn: f32, step: f32| {
+        let turned = yaw_move(pose.view(), turn, [0.0, step, 0.0]);
+        yaw_move(turned.view(), yaw, shift)
+    };
+    let leader = stack(&[frame(-0.3, -0.2), frame(0.0, 0.0), frame(0.3, 0.2)]);
+    let tr = fit_normalisation(&EXPI, leader.view(), Normalisation::LeaderMeanFacing).unwrap();
+    let n = tr.to_normalised(leader.view()).unwrap();
+    let middle = n.index_axis(Axis(0), 1);
+    for (g, e) in middle.iter().zip(pose.iter()) {
+        assert!((g - e).abs() < 1e-4, "{g} vs {e}");
+    }
+    // The first frame's facing would have put frame 0 there instead.
+    let first = fit_normalisation(&EXPI, leader.view(), Normalisation::FirstPersonFacing)
+        .unwrap()
+        .to_normalised(leader.view())
+        .unwrap();
+    let off = first
+        .index_axis(Axis(0), 1)
+        .iter()
+        .zip(pose.iter())
+        .map(|(g, e)| (g - e).abs())
+        .fold(0.0f32, f32::max);
+    assert!(off > 0.05, "{off}");
+    // A leader whose hips average out to one point has no mean facing: an error.
+    let spin = stack(&[frame(0.0, 0.0), frame(std::f32::consts::PI, 0.0)]);
+    let err = fit_normalisation(&EXPI, spin.view(), Normalisation::LeaderMeanFacing).unwrap_err();
+    assert!(err.to_string().contains("mean pose"), "{err}");
+}
+
+#[test]
 fn facing_normalisation_uses_the_ground_projection_of_a_tilted_hip_axis() {
     // Left hip raised by 0.1 m: the facing rotation is about Z only, so hips end up with
     // y = 0 and their z values untouched.
@@ -232,6 +267,7 @@ fn none_is_identity_and_degenerate_hips_are_errors() {
     bad.slice_mut(s![0, 11, ..]).assign(&lhip);
     for mode in [
         Normalisation::FirstPersonFacing,
+        Normalisation::LeaderMeanFacing,
         Normalisation::ExpiPerFrame,
     ] {
         let err = fit_normalisation(&EXPI, bad.view(), mode).unwrap_err();
