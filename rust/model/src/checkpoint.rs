@@ -15,6 +15,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use safetensors::tensor::{Dtype, TensorView};
 use safetensors::SafeTensors;
 use serde::{Deserialize, Serialize};
+use topoformer_core::features::Normalisation;
 use topoformer_core::LayoutId;
 
 use crate::config::TopoFormerConfig;
@@ -45,7 +46,8 @@ pub struct CheckpointMeta {
     pub labels: Vec<String>,
     /// Frame rate of the training data.
     pub fps: f32,
-    /// How inputs are normalised (a description; the code is [`crate::prep::BodyFrame`]).
+    /// How inputs are normalised: [`normalisation_description`] of `config.normalisation`
+    /// (older checkpoints: of the first-frame mode, their only one).
     pub normalisation: String,
     /// Default decoding mode at inference.
     pub decoding: Decoding,
@@ -57,9 +59,26 @@ pub struct CheckpointMeta {
     pub eval: serde_json::Value,
 }
 
-/// The normalisation every checkpoint of this version uses.
-pub const NORMALISATION: &str = "leader-first-frame: subtract the leader's root at frame 0, \
-rotate about +Z so the leader faces +Y at frame 0; metres, Z up; the follower shares the transform";
+/// The human-readable description stored in a checkpoint's `normalisation` field for its
+/// configuration's mode (the mode itself is `config.normalisation`, which the code uses).
+pub fn normalisation_description(mode: Normalisation) -> &'static str {
+    match mode {
+        Normalisation::FirstPersonFacing => {
+            "leader-first-frame: subtract the leader's hip midpoint at frame 0 on the ground \
+             plane, rotate about +Z so the leader faces +Y at frame 0; metres, Z up; the \
+             follower shares the transform"
+        }
+        Normalisation::LeaderMeanFacing => {
+            "leader-mean: subtract the leader's mean hip midpoint over the window on the \
+             ground plane, rotate about +Z so its mean hip axis lies along +X (the leader \
+             faces +Y on average); metres, Z up; the follower shares the transform"
+        }
+        Normalisation::ExpiPerFrame => {
+            "expi-per-frame: the leader's hips and back define a full frame per frame"
+        }
+        Normalisation::None => "none: world coordinates",
+    }
+}
 
 fn fnv1a(hash: &mut u64, bytes: &[u8]) {
     for b in bytes {

@@ -3,6 +3,7 @@
 //! [`TopoFormerConfig::paper`] is the configuration of the paper (section 4.2) and the default.
 
 use serde::{Deserialize, Serialize};
+use topoformer_core::features::Normalisation;
 
 /// The srRPE piecewise index function parameters (eq. 2), with distances in millimetres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -186,6 +187,13 @@ pub struct TopoFormerConfig {
     /// paper (docs/model.md, "Class prior"); absent from older checkpoints (off).
     #[serde(default)]
     pub class_prior: bool,
+    /// How each window is brought into the leader's frame before the network sees it (and
+    /// the prediction mapped back). The paper's is the leader's first frame
+    /// (`firstpersonfacing`, also what checkpoints written before this field read as);
+    /// `topoformer train` uses the leader's mean over the window (docs/model.md,
+    /// "Normalisation").
+    #[serde(default)]
+    pub normalisation: Normalisation,
 }
 
 impl TopoFormerConfig {
@@ -201,6 +209,7 @@ impl TopoFormerConfig {
             encoder: EncoderConfig::default(),
             decoder: DecoderConfig::default(),
             class_prior: false,
+            normalisation: Normalisation::FirstPersonFacing,
         }
     }
 
@@ -233,6 +242,7 @@ impl TopoFormerConfig {
                 query_hidden: 32,
             },
             class_prior: false,
+            normalisation: Normalisation::FirstPersonFacing,
         }
     }
 
@@ -379,6 +389,21 @@ mod tests {
             assert!(b >= last, "g is monotone");
             last = b;
         }
+    }
+
+    #[test]
+    fn configs_of_older_checkpoints_read_as_the_first_frame_normalisation() {
+        let mut config = TopoFormerConfig::paper(15, 7);
+        config.normalisation = Normalisation::LeaderMeanFacing;
+        let json = serde_json::to_value(&config).unwrap();
+        assert_eq!(json["normalisation"], "leadermeanfacing");
+        let back: TopoFormerConfig = serde_json::from_value(json.clone()).unwrap();
+        assert_eq!(back, config);
+        // Written before the field existed: the first frame, the only mode then.
+        let mut old = json;
+        old.as_object_mut().unwrap().remove("normalisation");
+        let back: TopoFormerConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back.normalisation, Normalisation::FirstPersonFacing);
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::path::Path;
 use topoformer_core::datasets::{self, LoadOptions, Protocol, Sequence};
 use topoformer_core::{Interaction, LayoutId};
 
-use crate::config::SrRpeParams;
+use crate::config::TopoFormerConfig;
 use crate::error::{ModelError, Result};
 use crate::prep::prepare;
 use crate::train::{Item, SplitMix};
@@ -65,14 +65,14 @@ pub fn item(
     id: &str,
     interaction: &Interaction,
     labels: &[String],
-    srrpe: &SrRpeParams,
+    config: &TopoFormerConfig,
 ) -> Result<Item> {
     let layout = interaction.layout.layout();
     let prepared = prepare(
         layout,
         interaction.leader.view(),
         Some(interaction.follower.view()),
-        srrpe,
+        config,
     )
     .map_err(|e| ModelError::Input(format!("{id}: {e}")))?;
     Ok(Item {
@@ -83,9 +83,9 @@ pub fn item(
 }
 
 /// Prepares every sequence.
-pub fn items(seqs: &[Sequence], labels: &[String], srrpe: &SrRpeParams) -> Result<Vec<Item>> {
+pub fn items(seqs: &[Sequence], labels: &[String], config: &TopoFormerConfig) -> Result<Vec<Item>> {
     seqs.iter()
-        .map(|s| item(&s.id, &s.interaction, labels, srrpe))
+        .map(|s| item(&s.id, &s.interaction, labels, config))
         .collect()
 }
 
@@ -95,7 +95,7 @@ pub fn mirrored_items(
     seqs: &[Sequence],
     train: &[Item],
     labels: &[String],
-    srrpe: &SrRpeParams,
+    config: &TopoFormerConfig,
 ) -> Result<Vec<Item>> {
     seqs.iter()
         .filter(|s| train.iter().any(|i| i.id == s.id))
@@ -104,7 +104,7 @@ pub fn mirrored_items(
                 &format!("{} (mirrored)", s.id),
                 &s.interaction.mirrored(),
                 labels,
-                srrpe,
+                config,
             )
         })
         .collect()

@@ -118,7 +118,7 @@ impl Predictor {
         while start < t {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
-            let prepared = prepare(layout, part, None, &self.meta.config.encoder.srrpe)?;
+            let prepared = prepare(layout, part, None, &self.meta.config)?;
             let fused = match mode {
                 Decoding::Parallel => self
                     .fused

@@ -1,17 +1,15 @@
 //! Host-side preparation of network inputs from an [`Interaction`]: normalisation into the
 //! leader's body frame, per-frame features (pose + intra-person GLIs) and srRPE buckets.
 //!
-//! Normalisation and chain distances come from `topoformer_core::features` (the paper's
-//! first-person-facing normalisation); the per-frame-pair srRPE bucket is the model's own
+//! Normalisation and chain distances come from `topoformer_core::features` (the mode is the
+//! configuration's `normalisation`); the per-frame-pair srRPE bucket is the model's own
 //! interpretation (docs/model.md).
 
 use ndarray::{s, Array2, ArrayView3};
-use topoformer_core::features::{
-    fit_normalisation, min_chain_distances, Normalisation, WindowTransform,
-};
+use topoformer_core::features::{fit_normalisation, min_chain_distances, WindowTransform};
 use topoformer_core::skeleton::{Layout, INTRA_PAIRS};
 
-use crate::config::SrRpeParams;
+use crate::config::{SrRpeParams, TopoFormerConfig};
 use crate::error::{ModelError, Result};
 
 /// The srRPE bucket of every frame pair `[T, T]`: `g(‖s_i − s_j‖)` where `s_t ∈ R^15` holds
@@ -46,16 +44,18 @@ pub struct Prepared {
     pub transform: WindowTransform,
 }
 
-/// Normalises a leader (and optionally follower) motion and computes the network inputs.
+/// Normalises a leader (and optionally follower) motion the way `config` says and computes
+/// the network inputs.
 pub fn prepare(
     layout: &Layout,
     leader: ArrayView3<f32>,
     follower: Option<ArrayView3<f32>>,
-    params: &SrRpeParams,
+    config: &TopoFormerConfig,
 ) -> Result<Prepared> {
     topoformer_core::interaction::check_motion(leader, layout.joint_count(), "leader")
         .map_err(ModelError::Core)?;
-    let transform = fit_normalisation(layout, leader, Normalisation::FirstPersonFacing)?;
+    let params = &config.encoder.srrpe;
+    let transform = fit_normalisation(layout, leader, config.normalisation)?;
     let lead = transform.to_normalised(leader)?;
     let t = lead.shape()[0];
     let j = layout.joint_count();
@@ -99,6 +99,7 @@ pub fn prepare(
 mod tests {
     use super::*;
     use ndarray::Array3;
+    use topoformer_core::features::Normalisation;
     use topoformer_core::skeleton::KINECT15;
 
     fn pose() -> Array3<f32> {
@@ -125,9 +126,27 @@ mod tests {
     }
 
     #[test]
+    fn prepare_normalises_the_way_the_config_says() {
+        let mut m = pose();
+        // The leader walks 0.5 m along x in its second frame.
+        m.slice_mut(ndarray::s![1, .., 0]).mapv_inplace(|x| x + 0.5);
+        let mut config = TopoFormerConfig::tiny(15, 1);
+        for mode in [
+            Normalisation::FirstPersonFacing,
+            Normalisation::LeaderMeanFacing,
+        ] {
+            config.normalisation = mode;
+            let p = prepare(&KINECT15, m.view(), None, &config).unwrap();
+            let want = fit_normalisation(&KINECT15, m.view(), mode).unwrap();
+            assert_eq!(format!("{:?}", p.transform), format!("{want:?}"), "{mode}");
+        }
+    }
+
+    #[test]
     fn prepare_round_trips_the_follower_frame() {
         let m = pose();
-        let p = prepare(&KINECT15, m.view(), Some(m.view()), &SrRpeParams::default()).unwrap();
+        let config = TopoFormerConfig::tiny(15, 1);
+        let p = prepare(&KINECT15, m.view(), Some(m.view()), &config).unwrap();
         assert_eq!(p.features.dim(), (2, 15 * 3 + 15));
         let f = p
             .follower

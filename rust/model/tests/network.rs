@@ -5,7 +5,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use ndarray::{s, Array3};
 use topoformer_core::skeleton::KINECT15;
 use topoformer_model::batch::collate;
-use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
+use topoformer_model::checkpoint::{self, normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::{Ablation, SrRpeParams, TopoFormerConfig};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
@@ -79,8 +79,13 @@ fn items(n: usize, frames: usize) -> Vec<Item> {
             let (l, f) = synthetic(frames, k as f32 * 0.7);
             Item {
                 id: format!("syn{k}"),
-                prepared: prepare(&KINECT15, l.view(), Some(f.view()), &SrRpeParams::default())
-                    .unwrap(),
+                prepared: prepare(
+                    &KINECT15,
+                    l.view(),
+                    Some(f.view()),
+                    &TopoFormerConfig::tiny(15, 2),
+                )
+                .unwrap(),
                 class: k % 2,
             }
         })
@@ -93,7 +98,7 @@ fn meta(config: &TopoFormerConfig) -> CheckpointMeta {
         layout: topoformer_core::LayoutId::Kinect15,
         labels: vec!["a".into(), "b".into()],
         fps: 15.0,
-        normalisation: NORMALISATION.into(),
+        normalisation: normalisation_description(config.normalisation).into(),
         decoding: Decoding::Parallel,
         data: serde_json::json!({"dataset": "synthetic"}),
         training: serde_json::json!({}),

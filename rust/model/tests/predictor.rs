@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use ndarray::Array3;
 use topoformer_core::LayoutId;
-use topoformer_model::checkpoint::{self, CheckpointMeta, Precision, NORMALISATION};
+use topoformer_model::checkpoint::{self, normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::TopoFormerConfig;
 use topoformer_model::{CpuBackend, Decoding, ModelError, Predictor, TopoFormer};
 
@@ -35,7 +35,7 @@ fn predictor_predicts_long_sequences_in_the_world_frame() {
         layout: LayoutId::Kinect15,
         labels: vec!["wave".into(), "push".into()],
         fps: 15.0,
-        normalisation: NORMALISATION.into(),
+        normalisation: normalisation_description(config.normalisation).into(),
         decoding: Decoding::Autoregressive,
         data: serde_json::json!({}),
         training: serde_json::json!({}),
@@ -100,5 +100,32 @@ fn default_checkpoint_loads_and_predicts() {
         let f = p.predict_with(l.view(), &action, mode).unwrap();
         assert_eq!(f.shape(), l.shape());
         assert!(f.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn shipped_model_stands_the_follower_on_the_leaders_floor() {
+    // The demo's leader stands on z = 0, as every reader's people do: the predicted follower
+    // must stand there too, upright, not under the floor (the SBU captures' sensor frame
+    // once put it 1.3 m lower; docs/formats.md, "Levelling").
+    let path = repo_root().join("models/topoformer-sbu.safetensors");
+    let p = Predictor::load(&path).unwrap();
+    let sample = topoformer_core::datasets::synthetic::handshake().unwrap();
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let f = p
+            .predict_with(sample.leader.view(), &sample.action, mode)
+            .unwrap();
+        for t in 0..f.shape()[0] {
+            let foot = f[[t, 11, 2]].min(f[[t, 14, 2]]);
+            let head = f[[t, 0, 2]];
+            assert!(
+                foot.abs() < 0.15,
+                "{mode:?}, frame {t}: the lower foot at z = {foot} m"
+            );
+            assert!(
+                (1.3..2.0).contains(&(head - foot)),
+                "{mode:?}, frame {t}: head {head} m, foot {foot} m"
+            );
+        }
     }
 }

@@ -6,7 +6,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::datasets::Protocol;
-use topoformer_model::checkpoint::{CheckpointMeta, Precision, NORMALISATION};
+use topoformer_core::features::Normalisation;
+use topoformer_model::checkpoint::{normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items};
 use topoformer_model::evaluate::ClassPose;
@@ -95,6 +96,11 @@ pub struct Args {
     /// pose (the median is the single pose of least AME).
     #[arg(long, default_value = "mean")]
     pub class_prior_start: String,
+    /// How each window is brought into the leader's frame: `leader-mean-facing` (the leader's
+    /// mean over the window; places the follower better, docs/model.md, "Normalisation") or
+    /// `first-person-facing` (its first frame, the paper's).
+    #[arg(long, default_value = "leader-mean-facing")]
+    pub normalisation: String,
     /// Add a left/right mirrored copy of every training sequence (not of the validation ones).
     #[arg(long)]
     pub mirror: bool,
@@ -141,19 +147,15 @@ pub fn run(args: Args) -> Result<()> {
         config.dropout = p;
     }
     config.class_prior = !args.no_class_prior;
+    config.normalisation = Normalisation::parse(&args.normalisation)?;
     let config = ablation.apply(config);
     if let Err(e) = config.validate() {
         bail!("invalid model configuration: {e}");
     }
-    let all = items(&data.train, &data.labels, &config.encoder.srrpe)?;
+    let all = items(&data.train, &data.labels, &config)?;
     let (mut train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
     if args.mirror {
-        let mirrored = mirrored_items(
-            &data.train,
-            &train_items,
-            &data.labels,
-            &config.encoder.srrpe,
-        )?;
+        let mirrored = mirrored_items(&data.train, &train_items, &data.labels, &config)?;
         train_items.extend(mirrored);
     }
     eprintln!(
@@ -206,7 +208,7 @@ pub fn run(args: Args) -> Result<()> {
         layout: data.layout,
         labels: data.labels.clone(),
         fps: data.fps,
-        normalisation: NORMALISATION.to_string(),
+        normalisation: normalisation_description(config.normalisation).to_string(),
         decoding,
         data: serde_json::json!({
             "dataset": protocol.dataset().as_str(),
