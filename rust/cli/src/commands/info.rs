@@ -79,7 +79,7 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
     let (data, training) = (&meta.data, &meta.training);
     let mut out = String::new();
     let mut line = |label: &str, value: String| {
-        let _ = writeln!(out, "  {label:<12} {value}");
+        let _ = writeln!(out, "  {label:<13} {value}");
     };
     line(
         "layout",
@@ -106,6 +106,7 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
             if c.class_prior { ", class prior" } else { "" }
         ),
     );
+    line("normalisation", c.normalisation.to_string());
     line(
         "decoding",
         format!("{:?} by default", meta.decoding).to_lowercase(),
