@@ -22,7 +22,7 @@ fn device() -> Device {
 fn gap(model: &TopoFormer, config: &TopoFormerConfig, frames: usize, class: usize) -> Option<f32> {
     let dev = device();
     let lead = topoformer_core::datasets::synthetic::swinging_motion(&KINECT15, frames, 0.2);
-    let prepared = prepare(&KINECT15, lead.view(), None, &config).unwrap();
+    let prepared = prepare(&KINECT15, lead.view(), None, config).unwrap();
     let batch = collate(&[(&prepared, class, (0, frames))], config.classes, &dev);
     let burn = model
         .infer(&batch.input, Decoding::Parallel)

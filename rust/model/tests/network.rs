@@ -6,7 +6,7 @@ use ndarray::{s, Array3};
 use topoformer_core::skeleton::KINECT15;
 use topoformer_model::batch::collate;
 use topoformer_model::checkpoint::{self, normalisation_description, CheckpointMeta, Precision};
-use topoformer_model::config::{Ablation, SrRpeParams, TopoFormerConfig};
+use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
 use topoformer_model::prep::prepare;
