@@ -342,7 +342,7 @@ pub fn fit_normalisation(
             Ok(WindowTransform::Global(facing_transform(
                 layout,
                 &mean.view(),
-                "the window's mean pose (the leader faces every way equally often)",
+                "the window's mean pose",
             )?))
         }
         Normalisation::ExpiPerFrame => leader
