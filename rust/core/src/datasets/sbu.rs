@@ -10,8 +10,8 @@
 //!
 //! The sensor was not level: read that way, the bodies lean 9.5° away from the camera on
 //! average and the floor is about 1.3 m below the sensor and falls away with depth. Each take
-//! is therefore levelled (`level`): rotated about the sensor's X axis by
-//! [`SENSOR_TILT_DEGREES`] and shifted so the floor is at `z = 0`, as every other reader's
+//! is therefore levelled: rotated about the sensor's X axis by [`SENSOR_TILT_DEGREES`]
+//! (`sensor_to_level`) and shifted so the floor is at `z = 0` (`level`), as every other reader's
 //! is — otherwise a model trained on SBU places its followers 1.3 m under any other scene's
 //! floor. The measurement is in `docs/formats.md`.
 //!
@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{LayoutId, KINECT15};
 
-use super::{apply, parse_number, read_text, travel, up_to_z};
+use super::{apply, parse_number, read_text, travel};
 
 /// Joints per person.
 pub const JOINTS: usize = 15;
@@ -230,7 +230,7 @@ pub fn parse(
     action: &str,
     source: &str,
 ) -> Result<(Interaction, LeaderRule)> {
-    let rot = up_to_z(1, true);
+    let rot = sensor_to_level();
     let mut persons: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     let mut frames = 0usize;
     let lines: Vec<&str> = text.lines().collect();
@@ -305,19 +305,18 @@ pub fn parse(
     Ok((interaction, rule))
 }
 
-/// Levels a take in place, both people by the same rigid motion: undoes the sensor's tilt
-/// ([`SENSOR_TILT_DEGREES`], a rotation about X that turns the tilted up axis to +Z), then
-/// moves the floor to `z = 0`. The floor of a take is the median over its frames of the
-/// lowest of the four foot joints: one foot stays down while the other kicks or steps.
-fn level(a: &mut Array3<f32>, b: &mut Array3<f32>) {
+/// The one rotation from the sensor's (X, Y, Z) to the levelled Z-up frame: the usual Y-up
+/// to Z-up turn `(X, Y, Z) → (X, −Z, Y)`, then the sensor's tilt ([`SENSOR_TILT_DEGREES`])
+/// undone about X, which turns the tilted up axis to +Z.
+fn sensor_to_level() -> [[f64; 3]; 3] {
     let (sin, cos) = SENSOR_TILT_DEGREES.to_radians().sin_cos();
-    for person in [&mut *a, &mut *b] {
-        for mut joint in person.rows_mut() {
-            let (y, z) = (f64::from(joint[1]), f64::from(joint[2]));
-            joint[1] = (y * cos + z * sin) as f32;
-            joint[2] = (z * cos - y * sin) as f32;
-        }
-    }
+    [[1.0, 0.0, 0.0], [0.0, sin, -cos], [0.0, cos, sin]]
+}
+
+/// Moves a levelled take's floor to `z = 0`, both people by the same shift. The floor is the
+/// median over the frames of the lowest of the four foot joints: one foot stays down while
+/// the other kicks or steps.
+fn level(a: &mut Array3<f32>, b: &mut Array3<f32>) {
     let mut lowest: Vec<f32> = (0..a.shape()[0])
         .map(|t| {
             [&*a, &*b]
