@@ -18,6 +18,10 @@
 //!   whose leaders are nearest — by the leader's mean pose in its own body frame (what the
 //!   network sees), or by the way it faces in the sensor's frame (what it does not) — for
 //!   several k, reading off the best of which again chooses on the test set;
+//! - the class's median pose rebuilt with a guessed body: the median bone lengths of the
+//!   followers of the k training takes (any class) whose leader's body — its median bone
+//!   lengths — is nearest, for several k (whether the leader's body tells the follower's:
+//!   SBU's subjects recur between takes), and with the follower's own bone lengths (oracle);
 //! - the class pose plus a ridge regression of the take's pose offset on the leader's
 //!   per-sequence features — its bone lengths and mean pose, or where it stands and faces in
 //!   the sensor's frame — for a sweep of the ridge weight: reading off the best of the
@@ -73,6 +77,17 @@ fn bone_lengths(layout: &Layout, pose: &Array2<f32>) -> Vec<f32> {
             Some(p) => (&pose.row(j) - &pose.row(*p)).mapv(|v| v * v).sum().sqrt(),
             None => 0.0,
         })
+        .collect()
+}
+
+/// The take's body: each bone's median length over the frames of `motion`.
+fn body(layout: &Layout, motion: &Array3<f32>) -> Vec<f32> {
+    let frames: Vec<Vec<f32>> = poses(motion)
+        .iter()
+        .map(|pose| bone_lengths(layout, pose))
+        .collect();
+    (0..layout.joint_count())
+        .map(|j| median(frames.iter().map(|bones| bones[j]).collect()))
         .collect()
 }
 
@@ -338,6 +353,18 @@ fn main() {
             .map(|&v| v as f64)
             .collect()
     };
+    // Leader and follower bodies of every training take, for the body guess.
+    let training_bodies: Vec<(Vec<f32>, Vec<f32>)> = split
+        .train
+        .iter()
+        .map(|t| {
+            (
+                body(layout, &t.interaction.leader),
+                body(layout, &t.interaction.follower),
+            )
+        })
+        .collect();
+    let body_neighbour_counts = [1, 3, 5, 10, 20];
     let lambdas = [10.0, 100.0, 1000.0, 10_000.0];
     let feature_sets: [(&str, Features); 2] = [
         (
@@ -376,9 +403,7 @@ fn main() {
             continue;
         };
         let truth = poses(&q.interaction.follower);
-        let lengths: Vec<f32> = (0..layout.joint_count())
-            .map(|j| median(truth.iter().map(|g| bone_lengths(layout, g)[j]).collect()))
-            .collect();
+        let lengths = body(layout, &q.interaction.follower);
         let (class_ame, own_ame) = (
             ame(class_poses[c].view(), &truth),
             ame(mean_pose(&truth).view(), &truth),
@@ -386,12 +411,46 @@ fn main() {
         let entry = per_class.entry(classes[c].clone()).or_default();
         *entry = (entry.0 + 1, entry.1 + class_ame, entry.2 + own_ame);
         add("class mean pose".into(), class_ame);
-        let body = with_bone_lengths(layout, &class_poses[c], &lengths);
+        let own_body = with_bone_lengths(layout, &class_poses[c], &lengths);
         add(
             "class mean pose, follower's own bone lengths (oracle)".into(),
-            ame(body.view(), &truth),
+            ame(own_body.view(), &truth),
         );
         add("follower's own static pose (oracle)".into(), own_ame);
+        add(
+            "class median pose, follower's own bone lengths (oracle)".into(),
+            ame(
+                with_bone_lengths(layout, &class_medians[c], &lengths).view(),
+                &truth,
+            ),
+        );
+        let leader_body = body(layout, &q.interaction.leader);
+        let mut by_leader_body: Vec<(f32, &Vec<f32>)> = training_bodies
+            .iter()
+            .map(|(leader, follower)| {
+                let d = leader
+                    .iter()
+                    .zip(&leader_body)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f32>();
+                (d, follower)
+            })
+            .collect();
+        by_leader_body.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for &k in &body_neighbour_counts {
+            let guess: Vec<f32> = (0..layout.joint_count())
+                .map(|j| median(by_leader_body.iter().take(k).map(|(_, f)| f[j]).collect()))
+                .collect();
+            add(
+                format!(
+                    "class median pose, bone lengths of the followers of the {k} takes nearest by the leader's body"
+                ),
+                ame(
+                    with_bone_lengths(layout, &class_medians[c], &guess).view(),
+                    &truth,
+                ),
+            );
+        }
         add(
             "class median pose".into(),
             ame(class_medians[c].view(), &truth),
