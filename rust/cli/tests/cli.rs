@@ -295,3 +295,121 @@ fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
         "{err}"
     );
 }
+
+/// Your own data: takes converted with `convert --action` into a folder, then `train` and
+/// `eval` on it with the cross-trial protocol; the checkpoint's classes are the folder's.
+#[cfg(feature = "model")]
+#[test]
+fn train_and_eval_on_a_folder_of_your_own_takes() {
+    let dir = scratch("takes");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    let sample = sample_file(&dir);
+    for group in ["pairA", "pairB"] {
+        for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            let out_path = takes.join(format!("{group}/{class}-{n}.json"));
+            std::fs::create_dir_all(out_path.parent().unwrap()).unwrap();
+            let out = topoformer(&[
+                "convert",
+                sample.to_str().unwrap(),
+                "--action",
+                class,
+                "-o",
+                out_path.to_str().unwrap(),
+            ]);
+            assert!(out.status.success(), "convert: {}", stderr(&out));
+        }
+    }
+    let out = topoformer(&["info", takes.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "info: {}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["dataset"], "takes");
+    assert_eq!(summary["actions"]["shove"], 4);
+
+    let checkpoint = dir.join("mine.safetensors");
+    let takes_arg = takes.to_str().unwrap();
+    let out = topoformer(&[
+        "train",
+        "--data",
+        takes_arg,
+        "--output",
+        checkpoint.to_str().unwrap(),
+        "--d-model",
+        "32",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--max-steps",
+        "2",
+        "--val-fraction",
+        "0",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "train: {}", stderr(&out));
+    let out = topoformer(&["info", checkpoint.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["labels"], serde_json::json!(["greet", "shove"]));
+    // No --protocol: the folder's own, the cross-trial rule (it has no split.csv).
+    assert_eq!(meta["data"]["protocol"], "takes_cross_trial");
+
+    let json = dir.join("eval.json");
+    let markdown = dir.join("eval.md");
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        takes_arg,
+        "--protocol",
+        "takes-ct",
+        "-c",
+        checkpoint.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--markdown",
+        markdown.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "eval: {}", stderr(&out));
+    // 4 takes per class → 3 train, 1 test (the later trial, pairB's 2 after pairA's).
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        report["test_sequences"],
+        serde_json::json!(["pairB/greet-2", "pairB/shove-2"])
+    );
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    assert!(
+        table.contains("takes folder, cross-trial (7:3) — 2 test sequences"),
+        "{table}"
+    );
+
+    // Converting at another frame rate, into the same folder, is refused by name.
+    let fast = takes.join("pairA/fast.json");
+    let out = topoformer(&[
+        "convert",
+        sample.to_str().unwrap(),
+        "--action",
+        "greet",
+        "--fps",
+        "30",
+        "-o",
+        fast.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "convert --fps: {}", stderr(&out));
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        takes_arg,
+        "--protocol",
+        "takes-ct",
+        "-c",
+        checkpoint.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("pairA/fast' is kinect15 at 30 fps"),
+        "{}",
+        stderr(&out)
+    );
+}

@@ -1316,6 +1316,160 @@ fn describe_one_file() {
         text.contains("kinect15 (15 joints)") && text.contains("3.60 s"),
         "{text}"
     );
-    let err = datasets::describe(dir.path()).unwrap_err();
+    // A folder holding it is a takes folder of one take; a folder of no take is refused.
+    let folder = datasets::describe(dir.path()).unwrap();
+    assert_eq!(
+        (folder.dataset, folder.sequences),
+        (Some(Dataset::Takes), 1)
+    );
+    let empty = TempDir::new("describe-empty");
+    empty.write("notes.txt", "no takes here");
+    let err = datasets::describe(empty.path()).unwrap_err();
     assert!(err.to_string().contains("not a dataset folder"), "{err}");
+}
+
+/// A takes folder: two groups × two classes × three takes of the synthetic handshake, in
+/// the interchange format, plus a file at the top (group `.`).
+fn takes_folder() -> TempDir {
+    let dir = TempDir::new("takes");
+    let base = synthetic::handshake().unwrap();
+    for group in ["pairA", "pairB"] {
+        for (class, name) in [("greet", "hello"), ("shove", "push")] {
+            for n in 1..=3 {
+                let mut take = base.clone();
+                take.action = class.to_string();
+                let path = dir.path().join(format!("{group}/{name} {n}.json"));
+                std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+                interchange::write(&path, &take).unwrap();
+            }
+        }
+    }
+    let mut top = base.clone();
+    top.action = "greet".into();
+    interchange::write(&dir.path().join("extra.json"), &top).unwrap();
+    dir
+}
+
+#[test]
+fn takes_folder_is_enumerated_and_split_seven_to_three_per_class() {
+    let dir = takes_folder();
+    // Not a take: other files are ignored, hidden folders skipped.
+    dir.write("notes.txt", "not a take");
+    dir.write(".cache/junk.json", "{");
+    assert_eq!(datasets::detect_dataset(dir.path()), Some(Dataset::Takes));
+    let refs = datasets::enumerate(dir.path(), Dataset::Takes).unwrap();
+    assert_eq!(refs.len(), 13);
+    let extra = refs.iter().find(|r| r.id == "extra").unwrap();
+    assert_eq!(
+        (extra.group.as_str(), extra.action.as_str(), extra.trial),
+        (".", "greet", 1)
+    );
+    let push2 = refs.iter().find(|r| r.id == "pairB/push 2").unwrap();
+    assert_eq!(
+        (push2.group.as_str(), push2.action.as_str(), push2.trial),
+        ("pairB", "shove", 2)
+    );
+
+    let split = datasets::load_split(dir.path(), Protocol::TakesCrossTrial).unwrap();
+    let ids = |v: &[datasets::Sequence]| v.iter().map(|s| s.id.clone()).collect::<Vec<_>>();
+    // greet: 7 takes → 5 train; shove: 6 → 4 train. Later trials are tested, both groups in
+    // both parts.
+    assert_eq!(
+        ids(&split.test),
+        [
+            "pairA/hello 3",
+            "pairA/push 3",
+            "pairB/hello 3",
+            "pairB/push 3"
+        ]
+    );
+    assert_eq!(split.train.len(), 9);
+    assert_eq!(
+        datasets::labels_of(Dataset::Takes, split.train.iter().chain(&split.test)),
+        ["greet", "shove"]
+    );
+    assert!(datasets::labels(Dataset::Takes).is_empty());
+    assert_eq!(Dataset::Takes.layout(), None);
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!((d.dataset, d.sequences), (Some(Dataset::Takes), 13));
+    assert_eq!(d.actions.get("shove"), Some(&6));
+}
+
+#[test]
+fn takes_split_file_assigns_the_takes_and_names_bad_lines() {
+    let dir = takes_folder();
+    let err = |text: &str| {
+        dir.write(datasets::protocol::TAKES_SPLIT_FILE, text);
+        datasets::load_split(dir.path(), Protocol::TakesSplit)
+            .unwrap_err()
+            .to_string()
+    };
+    let missing = datasets::load_split(dir.path(), Protocol::TakesSplit).unwrap_err();
+    assert!(
+        missing.to_string().contains("split.csv is missing"),
+        "{missing}"
+    );
+
+    dir.write(
+        "split.csv",
+        "take,split\npairA/hello 1,train\npairA/push 1.json,train\n\nextra,test\n",
+    );
+    let split = datasets::load_split(dir.path(), Protocol::TakesSplit).unwrap();
+    let ids = |v: &[datasets::Sequence]| v.iter().map(|s| s.id.clone()).collect::<Vec<_>>();
+    assert_eq!(ids(&split.train), ["pairA/hello 1", "pairA/push 1"]);
+    assert_eq!(ids(&split.test), ["extra"]);
+
+    let e = err("id,part\n");
+    assert!(
+        e.contains("split.csv:1: expected the header 'take,split'"),
+        "{e}"
+    );
+    let e = err("take,split\npairA/hello 1,train\npairA/hello 9,test\n");
+    assert!(e.contains("split.csv:3: no take 'pairA/hello 9'"), "{e}");
+    let e = err("take,split\npairA/hello 1,train\nextra,test\npairA/hello 1,test\n");
+    assert!(
+        e.contains("split.csv:4: take 'pairA/hello 1' is listed again (first on line 2)"),
+        "{e}"
+    );
+    let e = err("take,split\npairA/hello 1,validation\n");
+    assert!(
+        e.contains("split.csv:2: split must be 'train' or 'test'"),
+        "{e}"
+    );
+    let e = err("take,split\npairA/hello 1,train\n");
+    assert!(
+        e.contains("needs takes in both parts (1 train, 0 test)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn takes_folder_refuses_takes_without_a_class_or_at_another_frame_rate() {
+    let dir = takes_folder();
+    let mut unlabelled = synthetic::handshake().unwrap();
+    unlabelled.action = String::new();
+    let path = dir.path().join("pairA/unlabelled.json");
+    interchange::write(&path, &unlabelled).unwrap();
+    let e = datasets::enumerate(dir.path(), Dataset::Takes)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("unlabelled.json") && e.contains("has no class"),
+        "{e}"
+    );
+    std::fs::remove_file(&path).unwrap();
+
+    let mut faster = synthetic::handshake().unwrap();
+    faster.action = "greet".into();
+    faster.fps = 30.0;
+    interchange::write(&dir.path().join("pairB/fast.json"), &faster).unwrap();
+    let e = datasets::load_split(dir.path(), Protocol::TakesCrossTrial)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("take 'pairB/fast' is kinect15 at 30 fps")
+            && e.contains("share layout and frame rate"),
+        "{e}"
+    );
+    assert!(datasets::describe(dir.path()).is_err());
 }

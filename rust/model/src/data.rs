@@ -29,20 +29,19 @@ pub struct ProtocolData {
 pub fn load_protocol(root: &Path, protocol: Protocol) -> Result<ProtocolData> {
     let dataset = protocol.dataset();
     let split = datasets::protocol::load_split_with(root, protocol, &LoadOptions::paper(protocol))?;
-    let fps = split
-        .train
-        .first()
-        .or(split.test.first())
-        .map(|s| s.interaction.fps)
-        .ok_or_else(|| {
-            ModelError::Input(format!(
-                "{}: protocol {protocol:?} found no sequences",
-                root.display()
-            ))
-        })?;
+    let first = split.train.first().or(split.test.first()).ok_or_else(|| {
+        ModelError::Input(format!(
+            "{}: protocol {protocol:?} found no sequences",
+            root.display()
+        ))
+    })?;
+    let fps = first.interaction.fps;
+    // A takes folder's layout is its files' (the core checked that they agree).
+    let layout = dataset.layout().unwrap_or(first.interaction.layout);
+    let labels = datasets::labels_of(dataset, split.train.iter().chain(&split.test));
     Ok(ProtocolData {
-        layout: dataset.layout(),
-        labels: datasets::labels(dataset),
+        layout,
+        labels,
         fps,
         train: split.train,
         test: split.test,

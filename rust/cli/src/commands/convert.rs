@@ -1,9 +1,10 @@
-//! `topoformer convert`: any supported file to the interchange format.
+//! `topoformer convert`: any supported file to the interchange format — also how your own
+//! captures become a takes folder for `train` / `eval` (`--action`, `--fps`).
 
 use std::path::PathBuf;
 
-use anyhow::Result;
-use topoformer_core::datasets;
+use anyhow::{bail, Result};
+use topoformer_core::{datasets, features};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -13,23 +14,49 @@ pub struct Args {
     /// Second BVH file of a two-person capture (the follower); the first is the leader.
     #[arg(long)]
     pub second: Option<PathBuf>,
+    /// Set the take's class label (a takes folder for `train --protocol takes-ct` needs
+    /// one on every take).
+    #[arg(long)]
+    pub action: Option<String>,
+    /// Resample to this frame rate (the takes of one folder must share one).
+    #[arg(long)]
+    pub fps: Option<f32>,
     /// Output interchange file (.json).
     #[arg(short, long)]
     pub output: PathBuf,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let interaction = match &args.second {
+    let mut interaction = match &args.second {
         Some(second) => datasets::read_bvh_pair(&args.input, second)?,
         None => datasets::read(&args.input, None)?,
     };
+    if let Some(action) = &args.action {
+        if action.trim().is_empty() {
+            bail!("--action must be a non-empty class label");
+        }
+        interaction.action = action.trim().to_string();
+    }
+    if let Some(fps) = args.fps {
+        if !(fps.is_finite() && fps > 0.0) {
+            bail!("--fps must be a positive frame rate, got {fps}");
+        }
+        if fps != interaction.fps {
+            interaction = features::resample_interaction(&interaction, fps)?;
+        }
+    }
     datasets::interchange::write(&args.output, &interaction)?;
     eprintln!(
-        "wrote {} ({} frames, {} at {} fps)",
+        "wrote {} ({} frames, {} at {} fps{})",
         args.output.display(),
         interaction.frames(),
         interaction.layout,
-        interaction.fps
+        interaction.fps,
+        if interaction.action.is_empty() {
+            String::new()
+        } else {
+            format!(", class {}", interaction.action)
+        }
     );
     Ok(())
 }

@@ -22,9 +22,12 @@ pub struct Args {
     /// Dataset folder.
     #[arg(long)]
     pub data: PathBuf,
-    /// Protocol (sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct).
-    #[arg(long, default_value = "sbu-interformer")]
-    pub protocol: String,
+    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct; for a
+    /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
+    /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
+    /// takes-split where a split.csv is, else takes-ct.
+    #[arg(long)]
+    pub protocol: Option<String>,
     /// A checkpoint to evaluate, optionally named: `NAME=PATH`. Repeatable.
     #[arg(long = "checkpoint", short = 'c')]
     pub checkpoints: Vec<String>,
@@ -60,7 +63,10 @@ pub struct Args {
 type ModeResults = Vec<(Decoding, MethodResult)>;
 
 pub fn run(args: Args) -> Result<()> {
-    let protocol = Protocol::parse(&args.protocol)?;
+    let protocol = match &args.protocol {
+        Some(name) => Protocol::parse(name)?,
+        None => Protocol::default_for(&args.data)?,
+    };
     let modes: Vec<Decoding> = match args.decoding.as_str() {
         "both" => vec![Decoding::Parallel, Decoding::Autoregressive],
         other => {
@@ -175,8 +181,8 @@ pub fn run(args: Args) -> Result<()> {
     }
 
     let title = format!(
-        "{:?} — {} test sequences, {} fps",
-        protocol,
+        "{} — {} test sequences, {} fps",
+        protocol.title(),
         data.test.len(),
         data.fps
     );

@@ -19,9 +19,12 @@ pub struct Args {
     /// Dataset folder (e.g. ../shared/data/sbu-kinect).
     #[arg(long)]
     pub data: PathBuf,
-    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct.
-    #[arg(long, default_value = "sbu-interformer")]
-    pub protocol: String,
+    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct; for a
+    /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
+    /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
+    /// takes-split where a split.csv is, else takes-ct.
+    #[arg(long)]
+    pub protocol: Option<String>,
     /// Output checkpoint (.safetensors); the log goes to <stem>.log.jsonl and the resume
     /// state to <stem>.state/.
     #[arg(long, short)]
@@ -114,7 +117,10 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let command: Vec<String> = std::env::args().collect();
-    let protocol = Protocol::parse(&args.protocol)?;
+    let protocol = match &args.protocol {
+        Some(name) => Protocol::parse(name)?,
+        None => Protocol::default_for(&args.data)?,
+    };
     let ablation = Ablation::parse(&args.ablation)
         .with_context(|| format!("unknown ablation {:?}", args.ablation))?;
     let decoding = Decoding::parse(&args.decoding)
@@ -125,7 +131,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let device = backend.device()?;
 
-    eprintln!("loading {} ({:?})", args.data.display(), protocol);
+    eprintln!("loading {} ({})", args.data.display(), protocol.title());
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
     let joints = data.layout.layout().joint_count();

@@ -7,6 +7,9 @@
 //! - [`Protocol::Chi3dCrossTrial`]: all subject pairs, 7:3 per action.
 //! - [`Protocol::SbuInterformer`]: InterFormer's published split (`annotations.csv`).
 //! - [`Protocol::SbuFold`]: the dataset's 5-fold protocol by subject pair (fold `k` tests).
+//! - [`Protocol::TakesCrossTrial`] and [`Protocol::TakesSplit`]: a folder of the user's own
+//!   takes in the interchange format ([`Dataset::Takes`]), split by the 7:3 cross-trial rule
+//!   or by the folder's `split.csv`.
 //!
 //! The 7:3 cross-trial rule: per action, sort the sequences by (trial number, group) — so
 //! the couples / subject pairs interleave — and put the first `round(0.7 · n)` (half up)
@@ -22,7 +25,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::LayoutId;
 
-use super::{chi3d, expi, read, read_text, sbu, Format};
+use super::{chi3d, expi, interchange, read, read_text, sbu, Format};
 
 /// A dataset with a folder structure the project knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -31,7 +34,14 @@ pub enum Dataset {
     Expi,
     Chi3d,
     Sbu,
+    /// A folder of the user's own takes: interchange files (`*.json`, any depth), each with
+    /// its class in `action`; the first folder under the root is the take's group (a
+    /// performer pair or a session). Layout, frame rate and classes come from the files.
+    Takes,
 }
+
+/// The file in a takes folder that assigns its takes to train and test.
+pub const TAKES_SPLIT_FILE: &str = "split.csv";
 
 impl Dataset {
     pub fn as_str(self) -> &'static str {
@@ -39,14 +49,17 @@ impl Dataset {
             Dataset::Expi => "expi",
             Dataset::Chi3d => "chi3d",
             Dataset::Sbu => "sbu",
+            Dataset::Takes => "takes",
         }
     }
 
-    pub fn layout(self) -> LayoutId {
+    /// The dataset's skeleton layout; `None` for a takes folder, whose files say.
+    pub fn layout(self) -> Option<LayoutId> {
         match self {
-            Dataset::Expi => LayoutId::Expi,
-            Dataset::Chi3d => LayoutId::Chi3d,
-            Dataset::Sbu => LayoutId::Kinect15,
+            Dataset::Expi => Some(LayoutId::Expi),
+            Dataset::Chi3d => Some(LayoutId::Chi3d),
+            Dataset::Sbu => Some(LayoutId::Kinect15),
+            Dataset::Takes => None,
         }
     }
 }
@@ -60,11 +73,33 @@ impl std::fmt::Display for Dataset {
 /// The class labels of a dataset, in a stable order (the index is the class id).
 /// ExPI: the 7 common actions, then the couples' own actions; CHI3D: the 8 actions as
 /// spelled in its file names; SBU: `01-approaching` … `08-punching` (no 06 in this copy).
+/// A takes folder has no fixed labels: [`labels_of`] gives them from its sequences.
 pub fn labels(dataset: Dataset) -> Vec<String> {
     match dataset {
         Dataset::Expi => expi::ACTIONS.iter().map(|s| s.to_string()).collect(),
         Dataset::Chi3d => chi3d::ACTIONS.iter().map(|s| s.to_string()).collect(),
         Dataset::Sbu => sbu::CLASSES.iter().map(|(_, l)| l.to_string()).collect(),
+        Dataset::Takes => Vec::new(),
+    }
+}
+
+/// The class labels of a protocol's sequences: the dataset's fixed ones, or for a takes
+/// folder every action found, sorted.
+pub fn labels_of<'a>(
+    dataset: Dataset,
+    sequences: impl IntoIterator<Item = &'a Sequence>,
+) -> Vec<String> {
+    match dataset {
+        Dataset::Takes => {
+            let mut found: Vec<String> = sequences
+                .into_iter()
+                .map(|s| s.interaction.action.clone())
+                .collect();
+            found.sort();
+            found.dedup();
+            found
+        }
+        fixed => labels(fixed),
     }
 }
 
@@ -107,6 +142,10 @@ pub enum Protocol {
     SbuInterformer,
     /// Fold 1–5 of the SBU 5-fold protocol is the test part.
     SbuFold(u8),
+    /// A takes folder, 7:3 per action by take order ([`cross_trial`]).
+    TakesCrossTrial,
+    /// A takes folder, split as its `split.csv` says ([`TAKES_SPLIT_FILE`]).
+    TakesSplit,
 }
 
 impl Protocol {
@@ -115,6 +154,36 @@ impl Protocol {
             Protocol::ExpiCrossSubject | Protocol::ExpiCrossTrial => Dataset::Expi,
             Protocol::Chi3dCrossTrial => Dataset::Chi3d,
             Protocol::SbuInterformer | Protocol::SbuFold(_) => Dataset::Sbu,
+            Protocol::TakesCrossTrial | Protocol::TakesSplit => Dataset::Takes,
+        }
+    }
+
+    /// The protocol a dataset folder is evaluated with when none is named: InterFormer's
+    /// split for SBU, the paper's cross-trial split for ExPI and CHI3D, and for a takes
+    /// folder its `split.csv` if it has one, else the cross-trial rule.
+    pub fn default_for(root: &Path) -> Result<Protocol> {
+        match detect_dataset(root) {
+            Some(Dataset::Sbu) => Ok(Protocol::SbuInterformer),
+            Some(Dataset::Expi) => Ok(Protocol::ExpiCrossTrial),
+            Some(Dataset::Chi3d) => Ok(Protocol::Chi3dCrossTrial),
+            Some(Dataset::Takes) if root.join(TAKES_SPLIT_FILE).is_file() => {
+                Ok(Protocol::TakesSplit)
+            }
+            Some(Dataset::Takes) => Ok(Protocol::TakesCrossTrial),
+            None => Err(not_a_dataset_folder(root)),
+        }
+    }
+
+    /// A human-readable name, for table headings and messages.
+    pub fn title(self) -> String {
+        match self {
+            Protocol::ExpiCrossSubject => "ExPI, cross-subject (common action split)".into(),
+            Protocol::ExpiCrossTrial => "ExPI, cross-trial (7:3)".into(),
+            Protocol::Chi3dCrossTrial => "CHI3D, cross-trial (7:3)".into(),
+            Protocol::SbuInterformer => "SBU, InterFormer split".into(),
+            Protocol::SbuFold(k) => format!("SBU, 5-fold protocol, fold {k}"),
+            Protocol::TakesCrossTrial => "takes folder, cross-trial (7:3)".into(),
+            Protocol::TakesSplit => format!("takes folder, {TAKES_SPLIT_FILE}"),
         }
     }
 
@@ -127,11 +196,13 @@ impl Protocol {
             Protocol::SbuInterformer,
         ];
         v.extend((1..=5).map(Protocol::SbuFold));
+        v.extend([Protocol::TakesCrossTrial, Protocol::TakesSplit]);
         v
     }
 
-    /// Parses `expi-cs`, `expi-ct`, `chi3d-ct`, `sbu-interformer`, `sbu-fold1` … `sbu-fold5`
-    /// (also the snake-case serde names, `_` or `-`, case-insensitive).
+    /// Parses `expi-cs`, `expi-ct`, `chi3d-ct`, `sbu-interformer`, `sbu-fold1` … `sbu-fold5`,
+    /// `takes-ct`, `takes-split` (also the snake-case serde names, `_` or `-`,
+    /// case-insensitive).
     pub fn parse(name: &str) -> Result<Protocol> {
         let n = name.to_ascii_lowercase().replace('_', "-");
         let p = match n.as_str() {
@@ -139,6 +210,8 @@ impl Protocol {
             "expi-ct" | "expi-cross-trial" => Protocol::ExpiCrossTrial,
             "chi3d-ct" | "chi3d-cross-trial" => Protocol::Chi3dCrossTrial,
             "sbu-interformer" | "sbu" => Protocol::SbuInterformer,
+            "takes-ct" | "takes-cross-trial" => Protocol::TakesCrossTrial,
+            "takes-split" => Protocol::TakesSplit,
             other => match other
                 .strip_prefix("sbu-fold")
                 .map(|k| k.trim_start_matches('-'))
@@ -154,7 +227,7 @@ impl Protocol {
                 None => {
                     return Err(Error::InvalidInput(format!(
                         "unknown protocol '{name}' (expected expi-cs, expi-ct, chi3d-ct, \
-                         sbu-interformer or sbu-fold1 … sbu-fold5)"
+                         sbu-interformer, sbu-fold1 … sbu-fold5, takes-ct or takes-split)"
                     )))
                 }
             },
@@ -171,6 +244,8 @@ impl std::fmt::Display for Protocol {
             Protocol::Chi3dCrossTrial => f.write_str("chi3d-ct"),
             Protocol::SbuInterformer => f.write_str("sbu-interformer"),
             Protocol::SbuFold(k) => write!(f, "sbu-fold{k}"),
+            Protocol::TakesCrossTrial => f.write_str("takes-ct"),
+            Protocol::TakesSplit => f.write_str("takes-split"),
         }
     }
 }
@@ -208,7 +283,7 @@ fn chi3d_subjects_dir(root: &Path) -> PathBuf {
 }
 
 /// Recognises a dataset folder by its structure: `acroN/` (ExPI), `[train/]sXX/joints3d_25/`
-/// (CHI3D) or `sXXsYY/` (SBU).
+/// (CHI3D), `sXXsYY/` (SBU), or else any `*.json` file at any depth (a takes folder).
 pub fn detect_dataset(root: &Path) -> Option<Dataset> {
     let entries = dir_entries(root).ok()?;
     if entries.iter().any(|(n, p)| is_couple(n) && p.is_dir()) {
@@ -220,14 +295,90 @@ pub fn detect_dataset(root: &Path) -> Option<Dataset> {
     {
         return Some(Dataset::Sbu);
     }
-    let subjects = dir_entries(&chi3d_subjects_dir(root)).ok()?;
-    if subjects
-        .iter()
-        .any(|(n, p)| is_subject(n) && p.join("joints3d_25").is_dir())
-    {
-        return Some(Dataset::Chi3d);
+    if let Ok(subjects) = dir_entries(&chi3d_subjects_dir(root)) {
+        if subjects
+            .iter()
+            .any(|(n, p)| is_subject(n) && p.join("joints3d_25").is_dir())
+        {
+            return Some(Dataset::Chi3d);
+        }
     }
-    None
+    match take_files(root) {
+        Ok(files) if !files.is_empty() => Some(Dataset::Takes),
+        _ => None,
+    }
+}
+
+fn not_a_dataset_folder(root: &Path) -> Error {
+    Error::InvalidInput(format!(
+        "{} is not a dataset folder (expected acroN/ for ExPI, [train/]sXX/joints3d_25/ for \
+         CHI3D, sXXsYY/ for SBU, or interchange .json takes)",
+        root.display()
+    ))
+}
+
+/// The `*.json` files under `root` at any depth, sorted, hidden entries skipped.
+fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut pending = vec![root.to_path_buf()];
+    while let Some(dir) = pending.pop() {
+        for (name, path) in dir_entries(&dir)? {
+            if name.starts_with('.') {
+                continue;
+            }
+            if path.is_dir() {
+                pending.push(path);
+            } else if name.ends_with(".json") {
+                out.push(path);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The takes of a takes folder: id = the path under `root` without `.json`, group = its
+/// first folder (`.` at the top), class from the file, trial = its rank among the takes of
+/// its group and class (by id, from 1). Every file is read, so a bad one fails here.
+fn enumerate_takes(root: &Path) -> Result<Vec<SequenceRef>> {
+    let mut out = Vec::new();
+    for path in take_files(root)? {
+        let relative = path.strip_prefix(root).unwrap_or(&path);
+        let parts: Vec<String> = relative
+            .components()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
+        let id = parts.join("/");
+        let id = id.strip_suffix(".json").unwrap_or(&id).to_string();
+        let group = if parts.len() > 1 {
+            parts[0].clone()
+        } else {
+            ".".to_string()
+        };
+        let take = interchange::read(&path)?;
+        if take.action.trim().is_empty() {
+            return Err(Error::InvalidInput(format!(
+                "{}: the take has no class: set its \"action\" (topoformer convert --action                  LABEL)",
+                path.display()
+            )));
+        }
+        out.push(SequenceRef {
+            id,
+            path,
+            dataset: Dataset::Takes,
+            group,
+            action: take.action,
+            trial: 0,
+        });
+    }
+    out.sort_by(|a, b| a.id.cmp(&b.id));
+    let mut seen: BTreeMap<(String, String), u32> = BTreeMap::new();
+    for r in &mut out {
+        let n = seen.entry((r.group.clone(), r.action.clone())).or_insert(0);
+        *n += 1;
+        r.trial = *n;
+    }
+    Ok(out)
 }
 
 /// Lists the sequences of a dataset folder, sorted by id.
@@ -337,6 +488,7 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                 }
             }
         }
+        Dataset::Takes => out = enumerate_takes(root)?,
     }
     if out.is_empty() {
         return Err(Error::InvalidInput(format!(
@@ -367,6 +519,7 @@ fn load(
             let actor = annotations.and_then(|a| a.get(&r.id)).and_then(|a| a.actor);
             sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
         }
+        Dataset::Takes => interchange::read(&r.path)?,
     };
     Ok(Sequence {
         id: r.id.clone(),
@@ -399,7 +552,42 @@ pub fn load_all(root: &Path, dataset: Dataset) -> Result<Vec<Sequence>> {
     } else {
         None
     };
-    refs.iter().map(|r| load(r, ann.as_ref())).collect()
+    let all = refs
+        .iter()
+        .map(|r| load(r, ann.as_ref()))
+        .collect::<Result<Vec<_>>>()?;
+    check_takes_agree(root, dataset, &all)?;
+    Ok(all)
+}
+
+/// A takes folder's files must share one layout and frame rate: one model is trained on
+/// them, and its windows and horizons are counted in frames.
+fn check_takes_agree<'a>(
+    root: &Path,
+    dataset: Dataset,
+    sequences: impl IntoIterator<Item = &'a Sequence>,
+) -> Result<()> {
+    if dataset != Dataset::Takes {
+        return Ok(());
+    }
+    let mut sequences = sequences.into_iter();
+    let Some(first) = sequences.next() else {
+        return Ok(());
+    };
+    let (layout, fps) = (first.interaction.layout, first.interaction.fps);
+    for s in sequences {
+        let (l, f) = (s.interaction.layout, s.interaction.fps);
+        if l != layout || f != fps {
+            return Err(Error::InvalidInput(format!(
+                "{}: take '{}' is {l} at {f} fps but take '{}' is {layout} at {fps} fps; the \
+                 takes of one folder must share layout and frame rate",
+                root.display(),
+                s.id,
+                first.id
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// ExPI's common action split: (couple, action, trials) for train, then for test.
@@ -556,7 +744,80 @@ pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, 
             }
             Ok((train, test))
         }
+        Protocol::TakesCrossTrial => {
+            let (train, test) = cross_trial(&refs);
+            Ok((cloned(train), cloned(test)))
+        }
+        Protocol::TakesSplit => takes_split(root, &refs),
     }
+}
+
+/// The train and test takes of a takes folder as its `split.csv` assigns them: a header
+/// `take,split`, then one line per take: its id (the path under the folder, without
+/// `.json`) and `train` or `test`. Takes it does not list are left out; listing a take the
+/// folder does not have, twice, or with another split is an error naming the line.
+fn takes_split(root: &Path, refs: &[SequenceRef]) -> Result<(Vec<SequenceRef>, Vec<SequenceRef>)> {
+    let path = root.join(TAKES_SPLIT_FILE);
+    if !path.is_file() {
+        return Err(Error::InvalidInput(format!(
+            "{} is missing; the takes-split protocol needs it (a header 'take,split', then \
+             one 'take-id,train|test' line per take; or use --protocol takes-ct)",
+            path.display()
+        )));
+    }
+    let text = read_text(&path)?;
+    let bad =
+        |line: usize, why: String| Error::InvalidInput(format!("{}:{line}: {why}", path.display()));
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
+    match lines.next() {
+        Some((_, "take,split")) => {}
+        Some((n, header)) => {
+            return Err(bad(
+                n,
+                format!("expected the header 'take,split', got '{header}'"),
+            ))
+        }
+        None => return Err(bad(1, "empty file".into())),
+    }
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    let mut listed = BTreeMap::new();
+    for (n, line) in lines {
+        if line.is_empty() {
+            continue;
+        }
+        let Some((take, split)) = line.split_once(',') else {
+            return Err(bad(n, format!("expected 'take,split', got '{line}'")));
+        };
+        let take = take.trim().trim_end_matches(".json");
+        let Some(r) = refs.iter().find(|r| r.id == take) else {
+            return Err(bad(n, format!("no take '{take}' in {}", root.display())));
+        };
+        if let Some(first) = listed.insert(take.to_string(), n) {
+            return Err(bad(
+                n,
+                format!("take '{take}' is listed again (first on line {first})"),
+            ));
+        }
+        match split.trim() {
+            "train" => train.push(r.clone()),
+            "test" => test.push(r.clone()),
+            other => {
+                return Err(bad(
+                    n,
+                    format!("split must be 'train' or 'test', got '{other}'"),
+                ))
+            }
+        }
+    }
+    if train.is_empty() || test.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "{}: the split needs takes in both parts ({} train, {} test)",
+            path.display(),
+            train.len(),
+            test.len()
+        )));
+    }
+    Ok((train, test))
 }
 
 /// Loads a protocol's train and test sequences from a dataset folder (raw: native frame
@@ -577,6 +838,7 @@ pub fn load_split(root: impl AsRef<Path>, protocol: Protocol) -> Result<Split> {
         .iter()
         .map(|r| load(r, ann.as_ref()))
         .collect::<Result<Vec<_>>>()?;
+    check_takes_agree(root, protocol.dataset(), train.iter().chain(&test))?;
     Ok(Split { train, test })
 }
 
@@ -599,7 +861,7 @@ impl LoadOptions {
                 fps: Some(25.0),
                 height_m: Some(1.70),
             },
-            Dataset::Expi | Dataset::Sbu => LoadOptions::default(),
+            Dataset::Expi | Dataset::Sbu | Dataset::Takes => LoadOptions::default(),
         }
     }
 
@@ -714,13 +976,7 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let path = path.as_ref();
     let (dataset, format, interactions): (Option<Dataset>, Option<Format>, Vec<Interaction>) =
         if path.is_dir() {
-            let dataset = detect_dataset(path).ok_or_else(|| {
-                Error::InvalidInput(format!(
-                    "{} is not a dataset folder (expected acroN/ for ExPI, [train/]sXX/joints3d_25/ \
-                     for CHI3D or sXXsYY/ for SBU)",
-                    path.display()
-                ))
-            })?;
+            let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
             let all = load_all(path, dataset)?;
             (
                 Some(dataset),
