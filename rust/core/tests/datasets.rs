@@ -1473,3 +1473,34 @@ fn takes_folder_refuses_takes_without_a_class_or_at_another_frame_rate() {
     );
     assert!(datasets::describe(dir.path()).is_err());
 }
+
+/// The real SBU split written out as a takes folder — every sequence as an interchange
+/// file under its own id, and InterFormer's split as `split.csv` — loads back as the very
+/// same sequences: your own data goes through the path the shipped model was trained on.
+#[test]
+fn sbu_as_a_takes_folder_loads_as_the_sbu_protocol() {
+    let Some(root) = sbu_root() else { return };
+    let sbu_split = datasets::load_split(&root, Protocol::SbuInterformer).unwrap();
+    let dir = TempDir::new("sbu-takes");
+    let mut csv = String::from("take,split\n");
+    for (part, sequences) in [("train", &sbu_split.train), ("test", &sbu_split.test)] {
+        for s in sequences.iter() {
+            let path = dir.path().join(format!("{}.json", s.id));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            interchange::write(&path, &s.interaction).unwrap();
+            csv.push_str(&format!("{},{part}\n", s.id));
+        }
+    }
+    dir.write("split.csv", &csv);
+    assert_eq!(
+        Protocol::default_for(dir.path()).unwrap(),
+        Protocol::TakesSplit
+    );
+    let takes_split = datasets::load_split(dir.path(), Protocol::TakesSplit).unwrap();
+    assert_eq!(takes_split, sbu_split);
+    let all: Vec<_> = takes_split.train.iter().chain(&takes_split.test).collect();
+    assert_eq!(
+        datasets::labels_of(Dataset::Takes, all),
+        datasets::labels(Dataset::Sbu)
+    );
+}

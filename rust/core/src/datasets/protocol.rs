@@ -282,16 +282,24 @@ fn chi3d_subjects_dir(root: &Path) -> PathBuf {
     }
 }
 
-/// Recognises a dataset folder by its structure: `acroN/` (ExPI), `[train/]sXX/joints3d_25/`
-/// (CHI3D), `sXXsYY/` (SBU), or else any `*.json` file at any depth (a takes folder).
+/// Recognises a dataset folder by its structure: `acroN/<take>/mocap_cleaned.tsv` (ExPI),
+/// `[train/]sXX/joints3d_25/` (CHI3D), `sXXsYY/<class>/<take>/skeleton_pos.txt` (SBU), or
+/// else any `*.json` file at any depth (a takes folder, whose names may borrow a dataset's).
 pub fn detect_dataset(root: &Path) -> Option<Dataset> {
     let entries = dir_entries(root).ok()?;
-    if entries.iter().any(|(n, p)| is_couple(n) && p.is_dir()) {
+    if entries.iter().any(|(n, p)| {
+        is_couple(n)
+            && dir_entries(p).is_ok_and(|takes| {
+                takes
+                    .iter()
+                    .any(|(_, take_dir)| take_dir.join(expi::FILE_NAME).is_file())
+            })
+    }) {
         return Some(Dataset::Expi);
     }
     if entries
         .iter()
-        .any(|(n, p)| sbu::is_pair_name(n) && p.is_dir())
+        .any(|(n, p)| sbu::is_pair_name(n) && holds_sbu_takes(p))
     {
         return Some(Dataset::Sbu);
     }
@@ -315,6 +323,21 @@ fn not_a_dataset_folder(root: &Path) -> Error {
          CHI3D, sXXsYY/ for SBU, or interchange .json takes)",
         root.display()
     ))
+}
+
+/// Whether `pair_dir` holds `<class>/<take>/skeleton_pos.txt` (SBU's own files, not a
+/// takes folder that borrowed its names).
+fn holds_sbu_takes(pair_dir: &Path) -> bool {
+    let Ok(classes) = dir_entries(pair_dir) else {
+        return false;
+    };
+    classes.iter().any(|(_, class_dir)| {
+        dir_entries(class_dir).is_ok_and(|takes| {
+            takes
+                .iter()
+                .any(|(_, take_dir)| take_dir.join(sbu::FILE_NAME).is_file())
+        })
+    })
 }
 
 /// The `*.json` files under `root` at any depth, sorted, hidden entries skipped.
