@@ -25,6 +25,29 @@ fn sample_file(dir: &Path) -> PathBuf {
     path
 }
 
+/// `train` on `data` with the default recipe cut to a tiny network, quietly.
+fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
+    let checkpoint = checkpoint.to_str().unwrap();
+    let mut args = vec![
+        "train",
+        "--data",
+        data,
+        "--output",
+        checkpoint,
+        "--d-model",
+        "32",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    topoformer(&args)
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -184,26 +207,7 @@ fn train_with_the_default_recipe_then_eval_on_sbu() {
     let dir = scratch("train-eval");
     let checkpoint = dir.join("tiny.safetensors");
     let sbu = sbu.to_str().unwrap();
-    let out = topoformer(&[
-        "train",
-        "--data",
-        sbu,
-        "--output",
-        checkpoint.to_str().unwrap(),
-        "--d-model",
-        "32",
-        "--blocks",
-        "1",
-        "--decoder-layers",
-        "1",
-        "--d-ff",
-        "64",
-        "--epochs",
-        "1",
-        "--max-steps",
-        "3",
-        "--quiet",
-    ]);
+    let out = train_tiny(sbu, &checkpoint, &["--epochs", "1", "--max-steps", "3"]);
     assert!(out.status.success(), "train failed: {}", stderr(&out));
     let json = dir.join("eval.json");
     let out = topoformer(&[
@@ -328,26 +332,11 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
 
     let checkpoint = dir.join("mine.safetensors");
     let takes_arg = takes.to_str().unwrap();
-    let out = topoformer(&[
-        "train",
-        "--data",
+    let out = train_tiny(
         takes_arg,
-        "--output",
-        checkpoint.to_str().unwrap(),
-        "--d-model",
-        "32",
-        "--blocks",
-        "1",
-        "--decoder-layers",
-        "1",
-        "--d-ff",
-        "64",
-        "--max-steps",
-        "2",
-        "--val-fraction",
-        "0",
-        "--quiet",
-    ]);
+        &checkpoint,
+        &["--max-steps", "2", "--val-fraction", "0"],
+    );
     assert!(out.status.success(), "train: {}", stderr(&out));
     let out = topoformer(&["info", checkpoint.to_str().unwrap(), "--json"]);
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -355,16 +344,16 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
     // No --protocol: the folder's own, the cross-trial rule (it has no split.csv).
     assert_eq!(meta["data"]["protocol"], "takes_cross_trial");
 
+    let eval = |extra: &[&str]| {
+        let checkpoint = checkpoint.to_str().unwrap();
+        let mut args = vec!["eval", "--data", takes_arg, "--protocol", "takes-ct"];
+        args.extend_from_slice(&["-c", checkpoint]);
+        args.extend_from_slice(extra);
+        topoformer(&args)
+    };
     let json = dir.join("eval.json");
     let markdown = dir.join("eval.md");
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        takes_arg,
-        "--protocol",
-        "takes-ct",
-        "-c",
-        checkpoint.to_str().unwrap(),
+    let out = eval(&[
         "--json",
         json.to_str().unwrap(),
         "--markdown",
@@ -397,15 +386,7 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
         fast.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "convert --fps: {}", stderr(&out));
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        takes_arg,
-        "--protocol",
-        "takes-ct",
-        "-c",
-        checkpoint.to_str().unwrap(),
-    ]);
+    let out = eval(&[]);
     assert!(!out.status.success());
     assert!(
         stderr(&out).contains("pairA/fast' is kinect15 at 30 fps"),
