@@ -18,7 +18,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Describe a motion file or a dataset folder: layout, persons, frames, fps, actions.
+    /// Describe a motion file, a dataset folder (layout, frames, fps, actions, protocols) or a
+    /// checkpoint.
     Info(commands::info::Args),
     /// Convert any supported file to the project's interchange format.
     Convert(commands::convert::Args),

@@ -799,6 +799,16 @@ fn sbu_real_data_protocols() {
         }
     }
     assert_eq!(tested.len(), 261);
+    // `info` lists them, the InterFormer split (the default) first.
+    let d = datasets::describe(&root).unwrap();
+    let splits: Vec<_> = d
+        .protocols
+        .iter()
+        .map(|p| (p.protocol, p.train, p.test))
+        .collect();
+    assert_eq!(splits.len(), 6);
+    assert_eq!(splits[0], (Protocol::SbuInterformer, 195, 30));
+    assert!(d.protocols.iter().all(|p| p.error.is_none()));
     // Annotated actors lead: s01s02/01/001 has actor 2.
     let (i, rule) = sbu::read_with_actor(
         &root.join("s01s02/01/001/skeleton_pos.txt"),
@@ -1393,6 +1403,17 @@ fn takes_folder_is_enumerated_and_split_seven_to_three_per_class() {
     let d = datasets::describe(dir.path()).unwrap();
     assert_eq!((d.dataset, d.sequences), (Some(Dataset::Takes), 13));
     assert_eq!(d.actions.get("shove"), Some(&6));
+    // Its protocols: the cross-trial rule (the default), not takes-split (no split.csv).
+    let splits: Vec<_> = d
+        .protocols
+        .iter()
+        .map(|p| (p.protocol, p.train, p.test, p.error.clone()))
+        .collect();
+    assert_eq!(splits, [(Protocol::TakesCrossTrial, 9, 4, None)]);
+    assert!(
+        d.to_string().contains("takes-ct         9 train, 4 test"),
+        "{d}"
+    );
 }
 
 #[test]
@@ -1419,6 +1440,20 @@ fn takes_split_file_assigns_the_takes_and_names_bad_lines() {
     assert_eq!(ids(&split.train), ["pairA/hello 1", "pairA/push 1"]);
     assert_eq!(ids(&split.test), ["extra"]);
 
+    let d = datasets::describe(dir.path()).unwrap();
+    let splits: Vec<_> = d
+        .protocols
+        .iter()
+        .map(|p| (p.protocol, p.train, p.test))
+        .collect();
+    assert_eq!(
+        splits,
+        [
+            (Protocol::TakesSplit, 2, 1),
+            (Protocol::TakesCrossTrial, 9, 4)
+        ]
+    );
+
     let e = err("id,part\n");
     assert!(
         e.contains("split.csv:1: expected the header 'take,split'"),
@@ -1441,6 +1476,11 @@ fn takes_split_file_assigns_the_takes_and_names_bad_lines() {
         e.contains("needs takes in both parts (1 train, 0 test)"),
         "{e}"
     );
+    // `info` says why the default cannot split, rather than leaving it out.
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.protocols[0].protocol, Protocol::TakesSplit);
+    let why = d.protocols[0].error.clone().unwrap_or_default();
+    assert!(why.contains("needs takes in both parts"), "{why}");
 }
 
 #[test]

@@ -7,7 +7,8 @@ use topoformer_core::datasets;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A motion file, a dataset folder (ExPI, CHI3D, SBU Kinect) or a checkpoint (.safetensors).
+    /// A motion file, a dataset folder (ExPI, CHI3D, SBU Kinect, a folder of your own takes;
+    /// with how each protocol splits it) or a checkpoint (.safetensors).
     pub path: PathBuf,
     /// Print JSON instead of the human-readable summary.
     #[arg(long)]

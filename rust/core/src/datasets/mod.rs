@@ -31,7 +31,7 @@ use crate::interaction::Interaction;
 
 pub use protocol::{
     describe, detect_dataset, enumerate, labels, labels_of, load_all, load_split, load_split_with,
-    Dataset, Description, LoadOptions, Protocol, Sequence, SequenceRef, Split,
+    Dataset, Description, LoadOptions, Protocol, ProtocolSummary, Sequence, SequenceRef, Split,
 };
 
 /// A file format the readers understand.

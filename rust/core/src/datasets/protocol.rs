@@ -949,6 +949,20 @@ pub struct Description {
     pub fps: f32,
     /// Sequences per action label (empty label = unknown).
     pub actions: BTreeMap<String, usize>,
+    /// For a dataset folder, the protocols that apply to it, the default (what `train` and
+    /// `eval` use unnamed) first: what each trains and tests on.
+    pub protocols: Vec<ProtocolSummary>,
+}
+
+/// How a protocol splits a dataset folder.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProtocolSummary {
+    pub protocol: Protocol,
+    pub name: String,
+    pub train: usize,
+    pub test: usize,
+    /// Why the protocol cannot split this folder (then `train` = `test` = 0).
+    pub error: Option<String>,
 }
 
 impl std::fmt::Display for Description {
@@ -990,8 +1004,52 @@ impl std::fmt::Display for Description {
                 }
             })
             .collect();
-        write!(f, "actions:   {}", actions.join(", "))
+        write!(f, "actions:   {}", actions.join(", "))?;
+        for (k, p) in self.protocols.iter().enumerate() {
+            let split = match &p.error {
+                Some(why) => format!("cannot split: {why}"),
+                None => format!("{} train, {} test", p.train, p.test),
+            };
+            write!(
+                f,
+                "\n{:<11}{:<16} {split} ({}){}",
+                if k == 0 { "protocols:" } else { "" },
+                p.protocol.to_string(),
+                p.name,
+                if k == 0 { ", the default" } else { "" }
+            )?;
+        }
+        Ok(())
     }
+}
+
+/// The protocols of `dataset` and how they split the folder at `root` (the default first);
+/// a protocol that cannot split it says why, except `takes-split` in a folder without a
+/// `split.csv`, which does not apply there.
+fn protocol_summaries(root: &Path, dataset: Dataset) -> Result<Vec<ProtocolSummary>> {
+    let default = Protocol::default_for(root)?;
+    let mut protocols: Vec<Protocol> = Protocol::all()
+        .into_iter()
+        .filter(|p| p.dataset() == dataset && *p != default)
+        .collect();
+    protocols.insert(0, default);
+    protocols.retain(|p| *p != Protocol::TakesSplit || root.join(TAKES_SPLIT_FILE).is_file());
+    Ok(protocols
+        .into_iter()
+        .map(|protocol| {
+            let (train, test, error) = match split_refs(root, protocol) {
+                Ok((train, test)) => (train.len(), test.len(), None),
+                Err(e) => (0, 0, Some(e.to_string())),
+            };
+            ProtocolSummary {
+                protocol,
+                name: protocol.title(),
+                train,
+                test,
+                error,
+            }
+        })
+        .collect())
 }
 
 /// Summarises a dataset folder (every sequence is loaded, so errors surface) or one file.
@@ -1029,5 +1087,9 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         max_frames: lengths.iter().copied().max().unwrap_or(0),
         fps: first.fps,
         actions,
+        protocols: match dataset {
+            Some(dataset) => protocol_summaries(path, dataset)?,
+            None => Vec::new(),
+        },
     })
 }
