@@ -1494,7 +1494,10 @@ fn takes_folder_refuses_takes_without_a_class_or_at_another_frame_rate() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("unlabelled.json") && e.contains("has no class"),
+        e.ends_with(
+            "unlabelled.json: the take has no class: set its \"action\" (topoformer convert \
+             --action LABEL)"
+        ),
         "{e}"
     );
     std::fs::remove_file(&path).unwrap();

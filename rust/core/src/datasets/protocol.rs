@@ -318,6 +318,14 @@ pub fn detect_dataset(root: &Path) -> Option<Dataset> {
 }
 
 fn not_a_dataset_folder(root: &Path) -> Error {
+    if !root.is_dir() {
+        let what = if root.exists() {
+            "is not a folder"
+        } else {
+            "does not exist"
+        };
+        return Error::InvalidInput(format!("{} {what}", root.display()));
+    }
     Error::InvalidInput(format!(
         "{} is not a dataset folder (expected acroN/ for ExPI, [train/]sXX/joints3d_25/ for \
          CHI3D, sXXsYY/ for SBU, or interchange .json takes)",
@@ -381,7 +389,7 @@ fn enumerate_takes(root: &Path) -> Result<Vec<SequenceRef>> {
         let take = interchange::read(&path)?;
         if take.action.trim().is_empty() {
             return Err(Error::InvalidInput(format!(
-                "{}: the take has no class: set its \"action\" (topoformer convert --action                  LABEL)",
+                "{}: the take has no class: set its \"action\" (topoformer convert --action LABEL)",
                 path.display()
             )));
         }
