@@ -1336,6 +1336,10 @@ fn describe_one_file() {
     empty.write("notes.txt", "no takes here");
     let err = datasets::describe(empty.path()).unwrap_err();
     assert!(err.to_string().contains("not a dataset folder"), "{err}");
+    let err = Protocol::default_for(empty.path()).unwrap_err();
+    assert!(err.to_string().contains("not a dataset folder"), "{err}");
+    let err = Protocol::default_for(&empty.path().join("gone")).unwrap_err();
+    assert!(err.to_string().ends_with("gone does not exist"), "{err}");
 }
 
 /// A takes folder: two groups × two classes × three takes of the synthetic handshake, in
@@ -1430,12 +1434,21 @@ fn takes_split_file_assigns_the_takes_and_names_bad_lines() {
         missing.to_string().contains("split.csv is missing"),
         "{missing}"
     );
+    // Unnamed, a takes folder's protocol is its split.csv's where it has one.
+    assert_eq!(
+        Protocol::default_for(dir.path()).unwrap(),
+        Protocol::TakesCrossTrial
+    );
 
     dir.write(
         "split.csv",
         "take,split\npairA/hello 1,train\npairA/push 1.json,train\n\nextra,test\n",
     );
     let split = datasets::load_split(dir.path(), Protocol::TakesSplit).unwrap();
+    assert_eq!(
+        Protocol::default_for(dir.path()).unwrap(),
+        Protocol::TakesSplit
+    );
     let ids = |v: &[datasets::Sequence]| v.iter().map(|s| s.id.clone()).collect::<Vec<_>>();
     assert_eq!(ids(&split.train), ["pairA/hello 1", "pairA/push 1"]);
     assert_eq!(ids(&split.test), ["extra"]);
