@@ -311,8 +311,8 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
     let sample = sample_file(&dir);
     for group in ["pairA", "pairB"] {
         for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            // The group's folder does not exist yet: convert creates it.
             let out_path = takes.join(format!("{group}/{class}-{n}.json"));
-            std::fs::create_dir_all(out_path.parent().unwrap()).unwrap();
             let out = topoformer(&[
                 "convert",
                 sample.to_str().unwrap(),

@@ -11,6 +11,7 @@
 pub mod datasets;
 pub mod error;
 pub mod features;
+pub mod files;
 pub mod gli;
 pub mod interaction;
 pub mod metrics;

@@ -16,7 +16,6 @@
 //! 4-byte aligned. The format decisions are in `docs/gltf.md`.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::Path;
 
 use glam::{Mat4, Vec3};
@@ -725,32 +724,9 @@ pub fn write_glb(
     write_atomic(path, &bytes)
 }
 
-/// Writes `bytes` to `path` through a temporary sibling file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| Error::InvalidInput(format!("{}: not a file path", path.display())))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        file_name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
-    }
-    Ok(())
-}
+/// Writes `bytes` to `path` through a temporary sibling file and a rename (the core's one
+/// writer, which also creates missing parent folders).
+pub use topoformer_core::files::write_atomic;
 
 #[cfg(test)]
 mod tests {
@@ -874,15 +850,19 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
             .collect();
         assert!(leftovers.is_empty());
+        // A missing folder is created; a folder that is a file is an error naming it.
+        let nested = dir.join("missing/x.glb");
+        write_glb(&nested, &it, None, &ExportOptions::default()).unwrap();
+        assert!(nested.is_file());
         let err = write_glb(
-            &dir.join("missing/x.glb"),
+            &dir.join("a.glb/x.glb"),
             &it,
             None,
             &ExportOptions::default(),
         )
         .unwrap_err()
         .to_string();
-        assert!(err.contains("missing"), "{err}");
+        assert!(err.contains("a.glb"), "{err}");
         let bad = ndarray::Array3::from_elem((2, 6, 6), false);
         assert!(glb_bytes(&it, Some(bad.view()), &ExportOptions::default()).is_err());
         std::fs::remove_dir_all(&dir).unwrap();

@@ -25,6 +25,7 @@ pub enum FormatArg {
 
 /// Runs `write` against standard output, or against a temporary file next to `path` that is
 /// renamed into place only when everything was written: a failure never leaves half a file.
+/// Missing parent folders are created, as the library's writers do.
 pub fn write_output(
     path: Option<&Path>,
     write: impl FnOnce(&mut dyn Write) -> Result<()>,
@@ -36,6 +37,9 @@ pub fn write_output(
         out.flush()?;
         return Ok(());
     };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let tmp = temp_path(path);
     let result = (|| {
         let file = fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;

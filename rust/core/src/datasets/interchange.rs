@@ -17,7 +17,8 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::LayoutId;
 
-use super::{parse_json, read_text, write_atomic};
+use super::{parse_json, read_text};
+use crate::files::write_atomic;
 
 /// The value of the `format` key.
 pub const FORMAT_NAME: &str = "topoformer-interaction";
