@@ -577,7 +577,11 @@ fn sbu_annotations(
 
 /// Loads every sequence of a dataset folder (sorted by id).
 pub fn load_all(root: &Path, dataset: Dataset) -> Result<Vec<Sequence>> {
-    let refs = enumerate(root, dataset)?;
+    load_enumerated(root, dataset, &enumerate(root, dataset)?)
+}
+
+/// Loads the sequences `refs` of the folder `root`.
+fn load_enumerated(root: &Path, dataset: Dataset, refs: &[SequenceRef]) -> Result<Vec<Sequence>> {
     let ann = if dataset == Dataset::Sbu {
         sbu_annotations(root, false)?
     } else {
@@ -668,8 +672,15 @@ pub fn cross_trial(refs: &[SequenceRef]) -> (Vec<&SequenceRef>, Vec<&SequenceRef
 
 /// The sequence refs of a protocol's train and test parts (nothing loaded yet).
 pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, Vec<SequenceRef>)> {
-    let dataset = protocol.dataset();
-    let refs = enumerate(root, dataset)?;
+    split_enumerated(root, protocol, &enumerate(root, protocol.dataset())?)
+}
+
+/// [`split_refs`] of the folder's sequences `refs`, already enumerated.
+fn split_enumerated(
+    root: &Path,
+    protocol: Protocol,
+    refs: &[SequenceRef],
+) -> Result<(Vec<SequenceRef>, Vec<SequenceRef>)> {
     let cloned = |v: Vec<&SequenceRef>| v.into_iter().cloned().collect::<Vec<_>>();
     match protocol {
         Protocol::ExpiCrossSubject => {
@@ -726,13 +737,13 @@ pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, 
             Ok((cloned(train), cloned(test)))
         }
         Protocol::Chi3dCrossTrial => {
-            let (train, test) = cross_trial(&refs);
+            let (train, test) = cross_trial(refs);
             Ok((cloned(train), cloned(test)))
         }
         Protocol::SbuInterformer => {
             let ann = sbu_annotations(root, true)?.unwrap_or_default();
             let (mut train, mut test) = (Vec::new(), Vec::new());
-            for r in &refs {
+            for r in refs {
                 match ann.get(&r.id).and_then(|a| a.split) {
                     Some(sbu::InterformerSplit::Train) => train.push(r.clone()),
                     Some(sbu::InterformerSplit::Test) => test.push(r.clone()),
@@ -759,7 +770,7 @@ pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, 
             }
             let fold = sbu::FOLDS[usize::from(k - 1)];
             let (mut train, mut test) = (Vec::new(), Vec::new());
-            for r in &refs {
+            for r in refs {
                 if !sbu::FOLDS.iter().any(|f| f.contains(&r.group.as_str())) {
                     return Err(Error::InvalidInput(format!(
                         "{}: subject pair {} is in none of the 5 SBU folds",
@@ -776,10 +787,10 @@ pub fn split_refs(root: &Path, protocol: Protocol) -> Result<(Vec<SequenceRef>, 
             Ok((train, test))
         }
         Protocol::TakesCrossTrial => {
-            let (train, test) = cross_trial(&refs);
+            let (train, test) = cross_trial(refs);
             Ok((cloned(train), cloned(test)))
         }
-        Protocol::TakesSplit => takes_split(root, &refs),
+        Protocol::TakesSplit => takes_split(root, refs),
     }
 }
 
@@ -1034,7 +1045,11 @@ impl std::fmt::Display for Description {
 /// The protocols of `dataset` and how they split the folder at `root` (the default first);
 /// a protocol that cannot split it says why, except `takes-split` in a folder without a
 /// `split.csv`, which does not apply there.
-fn protocol_summaries(root: &Path, dataset: Dataset) -> Result<Vec<ProtocolSummary>> {
+fn protocol_summaries(
+    root: &Path,
+    dataset: Dataset,
+    refs: &[SequenceRef],
+) -> Result<Vec<ProtocolSummary>> {
     let default = Protocol::default_for(root)?;
     let mut protocols: Vec<Protocol> = Protocol::all()
         .into_iter()
@@ -1045,7 +1060,7 @@ fn protocol_summaries(root: &Path, dataset: Dataset) -> Result<Vec<ProtocolSumma
     Ok(protocols
         .into_iter()
         .map(|protocol| {
-            let (train, test, error) = match split_refs(root, protocol) {
+            let (train, test, error) = match split_enumerated(root, protocol, refs) {
                 Ok((train, test)) => (train.len(), test.len(), None),
                 Err(e) => (0, 0, Some(e.to_string())),
             };
@@ -1063,19 +1078,26 @@ fn protocol_summaries(root: &Path, dataset: Dataset) -> Result<Vec<ProtocolSumma
 /// Summarises a dataset folder (every sequence is loaded, so errors surface) or one file.
 pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let path = path.as_ref();
-    let (dataset, format, interactions): (Option<Dataset>, Option<Format>, Vec<Interaction>) =
-        if path.is_dir() {
-            let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
-            let all = load_all(path, dataset)?;
-            (
-                Some(dataset),
-                None,
-                all.into_iter().map(|s| s.interaction).collect(),
-            )
-        } else {
-            let format = Format::detect(path)?;
-            (None, Some(format), vec![read(path, Some(format))?])
-        };
+    // A folder is enumerated once: its loads and its protocols' splits share the list.
+    let (dataset, format, interactions, protocols) = if path.is_dir() {
+        let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
+        let refs = enumerate(path, dataset)?;
+        let all = load_enumerated(path, dataset, &refs)?;
+        (
+            Some(dataset),
+            None,
+            all.into_iter().map(|s| s.interaction).collect::<Vec<_>>(),
+            protocol_summaries(path, dataset, &refs)?,
+        )
+    } else {
+        let format = Format::detect(path)?;
+        (
+            None,
+            Some(format),
+            vec![read(path, Some(format))?],
+            Vec::new(),
+        )
+    };
     let first = &interactions[0];
     let mut actions = BTreeMap::new();
     for i in &interactions {
@@ -1095,9 +1117,6 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         max_frames: lengths.iter().copied().max().unwrap_or(0),
         fps: first.fps,
         actions,
-        protocols: match dataset {
-            Some(dataset) => protocol_summaries(path, dataset)?,
-            None => Vec::new(),
-        },
+        protocols,
     })
 }
