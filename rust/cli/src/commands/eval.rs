@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use ndarray::Array3;
-use topoformer_core::datasets::{Protocol, Sequence};
+use topoformer_core::datasets::Sequence;
 use topoformer_model::checkpoint::{self, Precision};
 use topoformer_model::data::load_protocol;
 use topoformer_model::evaluate::{
@@ -15,19 +15,15 @@ use topoformer_model::evaluate::{
 };
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
-use super::write_output;
+use super::{write_output, ProtocolArg};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Dataset folder.
     #[arg(long)]
     pub data: PathBuf,
-    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct; for a
-    /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
-    /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
-    /// takes-split where a split.csv is, else takes-ct.
-    #[arg(long)]
-    pub protocol: Option<String>,
+    #[command(flatten)]
+    pub protocol: ProtocolArg,
     /// A checkpoint to evaluate, optionally named: `NAME=PATH`. Repeatable.
     #[arg(long = "checkpoint", short = 'c')]
     pub checkpoints: Vec<String>,
@@ -63,10 +59,7 @@ pub struct Args {
 type ModeResults = Vec<(Decoding, MethodResult)>;
 
 pub fn run(args: Args) -> Result<()> {
-    let protocol = match &args.protocol {
-        Some(name) => Protocol::parse(name)?,
-        None => Protocol::default_for(&args.data)?,
-    };
+    let protocol = args.protocol.resolve(&args.data)?;
     let modes: Vec<Decoding> = match args.decoding.as_str() {
         "both" => vec![Decoding::Parallel, Decoding::Autoregressive],
         other => {

@@ -15,6 +15,29 @@ use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use topoformer_core::datasets::Protocol;
+
+/// `--protocol`, as `train` and `eval` take it.
+#[derive(clap::Args)]
+pub struct ProtocolArg {
+    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct; for a
+    /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
+    /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
+    /// takes-split where a split.csv is, else takes-ct.
+    #[arg(long = "protocol", value_name = "PROTOCOL")]
+    pub name: Option<String>,
+}
+
+impl ProtocolArg {
+    /// The named protocol, or the one of the dataset folder `data`.
+    #[cfg_attr(not(feature = "model"), allow(dead_code))]
+    pub fn resolve(&self, data: &Path) -> Result<Protocol> {
+        Ok(match &self.name {
+            Some(name) => Protocol::parse(name)?,
+            None => Protocol::default_for(data)?,
+        })
+    }
+}
 
 /// Tabular output formats.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

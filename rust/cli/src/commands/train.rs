@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use super::ProtocolArg;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use topoformer_core::datasets::Protocol;
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
@@ -19,12 +19,8 @@ pub struct Args {
     /// Dataset folder (e.g. ../shared/data/sbu-kinect).
     #[arg(long)]
     pub data: PathBuf,
-    /// Protocol: sbu-interformer, sbu-fold1 … sbu-fold5, expi-ct, expi-cs, chi3d-ct; for a
-    /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
-    /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
-    /// takes-split where a split.csv is, else takes-ct.
-    #[arg(long)]
-    pub protocol: Option<String>,
+    #[command(flatten)]
+    pub protocol: ProtocolArg,
     /// Output checkpoint (.safetensors); the log goes to <stem>.log.jsonl and the resume
     /// state to <stem>.state/.
     #[arg(long, short)]
@@ -117,10 +113,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let command: Vec<String> = std::env::args().collect();
-    let protocol = match &args.protocol {
-        Some(name) => Protocol::parse(name)?,
-        None => Protocol::default_for(&args.data)?,
-    };
+    let protocol = args.protocol.resolve(&args.data)?;
     let ablation = Ablation::parse(&args.ablation)
         .with_context(|| format!("unknown ablation {:?}", args.ablation))?;
     let decoding = Decoding::parse(&args.decoding)
