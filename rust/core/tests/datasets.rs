@@ -1442,7 +1442,7 @@ fn takes_split_file_assigns_the_takes_and_names_bad_lines() {
 
     dir.write(
         "split.csv",
-        "take,split\npairA/hello 1,train\npairA/push 1.json,train\n\nextra,test\n",
+        "take,split\npairA/push 1.json,train\npairA/hello 1,train\n\nextra,test\n",
     );
     let split = datasets::load_split(dir.path(), Protocol::TakesSplit).unwrap();
     assert_eq!(

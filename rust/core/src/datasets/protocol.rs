@@ -851,6 +851,10 @@ fn takes_split(root: &Path, refs: &[SequenceRef]) -> Result<(Vec<SequenceRef>, V
             }
         }
     }
+    // In id order, as every protocol's parts are: the file's line order changes nothing
+    // (not even which takes `train` holds out for validation).
+    train.sort_by(|a, b| a.id.cmp(&b.id));
+    test.sort_by(|a, b| a.id.cmp(&b.id));
     if train.is_empty() || test.is_empty() {
         return Err(Error::InvalidInput(format!(
             "{}: the split needs takes in both parts ({} train, {} test)",
