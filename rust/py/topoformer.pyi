@@ -117,7 +117,8 @@ def read_bvh_pair(
     """Read two one-person BVH files of one capture (joints mapped to ``layout`` by name)."""
 
 def write_interaction(path: _Path, interaction: Interaction) -> None:
-    """Write an interaction in the interchange format (atomic: temp file, then rename)."""
+    """Write an interaction in the interchange format (atomic: temp file, then rename;
+    missing parent folders are created)."""
 
 def synthetic_sample() -> Interaction:
     """The built-in procedural approach-and-handshake sample (Kinect-15; synthetic, not real
@@ -195,7 +196,8 @@ def export_gltf(
     """Write one GLB: both people as skinned armatures (``leader``, ``follower``), limb
     cylinders with one material per chain and person, the motion, and — with ``flags``
     ``[T-1, 6, 6]`` — the limb colours animated through ``KHR_animation_pointer`` plus the
-    flags (and ``aif``) in ``extras.topoformer``. Atomic write."""
+    flags (and ``aif``) in ``extras.topoformer``. Atomic write; missing parent folders are
+    created."""
 
 def default_checkpoint() -> str:
     """The default checkpoint: ``$TOPOFORMER_CHECKPOINT`` if set; else the first

@@ -162,8 +162,13 @@ def test_cli_export_matches_module(tf, cli, validator, sample, noisy, tmp_path):
 
 
 def test_export_errors(tf, cli, sample, tmp_path):
-    with pytest.raises(OSError, match="no_such_dir"):
-        tf.export_gltf(tmp_path / "no_such_dir" / "x.glb", sample)
+    # A missing output folder is created; a "folder" that is a file is an OSError naming it.
+    nested = tmp_path / "new_dir" / "x.glb"
+    tf.export_gltf(nested, sample)
+    assert nested.is_file()
+    (tmp_path / "a_file").write_text("not a folder")
+    with pytest.raises(OSError, match="a_file"):
+        tf.export_gltf(tmp_path / "a_file" / "x.glb", sample)
     with pytest.raises(tf.TopoformerError, match="flags must be"):
         tf.export_gltf(
             tmp_path / "x.glb", sample, flags=np.zeros((3, 6, 6), dtype=bool)

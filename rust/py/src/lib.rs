@@ -312,7 +312,8 @@ fn read_bvh_pair<'py>(
     interaction_dict(py, it)
 }
 
-/// Writes an interaction dict in the project's interchange format (atomic).
+/// Writes an interaction dict in the project's interchange format (atomic; missing parent
+/// folders are created).
 #[pyfunction]
 fn write_interaction(
     py: Python<'_>,
@@ -649,9 +650,10 @@ fn local_trs<'py>(
 // glTF
 // ---------------------------------------------------------------------------------------
 
-/// Writes an interaction as one GLB (atomic). `flags` `[T-1, 6, 6]` bool colour the limbs
-/// (e.g. `aif(...)["flags"]` or `interpenetration_flags(...)["flags"]`); None = no colour
-/// animation. `aif` is stored in the file's extras when given.
+/// Writes an interaction as one GLB (atomic; missing parent folders are created). `flags`
+/// `[T-1, 6, 6]` bool colour the limbs (e.g. `aif(...)["flags"]` or
+/// `interpenetration_flags(...)["flags"]`); None = no colour animation. `aif` is stored in
+/// the file's extras when given.
 #[pyfunction]
 #[pyo3(signature = (path, interaction, flags=None, aif=None, limb_radius=0.03))]
 fn export_gltf(
