@@ -61,6 +61,12 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("", "autoregressive", "parallel"),
         help="decoder mode (default: the checkpoint's)",
     )
+    grp.add_argument(
+        "--follower-body",
+        action="store_true",
+        help="put the prediction on the input follower's bone lengths "
+        "(default: the model's body)",
+    )
 
 
 def parse_frames(text: str) -> tuple[int, int] | None:
@@ -131,6 +137,7 @@ def run_predict(args) -> dict:
         "action": args.action,
         "checkpoint": checkpoint,
         "decoding": args.decoding,
+        "body": "FOLLOWER" if args.follower_body else "MODEL",
     }
     if frames:
         kwargs["frame_start"], kwargs["frame_end"] = frames

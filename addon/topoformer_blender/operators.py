@@ -8,7 +8,7 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import IntProperty, StringProperty
+from bpy.props import EnumProperty, IntProperty, StringProperty
 
 from . import bridge, scene
 
@@ -186,6 +186,26 @@ def _key_follower(context, leader, layout, pred, start, action):
     return follower
 
 
+def body_source(context, leader, layout: str, keep_body: bool | None):
+    """The follower armature whose body the prediction should keep, or None for the
+    model's own body. ``keep_body`` None means the panel's choice."""
+    if keep_body is None:
+        keep_body = context.scene.topoformer.keep_follower_body
+    if not keep_body:
+        return None
+    follower = leader.topoformer.partner
+    if follower is None:
+        raise ValueError(
+            f"'Keep follower's body' is on but '{leader.name}' has no follower yet: import "
+            "one or predict once without it"
+        )
+    if follower.type != "ARMATURE" or scene.joint_sources(follower)[0] != layout:
+        raise ValueError(
+            f"'Keep follower's body': follower '{follower.name}' is not a {layout} armature"
+        )
+    return follower
+
+
 def predict(
     context,
     leader_name="",
@@ -194,10 +214,12 @@ def predict(
     start=None,
     end=None,
     decoding="",
+    keep_body=None,
 ) -> dict:
     """Predict the follower for the leader armature; create/update the follower armature
     with a NEW action. `decoding` is "autoregressive", "parallel" or "" (the panel's
-    choice). Returns timing and metric figures."""
+    choice); `keep_body` True puts the prediction on the existing follower's bone lengths,
+    None takes the panel's choice. Returns timing and metric figures."""
     t0 = time.perf_counter()
     props = context.scene.topoformer
     tf = bridge.module()
@@ -227,11 +249,13 @@ def predict(
     if start is None or end is None:
         start, end = frame_range(context)
     frames = np.arange(start, end + 1)
+    body_of = body_source(context, leader, layout, keep_body)
     wm = context.window_manager
     wm.progress_begin(0, 100)
     try:
-        (motion,) = scene.sample_joints(
-            context, [leader], frames, progress=lambda x: wm.progress_update(50 * x)
+        people = [leader] if body_of is None else [leader, body_of]
+        motion, *body_motion = scene.sample_joints(
+            context, people, frames, progress=lambda x: wm.progress_update(50 * x)
         )
         t1 = time.perf_counter()
         wm.progress_update(50)
@@ -240,6 +264,11 @@ def predict(
         pred = np.ascontiguousarray(
             model.predict(motion, action, decoding or None), dtype=np.float32
         )
+        if body_motion:
+            lengths = tf.bone_lengths(layout, body_motion[0])
+            pred = np.ascontiguousarray(
+                tf.with_bone_lengths(layout, pred, lengths), dtype=np.float32
+            )
         t2 = time.perf_counter()
         wm.progress_update(80)
         follower = _key_follower(context, leader, layout, pred, int(start), action)
@@ -273,6 +302,7 @@ def predict(
         "seconds_keys": t3 - t2,
         "action": follower.animation_data.action.name,
         "decoding": decoding or model.decoding,
+        "body": "the follower's" if body_motion else "the model's",
     }
 
 
@@ -301,6 +331,16 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
         name="Decoding",
         description="autoregressive or parallel (empty = panel's)",
     )
+    body: EnumProperty(
+        name="Body",
+        description="Whose proportions the predicted follower gets",
+        items=(
+            ("PANEL", "Panel's choice", "As 'Keep follower's body' in the panel"),
+            ("FOLLOWER", "Follower's", "The existing follower's bone lengths"),
+            ("MODEL", "Model's", "The average body the model learnt"),
+        ),
+        default="PANEL",
+    )
 
     def execute(self, context):
         try:
@@ -314,13 +354,15 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
                 start,
                 end,
                 self.decoding,
+                {"PANEL": None, "FOLLOWER": True, "MODEL": False}[self.body],
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
             return {"CANCELLED"}
         msg = (
             f"Predicted {len(res['frames'])} frames in {res['seconds']:.2f} s "
-            f"(model {res['seconds_model']:.2f} s, {res['decoding']}); "
+            f"(model {res['seconds_model']:.2f} s, {res['decoding']}, "
+            f"{res['body']} body); "
             f"{res['kind']} {res['mean']:.4f}"
         )
         if res["note"]:

@@ -49,6 +49,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
             )
         layout.prop(props, "action")
         layout.prop(props, "decoding")
+        layout.prop(props, "keep_follower_body")
         row = layout.row(align=True)
         row.prop(props, "use_scene_range")
         sub = row.row(align=True)

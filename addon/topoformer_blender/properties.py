@@ -147,6 +147,14 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         ),
         default="CHECKPOINT",
     )
+    keep_follower_body: BoolProperty(
+        name="Keep follower's body",
+        description=(
+            "Put the prediction on the existing follower's proportions (each bone's median "
+            "length over the frame range) instead of the average body the model learnt"
+        ),
+        default=False,
+    )
     use_scene_range: BoolProperty(
         name="Scene range",
         description="Predict over the scene's frame range",

@@ -165,6 +165,17 @@ def limb_flags(layout: str, flags: npt.ArrayLike) -> LimbFlags:
     follower [T, 6], chain_names}``. Frame ``t+1`` of a chain is flagged when transition
     ``t -> t+1`` flags any pair containing it; frame 0 never is."""
 
+def bone_lengths(layout: str, motion: npt.ArrayLike) -> _F32:
+    """A body measured from a motion ``[T, J, 3]``: each bone's median length over the
+    frames, ``[B]`` in the layout's bone order (``layout(name)["bones"]``), metres."""
+
+def with_bone_lengths(
+    layout: str, motion: npt.ArrayLike, lengths: npt.ArrayLike
+) -> _F32:
+    """``motion`` carried over to another body: every bone keeps its direction on every
+    frame and gets ``lengths[b]`` (``[B]``, the layout's bone order); the root stays in place.
+    Raises ``TopoformerError`` naming the bone for a non-positive length."""
+
 def rest_armature(layout: str, motion: npt.ArrayLike) -> RestArmature:
     """Rest armature of a motion (one bone per joint, head at the joint, pointing at its
     first child): ``names``, ``parents`` (None for the root), ``heads``/``tails`` ``[J, 3]``,

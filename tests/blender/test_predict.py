@@ -247,3 +247,41 @@ def test_panel_decoding_choice_is_used(scene, tf, checkpoint):
     }
     assert "parallel" in bpy.context.scene.topoformer.status
     _assert_follower_follows(tf, data["layout"], parallel)
+
+
+def test_keep_follower_body_puts_the_reaction_on_the_followers_bones(
+    scene, tf, checkpoint
+):
+    data = _sample_scene(tf)
+    model = tf.Model(checkpoint)
+    label = _label(tf, checkpoint)
+    layout = str(data["layout"])
+    leader = np.asarray(data["leader"], np.float32)
+    body = np.asarray(tf.bone_lengths(layout, np.asarray(data["follower"], np.float32)))
+    on_model_body = np.asarray(model.predict(leader, label))
+    want = np.asarray(tf.with_bone_lengths(layout, on_model_body, body))
+    assert np.abs(want - on_model_body).max() > 0.01, "the bodies should differ"
+    bpy.context.scene.topoformer.keep_follower_body = True
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "the follower's body" in bpy.context.scene.topoformer.status
+    _assert_follower_follows(tf, layout, want)
+    # The operator's own choice overrides the panel's.
+    assert bpy.ops.topoformer.predict_reaction(
+        checkpoint=checkpoint, action=label, body="MODEL"
+    ) == {"FINISHED"}
+    assert "the model's body" in bpy.context.scene.topoformer.status
+    _assert_follower_follows(tf, layout, on_model_body)
+
+
+def test_keep_follower_body_without_a_follower_is_a_report(scene, tf, checkpoint):
+    _sample_scene(tf)
+    leader = bpy.data.objects["Leader"]
+    leader.topoformer.partner = None
+    before = set(bpy.data.actions)
+    with pytest.raises(RuntimeError, match="has no follower yet"):
+        bpy.ops.topoformer.predict_reaction(
+            checkpoint=checkpoint, action=_label(tf, checkpoint), body="FOLLOWER"
+        )
+    assert set(bpy.data.actions) == before

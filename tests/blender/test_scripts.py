@@ -92,6 +92,22 @@ def test_predict_script(tf, checkpoint, tmp_path):
     )
     assert np.abs(np.asarray(data["follower"]) - want).max() < 1e-3
     assert (out / "prediction.blend").stat().st_size > 10_000
+    assert "the model's body" in proc.stdout
+
+
+def test_predict_script_on_the_followers_body(tf, checkpoint, tmp_path):
+    label = next(iter(tf.Model(checkpoint).labels))
+    out = tmp_path / "pred"
+    proc = run_script(
+        "predict.py", "--sample", "--action", label, "--checkpoint", checkpoint,
+        "--follower-body", "--output", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "the follower's body" in proc.stdout
+    sample = tf.synthetic_sample()
+    got = tf.bone_lengths("kinect15", tf.read(str(out / "prediction.json"))["follower"])
+    want = tf.bone_lengths("kinect15", sample["follower"])
+    assert np.abs(np.asarray(got) - np.asarray(want)).max() < 1e-3
 
 
 def test_script_argv():

@@ -48,6 +48,18 @@ fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
     topoformer(&args)
 }
 
+/// The whole-sequence AME (metres) of the row `name` of an `eval --json` report.
+fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 {
+    report["results"]
+        .as_array()
+        .expect("a results list")
+        .iter()
+        .find(|r| r["name"] == name)
+        .unwrap_or_else(|| panic!("no row {name:?} in {report}"))["report"]["ame_mean"]
+        .as_f64()
+        .expect("a number")
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -243,16 +255,7 @@ fn train_with_the_default_recipe_then_eval_on_sbu() {
     }
     // Three steps from the class prior: close to the class mean pose, far below the plain
     // mean pose (whole-sequence AME, metres).
-    let ame = |name: &str| {
-        report["results"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["name"] == name)
-            .unwrap()["report"]["ame_mean"]
-            .as_f64()
-            .unwrap()
-    };
+    let ame = |name: &str| whole_sequence_ame(&report, name);
     let (tiny, class_mean, mean) = (
         ame("tiny (parallel)"),
         ame("baseline: class mean pose"),
@@ -372,6 +375,27 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
         table.contains("takes folder, cross-trial (7:3) — 2 test sequences"),
         "{table}"
     );
+    // --follower-body: every method also scored on the test followers' own bodies.
+    let out = eval(&["--follower-body", "--json", json.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "eval --follower-body: {}",
+        stderr(&out)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ame = |name: &str| whole_sequence_ame(&report, name);
+    for method in [
+        "mine (parallel)",
+        "mine (autoregressive)",
+        "baseline: class mean pose",
+    ] {
+        let (own, given) = (
+            ame(method),
+            ame(&format!("{method} — follower's body given")),
+        );
+        assert!(given != own, "{method}: {own} both ways");
+    }
 
     // Converting at another frame rate, into the same folder, is refused by name.
     let fast = takes.join("pairA/fast.json");
@@ -390,6 +414,74 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
     assert!(!out.status.success());
     assert!(
         stderr(&out).contains("pairA/fast' is kinect15 at 30 fps"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// `predict --follower-body`: the reaction on the given follower's bone lengths, the
+/// leader untouched; a body file that cannot be read is named.
+#[cfg(feature = "model")]
+#[test]
+fn predict_puts_the_reaction_on_the_followers_body() {
+    use topoformer_core::body::bone_lengths;
+    use topoformer_core::skeleton::KINECT15;
+
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let dir = scratch("follower-body");
+    let sample = sample_file(&dir);
+    let predict = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "predict",
+            "--checkpoint",
+            shipped.to_str().unwrap(),
+            "--input",
+            sample.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        topoformer(&args)
+    };
+    let (plain, on_body) = (dir.join("plain.json"), dir.join("body.json"));
+    let out = predict(&plain, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = predict(&on_body, &["--follower-body", sample.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let input = interchange::read(&sample).unwrap();
+    let plain = interchange::read(&plain).unwrap();
+    let on_body = interchange::read(&on_body).unwrap();
+    let wanted = bone_lengths(&KINECT15, input.follower.view()).unwrap();
+    let model_body = bone_lengths(&KINECT15, plain.follower.view()).unwrap();
+    let got = bone_lengths(&KINECT15, on_body.follower.view()).unwrap();
+    for (b, (g, w)) in got.iter().zip(&wanted).enumerate() {
+        assert!((g - w).abs() < 1e-4, "bone {b}: {g} against {w}");
+    }
+    let largest_change = model_body
+        .iter()
+        .zip(&wanted)
+        .map(|(m, w)| (m - w).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        largest_change > 0.01,
+        "the model's body is the sample's already"
+    );
+    assert_eq!(on_body.leader, input.leader);
+    assert!(
+        on_body.source.contains("on the follower's body of"),
+        "{}",
+        on_body.source
+    );
+
+    let out = predict(
+        &dir.join("x.json"),
+        &["--follower-body", "no-such-take.json"],
+    );
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("no-such-take.json"),
         "{}",
         stderr(&out)
     );

@@ -33,7 +33,8 @@
 
 use std::path::PathBuf;
 
-use ndarray::{s, Array2, Array3, ArrayView2};
+use ndarray::{s, Array2, Array3, ArrayView2, Axis};
+use topoformer_core::body;
 use topoformer_core::datasets::protocol::{load_split, Protocol, Sequence};
 use topoformer_core::features::{fit_normalisation, Normalisation, WindowTransform};
 use topoformer_core::metrics::{procrustes_mean, procrustes_median, rigidly_aligned};
@@ -68,42 +69,21 @@ fn ame(pose: ArrayView2<f32>, truth: &[Array2<f32>]) -> f64 {
     truth.iter().map(per_frame).sum::<f64>() / truth.len() as f64
 }
 
-fn bone_lengths(layout: &Layout, pose: &Array2<f32>) -> Vec<f32> {
-    layout
-        .parents()
-        .iter()
-        .enumerate()
-        .map(|(j, parent)| match parent {
-            Some(p) => (&pose.row(j) - &pose.row(*p)).mapv(|v| v * v).sum().sqrt(),
-            None => 0.0,
-        })
-        .collect()
-}
-
 /// The take's body: each bone's median length over the frames of `motion`.
 fn body(layout: &Layout, motion: &Array3<f32>) -> Vec<f32> {
-    let frames: Vec<Vec<f32>> = poses(motion)
-        .iter()
-        .map(|pose| bone_lengths(layout, pose))
-        .collect();
-    (0..layout.joint_count())
-        .map(|j| median(frames.iter().map(|bones| bones[j]).collect()))
-        .collect()
+    body::bone_lengths(layout, motion.view()).expect("a motion of the layout")
 }
 
-/// `pose` with each bone's direction kept and its length set to `lengths[j]` (root to
-/// leaves; parents come before children in the layouts).
+/// The bone lengths of one pose.
+fn pose_body(layout: &Layout, pose: &Array2<f32>) -> Vec<f32> {
+    body::bone_lengths(layout, pose.view().insert_axis(Axis(0))).expect("a pose of the layout")
+}
+
+/// `pose` with each bone's direction kept and its length set to `lengths[b]`.
 fn with_bone_lengths(layout: &Layout, pose: &Array2<f32>, lengths: &[f32]) -> Array2<f32> {
-    let mut out = pose.clone();
-    for (j, parent) in layout.parents().iter().enumerate() {
-        if let Some(p) = parent {
-            let bone = &pose.row(j) - &pose.row(*p);
-            let norm = bone.mapv(|v| v * v).sum().sqrt().max(1e-6);
-            let placed = &out.row(*p) + &(bone * (lengths[j] / norm));
-            out.row_mut(j).assign(&placed);
-        }
-    }
-    out
+    body::with_bone_lengths(layout, pose.view().insert_axis(Axis(0)), lengths)
+        .expect("a pose of the layout and positive lengths")
+        .index_axis_move(Axis(0), 0)
 }
 
 fn median(mut v: Vec<f32>) -> f32 {
@@ -284,7 +264,7 @@ fn main() {
     let static_features = |q: &Sequence| -> Vec<f64> {
         let lead = mean_pose(&poses(&q.interaction.leader));
         let aligned = rigidly_aligned(lead.view(), template.view()).expect("same shape");
-        bone_lengths(layout, &lead)
+        pose_body(layout, &lead)
             .into_iter()
             .chain(aligned.iter().copied())
             .map(f64::from)
@@ -438,7 +418,7 @@ fn main() {
             .collect();
         by_leader_body.sort_by(|a, b| a.0.total_cmp(&b.0));
         for &k in &body_neighbour_counts {
-            let guess: Vec<f32> = (0..layout.joint_count())
+            let guess: Vec<f32> = (0..layout.bones.len())
                 .map(|j| median(by_leader_body.iter().take(k).map(|(_, f)| f[j]).collect()))
                 .collect();
             add(

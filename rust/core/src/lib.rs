@@ -6,8 +6,10 @@
 //! - [`features`]: normalisation, srRPE distances and buckets, resampling.
 //! - [`metrics`]: AME, JME and AIF (with per-frame, per-pair flags).
 //! - [`datasets`]: readers for ExPI, CHI3D, SBU Kinect, BVH and the interchange format.
+//! - [`body`]: bone lengths, and motion carried over to another body.
 //! - [`rig`]: bone rotations and root translation from joint positions.
 
+pub mod body;
 pub mod datasets;
 pub mod error;
 pub mod features;

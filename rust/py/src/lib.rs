@@ -19,7 +19,9 @@ use pyo3::types::{PyDict, PyList};
 
 use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
-use topoformer_core::{features, gli as core_gli, metrics, rig, Error, Interaction, LayoutId};
+use topoformer_core::{
+    body, features, gli as core_gli, metrics, rig, Error, Interaction, LayoutId,
+};
 use topoformer_gltf::ExportOptions;
 
 pyo3::create_exception!(
@@ -553,6 +555,44 @@ fn limb_flags<'py>(
 }
 
 // ---------------------------------------------------------------------------------------
+// Body
+// ---------------------------------------------------------------------------------------
+
+/// A body measured from a motion: each bone's median length over the frames, `[B]` in the
+/// layout's bone order (`layout(name)["bones"]`), metres.
+#[pyfunction]
+fn bone_lengths<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let lengths = heavy(py, move || Ok(body::bone_lengths(l, m.view())?))?;
+    np(py, Array1::from(lengths))
+}
+
+/// `motion` carried over to another body: every bone keeps its direction on every frame and
+/// gets `lengths[b]` (`[B]`, the layout's bone order); the root joint stays in place.
+#[pyfunction]
+fn with_bone_lengths<'py>(
+    py: Python<'py>,
+    layout: &str,
+    motion: &Bound<'py, PyAny>,
+    lengths: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let l = layout_arg(layout)?;
+    let m = array3(motion, "motion")?;
+    let lengths: Vec<f32> = lengths.extract().map_err(|_| {
+        TopoformerError::new_err("lengths must be a sequence of numbers (one per bone)")
+    })?;
+    let out = heavy(py, move || {
+        Ok(body::with_bone_lengths(l, m.view(), &lengths)?)
+    })?;
+    np(py, out)
+}
+
+// ---------------------------------------------------------------------------------------
 // Rig
 // ---------------------------------------------------------------------------------------
 
@@ -768,6 +808,8 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(aif, m)?)?;
     m.add_function(wrap_pyfunction!(interpenetration_flags, m)?)?;
     m.add_function(wrap_pyfunction!(limb_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(bone_lengths, m)?)?;
+    m.add_function(wrap_pyfunction!(with_bone_lengths, m)?)?;
     m.add_function(wrap_pyfunction!(rest_armature, m)?)?;
     m.add_function(wrap_pyfunction!(pose_basis, m)?)?;
     m.add_function(wrap_pyfunction!(local_trs, m)?)?;

@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use ndarray::Array3;
+use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::Sequence;
+use topoformer_core::Layout;
 use topoformer_model::checkpoint::{self, Precision};
 use topoformer_model::data::load_protocol;
 use topoformer_model::evaluate::{
@@ -53,10 +55,34 @@ pub struct Args {
     /// CPU backend (flex or ndarray).
     #[arg(long)]
     pub backend: Option<String>,
+    /// Also score every method with its prediction carried over to the test follower's own
+    /// body (median bone lengths; bone directions kept): how much of the error is the body.
+    /// This gives the methods ground-truth information, so those rows are marked.
+    #[arg(long)]
+    pub follower_body: bool,
 }
 
 /// The results of one checkpoint per decoding mode.
 type ModeResults = Vec<(Decoding, MethodResult)>;
+
+/// The suffix of a row whose predictions were given the test follower's body.
+const BODY_GIVEN: &str = " — follower's body given";
+
+/// `predictions` carried over to each test follower's own body.
+fn on_followers_bodies(
+    layout: &Layout,
+    test: &[Sequence],
+    predictions: &[Array3<f32>],
+) -> Result<Vec<Array3<f32>>> {
+    test.iter()
+        .zip(predictions)
+        .map(|(s, p)| {
+            let body = bone_lengths(layout, s.interaction.follower.view())
+                .with_context(|| format!("measuring the follower of {}", s.id))?;
+            Ok(with_bone_lengths(layout, p.view(), &body)?)
+        })
+        .collect()
+}
 
 pub fn run(args: Args) -> Result<()> {
     let protocol = args.protocol.resolve(&args.data)?;
@@ -127,6 +153,11 @@ pub fn run(args: Args) -> Result<()> {
             );
             results.push(r.clone());
             mine.push((mode, r));
+            if args.follower_body {
+                let given = on_followers_bodies(layout, &data.test, &preds)?;
+                let name = format!("{name} ({}){BODY_GIVEN}", mode.as_str());
+                results.push(score(&name, layout, &data.test, &given, secs)?);
+            }
         }
         per_checkpoint.push((name, path, mine));
     }
@@ -143,13 +174,13 @@ pub fn run(args: Args) -> Result<()> {
                     .iter()
                     .map(predict)
                     .collect::<std::result::Result<Vec<_>, _>>()?;
-                results.push(score(
-                    name,
-                    layout,
-                    &data.test,
-                    &preds,
-                    started.elapsed().as_secs_f64(),
-                )?);
+                let secs = started.elapsed().as_secs_f64();
+                results.push(score(name, layout, &data.test, &preds, secs)?);
+                if args.follower_body {
+                    let given = on_followers_bodies(layout, &data.test, &preds)?;
+                    let name = format!("{name}{BODY_GIVEN}");
+                    results.push(score(&name, layout, &data.test, &given, secs)?);
+                }
                 Ok(())
             };
         let mean = MeanPoseBaseline::fit(layout, &data.train)?;

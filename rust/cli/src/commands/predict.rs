@@ -1,8 +1,9 @@
 //! `topoformer predict`: the follower for one leader motion, written in the interchange format.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::{self, interchange, Format};
 use topoformer_core::features::resample;
 use topoformer_core::Interaction;
@@ -35,6 +36,11 @@ pub struct Args {
     /// CPU backend (flex or ndarray).
     #[arg(long)]
     pub backend: Option<String>,
+    /// Put the predicted reaction on the body of the follower in this motion file (each
+    /// bone's median length over its frames; bone directions are the model's). The input
+    /// itself is fine: its follower's body, or its first person's with --second-person.
+    #[arg(long, value_name = "FILE")]
+    pub follower_body: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -81,22 +87,47 @@ pub fn run(args: Args) -> Result<()> {
         Some(d) => Decoding::parse(d).with_context(|| format!("unknown decoding {d:?}"))?,
         None => predictor.decoding(),
     };
-    let follower = predictor.predict_with(leader.view(), &action, mode)?;
-    let out = Interaction::new(
-        predictor.layout(),
-        fps,
-        action,
-        format!(
-            "topoformer predict --checkpoint {} ({}) from {}",
-            args.checkpoint.display(),
-            mode.as_str(),
-            args.input.display()
-        ),
-        leader,
-        follower,
-    )?;
+    let mut follower = predictor.predict_with(leader.view(), &action, mode)?;
+    let mut source = format!(
+        "topoformer predict --checkpoint {} ({}) from {}",
+        args.checkpoint.display(),
+        mode.as_str(),
+        args.input.display()
+    );
+    if let Some(path) = &args.follower_body {
+        let lengths = follower_body(path, format, args.second_person, &predictor)?;
+        follower = with_bone_lengths(predictor.layout().layout(), follower.view(), &lengths)?;
+        source.push_str(&format!(", on the follower's body of {}", path.display()));
+    }
+    let out = Interaction::new(predictor.layout(), fps, action, source, leader, follower)?;
     interchange::write(&args.output, &out)
         .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!("wrote {} ({} frames)", args.output.display(), out.frames());
     Ok(())
+}
+
+/// The bone lengths of the person in `path` who is not the leader.
+fn follower_body(
+    path: &Path,
+    format: Option<Format>,
+    second_person: bool,
+    predictor: &Predictor,
+) -> Result<Vec<f32>> {
+    let take =
+        datasets::read(path, format).with_context(|| format!("reading {}", path.display()))?;
+    if take.layout != predictor.layout() {
+        bail!(
+            "{} (--follower-body) is in layout {}, the model predicts {}",
+            path.display(),
+            take.layout,
+            predictor.layout()
+        );
+    }
+    let person = if second_person {
+        &take.leader
+    } else {
+        &take.follower
+    };
+    bone_lengths(take.layout.layout(), person.view())
+        .with_context(|| format!("measuring the follower's body in {}", path.display()))
 }
