@@ -49,7 +49,10 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
             )
         layout.prop(props, "action")
         layout.prop(props, "decoding")
-        layout.prop(props, "keep_follower_body")
+        body_row = layout.row()
+        # Only a follower that exists has a body to keep.
+        body_row.enabled = leader is not None and leader.topoformer.partner is not None
+        body_row.prop(props, "keep_follower_body")
         row = layout.row(align=True)
         row.prop(props, "use_scene_range")
         sub = row.row(align=True)

@@ -45,6 +45,7 @@ def test_main_panel_draws_every_setting(scene, fixture_dir):
         "checkpoint",
         "action",
         "use_scene_range",
+        "keep_follower_body",
         "show_interpenetrations",
     } <= drawn
     assert {"frame_start", "frame_end", "layout"} <= drawn
