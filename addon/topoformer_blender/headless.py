@@ -37,6 +37,12 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     )
     src.add_argument("--format", default="AUTO", help="reader format (default: detect)")
     src.add_argument(
+        "--for-checkpoint",
+        action="store_true",
+        help="with --input: retarget and resample it to the checkpoint's layout and frame "
+        "rate (e.g. an ExPI or CHI3D take for the shipped Kinect-15 model)",
+    )
+    src.add_argument(
         "--sample", action="store_true", help="the embedded synthetic sample"
     )
     src.add_argument(
@@ -107,10 +113,18 @@ def load_scene(args) -> dict:
         if args.follower_input:
             paths.append(os.path.abspath(args.follower_input))
         try:
-            data = io_import.read_interaction(paths, args.format)
+            target = ("", 0.0)
+            if getattr(args, "for_checkpoint", False):
+                checkpoint = getattr(args, "checkpoint", "")
+                target = io_import.checkpoint_target(
+                    os.path.abspath(checkpoint) if checkpoint else ""
+                )
+            data = io_import.read_interaction(paths, args.format, "", *target)
         except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
             raise SystemExit(f"cannot read {paths[0]}: {exc}") from None
-        io_import.add_interaction(bpy.context, data, paths, args.format)
+        io_import.add_interaction(
+            bpy.context, data, paths, args.format, converted=target
+        )
     return data
 
 

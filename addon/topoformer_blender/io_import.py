@@ -7,7 +7,7 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import CollectionProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import bridge, scene
@@ -26,18 +26,36 @@ FORMATS = [
 ]
 
 
-def read_interaction(paths: list[str], fmt: str = "AUTO", layout: str = "") -> dict:
-    """Read one file (or a BVH pair: leader, follower) with the core's readers."""
+def read_interaction(
+    paths: list[str],
+    fmt: str = "AUTO",
+    layout: str = "",
+    to_layout: str = "",
+    to_fps: float = 0.0,
+) -> dict:
+    """Read one file (or a BVH pair: leader, follower) with the core's readers; then, if
+    asked, retarget it to ``to_layout`` and resample it to ``to_fps`` (the core's
+    ``convert``)."""
     tf = bridge.module()
     for p in paths:
         if not os.path.isfile(p):
             raise FileNotFoundError(f"no such file: {p}")
     if len(paths) == 2:
         kwargs = {"layout": layout} if layout else {}
-        return tf.read_bvh_pair(paths[0], paths[1], **kwargs)
-    if len(paths) != 1:
+        data = tf.read_bvh_pair(paths[0], paths[1], **kwargs)
+    elif len(paths) == 1:
+        data = tf.read(paths[0], format=None if fmt == "AUTO" else fmt)
+    else:
         raise ValueError(f"select one file, or two BVH files (got {len(paths)})")
-    return tf.read(paths[0], format=None if fmt == "AUTO" else fmt)
+    if to_layout or to_fps:
+        data = tf.convert(data, to_layout or None, to_fps or None)
+    return data
+
+
+def checkpoint_target(checkpoint: str) -> tuple[str, float]:
+    """The layout and frame rate of a checkpoint ('' = the shipped one)."""
+    model = bridge.load_model(checkpoint)
+    return str(model.layout), float(model.fps)
 
 
 def add_interaction(
@@ -47,12 +65,14 @@ def add_interaction(
     fmt: str = "AUTO",
     name: str = "",
     frame_start: int = 1,
+    converted: tuple[str, float] = ("", 0.0),
 ):
     """Create the Leader and Follower armatures of an interaction dict in the scene.
 
     ``paths``/``fmt`` are what the data was read from (kept so the ground truth can be
-    re-read for AIF; ``fmt='synthetic'`` for the built-in sample). Sets the scene's frame
-    rate and range from the data. Returns (leader, follower).
+    re-read for AIF; ``fmt='synthetic'`` for the built-in sample); ``converted`` the layout
+    and frame rate it was converted to after reading (``""``/0: none). Sets the scene's
+    frame rate and range from the data. Returns (leader, follower).
     """
     leader_motion = np.ascontiguousarray(data["leader"], dtype=np.float32)
     follower_motion = np.ascontiguousarray(data["follower"], dtype=np.float32)
@@ -84,6 +104,8 @@ def add_interaction(
         f"Follower {base}",
     )
     for obj in (leader, follower):
+        obj.topoformer.source_layout = converted[0]
+        obj.topoformer.source_fps = converted[1]
         obj.topoformer.source = paths[0] if paths else ""
         obj.topoformer.source_follower = paths[1] if len(paths) > 1 else ""
         obj.topoformer.source_format = "" if fmt == "AUTO" else fmt
@@ -128,6 +150,15 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         name="BVH layout",
         description="Target layout for one-person BVH files (empty = the reader's default)",
     )
+    match_checkpoint: BoolProperty(
+        name="For the checkpoint",
+        description=(
+            "Retarget to the checkpoint's layout and resample to its frame rate (e.g. an "
+            "ExPI or CHI3D take for the shipped Kinect-15 model), so Predict Reaction runs "
+            "on it"
+        ),
+        default=False,
+    )
 
     def _paths(self) -> list[str]:
         names = [f.name for f in self.files if f.name]
@@ -143,8 +174,11 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         started = time.perf_counter()
         try:
             paths = self._paths()
-            data = read_interaction(paths, self.format, self.bvh_layout)
-            add_interaction(context, data, paths, self.format)
+            target = ("", 0.0)
+            if self.match_checkpoint:
+                target = checkpoint_target(context.scene.topoformer.checkpoint)
+            data = read_interaction(paths, self.format, self.bvh_layout, *target)
+            add_interaction(context, data, paths, self.format, converted=target)
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"TopoFormer import failed: {exc}")
             return {"CANCELLED"}
@@ -159,6 +193,7 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
     def draw(self, context):
         layout = self.layout
         layout.prop(self, "format")
+        layout.prop(self, "match_checkpoint")
         if self.format in {"AUTO", "bvh"}:
             layout.prop(self, "follower_filepath")
             layout.prop(self, "bvh_layout")

@@ -63,7 +63,12 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
         missing = [p for p in paths if not os.path.isfile(p)]
         if missing:
             return None, f"its source file {missing[0]} is missing"
-        data = io_import.read_interaction(paths, props.source_format or "AUTO")
+        data = io_import.read_interaction(
+            paths,
+            props.source_format or "AUTO",
+            to_layout=props.source_layout,
+            to_fps=props.source_fps,
+        )
     else:
         return None, "the leader was not imported from a dataset file"
     offset = frames - props.frame_start
@@ -229,7 +234,8 @@ def predict(
     if str(model.layout) != layout:
         raise ValueError(
             f"checkpoint is for the {model.layout} layout but leader '{leader.name}' is "
-            f"{layout}: choose a matching checkpoint"
+            f"{layout}: choose a matching checkpoint, or import the take again with 'For "
+            "the checkpoint' (ExPI and CHI3D takes are retargeted to kinect15)"
         )
     sc = context.scene
     scene_fps = sc.render.fps / sc.render.fps_base

@@ -7,6 +7,7 @@ from bpy.props import (
     BoolProperty,
     CollectionProperty,
     EnumProperty,
+    FloatProperty,
     IntProperty,
     PointerProperty,
     StringProperty,
@@ -96,6 +97,16 @@ class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
     source_format: StringProperty(
         name="Source format",
         description="Reader format of the source ('' = detected; 'synthetic' = built-in sample)",
+    )
+    source_layout: StringProperty(
+        name="Imported as layout",
+        description="Layout the source was retargeted to at import ('' = its own)",
+    )
+    source_fps: FloatProperty(
+        name="Imported at fps",
+        description="Frame rate the source was resampled to at import (0 = its own)",
+        default=0.0,
+        min=0.0,
     )
     action_label: StringProperty(
         name="Interaction class", description="Label from the source"

@@ -116,6 +116,12 @@ def read_bvh_pair(
 ) -> Interaction:
     """Read two one-person BVH files of one capture (joints mapped to ``layout`` by name)."""
 
+def convert(
+    interaction: Interaction, layout: str | None = None, fps: float | None = None
+) -> Interaction:
+    """The interaction in another layout (``"kinect15"`` from ExPI or CHI3D: retargeted,
+    docs/formats.md "Retargeting") and/or frame rate (resampled)."""
+
 def write_interaction(path: _Path, interaction: Interaction) -> None:
     """Write an interaction in the interchange format (atomic: temp file, then rename;
     missing parent folders are created)."""

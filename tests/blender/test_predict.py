@@ -285,3 +285,29 @@ def test_keep_follower_body_without_a_follower_is_a_report(scene, tf, checkpoint
             checkpoint=checkpoint, action=_label(tf, checkpoint), body="FOLLOWER"
         )
     assert set(bpy.data.actions) == before
+
+
+@pytest.mark.parametrize("fmt", ["expi", "chi3d"])
+def test_import_for_the_checkpoint_then_predict_with_ground_truth(
+    scene, tf, checkpoint, fixture_dir, fmt
+):
+    """An ExPI / CHI3D take imported *for the checkpoint* (retargeted and resampled) runs
+    through Predict Reaction, and the ground truth for AIF is re-read the same way."""
+    model = tf.Model(checkpoint)
+    bpy.context.scene.topoformer.checkpoint = checkpoint
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixture_dir[fmt]), match_checkpoint=True
+    ) == {"FINISHED"}
+    leader = bpy.data.objects["Leader"]
+    assert leader.topoformer.layout == str(model.layout)
+    sc = bpy.context.scene
+    assert abs(sc.render.fps / sc.render.fps_base - float(model.fps)) < 1e-4
+    want = tf.convert(
+        tf.read(str(fixture_dir[fmt])), str(model.layout), float(model.fps)
+    )
+    assert sc.frame_end - sc.frame_start + 1 == np.asarray(want["leader"]).shape[0]
+    assert bpy.ops.topoformer.predict_reaction(
+        checkpoint=checkpoint, action=_label(tf, checkpoint)
+    ) == {"FINISHED"}
+    status = sc.topoformer.status
+    assert "AIF" in status and "no ground truth" not in status, status

@@ -131,3 +131,20 @@ def test_contact_sheet_includes_flagged_frames():
     picked = render.key_frames(frames, {7, 8, 9, 20}, 4)
     assert len(picked) == 4 and {7, 20} <= set(picked)
     assert render.key_frames([5], {5}, 8) == [5]
+
+
+def test_predict_script_on_an_expi_take_for_the_checkpoint(
+    tf, checkpoint, tmp_path, fixture_dir
+):
+    label = next(iter(tf.Model(checkpoint).labels))
+    out = tmp_path / "pred"
+    args = ["--input", str(fixture_dir["expi"]), "--action", label,
+            "--checkpoint", checkpoint, "--output", str(out)]  # fmt: skip
+    refused = run_script("predict.py", *args)
+    assert refused.returncode != 0
+    assert "choose a matching checkpoint" in refused.stdout + refused.stderr
+    proc = run_script("predict.py", *args, "--for-checkpoint")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = tf.read(str(out / "prediction.json"))
+    assert str(data["layout"]) == str(tf.Model(checkpoint).layout)
+    assert "AIF" in proc.stdout

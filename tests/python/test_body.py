@@ -59,5 +59,5 @@ def test_bad_bodies_are_refused_by_name(tf):
         tf.with_bone_lengths("kinect15", leader, bad)
     with pytest.raises(tf.TopoformerError, match="sequence of numbers"):
         tf.with_bone_lengths("kinect15", leader, "long")
-    with pytest.raises(tf.TopoformerError, match=r"\[T, 18, 3\]"):
+    with pytest.raises(tf.TopoformerError, match=r"18, 3\]"):
         tf.bone_lengths("expi", leader)

@@ -486,3 +486,86 @@ fn predict_puts_the_reaction_on_the_followers_body() {
         stderr(&out)
     );
 }
+
+/// An ExPI take with the shipped Kinect-15 model: `convert --layout kinect15` retargets it,
+/// `predict` does so by itself (with a note); a map that does not exist is an error.
+#[cfg(feature = "model")]
+#[test]
+fn an_expi_take_is_retargeted_for_the_kinect_model() {
+    use topoformer_core::gli::synthetic::random_walk_pair;
+    use topoformer_core::skeleton::EXPI;
+    use topoformer_core::{Interaction, LayoutId};
+
+    let dir = scratch("retarget");
+    let (a, b) = random_walk_pair(&EXPI, 50, 3, 0.8);
+    let take = Interaction::new(
+        LayoutId::Expi,
+        25.0,
+        "05-shaking-hands",
+        "synthetic ExPI",
+        a.mapv(|v| v as f32),
+        b.mapv(|v| v as f32),
+    )
+    .unwrap();
+    let expi = dir.join("expi.json");
+    interchange::write(&expi, &take).unwrap();
+
+    let kinect = dir.join("kinect.json");
+    let out = topoformer(&[
+        "convert",
+        expi.to_str().unwrap(),
+        "--layout",
+        "kinect15",
+        "--fps",
+        "15",
+        "-o",
+        kinect.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "convert: {}", stderr(&out));
+    let converted = interchange::read(&kinect).unwrap();
+    assert_eq!(converted.layout, LayoutId::Kinect15);
+    assert_eq!(converted.frames(), 30);
+    assert!(converted
+        .source
+        .contains("retargeted from expi to kinect15"));
+
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let predicted = dir.join("predicted.json");
+    let out = topoformer(&[
+        "predict",
+        "--checkpoint",
+        shipped.to_str().unwrap(),
+        "--input",
+        expi.to_str().unwrap(),
+        "-o",
+        predicted.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "predict: {}", stderr(&out));
+    assert!(
+        stderr(&out).contains("from expi to the model's kinect15"),
+        "{}",
+        stderr(&out)
+    );
+    let predicted = interchange::read(&predicted).unwrap();
+    assert_eq!(predicted.layout, LayoutId::Kinect15);
+    assert_eq!(predicted.leader, converted.leader);
+    assert!(predicted.follower.iter().all(|v| v.is_finite()));
+
+    let back = dir.join("back.json");
+    let out = topoformer(&[
+        "convert",
+        kinect.to_str().unwrap(),
+        "--layout",
+        "expi",
+        "-o",
+        back.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("cannot retarget kinect15 to expi"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!back.exists());
+}

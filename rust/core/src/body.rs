@@ -13,28 +13,11 @@
 use ndarray::{Array3, ArrayView3, Axis};
 
 use crate::error::{Error, Result};
+use crate::interaction::check_motion;
 use crate::skeleton::Layout;
 
 /// Below this length (metres) a bone has no usable direction on that frame.
 const DEGENERATE_BONE: f32 = 1e-6;
-
-fn check_motion(layout: &Layout, motion: &ArrayView3<f32>, what: &str) -> Result<()> {
-    let (frames, joints, dims) = motion.dim();
-    if joints != layout.joint_count() || dims != 3 {
-        return Err(Error::Shape(format!(
-            "{what} is [{frames}, {joints}, {dims}], the {} layout needs [T, {}, 3]",
-            layout.id,
-            layout.joint_count()
-        )));
-    }
-    if frames == 0 {
-        return Err(Error::InvalidInput(format!("{what} has no frames")));
-    }
-    if motion.iter().any(|v| !v.is_finite()) {
-        return Err(Error::NonFinite(what.to_string()));
-    }
-    Ok(())
-}
 
 fn distance(motion: &ArrayView3<f32>, t: usize, a: usize, b: usize) -> f32 {
     (0..3)
@@ -46,7 +29,7 @@ fn distance(motion: &ArrayView3<f32>, t: usize, a: usize, b: usize) -> f32 {
 /// Each bone's median length over the frames of `motion` (`[T, J, 3]`, metres), in
 /// `layout.bones` order.
 pub fn bone_lengths(layout: &Layout, motion: ArrayView3<f32>) -> Result<Vec<f32>> {
-    check_motion(layout, &motion, "the motion")?;
+    check_motion(motion, layout.joint_count(), "the motion")?;
     let frames = motion.len_of(Axis(0));
     Ok(layout
         .bones
@@ -74,7 +57,7 @@ pub fn with_bone_lengths(
     motion: ArrayView3<f32>,
     lengths: &[f32],
 ) -> Result<Array3<f32>> {
-    check_motion(layout, &motion, "the motion")?;
+    check_motion(motion, layout.joint_count(), "the motion")?;
     if lengths.len() != layout.bones.len() {
         return Err(Error::Shape(format!(
             "{} bone lengths given, the {} layout has {} bones",
@@ -193,7 +176,7 @@ mod tests {
         assert!(zero.to_string().contains("NECK → LEFT_SHOULDER"), "{zero}");
         let wrong_layout = bone_lengths(&EXPI, motion).unwrap_err();
         assert!(
-            wrong_layout.to_string().contains("[T, 18, 3]"),
+            wrong_layout.to_string().contains("18, 3]"),
             "{wrong_layout}"
         );
         let mut nan = pair.leader.clone();

@@ -7,6 +7,7 @@
 //! - [`metrics`]: AME, JME and AIF (with per-frame, per-pair flags).
 //! - [`datasets`]: readers for ExPI, CHI3D, SBU Kinect, BVH and the interchange format.
 //! - [`body`]: bone lengths, and motion carried over to another body.
+//! - [`retarget`]: ExPI and CHI3D motion in the Kinect-15 layout (for the shipped model).
 //! - [`rig`]: bone rotations and root translation from joint positions.
 
 pub mod body;
@@ -17,6 +18,7 @@ pub mod files;
 pub mod gli;
 pub mod interaction;
 pub mod metrics;
+pub mod retarget;
 pub mod rig;
 pub mod skeleton;
 

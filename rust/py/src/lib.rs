@@ -20,7 +20,7 @@ use pyo3::types::{PyDict, PyList};
 use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 use topoformer_core::{
-    body, features, gli as core_gli, metrics, rig, Error, Interaction, LayoutId,
+    body, features, gli as core_gli, metrics, retarget, rig, Error, Interaction, LayoutId,
 };
 use topoformer_gltf::ExportOptions;
 
@@ -312,6 +312,33 @@ fn read_bvh_pair<'py>(
         Ok(bvh::read_pair(&leader, &follower, &options)?)
     })?;
     interaction_dict(py, it)
+}
+
+/// An interaction dict in another layout and/or frame rate: `layout` retargets both people
+/// (ExPI and CHI3D to kinect15, e.g. for the shipped model), `fps` resamples them.
+#[pyfunction]
+#[pyo3(signature = (interaction, layout=None, fps=None))]
+fn convert<'py>(
+    py: Python<'py>,
+    interaction: &Bound<'py, PyAny>,
+    layout: Option<&str>,
+    fps: Option<f32>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let it = interaction_arg(interaction)?;
+    let to = layout.map(LayoutId::parse).transpose().map_err(core_err)?;
+    let out = heavy(py, move || {
+        let mut it = match to {
+            Some(to) => retarget::interaction(&it, to)?,
+            None => it,
+        };
+        if let Some(fps) = fps {
+            if fps != it.fps {
+                it = features::resample_interaction(&it, fps)?;
+            }
+        }
+        Ok(it)
+    })?;
+    interaction_dict(py, out)
 }
 
 /// Writes an interaction dict in the project's interchange format (atomic; missing parent
@@ -798,6 +825,7 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(read_bvh_pair, m)?)?;
     m.add_function(wrap_pyfunction!(write_interaction, m)?)?;
+    m.add_function(wrap_pyfunction!(convert, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_sample, m)?)?;
     m.add_function(wrap_pyfunction!(gli, m)?)?;
     m.add_function(wrap_pyfunction!(intra_gli, m)?)?;

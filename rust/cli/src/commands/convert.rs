@@ -1,10 +1,11 @@
 //! `topoformer convert`: any supported file to the interchange format — also how your own
-//! captures become a takes folder for `train` / `eval` (`--action`, `--fps`).
+//! captures become a takes folder for `train` / `eval` (`--action`, `--fps`), and how an ExPI
+//! or CHI3D take is put in the shipped model's layout (`--layout kinect15`).
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use topoformer_core::{datasets, features};
+use topoformer_core::{datasets, features, retarget, LayoutId};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -21,6 +22,10 @@ pub struct Args {
     /// Resample to this frame rate (the takes of one folder must share one).
     #[arg(long)]
     pub fps: Option<f32>,
+    /// Express both people in this layout (ExPI and CHI3D to kinect15, e.g. for the shipped
+    /// model; docs/formats.md, "Retargeting").
+    #[arg(long)]
+    pub layout: Option<String>,
     /// Output interchange file (.json).
     #[arg(short, long)]
     pub output: PathBuf,
@@ -36,6 +41,10 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--action must be a non-empty class label");
         }
         interaction.action = action.trim().to_string();
+    }
+    if let Some(name) = &args.layout {
+        let to = LayoutId::parse(name)?;
+        interaction = retarget::interaction(&interaction, to)?;
     }
     if let Some(fps) = args.fps {
         if !(fps.is_finite() && fps > 0.0) {

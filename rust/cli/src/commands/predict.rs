@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::{self, interchange, Format};
 use topoformer_core::features::resample;
-use topoformer_core::Interaction;
+use topoformer_core::{retarget, Interaction};
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
 #[derive(clap::Args)]
@@ -15,7 +15,8 @@ pub struct Args {
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Motion file holding the leader (any format `topoformer info` reads); its leader is used
-    /// and its follower, if any, ignored.
+    /// and its follower, if any, ignored. An ExPI or CHI3D take is retargeted to a Kinect-15
+    /// model's layout, another frame rate resampled to the model's.
     #[arg(long)]
     pub input: PathBuf,
     /// Input format (default: detected).
@@ -53,14 +54,7 @@ pub fn run(args: Args) -> Result<()> {
     let format = args.format.as_deref().map(Format::parse).transpose()?;
     let input = datasets::read(&args.input, format)
         .with_context(|| format!("reading {}", args.input.display()))?;
-    if input.layout != predictor.layout() {
-        bail!(
-            "{} is in layout {}, the model expects {}",
-            args.input.display(),
-            input.layout,
-            predictor.layout()
-        );
-    }
+    let input = in_models_layout(input, &args.input, &predictor)?;
     let action = match &args.action {
         Some(a) => a.clone(),
         None if !input.action.is_empty() => input.action.clone(),
@@ -115,14 +109,7 @@ fn follower_body(
 ) -> Result<Vec<f32>> {
     let take =
         datasets::read(path, format).with_context(|| format!("reading {}", path.display()))?;
-    if take.layout != predictor.layout() {
-        bail!(
-            "{} (--follower-body) is in layout {}, the model predicts {}",
-            path.display(),
-            take.layout,
-            predictor.layout()
-        );
-    }
+    let take = in_models_layout(take, path, predictor)?;
     let person = if second_person {
         &take.leader
     } else {
@@ -130,4 +117,24 @@ fn follower_body(
     };
     bone_lengths(take.layout.layout(), person.view())
         .with_context(|| format!("measuring the follower's body in {}", path.display()))
+}
+
+/// `take` in the model's layout: as it is, or retargeted (with a note) where a map exists.
+fn in_models_layout(take: Interaction, path: &Path, predictor: &Predictor) -> Result<Interaction> {
+    let (from, to) = (take.layout, predictor.layout());
+    if from == to {
+        return Ok(take);
+    }
+    if !retarget::can_retarget(from, to) {
+        bail!(
+            "{} is in layout {from}, the model expects {to} (and {from} cannot be retargeted \
+             to it): use a checkpoint trained on {from}",
+            path.display()
+        );
+    }
+    eprintln!(
+        "retargeting {} from {from} to the model's {to}",
+        path.display()
+    );
+    Ok(retarget::interaction(&take, to)?)
 }
