@@ -68,19 +68,26 @@ type ModeResults = Vec<(Decoding, MethodResult)>;
 /// The suffix of a row whose predictions were given the test follower's body.
 const BODY_GIVEN: &str = " — follower's body given";
 
-/// `predictions` carried over to each test follower's own body.
-fn on_followers_bodies(
+/// Each test follower's own body (median bone lengths), for `--follower-body`.
+fn followers_bodies(layout: &Layout, test: &[Sequence]) -> Result<Vec<Vec<f32>>> {
+    test.iter()
+        .map(|s| {
+            bone_lengths(layout, s.interaction.follower.view())
+                .with_context(|| format!("measuring the follower of {}", s.id))
+        })
+        .collect()
+}
+
+/// `predictions` carried over to the bodies of their test followers.
+fn on_bodies(
     layout: &Layout,
-    test: &[Sequence],
+    bodies: &[Vec<f32>],
     predictions: &[Array3<f32>],
 ) -> Result<Vec<Array3<f32>>> {
-    test.iter()
+    bodies
+        .iter()
         .zip(predictions)
-        .map(|(s, p)| {
-            let body = bone_lengths(layout, s.interaction.follower.view())
-                .with_context(|| format!("measuring the follower of {}", s.id))?;
-            Ok(with_bone_lengths(layout, p.view(), &body)?)
-        })
+        .map(|(body, p)| Ok(with_bone_lengths(layout, p.view(), body)?))
         .collect()
 }
 
@@ -99,6 +106,10 @@ pub fn run(args: Args) -> Result<()> {
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
     let layout = data.layout.layout();
+    let bodies = args
+        .follower_body
+        .then(|| followers_bodies(layout, &data.test))
+        .transpose()?;
     let mut results: Vec<MethodResult> = Vec::new();
     let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
 
@@ -153,8 +164,8 @@ pub fn run(args: Args) -> Result<()> {
             );
             results.push(r.clone());
             mine.push((mode, r));
-            if args.follower_body {
-                let given = on_followers_bodies(layout, &data.test, &preds)?;
+            if let Some(bodies) = &bodies {
+                let given = on_bodies(layout, bodies, &preds)?;
                 let name = format!("{name} ({}){BODY_GIVEN}", mode.as_str());
                 results.push(score(&name, layout, &data.test, &given, secs)?);
             }
@@ -176,8 +187,8 @@ pub fn run(args: Args) -> Result<()> {
                     .collect::<std::result::Result<Vec<_>, _>>()?;
                 let secs = started.elapsed().as_secs_f64();
                 results.push(score(name, layout, &data.test, &preds, secs)?);
-                if args.follower_body {
-                    let given = on_followers_bodies(layout, &data.test, &preds)?;
+                if let Some(bodies) = &bodies {
+                    let given = on_bodies(layout, bodies, &preds)?;
                     let name = format!("{name}{BODY_GIVEN}");
                     results.push(score(&name, layout, &data.test, &given, secs)?);
                 }
