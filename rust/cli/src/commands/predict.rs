@@ -37,9 +37,9 @@ pub struct Args {
     /// CPU backend (flex or ndarray).
     #[arg(long)]
     pub backend: Option<String>,
-    /// Put the predicted reaction on the body of the follower in this motion file (each
-    /// bone's median length over its frames; bone directions are the model's). The input
-    /// itself is fine: its follower's body, or its first person's with --second-person.
+    /// Put the predicted reaction on the body of the follower (second person) in this
+    /// motion file: each bone's median length over its frames, bone directions the model's.
+    /// The input itself is fine: then the person who is not the leader.
     #[arg(long, value_name = "FILE")]
     pub follower_body: Option<PathBuf>,
 }
@@ -89,7 +89,14 @@ pub fn run(args: Args) -> Result<()> {
         args.input.display()
     );
     if let Some(path) = &args.follower_body {
-        let lengths = follower_body(path, format, args.second_person, &predictor)?;
+        // Reading the input again: its format and its non-leading person; another file: its
+        // own detected format and its follower.
+        let (format, first_person) = if path == &args.input {
+            (format, args.second_person)
+        } else {
+            (None, false)
+        };
+        let lengths = follower_body(path, format, first_person, &predictor)?;
         follower = with_bone_lengths(predictor.layout().layout(), follower.view(), &lengths)?;
         source.push_str(&format!(", on the follower's body of {}", path.display()));
     }
@@ -100,17 +107,17 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The bone lengths of the person in `path` who is not the leader.
+/// The bone lengths of the follower in `path` (of its first person with `first_person`).
 fn follower_body(
     path: &Path,
     format: Option<Format>,
-    second_person: bool,
+    first_person: bool,
     predictor: &Predictor,
 ) -> Result<Vec<f32>> {
     let take =
         datasets::read(path, format).with_context(|| format!("reading {}", path.display()))?;
     let take = in_models_layout(take, path, predictor)?;
-    let person = if second_person {
+    let person = if first_person {
         &take.leader
     } else {
         &take.follower
