@@ -69,8 +69,17 @@ def resolve_checkpoint(path: str) -> str:
 
     if not path:
         path = default_checkpoint()
+    elif path.startswith("//") and not bpy.data.filepath:
+        raise FileNotFoundError(
+            f"checkpoint {path} is relative to the .blend file, which is not saved yet: "
+            "save the file, or choose the checkpoint with an absolute path"
+        )
     else:
         path = bpy.path.abspath(path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(
+            f"checkpoint {path} is a folder: choose a .safetensors file"
+        )
     if not os.path.isfile(path):
         raise FileNotFoundError(f"checkpoint not found: {path}")
     return path

@@ -19,6 +19,13 @@ import numpy as np
 
 VERSION = bpy.app.version
 
+#: Options of a file-path property that may hold a blend-relative ``//`` path. Blender
+#: 4.5 added the flag and warns about ``//`` paths in properties without it; 4.2 refuses
+#: to register a property with it.
+BLEND_RELATIVE_PATH: set[str] = (
+    {"PATH_SUPPORTS_BLEND_RELATIVE"} if VERSION >= (4, 5, 0) else set()
+)
+
 #: True where actions have slots and channel bags (Blender 4.4 and later).
 HAS_SLOTS = hasattr(bpy.types, "ActionSlot") and hasattr(bpy.types, "ActionChannelbag")
 

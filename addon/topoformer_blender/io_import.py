@@ -7,10 +7,16 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    IntProperty,
+    StringProperty,
+)
 from bpy_extras.io_utils import ImportHelper
 
-from . import bridge, scene
+from . import bridge, compat, scene
 
 FORMATS = [
     ("AUTO", "Detect", "Detect the format from the file name and contents"),
@@ -38,6 +44,10 @@ def read_interaction(
     ``convert``)."""
     tf = bridge.module()
     for p in paths:
+        if not p or p.endswith(os.sep):
+            raise FileNotFoundError("no file selected: choose a file to import")
+        if os.path.isdir(p):
+            raise IsADirectoryError(f"{p} is a folder: choose a file in it")
         if not os.path.isfile(p):
             raise FileNotFoundError(f"no such file: {p}")
     if len(paths) == 2:
@@ -50,6 +60,10 @@ def read_interaction(
     if to_layout or to_fps:
         data = tf.convert(data, to_layout or None, to_fps or None)
     return data
+
+
+def _scene_fps(sc) -> float:
+    return round(sc.render.fps / sc.render.fps_base, 3)
 
 
 def checkpoint_target(checkpoint: str) -> tuple[str, float]:
@@ -145,6 +159,7 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         name="Follower BVH",
         description="Second one-person BVH file (the follower); or select two BVH files",
         subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
     )
     bvh_layout: StringProperty(
         name="BVH layout",
@@ -159,6 +174,13 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         ),
         default=False,
     )
+    start_frame: IntProperty(
+        name="Start frame",
+        description="Scene frame of the take's first pose (the scene's range and frame "
+        "rate are set to the take's)",
+        default=1,
+        min=0,
+    )
 
     def _paths(self) -> list[str]:
         names = [f.name for f in self.files if f.name]
@@ -172,28 +194,45 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
 
     def execute(self, context):
         started = time.perf_counter()
+        sc = context.scene
+        before = (_scene_fps(sc), sc.frame_start, sc.frame_end)
         try:
             paths = self._paths()
             target = ("", 0.0)
             if self.match_checkpoint:
                 target = checkpoint_target(context.scene.topoformer.checkpoint)
             data = read_interaction(paths, self.format, self.bvh_layout, *target)
-            add_interaction(context, data, paths, self.format, converted=target)
+            add_interaction(
+                context,
+                data,
+                paths,
+                self.format,
+                frame_start=self.start_frame,
+                converted=target,
+            )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"TopoFormer import failed: {exc}")
             return {"CANCELLED"}
         frames = np.asarray(data["leader"]).shape[0]
-        self.report(
-            {"INFO"},
+        msg = (
             f"Imported {os.path.basename(paths[0])}: {data['layout']}, {frames} frames at "
-            f"{float(data['fps']):g} fps in {time.perf_counter() - started:.2f} s",
+            f"{float(data['fps']):g} fps in {time.perf_counter() - started:.2f} s"
         )
+        after = (_scene_fps(sc), sc.frame_start, sc.frame_end)
+        if before != after:
+            # The animator's own shot settings changed: say how, so they can be restored.
+            msg += (
+                f"; the scene is now {after[0]:g} fps, frames {after[1]}–{after[2]} (was "
+                f"{before[0]:g} fps, frames {before[1]}–{before[2]})"
+            )
+        self.report({"INFO"}, msg)
         return {"FINISHED"}
 
     def draw(self, context):
         layout = self.layout
         layout.prop(self, "format")
         layout.prop(self, "match_checkpoint")
+        layout.prop(self, "start_frame")
         if self.format in {"AUTO", "bvh"}:
             layout.prop(self, "follower_filepath")
             layout.prop(self, "bvh_layout")

@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
-from . import bridge, scene
+from . import bridge, compat, scene
 
 
 # --------------------------------------------------------------------------- helpers
@@ -21,9 +21,19 @@ def frame_range(context) -> tuple[int, int]:
         start, end = sc.frame_start, sc.frame_end
     else:
         start, end = props.frame_start, props.frame_end
+    check_range(start, end)
+    return start, end
+
+
+def check_range(start: int, end: int) -> None:
+    """An interaction needs two frames: the flags compare consecutive frames."""
     if end < start:
         raise ValueError(f"frame range {start}–{end} is empty")
-    return start, end
+    if end == start:
+        raise ValueError(
+            f"frame range {start}–{end} has one frame: choose at least two (the "
+            "interpenetration flags compare consecutive frames)"
+        )
 
 
 def leader_object(context, name: str = "") -> bpy.types.Object:
@@ -74,10 +84,12 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     offset = frames - props.frame_start
     total = np.asarray(data["leader"]).shape[0]
     if offset.min() < 0 or offset.max() >= total:
-        return (
-            None,
-            f"frames {frames[0]}–{frames[-1]} lie outside the source's {total} frames",
+        first = props.frame_start
+        why = (
+            f"frames {frames[0]}–{frames[-1]} lie outside the source's {total} frames, "
+            f"imported at frames {first}–{first + total - 1}"
         )
+        return None, why
     return (
         np.asarray(data["leader"])[offset],
         np.asarray(data["follower"])[offset],
@@ -141,13 +153,16 @@ def show_interpenetrations(context) -> dict:
             f"'{leader.name}' has no follower yet: import or predict one first"
         )
     res = interaction_flags(context, leader, follower)
-    for obj, flags in ((leader, res["leader"]), (follower, res["follower"])):
-        mats = scene.person_materials(obj)
+    people = ((leader, res["leader"]), (follower, res["follower"]))
+    # Both people are checked before either is coloured.
+    materials = [scene.person_materials(obj) for obj, _ in people]
+    for (obj, flags), mats in zip(people, materials, strict=True):
         if len(mats) != flags.shape[1]:
             raise ValueError(
                 f"'{obj.name}' has {len(mats)} chain materials, expected {flags.shape[1]} "
                 "(only armatures built by TopoFormer can be coloured)"
             )
+    for (_, flags), mats in zip(people, materials, strict=True):
         for k, mat in enumerate(mats):
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
     n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
@@ -169,26 +184,34 @@ def clear_interpenetrations(context) -> None:
 
 
 def _key_follower(context, leader, layout, pred, start, action):
-    """Create the follower, or give the existing one a NEW action, for ``pred``."""
+    """Create the follower, or give the existing one a NEW action, for ``pred``.
+
+    Only a follower the add-on built is re-keyed; any other partner (an animator's own rig)
+    is left as it is and the prediction gets a new armature. Returns (follower, note).
+    """
     follower = leader.topoformer.partner
     name = f"Follower predicted {action}"
-    if (
-        follower is None
-        or follower.type != "ARMATURE"
-        or not follower.topoformer.layout
-    ):
+    note = ""
+    if follower is not None and not scene.is_built_person(follower):
+        note = (
+            f"'{follower.name}' is not an armature built by TopoFormer and was left as it "
+            "is; the prediction is on a new armature"
+        )
+        follower = None
+    if follower is None:
         collection = leader.users_collection[0] if leader.users_collection else None
         collection = collection or context.scene.collection
         follower = scene.build_person(
             context, "Follower", "FOLLOWER", layout, pred, start, collection, name
         )
+        follower.data[scene.PREDICTED_KEY] = True
         follower.topoformer.partner = leader
         leader.topoformer.partner = follower
     else:
         scene.update_person(context, follower, layout, pred, start, name)
     follower.topoformer.predicted = True
     follower.topoformer.action_label = action
-    return follower
+    return follower, note
 
 
 def body_source(context, leader, layout: str, keep_body: bool | None):
@@ -254,8 +277,10 @@ def predict(
         )
     if start is None or end is None:
         start, end = frame_range(context)
+    check_range(start, end)
     frames = np.arange(start, end + 1)
     body_of = body_source(context, leader, layout, keep_body)
+    scene.ensure_object_mode(context)
     wm = context.window_manager
     wm.progress_begin(0, 100)
     try:
@@ -277,8 +302,11 @@ def predict(
             )
         t2 = time.perf_counter()
         wm.progress_update(80)
-        follower = _key_follower(context, leader, layout, pred, int(start), action)
+        follower, note = _key_follower(
+            context, leader, layout, pred, int(start), action
+        )
         action_block = follower.animation_data.action
+        action_block[scene.PREDICTED_KEY] = True
         action_block["topoformer_checkpoint"] = bridge.resolve_checkpoint(
             checkpoint or props.checkpoint
         )
@@ -287,13 +315,30 @@ def predict(
     finally:
         wm.progress_end()
     t3 = time.perf_counter()
-    gt, note = ground_truth(leader, frames)
+    notes = [note] if note else []
+    warn = bool(note)
+    # The metric is a report on a prediction already keyed: a source file that can no
+    # longer be read costs the AIF figure (said in the report), not the prediction.
+    try:
+        gt, why = ground_truth(leader, frames)
+    except Exception as exc:  # noqa: BLE001 - any reader error becomes the note
+        gt, why = None, f"its source file could not be read again ({exc})"
+        warn = True
     if gt is not None:
         metric = tf.aif(layout, motion, pred, gt[0], gt[1])
         kind = "AIF"
     else:
         metric = tf.interpenetration_flags(layout, motion, pred)
         kind = "ground-truth-free interpenetration"
+        notes.append(f"no ground truth: {why}")
+    if props.show_interpenetrations:
+        # The colours shown belonged to the previous follower: recompute them.
+        try:
+            show_interpenetrations(context)
+        except Exception as exc:  # noqa: BLE001
+            clear_interpenetrations(context)
+            notes.append(f"interpenetration colours cleared ({exc})")
+            warn = True
     return {
         "follower": follower,
         "prediction": pred,
@@ -301,7 +346,8 @@ def predict(
         "frames": frames,
         "kind": kind,
         "mean": float(metric["mean"]),
-        "note": note,
+        "note": "; ".join(notes),
+        "warn": warn,
         "seconds": time.perf_counter() - t0,
         "seconds_sample": t1 - t0,
         "seconds_model": t2 - t1,
@@ -327,6 +373,7 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
         name="Checkpoint",
         description="Checkpoint (empty = panel's / shipped)",
         subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
     )
     action: StringProperty(
         name="Interaction", description="Class label (empty = panel's)"
@@ -372,9 +419,9 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             f"{res['kind']} {res['mean']:.4f}"
         )
         if res["note"]:
-            msg += f" (no ground truth: {res['note']})"
+            msg += f" ({res['note']})"
         context.scene.topoformer.status = msg
-        self.report({"INFO"}, msg)
+        self.report({"WARNING"} if res["warn"] else {"INFO"}, msg)
         return {"FINISHED"}
 
 

@@ -13,7 +13,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from . import bridge
+from . import bridge, compat
 
 # Blender needs the strings of dynamic enum items kept alive by Python.
 _ACTION_ITEMS: list[tuple[str, str, str]] = []
@@ -44,10 +44,16 @@ def _is_armature(self, obj):
     return obj.type == "ARMATURE"
 
 
+_resetting_toggle = False
+
+
 def _show_update(self, context):
     # The toggle calls the same code as the operators (never raises into the UI).
+    global _resetting_toggle
     from . import operators
 
+    if _resetting_toggle:
+        return
     try:
         if self.show_interpenetrations:
             operators.show_interpenetrations(context)
@@ -55,6 +61,13 @@ def _show_update(self, context):
             operators.clear_interpenetrations(context)
     except Exception as exc:  # noqa: BLE001 - shown in the panel's status line
         self.status = f"Error: {exc}"
+        if self.show_interpenetrations:
+            # Nothing is shown: the toggle says so rather than staying ticked.
+            _resetting_toggle = True
+            try:
+                self.show_interpenetrations = False
+            finally:
+                _resetting_toggle = False
 
 
 class TOPOFORMER_PG_bone_map(bpy.types.PropertyGroup):
@@ -88,11 +101,13 @@ class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
         name="Source",
         description="File this person was imported from",
         subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
     )
     source_follower: StringProperty(
         name="Follower source",
         description="Second file of a BVH pair (the follower's)",
         subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
     )
     source_format: StringProperty(
         name="Source format",
@@ -134,6 +149,7 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         name="Checkpoint",
         description="TopoFormer checkpoint (.safetensors); empty = the shipped default",
         subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
     )
     action: EnumProperty(
         name="Interaction",

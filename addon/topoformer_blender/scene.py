@@ -41,6 +41,8 @@ PALETTE = {
 FLAG_COLOR = (1.0, 0.0, 0.0, 1.0)
 LIMB_RADIUS = 0.045
 FLAGS_ACTION_PREFIX = "TopoFormer flags"
+#: Custom property marking the actions and armature data of a prediction.
+PREDICTED_KEY = "topoformer_predicted"
 
 
 # --------------------------------------------------------------------------- layouts
@@ -92,10 +94,40 @@ def ensure_materials(
 
 
 # --------------------------------------------------------------------------- armatures
-def _ensure_object_mode(context) -> None:
+def ensure_object_mode(context) -> None:
+    """Leave Edit / Pose Mode: the add-on reads evaluated poses and rebuilds armature
+    data, and both only see what Object Mode has written back."""
     obj = context.view_layer.objects.active
     if obj is not None and obj.mode != "OBJECT":
         bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def is_built_person(obj: bpy.types.Object) -> bool:
+    """An armature the add-on built (one bone per layout joint, named after it): the only
+    kind Predict Reaction re-keys and rebuilds. An animator's own rig (a bone mapping, or
+    no role) is never changed."""
+    props = obj.topoformer
+    return (
+        obj.type == "ARMATURE"
+        and bool(props.layout)
+        and len(props.mapping) == 0
+        and props.role in PALETTE
+    )
+
+
+def check_editable(context, obj: bpy.types.Object) -> None:
+    """Raise before anything changes if ``obj``'s bones cannot be rebuilt (Blender enters
+    Edit Mode only on a visible object of the current view layer)."""
+    if context.view_layer.objects.get(obj.name) is None:
+        raise ValueError(
+            f"'{obj.name}' is not in the view layer '{context.view_layer.name}' (its "
+            "collection is excluded): include it, or delete it to predict a new follower"
+        )
+    if not obj.visible_get(view_layer=context.view_layer):
+        raise ValueError(
+            f"'{obj.name}' is hidden, and its bones must be rebuilt for the new body: "
+            "unhide it (and its collection) first"
+        )
 
 
 def build_rest(context, obj: bpy.types.Object, rest: dict) -> None:
@@ -105,7 +137,7 @@ def build_rest(context, obj: bpy.types.Object, rest: dict) -> None:
     tails = np.asarray(rest["tails"], dtype=np.float64)
     rolls = np.asarray(rest.get("rolls", np.zeros(len(names))), dtype=np.float64)
     parents = [int(p) if p is not None else -1 for p in rest["parents"]]
-    _ensure_object_mode(context)
+    ensure_object_mode(context)
     view_layer = context.view_layer
     previous = view_layer.objects.active
     view_layer.objects.active = obj
@@ -267,22 +299,42 @@ def update_person(
 ):
     """Give an existing add-on armature a NEW action for ``motion``.
 
-    The action that was assigned before is kept (fake user), never overwritten.  If the new
-    motion's rest pose differs from the armature's, the armature gets new armature data
-    (the old data-block is kept with a fake user too) and new limbs.
+    If the new motion's rest pose differs from the armature's, the armature gets new
+    armature data and new limbs. The armature's original (imported) action and data are
+    kept with a fake user; those of an earlier prediction are not, so re-predicting does
+    not pile them up in the file (undo brings them back). Everything is checked, and the
+    new data built, before the old is let go: a failure leaves the armature as it was.
     """
     tf = module()
     rest = tf.rest_armature(layout_name, motion)
     basis = tf.pose_basis(layout_name, motion)
-    old = compat.assigned_action(obj)
-    if old is not None:
-        old.action.use_fake_user = True
-    if not _same_rest(obj, rest):
-        old_data = obj.data
-        old_data.use_fake_user = True
-        obj.data = old_data.copy()
-        obj.data.name = f"{obj.name}"
-        build_rest(context, obj, rest)
+    rebuild = not _same_rest(obj, rest)
+    if rebuild:
+        check_editable(context, obj)
+    ensure_object_mode(context)
+    old_target = compat.assigned_action(obj)
+    old_data = obj.data
+    frames = frame_start + np.arange(motion.shape[0])
+    try:
+        if rebuild:
+            obj.data = old_data.copy()
+            obj.data.name = f"{obj.name}"
+            obj.data[PREDICTED_KEY] = True
+            build_rest(context, obj, rest)
+        action = key_pose(obj, list(rest["names"]), basis, frames, name)
+    except Exception:
+        if obj.data is not old_data:
+            new_data = obj.data
+            obj.data = old_data
+            bpy.data.armatures.remove(new_data)
+        if old_target is not None:
+            compat.assign_action(obj, old_target)
+        raise
+    if old_target is not None and PREDICTED_KEY not in old_target.action:
+        old_target.action.use_fake_user = True
+    if rebuild:
+        if PREDICTED_KEY not in old_data:
+            old_data.use_fake_user = True
         # Limb offsets depend on the bone lengths: rebuild them.
         layout = layout_info(layout_name)
         mats = person_materials(obj) or ensure_materials(
@@ -294,8 +346,6 @@ def update_person(
         for limb in limb_objects(obj):
             bpy.data.objects.remove(limb)
         build_limbs(obj, layout, mats, obj.topoformer.role, collection)
-    frames = frame_start + np.arange(motion.shape[0])
-    action = key_pose(obj, list(rest["names"]), basis, frames, name)
     obj.topoformer.layout = layout_name
     obj.topoformer.frame_start = frame_start
     return action

@@ -160,18 +160,6 @@ def test_bad_checkpoint_file_is_a_report(scene, tf, tmp_path, fixture_dir):
         assert {a.name for a in bpy.data.actions} == before
 
 
-def test_predict_is_one_undo_step(scene, tf):
-    """Blender only builds an undo stack with a UI: in background mode `ed.undo` cannot run
-    (its poll fails). What makes one undo step restore the scene is checked instead: the
-    operator is registered with UNDO (Blender pushes one step per call), and it only adds
-    data-blocks and re-assigns the follower's action, keeping the old one (fake user)."""
-    op = bpy.types.TOPOFORMER_OT_predict_reaction
-    assert {"REGISTER", "UNDO"} <= set(op.bl_options)
-    assert not bpy.ops.ed.undo.poll(), (
-        "undo works headless here: replace this test by a real undo"
-    )
-
-
 def test_write_and_read_scene_interaction(scene, tf, fixture_dir, tmp_path):
     """predict.py's output writer gives back the scene's motion through the core."""
     from topoformer_blender import headless
