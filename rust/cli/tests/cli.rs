@@ -569,3 +569,589 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
     );
     assert!(!back.exists());
 }
+
+// ---------------------------------------------------------------------------------------
+// Review findings: refusals before any work, clear messages, no panics, inputs kept.
+
+fn shipped_model() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors")
+}
+
+/// A fresh takes folder: pairA and pairB, two takes each of greet and shove.
+fn takes_folder(dir: &Path) -> PathBuf {
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    let mut take = synthetic::handshake().unwrap();
+    for group in ["pairA", "pairB"] {
+        for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            take.action = class.to_string();
+            interchange::write(&takes.join(format!("{group}/{class}-{n}.json")), &take).unwrap();
+        }
+    }
+    takes
+}
+
+/// `args` fails with one line on stderr containing every one of `expected`, and no panic.
+fn fails_with(args: &[&str], expected: &[&str]) -> String {
+    let out = topoformer(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    for e in expected {
+        assert!(err.contains(e), "{args:?}: {e:?} missing from {err}");
+    }
+    err
+}
+
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::process::Stdio;
+    use topoformer_core::gli::synthetic::random_walk_pair;
+    use topoformer_core::skeleton::KINECT15;
+    use topoformer_core::{Interaction, LayoutId};
+
+    let dir = scratch("broken-pipe");
+    let sample = sample_file(&dir);
+    // Long enough that `metrics --json` (per-frame flags) overflows any pipe buffer, so the
+    // write fails however the reader's exit and the writes interleave.
+    let (a, b) = random_walk_pair(&KINECT15, 3000, 7, 0.5);
+    let long = Interaction::new(
+        LayoutId::Kinect15,
+        15.0,
+        "x",
+        "walk",
+        a.mapv(|v| v as f32),
+        b.mapv(|v| v as f32),
+    )
+    .unwrap();
+    let long_path = dir.join("long.json");
+    interchange::write(&long_path, &long).unwrap();
+    let (sample, long_path) = (sample.to_str().unwrap(), long_path.to_str().unwrap());
+    for args in [
+        vec!["info", sample],
+        vec!["info", sample, "--json"],
+        vec![
+            "metrics",
+            "--prediction",
+            long_path,
+            "--ground-truth",
+            long_path,
+            "--json",
+        ],
+        vec!["metrics", "--prediction", sample, "--ground-truth", sample],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_topoformer"))
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // The reader goes away at once, as `| true` does.
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = stderr(&out);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+    }
+}
+
+#[cfg(feature = "model")]
+#[test]
+fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
+    let dir = scratch("same-file");
+    let sample = sample_file(&dir);
+    let original = std::fs::read(&sample).unwrap();
+    let s = sample.to_str().unwrap();
+    // `./` in the middle: the same file under another spelling.
+    let same = format!("{}/./sample.json", dir.display());
+    fails_with(&["gli", s, "-o", &same], &["same file as the input"]);
+    fails_with(&["export-gltf", s, "-o", s], &["same file as the input"]);
+    fails_with(
+        &["export-gltf", s, "--ground-truth", s, "-o", s],
+        &["same file"],
+    );
+    let checkpoint = dir.join("victim.safetensors");
+    std::fs::copy(shipped_model(), &checkpoint).unwrap();
+    let c = checkpoint.to_str().unwrap();
+    fails_with(
+        &["predict", "--checkpoint", c, "--input", s, "-o", c],
+        &["same file as the --checkpoint"],
+    );
+    fails_with(
+        &["predict", "--checkpoint", c, "--input", s, "-o", s],
+        &["same file as the --input"],
+    );
+    let body = dir.join("body.json");
+    std::fs::copy(&sample, &body).unwrap();
+    let b = body.to_str().unwrap();
+    fails_with(
+        &[
+            "predict",
+            "--checkpoint",
+            c,
+            "--input",
+            s,
+            "--follower-body",
+            b,
+            "-o",
+            b,
+        ],
+        &["same file as the --follower-body"],
+    );
+    let data = "/definitely/not/a/dataset";
+    fails_with(
+        &["eval", "--data", data, "-c", c, "--markdown", c],
+        &["--markdown", "same file as the checkpoint"],
+    );
+    fails_with(
+        &["eval", "--data", data, "-c", c, "--export", c],
+        &["--export", "same file as the checkpoint"],
+    );
+    let report = dir.join("report").to_str().unwrap().to_string();
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            data,
+            "--markdown",
+            &report,
+            "--json",
+            &report,
+        ],
+        &["--markdown and --json both name"],
+    );
+    assert_eq!(std::fs::read(&sample).unwrap(), original);
+    assert_eq!(
+        std::fs::read(&checkpoint).unwrap(),
+        std::fs::read(shipped_model()).unwrap()
+    );
+    // A take rewritten in place (to set its class) is still fine: its content is the take's.
+    let out = topoformer(&["convert", s, "--action", "greet", "-o", s]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(interchange::read(&sample).unwrap().action, "greet");
+}
+
+/// `train` checks its output and numbers before loading anything (the data folder here
+/// does not exist, so any later check would report that instead).
+#[cfg(feature = "model")]
+#[test]
+fn train_refuses_bad_outputs_and_numbers_before_loading_data() {
+    let dir = scratch("train-args");
+    let missing = "/definitely/not/a/dataset";
+    let folder = dir.join("existing");
+    std::fs::create_dir_all(&folder).unwrap();
+    let ok = dir.join("m.safetensors");
+    let ok = ok.to_str().unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--output".into(), folder.display().to_string()],
+            "is a folder; give a file name",
+        ),
+        (
+            vec!["--output".into(), format!("{}/new/", dir.display())],
+            "names a folder",
+        ),
+        (
+            vec!["--output".into(), dir.join("m.json").display().to_string()],
+            "ending in .safetensors",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--lr".into(), "nan".into()],
+            "--lr must be a positive",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--lr".into(), "-1".into()],
+            "--lr must be a positive",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--loss-weight".into(),
+                "-5".into(),
+            ],
+            "--loss-weight",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--val-fraction".into(),
+                "1.5".into(),
+            ],
+            "--val-fraction",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--parallel-prob".into(),
+                "7".into(),
+            ],
+            "--parallel-prob",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--blocks".into(), "0".into()],
+            "--blocks must be at least 1",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--decoder-layers".into(),
+                "0".into(),
+            ],
+            "--decoder-layers",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--d-model".into(), "0".into()],
+            "--d-model",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--d-ff".into(), "0".into()],
+            "--d-ff",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--batch-size".into(),
+                "0".into(),
+            ],
+            "--batch-size",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--window".into(), "1".into()],
+            "--window",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--dropout".into(),
+                "-0.1".into(),
+            ],
+            "--dropout",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--dropout".into(), "1".into()],
+            "--dropout",
+        ),
+        (
+            vec!["--output".into(), ok.into(), "--loss".into(), "foo".into()],
+            "unknown loss",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--class-prior-start".into(),
+                "foo".into(),
+            ],
+            "mean, median",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--decoding".into(),
+                "foo".into(),
+            ],
+            "parallel or autoregressive",
+        ),
+        (
+            vec![
+                "--output".into(),
+                ok.into(),
+                "--backend".into(),
+                "foo".into(),
+            ],
+            "this build has",
+        ),
+    ];
+    for (extra, expected) in cases {
+        let mut args = vec!["train", "--data", missing];
+        args.extend(extra.iter().map(String::as_str));
+        fails_with(&args, &[expected]);
+    }
+    assert!(!dir.join("m.safetensors").exists());
+    assert!(!dir.join("new").exists());
+}
+
+/// The model beside its takes: the resume state and log do not become takes, so `info`,
+/// `eval` and another `train` on the folder still work; `--resume` without a state says so;
+/// a diverging run stops without a checkpoint.
+#[cfg(feature = "model")]
+#[test]
+fn training_into_the_takes_folder_keeps_the_folder_usable() {
+    let dir = scratch("train-in-takes");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = takes.join("model.safetensors");
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1", "--resume"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("no saved state") && stderr(&out).contains("fresh run"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(takes.join("model.state/state.json").is_file());
+    let out = topoformer(&["info", t, "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["actions"]["greet"], 4);
+    let c = checkpoint.to_str().unwrap();
+    let out = topoformer(&["eval", "--data", t, "-c", c]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The progress line shows numbers, not Rust's Option.
+    let err = stderr(&out);
+    assert!(err.contains("AIF ") && !err.contains("Some("), "{err}");
+
+    // A resume with another width names the option.
+    let out = topoformer(&[
+        "train",
+        "--data",
+        t,
+        "--output",
+        c,
+        "--resume",
+        "--d-model",
+        "16",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--quiet",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("d_model: 32 → 16"),
+        "{}",
+        stderr(&out)
+    );
+
+    // A learning rate that blows the weights up: an error, and no checkpoint.
+    let diverged = dir.join("diverged.safetensors");
+    let out = train_tiny(t, &diverged, &["--max-steps", "1", "--lr", "1e30"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("diverged"), "{}", stderr(&out));
+    assert!(!diverged.exists());
+}
+
+#[cfg(feature = "model")]
+#[test]
+fn eval_checks_its_arguments_before_evaluating() {
+    let missing = "/definitely/not/a/dataset";
+    let m = shipped_model();
+    let m = m.to_str().unwrap();
+    let dir = scratch("eval-args");
+    let x = dir.join("x.safetensors");
+    let x = x.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", missing, "--export", x],
+        &["--export needs a --checkpoint"],
+    );
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            missing,
+            "-c",
+            m,
+            "--export-decoding",
+            "foo",
+            "--export",
+            x,
+        ],
+        &["unknown decoding \"foo\"", "parallel or autoregressive"],
+    );
+    let d = dir.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", missing, "-c", m, "--markdown", d],
+        &["is a folder"],
+    );
+    fails_with(
+        &["eval", "--data", missing, "-c", m, "--json", d],
+        &["is a folder"],
+    );
+    let a = format!("a={m}");
+    fails_with(
+        &["eval", "--data", missing, "-c", &a, "-c", &a],
+        &["the name \"a\" is already"],
+    );
+    fails_with(
+        &["eval", "--data", missing, "-c", "="],
+        &["name before '=' is empty"],
+    );
+    fails_with(
+        &["eval", "--data", missing, "-c", "a="],
+        &["no file after '='"],
+    );
+    fails_with(
+        &["eval", "--data", missing, "--decoding", "foo"],
+        &["both, parallel or autoregressive"],
+    );
+    assert!(!Path::new(x).exists());
+}
+
+#[test]
+fn numbers_out_of_range_get_their_own_message() {
+    let dir = scratch("numbers");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let o = dir.join("o.json");
+    let o = o.to_str().unwrap();
+    // Negative values reach the range check instead of clap's "unexpected argument '-1'".
+    fails_with(&["convert", s, "--fps", "-15", "-o", o], &["--fps", "-15"]);
+    fails_with(
+        &[
+            "metrics",
+            "--prediction",
+            s,
+            "--ground-truth",
+            s,
+            "--threshold",
+            "-1",
+        ],
+        &["non-negative", "-1"],
+    );
+    fails_with(
+        &["convert", s, "--fps", "1e-6", "-o", o],
+        &["fewer than 2 frames"],
+    );
+    fails_with(
+        &["convert", s, "--fps", "100000", "-o", o],
+        &["more than 100"],
+    );
+    let glb = dir.join("x.glb");
+    let g = glb.to_str().unwrap();
+    for radius in ["0", "-1", "100"] {
+        let err = fails_with(
+            &["export-gltf", s, "-o", g, "--limb-radius", radius],
+            &["--limb-radius", "metres"],
+        );
+        assert!(!err.contains("sides"), "{err}");
+    }
+    assert!(!Path::new(o).exists() && !glb.exists());
+}
+
+#[test]
+fn messages_name_the_file_and_the_real_command() {
+    use ndarray::s;
+    use topoformer_core::Interaction;
+
+    let dir = scratch("messages");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    // `-o folder/`: the folder is named as such, not "Not a directory".
+    let out_dir = dir.join("out");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    let slash = format!("{}/", out_dir.display());
+    fails_with(
+        &["convert", s, "-o", &slash],
+        &["is a folder; give a file name"],
+    );
+    fails_with(
+        &["gli", s, "-o", &slash],
+        &["is a folder; give a file name"],
+    );
+    // A folder where a file is expected points to the CLI's own command.
+    let err = fails_with(&["gli", dir.to_str().unwrap()], &["topoformer info"]);
+    assert!(!err.contains("`describe`"), "{err}");
+    // One frame: the metrics say which file and why.
+    let take = interchange::read(&sample).unwrap();
+    let one = Interaction::new(
+        take.layout,
+        take.fps,
+        "x",
+        "one frame",
+        take.leader.slice(s![..1, .., ..]).to_owned(),
+        take.follower.slice(s![..1, .., ..]).to_owned(),
+    )
+    .unwrap();
+    let one_path = dir.join("one-frame.json");
+    interchange::write(&one_path, &one).unwrap();
+    let p = one_path.to_str().unwrap();
+    fails_with(
+        &["metrics", "--prediction", p, "--ground-truth", p],
+        &["one-frame.json", "at least two frames"],
+    );
+}
+
+#[cfg(feature = "model")]
+#[test]
+fn predict_and_info_speak_the_cli_s_language() {
+    let dir = scratch("predict-messages");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let m = shipped_model();
+    let m = m.to_str().unwrap();
+    let o = dir.join("o.json");
+    let o = o.to_str().unwrap();
+    fails_with(
+        &[
+            "predict",
+            "--checkpoint",
+            m,
+            "--input",
+            s,
+            "-o",
+            o,
+            "--decoding",
+            "foo",
+        ],
+        &["parallel or autoregressive"],
+    );
+    let err = fails_with(
+        &[
+            "predict",
+            "--checkpoint",
+            m,
+            "--input",
+            s,
+            "-o",
+            o,
+            "--backend",
+            "foo",
+        ],
+        &["this build has"],
+    );
+    // Only the backends compiled in (wgpu is not, in the default build).
+    let listed = format!(
+        "this build has {})",
+        topoformer_model::CpuBackend::available_names()
+    );
+    assert!(err.contains(&listed), "{err}");
+    // A follower body that has collapsed to a point: the file is named.
+    let mut take = interchange::read(&sample).unwrap();
+    take.follower.fill(0.0);
+    let collapsed = dir.join("collapsed.json");
+    interchange::write(&collapsed, &take).unwrap();
+    let c = collapsed.to_str().unwrap();
+    fails_with(
+        &[
+            "predict",
+            "--checkpoint",
+            m,
+            "--input",
+            s,
+            "-o",
+            o,
+            "--follower-body",
+            c,
+        ],
+        &["collapsed.json"],
+    );
+    assert!(!Path::new(o).exists());
+
+    let out = topoformer(&["info", m]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(text.contains("leader-mean-facing"), "{text}");
+    assert!(text.contains("protocol sbu-interformer"), "{text}");
+    assert!(
+        !text.contains("sbu_interformer") && !text.contains("leadermeanfacing"),
+        "{text}"
+    );
+}

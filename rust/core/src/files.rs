@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed, then
 /// renamed over the target. Missing parent folders are created (`-o out/take/x.json`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    check_file_target(path)?;
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -36,10 +37,53 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     result
 }
 
+/// Refuses an output path that names a folder: an existing one, or one written with a
+/// trailing separator (`-o out/`). Without this the rename fails with the system's inverted
+/// "Not a directory" (the temporary file is named after `out`, not placed in it).
+pub fn check_file_target(path: &Path) -> Result<()> {
+    let text = path.as_os_str().to_string_lossy();
+    if path.is_dir() {
+        return Err(Error::InvalidInput(format!(
+            "{} is a folder; give a file name",
+            path.display()
+        )));
+    }
+    if text.ends_with('/') || text.ends_with(std::path::MAIN_SEPARATOR) || text.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "{} names a folder; give a file name",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 /// A process-wide counter, so that two writers of one file in one process (threads) never
 /// share a temporary name.
 fn unique_counter() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     COUNTER.fetch_add(1, Ordering::Relaxed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_as_output_is_refused_by_name() {
+        let dir =
+            std::env::temp_dir().join(format!("topoformer-core-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let err = write_atomic(&dir, b"x").unwrap_err().to_string();
+        assert_eq!(
+            err,
+            format!("{} is a folder; give a file name", dir.display())
+        );
+        let slash = PathBuf::from(format!("{}/", dir.join("new").display()));
+        let err = write_atomic(&slash, b"x").unwrap_err().to_string();
+        assert!(err.ends_with("names a folder; give a file name"), "{err}");
+        assert!(!dir.join("new").exists());
+        write_atomic(&dir.join("file.txt"), b"x").unwrap();
+        assert_eq!(std::fs::read(dir.join("file.txt")).unwrap(), b"x");
+    }
 }

@@ -34,6 +34,12 @@ impl CpuBackend {
         v
     }
 
+    /// The names of [`Self::available`], for messages: only what this build can run.
+    pub fn available_names() -> String {
+        let names: Vec<&str> = Self::available().into_iter().map(Self::as_str).collect();
+        names.join(", ")
+    }
+
     /// The default backend of this build.
     pub fn default_backend() -> Result<CpuBackend> {
         Self::available().into_iter().next().ok_or_else(|| {
@@ -58,7 +64,8 @@ impl CpuBackend {
             "wgpu" => CpuBackend::Wgpu,
             other => {
                 return Err(ModelError::Config(format!(
-                    "unknown backend {other:?} (flex, ndarray, wgpu)"
+                    "unknown backend {other:?} (this build has {})",
+                    Self::available_names()
                 )))
             }
         };
@@ -66,7 +73,9 @@ impl CpuBackend {
             Ok(b)
         } else {
             Err(ModelError::Config(format!(
-                "backend {name} is not compiled into this build (cargo feature `{name}`)"
+                "backend {name} is not compiled into this build (cargo feature `{name}`; this \
+                 build has {})",
+                Self::available_names()
             )))
         }
     }

@@ -174,6 +174,22 @@ pub fn to_bytes(
     let mut buffers: BTreeMap<String, (Vec<usize>, Vec<u8>)> = BTreeMap::new();
     let mut hash = 0xcbf29ce484222325u64;
     for (name, shape, values) in c.out {
+        // `parse` refuses non-finite weights on load; refusing them here too means a diverged
+        // run never leaves a checkpoint that cannot be used (f16 also overflows above 65504).
+        let finite = match precision {
+            Precision::F32 => values.iter().all(|v| v.is_finite()),
+            Precision::F16 => values.iter().all(|v| half::f16::from_f32(*v).is_finite()),
+        };
+        if !finite {
+            return Err(ModelError::Input(format!(
+                "tensor {name} holds non-finite values{}; not writing a checkpoint that \
+                 cannot be loaded",
+                match precision {
+                    Precision::F32 => "",
+                    Precision::F16 => " as f16",
+                }
+            )));
+        }
         let bytes: Vec<u8> = match precision {
             Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
             Precision::F16 => values

@@ -524,7 +524,11 @@ fn train_on_this_thread(
         if st.config != *config {
             return Err(ModelError::checkpoint(
                 &state_file,
-                "resume state was written for a different model config",
+                format!(
+                    "resume state was written for a different model config ({}); pass the \
+                     options of the killed run, or train afresh without --resume",
+                    config_differences(&st.config, config)
+                ),
             ));
         }
         let read = |name: &str| -> Result<Bytes> {
@@ -546,8 +550,8 @@ fn train_on_this_thread(
         rng = st.rng;
         elapsed_before = st.elapsed_s;
         history = st.history;
-    } else if !resume {
-        // A fresh run starts a fresh log.
+    } else {
+        // A fresh run (also `resume` with nothing to resume) starts a fresh log.
         if outputs.log.exists() {
             std::fs::remove_file(&outputs.log).map_err(|e| ModelError::io(&outputs.log, e))?;
         }
@@ -614,10 +618,30 @@ fn train_on_this_thread(
             options.batch_size,
             device,
         );
+        // Weights gone non-finite (e.g. by a step with a huge learning rate) show here
+        // first: stop before they are written as a checkpoint that cannot be used.
+        let train_loss = (loss_sum / loss_n.max(1) as f64) as f32;
+        let figures = [
+            ("training loss", Some(train_loss)),
+            ("teacher-forced validation MPJPE", val.teacher_forced),
+            ("parallel validation MPJPE", val.parallel),
+            ("autoregressive validation MPJPE", val.autoregressive),
+            ("autoregressive validation AME", val.ame_autoregressive),
+        ];
+        if let Some((what, _)) = figures
+            .iter()
+            .find(|(_, v)| v.is_some_and(|v| !v.is_finite()))
+        {
+            return Err(ModelError::Input(format!(
+                "training diverged: the {what} of epoch {} is not finite; no checkpoint \
+                 written for it (try a lower --lr)",
+                epoch + 1
+            )));
+        }
         let elapsed = elapsed_before + started.elapsed().as_secs_f64();
         let record = EpochRecord {
             epoch: epoch + 1,
-            train_loss: (loss_sum / loss_n.max(1) as f64) as f32,
+            train_loss,
             val_teacher_forced: val.teacher_forced,
             val_parallel: val.parallel,
             val_autoregressive: val.autoregressive,
@@ -661,6 +685,44 @@ fn train_on_this_thread(
         steps: steps_done,
         model: model.valid(),
     })
+}
+
+/// The fields in which two configs differ, as `name: was → now` (dotted paths, e.g.
+/// `encoder.blocks: 6 → 1`), so that a refused resume says which option changed.
+fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String {
+    fn walk(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+        match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let path = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    let null = serde_json::Value::Null;
+                    walk(
+                        &path,
+                        x.get(k).unwrap_or(&null),
+                        y.get(k).unwrap_or(&null),
+                        out,
+                    );
+                }
+            }
+            _ if a != b => out.push(format!("{prefix}: {a} → {b}")),
+            _ => {}
+        }
+    }
+    let (Ok(a), Ok(b)) = (serde_json::to_value(was), serde_json::to_value(now)) else {
+        return "the configs do not serialise".into();
+    };
+    let mut out = Vec::new();
+    walk("", &a, &b, &mut out);
+    if out.is_empty() {
+        "no field differs in its serialised form".into()
+    } else {
+        out.join(", ")
+    }
 }
 
 /// Per class, the Procrustes mean or median (core `metrics::procrustes_mean`,
@@ -807,4 +869,24 @@ fn save_state(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refused_resume_names_the_options_that_differ() {
+        let was = TopoFormerConfig::paper(15, 7);
+        let mut now = was.clone();
+        now.encoder.blocks = 1;
+        now.d_model = 16;
+        assert_eq!(
+            config_differences(&was, &now),
+            format!(
+                "d_model: {} → 16, encoder.blocks: {} → 1",
+                was.d_model, was.encoder.blocks
+            )
+        );
+    }
 }

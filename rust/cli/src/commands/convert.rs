@@ -5,7 +5,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use topoformer_core::{datasets, features, retarget, LayoutId};
+use topoformer_core::datasets::{self, Format};
+use topoformer_core::{features, retarget, LayoutId};
+
+use super::{refuse_overwriting_inputs, same_file};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -20,7 +23,7 @@ pub struct Args {
     #[arg(long)]
     pub action: Option<String>,
     /// Resample to this frame rate (the takes of one folder must share one).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub fps: Option<f32>,
     /// Express both people in this layout (ExPI and CHI3D to kinect15, e.g. for the shipped
     /// model; docs/formats.md, "Retargeting").
@@ -31,7 +34,36 @@ pub struct Args {
     pub output: PathBuf,
 }
 
+/// How many times the input's frame count `--fps` may make: more is surely a typo (a
+/// 100 000 fps take of a 15 fps capture is 190 MB of interpolated frames).
+const MAX_UPSAMPLING: f32 = 100.0;
+
 pub fn run(args: Args) -> Result<()> {
+    if let Some(fps) = args.fps {
+        if !(fps.is_finite() && fps > 0.0) {
+            bail!("--fps must be a positive frame rate, got {fps}");
+        }
+    }
+    if let Some(second) = &args.second {
+        if same_file(&args.input, second) {
+            bail!(
+                "--second {} is the same file as the input: a pair needs the two people's files",
+                second.display()
+            );
+        }
+    }
+    let mut inputs = vec![("input", args.input.as_path())];
+    if let Some(second) = &args.second {
+        inputs.push(("--second", second.as_path()));
+    }
+    // Rewriting an interchange take in place (e.g. to set its --action) is fine: the write
+    // is atomic and the content is the take's. Any other input would be replaced by JSON.
+    let in_place_ok =
+        args.second.is_none() && matches!(Format::detect(&args.input), Ok(Format::Interchange));
+    if !in_place_ok {
+        refuse_overwriting_inputs("--output", &args.output, &inputs)?;
+    }
+    topoformer_core::files::check_file_target(&args.output)?;
     let mut interaction = match &args.second {
         Some(second) => datasets::read_bvh_pair(&args.input, second)?,
         None => datasets::read(&args.input, None)?,
@@ -47,8 +79,24 @@ pub fn run(args: Args) -> Result<()> {
         interaction = retarget::interaction(&interaction, to)?;
     }
     if let Some(fps) = args.fps {
-        if !(fps.is_finite() && fps > 0.0) {
-            bail!("--fps must be a positive frame rate, got {fps}");
+        let frames = interaction.frames();
+        // The frame count `features::resample` gives: the same span, (T - 1) / fps_in s.
+        let ratio = f64::from(interaction.fps) / f64::from(fps);
+        let resampled = ((frames - 1) as f64 / ratio + 1e-9).floor() + 1.0;
+        if frames >= 2 && resampled < 2.0 {
+            bail!(
+                "--fps {fps} leaves fewer than 2 frames of the {frames} of {} at {} fps",
+                args.input.display(),
+                interaction.fps
+            );
+        }
+        if resampled > f64::from(MAX_UPSAMPLING) * frames as f64 {
+            bail!(
+                "--fps {fps} would make about {resampled:.0} frames of the {frames} of {} at {} \
+                 fps, more than {MAX_UPSAMPLING}× as many",
+                args.input.display(),
+                interaction.fps
+            );
         }
         if fps != interaction.fps {
             interaction = features::resample_interaction(&interaction, fps)?;

@@ -17,7 +17,7 @@ use topoformer_model::evaluate::{
 };
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
-use super::{write_output, ProtocolArg};
+use super::{parse_decoding, refuse_overwriting_inputs, same_file, write_output, ProtocolArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -91,14 +91,85 @@ fn on_bodies(
         .collect()
 }
 
+/// The checkpoints of `-c`: `NAME=PATH` or `PATH` (named by its stem), with every name
+/// distinct, since the names are the rows of the tables.
+fn checkpoint_specs(specs: &[String]) -> Result<Vec<(String, PathBuf)>> {
+    let mut out: Vec<(String, PathBuf)> = Vec::new();
+    for spec in specs {
+        let (name, path) = match spec.split_once('=') {
+            Some((n, p)) => (n.trim().to_string(), PathBuf::from(p)),
+            None => {
+                let p = PathBuf::from(spec);
+                let n = p
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().to_string())
+                    .unwrap_or_else(|| spec.clone());
+                (n, p)
+            }
+        };
+        if name.is_empty() {
+            bail!("--checkpoint {spec:?}: the name before '=' is empty (NAME=PATH)");
+        }
+        if path.as_os_str().is_empty() {
+            bail!("--checkpoint {spec:?}: no file after '=' (NAME=PATH)");
+        }
+        if let Some((_, other)) = out.iter().find(|(n, _)| *n == name) {
+            bail!(
+                "--checkpoint {spec:?}: the name {name:?} is already that of {}; name each \
+                 checkpoint differently (NAME=PATH)",
+                other.display()
+            );
+        }
+        out.push((name, path));
+    }
+    Ok(out)
+}
+
 pub fn run(args: Args) -> Result<()> {
-    let protocol = args.protocol.resolve(&args.data)?;
+    // Every argument is checked before the evaluation, which can take minutes.
+    let checkpoints = checkpoint_specs(&args.checkpoints)?;
     let modes: Vec<Decoding> = match args.decoding.as_str() {
         "both" => vec![Decoding::Parallel, Decoding::Autoregressive],
-        other => {
-            vec![Decoding::parse(other).with_context(|| format!("unknown decoding {other:?}"))?]
-        }
+        other => vec![Decoding::parse(other).with_context(|| {
+            format!("unknown decoding {other:?} (expected both, parallel or autoregressive)")
+        })?],
     };
+    let export_decoding = args
+        .export_decoding
+        .as_deref()
+        .map(parse_decoding)
+        .transpose()?;
+    if args.export.is_some() && checkpoints.is_empty() {
+        bail!("--export needs a --checkpoint (it writes the first one again)");
+    }
+    if export_decoding.is_some() && args.export.is_none() {
+        bail!("--export-decoding is the default decoding of the --export file; give --export");
+    }
+    let outputs: Vec<(&str, &PathBuf)> = [
+        ("--markdown", &args.markdown),
+        ("--json", &args.json),
+        ("--export", &args.export),
+    ]
+    .into_iter()
+    .filter_map(|(o, p)| p.as_ref().map(|p| (o, p)))
+    .collect();
+    let inputs: Vec<(&str, &std::path::Path)> = checkpoints
+        .iter()
+        .map(|(_, p)| ("checkpoint", p.as_path()))
+        .collect();
+    for (i, (option, path)) in outputs.iter().enumerate() {
+        topoformer_core::files::check_file_target(path)?;
+        refuse_overwriting_inputs(option, path, &inputs)?;
+        for (other, other_path) in &outputs[..i] {
+            if path == other_path || same_file(path, other_path) {
+                bail!(
+                    "{other} and {option} both name {}: give each its own file",
+                    path.display()
+                );
+            }
+        }
+    }
+    let protocol = args.protocol.resolve(&args.data)?;
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
         None => CpuBackend::default_backend()?,
@@ -113,18 +184,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut results: Vec<MethodResult> = Vec::new();
     let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
 
-    for spec in &args.checkpoints {
-        let (name, path) = match spec.split_once('=') {
-            Some((n, p)) => (n.to_string(), PathBuf::from(p)),
-            None => {
-                let p = PathBuf::from(spec);
-                let n = p
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().to_string())
-                    .unwrap_or_else(|| spec.clone());
-                (n, p)
-            }
-        };
+    for (name, path) in checkpoints {
         let predictor = Predictor::load_on(&path, backend)
             .with_context(|| format!("loading checkpoint {}", path.display()))?;
         if predictor.layout() != data.layout {
@@ -156,10 +216,12 @@ pub fn run(args: Args) -> Result<()> {
                 secs,
             )?;
             eprintln!(
-                "{}: whole-sequence AME {:.1} mm, AIF {:?} ({:.1} s)",
+                "{}: whole-sequence AME {} mm, AIF {} ({:.1} s)",
                 r.name,
-                r.report.ame_mean.unwrap_or(f32::NAN) * 1000.0,
-                r.aif,
+                r.report
+                    .ame_mean
+                    .map_or("n/a".to_string(), |m| format!("{:.1}", m * 1000.0)),
+                r.aif.map_or("n/a".to_string(), |a| format!("{a:.4}")),
                 secs
             );
             results.push(r.clone());
@@ -222,7 +284,7 @@ pub fn run(args: Args) -> Result<()> {
         data.fps
     );
     let md = markdown(&title, &results);
-    println!("{md}");
+    write_output(None, |out| Ok(writeln!(out, "{md}")?))?;
     let json = serde_json::json!({
         "protocol": protocol,
         "data": args.data.display().to_string(),
@@ -245,8 +307,8 @@ pub fn run(args: Args) -> Result<()> {
         };
         let device = backend.device()?;
         let (model, mut meta) = checkpoint::load(path, &device)?;
-        meta.decoding = match &args.export_decoding {
-            Some(d) => Decoding::parse(d).with_context(|| format!("unknown decoding {d:?}"))?,
+        meta.decoding = match export_decoding {
+            Some(d) => d,
             None => mine
                 .iter()
                 .min_by(|a, b| {

@@ -8,6 +8,8 @@ use topoformer_core::datasets::{self, Format};
 use topoformer_core::metrics::{self, DEFAULT_AIF_THRESHOLD};
 use topoformer_gltf::{write_glb, ExportOptions};
 
+use super::{refuse_overwriting_inputs, write_output};
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Motion file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, BVH, interchange .json).
@@ -23,17 +25,34 @@ pub struct Args {
     #[arg(long)]
     pub ground_truth: Option<PathBuf>,
     /// GLI jump above which a chain pair is flagged.
-    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD)]
+    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
     /// Write no flags (no colour animation, no flags in the extras).
     #[arg(long)]
     pub no_flags: bool,
-    /// Radius of the limb cylinders in metres.
-    #[arg(long, default_value_t = 0.03)]
+    /// Radius of the limb cylinders in metres (above 0, at most 1).
+    #[arg(long, default_value_t = 0.03, allow_negative_numbers = true)]
     pub limb_radius: f32,
 }
 
+/// The largest `--limb-radius`: a limb a metre thick hides the skeleton, so a bigger value
+/// is a unit mistake (centimetres given as metres), not a style.
+const MAX_LIMB_RADIUS_M: f32 = 1.0;
+
 pub fn run(args: Args) -> Result<()> {
+    if !(args.limb_radius > 0.0 && args.limb_radius <= MAX_LIMB_RADIUS_M) {
+        bail!(
+            "--limb-radius is the limb cylinders' radius in metres and must be above 0 and at \
+             most {MAX_LIMB_RADIUS_M}, got {}",
+            args.limb_radius
+        );
+    }
+    let mut inputs = vec![("input", args.input.as_path())];
+    if let Some(gt) = &args.ground_truth {
+        inputs.push(("--ground-truth", gt.as_path()));
+    }
+    refuse_overwriting_inputs("--output", &args.output, &inputs)?;
+    topoformer_core::files::check_file_target(&args.output)?;
     let format = args
         .input_format
         .as_deref()
@@ -88,6 +107,5 @@ pub fn run(args: Args) -> Result<()> {
         &opts,
     )
     .with_context(|| format!("exporting {}", args.input.display()))?;
-    println!("{}", args.output.display());
-    Ok(())
+    write_output(None, |out| Ok(writeln!(out, "{}", args.output.display())?))
 }

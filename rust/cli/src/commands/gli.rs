@@ -10,7 +10,7 @@ use topoformer_core::datasets;
 use topoformer_core::gli::{cross_gli, intra_gli};
 use topoformer_core::skeleton::{CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 
-use super::{write_output, FormatArg};
+use super::{refuse_overwriting_inputs, write_output, FormatArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -53,6 +53,9 @@ struct GliReport {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(output) = &args.output {
+        refuse_overwriting_inputs("--output", output, &[("input", &args.input)])?;
+    }
     let interaction = datasets::read(&args.input, None)?;
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);

@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use topoformer_core::datasets;
 
+use super::write_output;
+
 #[derive(clap::Args)]
 pub struct Args {
     /// A motion file, a dataset folder (ExPI, CHI3D, SBU Kinect, a folder of your own takes;
@@ -20,12 +22,14 @@ pub fn run(args: Args) -> Result<()> {
         return checkpoint(&args);
     }
     let summary = datasets::describe(&args.path)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        println!("{summary}");
-    }
-    Ok(())
+    write_output(None, |out| {
+        if args.json {
+            writeln!(out, "{}", serde_json::to_string_pretty(&summary)?)?;
+        } else {
+            writeln!(out, "{summary}")?;
+        }
+        Ok(())
+    })
 }
 
 fn is_checkpoint(path: &Path) -> bool {
@@ -45,12 +49,14 @@ fn checkpoint(args: &Args) -> Result<()> {
 #[cfg(feature = "model")]
 fn checkpoint(args: &Args) -> Result<()> {
     let meta = topoformer_model::checkpoint::read_meta(&args.path)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&meta)?);
-    } else {
-        print!("{}", describe(&args.path, &meta));
-    }
-    Ok(())
+    write_output(None, |out| {
+        if args.json {
+            writeln!(out, "{}", serde_json::to_string_pretty(&meta)?)?;
+        } else {
+            write!(out, "{}", describe(&args.path, &meta))?;
+        }
+        Ok(())
+    })
 }
 
 #[cfg(feature = "model")]
@@ -107,7 +113,10 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
             if c.class_prior { ", class prior" } else { "" }
         ),
     );
-    line("normalisation", c.normalisation.to_string());
+    line(
+        "normalisation",
+        normalisation_option(c.normalisation).into(),
+    );
     line(
         "decoding",
         format!("{:?} by default", meta.decoding).to_lowercase(),
@@ -117,7 +126,7 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
         format!(
             "{}, protocol {}, {} training sequences",
             text(&data["dataset"]),
-            text(&data["protocol"]),
+            protocol_option(&data["protocol"]),
             text(&data["train_sequences"])
         ),
     );
@@ -147,9 +156,35 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
                 mm(&r["report"]["jme_mean"]),
                 r["aif"].as_f64().map_or("–".into(), |a| format!("{a:.4}")),
                 text(&r["report"]["sequences"]),
-                text(&meta.eval["protocol"])
+                protocol_option(&meta.eval["protocol"])
             ),
         );
     }
     format!("{}: TopoFormer checkpoint\n{out}", path.display())
+}
+
+/// The `--normalisation` spelling of a mode (the library's names are the serde ones).
+#[cfg(feature = "model")]
+fn normalisation_option(n: topoformer_core::features::Normalisation) -> &'static str {
+    use topoformer_core::features::Normalisation;
+    match n {
+        Normalisation::FirstPersonFacing => "first-person-facing",
+        Normalisation::LeaderMeanFacing => "leader-mean-facing",
+        Normalisation::ExpiPerFrame => "expi-per-frame",
+        Normalisation::None => "none",
+    }
+}
+
+/// The `--protocol` spelling of a protocol stored in a checkpoint (serde's `sbu_interformer`
+/// is `sbu-interformer`); anything that does not parse is shown as stored.
+#[cfg(feature = "model")]
+fn protocol_option(v: &serde_json::Value) -> String {
+    match serde_json::from_value::<datasets::Protocol>(v.clone()) {
+        Ok(p) => p.to_string(),
+        Err(_) => match v {
+            serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Null => "–".into(),
+            other => other.to_string(),
+        },
+    }
 }

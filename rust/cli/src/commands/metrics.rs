@@ -1,5 +1,6 @@
 //! `topoformer metrics`: AME / JME / AIF of a predicted follower against ground truth.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
@@ -8,6 +9,8 @@ use topoformer_core::datasets;
 use topoformer_core::metrics::{
     self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
+
+use super::write_output;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,7 +21,7 @@ pub struct Args {
     #[arg(long)]
     pub ground_truth: PathBuf,
     /// GLI jump above which a chain pair counts as interpenetrating (AIF).
-    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD)]
+    #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
     /// Print JSON (with the per-frame, per-pair AIF flags) instead of a table.
     #[arg(long)]
@@ -64,6 +67,14 @@ pub fn run(args: Args) -> Result<()> {
             gt.fps
         );
     }
+    if gt.frames() < 2 {
+        bail!(
+            "{} has {} frame(s): AIF needs at least two frames (it counts GLI jumps between \
+             consecutive frames)",
+            args.ground_truth.display(),
+            gt.frames()
+        );
+    }
     let errors = SequenceErrors::new(pred.follower.view(), gt.follower.view(), gt.fps)?;
     let report = metrics::error_report(std::slice::from_ref(&errors), &HORIZONS_S)?;
     let aif = metrics::aif(
@@ -81,43 +92,52 @@ pub fn run(args: Args) -> Result<()> {
         errors: report,
         aif,
     };
-    if args.json {
-        println!("{}", serde_json::to_string(&out)?);
-    } else {
-        print_table(&out);
-    }
-    Ok(())
+    write_output(None, |w| {
+        if args.json {
+            writeln!(w, "{}", serde_json::to_string(&out)?)?;
+        } else {
+            print_table(w, &out)?;
+        }
+        Ok(())
+    })
 }
 
 fn mm(v: Option<f32>) -> String {
     v.map_or_else(|| "-".to_string(), |v| format!("{:.1}", v * 1000.0))
 }
 
-fn print_table(out: &MetricsOutput) {
-    println!(
+fn print_table(w: &mut dyn Write, out: &MetricsOutput) -> Result<()> {
+    writeln!(
+        w,
         "{} frames at {} fps, layout {}",
         out.frames, out.fps, out.layout
-    );
-    println!(
+    )?;
+    writeln!(
+        w,
         "whole sequence: AME {} mm, JME {} mm, AIF {:.5} ({} flagged pair-transitions)",
         mm(out.errors.ame_mean),
         mm(out.errors.jme_mean),
         out.aif.mean,
         out.aif.total()
-    );
-    println!();
-    println!("| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) |");
-    println!("| --- | --- | --- | --- |");
+    )?;
+    writeln!(w)?;
+    writeln!(
+        w,
+        "| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) |"
+    )?;
+    writeln!(w, "| --- | --- | --- | --- |")?;
     for row in &out.errors.horizons {
         if row.sequences == 0 {
             continue;
         }
-        println!(
+        writeln!(
+            w,
             "| {:.1} | {} | {} | {} |",
             row.horizon_s,
             mm(row.ame_at),
             mm(row.ame_upto),
             mm(row.jme_at)
-        );
+        )?;
     }
+    Ok(())
 }

@@ -46,13 +46,19 @@ pub enum FormatArg {
     Json,
 }
 
-/// Runs `write` against standard output, or against a temporary file next to `path` that is
+/// Runs `write` against standard output (locked and buffered; every command prints through
+/// here, because `println!` panics on a closed pipe where `writeln!` returns the error that
+/// `main` recognises), or against a temporary file next to `path` that is
 /// renamed into place only when everything was written: a failure never leaves half a file.
 /// Missing parent folders are created, as the library's writers do.
 pub fn write_output(
     path: Option<&Path>,
     write: impl FnOnce(&mut dyn Write) -> Result<()>,
 ) -> Result<()> {
+    if let Some(path) = path {
+        // Before any work, so a folder never gets a half-made temporary file either.
+        topoformer_core::files::check_file_target(path)?;
+    }
     let Some(path) = path else {
         let stdout = io::stdout();
         let mut out = BufWriter::new(stdout.lock());
@@ -80,10 +86,61 @@ pub fn write_output(
     result
 }
 
+/// `.<name>.tmp-<pid>-0`, the naming of the library's `files::write_atomic` (docs/formats.md);
+/// one CLI process writes each output once, so the counter part is always 0.
 fn temp_path(path: &Path) -> std::path::PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+    path.with_file_name(format!(".{name}.tmp-{}-0", std::process::id()))
+}
+
+/// Whether `a` and `b` are one existing file (the same device and inode on Unix, so that
+/// symbolic and hard links and `./x` against `x` all count; canonical paths elsewhere).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (fs::metadata(a), fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (fs::canonicalize(a), fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// Refuses an output that is one of the inputs: writing it would destroy the input (the
+/// atomic rename replaces it only once the output is complete, but replace it, it does).
+/// `inputs` pairs each file with the option that named it, for the message. An output that
+/// does not exist yet cannot be an input.
+pub fn refuse_overwriting_inputs(
+    option: &str,
+    output: &Path,
+    inputs: &[(&str, &Path)],
+) -> Result<()> {
+    for (what, input) in inputs {
+        if same_file(output, input) {
+            anyhow::bail!(
+                "{option} {} is the same file as the {what} {}: writing it would destroy the \
+                 {what}; give another output file",
+                output.display(),
+                input.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `--decoding` (predict, train) and `--export-decoding` (eval): the message lists the values.
+#[cfg(feature = "model")]
+pub fn parse_decoding(name: &str) -> Result<topoformer_model::Decoding> {
+    topoformer_model::Decoding::parse(name)
+        .with_context(|| format!("unknown decoding {name:?} (expected parallel or autoregressive)"))
 }

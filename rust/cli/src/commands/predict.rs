@@ -7,7 +7,9 @@ use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::{self, interchange, Format};
 use topoformer_core::features::resample;
 use topoformer_core::{retarget, Interaction};
-use topoformer_model::{CpuBackend, Decoding, Predictor};
+use topoformer_model::{CpuBackend, Predictor};
+
+use super::{parse_decoding, refuse_overwriting_inputs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -45,6 +47,17 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    // Everything that can be checked without the model first.
+    let mut inputs = vec![
+        ("--checkpoint", args.checkpoint.as_path()),
+        ("--input", args.input.as_path()),
+    ];
+    if let Some(body) = &args.follower_body {
+        inputs.push(("--follower-body", body.as_path()));
+    }
+    refuse_overwriting_inputs("--output", &args.output, &inputs)?;
+    topoformer_core::files::check_file_target(&args.output)?;
+    let requested_mode = args.decoding.as_deref().map(parse_decoding).transpose()?;
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
         None => CpuBackend::default_backend()?,
@@ -77,10 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         );
         leader = resample(leader.view(), input.fps, fps)?;
     }
-    let mode = match &args.decoding {
-        Some(d) => Decoding::parse(d).with_context(|| format!("unknown decoding {d:?}"))?,
-        None => predictor.decoding(),
-    };
+    let mode = requested_mode.unwrap_or_else(|| predictor.decoding());
     let mut follower = predictor.predict_with(leader.view(), &action, mode)?;
     let mut source = format!(
         "topoformer predict --checkpoint {} ({}) from {}",
@@ -97,7 +107,13 @@ pub fn run(args: Args) -> Result<()> {
             (None, false)
         };
         let lengths = follower_body(path, format, first_person, &predictor)?;
-        follower = with_bone_lengths(predictor.layout().layout(), follower.view(), &lengths)?;
+        follower = with_bone_lengths(predictor.layout().layout(), follower.view(), &lengths)
+            .with_context(|| {
+                format!(
+                    "putting the reaction on the follower's body of {}",
+                    path.display()
+                )
+            })?;
         source.push_str(&format!(", on the follower's body of {}", path.display()));
     }
     let out = Interaction::new(predictor.layout(), fps, action, source, leader, follower)?;

@@ -1,9 +1,9 @@
 //! `topoformer train`: trains TopoFormer on a dataset protocol (paper section 4.2 defaults).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use super::ProtocolArg;
+use super::{parse_decoding, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::features::Normalisation;
@@ -12,7 +12,7 @@ use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
-use topoformer_model::{CpuBackend, Decoding};
+use topoformer_model::CpuBackend;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -41,7 +41,7 @@ pub struct Args {
     #[arg(long)]
     pub d_ff: Option<usize>,
     /// Dropout in the encoder and decoder (paper config: 0.1).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dropout: Option<f64>,
     /// Epochs (paper: 50).
     #[arg(long, default_value_t = 50)]
@@ -50,7 +50,7 @@ pub struct Args {
     #[arg(long, default_value_t = 6)]
     pub batch_size: usize,
     /// Adam learning rate (paper: 1e-4).
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true)]
     pub lr: f64,
     /// Longest training window in frames.
     #[arg(long, default_value_t = 64)]
@@ -59,10 +59,10 @@ pub struct Args {
     #[arg(long, default_value_t = 42)]
     pub seed: u64,
     /// Share of training steps decoded in parallel (the rest teacher-forced).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub parallel_prob: f64,
     /// Share of training sequences held out for per-epoch validation.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub val_fraction: f64,
     /// Default decoding stored in the checkpoint: parallel or autoregressive.
     #[arg(long, default_value = "parallel")]
@@ -85,7 +85,7 @@ pub struct Args {
     #[arg(long, default_value = "aligned")]
     pub loss: String,
     /// The weight w of the loss's second term.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub loss_weight: f32,
     /// Leave out the learnable per-class pose added to the output (started at the class's
     /// mean follower pose; docs/model.md, "Class prior") — the paper's head exactly.
@@ -113,44 +113,46 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let command: Vec<String> = std::env::args().collect();
-    let protocol = args.protocol.resolve(&args.data)?;
-    let ablation = Ablation::parse(&args.ablation)
-        .with_context(|| format!("unknown ablation {:?}", args.ablation))?;
-    let decoding = Decoding::parse(&args.decoding)
-        .with_context(|| format!("unknown decoding {:?}", args.decoding))?;
+    // Everything that can be checked without the data first: loading and preparing a
+    // dataset takes seconds to minutes, and a typo should not cost a whole run either.
+    check_numbers(&args)?;
+    let outputs = check_output(&args.output)?;
+    let ablation = Ablation::parse(&args.ablation).with_context(|| {
+        format!(
+            "unknown ablation {:?} (full, no-tst, no-srrpe, no-srrpe-query, no-srrpe-key, \
+             no-srrpe-value, mlp-pe)",
+            args.ablation
+        )
+    })?;
+    let decoding = parse_decoding(&args.decoding)?;
+    let loss_name = LossName::parse(&args.loss)?;
+    let prior_start = match args.class_prior_start.as_str() {
+        "mean" => ClassPose::Mean,
+        "median" => ClassPose::Median,
+        other => bail!("unknown --class-prior-start {other:?} (mean, median)"),
+    };
+    let normalisation = Normalisation::parse(&args.normalisation)?;
+    // The network options, checked on a stand-in of the data's size (joints and classes
+    // are known only once it is loaded; they do not enter these checks).
+    model_config(&args, ablation, normalisation, 15, 1)?;
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
         None => CpuBackend::default_backend()?,
     };
     let device = backend.device()?;
+    if args.resume && !outputs.state.join("state.json").is_file() {
+        eprintln!(
+            "note: --resume: no saved state in {}; starting a fresh run",
+            outputs.state.display()
+        );
+    }
 
+    let protocol = args.protocol.resolve(&args.data)?;
     eprintln!("loading {} ({})", args.data.display(), protocol.title());
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
     let joints = data.layout.layout().joint_count();
-    let mut config = TopoFormerConfig::paper(joints, data.labels.len());
-    if let Some(d) = args.d_model {
-        config.d_model = d;
-    }
-    if let Some(b) = args.blocks {
-        config.encoder.blocks = b;
-    }
-    if let Some(l) = args.decoder_layers {
-        config.decoder.layers = l;
-    }
-    if let Some(f) = args.d_ff {
-        config.encoder.d_ff = f;
-        config.decoder.d_ff = f;
-    }
-    if let Some(p) = args.dropout {
-        config.dropout = p;
-    }
-    config.class_prior = !args.no_class_prior;
-    config.normalisation = Normalisation::parse(&args.normalisation)?;
-    let config = ablation.apply(config);
-    if let Err(e) = config.validate() {
-        bail!("invalid model configuration: {e}");
-    }
+    let config = model_config(&args, ablation, normalisation, joints, data.labels.len())?;
     let all = items(&data.train, &data.labels, &config)?;
     let (mut train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
     if args.mirror {
@@ -181,26 +183,9 @@ pub fn run(args: Args) -> Result<()> {
             Precision::F32
         },
         warmup_steps: args.warmup_steps,
-        loss: match args.loss.as_str() {
-            "root-relative" => Loss::RootRelative {
-                root: data.layout.layout().root,
-                root_weight: args.loss_weight,
-            },
-            "distance" => Loss::Distance {
-                mpjpe_weight: args.loss_weight,
-            },
-            "aligned" => Loss::Aligned {
-                mpjpe_weight: args.loss_weight,
-            },
-            "mpjpe" => Loss::Mpjpe,
-            other => bail!("unknown loss {other:?} (root-relative, aligned, distance, mpjpe)"),
-        },
+        loss: loss_name.loss(data.layout.layout().root, args.loss_weight),
         max_steps: args.max_steps,
-        prior_start: match args.class_prior_start.as_str() {
-            "mean" => ClassPose::Mean,
-            "median" => ClassPose::Median,
-            other => bail!("unknown --class-prior-start {other:?} (mean, median)"),
-        },
+        prior_start,
     };
     let meta = CheckpointMeta {
         config: config.clone(),
@@ -223,7 +208,6 @@ pub fn run(args: Args) -> Result<()> {
         }),
         eval: serde_json::json!({}),
     };
-    let outputs = Outputs::beside(&args.output);
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
@@ -298,4 +282,174 @@ pub fn run(args: Args) -> Result<()> {
         outputs.log.display()
     );
     Ok(())
+}
+
+/// The model configuration the options ask for, for `joints` and `classes`, validated.
+fn model_config(
+    args: &Args,
+    ablation: Ablation,
+    normalisation: Normalisation,
+    joints: usize,
+    classes: usize,
+) -> Result<TopoFormerConfig> {
+    let mut config = TopoFormerConfig::paper(joints, classes);
+    if let Some(d) = args.d_model {
+        config.d_model = d;
+    }
+    if let Some(b) = args.blocks {
+        config.encoder.blocks = b;
+    }
+    if let Some(l) = args.decoder_layers {
+        config.decoder.layers = l;
+    }
+    if let Some(f) = args.d_ff {
+        config.encoder.d_ff = f;
+        config.decoder.d_ff = f;
+    }
+    if let Some(p) = args.dropout {
+        config.dropout = p;
+    }
+    config.class_prior = !args.no_class_prior;
+    config.normalisation = normalisation;
+    let config = ablation.apply(config);
+    if let Err(e) = config.validate() {
+        bail!("invalid model configuration: {e}");
+    }
+    Ok(config)
+}
+
+/// Refuses numbers that cannot make a run: each is named with the range it must be in.
+fn check_numbers(args: &Args) -> Result<()> {
+    let mut problems = Vec::new();
+    if !(args.lr.is_finite() && args.lr > 0.0) {
+        problems.push(format!("--lr must be a positive number, got {}", args.lr));
+    }
+    if !(0.0..1.0).contains(&args.val_fraction) {
+        problems.push(format!(
+            "--val-fraction must be at least 0 and below 1, got {}",
+            args.val_fraction
+        ));
+    }
+    if !(0.0..=1.0).contains(&args.parallel_prob) {
+        problems.push(format!(
+            "--parallel-prob must be between 0 and 1, got {}",
+            args.parallel_prob
+        ));
+    }
+    if !(args.loss_weight.is_finite() && args.loss_weight >= 0.0) {
+        problems.push(format!(
+            "--loss-weight must be a finite number of at least 0, got {}",
+            args.loss_weight
+        ));
+    }
+    if let Some(p) = args.dropout {
+        if !(0.0..1.0).contains(&p) {
+            problems.push(format!("--dropout must be at least 0 and below 1, got {p}"));
+        }
+    }
+    for (option, value) in [
+        ("--d-model", args.d_model),
+        ("--blocks", args.blocks),
+        ("--decoder-layers", args.decoder_layers),
+        ("--d-ff", args.d_ff),
+        ("--epochs", Some(args.epochs)),
+        ("--batch-size", Some(args.batch_size)),
+        ("--max-steps", args.max_steps),
+    ] {
+        if value == Some(0) {
+            problems.push(format!("{option} must be at least 1, got 0"));
+        }
+    }
+    if args.window < 2 {
+        problems.push(format!(
+            "--window must be at least 2 frames, got {}",
+            args.window
+        ));
+    }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        bail!("{}", problems.join("; "))
+    }
+}
+
+/// Checks `--output` before any work, and gives the files training writes beside it: a
+/// `.safetensors` file (its stem names the log and the resume state), not a folder, in a
+/// folder that exists or can be created.
+fn check_output(output: &Path) -> Result<Outputs> {
+    topoformer_core::files::check_file_target(output)?;
+    if output.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        bail!(
+            "--output {}: give a checkpoint file name ending in .safetensors (the log and the \
+             resume state are named after its stem: <stem>.log.jsonl, <stem>.state/)",
+            output.display()
+        );
+    }
+    // The nearest existing ancestor must be a folder for the parents to be creatable.
+    if let Some(existing) = output
+        .ancestors()
+        .skip(1)
+        .find(|a| !a.as_os_str().is_empty() && a.exists())
+    {
+        if !existing.is_dir() {
+            bail!(
+                "--output {}: cannot create its folder, {} is a file",
+                output.display(),
+                existing.display()
+            );
+        }
+    }
+    let outputs = Outputs::beside(output);
+    if outputs.log.is_dir() {
+        bail!(
+            "--output {}: its log {} is a folder",
+            output.display(),
+            outputs.log.display()
+        );
+    }
+    if outputs.state.exists() && !outputs.state.is_dir() {
+        bail!(
+            "--output {}: its resume state {} is a file, not a folder",
+            output.display(),
+            outputs.state.display()
+        );
+    }
+    Ok(outputs)
+}
+
+/// `--loss`, parsed before the data is loaded (the root-relative loss needs the layout).
+#[derive(Clone, Copy)]
+enum LossName {
+    RootRelative,
+    Distance,
+    Aligned,
+    Mpjpe,
+}
+
+impl LossName {
+    fn parse(name: &str) -> Result<LossName> {
+        Ok(match name {
+            "root-relative" => LossName::RootRelative,
+            "distance" => LossName::Distance,
+            "aligned" => LossName::Aligned,
+            "mpjpe" => LossName::Mpjpe,
+            other => bail!("unknown loss {other:?} (root-relative, aligned, distance, mpjpe)"),
+        })
+    }
+
+    fn loss(self, root: usize, weight: f32) -> Loss {
+        match self {
+            LossName::RootRelative => Loss::RootRelative {
+                root,
+                root_weight: weight,
+            },
+            LossName::Distance => Loss::Distance {
+                mpjpe_weight: weight,
+            },
+            LossName::Aligned => Loss::Aligned {
+                mpjpe_weight: weight,
+            },
+            LossName::Mpjpe => Loss::Mpjpe,
+        }
+    }
 }

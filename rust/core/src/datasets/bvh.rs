@@ -22,7 +22,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{Axis, LayoutId};
 
-use super::{apply, parse_number, read_text, up_to_z};
+use super::{apply, fps_f32, parse_number, read_text, to_f32, up_to_z};
 
 /// Options of the BVH reader.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -286,18 +286,22 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
         .trim()
         .strip_prefix("Frame Time:")
         .and_then(|v| v.trim().parse::<f64>().ok())
-        .filter(|v| v.is_finite() && *v > 0.0)
+        // The frame rate 1 / dt must also be a positive f32: 1e-300 s would overflow it.
+        .filter(|v| v.is_finite() && *v > 0.0 && fps_f32(1.0 / v).is_some())
         .ok_or_else(|| {
             Error::format(
                 path,
                 format!("line {}", ti + 1),
                 format!(
-                    "expected 'Frame Time: <seconds>' with a positive value, got '{}'",
+                    "expected 'Frame Time: <seconds>' with a positive value giving a usable \
+                     frame rate, got '{}'",
                     time_line.trim()
                 ),
             )
         })?;
-    let mut motion = Vec::with_capacity(frames);
+    // The count comes from the file: never reserve more frames than there are lines left,
+    // or "Frames: 9999999999999" aborts on allocation instead of failing below.
+    let mut motion = Vec::with_capacity(frames.min(lines.len().saturating_sub(ti + 1)));
     for (i, line) in rest {
         let lineno = i + 1;
         if motion.len() == frames {
@@ -328,8 +332,11 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     if motion.len() != frames || frames == 0 {
         return Err(Error::format(
             path,
-            format!("line {}", lines.len()),
-            format!("declared {frames} frames, found {}", motion.len()),
+            format!("line {}", fi + 1),
+            format!(
+                "'Frames: {frames}' declares {frames} frames, the file has {}",
+                motion.len()
+            ),
         ));
     }
     Ok(Bvh {
@@ -604,7 +611,19 @@ fn person(path: &Path, bvh: &Bvh, skeleton: usize, options: &BvhOptions) -> Resu
         for (j, &k) in map.iter().enumerate() {
             let p = apply(&rot, frame[k]);
             for c in 0..3 {
-                a[[t, j, c]] = (p[c] * options.unit_to_metres) as f32;
+                // Finite values can still overflow f32 (offsets or positions of 1e300).
+                a[[t, j, c]] = to_f32(p[c] * options.unit_to_metres).ok_or_else(|| {
+                    Error::format(
+                        path,
+                        format!("MOTION frame {}", t + 1),
+                        format!(
+                            "joint {} of skeleton {} is out of range ({} m)",
+                            bvh.joints[k].name,
+                            skeleton + 1,
+                            p[c] * options.unit_to_metres
+                        ),
+                    )
+                })?;
             }
         }
     }
@@ -811,6 +830,38 @@ mod tests {
         let openni: Vec<&str> = crate::skeleton::KINECT15.joints.to_vec();
         let bvh = skeleton_with(&openni);
         assert_eq!(mapped(&bvh), openni);
+    }
+
+    /// A one-joint BVH with the given `Frames:` count, frame time and motion lines.
+    fn one_joint(frames: &str, frame_time: &str, motion: &str) -> String {
+        format!(
+            "HIERARCHY\nROOT Hips\n{{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition \
+             Zposition\n  End Site\n  {{\n    OFFSET 0 1 0\n  }}\n}}\nMOTION\n\
+             Frames: {frames}\nFrame Time: {frame_time}\n{motion}"
+        )
+    }
+
+    #[test]
+    fn a_huge_declared_frame_count_is_an_error_not_an_allocation() {
+        let path = Path::new("huge.bvh");
+        let text = one_joint("9999999999999", "0.04", "0 0 0\n1 1 1\n");
+        let err = parse(path, &text).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "huge.bvh: line 12: 'Frames: 9999999999999' declares 9999999999999 frames, \
+             the file has 2"
+        );
+        assert!(parse(path, &one_joint("2", "0.04", "0 0 0\n1 1 1\n")).is_ok());
+    }
+
+    #[test]
+    fn a_frame_time_whose_rate_overflows_f32_names_the_line() {
+        let path = Path::new("tiny.bvh");
+        let err = parse(path, &one_joint("2", "1e-300", "0 0 0\n1 1 1\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("tiny.bvh: line 13: "), "{err}");
+        assert!(err.contains("1e-300"), "{err}");
     }
 
     #[test]

@@ -25,7 +25,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{LayoutId, CHI3D};
 
-use super::{apply, parse_json, read_text, up_to_z};
+use super::{apply, parse_json, read_text, to_f32, up_to_z};
 
 /// The JSON key holding the joints.
 pub const KEY: &str = "joints3d_25";
@@ -186,13 +186,21 @@ fn extract(path: &Path, value: &serde_json::Value) -> Result<Raw> {
                     .filter(|a| a.len() == 3)
                     .ok_or_else(|| Error::format(path, &at, "expected [x, y, z]"))?;
                 for c in 0..3 {
-                    joints[j][c] = xyz[c].as_f64().filter(|v| v.is_finite()).ok_or_else(|| {
-                        Error::format(
-                            path,
-                            format!("{at}[{c}]"),
-                            format!("expected a finite number, got {}", xyz[c]),
-                        )
-                    })?;
+                    // Within the f32 range, which the converted arrays hold (the axis
+                    // change only permutes and negates coordinates, so it stays so).
+                    joints[j][c] = xyz[c]
+                        .as_f64()
+                        .filter(|v| to_f32(*v).is_some())
+                        .ok_or_else(|| {
+                            Error::format(
+                                path,
+                                format!("{at}[{c}]"),
+                                format!(
+                                    "expected a finite number within the f32 range, got {}",
+                                    xyz[c]
+                                ),
+                            )
+                        })?;
                 }
             }
             out.push(joints);

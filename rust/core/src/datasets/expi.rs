@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{LayoutId, EXPI};
 
-use super::{parse_number, read_text};
+use super::{parse_number, read_text, to_f32};
 
 /// Joints per person.
 pub const JOINTS: usize = 18;
@@ -125,7 +125,17 @@ pub fn parse(path: &Path, text: &str, action: &str, source: &str) -> Result<Inte
                 continue;
             }
             let v = parse_number(path, lineno, k + 1, field)?;
-            data[f * COLUMNS + k] = (v * 1e-3) as f32;
+            // Finite as f64 is not enough: 1e300 mm overflows the f32 arrays.
+            data[f * COLUMNS + k] = to_f32(v * 1e-3).ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("line {lineno}, field {}", k + 1),
+                    format!(
+                        "expected a coordinate within the f32 range, got '{}'",
+                        field.trim()
+                    ),
+                )
+            })?;
             count = k + 1;
         }
         if count != COLUMNS {

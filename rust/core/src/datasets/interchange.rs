@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::LayoutId;
 
-use super::{parse_json, read_text};
+use super::{fps_f32, parse_json, read_text, to_f32};
 use crate::files::write_atomic;
 
 /// The value of the `format` key.
@@ -82,16 +82,13 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
     let layout = LayoutId::parse(layout_name)
         .map_err(|e| Error::format(path, "key layout", e.to_string()))?;
     let fps_value = get("fps")?;
-    let fps = fps_value
-        .as_f64()
-        .filter(|f| f.is_finite() && *f > 0.0)
-        .ok_or_else(|| {
-            Error::format(
-                path,
-                "key fps",
-                format!("expected a positive number, got {fps_value}"),
-            )
-        })? as f32;
+    let fps = fps_value.as_f64().and_then(fps_f32).ok_or_else(|| {
+        Error::format(
+            path,
+            "key fps",
+            format!("expected a positive frame rate, got {fps_value}"),
+        )
+    })?;
     let string = |key: &str| -> Result<String> {
         match obj.get(key) {
             None => Ok(String::new()),
@@ -152,14 +149,14 @@ fn motion(path: &Path, key: &str, value: &serde_json::Value, joints: usize) -> R
                 Error::format(path, format!("key {key}[{t}][{j}]"), "expected [x, y, z]")
             })?;
             for (c, v) in xyz.iter().enumerate() {
-                let v = v.as_f64().filter(|v| v.is_finite()).ok_or_else(|| {
+                let v = v.as_f64().and_then(to_f32).ok_or_else(|| {
                     Error::format(
                         path,
                         format!("key {key}[{t}][{j}][{c}]"),
-                        format!("expected a finite number, got {v}"),
+                        format!("expected a finite number within the f32 range, got {v}"),
                     )
                 })?;
-                data.push(v as f32);
+                data.push(v);
             }
         }
     }

@@ -87,7 +87,8 @@ impl Format {
     pub fn detect(path: &Path) -> Result<Format> {
         if path.is_dir() {
             return Err(Error::InvalidInput(format!(
-                "{} is a folder, not a file (use a dataset protocol or `describe` for folders)",
+                "{} is a folder, not a file (`topoformer info` describes a dataset folder; \
+                 `train` and `eval` take one with --data)",
                 path.display()
             )));
         }
@@ -221,13 +222,34 @@ pub fn read_bvh_pair(leader: impl AsRef<Path>, follower: impl AsRef<Path>) -> Re
 // ---------------------------------------------------------------------------------------
 // Shared helpers.
 
+/// The text of a file. A leading UTF-8 byte-order mark (U+FEFF, which Windows editors and
+/// spreadsheet exports write) is dropped: it is not part of the first field, header or JSON
+/// value, and every reader would otherwise reject it as an invisible character.
 pub(crate) fn read_text(path: &Path) -> Result<String> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    String::from_utf8(bytes).map_err(|e| {
+    let mut text = String::from_utf8(bytes).map_err(|e| {
         let upto = &e.as_bytes()[..e.utf8_error().valid_up_to()];
         let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
         Error::format(path, format!("line {line}"), "not valid UTF-8 text")
-    })
+    })?;
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
+}
+
+/// `v` as the `f32` every motion array holds, or `None` where it does not fit (finite as
+/// `f64` but beyond `f32::MAX`, e.g. `1e300`): checked at the field, so that the error can
+/// name the file and the place rather than surface later as an anonymous non-finite value.
+pub(crate) fn to_f32(v: f64) -> Option<f32> {
+    let x = v as f32;
+    x.is_finite().then_some(x)
+}
+
+/// A frame rate `1 / seconds` or `fps` as `f32`, when it is finite and positive after the
+/// conversion (`1e-50` fps rounds to 0, `1e300` overflows).
+pub(crate) fn fps_f32(fps: f64) -> Option<f32> {
+    to_f32(fps).filter(|f| *f > 0.0)
 }
 
 pub(crate) fn parse_json(path: &Path, text: &str) -> Result<serde_json::Value> {
@@ -296,4 +318,110 @@ pub(crate) fn travel(motion: &ndarray::Array3<f32>) -> f64 {
         }
     }
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!(
+            "topoformer-core-datasets-{}-{name}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// An SBU `skeleton_pos.txt` of `frames` lines; `cell` replaces field 5 of line 2.
+    fn sbu_text(frames: usize, cell: Option<&str>) -> String {
+        let mut text = String::new();
+        for f in 0..frames {
+            let mut fields = vec![(f + 1).to_string()];
+            for k in 0..sbu::FIELDS - 1 {
+                fields.push(format!("{:.3}", 0.3 + 0.004 * k as f64 + 0.001 * f as f64));
+            }
+            if f == 1 {
+                if let Some(c) = cell {
+                    fields[4] = c.to_string();
+                }
+            }
+            text.push_str(&fields.join(","));
+            text.push('\n');
+        }
+        text
+    }
+
+    fn interchange_value() -> serde_json::Value {
+        let text = interchange::to_string(&synthetic::handshake().unwrap()).unwrap();
+        serde_json::from_str(&text).unwrap()
+    }
+
+    #[test]
+    fn a_leading_byte_order_mark_is_not_part_of_the_text() {
+        let dir = scratch("bom");
+        let sbu_dir = dir.join("sbu");
+        std::fs::create_dir_all(&sbu_dir).unwrap();
+        let sbu_path = sbu_dir.join(sbu::FILE_NAME);
+        std::fs::write(&sbu_path, format!("\u{feff}{}", sbu_text(3, None))).unwrap();
+        assert_eq!(read(&sbu_path, None).unwrap().frames(), 3);
+
+        let json_path = dir.join("take.json");
+        std::fs::write(&json_path, format!("\u{feff}{}", interchange_value())).unwrap();
+        assert!(read(&json_path, None).is_ok());
+        // An unknown extension is sniffed after the mark too.
+        let sniffed = dir.join("take.data");
+        std::fs::write(&sniffed, format!("\u{feff}{}", interchange_value())).unwrap();
+        assert_eq!(Format::detect(&sniffed).unwrap(), Format::Interchange);
+        // Only a leading mark is dropped.
+        assert_eq!(read_text(&json_path).unwrap().chars().next(), Some('{'));
+    }
+
+    #[test]
+    fn numbers_beyond_f32_are_refused_at_their_field() {
+        let path = Path::new("s01s02/05/001/skeleton_pos.txt");
+        let err = sbu::parse(path, &sbu_text(3, Some("1e300")), None, "", "")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("s01s02/05/001/skeleton_pos.txt: line 2, fields "),
+            "{err}"
+        );
+        assert!(err.contains("1e300"), "{err}");
+
+        let path = Path::new("big.json");
+        let mut value = interchange_value();
+        value["leader"][3][4][1] = serde_json::json!(1e39);
+        let err = interchange::from_value(path, &value)
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("big.json: key leader[3][4][1]: "), "{err}");
+        for fps in [1e300, 1e-50] {
+            let mut value = interchange_value();
+            value["fps"] = serde_json::json!(fps);
+            let err = interchange::from_value(path, &value)
+                .unwrap_err()
+                .to_string();
+            assert!(err.starts_with("big.json: key fps: "), "{fps}: {err}");
+        }
+
+        let path = Path::new("Grab 7.json");
+        let person: Vec<Vec<[f64; 3]>> = (0..3)
+            .map(|t| {
+                (0..25)
+                    .map(|j| [0.01 * j as f64, 0.02 * t as f64, 1.0 + 0.03 * j as f64])
+                    .collect()
+            })
+            .collect();
+        let mut value = serde_json::json!({ chi3d::KEY: [person.clone(), person] });
+        value[chi3d::KEY][0][2][7][0] = serde_json::json!(1e300);
+        let err = chi3d::from_value(path, &value, "Grab", "")
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            err.starts_with(&format!("Grab 7.json: key {}[0][2][7][0]: ", chi3d::KEY)),
+            "{err}"
+        );
+    }
 }

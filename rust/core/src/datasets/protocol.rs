@@ -348,7 +348,12 @@ fn holds_sbu_takes(pair_dir: &Path) -> bool {
     })
 }
 
-/// The `*.json` files under `root` at any depth, sorted, hidden entries skipped.
+/// The `*.json` files under `root` at any depth, sorted; hidden entries and training
+/// outputs skipped.
+///
+/// `train --output <folder>/model.safetensors` is a natural thing to do in a takes folder:
+/// its resume state `model.state/` holds a `state.json` that is no take, so `*.state`
+/// folders are skipped (as are the log and checkpoint files, which are not `*.json` anyway).
 fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     let mut pending = vec![root.to_path_buf()];
@@ -358,7 +363,9 @@ fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
                 continue;
             }
             if path.is_dir() {
-                pending.push(path);
+                if !name.ends_with(".state") {
+                    pending.push(path);
+                }
             } else if name.ends_with(".json") {
                 out.push(path);
             }
@@ -1123,4 +1130,32 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         actions,
         protocols,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_takes_folder_ignores_training_outputs_saved_in_it() {
+        let root = std::env::temp_dir().join(format!(
+            "topoformer-core-protocol-{}-outputs",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut take = crate::datasets::synthetic::handshake().unwrap();
+        take.action = "greet".into();
+        interchange::write(&root.join("pairA/greet-1.json"), &take).unwrap();
+        // What `train --output <root>/model.safetensors` leaves beside the takes.
+        std::fs::create_dir_all(root.join("model.state")).unwrap();
+        std::fs::write(root.join("model.state/state.json"), "{}").unwrap();
+        std::fs::write(root.join("model.log.jsonl"), "{}\n").unwrap();
+        std::fs::write(root.join("model.safetensors"), b"not json").unwrap();
+
+        assert_eq!(detect_dataset(&root), Some(Dataset::Takes));
+        let refs = enumerate(&root, Dataset::Takes).unwrap();
+        let ids: Vec<&str> = refs.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(ids, ["pairA/greet-1"]);
+        assert!(describe(&root).is_ok());
+    }
 }

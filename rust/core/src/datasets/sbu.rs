@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{LayoutId, KINECT15};
 
-use super::{apply, parse_number, read_text, travel};
+use super::{apply, parse_number, read_text, to_f32, travel};
 
 /// Joints per person.
 pub const JOINTS: usize = 15;
@@ -265,7 +265,24 @@ pub fn parse(
                     10000.0 * z / 7.8125,
                 ];
                 let q = apply(&rot, native);
-                person.extend(q.iter().map(|v| (v * 1e-3) as f32));
+                for v in q {
+                    // Finite as f64 is not enough: 1e300 overflows the f32 arrays.
+                    let v = to_f32(v * 1e-3).ok_or_else(|| {
+                        Error::format(
+                            path,
+                            format!("line {lineno}, fields {}-{}", base + 1, base + 3),
+                            format!(
+                                "joint {} of person {} is out of range ({}, {}, {})",
+                                j + 1,
+                                p + 1,
+                                fields[base].trim(),
+                                fields[base + 1].trim(),
+                                fields[base + 2].trim()
+                            ),
+                        )
+                    })?;
+                    person.push(v);
+                }
             }
         }
         frames += 1;
