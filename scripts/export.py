@@ -4,7 +4,8 @@
     python scripts/export.py --blend out/prediction.blend --output out/interaction.glb
 
 Both people become skinned armatures with limb meshes; the interpenetration flags animate
-the limb colours (KHR_animation_pointer) and are stored in extras (see docs/addon.md).
+the limb colours (KHR_animation_pointer) and are stored in extras (see docs/addon.md). ``--frames
+START:END`` exports (and with ``--predict`` predicts) only those scene frames.
 """
 
 from __future__ import annotations
@@ -39,17 +40,18 @@ def main(argv=None) -> int:
     args = parser().parse_args(headless.script_argv(argv))
     import bpy
 
+    out = headless.check_output_file(Path(args.output).resolve())
     headless.load_scene(args)
+    headless.apply_frames(args)
     if args.predict:
         headless.run_predict(args)
-    out = Path(args.output).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
+    # The core creates the GLB's folder when it writes: a failed export leaves nothing.
     try:
         result = bpy.ops.export_scene.topoformer_gltf(
             filepath=str(out), with_flags=not args.no_flags
         )
     except RuntimeError as exc:
-        raise SystemExit(str(exc)) from None
+        raise SystemExit(headless.report_text(exc)) from None
     headless.check_reports(result, "glTF export")
     print(f"glb: {out}")
     return 0

@@ -1,12 +1,13 @@
 """Predict the follower's reaction headlessly and save it (interaction JSON + .blend).
 
-    blender -b -P scripts/predict.py -- --sample --action handshake --output out/
+    blender -b -P scripts/predict.py -- --sample --action 05-shaking-hands --output out/
     python scripts/predict.py --input take/skeleton_pos.txt --output out/
 
 Imports the input as Leader/Follower armatures, runs the add-on's Predict Reaction operator
 (the same code as the sidebar button) and writes ``<output>/prediction.json`` (the
 project's interchange format: the leader and the predicted follower) and
-``<output>/prediction.blend``.
+``<output>/prediction.blend``. ``--frames START:END`` (scene frames; the take's first pose
+is frame 1) limits the prediction and both files to those frames.
 """
 
 from __future__ import annotations
@@ -39,20 +40,33 @@ def main(argv=None) -> int:
     import bpy
     from topoformer_blender import operators
 
+    out = headless.check_output_folder(args.output)
+    prediction = headless.check_output_file(out / "prediction.json")
+    blend = headless.check_output_file(out / "prediction.blend")
     headless.load_scene(args)
+    headless.apply_frames(args)
     headless.run_predict(args)
-    out = Path(args.output).resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    headless.make_output_folder(out)
+    if not args.no_blend:
+        # The .blend first: should saving fail, no prediction.json pretends all went well.
+        try:
+            bpy.ops.wm.save_as_mainfile(filepath=str(blend), check_existing=False)
+        except RuntimeError as exc:
+            raise SystemExit(
+                f"cannot save {blend}: {headless.report_text(exc)}"
+            ) from None
+        print(f"blend: {blend}")
     leader = operators.leader_object(bpy.context)
     follower = leader.topoformer.partner
-    path = headless.write_scene_interaction(
-        bpy.context, leader, follower, out / "prediction.json"
-    )
+    try:
+        path = headless.write_scene_interaction(
+            bpy.context, leader, follower, prediction
+        )
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"cannot write {prediction}: {exc}") from None
     print(f"prediction: {path}")
-    if not args.no_blend:
-        blend = out / "prediction.blend"
-        bpy.ops.wm.save_as_mainfile(filepath=str(blend), check_existing=False)
-        print(f"blend: {blend}")
+    if args.no_blend and blend.is_file():
+        print(f"note: {blend} is from an earlier run (--no-blend)")
     return 0
 
 

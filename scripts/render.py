@@ -7,8 +7,9 @@ Cycles on the CPU by default (works without a GPU or a display); ``--engine`` pi
 Workbench or EEVEE where an EGL/GL context exists.  Limbs show the interpenetration
 colours (red on flagged frames) unless ``--no-flags``.  The contact sheet is composed inside
 Blender from the rendered PNGs' pixel buffers (numpy), no imaging library needed.
-Writes ``<output>/frames/frame_####.png``, ``<output>/interaction.mp4`` and
-``<output>/contact_sheet.png``.
+Writes ``<output>/frames/frame_####.png`` (those of an earlier run there are replaced),
+``<output>/interaction.mp4`` and ``<output>/contact_sheet.png``. ``--frames START:END``
+renders (and with ``--predict`` predicts) only those scene frames.
 """
 
 from __future__ import annotations
@@ -211,7 +212,22 @@ def main(argv=None) -> int:
         raise SystemExit(
             f"--resolution must be WIDTHxHEIGHT, got '{args.resolution}'"
         ) from None
+    # Blender would clamp these silently (4 × 10 pixels, 1 sample): say so instead.
+    if width < 16 or height < 16:
+        raise SystemExit(
+            f"--resolution must be at least 16x16, got '{args.resolution}'"
+        )
+    for option, value, least in (
+        ("--samples", args.samples, 1),
+        ("--max-frames", args.max_frames, 0),
+        ("--sheet", args.sheet, 1),
+        ("--sheet-columns", args.sheet_columns, 1),
+    ):
+        if value < least:
+            raise SystemExit(f"{option} must be at least {least}, got {value}")
+    out = headless.check_output_folder(args.output)
     headless.load_scene(args)
+    headless.apply_frames(args)
     if args.predict:
         headless.run_predict(args)
     context = bpy.context
@@ -232,8 +248,10 @@ def main(argv=None) -> int:
     step = 1 if args.max_frames <= 0 else max(1, math.ceil(total / args.max_frames))
     frames = list(range(start, end + 1, step))
     setup_stage(bpy, context, scene.sample_joints(context, people, frames))
-    out = Path(args.output).resolve()
-    (out / "frames").mkdir(parents=True, exist_ok=True)
+    headless.make_output_folder(out / "frames")
+    # Frames of an earlier run into this folder would mix with this run's.
+    for old in (out / "frames").glob("frame_*.png"):
+        old.unlink()
     if args.engine == "CYCLES":
         compat.cycles_cpu(sc, args.samples)
     elif args.engine == "EEVEE":

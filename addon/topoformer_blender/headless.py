@@ -11,6 +11,7 @@ import argparse
 import atexit
 import os
 import sys
+from pathlib import Path
 
 import bpy
 
@@ -59,7 +60,10 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         "--checkpoint", default="", help="checkpoint (default: the shipped one)"
     )
     grp.add_argument(
-        "--frames", default="", help="frame range START:END (default: all)"
+        "--frames",
+        default="",
+        help="scene frames START:END to predict, render or export (default: all); the "
+        "take's first pose is frame 1",
     )
     grp.add_argument(
         "--decoding",
@@ -90,6 +94,38 @@ def check_reports(result: set, what: str) -> None:
         raise SystemExit(f"{what} did not finish: {result}")
 
 
+def check_output_folder(path: str) -> Path:
+    """``path`` as a folder that exists or can be created — checked before any work, so a
+    bad ``--output`` costs nothing, and created only when there is something to write."""
+    out = Path(path).resolve()
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    if not existing.is_dir():
+        raise SystemExit(f"cannot create the output folder {out}: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise SystemExit(
+            f"cannot create the output folder {out}: {existing} is read-only"
+        )
+    return out
+
+
+def make_output_folder(out: Path) -> Path:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SystemExit(
+            f"cannot create the output folder {out}: {exc.strerror or exc}"
+        ) from None
+    return out
+
+
+def check_output_file(path: Path) -> Path:
+    """``path`` as a file that can be written (not a folder), checked before any work."""
+    if path.is_dir():
+        raise SystemExit(f"cannot write {path}: it is a folder; give a file name")
+    check_output_folder(str(path.parent))
+    return path
+
+
 def load_scene(args) -> dict:
     """Fresh scene + the input as Leader/Follower. Returns the interaction dict (or {})."""
     from . import bridge, io_import
@@ -97,10 +133,27 @@ def load_scene(args) -> dict:
     sources = [bool(args.input), bool(args.sample), bool(args.blend)]
     if sum(sources) != 1:
         raise SystemExit("give exactly one of --input FILE, --sample, --blend FILE")
+    if not args.input:
+        used = [
+            name
+            for name, given in (
+                ("--follower-input", args.follower_input),
+                ("--for-checkpoint", getattr(args, "for_checkpoint", False)),
+                ("--format", args.format != "AUTO"),
+            )
+            if given
+        ]
+        if used:
+            raise SystemExit(f"{', '.join(used)}: only with --input FILE")
     if args.blend:
         if not os.path.isfile(args.blend):
             raise SystemExit(f"no such .blend file: {args.blend}")
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
+        try:
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
+        except RuntimeError as exc:
+            raise SystemExit(
+                f"cannot open {args.blend} as a .blend file: {report_text(exc)}"
+            ) from None
         ensure_registered()
         return {}
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -109,23 +162,67 @@ def load_scene(args) -> dict:
         data = bridge.module().synthetic_sample()
         io_import.add_interaction(bpy.context, data, fmt="synthetic")
     else:
+        if args.input.lower().endswith(".blend"):
+            raise SystemExit(f"{args.input} is a .blend file: pass it with --blend")
         paths = [os.path.abspath(args.input)]
         if args.follower_input:
             paths.append(os.path.abspath(args.follower_input))
-        try:
-            target = ("", 0.0)
-            if getattr(args, "for_checkpoint", False):
-                checkpoint = getattr(args, "checkpoint", "")
+        target = ("", 0.0)
+        if getattr(args, "for_checkpoint", False):
+            checkpoint = getattr(args, "checkpoint", "")
+            try:
                 target = io_import.checkpoint_target(
                     os.path.abspath(checkpoint) if checkpoint else ""
                 )
+            except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
+                raise SystemExit(f"--for-checkpoint: {exc}") from None
+        try:
             data = io_import.read_interaction(paths, args.format, "", *target)
         except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
-            raise SystemExit(f"cannot read {paths[0]}: {exc}") from None
+            what = " + ".join(paths)
+            if len(paths) == 2:
+                what = (
+                    f"the BVH pair {what} (--follower-input takes one-person BVH files)"
+                )
+            raise SystemExit(f"cannot read {what}: {exc}") from None
         io_import.add_interaction(
             bpy.context, data, paths, args.format, converted=target
         )
     return data
+
+
+def report_text(exc: RuntimeError) -> str:
+    """An operator's error report without Blender's ``Error: `` prefix and newline."""
+    text = str(exc).strip()
+    return text.removeprefix("Error: ")
+
+
+def apply_frames(args) -> None:
+    """Restrict the scene's range to ``--frames``: what the scripts predict, write, render
+    and export is then exactly that range. The range must lie within the leader's keyed
+    frames (the take as imported, or as saved in a .blend)."""
+    from . import compat, operators
+
+    frames = parse_frames(args.frames)
+    if frames is None:
+        return
+    start, end = frames
+    sc = bpy.context.scene
+    leader = sc.topoformer.leader
+    target = compat.assigned_action(leader) if leader is not None else None
+    if target is None:
+        raise SystemExit("--frames: the scene has no animated leader")
+    first, last = (round(f) for f in target.action.frame_range)
+    if start < first or end > last:
+        raise SystemExit(
+            f"--frames {start}:{end} is outside the take's frames {first}–{last}"
+        )
+    try:
+        operators.check_range(start, end)
+    except ValueError as exc:
+        raise SystemExit(f"--frames {start}:{end}: {exc}") from None
+    sc.topoformer.use_scene_range = True
+    sc.frame_start, sc.frame_end = start, end
 
 
 def ensure_registered() -> None:
@@ -143,9 +240,9 @@ def ensure_registered() -> None:
 
 
 def run_predict(args) -> dict:
-    from . import operators
+    """Predict over the scene's range (``apply_frames`` has set it from ``--frames``)."""
+    from . import bridge, operators
 
-    frames = parse_frames(args.frames)
     checkpoint = os.path.abspath(args.checkpoint) if args.checkpoint else ""
     kwargs = {
         "action": args.action,
@@ -153,15 +250,22 @@ def run_predict(args) -> dict:
         "decoding": args.decoding,
         "body": "FOLLOWER" if args.follower_body else "MODEL",
     }
-    if frames:
-        kwargs["frame_start"], kwargs["frame_end"] = frames
     leader = bpy.context.scene.topoformer.leader
     if not kwargs["action"]:
         kwargs["action"] = leader.topoformer.action_label if leader is not None else ""
+    if not kwargs["action"]:
+        # The panel's class (the checkpoint's first) is a UI default, not the data's.
+        try:
+            labels = ", ".join(bridge.load_model(checkpoint).labels)
+        except Exception as exc:  # noqa: BLE001
+            raise SystemExit(f"Predict Reaction: {exc}") from None
+        raise SystemExit(
+            f"the input has no interaction class: pass --action (one of: {labels})"
+        )
     try:
         result = bpy.ops.topoformer.predict_reaction(**kwargs)
     except RuntimeError as exc:
-        raise SystemExit(str(exc)) from None
+        raise SystemExit(report_text(exc)) from None
     check_reports(result, "Predict Reaction")
     print(bpy.context.scene.topoformer.status)
     return {"frames": operators.frame_range(bpy.context)}

@@ -63,9 +63,10 @@ class TOPOFORMER_OT_export_gltf(bpy.types.Operator, ExportHelper):
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"TopoFormer glTF export failed: {exc}")
             return {"CANCELLED"}
+        flags = f"{res['kind']} flags" if self.with_flags else "no flags"
         self.report(
             {"INFO"},
-            f"Wrote {self.filepath} ({len(res['frames'])} frames, {res['kind']} flags) in "
+            f"Wrote {self.filepath} ({len(res['frames'])} frames, {flags}) in "
             f"{time.perf_counter() - started:.2f} s",
         )
         return {"FINISHED"}

@@ -258,7 +258,8 @@ def predict(
         raise ValueError(
             f"checkpoint is for the {model.layout} layout but leader '{leader.name}' is "
             f"{layout}: choose a matching checkpoint, or import the take again with 'For "
-            "the checkpoint' (ExPI and CHI3D takes are retargeted to kinect15)"
+            "the checkpoint' (--for-checkpoint in the headless scripts; ExPI and CHI3D "
+            "takes are retargeted to kinect15)"
         )
     sc = context.scene
     scene_fps = sc.render.fps / sc.render.fps_base
@@ -267,7 +268,8 @@ def predict(
         raise ValueError(
             f"the scene runs at {scene_fps:g} fps but the checkpoint expects {model_fps:g} fps "
             "and reads one pose per frame: resample the leader's motion to the checkpoint's "
-            "rate first"
+            "rate first (import the take with 'For the checkpoint', --for-checkpoint in "
+            "the headless scripts)"
         )
     labels = list(model.labels)
     action = action or props.action
@@ -354,6 +356,7 @@ def predict(
         "seconds_keys": t3 - t2,
         "action": follower.animation_data.action.name,
         "decoding": decoding or model.decoding,
+        "label": action,
         "body": "the follower's" if body_motion else "the model's",
     }
 
@@ -413,7 +416,8 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
             return {"CANCELLED"}
         msg = (
-            f"Predicted {len(res['frames'])} frames in {res['seconds']:.2f} s "
+            f"Predicted {len(res['frames'])} frames of '{res['label']}' in "
+            f"{res['seconds']:.2f} s "
             f"(model {res['seconds_model']:.2f} s, {res['decoding']}, "
             f"{res['body']} body); "
             f"{res['kind']} {res['mean']:.4f}"
