@@ -3,7 +3,8 @@
 The Rust core behind the Blender add-on. Conventions:
 
 - A *motion* is a numpy array ``[T, J, 3]`` (converted to float32), metres, right-handed,
-  Z up (Blender's frame), in the joint order of its layout.
+  Z up (Blender's frame), in the joint order of its layout. Coordinates must be finite and
+  within ±1e6 m (:class:`TopoformerError` naming the array, frame and joint otherwise).
 - An *interaction* is a dict ``{"layout": str, "fps": float, "action": str, "source": str,
   "leader": ndarray[T, J, 3] float32, "follower": ndarray[T, J, 3] float32}``.
 - A *layout* is named ``"expi"``, ``"chi3d"`` or ``"kinect15"`` (``"sbu"``, ``"kinect"``
@@ -15,13 +16,58 @@ The Rust core behind the Blender add-on. Conventions:
 Errors: ``OSError`` when a file cannot be read or written; :class:`TopoformerError` (a
 ``ValueError``) for bad content, shapes, values or arguments, with the same message as the
 ``topoformer`` CLI. The GIL is released during heavy work.
+
+The TypedDicts below (``Interaction``, ``LayoutInfo``, ...) exist at run time too
+(``from topoformer import Interaction`` works); the functions return plain dicts of these
+shapes.
 """
 
 from os import PathLike
-from typing import Any, TypedDict
+from typing import Any, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "__version__",
+    "TopoformerError",
+    "CHAINS",
+    "CHAIN_NAMES",
+    "DEFAULT_AIF_THRESHOLD",
+    "layouts",
+    "layout",
+    "read",
+    "read_bvh_pair",
+    "write_interaction",
+    "convert",
+    "synthetic_sample",
+    "gli",
+    "intra_gli",
+    "cross_gli",
+    "srrpe",
+    "ame",
+    "jme",
+    "aif",
+    "interpenetration_flags",
+    "limb_flags",
+    "bone_lengths",
+    "with_bone_lengths",
+    "rest_armature",
+    "pose_basis",
+    "local_trs",
+    "export_gltf",
+    "default_checkpoint",
+    "has_model",
+    "Model",
+    "Interaction",
+    "LayoutInfo",
+    "PerFrame",
+    "Flags",
+    "LimbFlags",
+    "RestArmature",
+    "PoseBasis",
+    "LocalTrs",
+]
 
 __version__: str
 #: Number of chains per person (6).
@@ -120,7 +166,9 @@ def convert(
     interaction: Interaction, layout: str | None = None, fps: float | None = None
 ) -> Interaction:
     """The interaction in another layout (``"kinect15"`` from ExPI or CHI3D: retargeted,
-    docs/formats.md "Retargeting") and/or frame rate (resampled)."""
+    docs/formats.md "Retargeting") and/or frame rate (resampled; ``fps`` at most 10000).
+    :class:`TopoformerError` for a resampling that would leave fewer than 2 frames of 2 or
+    more, or make more than 100 times the frames or over 10 million frame-joints."""
 
 def write_interaction(path: _Path, interaction: Interaction) -> None:
     """Write an interaction in the interchange format (atomic: temp file, then rename;
@@ -180,7 +228,8 @@ def with_bone_lengths(
 ) -> _F32:
     """``motion`` carried over to another body: every bone keeps its direction on every
     frame and gets ``lengths[b]`` (``[B]``, the layout's bone order); the root stays in place.
-    Raises ``TopoformerError`` naming the bone for a non-positive length."""
+    Raises ``TopoformerError`` naming the bone for a length that is not positive or exceeds
+    1e6 m."""
 
 def rest_armature(layout: str, motion: npt.ArrayLike) -> RestArmature:
     """Rest armature of a motion (one bone per joint, head at the joint, pointing at its
@@ -219,15 +268,18 @@ def export_gltf(
 def default_checkpoint() -> str:
     """The default checkpoint: ``$TOPOFORMER_CHECKPOINT`` if set; else the first
     ``*.safetensors`` in ``checkpoints/`` inside the installed package; else, for a build from
-    a source checkout, the first in that checkout's ``models/``. ``OSError`` if none."""
+    a source checkout, the first in that checkout's ``models/``. The path is absolute, with
+    symbolic links and ``..`` resolved. ``OSError`` if none."""
 
 def has_model() -> bool:
     """Whether this build includes the model (built with the cargo feature ``model``)."""
 
+@final
 class Model:
-    """A trained TopoFormer checkpoint (only in builds with the ``model`` feature)."""
+    """A trained TopoFormer checkpoint (only in builds with the ``model`` feature). Cannot
+    be subclassed."""
 
-    def __init__(self, path: _Path) -> None:
+    def __new__(cls, path: _Path) -> Model:
         """Load a checkpoint."""
     @property
     def layout(self) -> str:
@@ -240,7 +292,7 @@ class Model:
         """The frame rate the model works at."""
     @property
     def path(self) -> str:
-        """The checkpoint path."""
+        """The checkpoint path: absolute, symbolic links and ``..`` resolved."""
     @property
     def decoding(self) -> str:
         """The checkpoint's default decoding: ``"autoregressive"`` or ``"parallel"``."""
@@ -249,4 +301,5 @@ class Model:
     ) -> _F32:
         """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
         :attr:`fps` and an action from :attr:`labels`; ``decoding`` is
-        ``"autoregressive"`` or ``"parallel"`` (default: :attr:`decoding`)."""
+        ``"autoregressive"`` or ``"parallel"`` (None: :attr:`decoding`); any other value
+        raises :class:`TopoformerError` listing these."""

@@ -742,137 +742,45 @@ fn train_refuses_bad_outputs_and_numbers_before_loading_data() {
     std::fs::create_dir_all(&folder).unwrap();
     let ok = dir.join("m.safetensors");
     let ok = ok.to_str().unwrap();
-    let cases: Vec<(Vec<String>, &str)> = vec![
-        (
-            vec!["--output".into(), folder.display().to_string()],
-            "is a folder; give a file name",
-        ),
-        (
-            vec!["--output".into(), format!("{}/new/", dir.display())],
-            "names a folder",
-        ),
-        (
-            vec!["--output".into(), dir.join("m.json").display().to_string()],
-            "ending in .safetensors",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--lr".into(), "nan".into()],
-            "--lr must be a positive",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--lr".into(), "-1".into()],
-            "--lr must be a positive",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--loss-weight".into(),
-                "-5".into(),
-            ],
-            "--loss-weight",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--val-fraction".into(),
-                "1.5".into(),
-            ],
-            "--val-fraction",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--parallel-prob".into(),
-                "7".into(),
-            ],
-            "--parallel-prob",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--blocks".into(), "0".into()],
-            "--blocks must be at least 1",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--decoder-layers".into(),
-                "0".into(),
-            ],
-            "--decoder-layers",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--d-model".into(), "0".into()],
-            "--d-model",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--d-ff".into(), "0".into()],
-            "--d-ff",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--batch-size".into(),
-                "0".into(),
-            ],
-            "--batch-size",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--window".into(), "1".into()],
-            "--window",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--dropout".into(),
-                "-0.1".into(),
-            ],
-            "--dropout",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--dropout".into(), "1".into()],
-            "--dropout",
-        ),
-        (
-            vec!["--output".into(), ok.into(), "--loss".into(), "foo".into()],
-            "unknown loss",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--class-prior-start".into(),
-                "foo".into(),
-            ],
-            "mean, median",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--decoding".into(),
-                "foo".into(),
-            ],
-            "parallel or autoregressive",
-        ),
-        (
-            vec![
-                "--output".into(),
-                ok.into(),
-                "--backend".into(),
-                "foo".into(),
-            ],
-            "this build has",
-        ),
+    let folder = folder.display().to_string();
+    let new_folder = format!("{}/new/", dir.display());
+    let json = dir.join("m.json").display().to_string();
+    // Each bad output path alone, then each bad option with a good output path.
+    let outputs: [(&str, &str); 3] = [
+        (&folder, "is a folder; give a file name"),
+        (&new_folder, "names a folder"),
+        (&json, "ending in .safetensors"),
     ];
-    for (extra, expected) in cases {
-        let mut args = vec!["train", "--data", missing];
-        args.extend(extra.iter().map(String::as_str));
-        fails_with(&args, &[expected]);
+    for (output, expected) in outputs {
+        fails_with(
+            &["train", "--data", missing, "--output", output],
+            &[expected],
+        );
+    }
+    let options: [(&str, &str, &str); 17] = [
+        ("--lr", "nan", "--lr must be a positive"),
+        ("--lr", "-1", "--lr must be a positive"),
+        ("--loss-weight", "-5", "--loss-weight"),
+        ("--val-fraction", "1.5", "--val-fraction"),
+        ("--parallel-prob", "7", "--parallel-prob"),
+        ("--blocks", "0", "--blocks must be at least 1"),
+        ("--decoder-layers", "0", "--decoder-layers"),
+        ("--d-model", "0", "--d-model"),
+        ("--d-ff", "0", "--d-ff"),
+        ("--batch-size", "0", "--batch-size"),
+        ("--window", "1", "--window"),
+        ("--dropout", "-0.1", "--dropout"),
+        ("--dropout", "1", "--dropout"),
+        ("--loss", "foo", "unknown loss"),
+        ("--class-prior-start", "foo", "mean, median"),
+        ("--decoding", "foo", "parallel or autoregressive"),
+        ("--backend", "foo", "this build has"),
+    ];
+    for (option, value, expected) in options {
+        fails_with(
+            &["train", "--data", missing, "--output", ok, option, value],
+            &[expected],
+        );
     }
     assert!(!dir.join("m.safetensors").exists());
     assert!(!dir.join("new").exists());
@@ -1019,11 +927,16 @@ fn numbers_out_of_range_get_their_own_message() {
     );
     fails_with(
         &["convert", s, "--fps", "1e-6", "-o", o],
-        &["fewer than 2 frames"],
+        &["--fps 0.000001", "fewer than 2 frames"],
+    );
+    // 5000 / 15 fps of the 54-frame sample is 333 times the frames: the core's bound.
+    fails_with(
+        &["convert", s, "--fps", "5000", "-o", o],
+        &["--fps 5000", "54 frames", "more than 100"],
     );
     fails_with(
         &["convert", s, "--fps", "100000", "-o", o],
-        &["more than 100"],
+        &["--fps", "at most 10000"],
     );
     let glb = dir.join("x.glb");
     let g = glb.to_str().unwrap();

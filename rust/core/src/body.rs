@@ -13,7 +13,7 @@
 use ndarray::{Array3, ArrayView3, Axis};
 
 use crate::error::{Error, Result};
-use crate::interaction::check_motion;
+use crate::interaction::{check_motion, MAX_COORDINATE_M};
 use crate::skeleton::Layout;
 
 /// Below this length (metres) a bone has no usable direction on that frame.
@@ -69,11 +69,12 @@ pub fn with_bone_lengths(
     if let Some((b, len)) = lengths
         .iter()
         .enumerate()
-        .find(|(_, len)| !len.is_finite() || **len <= 0.0)
+        .find(|(_, len)| len.is_nan() || **len <= 0.0 || **len > MAX_COORDINATE_M)
     {
         let (parent, child) = layout.bones[b];
         return Err(Error::InvalidInput(format!(
-            "bone {} → {} has length {len}: lengths must be positive and finite",
+            "bone {} → {} has length {len}: lengths must be positive and at most \
+             {MAX_COORDINATE_M:e} m",
             layout.joints[parent], layout.joints[child]
         )));
     }
@@ -93,6 +94,13 @@ pub fn with_bone_lengths(
             }
         }
     }
+    // Bones of up to MAX_COORDINATE_M each can still carry a joint beyond the coordinate
+    // bound every consumer relies on: refuse that here rather than hand it on.
+    check_motion(
+        out.view(),
+        layout.joint_count(),
+        "the motion with these bone lengths",
+    )?;
     Ok(out)
 }
 
@@ -174,6 +182,23 @@ mod tests {
         lengths[2] = 0.0;
         let zero = with_bone_lengths(&KINECT15, motion, &lengths).unwrap_err();
         assert!(zero.to_string().contains("NECK → LEFT_SHOULDER"), "{zero}");
+        // Lengths beyond the coordinate bound would give inf joints (the review's 1e38).
+        let mut huge = bone_lengths(&KINECT15, motion).unwrap();
+        huge[0] = 1e38;
+        let err = with_bone_lengths(&KINECT15, motion, &huge).unwrap_err();
+        assert!(err.to_string().contains("at most 1e6 m"), "{err}");
+        // Each within the bound, together beyond it: the result is checked too.
+        let long = vec![9e5; KINECT15.bones.len()];
+        let err = with_bone_lengths(&KINECT15, motion, &long).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("the motion with these bone lengths at frame 0, joint"),
+            "{err}"
+        );
+        let mut far = pair.leader.clone();
+        far[[5, 3, 1]] = 1e30;
+        let err = bone_lengths(&KINECT15, far.view()).unwrap_err().to_string();
+        assert!(err.contains("frame 5, joint 3"), "{err}");
         let wrong_layout = bone_lengths(&EXPI, motion).unwrap_err();
         assert!(
             wrong_layout.to_string().contains("18, 3]"),

@@ -29,6 +29,30 @@ pub enum Error {
     /// Any other invalid argument.
     #[error("{0}")]
     InvalidInput(String),
+    /// A resampling whose output would be degenerate (under 2 frames) or too large to
+    /// allocate safely (`features::resample`). `resulting` is the frame count it would give.
+    #[error(
+        "resampling {frames} frames from {from_fps} to {to_fps} fps would give {} {}: {reason}",
+        frame_count(*.resulting),
+        if *.resulting == 1.0 { "frame" } else { "frames" }
+    )]
+    Resample {
+        frames: usize,
+        from_fps: f32,
+        to_fps: f32,
+        resulting: f64,
+        reason: String,
+    },
+}
+
+/// A frame count for a message: exact while it reads easily, then in scientific notation
+/// (`8.1e9`) so an absurd count stays short.
+fn frame_count(n: f64) -> String {
+    if n < 1e9 {
+        format!("{n:.0}")
+    } else {
+        format!("{n:.2e}")
+    }
 }
 
 impl Error {

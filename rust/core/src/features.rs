@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::gli::intra_gli;
-use crate::interaction::{check_motion, Interaction};
+use crate::interaction::{check_fps, check_motion, Interaction};
 use crate::skeleton::{Layout, CHAINS, INTRA_PAIRS};
 
 /// Shortest admissible length (metres) of an axis that defines a normalisation frame: the
@@ -606,14 +606,25 @@ fn check_points(motion: ArrayView3<f32>, what: &str) -> Result<()> {
     check_motion(motion, joints, what)
 }
 
-fn check_fps(fps: f32, what: &str) -> Result<()> {
-    if fps.is_finite() && fps > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidInput(format!(
-            "{what} frame rate must be positive and finite, got {fps}"
-        )))
-    }
+/// A resampling may make at most this many times the input's frames. Upsampling is for
+/// matching a model's or a scene's rate (15 → 30, 25 → 120 fps: a few times); a hundredfold
+/// is already beyond any such use, and more is a typo or a unit mistake (1e9 fps, or a file
+/// at 1e-7 fps) whose output would exhaust memory. An allocation failure aborts the
+/// process (Blender with it), which no error handling can catch, so it is refused here.
+pub const MAX_UPSAMPLING: f64 = 100.0;
+
+/// A resampling that makes more frames than it was given may produce at most this many
+/// values of `[T, J]` (frame-joints) per person: 10 M frame-joints are 120 MB of `f32`,
+/// hours of motion at any capture rate, well within memory even with the caller's copies.
+/// A resampling that does not add frames costs no more than its input already does, so
+/// this applies only when frames are added.
+pub const MAX_RESAMPLED_FRAME_JOINTS: f64 = 1e7;
+
+/// The frame count [`resample`] gives for `frames` input frames: the output covers the
+/// input's time span, `floor((T − 1) · to_fps / from_fps) + 1` frames (`f64`, so that an
+/// absurd count does not overflow before it can be refused).
+fn resampled_frames(frames: usize, ratio: f64) -> f64 {
+    (((frames - 1) as f64 / ratio) + 1e-9).floor() + 1.0
 }
 
 /// Resamples a `[T, J, 3]` motion from `from_fps` to `to_fps`. When `from_fps / to_fps` is
@@ -621,19 +632,51 @@ fn check_fps(fps: f32, what: &str) -> Result<()> {
 /// Otherwise output frame `k` is at time `k / to_fps` and is linearly interpolated between
 /// the two neighbouring input frames. The output covers the input's time span:
 /// `floor((T − 1) · to_fps / from_fps) + 1` frames.
+///
+/// Refused with [`Error::Resample`]: a motion of 2 or more frames that would keep fewer than
+/// 2 (no motion left), and an upsampling to more than [`MAX_UPSAMPLING`] times the frames or
+/// more than [`MAX_RESAMPLED_FRAME_JOINTS`] frame-joints.
 pub fn resample(motion: ArrayView3<f32>, from_fps: f32, to_fps: f32) -> Result<Array3<f32>> {
     check_points(motion, "motion")?;
     check_fps(from_fps, "source")?;
     check_fps(to_fps, "target")?;
-    let frames = motion.shape()[0];
+    let (frames, joints) = (motion.shape()[0], motion.shape()[1]);
     let ratio = from_fps as f64 / to_fps as f64;
+    let out_frames = resampled_frames(frames, ratio);
+    let refuse = |reason: String| Error::Resample {
+        frames,
+        from_fps,
+        to_fps,
+        resulting: out_frames,
+        reason,
+    };
+    if frames >= 2 && out_frames < 2.0 {
+        return Err(refuse(
+            "fewer than 2 frames, so no motion would be left (choose a higher target rate)".into(),
+        ));
+    }
+    if out_frames > frames as f64 {
+        if out_frames > MAX_UPSAMPLING * frames as f64 {
+            return Err(refuse(format!(
+                "more than {MAX_UPSAMPLING}× the input's frames (at most {:.0}; choose a lower \
+                 target rate or check the source rate)",
+                MAX_UPSAMPLING * frames as f64
+            )));
+        }
+        if out_frames * joints as f64 > MAX_RESAMPLED_FRAME_JOINTS {
+            return Err(refuse(format!(
+                "with {joints} joints that is more than {MAX_RESAMPLED_FRAME_JOINTS:e} \
+                 frame-joints, too large to hold in memory safely (resample a shorter part)"
+            )));
+        }
+    }
     let step = ratio.round();
     if step >= 1.0 && (ratio - step).abs() <= 1e-9 * ratio {
         return Ok(motion.slice(s![..;step as usize, .., ..]).to_owned());
     }
+    // Within the bounds above, so the cast is exact and the allocation reasonable.
+    let out_frames = out_frames as usize;
     let last = (frames - 1) as f64;
-    let out_frames = ((last / ratio) + 1e-9).floor() as usize + 1;
-    let joints = motion.shape()[1];
     let mut out = Array3::zeros((out_frames, joints, 3));
     for k in 0..out_frames {
         let pos = (k as f64 * ratio).min(last);

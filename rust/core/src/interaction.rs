@@ -7,6 +7,17 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::skeleton::{Layout, LayoutId};
 
+/// Highest frame rate an interaction may have. Capture systems run at a few hundred fps at
+/// most; a larger value is a unit mistake (a frame time read as a rate) and would make the
+/// glTF timeline and resampling meaningless, so it is refused where rates enter.
+pub const MAX_FPS: f32 = 10_000.0;
+
+/// Largest coordinate magnitude (metres) a motion may have. Any capture volume is far
+/// smaller; beyond it the squares in bone lengths, rotations and distances overflow `f32`
+/// (1e30 m gives inf and NaN), so such input is refused up front, naming frame and joint,
+/// instead of giving non-finite results (docs/formats.md).
+pub const MAX_COORDINATE_M: f32 = 1e6;
+
 /// A two-person motion: leader and follower as `[T, J, 3]` arrays in metres, in the canonical
 /// right-handed Z-up frame, sampled at `fps`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,17 +99,24 @@ impl Interaction {
                 self.follower.shape()[0]
             )));
         }
-        if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(Error::InvalidInput(format!(
-                "frame rate must be positive, got {}",
-                self.fps
-            )));
-        }
-        Ok(())
+        check_fps(self.fps, "the interaction's")
     }
 }
 
-/// Checks that `motion` is `[T, joints, 3]` with `T >= 1` and only finite values.
+/// Checks that `fps` is a usable frame rate: finite, positive and at most [`MAX_FPS`].
+/// `what` says whose rate it is (`"source"`, `"the interaction's"`).
+pub fn check_fps(fps: f32, what: &str) -> Result<()> {
+    if fps.is_finite() && fps > 0.0 && fps <= MAX_FPS {
+        Ok(())
+    } else {
+        Err(Error::InvalidInput(format!(
+            "{what} frame rate must be positive and at most {MAX_FPS} fps, got {fps}"
+        )))
+    }
+}
+
+/// Checks that `motion` is `[T, joints, 3]` with `T >= 1` and only finite values within
+/// ±[`MAX_COORDINATE_M`].
 pub fn check_motion(motion: ArrayView3<f32>, joints: usize, what: &str) -> Result<()> {
     let shape = motion.shape();
     if shape[0] == 0 || shape[1] != joints || shape[2] != 3 {
@@ -106,9 +124,83 @@ pub fn check_motion(motion: ArrayView3<f32>, joints: usize, what: &str) -> Resul
             "{what} must be [T>=1, {joints}, 3], got {shape:?}"
         )));
     }
-    if let Some(pos) = motion.iter().position(|v| !v.is_finite()) {
+    // One pass for both checks (infinities are beyond the bound too); the index is in the
+    // iteration order, which is the logical [t, j, c] order whatever the memory layout.
+    if let Some((pos, &v)) = motion
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || v.abs() > MAX_COORDINATE_M)
+    {
         let (t, j) = (pos / (3 * joints), (pos / 3) % joints);
-        return Err(Error::NonFinite(format!("{what} at frame {t}, joint {j}")));
+        if !v.is_finite() {
+            return Err(Error::NonFinite(format!("{what} at frame {t}, joint {j}")));
+        }
+        return Err(Error::InvalidInput(format!(
+            "{what} at frame {t}, joint {j}: coordinate {v:e} m is beyond ±{MAX_COORDINATE_M:e} m \
+             (positions must be in metres)"
+        )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn still(frames: usize, joints: usize) -> Array3<f32> {
+        Array3::from_elem((frames, joints, 3), 0.5)
+    }
+
+    /// Coordinates around 1e30 used to reach bone lengths, rotations and the glTF writer and
+    /// come out as inf/NaN; now they are refused at the boundary, naming frame and joint.
+    #[test]
+    fn coordinates_beyond_the_bound_are_refused_with_frame_and_joint() {
+        let mut m = still(4, 15);
+        assert!(check_motion(m.view(), 15, "leader").is_ok());
+        m[[2, 7, 1]] = MAX_COORDINATE_M;
+        assert!(
+            check_motion(m.view(), 15, "leader").is_ok(),
+            "the bound itself is fine"
+        );
+        m[[2, 7, 1]] = -1e30;
+        let err = check_motion(m.view(), 15, "leader").unwrap_err();
+        assert!(matches!(err, Error::InvalidInput(_)), "{err:?}");
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with("leader at frame 2, joint 7: coordinate -1e30 m is beyond ±1e6 m"),
+            "{msg}"
+        );
+        // A non-finite value keeps its own error, at the first offending place.
+        m[[1, 3, 0]] = f32::NAN;
+        let err = check_motion(m.view(), 15, "leader").unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "non-finite value in leader at frame 1, joint 3"
+        );
+        // The order of the check is logical, whatever the memory layout (a transposed view).
+        let mut t = still(3, 15);
+        t[[2, 0, 0]] = 1e7;
+        let fortran = t.t().to_owned();
+        let back = fortran.t();
+        let msg = check_motion(back, 15, "m").unwrap_err().to_string();
+        assert!(msg.starts_with("m at frame 2, joint 0:"), "{msg}");
+    }
+
+    #[test]
+    fn frame_rates_must_lie_in_the_supported_range() {
+        for fps in [1e-7, 15.0, MAX_FPS] {
+            assert!(check_fps(fps, "the").is_ok(), "{fps}");
+        }
+        for fps in [0.0, -1.0, f32::NAN, f32::INFINITY, 10_000.5, 1e9] {
+            let err = check_fps(fps, "target").unwrap_err().to_string();
+            assert!(
+                err.starts_with("target frame rate must be positive and at most 10000 fps"),
+                "{err}"
+            );
+        }
+        let err = Interaction::new(LayoutId::Kinect15, 2e4, "", "", still(2, 15), still(2, 15))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("at most 10000 fps, got 20000"), "{err}");
+    }
 }

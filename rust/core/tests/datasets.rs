@@ -1169,6 +1169,40 @@ fn interchange_rejects_unknown_versions_and_bad_shapes() {
     assert_eq!(loc, "key format");
 }
 
+/// Frame rates beyond `MAX_FPS` are refused where the file states them; tiny ones are read
+/// (resampling them is bounded instead, see `features::resample`); coordinates beyond
+/// `MAX_COORDINATE_M` are refused on read and on write.
+#[test]
+fn interchange_frame_rates_and_coordinates_are_bounded() {
+    let dir = TempDir::new("interchange-bounds");
+    let sample = synthetic::handshake().unwrap();
+    let text = interchange::to_string(&sample).unwrap();
+    let with = |key: &str, value: serde_json::Value, name: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v[key] = value;
+        dir.write(name, &v.to_string())
+    };
+    let p = with("fps", serde_json::json!(20000.0), "fast.json");
+    let (_, loc, msg) = format_error(interchange::read(&p).unwrap_err());
+    assert_eq!(loc, "key fps");
+    assert!(msg.contains("at most 10000 fps, got 20000"), "{msg}");
+    let p = with("fps", serde_json::json!(1e-7), "slow.json");
+    let slow = interchange::read(&p).unwrap();
+    let err = topoformer_core::features::resample_interaction(&slow, 15.0).unwrap_err();
+    assert!(matches!(err, Error::Resample { .. }), "{err:?}");
+
+    let mut far = sample.clone();
+    far.leader[[3, 4, 2]] = 1e30;
+    let err = interchange::write(&dir.path().join("far.json"), &far)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("leader at frame 3, joint 4"), "{err}");
+    assert!(!dir.path().join("far.json").exists());
+    let mut fast = sample.clone();
+    fast.fps = 1e9;
+    assert!(interchange::to_string(&fast).is_err());
+}
+
 #[test]
 fn every_layout_round_trips_through_interchange() {
     let dir = TempDir::new("interchange-layouts");

@@ -496,6 +496,73 @@ fn resample_interaction_sets_fps() {
     assert_eq!(o.frames(), 5);
 }
 
+/// The review's abort: 1e9 fps (or a 1e-7 fps file resampled to 15) asked for terabytes and
+/// the allocation failure killed the process. Now every absurd resampling is a typed error
+/// with the numbers, before anything is allocated.
+#[test]
+fn resample_refuses_degenerate_and_huge_outputs() {
+    let m = ramp(54, 15);
+    let expect = |from: f32, to: f32, frames: usize, resulting: f64, reason: &str| {
+        let err = resample(m.view(), from, to).unwrap_err();
+        match &err {
+            Error::Resample {
+                frames: f,
+                from_fps,
+                to_fps,
+                resulting: r,
+                reason: why,
+            } => {
+                assert_eq!((*f, *from_fps, *to_fps), (frames, from, to), "{err}");
+                assert!((r - resulting).abs() <= 1e-6 * resulting, "{err}");
+                assert!(why.contains(reason), "{err}");
+            }
+            other => panic!("expected Error::Resample, got {other:?}"),
+        }
+        err.to_string()
+    };
+    // Down to under 2 frames: 53 / 15 s at 0.1 fps is 0.35 frame intervals.
+    let msg = expect(15.0, 0.1, 54, 1.0, "fewer than 2 frames");
+    assert!(msg.starts_with("resampling 54 frames from 15 to 0.1 fps would give 1 frame:"));
+    // The file at 1e-7 fps resampled to 15: 53 · 15 / 1e-7 + 1 frames.
+    let msg = expect(
+        1e-7,
+        15.0,
+        54,
+        (53.0 * 15.0 / 1e-7f32 as f64).floor() + 1.0,
+        "100×",
+    );
+    assert!(msg.contains("7.95e9 frames"), "{msg}");
+    // 15 → 5000 fps: 333 times the frames.
+    expect(
+        15.0,
+        5000.0,
+        54,
+        (53.0f64 * 5000.0 / 15.0 + 1e-9).floor() + 1.0,
+        "at most 5400",
+    );
+    // Within 100×, but over 10 M frame-joints: 100 000 frames × 15 joints, 8 times over.
+    let long = Array3::<f32>::zeros((100_000, 15, 3));
+    let err = resample(long.view(), 15.0, 120.0).unwrap_err().to_string();
+    assert!(err.contains("frame-joints"), "{err}");
+    // A target beyond MAX_FPS is refused as a rate, before any counting.
+    let err = resample(m.view(), 15.0, 1e9).unwrap_err().to_string();
+    assert!(err.contains("at most 10000 fps"), "{err}");
+    // Still fine: one frame stays one frame, decimation of a long take, a 2× upsampling
+    // (more frame-joints than the limit is allowed when no frames are added: 25 → 25 fps
+    // keeps the input as it is), and exactly 2 frames left.
+    assert_eq!(
+        resample(ramp(1, 15).view(), 15.0, 1.0).unwrap().shape(),
+        &[1, 15, 3]
+    );
+    let huge = Array3::<f32>::zeros((700_000, 15, 3));
+    assert_eq!(
+        resample(huge.view(), 30.0, 15.0).unwrap().shape()[0],
+        350_000
+    );
+    assert_eq!(resample(m.view(), 15.0, 30.0).unwrap().shape()[0], 107);
+    assert_eq!(resample(m.view(), 53.0, 1.0).unwrap().shape()[0], 2);
+}
+
 #[test]
 fn height_is_head_above_lowest_foot_maximised_over_frames() {
     let pose = expi_pose();

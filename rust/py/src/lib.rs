@@ -508,7 +508,12 @@ fn aif_dict<'py>(py: Python<'py>, a: metrics::Aif) -> PyResult<Bound<'py, PyDict
 /// AIF of a predicted interaction against ground truth. Returns `{mean, threshold,
 /// per_frame [T-1] (flagged pairs per transition), flags [T-1, 6, 6] bool}`.
 #[pyfunction]
-#[pyo3(signature = (layout, pred_leader, pred_follower, gt_leader, gt_follower, threshold=metrics::DEFAULT_AIF_THRESHOLD))]
+// pyo3 renders a default that is not a literal as `...`: spell the signature out so that
+// help() and inspect.signature show `threshold=0.5` (a test checks it equals the constant).
+#[pyo3(
+    signature = (layout, pred_leader, pred_follower, gt_leader, gt_follower, threshold=metrics::DEFAULT_AIF_THRESHOLD),
+    text_signature = "(layout, pred_leader, pred_follower, gt_leader, gt_follower, threshold=0.5)"
+)]
 fn aif<'py>(
     py: Python<'py>,
     layout: &str,
@@ -539,7 +544,11 @@ fn aif<'py>(
 /// Ground-truth-free interpenetration flags of a two-person motion. Returns `{mean,
 /// threshold, per_frame [T-1], flags [T-1, 6, 6] bool}`.
 #[pyfunction]
-#[pyo3(signature = (layout, a, b, threshold=metrics::DEFAULT_AIF_THRESHOLD))]
+// See `aif` for why the text signature is spelt out.
+#[pyo3(
+    signature = (layout, a, b, threshold=metrics::DEFAULT_AIF_THRESHOLD),
+    text_signature = "(layout, a, b, threshold=0.5)"
+)]
 fn interpenetration_flags<'py>(
     py: Python<'py>,
     layout: &str,
@@ -683,6 +692,10 @@ fn pose_basis<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let basis = heavy(py, move || {
+        if let Some(r) = &r {
+            // Checked here so that a bad rest motion is named as such, not as `motion`.
+            check_same_layout(l, r, "rest_motion")?;
+        }
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
         Ok(rig::pose_basis(l, &rest, m.view())?)
     })?;
@@ -704,6 +717,10 @@ fn local_trs<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let trs = heavy(py, move || {
+        if let Some(r) = &r {
+            // Checked here so that a bad rest motion is named as such, not as `motion`.
+            check_same_layout(l, r, "rest_motion")?;
+        }
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
         Ok(rig::local_trs(l, &rest, m.view())?)
     })?;
@@ -767,14 +784,24 @@ fn first_checkpoint(dir: &std::path::Path) -> Option<PathBuf> {
     found.into_iter().next()
 }
 
+/// `path` absolute, with symbolic links and `..` resolved: the form users see in reports and
+/// that the add-on stores in a `.blend`. `OSError` naming the path if it cannot be resolved.
+fn clean_path(path: &std::path::Path) -> PyResult<String> {
+    std::fs::canonicalize(path)
+        .map(|p| p.to_string_lossy().into_owned())
+        .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))
+}
+
 /// The default checkpoint: `$TOPOFORMER_CHECKPOINT` if set; else the first `*.safetensors`
 /// in `checkpoints/` inside the installed package; else, for a build from a source checkout,
-/// the first in that checkout's `models/`. `OSError` naming the places searched otherwise.
+/// the first in that checkout's `models/`. The path is absolute and clean ([`clean_path`]).
+/// `OSError` naming the places searched otherwise.
 #[pyfunction]
 fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
     if let Ok(p) = std::env::var("TOPOFORMER_CHECKPOINT") {
-        if std::path::Path::new(&p).is_file() {
-            return Ok(p);
+        let path = std::path::Path::new(&p);
+        if path.is_file() {
+            return clean_path(path);
         }
         return Err(PyOSError::new_err(format!(
             "TOPOFORMER_CHECKPOINT is set to {p}, which is not a file"
@@ -786,10 +813,16 @@ fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
         .parent()
         .map(|d| d.join("checkpoints"))
         .unwrap_or_else(|| PathBuf::from("checkpoints"));
-    let checkout = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+    // The checkout's root is two levels above this crate (rust/py), an absolute path.
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let checkout = manifest
+        .ancestors()
+        .nth(2)
+        .unwrap_or(manifest)
+        .join("models");
     for dir in [&package, &checkout] {
         if let Some(p) = first_checkpoint(dir) {
-            return Ok(p.to_string_lossy().into_owned());
+            return clean_path(&p);
         }
     }
     Err(PyOSError::new_err(format!(
@@ -846,5 +879,40 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(has_model, m)?)?;
     #[cfg(feature = "model")]
     model::register(m)?;
+    add_typed_dicts(m)?;
+    Ok(())
+}
+
+/// Python source of the TypedDicts describing the returned dicts (`Interaction`, …).
+const TYPED_DICTS: &std::ffi::CStr = pyo3::ffi::c_str!(include_str!("typed_dicts.py"));
+
+/// Names `typed_dicts.py` defines, added to `__all__` like every other public name.
+const TYPED_DICT_NAMES: [&str; 8] = [
+    "Interaction",
+    "LayoutInfo",
+    "PerFrame",
+    "Flags",
+    "LimbFlags",
+    "RestArmature",
+    "PoseBasis",
+    "LocalTrs",
+];
+
+/// Defines the stub's TypedDicts at run time too, so `from topoformer import Interaction`
+/// works (not only under `if TYPE_CHECKING:`). They are written in Python because that is
+/// what a TypedDict is; executing the file in the module's namespace gives them
+/// `__module__ == "topoformer"`.
+fn add_typed_dicts(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let namespace = m.dict();
+    m.py().run(TYPED_DICTS, Some(&namespace), None)?;
+    let all = m.index()?;
+    for name in TYPED_DICT_NAMES {
+        if !namespace.contains(name)? {
+            return Err(pyo3::exceptions::PyImportError::new_err(format!(
+                "topoformer: typed_dicts.py did not define {name}"
+            )));
+        }
+        all.append(name)?;
+    }
     Ok(())
 }

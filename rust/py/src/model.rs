@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use topoformer_model::{Decoding, ModelError, Predictor};
 
-use crate::{array3, heavy, np, Fail};
+use crate::{array3, heavy, np, Fail, TopoformerError};
 
 /// Model errors as Python exceptions: file-system failures `OSError`, the rest
 /// `TopoformerError`, with the CLI's message.
@@ -35,8 +35,16 @@ impl Model {
     /// Loads a checkpoint (`.safetensors` with its config and labels).
     #[new]
     fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let shown = path.display().to_string();
-        let predictor = heavy(py, move || Predictor::load(&path).map_err(model_fail))?;
+        let (predictor, path) = heavy(py, move || {
+            let predictor = Predictor::load(&path).map_err(model_fail)?;
+            Ok((predictor, path))
+        })?;
+        // The path users see in reports and in the .blend (`topoformer_checkpoint`): absolute
+        // and without `..`, whichever way it was given (e.g. `default_checkpoint()`).
+        let shown = std::fs::canonicalize(&path)
+            .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?
+            .display()
+            .to_string();
         let layout = predictor.layout().as_str().to_string();
         let labels = predictor.labels().to_vec();
         let fps = predictor.fps();
@@ -75,7 +83,7 @@ impl Model {
         self.decoding.as_str()
     }
 
-    /// The checkpoint path.
+    /// The checkpoint path (absolute, symbolic links and `..` resolved).
     #[getter]
     fn path(&self) -> &str {
         &self.path
@@ -96,9 +104,12 @@ impl Model {
         let action = action.to_string();
         let mode = match decoding {
             None => self.decoding,
+            // An empty or misspelt name is an error, not the default: None asks for that.
             Some(name) => Decoding::parse(name).ok_or_else(|| {
-                PyValueError::new_err(format!(
-                    "unknown decoding {name:?} (autoregressive, parallel)"
+                TopoformerError::new_err(format!(
+                    "unknown decoding {name:?}: expected \"autoregressive\" or \"parallel\", \
+                     or None for the checkpoint's default (\"{}\")",
+                    self.decoding.as_str()
                 ))
             })?,
         };

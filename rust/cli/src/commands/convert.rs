@@ -4,8 +4,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use topoformer_core::datasets::{self, Format};
+use topoformer_core::interaction::MAX_FPS;
 use topoformer_core::{features, retarget, LayoutId};
 
 use super::{refuse_overwriting_inputs, same_file};
@@ -34,14 +35,11 @@ pub struct Args {
     pub output: PathBuf,
 }
 
-/// How many times the input's frame count `--fps` may make: more is surely a typo (a
-/// 100 000 fps take of a 15 fps capture is 190 MB of interpolated frames).
-const MAX_UPSAMPLING: f32 = 100.0;
-
 pub fn run(args: Args) -> Result<()> {
     if let Some(fps) = args.fps {
-        if !(fps.is_finite() && fps > 0.0) {
-            bail!("--fps must be a positive frame rate, got {fps}");
+        // Checked before any reading so a typo costs nothing; the same range as the core's.
+        if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
+            bail!("--fps must be a positive frame rate of at most {MAX_FPS}, got {fps}");
         }
     }
     if let Some(second) = &args.second {
@@ -79,27 +77,11 @@ pub fn run(args: Args) -> Result<()> {
         interaction = retarget::interaction(&interaction, to)?;
     }
     if let Some(fps) = args.fps {
-        let frames = interaction.frames();
-        // The frame count `features::resample` gives: the same span, (T - 1) / fps_in s.
-        let ratio = f64::from(interaction.fps) / f64::from(fps);
-        let resampled = ((frames - 1) as f64 / ratio + 1e-9).floor() + 1.0;
-        if frames >= 2 && resampled < 2.0 {
-            bail!(
-                "--fps {fps} leaves fewer than 2 frames of the {frames} of {} at {} fps",
-                args.input.display(),
-                interaction.fps
-            );
-        }
-        if resampled > f64::from(MAX_UPSAMPLING) * frames as f64 {
-            bail!(
-                "--fps {fps} would make about {resampled:.0} frames of the {frames} of {} at {} \
-                 fps, more than {MAX_UPSAMPLING}× as many",
-                args.input.display(),
-                interaction.fps
-            );
-        }
         if fps != interaction.fps {
-            interaction = features::resample_interaction(&interaction, fps)?;
+            // The core refuses resamplings that leave under 2 frames or make far too many
+            // (features::MAX_UPSAMPLING): one rule for the CLI, the module and the add-on.
+            interaction = features::resample_interaction(&interaction, fps)
+                .with_context(|| format!("--fps {fps} for {}", args.input.display()))?;
         }
     }
     datasets::interchange::write(&args.output, &interaction)?;

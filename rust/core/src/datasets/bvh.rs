@@ -294,7 +294,8 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                 format!("line {}", ti + 1),
                 format!(
                     "expected 'Frame Time: <seconds>' with a positive value giving a usable \
-                     frame rate, got '{}'",
+                     frame rate (at most {} fps), got '{}'",
+                    crate::interaction::MAX_FPS,
                     time_line.trim()
                 ),
             )

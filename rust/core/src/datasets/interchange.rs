@@ -86,7 +86,10 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
         Error::format(
             path,
             "key fps",
-            format!("expected a positive frame rate, got {fps_value}"),
+            format!(
+                "expected a positive frame rate of at most {} fps, got {fps_value}",
+                crate::interaction::MAX_FPS
+            ),
         )
     })?;
     let string = |key: &str| -> Result<String> {

@@ -246,10 +246,11 @@ pub(crate) fn to_f32(v: f64) -> Option<f32> {
     x.is_finite().then_some(x)
 }
 
-/// A frame rate `1 / seconds` or `fps` as `f32`, when it is finite and positive after the
-/// conversion (`1e-50` fps rounds to 0, `1e300` overflows).
+/// A frame rate `1 / seconds` or `fps` as `f32`, when it is positive after the conversion
+/// (`1e-50` fps rounds to 0) and at most [`crate::interaction::MAX_FPS`] (`Interaction`
+/// refuses more, so readers refuse it where the file says it and name the place).
 pub(crate) fn fps_f32(fps: f64) -> Option<f32> {
-    to_f32(fps).filter(|f| *f > 0.0)
+    to_f32(fps).filter(|f| *f > 0.0 && *f <= crate::interaction::MAX_FPS)
 }
 
 pub(crate) fn parse_json(path: &Path, text: &str) -> Result<serde_json::Value> {
