@@ -81,19 +81,31 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
         )
     else:
         return None, "the leader was not imported from a dataset file"
-    offset = frames - props.frame_start
     total = np.asarray(data["leader"]).shape[0]
+    first = source_first_frame(leader, total)
+    offset = frames - first
     if offset.min() < 0 or offset.max() >= total:
-        first = props.frame_start
         why = (
             f"frames {frames[0]}–{frames[-1]} lie outside the source's {total} frames, "
-            f"imported at frames {first}–{first + total - 1}"
+            f"which are at frames {first}–{first + total - 1}"
         )
         return None, why
     return (
         np.asarray(data["leader"])[offset],
         np.asarray(data["follower"])[offset],
     ), ""
+
+
+def source_first_frame(leader: bpy.types.Object, total: int) -> int:
+    """The scene frame of the source's first pose: where the leader's imported keys now
+    begin when the animator has moved them as a whole (still one key per source frame),
+    else the frame it was imported at."""
+    target = compat.assigned_action(leader)
+    if target is not None and "topoformer" in target.action:
+        first, last = target.action.frame_range
+        if round(last - first) + 1 == total:
+            return round(first)
+    return leader.topoformer.frame_start
 
 
 def interaction_flags(context, leader: bpy.types.Object, follower: bpy.types.Object):

@@ -275,3 +275,25 @@ def test_blend_relative_checkpoint_paths(scene, tf, tmp_path):
         bridge.resolve_checkpoint("//models/m.safetensors")
     with pytest.raises(IsADirectoryError, match="is a folder"):
         bridge.resolve_checkpoint(str(tmp_path))
+
+
+def test_a_take_moved_in_time_keeps_its_ground_truth(
+    scene, tf, checkpoint, fixture_dir
+):
+    """The animator slides the imported take to frame 100: the AIF ground truth follows."""
+    leader, follower = _import(fixture_dir)
+    frames = len(tf.read(str(fixture_dir["sbu"]))["leader"])
+    for obj in (leader, follower):
+        for fcurve in compat.assigned_action(obj).fcurves():
+            for key in fcurve.keyframe_points:
+                for point in (key.co, key.handle_left, key.handle_right):
+                    point.x += 99
+    sc = bpy.context.scene
+    sc.frame_start, sc.frame_end = 100, 99 + frames
+    assert _predict(checkpoint, tf) == {"FINISHED"}
+    status = sc.topoformer.status
+    assert "AIF" in status and "no ground truth" not in status, status
+    # A range beyond the moved take: the note says where the take now is.
+    sc.frame_start, sc.frame_end = 100 + frames, 110 + frames
+    assert _predict(checkpoint, tf) == {"FINISHED"}
+    assert "which are at frames 100–" in sc.topoformer.status, sc.topoformer.status
