@@ -276,13 +276,9 @@ def predict(
     sc = context.scene
     scene_fps = sc.render.fps / sc.render.fps_base
     model_fps = float(model.fps)
-    if abs(scene_fps - model_fps) > 0.01 * model_fps:
-        raise ValueError(
-            f"the scene runs at {scene_fps:g} fps but the checkpoint expects {model_fps:g} fps "
-            "and reads one pose per frame: resample the leader's motion to the checkpoint's "
-            "rate first (import the take with 'For the checkpoint', --for-checkpoint in "
-            "the headless scripts)"
-        )
+    # Within 1 % (29.97 against 30) counts as the model's rate; otherwise the core
+    # resamples the leader to the model's rate and the prediction back to the scene's.
+    resample_fps = scene_fps if abs(scene_fps - model_fps) > 0.01 * model_fps else None
     labels = list(model.labels)
     action = action or props.action
     if action not in labels:
@@ -307,7 +303,8 @@ def predict(
         if not decoding and props.decoding != "CHECKPOINT":
             decoding = props.decoding.lower()
         pred = np.ascontiguousarray(
-            model.predict(motion, action, decoding or None), dtype=np.float32
+            model.predict(motion, action, decoding or None, fps=resample_fps),
+            dtype=np.float32,
         )
         if body_motion:
             lengths = tf.bone_lengths(layout, body_motion[0])
@@ -369,6 +366,9 @@ def predict(
         "action": follower.animation_data.action.name,
         "decoding": decoding or model.decoding,
         "label": action,
+        "resampled": (
+            f"{scene_fps:g} → {model_fps:g} → {scene_fps:g} fps" if resample_fps else ""
+        ),
         "body": "the follower's" if body_motion else "the model's",
     }
 
@@ -431,7 +431,9 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             f"Predicted {len(res['frames'])} frames of '{res['label']}' in "
             f"{res['seconds']:.2f} s "
             f"(model {res['seconds_model']:.2f} s, {res['decoding']}, "
-            f"{res['body']} body); "
+            f"{res['body']} body"
+            + (f", resampled {res['resampled']}" if res["resampled"] else "")
+            + "); "
             f"{res['kind']} {res['mean']:.4f}"
         )
         if res["note"]:

@@ -297,9 +297,16 @@ class Model:
     def decoding(self) -> str:
         """The checkpoint's default decoding: ``"autoregressive"`` or ``"parallel"``."""
     def predict(
-        self, leader: npt.ArrayLike, action: str, decoding: str | None = None
+        self,
+        leader: npt.ArrayLike,
+        action: str,
+        decoding: str | None = None,
+        fps: float | None = None,
     ) -> _F32:
         """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
         :attr:`fps` and an action from :attr:`labels`; ``decoding`` is
         ``"autoregressive"`` or ``"parallel"`` (None: :attr:`decoding`); any other value
-        raises :class:`TopoformerError` listing these."""
+        raises :class:`TopoformerError` listing these. With ``fps`` the leader is at that
+        rate instead: it is resampled to :attr:`fps`, predicted, and the follower resampled
+        back, one pose per leader frame (the last frames, within one model frame of the
+        end, hold the last predicted pose)."""

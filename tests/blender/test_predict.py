@@ -176,15 +176,25 @@ def test_write_and_read_scene_interaction(scene, tf, fixture_dir, tmp_path):
     assert compat.assigned_action(leader) is not None
 
 
-def test_frame_rate_mismatch_is_a_report(scene, tf, checkpoint):
-    _sample_scene(tf)
+def test_a_scene_at_another_frame_rate_is_resampled(scene, tf, checkpoint):
+    """A 30-fps shot and the 15-fps model: the leader is resampled to the model's rate and
+    the prediction back, keyed on every scene frame (the core's `Model.predict(fps=)`)."""
     model = tf.Model(checkpoint)
+    data = tf.convert(tf.synthetic_sample(), fps=2 * float(model.fps))
+    from topoformer_blender import io_import
+
+    io_import.add_interaction(bpy.context, data, fmt="")
     sc = bpy.context.scene
-    sc.render.fps, sc.render.fps_base = round(model.fps * 2), 1.0
-    with pytest.raises(RuntimeError, match="fps"):
-        bpy.ops.topoformer.predict_reaction(
-            checkpoint=checkpoint, action=_label(tf, checkpoint)
-        )
+    assert sc.render.fps / sc.render.fps_base == pytest.approx(2 * model.fps)
+    label = _label(tf, checkpoint)
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "resampled 30 → 15 → 30 fps" in sc.topoformer.status, sc.topoformer.status
+    leader = np.asarray(data["leader"], np.float32)
+    want = np.asarray(model.predict(leader, label, fps=2 * float(model.fps)))
+    assert want.shape[0] == sc.frame_end - sc.frame_start + 1
+    _assert_follower_follows(tf, data["layout"], want)
 
 
 def test_update_person_keeps_the_users_action_and_data(scene, tf, fixture_dir):

@@ -105,3 +105,29 @@ def test_model_errors(tf, tmp_path):
     assert "bad.safetensors" in str(info.value)
     with pytest.raises(OSError):
         tf.Model(tmp_path / "missing.safetensors")
+
+
+def test_predict_at_another_frame_rate(tf):
+    """A leader at twice the model's rate: the core resamples it to the model's rate (every
+    second frame, exactly), predicts there and resamples back, one pose per leader frame —
+    so the even frames are the model-rate prediction itself and the odd ones lie between."""
+    model = tf.Model(_checkpoint(tf))
+    sample = tf.synthetic_sample()
+    label = next(iter(model.labels))
+    leader = np.asarray(sample["leader"], np.float32)
+    twice = np.empty((2 * len(leader) - 1, *leader.shape[1:]), np.float32)
+    twice[0::2] = leader
+    twice[1::2] = 0.5 * (leader[:-1] + leader[1:])
+    at_model_rate = np.asarray(model.predict(leader, label))
+    out = np.asarray(model.predict(twice, label, fps=2 * model.fps))
+    assert out.shape == twice.shape
+    np.testing.assert_allclose(out[0::2], at_model_rate, atol=1e-5)
+    np.testing.assert_allclose(
+        out[1::2], 0.5 * (at_model_rate[:-1] + at_model_rate[1:]), atol=1e-5
+    )
+    # The model's own rate is the plain prediction; a rate leaving one frame is an error.
+    np.testing.assert_array_equal(
+        np.asarray(model.predict(leader, label, fps=model.fps)), at_model_rate
+    )
+    with pytest.raises(tf.TopoformerError, match="fewer than 2 frames"):
+        model.predict(leader[:2], label, fps=10 * model.fps)

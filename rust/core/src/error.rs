@@ -29,6 +29,15 @@ pub enum Error {
     /// Any other invalid argument.
     #[error("{0}")]
     InvalidInput(String),
+    /// A problem with what a file holds that is found only once it is read (by
+    /// `Interaction::validate`: shapes, non-finite or out-of-range coordinates, the frame
+    /// rate), with the file named: the inner message names the array, frame and joint.
+    #[error("{}: {source}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<Error>,
+    },
     /// A resampling whose output would be degenerate (under 2 frames) or too large to
     /// allocate safely (`features::resample`). `resulting` is the frame count it would give.
     #[error(
@@ -60,6 +69,17 @@ impl Error {
         Error::Io {
             path: path.into(),
             source,
+        }
+    }
+
+    /// This error with `path` named, unless it names a file already.
+    pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
+        match self {
+            Error::Io { .. } | Error::Format { .. } | Error::InFile { .. } => self,
+            other => Error::InFile {
+                path: path.into(),
+                source: Box::new(other),
+            },
         }
     }
 

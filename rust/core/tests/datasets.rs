@@ -1201,6 +1201,18 @@ fn interchange_frame_rates_and_coordinates_are_bounded() {
     let mut fast = sample.clone();
     fast.fps = 1e9;
     assert!(interchange::to_string(&fast).is_err());
+
+    // A coordinate beyond the bound found when the file is read names the file as well.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["follower"][2][5][0] = serde_json::json!(5e6);
+    let p = dir.write("far away.json", &v.to_string());
+    let err = topoformer_core::datasets::read(&p, None).unwrap_err();
+    assert!(matches!(err, Error::InFile { .. }), "{err:?}");
+    let err = err.to_string();
+    assert!(
+        err.starts_with(&format!("{}: follower at frame 2, joint 5", p.display())),
+        "{err}"
+    );
 }
 
 #[test]

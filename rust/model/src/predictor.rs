@@ -4,6 +4,7 @@ use std::path::Path;
 
 use burn::tensor::Device;
 use ndarray::{s, Array3, ArrayView3};
+use topoformer_core::features::resample;
 use topoformer_core::LayoutId;
 
 use crate::backend::{on_compute_thread, CpuBackend};
@@ -92,6 +93,38 @@ impl Predictor {
     /// leader `[T, J, 3]` and an action label, with the checkpoint's default decoding.
     pub fn predict(&self, leader: ArrayView3<f32>, action: &str) -> Result<Array3<f32>> {
         self.predict_with(leader, action, self.meta.decoding)
+    }
+
+    /// [`Predictor::predict_with`] for a leader sampled at `fps` rather than the model's rate
+    /// (a Blender scene at 24 or 30 fps): the leader is resampled to the model's rate,
+    /// predicted there, and the follower resampled back to `fps`, one pose per leader frame.
+    /// The model frames end up to one model frame period before the leader's last frame;
+    /// the leader frames after them hold the last predicted pose.
+    pub fn predict_at_rate(
+        &self,
+        leader: ArrayView3<f32>,
+        fps: f32,
+        action: &str,
+        mode: Decoding,
+    ) -> Result<Array3<f32>> {
+        let model_fps = self.fps();
+        if fps == model_fps {
+            return self.predict_with(leader, action, mode);
+        }
+        let frames = leader.shape()[0];
+        let at_model_rate = resample(leader, fps, model_fps)?;
+        let predicted = self.predict_with(at_model_rate.view(), action, mode)?;
+        let back = resample(predicted.view(), model_fps, fps)?;
+        // `back` covers the model frames' span, so it never has more frames than the leader.
+        let kept = back.shape()[0].min(frames);
+        let mut out = Array3::zeros((frames, leader.shape()[1], 3));
+        out.slice_mut(s![..kept, .., ..])
+            .assign(&back.slice(s![..kept, .., ..]));
+        for t in kept..frames {
+            out.slice_mut(s![t, .., ..])
+                .assign(&back.slice(s![kept - 1, .., ..]));
+        }
+        Ok(out)
     }
 
     /// [`Predictor::predict`] with an explicit decoding mode.

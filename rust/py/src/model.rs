@@ -91,14 +91,18 @@ impl Model {
 
     /// Predicts the follower `[T, J, 3]` (float32, metres) for a leader motion `[T, J, 3]`
     /// and an interaction class (one of `labels`), decoded `autoregressive` or `parallel`
-    /// (default: the checkpoint's `decoding`).
-    #[pyo3(signature = (leader, action, decoding=None))]
+    /// (default: the checkpoint's `decoding`). The leader is at the model's `fps`, or at
+    /// `fps` when given: then it is resampled to the model's rate, predicted, and the
+    /// follower resampled back, one pose per leader frame (the last frames, within one model
+    /// frame of the end, hold the last predicted pose).
+    #[pyo3(signature = (leader, action, decoding=None, fps=None))]
     fn predict<'py>(
         &self,
         py: Python<'py>,
         leader: &Bound<'py, PyAny>,
         action: &str,
         decoding: Option<&str>,
+        fps: Option<f32>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let leader = array3(leader, "leader")?;
         let action = action.to_string();
@@ -118,9 +122,11 @@ impl Model {
             let guard = inner
                 .lock()
                 .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
-            guard
-                .predict_with(leader.view(), &action, mode)
-                .map_err(model_fail)
+            match fps {
+                Some(fps) => guard.predict_at_rate(leader.view(), fps, &action, mode),
+                None => guard.predict_with(leader.view(), &action, mode),
+            }
+            .map_err(model_fail)
         })?;
         np(py, out)
     }

@@ -194,7 +194,8 @@ pub fn read(path: impl AsRef<Path>, format: Option<Format>) -> Result<Interactio
             )
             .map(|(i, _)| i),
             _ => interchange::from_value(path, &value),
-        };
+        }
+        .map_err(|e| e.in_file(path));
     }
     let format = match format {
         Some(f) => f,
@@ -207,6 +208,8 @@ pub fn read(path: impl AsRef<Path>, format: Option<Format>) -> Result<Interactio
         Format::Bvh => bvh::read(path, &bvh::BvhOptions::default()),
         Format::Interchange => interchange::read(path),
     }
+    // What `Interaction::validate` finds (a coordinate out of range, …) names the file too.
+    .map_err(|e| e.in_file(path))
 }
 
 /// Reads two one-person BVH files of one capture (leader, follower) with default options
