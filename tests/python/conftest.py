@@ -112,3 +112,13 @@ def validator() -> list[str]:
         if res.returncode != 0:
             pytest.fail(f"npm install of gltf-validator failed:\n{res.stderr}")
     return [node, str(scripts / "validate_gltf.mjs")]
+
+
+def model_checkpoint(tf) -> str:
+    """The checkpoint the model tests use, or a skip saying why there is none."""
+    if not tf.has_model():
+        pytest.skip("module built without the `model` feature (--no-default-features)")
+    try:
+        return tf.default_checkpoint()
+    except OSError as exc:
+        pytest.skip(f"no checkpoint to test with: {exc}")

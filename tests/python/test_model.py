@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, read_interchange_json, run_cli
+from conftest import REPO, model_checkpoint, read_interchange_json, run_cli
 
 
 def test_default_checkpoint_env(tf, tmp_path, monkeypatch):
@@ -33,17 +33,8 @@ def test_default_checkpoint_search(tf, monkeypatch):
             tf.default_checkpoint()
 
 
-def _checkpoint(tf) -> str:
-    if not tf.has_model():
-        pytest.skip("module built without the `model` feature (--no-default-features)")
-    try:
-        return tf.default_checkpoint()
-    except OSError as exc:
-        pytest.skip(f"no checkpoint to test with: {exc}")
-
-
 def test_model_loads_and_predicts_like_the_cli(tf, cli, tmp_path):
-    path = _checkpoint(tf)
+    path = model_checkpoint(tf)
     model = tf.Model(path)
     assert model.layout in tf.layouts()
     assert model.labels and all(isinstance(x, str) for x in model.labels)
@@ -111,7 +102,7 @@ def test_predict_at_another_frame_rate(tf):
     """A leader at twice the model's rate: the core resamples it to the model's rate (every
     second frame, exactly), predicts there and resamples back, one pose per leader frame —
     so the even frames are the model-rate prediction itself and the odd ones lie between."""
-    model = tf.Model(_checkpoint(tf))
+    model = tf.Model(model_checkpoint(tf))
     sample = tf.synthetic_sample()
     label = next(iter(model.labels))
     leader = np.asarray(sample["leader"], np.float32)

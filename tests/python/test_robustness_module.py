@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import topoformer
-from conftest import REPO
+from conftest import REPO, model_checkpoint
 
 # The stub as shipped next to the installed module (what type checkers read), else the
 # source checkout's.
@@ -28,17 +28,6 @@ STUB = (
     if _INSTALLED_STUB.is_file()
     else REPO / "rust" / "py" / "topoformer.pyi"
 )
-
-TYPED_DICTS = [
-    "Interaction",
-    "LayoutInfo",
-    "PerFrame",
-    "Flags",
-    "LimbFlags",
-    "RestArmature",
-    "PoseBasis",
-    "LocalTrs",
-]
 
 
 def _child(code: str) -> subprocess.CompletedProcess:
@@ -176,7 +165,8 @@ def test_typed_dicts_import_at_run_time_and_match_the_returned_dicts(tf):
         "LocalTrs": tf.local_trs("kinect15", leader),
     }
     stub = _stub_typed_dicts()
-    for name in TYPED_DICTS:
+    assert set(stub) == set(returned), "a TypedDict of the stub without a returned dict"
+    for name in stub:
         cls = getattr(tf, name)
         assert cls.__module__ == "topoformer", name
         assert set(cls.__annotations__) == set(returned[name]), name
@@ -235,18 +225,9 @@ def test_model_is_final_with_new_in_the_stub(tf):
 # ------------------------------------------------------------------ findings 8 and 15: Model
 
 
-def _checkpoint(tf) -> str:
-    if not tf.has_model():
-        pytest.skip("module built without the `model` feature (--no-default-features)")
-    try:
-        return tf.default_checkpoint()
-    except OSError as exc:
-        pytest.skip(f"no checkpoint to test with: {exc}")
-
-
 @pytest.fixture(scope="module")
 def model(tf):
-    return tf.Model(_checkpoint(tf))
+    return tf.Model(model_checkpoint(tf))
 
 
 @pytest.mark.parametrize("decoding", ["greedy", "Parallel", ""])
@@ -269,7 +250,7 @@ def _is_clean_absolute(path: str) -> bool:
 
 def test_default_checkpoint_and_model_path_are_clean(tf, monkeypatch, tmp_path):
     monkeypatch.delenv("TOPOFORMER_CHECKPOINT", raising=False)
-    found = _checkpoint(tf)
+    found = model_checkpoint(tf)
     assert _is_clean_absolute(found), found
     # A relative, `..`-laden path in the environment comes back clean too.
     ckpt = tmp_path / "sub" / "mine.safetensors"
@@ -282,7 +263,7 @@ def test_default_checkpoint_and_model_path_are_clean(tf, monkeypatch, tmp_path):
 
 
 def test_model_path_is_clean_whatever_was_given(tf, tmp_path, monkeypatch):
-    found = _checkpoint(tf)
+    found = model_checkpoint(tf)
     folder, name = os.path.split(found)
     crooked = os.path.join(folder, "..", os.path.basename(folder), ".", name)
     m = tf.Model(crooked)

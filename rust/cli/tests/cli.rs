@@ -25,6 +25,30 @@ fn sample_file(dir: &Path) -> PathBuf {
     path
 }
 
+/// A take of two random walks of `frames` frames in `layout` (seeded), written to `path`.
+fn walk_take(
+    path: &Path,
+    layout: topoformer_core::LayoutId,
+    fps: f32,
+    action: &str,
+    frames: usize,
+    seed: u64,
+) -> PathBuf {
+    let (a, b) =
+        topoformer_core::gli::synthetic::random_walk_pair(layout.layout(), frames, seed, 0.5);
+    let take = topoformer_core::Interaction::new(
+        layout,
+        fps,
+        action,
+        "random walks",
+        a.mapv(|v| v as f32),
+        b.mapv(|v| v as f32),
+    )
+    .unwrap();
+    interchange::write(path, &take).unwrap();
+    path.to_path_buf()
+}
+
 /// `train` on `data` with the default recipe cut to a tiny network, quietly.
 fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
     let checkpoint = checkpoint.to_str().unwrap();
@@ -492,23 +516,17 @@ fn predict_puts_the_reaction_on_the_followers_body() {
 #[cfg(feature = "model")]
 #[test]
 fn an_expi_take_is_retargeted_for_the_kinect_model() {
-    use topoformer_core::gli::synthetic::random_walk_pair;
-    use topoformer_core::skeleton::EXPI;
-    use topoformer_core::{Interaction, LayoutId};
+    use topoformer_core::LayoutId;
 
     let dir = scratch("retarget");
-    let (a, b) = random_walk_pair(&EXPI, 50, 3, 0.8);
-    let take = Interaction::new(
+    let expi = walk_take(
+        &dir.join("expi.json"),
         LayoutId::Expi,
         25.0,
         "05-shaking-hands",
-        "synthetic ExPI",
-        a.mapv(|v| v as f32),
-        b.mapv(|v| v as f32),
-    )
-    .unwrap();
-    let expi = dir.join("expi.json");
-    interchange::write(&expi, &take).unwrap();
+        50,
+        3,
+    );
 
     let kinect = dir.join("kinect.json");
     let out = topoformer(&[
@@ -606,26 +624,20 @@ fn fails_with(args: &[&str], expected: &[&str]) -> String {
 #[test]
 fn a_closed_stdout_is_not_a_panic() {
     use std::process::Stdio;
-    use topoformer_core::gli::synthetic::random_walk_pair;
-    use topoformer_core::skeleton::KINECT15;
-    use topoformer_core::{Interaction, LayoutId};
+    use topoformer_core::LayoutId;
 
     let dir = scratch("broken-pipe");
     let sample = sample_file(&dir);
     // Long enough that `metrics --json` (per-frame flags) overflows any pipe buffer, so the
     // write fails however the reader's exit and the writes interleave.
-    let (a, b) = random_walk_pair(&KINECT15, 3000, 7, 0.5);
-    let long = Interaction::new(
+    let long_path = walk_take(
+        &dir.join("long.json"),
         LayoutId::Kinect15,
         15.0,
         "x",
-        "walk",
-        a.mapv(|v| v as f32),
-        b.mapv(|v| v as f32),
-    )
-    .unwrap();
-    let long_path = dir.join("long.json");
-    interchange::write(&long_path, &long).unwrap();
+        3000,
+        7,
+    );
     let (sample, long_path) = (sample.to_str().unwrap(), long_path.to_str().unwrap());
     for args in [
         vec!["info", sample],

@@ -886,33 +886,26 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// Python source of the TypedDicts describing the returned dicts (`Interaction`, …).
 const TYPED_DICTS: &std::ffi::CStr = pyo3::ffi::c_str!(include_str!("typed_dicts.py"));
 
-/// Names `typed_dicts.py` defines, added to `__all__` like every other public name.
-const TYPED_DICT_NAMES: [&str; 8] = [
-    "Interaction",
-    "LayoutInfo",
-    "PerFrame",
-    "Flags",
-    "LimbFlags",
-    "RestArmature",
-    "PoseBasis",
-    "LocalTrs",
-];
-
 /// Defines the stub's TypedDicts at run time too, so `from topoformer import Interaction`
 /// works (not only under `if TYPE_CHECKING:`). They are written in Python because that is
 /// what a TypedDict is; executing the file in the module's namespace gives them
 /// `__module__ == "topoformer"`.
+/// Every public name the file defines joins `__all__`, like the module's other names (its
+/// helpers are `_`-prefixed; the tests compare the names with the stub's TypedDicts).
 fn add_typed_dicts(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let namespace = m.dict();
+    let before: std::collections::HashSet<String> = namespace
+        .keys()
+        .iter()
+        .map(|k| k.extract::<String>())
+        .collect::<PyResult<_>>()?;
     m.py().run(TYPED_DICTS, Some(&namespace), None)?;
     let all = m.index()?;
-    for name in TYPED_DICT_NAMES {
-        if !namespace.contains(name)? {
-            return Err(pyo3::exceptions::PyImportError::new_err(format!(
-                "topoformer: typed_dicts.py did not define {name}"
-            )));
+    for key in namespace.keys().iter() {
+        let name: String = key.extract()?;
+        if !name.starts_with('_') && !before.contains(&name) {
+            all.append(name)?;
         }
-        all.append(name)?;
     }
     Ok(())
 }
