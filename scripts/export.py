@@ -38,9 +38,13 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(headless.script_argv(argv))
+    headless.check_predict_options(args)
     import bpy
 
-    out = headless.check_output_file(Path(args.output).resolve())
+    out = Path(args.output).resolve()
+    if not out.suffix and not out.is_dir() and not args.output.endswith(("/", "\\")):
+        out = out.with_suffix(".glb")  # as the export operator names it
+    out = headless.check_output_file(out)
     headless.load_scene(args)
     headless.apply_frames(args)
     if args.predict:

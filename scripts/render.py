@@ -203,6 +203,7 @@ def encode_video(bpy, pngs, fps, path, compat):
 
 def main(argv=None) -> int:
     args = parser().parse_args(headless.script_argv(argv))
+    headless.check_predict_options(args)
     import bpy
     from topoformer_blender import compat, operators, scene
 
@@ -232,7 +233,6 @@ def main(argv=None) -> int:
         headless.run_predict(args)
     context = bpy.context
     sc = context.scene
-    props = sc.topoformer
     leader = operators.leader_object(context)
     follower = leader.topoformer.partner
     people = [leader] + ([follower] if follower is not None else [])
@@ -240,9 +240,9 @@ def main(argv=None) -> int:
         try:
             result = bpy.ops.topoformer.show_interpenetrations()
         except RuntimeError as exc:
-            raise SystemExit(str(exc)) from None
+            raise SystemExit(headless.report_text(exc)) from None
+        # Blender has printed the operator's report (the status) on stdout already.
         headless.check_reports(result, "Show interpenetrations")
-        print(props.status)
     start, end = operators.frame_range(context)
     total = end - start + 1
     step = 1 if args.max_frames <= 0 else max(1, math.ceil(total / args.max_frames))

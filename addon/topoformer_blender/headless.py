@@ -38,6 +38,24 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     )
     src.add_argument("--format", default="AUTO", help="reader format (default: detect)")
     src.add_argument(
+        "--bvh-unit",
+        type=float,
+        default=None,
+        help="with a BVH --input: metres per file unit (default 0.01, centimetres; 1 for "
+        "Blender's own BVH exporter, 0.0254 inches, 0.056444 CMU)",
+    )
+    src.add_argument(
+        "--bvh-up",
+        choices=("x", "y", "z"),
+        default=None,
+        help="with a BVH --input: its up axis (default y; z for Blender's exporter)",
+    )
+    src.add_argument(
+        "--bvh-any-height",
+        action="store_true",
+        help="with a BVH --input: read people of any height (no unit/axis check)",
+    )
+    src.add_argument(
         "--for-checkpoint",
         action="store_true",
         help="with --input: retarget and resample it to the checkpoint's layout and frame "
@@ -77,6 +95,28 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         help="put the prediction on the input follower's bone lengths "
         "(default: the model's body)",
     )
+
+
+def check_predict_options(args) -> None:
+    """Prediction options mean nothing without ``--predict``: refuse them rather than write
+    the input's own follower as if they had been used."""
+    if getattr(args, "predict", True):
+        return
+    given = [
+        flag
+        for flag, value in (
+            ("--action", args.action),
+            ("--checkpoint", args.checkpoint),
+            ("--decoding", args.decoding),
+            ("--follower-body", args.follower_body),
+        )
+        if value
+    ]
+    if given:
+        raise SystemExit(
+            f"{', '.join(given)} only apply to a prediction: add --predict (or leave "
+            f"{'it' if len(given) == 1 else 'them'} out to use the input's own follower)"
+        )
 
 
 def parse_frames(text: str) -> tuple[int, int] | None:
@@ -140,6 +180,9 @@ def load_scene(args) -> dict:
                 ("--follower-input", args.follower_input),
                 ("--for-checkpoint", getattr(args, "for_checkpoint", False)),
                 ("--format", args.format != "AUTO"),
+                ("--bvh-unit", getattr(args, "bvh_unit", None) is not None),
+                ("--bvh-up", getattr(args, "bvh_up", None) is not None),
+                ("--bvh-any-height", getattr(args, "bvh_any_height", False)),
             )
             if given
         ]
@@ -176,8 +219,14 @@ def load_scene(args) -> dict:
                 )
             except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
                 raise SystemExit(f"--for-checkpoint: {exc}") from None
+        bvh = bvh_options(args)
+        if bvh and not io_import.is_bvh(paths, args.format):
+            raise SystemExit(
+                f"{', '.join(f'--bvh-{k}' for k in bvh_flags(args))}: only with a BVH "
+                f"--input, and {args.input} is not one"
+            )
         try:
-            data = io_import.read_interaction(paths, args.format, "", *target)
+            data = io_import.read_interaction(paths, args.format, "", *target, bvh=bvh)
         except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
             what = " + ".join(paths)
             if len(paths) == 2:
@@ -186,9 +235,33 @@ def load_scene(args) -> dict:
                 )
             raise SystemExit(f"cannot read {what}: {exc}") from None
         io_import.add_interaction(
-            bpy.context, data, paths, args.format, converted=target
+            bpy.context, data, paths, args.format, converted=target, bvh=bvh
         )
     return data
+
+
+def bvh_flags(args) -> list[str]:
+    return [
+        name
+        for name, given in (
+            ("unit", args.bvh_unit is not None),
+            ("up", args.bvh_up is not None),
+            ("any-height", args.bvh_any_height),
+        )
+        if given
+    ]
+
+
+def bvh_options(args) -> dict:
+    """The BVH reading options given on the command line (the core's keywords)."""
+    out = {}
+    if args.bvh_unit is not None:
+        out["unit_to_metres"] = args.bvh_unit
+    if args.bvh_up is not None:
+        out["up"] = args.bvh_up
+    if args.bvh_any_height:
+        out["check_height"] = False
+    return out
 
 
 def report_text(exc: RuntimeError) -> str:
@@ -266,8 +339,10 @@ def run_predict(args) -> dict:
         result = bpy.ops.topoformer.predict_reaction(**kwargs)
     except RuntimeError as exc:
         raise SystemExit(report_text(exc)) from None
+    # Blender prints every report of an operator called from Python on stdout, so the
+    # status is not printed again; an error is also raised as the SystemExit above (on
+    # stderr, for callers that read only that stream).
     check_reports(result, "Predict Reaction")
-    print(bpy.context.scene.topoformer.status)
     return {"frames": operators.frame_range(bpy.context)}
 
 

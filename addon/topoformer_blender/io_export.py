@@ -2,25 +2,69 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from . import bridge, operators
+from . import bridge, compat, operators, scene
+
+RANGES = (
+    (
+        "PANEL",
+        "TopoFormer range",
+        (
+            "The range Predict Reaction and the colours use (the scene's, unless the "
+            "panel's 'Scene range' is off)"
+        ),
+    ),
+    ("SCENE", "Scene range", "The timeline's start to end frame"),
+)
 
 
-def export_glb(context, path: str, with_flags: bool = True) -> dict:
-    """Evaluate Leader and Follower over the frame range and write a GLB with the core."""
+def glb_path(path: str) -> str:
+    """The file the export writes: ``//`` resolved next to the .blend, and ``.glb`` added
+    when the name has no extension (as Blender's own exporters do)."""
+    if not path:
+        raise ValueError("no output file given")
+    path = bpy.path.abspath(path)
+    # A folder stays as given, for the core to refuse by name.
+    is_folder = os.path.isdir(path) or path.endswith(("/", os.sep))
+    if not is_folder and not os.path.splitext(path)[1]:
+        path += ".glb"
+    return path
+
+
+def export_range(context, which: str) -> tuple[int, int]:
+    if which == "SCENE":
+        return context.scene.frame_start, context.scene.frame_end
+    return operators.frame_range(context)
+
+
+def export_glb(
+    context,
+    path: str,
+    with_flags: bool = True,
+    leader_name: str = "",
+    which_range: str = "PANEL",
+) -> dict:
+    """Evaluate Leader and Follower over the range and write a GLB with the core."""
     tf = bridge.module()
-    leader = operators.leader_object(context)
+    leader = operators.leader_object(context, leader_name)
+    if not leader.topoformer.layout:
+        raise ValueError(
+            f"'{leader.name}' has no TopoFormer layout: import an interaction, or map its "
+            "bones in the TopoFormer panel"
+        )
     follower = leader.topoformer.partner
     if follower is None:
         raise ValueError(
             f"'{leader.name}' has no follower: import or predict one first"
         )
-    res = operators.interaction_flags(context, leader, follower)
+    start, end = export_range(context, which_range)
+    res = operators.interaction_flags(context, leader, follower, (start, end))
     a, b = res["motion"]
     sc = context.scene
     fps = sc.render.fps / sc.render.fps_base
@@ -28,16 +72,24 @@ def export_glb(context, path: str, with_flags: bool = True) -> dict:
         "layout": res["layout"],
         "fps": float(fps),
         "action": follower.topoformer.action_label or leader.topoformer.action_label,
-        "source": bpy.data.filepath or leader.topoformer.source,
+        # The take's origin (not a path of this machine: the file gets shared).
+        "source": os.path.basename(leader.topoformer.source)
+        or os.path.basename(bpy.data.filepath),
         "leader": a,
         "follower": b,
     }
     # The core writes the file atomically (temporary file, then rename).
-    if with_flags:
-        aif = res["mean"] if res["kind"] == "aif" else None
-        tf.export_gltf(path, interaction, flags=res["pair_flags"], aif=aif)
-    else:
-        tf.export_gltf(path, interaction)
+    flags = res["pair_flags"] if with_flags else None
+    aif = res["mean"] if with_flags and res["kind"] == "aif" else None
+    tf.export_gltf(
+        path,
+        interaction,
+        flags=flags,
+        aif=aif,
+        limb_radius=scene.limb_radius(),
+        frame_start=int(start),
+    )
+    res["leader_name"], res["follower_name"] = leader.name, follower.name
     return res
 
 
@@ -50,23 +102,48 @@ class TOPOFORMER_OT_export_gltf(bpy.types.Operator, ExportHelper):
 
     filename_ext = ".glb"
     filter_glob: StringProperty(default="*.glb", options={"HIDDEN"})
+    filepath: StringProperty(
+        name="File Path",
+        description="GLB file to write (a // path is next to the .blend file)",
+        subtype="FILE_PATH",
+        options=compat.BLEND_RELATIVE_PATH,
+    )
     with_flags: BoolProperty(
         name="Interpenetration flags",
         description="Animate limb colours and store per-frame flags and AIF in extras",
         default=True,
     )
+    frame_range: EnumProperty(
+        name="Frames", description="Which frames to export", items=RANGES
+    )
+    leader: StringProperty(
+        name="Leader",
+        description="Leader armature to export with its follower (empty = the panel's)",
+    )
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "with_flags")
+        layout.prop(self, "frame_range")
 
     def execute(self, context):
         started = time.perf_counter()
         try:
-            res = export_glb(context, self.filepath, self.with_flags)
+            path = glb_path(self.filepath)
+            res = export_glb(
+                context, path, self.with_flags, self.leader, self.frame_range
+            )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             self.report({"ERROR"}, f"TopoFormer glTF export failed: {exc}")
             return {"CANCELLED"}
         flags = f"{res['kind']} flags" if self.with_flags else "no flags"
+        if self.with_flags and res["note"]:
+            flags += f": {res['note']}"
+        frames = res["frames"]
         self.report(
             {"INFO"},
-            f"Wrote {self.filepath} ({len(res['frames'])} frames, {flags}) in "
+            f"Wrote {path}: '{res['leader_name']}' and '{res['follower_name']}', frames "
+            f"{frames[0]}–{frames[-1]} ({len(frames)}), {flags}, in "
             f"{time.perf_counter() - started:.2f} s",
         )
         return {"FINISHED"}

@@ -32,17 +32,44 @@ FORMATS = [
 ]
 
 
+#: BVH length units (metres per file unit), as the core's readers take them.
+BVH_UNITS = [
+    ("0.01", "Centimetres", "Mixamo and most BVH files"),
+    ("1.0", "Metres", "Blender's own BVH exporter (an armature made in Blender)"),
+    ("0.0254", "Inches", "Inches"),
+    ("0.056444", "CMU units", "CMU motion-capture BVH files"),
+    ("0.001", "Millimetres", "Millimetres"),
+]
+BVH_UPS = [
+    ("y", "Y up", "Most BVH files"),
+    ("z", "Z up", "Blender's own BVH exporter"),
+]
+#: How a BVH file is read unless told otherwise (the core's defaults).
+DEFAULT_BVH = {"unit_to_metres": 0.01, "up": "y", "check_height": True}
+
+
+def is_bvh(paths: list[str], fmt: str) -> bool:
+    return (
+        len(paths) == 2
+        or fmt == "bvh"
+        or (fmt == "AUTO" and paths[0].lower().endswith(".bvh"))
+    )
+
+
 def read_interaction(
     paths: list[str],
     fmt: str = "AUTO",
     layout: str = "",
     to_layout: str = "",
     to_fps: float = 0.0,
+    bvh: dict | None = None,
 ) -> dict:
     """Read one file (or a BVH pair: leader, follower) with the core's readers; then, if
     asked, retarget it to ``to_layout`` and resample it to ``to_fps`` (the core's
-    ``convert``)."""
+    ``convert``). ``bvh``: ``unit_to_metres``, ``up``, ``check_height`` for BVH input (the
+    core's defaults where absent)."""
     tf = bridge.module()
+    bvh_options = {**DEFAULT_BVH, **(bvh or {})}
     for p in paths:
         if not p or p.endswith(os.sep):
             raise FileNotFoundError("no file selected: choose a file to import")
@@ -51,10 +78,16 @@ def read_interaction(
         if not os.path.isfile(p):
             raise FileNotFoundError(f"no such file: {p}")
     if len(paths) == 2:
+        if fmt not in ("AUTO", "bvh"):
+            raise ValueError(
+                f"two files are read as a BVH pair (leader, follower), but Format is "
+                f"'{fmt}': set Format to Auto or BVH, or import one file"
+            )
         kwargs = {"layout": layout} if layout else {}
-        data = tf.read_bvh_pair(paths[0], paths[1], **kwargs)
+        data = tf.read_bvh_pair(paths[0], paths[1], **kwargs, **bvh_options)
     elif len(paths) == 1:
-        data = tf.read(paths[0], format=None if fmt == "AUTO" else fmt)
+        kwargs = bvh_options if is_bvh(paths, fmt) else {}
+        data = tf.read(paths[0], format=None if fmt == "AUTO" else fmt, **kwargs)
     else:
         raise ValueError(f"select one file, or two BVH files (got {len(paths)})")
     if to_layout or to_fps:
@@ -80,14 +113,16 @@ def add_interaction(
     name: str = "",
     frame_start: int = 1,
     converted: tuple[str, float] = ("", 0.0),
+    bvh: dict | None = None,
 ):
     """Create the Leader and Follower armatures of an interaction dict in the scene.
 
-    ``paths``/``fmt`` are what the data was read from (kept so the ground truth can be
-    re-read for AIF; ``fmt='synthetic'`` for the built-in sample); ``converted`` the layout
-    and frame rate it was converted to after reading (``""``/0: none). Sets the scene's
-    frame rate and range from the data. Returns (leader, follower).
+    ``paths``/``fmt``/``bvh`` are what the data was read from and how (kept so the ground
+    truth can be re-read for AIF; ``fmt='synthetic'`` for the built-in sample);
+    ``converted`` the layout and frame rate it was converted to after reading (``""``/0:
+    none). Sets the scene's frame rate and range from the data. Returns (leader, follower).
     """
+    bvh = {**DEFAULT_BVH, **(bvh or {})}
     leader_motion = np.ascontiguousarray(data["leader"], dtype=np.float32)
     follower_motion = np.ascontiguousarray(data["follower"], dtype=np.float32)
     layout_name = str(data["layout"])
@@ -124,6 +159,9 @@ def add_interaction(
         obj.topoformer.source_follower = paths[1] if len(paths) > 1 else ""
         obj.topoformer.source_format = "" if fmt == "AUTO" else fmt
         obj.topoformer.action_label = label
+        obj.topoformer.source_bvh_unit = float(bvh["unit_to_metres"])
+        obj.topoformer.source_bvh_up = str(bvh["up"])
+        obj.topoformer.source_bvh_check_height = bool(bvh["check_height"])
     leader.topoformer.partner = follower
     follower.topoformer.partner = leader
     sc = context.scene
@@ -137,6 +175,9 @@ def add_interaction(
     props.leader = leader
     props.frame_start = sc.frame_start
     props.frame_end = sc.frame_end
+    if label and label in (bridge.cached_labels(props.checkpoint) or []):
+        # The chooser follows the take just imported, as predict.py does.
+        props.action_name = label
     return leader, follower
 
 
@@ -165,6 +206,34 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         name="BVH layout",
         description="Target layout for one-person BVH files (empty = the reader's default)",
     )
+    bvh_unit: EnumProperty(
+        name="BVH unit",
+        description="Length unit of the BVH file(s)",
+        items=BVH_UNITS,
+        default="0.01",
+    )
+    bvh_up: EnumProperty(
+        name="BVH up axis",
+        description="Up axis of the BVH file(s)",
+        items=BVH_UPS,
+        default="y",
+    )
+    bvh_check_height: BoolProperty(
+        name="Check height",
+        description=(
+            "Refuse a person whose standing height is outside 0.8–2.6 m, which is a unit "
+            "or up-axis mistake (off: a child, or someone lying down throughout)"
+        ),
+        default=True,
+    )
+
+    def bvh_options(self) -> dict:
+        return {
+            "unit_to_metres": float(self.bvh_unit),
+            "up": self.bvh_up,
+            "check_height": self.bvh_check_height,
+        }
+
     match_checkpoint: BoolProperty(
         name="For the checkpoint",
         description=(
@@ -185,9 +254,14 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
     def _paths(self) -> list[str]:
         names = [f.name for f in self.files if f.name]
         if len(names) > 1:
+            if self.follower_filepath:
+                raise ValueError(
+                    "two files are selected and Follower BVH is set too: select the "
+                    "two files, or one file and Follower BVH"
+                )
             # Two selected BVH files: sorted by name, the first is the leader.
             return [os.path.join(self.directory, n) for n in sorted(names)]
-        paths = [self.filepath]
+        paths = [bpy.path.abspath(self.filepath)]
         if self.follower_filepath:
             paths.append(bpy.path.abspath(self.follower_filepath))
         return paths
@@ -201,7 +275,10 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
             target = ("", 0.0)
             if self.match_checkpoint:
                 target = checkpoint_target(context.scene.topoformer.checkpoint)
-            data = read_interaction(paths, self.format, self.bvh_layout, *target)
+            bvh = self.bvh_options()
+            data = read_interaction(
+                paths, self.format, self.bvh_layout, *target, bvh=bvh
+            )
             add_interaction(
                 context,
                 data,
@@ -209,9 +286,14 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                 self.format,
                 frame_start=self.start_frame,
                 converted=target,
+                bvh=bvh,
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
-            self.report({"ERROR"}, f"TopoFormer import failed: {exc}")
+            msg = str(exc)
+            if "--bvh-unit" in msg or "--bvh-up" in msg:
+                # The core names its CLI flags; here they are this dialog's settings.
+                msg += " — in this dialog: BVH unit, BVH up axis and Check height"
+            self.report({"ERROR"}, f"TopoFormer import failed: {msg}")
             return {"CANCELLED"}
         frames = np.asarray(data["leader"]).shape[0]
         msg = (
@@ -236,6 +318,9 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         if self.format in {"AUTO", "bvh"}:
             layout.prop(self, "follower_filepath")
             layout.prop(self, "bvh_layout")
+            layout.prop(self, "bvh_unit")
+            layout.prop(self, "bvh_up")
+            layout.prop(self, "bvh_check_height")
 
 
 def menu_import(self, context):

@@ -78,6 +78,12 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
             props.source_format or "AUTO",
             to_layout=props.source_layout,
             to_fps=props.source_fps,
+            bvh={
+                # Stored in single precision: back to the value that was given.
+                "unit_to_metres": float(f"{props.source_bvh_unit:.7g}"),
+                "up": props.source_bvh_up,
+                "check_height": props.source_bvh_check_height,
+            },
         )
     else:
         return None, "the leader was not imported from a dataset file"
@@ -108,8 +114,14 @@ def source_first_frame(leader: bpy.types.Object, total: int) -> int:
     return leader.topoformer.frame_start
 
 
-def interaction_flags(context, leader: bpy.types.Object, follower: bpy.types.Object):
-    """Evaluate both people over the frame range and ask the core for flags.
+def interaction_flags(
+    context,
+    leader: bpy.types.Object,
+    follower: bpy.types.Object,
+    frames_range: tuple[int, int] | None = None,
+):
+    """Evaluate both people over ``frames_range`` (default: the panel's range) and ask the
+    core for flags.
 
     AIF definition (prediction vs ground truth) where the follower holds a prediction and
     the leader's source file gives ground truth; the ground-truth-free variant otherwise.
@@ -117,7 +129,11 @@ def interaction_flags(context, leader: bpy.types.Object, follower: bpy.types.Obj
     pair flags, mean, kind ("aif" or "ground-truth-free"), note, and the sampled motions.
     """
     tf = bridge.module()
-    start, end = frame_range(context)
+    if frames_range is None:
+        start, end = frame_range(context)
+    else:
+        start, end = frames_range
+        check_range(start, end)
     frames = np.arange(start, end + 1)
     layout, _, _ = scene.joint_sources(leader)
     flayout, _, _ = scene.joint_sources(follower)
@@ -308,8 +324,11 @@ def predict(
         )
         if body_motion:
             lengths = tf.bone_lengths(layout, body_motion[0])
+            # The body step keeps the root, so new leg lengths move the feet: back onto
+            # the leader's floor, as the model's own step put them.
             pred = np.ascontiguousarray(
-                tf.with_bone_lengths(layout, pred, lengths), dtype=np.float32
+                tf.on_floor_of(tf.with_bone_lengths(layout, pred, lengths), motion),
+                dtype=np.float32,
             )
         t2 = time.perf_counter()
         wm.progress_update(80)
@@ -425,6 +444,8 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
                 {"PANEL": None, "FOLLOWER": True, "MODEL": False}[self.body],
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
+            # The status line under the button must not keep showing an earlier success.
+            context.scene.topoformer.status = f"Predict Reaction failed: {exc}"
             self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
             return {"CANCELLED"}
         msg = (
@@ -454,6 +475,7 @@ class TOPOFORMER_OT_show_interpenetrations(bpy.types.Operator):
         try:
             show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
+            context.scene.topoformer.status = f"Show interpenetrations failed: {exc}"
             self.report({"ERROR"}, f"Show interpenetrations failed: {exc}")
             return {"CANCELLED"}
         self.report({"INFO"}, context.scene.topoformer.status)
@@ -471,6 +493,7 @@ class TOPOFORMER_OT_clear_interpenetrations(bpy.types.Operator):
         try:
             clear_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
+            context.scene.topoformer.status = f"Clear interpenetrations failed: {exc}"
             self.report({"ERROR"}, f"Clear interpenetrations failed: {exc}")
             return {"CANCELLED"}
         return {"FINISHED"}
@@ -478,6 +501,16 @@ class TOPOFORMER_OT_clear_interpenetrations(bpy.types.Operator):
 
 def _norm(name: str) -> str:
     return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
+def _table_matches(layout: str, names: list[str]) -> list[str | None]:
+    """Per layout joint, the bone the core's BVH joint-name table maps to it (None where it
+    finds none, or for every joint of a layout that has no table)."""
+    tf = bridge.module()
+    try:
+        return list(tf.match_joint_names(layout, names))
+    except tf.TopoformerError:
+        return [None] * len(tf.layout(layout)["joints"])
 
 
 class TOPOFORMER_OT_mapping_autofill(bpy.types.Operator):
@@ -497,16 +530,20 @@ class TOPOFORMER_OT_mapping_autofill(bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, f"Auto-fill failed: {exc}")
             return {"CANCELLED"}
-        bones = {_norm(b.name): b.name for b in obj.data.bones}
+        names = [b.name for b in obj.data.bones]
+        bones = {_norm(n): n for n in names}
+        table = _table_matches(props.layout, names)
         old = {item.joint: (item.bone, item.use_tail) for item in props.mapping}
         props.mapping.clear()
         missing = []
-        for j in joints:
+        for k, j in enumerate(joints):
             item = props.mapping.add()
             item.joint = j
             bone, tail = old.get(j, ("", False))
             if not bone:
-                bone = bones.get(_norm(j), "")
+                # The core's BVH name table first (CMU, Mixamo, Kinect SDK names, as its
+                # BVH reader maps them), then a bone named after the joint.
+                bone = table[k] or bones.get(_norm(j), "")
             item.bone, item.use_tail = bone, tail
             if not bone:
                 missing.append(j)

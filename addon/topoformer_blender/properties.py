@@ -16,21 +16,47 @@ from bpy.props import (
 from . import bridge, compat
 
 # Blender needs the strings of dynamic enum items kept alive by Python.
-_ACTION_ITEMS: list[tuple[str, str, str]] = []
+_ACTION_ITEMS: list[tuple[str, str, str, int]] = []
 
 
 def _action_items(self, context):
+    """The checkpoint's labels, numbered in order; a chosen class the checkpoint does not
+    know stays listed (marked) so the chooser never shows another class in its place."""
     _ACTION_ITEMS.clear()
-    labels = bridge.cached_labels(self.checkpoint)
-    if labels:
-        _ACTION_ITEMS.extend(
-            (label, label, f"Interaction class '{label}'") for label in labels
-        )
-    else:
+    labels = bridge.cached_labels(self.checkpoint) or []
+    _ACTION_ITEMS.extend(
+        (label, label, f"Interaction class '{label}'", k)
+        for k, label in enumerate(labels)
+    )
+    chosen = self.action_name
+    if chosen and chosen not in labels:
         _ACTION_ITEMS.append(
-            ("NONE", "(no checkpoint)", "The checkpoint could not be loaded")
+            (
+                chosen,
+                f"{chosen} (not in the checkpoint)",
+                "The chosen class is not one of this checkpoint's: choose another",
+                len(labels),
+            )
+        )
+    if not _ACTION_ITEMS:
+        _ACTION_ITEMS.append(
+            ("NONE", "(no checkpoint)", "The checkpoint could not be loaded", 0)
         )
     return _ACTION_ITEMS
+
+
+# The class is kept by name in ``action_name``: a dynamic enum stores an item's number,
+# and the same number is another class after a switch to a checkpoint with other labels.
+def _get_action(self) -> int:
+    items = _action_items(self, None)
+    chosen = self.action_name
+    return next((number for ident, *_, number in items if ident == chosen), 0)
+
+
+def _set_action(self, value: int) -> None:
+    items = _action_items(self, None)
+    chosen = next((ident for ident, *_, number in items if number == value), "")
+    self.action_name = "" if chosen == "NONE" else chosen
 
 
 def _layout_search(self, context, edit_text):
@@ -113,6 +139,22 @@ class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
         name="Source format",
         description="Reader format of the source ('' = detected; 'synthetic' = built-in sample)",
     )
+    source_bvh_unit: FloatProperty(
+        name="BVH unit",
+        description="Metres per unit the BVH source was read with",
+        default=0.01,
+        min=0.0,
+    )
+    source_bvh_up: StringProperty(
+        name="BVH up axis",
+        description="Up axis the BVH source was read with",
+        default="y",
+    )
+    source_bvh_check_height: BoolProperty(
+        name="BVH height check",
+        description="Whether the BVH source was read with the height check",
+        default=True,
+    )
     source_layout: StringProperty(
         name="Imported as layout",
         description="Layout the source was retargeted to at import ('' = its own)",
@@ -155,6 +197,12 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         name="Interaction",
         description="Interaction class to predict",
         items=_action_items,
+        get=_get_action,
+        set=_set_action,
+    )
+    action_name: StringProperty(
+        name="Interaction class",
+        description="The chosen interaction class by name (empty = the checkpoint's first)",
     )
     decoding: EnumProperty(
         name="Decoding",
@@ -184,7 +232,7 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
     )
     use_scene_range: BoolProperty(
         name="Scene range",
-        description="Predict over the scene's frame range",
+        description="Predict, colour and export over the scene's frame range (off: Start–End below)",
         default=True,
     )
     frame_start: IntProperty(name="Start", default=1, min=0)

@@ -19,27 +19,25 @@ from mathutils import Matrix
 from . import compat
 from .bridge import module
 
-#: Own colours (linear RGBA) of the six chains, per role.  Red is reserved for flags.
-PALETTE = {
-    "LEADER": [
-        (0.10, 0.25, 0.80, 1.0),
-        (0.15, 0.35, 0.70, 1.0),
-        (0.05, 0.55, 0.75, 1.0),
-        (0.30, 0.20, 0.85, 1.0),
-        (0.05, 0.65, 0.55, 1.0),
-        (0.40, 0.45, 0.90, 1.0),
-    ],
-    "FOLLOWER": [
-        (0.85, 0.55, 0.05, 1.0),
-        (0.80, 0.65, 0.15, 1.0),
-        (0.90, 0.75, 0.10, 1.0),
-        (0.65, 0.80, 0.10, 1.0),
-        (0.75, 0.45, 0.20, 1.0),
-        (0.95, 0.85, 0.45, 1.0),
-    ],
-}
-FLAG_COLOR = (1.0, 0.0, 0.0, 1.0)
-LIMB_RADIUS = 0.045
+#: The roles of the two people (``object.topoformer.role``).
+ROLES = ("LEADER", "FOLLOWER")
+
+
+def chain_color(role: str, chain: int) -> tuple[float, float, float, float]:
+    """Own colour (linear RGBA) of a chain: the core's one palette, which the GLB export
+    uses too, so an exported file looks as the scene does.  Red is reserved for flags."""
+    colors = module().CHAIN_COLORS[role.lower()]
+    return tuple(colors[chain % len(colors)])
+
+
+def flag_color() -> tuple[float, float, float, float]:
+    return tuple(module().FLAG_COLOR)
+
+
+def limb_radius() -> float:
+    return float(module().LIMB_RADIUS)
+
+
 FLAGS_ACTION_PREFIX = "TopoFormer flags"
 #: Custom property marking the actions and armature data of a prediction.
 PREDICTED_KEY = "topoformer_predicted"
@@ -82,7 +80,7 @@ def ensure_materials(
         name = f"{prefix}.{chain}"
         mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
         compat.use_material_nodes(mat)
-        color = PALETTE[role][k % len(PALETTE[role])]
+        color = chain_color(role, k)
         mat["topoformer_color"] = list(color)
         mat["topoformer_chain"] = k
         mat.diffuse_color = color
@@ -111,7 +109,7 @@ def is_built_person(obj: bpy.types.Object) -> bool:
         obj.type == "ARMATURE"
         and bool(props.layout)
         and len(props.mapping) == 0
-        and props.role in PALETTE
+        and props.role in ROLES
     )
 
 
@@ -206,6 +204,7 @@ def build_limbs(
     prefix = obj.name
     chain_of = segment_chain(layout)
     joints = list(layout["joints"])
+    radius = limb_radius()
     meshes = {}
     for k, mat in enumerate(materials):
         mesh_name = f"{prefix}.{layout['chain_names'][k]}.limb"
@@ -217,8 +216,8 @@ def build_limbs(
                 bm,
                 cap_ends=True,
                 segments=10,
-                radius1=LIMB_RADIUS,
-                radius2=LIMB_RADIUS,
+                radius1=radius,
+                radius2=radius,
                 depth=1.0,
             )
             # Unit cylinder from the origin along +Y (a bone's axis).
@@ -420,6 +419,14 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     frames = [int(f) for f in frames]
     plans = []
     for obj in objects:
+        if context.view_layer.objects.get(obj.name) is None:
+            # Outside the view layer an object is not evaluated: every frame would read
+            # the same unevaluated pose.
+            raise ValueError(
+                f"'{obj.name}' is not in the view layer '{context.view_layer.name}' (its "
+                "collection is excluded), so its animation cannot be evaluated: include "
+                "its collection"
+            )
         _, names, tails = joint_sources(obj)
         idx = np.array([obj.pose.bones.find(n) for n in names], dtype=np.int64)
         plans.append((obj, idx, np.array(tails, dtype=bool), len(obj.pose.bones)))
@@ -490,7 +497,7 @@ def key_flag_colors(
     (CONSTANT interpolation, one key per frame)."""
     clear_flag_colors(mat)
     own = np.array(mat.get("topoformer_color", mat.diffuse_color), dtype=np.float32)
-    red = np.array(FLAG_COLOR, dtype=np.float32)
+    red = np.array(flag_color(), dtype=np.float32)
     colors = np.where(np.asarray(flagged, dtype=bool)[:, None], red, own)
     for id_block, path in _color_targets(mat):
         id_type = "MATERIAL" if id_block == mat else "NODETREE"
@@ -512,5 +519,10 @@ def flagged_frames(mat: bpy.types.Material) -> np.ndarray | None:
     frames, g = compat.fcurve_values(red_g)
     r = compat.fcurve_values(target.find_fcurve("diffuse_color", 0))[1]
     b = compat.fcurve_values(target.find_fcurve("diffuse_color", 2))[1]
-    red = (np.abs(r - FLAG_COLOR[0]) < 1e-6) & (np.abs(g) < 1e-6) & (np.abs(b) < 1e-6)
+    flag = flag_color()
+    red = (
+        (np.abs(r - flag[0]) < 1e-6)
+        & (np.abs(g - flag[1]) < 1e-6)
+        & (np.abs(b - flag[2]) < 1e-6)
+    )
     return frames[red]

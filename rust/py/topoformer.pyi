@@ -34,10 +34,14 @@ __all__ = [
     "CHAINS",
     "CHAIN_NAMES",
     "DEFAULT_AIF_THRESHOLD",
+    "CHAIN_COLORS",
+    "FLAG_COLOR",
+    "LIMB_RADIUS",
     "layouts",
     "layout",
     "read",
     "read_bvh_pair",
+    "match_joint_names",
     "write_interaction",
     "convert",
     "synthetic_sample",
@@ -52,6 +56,8 @@ __all__ = [
     "limb_flags",
     "bone_lengths",
     "with_bone_lengths",
+    "floor_height",
+    "on_floor_of",
     "rest_armature",
     "pose_basis",
     "local_trs",
@@ -76,6 +82,14 @@ CHAINS: int
 CHAIN_NAMES: list[str]
 #: GLI jump above which a chain pair counts as interpenetrating (0.5).
 DEFAULT_AIF_THRESHOLD: float
+#: The product's one palette: ``{"leader": [...], "follower": [...]}``, the own colour
+#: (linear RGBA) of each chain in ``CHAIN_NAMES`` order — the GLB's materials and the
+#: Blender add-on's.
+CHAIN_COLORS: dict[str, list[tuple[float, float, float, float]]]
+#: Colour of a flagged (interpenetrating) limb, linear RGBA (red).
+FLAG_COLOR: tuple[float, float, float, float]
+#: Radius of the limb cylinders in metres (the GLB's default and the add-on's limbs).
+LIMB_RADIUS: float
 
 _Path = str | PathLike[str]
 _F32 = npt.NDArray[np.float32]
@@ -148,10 +162,22 @@ def layout(name: str) -> LayoutInfo:
     ``mirror``, ``root``, ``fps`` (native frame rate), ``intra_pairs`` (the 15 column pairs).
     """
 
-def read(path: _Path, format: str | None = None) -> Interaction:
+def read(
+    path: _Path,
+    format: str | None = None,
+    *,
+    unit_to_metres: float | None = None,
+    up: str | None = None,
+    check_height: bool | None = None,
+) -> Interaction:
     """Read an interaction file: ExPI ``.tsv``, CHI3D ``.json``, SBU ``skeleton_pos.txt``,
     a two-skeleton BVH or the interchange ``.json``. ``format`` (``expi``, ``chi3d``, ``sbu``,
-    ``bvh``, ``interchange``) or None to detect it."""
+    ``bvh``, ``interchange``) or None to detect it.
+
+    For BVH input, as in :func:`read_bvh_pair`: ``unit_to_metres`` (None: 0.01, centimetres;
+    1.0 for Blender's own BVH exporter, 0.0254 inches, 0.056444 CMU), ``up`` (None: ``"y"``;
+    ``"z"`` for Blender's exporter) and ``check_height`` (None: True). Given for another
+    format they raise :class:`TopoformerError`."""
 
 def read_bvh_pair(
     leader: _Path,
@@ -159,8 +185,23 @@ def read_bvh_pair(
     layout: str = "kinect15",
     unit_to_metres: float = 0.01,
     up: str = "y",
+    *,
+    check_height: bool = True,
 ) -> Interaction:
-    """Read two one-person BVH files of one capture (joints mapped to ``layout`` by name)."""
+    """Read two one-person BVH files of one capture (joints mapped to ``layout`` by name).
+
+    ``unit_to_metres``: metres per file unit; ``up``: the file's up axis (``"y"``, ``"z"``).
+    ``check_height``: refuse a person whose standing height (median head to lowest joint) is
+    outside 0.8–2.6 m, naming the unit and up axis that would fit (a unit or axis mistake).
+    """
+
+def match_joint_names(layout: str, names: list[str]) -> list[str | None]:
+    """For each joint of ``layout`` (in ``layout(name)["joints"]`` order), the name in
+    ``names`` that the BVH reader would map to it, or None: the core's joint-name table and
+    normalisation (namespace prefixes such as ``mixamorig:`` dropped, case and separators
+    ignored; CMU's ``LeftShoulder`` clavicle is not taken for the shoulder when ``LeftArm``
+    is there). Only ``kinect15`` has a table; other layouts raise :class:`TopoformerError`.
+    """
 
 def convert(
     interaction: Interaction, layout: str | None = None, fps: float | None = None
@@ -231,6 +272,15 @@ def with_bone_lengths(
     Raises ``TopoformerError`` naming the bone for a length that is not positive or exceeds
     1e6 m."""
 
+def floor_height(motion: npt.ArrayLike) -> float:
+    """The floor under a motion ``[T, J, 3]``: the median over the frames of the height (z)
+    of its lowest joint, metres."""
+
+def on_floor_of(motion: npt.ArrayLike, reference: npt.ArrayLike) -> _F32:
+    """``motion`` shifted vertically (one shift for every joint and frame) so that its
+    :func:`floor_height` is ``reference``'s: e.g. a follower put on its leader's floor after
+    :func:`with_bone_lengths` (which keeps the root, so moves the feet)."""
+
 def rest_armature(layout: str, motion: npt.ArrayLike) -> RestArmature:
     """Rest armature of a motion (one bone per joint, head at the joint, pointing at its
     first child): ``names``, ``parents`` (None for the root), ``heads``/``tails`` ``[J, 3]``,
@@ -257,12 +307,15 @@ def export_gltf(
     interaction: Interaction,
     flags: npt.ArrayLike | None = None,
     aif: float | None = None,
-    limb_radius: float = 0.03,
+    limb_radius: float = 0.045,
+    frame_start: int | None = None,
 ) -> None:
     """Write one GLB: both people as skinned armatures (``leader``, ``follower``), limb
-    cylinders with one material per chain and person, the motion, and — with ``flags``
-    ``[T-1, 6, 6]`` — the limb colours animated through ``KHR_animation_pointer`` plus the
-    flags (and ``aif``) in ``extras.topoformer``. Atomic write; missing parent folders are
+    cylinders with one material per chain and person (``CHAIN_COLORS``), the motion, and —
+    with ``flags`` ``[T-1, 6, 6]`` — the limb colours animated through
+    ``KHR_animation_pointer`` plus the flags (and ``aif``) in ``extras.topoformer``;
+    ``frame_start`` (the scene frame of time 0) goes to the extras too. A ``.gltf`` name is
+    refused (the file is binary: ``.glb``). Atomic write; missing parent folders are
     created."""
 
 def default_checkpoint() -> str:
@@ -302,6 +355,7 @@ class Model:
         action: str,
         decoding: str | None = None,
         fps: float | None = None,
+        floor_contact: bool = True,
     ) -> _F32:
         """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
         :attr:`fps` and an action from :attr:`labels`; ``decoding`` is
@@ -309,4 +363,7 @@ class Model:
         raises :class:`TopoformerError` listing these. With ``fps`` the leader is at that
         rate instead: it is resampled to :attr:`fps`, predicted, and the follower resampled
         back, one pose per leader frame (the last frames, within one model frame of the
-        end, hold the last predicted pose)."""
+        end, hold the last predicted pose). With ``floor_contact`` (the default) the
+        follower is shifted vertically so that its floor (:func:`floor_height`, the median
+        over the frames of its lowest joint's height) is the leader's; ``False`` keeps the
+        network's own height."""

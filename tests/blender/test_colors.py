@@ -52,9 +52,9 @@ def test_evaluated_colour_is_red_on_flagged_frames(scene, tf, fixture_dir):
     sc = bpy.context.scene
     sc.frame_set(int(frames[0]))
     socket = compat.principled_base_color_input(mat)
-    np.testing.assert_allclose(tuple(mat.diffuse_color), tscene.FLAG_COLOR, atol=1e-6)
+    np.testing.assert_allclose(tuple(mat.diffuse_color), tscene.flag_color(), atol=1e-6)
     np.testing.assert_allclose(
-        tuple(socket.default_value), tscene.FLAG_COLOR, atol=1e-6
+        tuple(socket.default_value), tscene.flag_color(), atol=1e-6
     )
     clean = next(
         f for f in range(sc.frame_start, sc.frame_end + 1) if f not in set(frames)

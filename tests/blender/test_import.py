@@ -138,3 +138,68 @@ def test_leader_imported_with_blenders_bvh_importer_is_mapped(scene, tf, fixture
     (got,) = tscene.sample_joints(bpy.context, [arm], frames + 1)
     err = np.linalg.norm(got - want, axis=-1).max()
     assert err < TOL, f"max joint error {err * 1000:.3f} mm"
+
+
+def test_autofill_maps_a_mixamo_rig_as_the_core_reads_its_bvh(scene, tf, fixture_dir):
+    """Auto-fill uses the core's BVH name table: a `mixamorig:` namespace is dropped and
+    every joint is mapped to the bone the core's reader would take."""
+    import blender_fixtures as fixtures
+    from topoformer_blender import scene as tscene
+
+    a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]
+    bpy.ops.import_anim.bvh(filepath=str(a), global_scale=0.01, update_scene_fps=True)
+    arm = bpy.context.view_layer.objects.active
+    for bone in arm.data.bones:
+        bone.name = f"mixamorig:{bone.name}"
+    arm.topoformer.layout = "kinect15"
+    bpy.context.scene.topoformer.leader = arm
+    assert bpy.ops.topoformer.mapping_autofill() == {"FINISHED"}
+    rows = {item.joint: item.bone for item in arm.topoformer.mapping}
+    assert rows == {j: f"mixamorig:{b}" for j, b in fixtures.BVH_MAPPING.items()}
+    want = np.asarray(tf.read_bvh_pair(str(a), str(b))["leader"])
+    (got,) = tscene.sample_joints(bpy.context, [arm], np.arange(want.shape[0]) + 1)
+    assert np.linalg.norm(got - want, axis=-1).max() < TOL
+
+
+def _blender_exported_bvh(src, out):
+    """``src`` through Blender's own BVH importer and exporter: a Z-up file in metres."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_anim.bvh(filepath=str(src), global_scale=0.01, update_scene_fps=True)
+    arm = bpy.context.view_layer.objects.active
+    first, last = (round(f) for f in arm.animation_data.action.frame_range)
+    bpy.ops.export_anim.bvh(filepath=str(out), frame_start=first, frame_end=last)
+    return out
+
+
+def test_a_bvh_pair_from_blenders_exporter_reads_with_its_unit_and_axis(
+    scene, tf, checkpoint, fixture_dir, tmp_path
+):
+    a = _blender_exported_bvh(fixture_dir["bvh_leader"], tmp_path / "a.bvh")
+    b = _blender_exported_bvh(fixture_dir["bvh_follower"], tmp_path / "b.bvh")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    # Read as most BVH files are (Y up, centimetres) the people are millimetres tall: a
+    # report saying which reading fits and where to set it.
+    with pytest.raises(RuntimeError, match="Z up in metres") as err:
+        bpy.ops.import_scene.topoformer_interaction(
+            filepath=str(a), follower_filepath=str(b)
+        )
+    assert "in this dialog: BVH unit, BVH up axis" in str(err.value)
+    assert not bpy.data.objects
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(a), follower_filepath=str(b), bvh_unit="1.0", bvh_up="z"
+    ) == {"FINISHED"}
+    want = np.asarray(
+        tf.read_bvh_pair(
+            str(fixture_dir["bvh_leader"]), str(fixture_dir["bvh_follower"])
+        )["leader"]
+    )
+    names = list(tf.layout("kinect15")["joints"])
+    got = world_heads(bpy.data.objects["Leader"], names, [1, want.shape[0]])
+    err = np.linalg.norm(got - want[[0, -1]], axis=-1).max()
+    assert err < 1e-3, f"{err * 1000:.2f} mm"
+    # The ground truth is re-read the same way: AIF, not the ground-truth-free figure.
+    label = str(tf.Model(checkpoint).labels[0])
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "; AIF " in bpy.context.scene.topoformer.status

@@ -68,7 +68,9 @@ def test_action_enum_without_checkpoint_is_explicit(scene, tmp_path):
     from topoformer_blender import properties
 
     items = properties._action_items(props, bpy.context)
-    assert items == [("NONE", "(no checkpoint)", "The checkpoint could not be loaded")]
+    assert items == [
+        ("NONE", "(no checkpoint)", "The checkpoint could not be loaded", 0)
+    ]
 
 
 def test_action_enum_lists_checkpoint_labels(scene, checkpoint, tf):

@@ -257,8 +257,12 @@ def test_keep_follower_body_puts_the_reaction_on_the_followers_bones(
     leader = np.asarray(data["leader"], np.float32)
     body = np.asarray(tf.bone_lengths(layout, np.asarray(data["follower"], np.float32)))
     on_model_body = np.asarray(model.predict(leader, label))
-    want = np.asarray(tf.with_bone_lengths(layout, on_model_body, body))
+    # The follower's bones, then back on the leader's floor (new legs move the feet).
+    want = np.asarray(
+        tf.on_floor_of(tf.with_bone_lengths(layout, on_model_body, body), leader)
+    )
     assert np.abs(want - on_model_body).max() > 0.01, "the bodies should differ"
+    assert tf.floor_height(want) == pytest.approx(tf.floor_height(leader), abs=1e-4)
     bpy.context.scene.topoformer.keep_follower_body = True
     assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
         "FINISHED"

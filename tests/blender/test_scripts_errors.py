@@ -67,7 +67,7 @@ def test_outputs_cover_exactly_the_frames_asked_for(
         "--output", str(glb),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "(16 frames" in proc.stdout + proc.stderr
+    assert "frames 5–20 (16)" in proc.stdout + proc.stderr
 
 
 def test_output_paths_that_cannot_be_written_are_refused_before_any_work(
@@ -142,3 +142,33 @@ def test_a_second_render_replaces_the_first_runs_frames(tf, fixture_dir, tmp_pat
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert len(list((out / "frames").glob("frame_*.png"))) == count
+
+
+@pytest.mark.parametrize("script", ["export.py", "render.py"])
+def test_prediction_options_without_predict_are_refused(tf, tmp_path, script):
+    """Without --predict the input's own follower is written: a --checkpoint or --action
+    that would be ignored is an error, not a silent ground-truth export."""
+    out = tmp_path / ("x.glb" if script == "export.py" else "render")
+    proc = run_script(
+        script, "--sample", "--checkpoint", "mine.safetensors", "--action", "greet",
+        "--output", str(out),
+    )  # fmt: skip
+    _fails(proc, "--action, --checkpoint only apply to a prediction: add --predict")
+    assert not out.exists()
+
+
+def test_export_adds_the_glb_extension(tf, tmp_path):
+    proc = run_script("export.py", "--sample", "--output", str(tmp_path / "take"))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert (tmp_path / "take.glb").is_file()
+    assert f"glb: {tmp_path / 'take.glb'}" in proc.stdout
+
+
+def test_bvh_options_need_a_bvh_input(fixture_dir, tmp_path):
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["sbu"]), "--bvh-up", "z",
+        "--output", str(tmp_path / "out"),
+    )  # fmt: skip
+    _fails(proc, "--bvh-up: only with a BVH --input")
+    proc = run_script("predict.py", "--sample", "--bvh-unit", "1")
+    _fails(proc, "--bvh-unit: only with --input FILE")

@@ -122,3 +122,43 @@ def test_predict_at_another_frame_rate(tf):
     )
     with pytest.raises(tf.TopoformerError, match="fewer than 2 frames"):
         model.predict(leader[:2], label, fps=10 * model.fps)
+
+
+def test_predict_puts_the_follower_on_the_leaders_floor(tf):
+    """The floor step (on by default): the follower's floor — the median over the frames of
+    its lowest joint's height — is the leader's, on any floor; ``floor_contact=False`` keeps
+    the network's own height, which the step only shifts."""
+    model = tf.Model(model_checkpoint(tf))
+    sample = tf.synthetic_sample()
+    if sample["layout"] != model.layout:
+        pytest.skip(
+            f"the checkpoint is for {model.layout}, the sample {sample['layout']}"
+        )
+    action = sample["action"] if sample["action"] in model.labels else model.labels[0]
+    leader = np.asarray(sample["leader"], np.float32)
+    raised = leader.copy()
+    raised[..., 2] += 1.0
+
+    def floor(m):
+        return float(np.median(np.asarray(m)[:, :, 2].min(axis=1)))
+
+    assert tf.floor_height(raised) == pytest.approx(floor(raised), abs=1e-6)
+    on_ground = np.asarray(model.predict(leader, action))
+    lifted = np.asarray(model.predict(raised, action))
+    assert floor(on_ground) == pytest.approx(floor(leader), abs=1e-3)
+    assert floor(lifted) == pytest.approx(floor(raised), abs=1e-3)
+    assert floor(lifted) - floor(on_ground) == pytest.approx(1.0, abs=1e-3)
+
+    own = np.asarray(model.predict(raised, action, floor_contact=False))
+    np.testing.assert_array_equal(own[..., :2], lifted[..., :2])
+    shift = lifted[..., 2] - own[..., 2]
+    np.testing.assert_allclose(shift, shift.flat[0], atol=1e-5)
+    assert abs(floor(own) - floor(raised)) > 0.3, (
+        "the network alone followed the leader"
+    )
+    # The module function is the same step (for use after with_bone_lengths).
+    np.testing.assert_allclose(tf.on_floor_of(own, raised), lifted, atol=1e-5)
+    # At another rate: the step is taken at the model's rate, the height kept.
+    twice = np.repeat(raised, 2, axis=0)
+    at_30 = np.asarray(model.predict(twice, action, fps=2 * model.fps))
+    assert floor(at_30) == pytest.approx(floor(raised), abs=0.01)

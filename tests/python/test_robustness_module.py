@@ -130,6 +130,8 @@ def test_signatures_show_every_default(tf):
     for fn in (tf.aif, tf.interpenetration_flags):
         threshold = inspect.signature(fn).parameters["threshold"].default
         assert threshold == tf.DEFAULT_AIF_THRESHOLD == pytest.approx(0.5), fn.__name__
+    radius = inspect.signature(tf.export_gltf).parameters["limb_radius"].default
+    assert radius == pytest.approx(tf.LIMB_RADIUS)
     for name, obj in _public_callables(tf):
         try:
             sig = inspect.signature(obj)

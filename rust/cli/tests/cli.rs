@@ -437,7 +437,8 @@ fn train_and_eval_on_a_folder_of_your_own_takes() {
     let out = eval(&[]);
     assert!(!out.status.success());
     assert!(
-        stderr(&out).contains("pairA/fast' is kinect15 at 30 fps"),
+        stderr(&out).contains("pairA/fast.json is at 30 fps")
+            && stderr(&out).contains("topoformer convert FILE --fps 15 -o FILE"),
         "{}",
         stderr(&out)
     );
@@ -509,6 +510,72 @@ fn predict_puts_the_reaction_on_the_followers_body() {
         "{}",
         stderr(&out)
     );
+}
+
+/// `predict` stands the follower on the leader's floor (after `--follower-body`, which
+/// moves the feet); `--keep-model-height` gives the network's own height, the same motion
+/// one vertical shift away.
+#[cfg(feature = "model")]
+#[test]
+fn predict_stands_the_follower_on_the_leaders_floor() {
+    use topoformer_core::floor::floor_height;
+
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let dir = scratch("floor");
+    // The demo's leader (and so its follower's body) on a floor 1 m up.
+    let mut take = synthetic::handshake().unwrap();
+    for person in [&mut take.leader, &mut take.follower] {
+        person
+            .slice_mut(ndarray::s![.., .., 2])
+            .mapv_inplace(|z| z + 1.0);
+    }
+    let sample = dir.join("raised.json");
+    interchange::write(&sample, &take).unwrap();
+    let predict = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "predict",
+            "--checkpoint",
+            shipped.to_str().unwrap(),
+            "--input",
+            sample.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let res = topoformer(&args);
+        assert!(res.status.success(), "{}", stderr(&res));
+        interchange::read(&out).unwrap()
+    };
+    let leaders = floor_height(take.leader.view()).unwrap();
+    let on_floor = predict("floor.json", &[]);
+    let own = predict("own.json", &["--keep-model-height"]);
+    let body = predict("body.json", &["--follower-body", sample.to_str().unwrap()]);
+    for (what, it) in [("default", &on_floor), ("--follower-body", &body)] {
+        let leaders = floor_height(it.leader.view()).unwrap();
+        let floor = floor_height(it.follower.view()).unwrap();
+        assert!(
+            (floor - leaders).abs() < 1e-3,
+            "{what}: the follower's floor {floor} m, the leader's {leaders} m"
+        );
+        assert!(it.source.contains("on the leader's floor"), "{}", it.source);
+    }
+    let own_floor = floor_height(own.follower.view()).unwrap();
+    assert!(
+        (own_floor - leaders).abs() > 0.3,
+        "the network alone followed the raised leader ({own_floor} m)"
+    );
+    assert!(
+        own.source.contains("network's own height"),
+        "{}",
+        own.source
+    );
+    let shift = on_floor.follower[[0, 0, 2]] - own.follower[[0, 0, 2]];
+    for ((idx, a), b) in on_floor.follower.indexed_iter().zip(own.follower.iter()) {
+        let d = a - b - if idx.2 == 2 { shift } else { 0.0 };
+        assert!(d.abs() < 1e-4, "{idx:?}: {a} against {b}");
+    }
 }
 
 /// An ExPI take with the shipped Kinect-15 model: `convert --layout kinect15` retargets it,
@@ -1079,4 +1146,238 @@ fn predict_and_info_speak_the_cli_s_language() {
         !text.contains("sbu_interformer") && !text.contains("leadermeanfacing"),
         "{text}"
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Review of training and evaluating on your own takes (/tmp/review-own/findings.md).
+
+/// Writes the synthetic handshake as `<takes>/<id>.json` with class `action` at `fps`.
+fn write_take(takes: &Path, id: &str, action: &str, fps: f32) {
+    let mut take = synthetic::handshake().unwrap();
+    take.action = action.to_string();
+    take.fps = fps;
+    interchange::write(&takes.join(format!("{id}.json")), &take).unwrap();
+}
+
+/// H2 and L1: `--resume` says where it resumes, and refuses a state written for other
+/// classes (a class renamed in the folder) or another protocol, naming the difference.
+#[cfg(feature = "model")]
+#[test]
+fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
+    let dir = scratch("resume-data");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let c = checkpoint.to_str().unwrap();
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(t, &checkpoint, &["--epochs", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Not --quiet: the resume line is printed (on stderr, which is not a terminal here).
+    let resume = |data: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            data,
+            "--output",
+            c,
+            "--resume",
+            "--epochs",
+            "2",
+            "--d-model",
+            "32",
+            "--blocks",
+            "1",
+            "--decoder-layers",
+            "1",
+            "--d-ff",
+            "64",
+        ];
+        args.extend_from_slice(extra);
+        topoformer(&args)
+    };
+    let split = takes.join("split.csv");
+    std::fs::write(
+        &split,
+        "take,split\npairA/greet-1,train\npairA/shove-1,train\npairA/greet-2,train\n\
+         pairA/shove-2,train\npairB/greet-1,train\npairB/shove-1,train\npairB/greet-2,test\n\
+         pairB/shove-2,test\n",
+    )
+    .unwrap();
+    let out = resume(t, &["--protocol", "takes-split"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains(r#"protocol: "takes_cross_trial" → "takes_split""#),
+        "{}",
+        stderr(&out)
+    );
+    std::fs::remove_file(&split).unwrap();
+    let renamed = dir.join("renamed");
+    let _ = std::fs::remove_dir_all(&renamed);
+    for entry in ["pairA", "pairB"] {
+        for (class, new) in [("greet", "greet"), ("shove", "wave")] {
+            for n in 1..=2 {
+                write_take(&renamed, &format!("{entry}/{class}-{n}"), new, 15.0);
+            }
+        }
+    }
+    let out = resume(renamed.to_str().unwrap(), &[]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("for other training data (classes: [greet, shove] → [greet, wave]")
+            && err.contains("data folder:"),
+        "{err}"
+    );
+    let out = resume(t, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("resuming at epoch 2 of 2 (1 done"),
+        "{}",
+        stderr(&out)
+    );
+    let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 2, "{log}");
+}
+
+/// M1, M3, L3: a class with no training take trains with a note and evaluates with the
+/// class-pose rows on the other classes' sequences (the tables written); labels that
+/// differ only in case are noted by `info` and `train`, and surrounding whitespace is
+/// trimmed; a checkpoint of other classes is refused by its `-c` name before any work.
+#[cfg(feature = "model")]
+#[test]
+fn a_class_tested_but_never_trained_still_gets_its_tables() {
+    let dir = scratch("untrained-class");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    for group in ["pairA", "pairB"] {
+        for n in 1..=2 {
+            write_take(&takes, &format!("{group}/greet-{n}"), "greet", 15.0);
+            write_take(&takes, &format!("{group}/wave-{n}"), "wave ", 15.0);
+        }
+    }
+    write_take(&takes, "pairA/greet-3", "Greet", 15.0);
+    let mut csv = String::from("take,split\n");
+    for group in ["pairA", "pairB"] {
+        for n in 1..=2 {
+            csv.push_str(&format!("{group}/greet-{n},train\n{group}/wave-{n},test\n"));
+        }
+    }
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    let t = takes.to_str().unwrap();
+
+    let out = topoformer(&["info", t, "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["actions"]["wave"], 4, "trimmed: {summary}");
+    assert!(
+        stderr(&out).contains("'Greet' (1 take) and 'greet' (4 takes) differ only in case"),
+        "{}",
+        stderr(&out)
+    );
+
+    let checkpoint = dir.join("m.safetensors");
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1", "--val-fraction", "0"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("class 'wave' has no training take under takes-split (4 test takes)"),
+        "{err}"
+    );
+    let markdown = dir.join("eval.md");
+    let c = format!("mine={}", checkpoint.display());
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        &c,
+        "--markdown",
+        markdown.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    assert!(table.contains("baseline: mean training pose"), "{table}");
+    // Every test take is a wave, which has no pose: the class-pose rows are left out.
+    assert!(!table.contains("class mean pose"), "{table}");
+    assert!(
+        stderr(&out).contains("no training take of class 'wave'"),
+        "{}",
+        stderr(&out)
+    );
+
+    let shipped = format!("sbu={}", shipped_model().display());
+    fails_with(
+        &["eval", "--data", t, "-c", &c, "-c", &shipped],
+        &["-c sbu=", "lack 'wave'"],
+    );
+}
+
+/// M4: one take trains (with a note) but evaluates nothing, which is an error; a protocol
+/// with no training sequence is refused by `train`. M5: 15.0001 fps is 15 fps. L5: `info`
+/// lists every bad take and fails.
+#[cfg(feature = "model")]
+#[test]
+fn a_folder_with_nothing_to_test_or_train_is_refused_clearly() {
+    let dir = scratch("nothing-to-test");
+    let takes = dir.join("one");
+    let _ = std::fs::remove_dir_all(&takes);
+    write_take(&takes, "pairA/greet-001", "greet", 15.0);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("one.safetensors");
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("class 'greet' has 1 take: takes-ct trains on it"),
+        "{}",
+        stderr(&out)
+    );
+    let c = checkpoint.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", t, "-c", c],
+        &["no test sequence in", "under takes-ct", "greet ×1"],
+    );
+
+    // A rate within 0.1 % is the folder's; a bad take is listed with the others summarised.
+    write_take(&takes, "pairB/greet-001", "greet", 15.0001);
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    write_take(&takes, "pairB/greet-002", "greet", 25.0);
+    std::fs::write(takes.join("pairB/broken.json"), "{").unwrap();
+    let out = topoformer(&["info", t]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        text.contains("sequences: 2")
+            && text.contains("bad takes: 2")
+            && text.contains("broken.json")
+            && text.contains("greet-002.json: is at 25 fps"),
+        "{text}"
+    );
+    assert!(
+        stderr(&out).contains("2 take(s) cannot be used"),
+        "{}",
+        stderr(&out)
+    );
+
+    // SBU fold 1 of a folder holding only fold 1's pairs: nothing to train on.
+    let sbu = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/sbu-kinect");
+    if sbu.join("s01s02").is_dir() {
+        let fold = dir.join("fold1");
+        let _ = std::fs::remove_dir_all(&fold);
+        std::fs::create_dir_all(&fold).unwrap();
+        std::os::unix::fs::symlink(sbu.join("s01s02"), fold.join("s01s02")).unwrap();
+        fails_with(
+            &[
+                "train",
+                "--data",
+                fold.to_str().unwrap(),
+                "--protocol",
+                "sbu-fold1",
+                "--output",
+                dir.join("f.safetensors").to_str().unwrap(),
+                "--quiet",
+            ],
+            &["no training sequence in", "under sbu-fold1"],
+        );
+    }
 }

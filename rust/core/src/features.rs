@@ -620,18 +620,28 @@ pub const MAX_UPSAMPLING: f64 = 100.0;
 /// this applies only when frames are added.
 pub const MAX_RESAMPLED_FRAME_JOINTS: f64 = 1e7;
 
+/// Frame rates that agree to this relative tolerance are one rate for [`resample`]: the
+/// rounding of a written frame time (`0.033333` s is 30.0003 fps) or of `f32`, not a
+/// different capture rate.
+pub const RATE_TOLERANCE: f64 = 1e-4;
+
 /// The frame count [`resample`] gives for `frames` input frames: the output covers the
 /// input's time span, `floor((T − 1) · to_fps / from_fps) + 1` frames (`f64`, so that an
-/// absurd count does not overflow before it can be refused).
+/// absurd count does not overflow before it can be refused). An output frame that falls
+/// past the input's last frame by no more than [`RATE_TOLERANCE`] of the span (at most 0.05
+/// of a frame) is kept as the last frame: rates that differ by rounding keep every frame.
 fn resampled_frames(frames: usize, ratio: f64) -> f64 {
-    (((frames - 1) as f64 / ratio) + 1e-9).floor() + 1.0
+    let span = (frames - 1) as f64 / ratio;
+    (span + (span * RATE_TOLERANCE).min(0.05) + 1e-9).floor() + 1.0
 }
 
 /// Resamples a `[T, J, 3]` motion from `from_fps` to `to_fps`. When `from_fps / to_fps` is
 /// a whole number `n` (CHI3D 50 → 25: n = 2) this is exact decimation: frames `0, n, 2n, …`.
 /// Otherwise output frame `k` is at time `k / to_fps` and is linearly interpolated between
 /// the two neighbouring input frames. The output covers the input's time span:
-/// `floor((T − 1) · to_fps / from_fps) + 1` frames.
+/// `floor((T − 1) · to_fps / from_fps) + 1` frames. Rates within [`RATE_TOLERANCE`] of each
+/// other or of a whole ratio count as that ratio (30.0003 → 30 fps keeps every frame as it
+/// is; 30.0003 → 15 decimates), and the count tolerates the same rounding.
 ///
 /// Refused with [`Error::Resample`]: a motion of 2 or more frames that would keep fewer than
 /// 2 (no motion left), and an upsampling to more than [`MAX_UPSAMPLING`] times the frames or
@@ -642,6 +652,14 @@ pub fn resample(motion: ArrayView3<f32>, from_fps: f32, to_fps: f32) -> Result<A
     check_fps(to_fps, "target")?;
     let (frames, joints) = (motion.shape()[0], motion.shape()[1]);
     let ratio = from_fps as f64 / to_fps as f64;
+    // A ratio within the rounding tolerance of a whole number n is n: exact decimation (or,
+    // for n = 1, the motion as it is).
+    let step = ratio.round();
+    let ratio = if step >= 1.0 && (ratio - step).abs() <= RATE_TOLERANCE * ratio {
+        step
+    } else {
+        ratio
+    };
     let out_frames = resampled_frames(frames, ratio);
     let refuse = |reason: String| Error::Resample {
         frames,
@@ -670,8 +688,7 @@ pub fn resample(motion: ArrayView3<f32>, from_fps: f32, to_fps: f32) -> Result<A
             )));
         }
     }
-    let step = ratio.round();
-    if step >= 1.0 && (ratio - step).abs() <= 1e-9 * ratio {
+    if ratio == step {
         return Ok(motion.slice(s![..;step as usize, .., ..]).to_owned());
     }
     // Within the bounds above, so the cast is exact and the allocation reasonable.

@@ -42,13 +42,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// "Not a directory" (the temporary file is named after `out`, not placed in it).
 pub fn check_file_target(path: &Path) -> Result<()> {
     let text = path.as_os_str().to_string_lossy();
+    if text.is_empty() {
+        return Err(Error::InvalidInput("no output file given".into()));
+    }
     if path.is_dir() {
         return Err(Error::InvalidInput(format!(
             "{} is a folder; give a file name",
             path.display()
         )));
     }
-    if text.ends_with('/') || text.ends_with(std::path::MAIN_SEPARATOR) || text.is_empty() {
+    if text.ends_with('/') || text.ends_with(std::path::MAIN_SEPARATOR) {
         return Err(Error::InvalidInput(format!(
             "{} names a folder; give a file name",
             path.display()
@@ -85,5 +88,7 @@ mod tests {
         assert!(!dir.join("new").exists());
         write_atomic(&dir.join("file.txt"), b"x").unwrap();
         assert_eq!(std::fs::read(dir.join("file.txt")).unwrap(), b"x");
+        let err = write_atomic(Path::new(""), b"x").unwrap_err().to_string();
+        assert_eq!(err, "no output file given");
     }
 }

@@ -7,6 +7,7 @@
 //! - [`metrics`]: AME, JME and AIF (with per-frame, per-pair flags).
 //! - [`datasets`]: readers for ExPI, CHI3D, SBU Kinect, BVH and the interchange format.
 //! - [`body`]: bone lengths, and motion carried over to another body.
+//! - [`floor`]: the floor a person stands on, and motion moved onto another's floor.
 //! - [`retarget`]: ExPI and CHI3D motion in the Kinect-15 layout (for the shipped model).
 //! - [`rig`]: bone rotations and root translation from joint positions.
 
@@ -15,6 +16,7 @@ pub mod datasets;
 pub mod error;
 pub mod features;
 pub mod files;
+pub mod floor;
 pub mod gli;
 pub mod interaction;
 pub mod metrics;

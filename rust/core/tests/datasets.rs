@@ -1568,12 +1568,116 @@ fn takes_folder_refuses_takes_without_a_class_or_at_another_frame_rate() {
     let e = datasets::load_split(dir.path(), Protocol::TakesCrossTrial)
         .unwrap_err()
         .to_string();
+    let fast = dir.path().join("pairB/fast.json");
     assert!(
-        e.contains("take 'pairB/fast' is kinect15 at 30 fps")
-            && e.contains("share layout and frame rate"),
+        e.contains(&format!("{} is at 30 fps", fast.display()))
+            && e.contains("must share one layout and frame rate")
+            && e.contains("the folder's is kinect15 at 15 fps (13 of 14 takes")
+            && e.contains("topoformer convert FILE --fps 15 -o FILE"),
         "{e}"
     );
-    assert!(datasets::describe(dir.path()).is_err());
+    // `info` summarises the usable takes and lists the bad one with its fix.
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.sequences, 13);
+    assert_eq!(d.bad_takes.len(), 1, "{:?}", d.bad_takes);
+    assert!(
+        d.bad_takes[0].contains(&format!(
+            "topoformer convert {0} --fps 15 -o {0}",
+            fast.display()
+        )),
+        "{:?}",
+        d.bad_takes
+    );
+}
+
+/// Review M5: 15.0001 fps (a BVH frame time of 0.066666 s) is the folder's 15 fps, and the
+/// take is given exactly that rate; 15.1 fps is refused by file with the fix.
+#[test]
+fn takes_frame_rates_within_a_tolerance_are_one_and_others_are_named_by_file() {
+    let dir = takes_folder();
+    let mut nearly = synthetic::handshake().unwrap();
+    nearly.action = "greet".into();
+    nearly.fps = 15.0001;
+    // First in id order: the folder's rate is still the common one, not the first take's.
+    interchange::write(&dir.path().join("a-nearly.json"), &nearly).unwrap();
+    let split = datasets::load_split(dir.path(), Protocol::TakesCrossTrial).unwrap();
+    assert!(
+        split
+            .train
+            .iter()
+            .chain(&split.test)
+            .all(|s| s.interaction.fps == 15.0),
+        "every take at the folder's rate"
+    );
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!((d.sequences, d.fps), (14, 15.0));
+    assert!(d.bad_takes.is_empty(), "{:?}", d.bad_takes);
+
+    nearly.fps = 15.1;
+    interchange::write(&dir.path().join("a-nearly.json"), &nearly).unwrap();
+    let e = datasets::load_split(dir.path(), Protocol::TakesCrossTrial)
+        .unwrap_err()
+        .to_string();
+    let file = dir.path().join("a-nearly.json");
+    assert!(
+        e.contains(&format!("{} is at 15.1 fps", file.display())) && e.contains("--fps 15 -o FILE"),
+        "{e}"
+    );
+}
+
+/// Review M3: "handover " is the class "handover"; "Greet" beside "greet" is kept (they
+/// may be meant as two) but noted by name and number of takes. Review M4: a class of one
+/// take is noted, since the cross-trial rule tests none of it.
+#[test]
+fn takes_labels_are_trimmed_and_labels_differing_in_case_are_noted() {
+    let dir = takes_folder();
+    let mut take = synthetic::handshake().unwrap();
+    take.action = "shove ".into();
+    interchange::write(&dir.path().join("pairA/push 9.json"), &take).unwrap();
+    take.action = "Greet".into();
+    interchange::write(&dir.path().join("pairA/hello 9.json"), &take).unwrap();
+    let refs = datasets::enumerate(dir.path(), Dataset::Takes).unwrap();
+    let push9 = refs.iter().find(|r| r.id == "pairA/push 9").unwrap();
+    assert_eq!((push9.action.as_str(), push9.trial), ("shove", 4));
+    let split = datasets::load_split(dir.path(), Protocol::TakesCrossTrial).unwrap();
+    assert_eq!(
+        datasets::labels_of(Dataset::Takes, split.train.iter().chain(&split.test)),
+        ["Greet", "greet", "shove"]
+    );
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.actions.get("shove"), Some(&7));
+    assert_eq!(d.notes.len(), 2, "{:?}", d.notes);
+    assert!(
+        d.notes[0].contains("'Greet' (1 take) and 'greet' (7 takes) differ only in case"),
+        "{:?}",
+        d.notes
+    );
+    assert!(
+        d.notes[1].contains("class 'Greet' has 1 take: takes-ct trains on it and tests nothing"),
+        "{:?}",
+        d.notes
+    );
+}
+
+/// Review L5: a folder with several bad takes is still summarised, every bad take listed.
+#[test]
+fn describe_lists_every_bad_take_and_summarises_the_rest() {
+    let dir = takes_folder();
+    let mut unlabelled = synthetic::handshake().unwrap();
+    unlabelled.action = " ".into();
+    interchange::write(&dir.path().join("pairA/unlabelled.json"), &unlabelled).unwrap();
+    dir.write("pairB/broken.json", "{ not json");
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.sequences, 13);
+    assert_eq!(d.bad_takes.len(), 2, "{:?}", d.bad_takes);
+    let text = d.to_string();
+    assert!(
+        text.contains("bad takes: 2, left out of the figures above")
+            && text.contains("unlabelled.json: the take has no class")
+            && text.contains("broken.json"),
+        "{text}"
+    );
+    assert!(text.contains("takes-ct         9 train, 4 test"), "{text}");
 }
 
 /// The real SBU split written out as a takes folder — every sequence as an interchange

@@ -487,6 +487,41 @@ fn resample_decimates_exactly_and_interpolates_linearly() {
     assert!(resample(r.view(), 25.0, f32::NAN).is_err());
 }
 
+/// Review finding M3: a capture at 30.0003 fps (Blender's `0.033333` s frame time) resampled
+/// to 30 lost its last frame (11 of 12, 19 of 20) because the count used an absolute 1e-9.
+#[test]
+fn rates_that_differ_by_rounding_keep_every_frame() {
+    for frames in [12, 20, 1000] {
+        let m = ramp(frames, 2);
+        let same = resample(m.view(), 30.0003, 30.0).unwrap();
+        assert_eq!(
+            same, m,
+            "{frames} frames at 30.0003 → 30 fps are the motion as it is"
+        );
+        let back = resample(m.view(), 30.0, 30.0003).unwrap();
+        assert_eq!(back.shape()[0], frames);
+        // f32 rounding of the other side, and a rounded rate halved: exact decimation.
+        assert_eq!(
+            resample(m.view(), 29.999_998, 30.0).unwrap().shape()[0],
+            frames
+        );
+        let half = resample(m.view(), 30.0003, 15.0).unwrap();
+        assert_eq!(half.shape()[0], (frames - 1) / 2 + 1);
+        assert_eq!(half.index_axis(Axis(0), 1), m.index_axis(Axis(0), 2));
+        // 23.9998 fps (0.041667 s) to 12: every second frame.
+        assert_eq!(
+            resample(m.view(), 23.9998, 12.0).unwrap().shape()[0],
+            (frames - 1) / 2 + 1
+        );
+    }
+    // Not rounding: 30 → 29 fps still shortens the output by the rate ratio.
+    let m = ramp(31, 1);
+    assert_eq!(resample(m.view(), 30.0, 29.0).unwrap().shape()[0], 30);
+    // A rate a tiny bit off that is not whole: 30.0003 → 25 keeps 21 of 25 frames (0..24 s·25).
+    let m = ramp(25, 1);
+    assert_eq!(resample(m.view(), 30.0003, 25.0).unwrap().shape()[0], 21);
+}
+
 #[test]
 fn resample_interaction_sets_fps() {
     let m = ramp(10, 18);

@@ -30,21 +30,40 @@ use topoformer_core::{Error, Interaction, Result};
 
 /// Name of the extension that animates material colours.
 pub const ANIMATION_POINTER: &str = "KHR_animation_pointer";
-/// Colour of a flagged (interpenetrating) limb.
-pub const FLAG_COLOR: [f32; 4] = [0.95, 0.05, 0.05, 1.0];
+/// Colour of a flagged (interpenetrating) limb (the Blender add-on keys the same).
+pub const FLAG_COLOR: [f32; 4] = [1.0, 0.0, 0.0, 1.0];
 /// The two people, in file order.
 pub const PERSONS: [&str; 2] = ["leader", "follower"];
 
-/// Base colour of each chain (linear RGBA) for the leader; the follower uses a lighter tint.
-const CHAIN_COLORS: [[f32; 3]; CHAINS] = [
-    [0.55, 0.55, 0.60], // torso
-    [0.45, 0.40, 0.35], // pelvis
-    [0.10, 0.35, 0.80], // left arm
-    [0.10, 0.65, 0.30], // right arm
-    [0.45, 0.20, 0.70], // left leg
-    [0.85, 0.55, 0.10], // right leg
+/// Own colour (linear RGBA) of each chain ([`CHAIN_NAMES`] order) per person: the leader
+/// in blues, the follower in yellows and oranges, so the two people stay apart in a viewer
+/// and no limb is near the flag red. The one palette of the product: the Blender add-on's
+/// materials take it from the Python module (`CHAIN_COLORS`), so a GLB looks as the scene
+/// did.
+pub const PALETTE: [[[f32; 4]; CHAINS]; 2] = [
+    [
+        [0.10, 0.25, 0.80, 1.0],
+        [0.15, 0.35, 0.70, 1.0],
+        [0.05, 0.55, 0.75, 1.0],
+        [0.30, 0.20, 0.85, 1.0],
+        [0.05, 0.65, 0.55, 1.0],
+        [0.40, 0.45, 0.90, 1.0],
+    ],
+    [
+        [0.85, 0.55, 0.05, 1.0],
+        [0.80, 0.65, 0.15, 1.0],
+        [0.90, 0.75, 0.10, 1.0],
+        [0.65, 0.80, 0.10, 1.0],
+        [0.75, 0.45, 0.20, 1.0],
+        [0.95, 0.85, 0.45, 1.0],
+    ],
 ];
-const OTHER_COLOR: [f32; 3] = [0.7, 0.7, 0.7];
+/// Colour of the bones in no chain (ExPI's head bones), per person: a grey of its hue.
+const OTHER_COLORS: [[f32; 4]; 2] = [[0.45, 0.50, 0.65, 1.0], [0.70, 0.62, 0.45, 1.0]];
+
+/// Radius of the limb cylinders (metres) unless told otherwise: the Blender add-on's limbs
+/// have the same, so a GLB looks as the scene did.
+pub const LIMB_RADIUS: f32 = 0.045;
 
 /// Export options.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,31 +74,26 @@ pub struct ExportOptions {
     pub sides: usize,
     /// The AIF of the interaction, stored in `extras.topoformer.aif` when known.
     pub aif: Option<f64>,
+    /// The scene frame of the first pose (time 0), stored in `extras.topoformer.frame_start`
+    /// when known, so a pipeline can put the animation back where it was (glTF times start
+    /// at 0).
+    pub frame_start: Option<i64>,
 }
 
 impl Default for ExportOptions {
     fn default() -> Self {
         ExportOptions {
-            limb_radius: 0.03,
+            limb_radius: LIMB_RADIUS,
             sides: 8,
             aif: None,
+            frame_start: None,
         }
     }
 }
 
 /// The material colour of the chain `chain` of `person` (0 leader, 1 follower).
 pub fn chain_color(person: usize, chain: usize) -> [f32; 4] {
-    let c = CHAIN_COLORS[chain];
-    tint(person, c)
-}
-
-fn tint(person: usize, c: [f32; 3]) -> [f32; 4] {
-    if person == 0 {
-        [c[0], c[1], c[2], 1.0]
-    } else {
-        let l = |v: f32| 0.5 * v + 0.4;
-        [l(c[0]), l(c[1]), l(c[2]), 1.0]
-    }
+    PALETTE[person][chain]
 }
 
 /// Checks a `[T−1, 6, 6]` flag array against a motion of `frames` frames.
@@ -502,7 +516,7 @@ pub fn glb_bytes(
             };
             let (mat_name, color) = match CHAIN_NAMES.get(slot) {
                 Some(chain) => (format!("{name}_{chain}"), chain_color(person, slot)),
-                None => (format!("{name}_other"), tint(person, OTHER_COLOR)),
+                None => (format!("{name}_other"), OTHER_COLORS[person]),
             };
             let material = b.root.push(json::Material {
                 name: Some(mat_name),
@@ -700,6 +714,9 @@ pub fn glb_bytes(
     if let Some(aif) = opts.aif {
         extras["aif"] = jv!(aif);
     }
+    if let Some(frame_start) = opts.frame_start {
+        extras["frame_start"] = jv!(frame_start);
+    }
     let has_pointer = !pointer_channels.is_empty();
     b.finish(move |doc| {
         if has_pointer {
@@ -720,8 +737,25 @@ pub fn write_glb(
     flags: Option<ArrayView3<bool>>,
     opts: &ExportOptions,
 ) -> Result<()> {
+    check_glb_path(path)?;
     let bytes = glb_bytes(interaction, flags, opts)?;
     write_atomic(path, &bytes)
+}
+
+/// Refuses a `.gltf` name: viewers choose the parser by the extension, and a `.gltf` file
+/// holding binary GLB fails to load in them.
+pub fn check_glb_path(path: &Path) -> Result<()> {
+    let is_gltf = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
+    if is_gltf {
+        return Err(Error::InvalidInput(format!(
+            "{}: the export writes binary glTF, whose extension is .glb (a .gltf name \
+             makes viewers read it as JSON and fail): name the file .glb",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` through a temporary sibling file and a rename (the core's one
@@ -815,6 +849,55 @@ mod tests {
             uniq.dedup();
             assert_eq!(uniq.len(), views.len());
         }
+    }
+
+    #[test]
+    fn materials_are_the_palette_and_frame_start_is_kept() {
+        let it = sample(LayoutId::Kinect15, 4);
+        let opts = ExportOptions {
+            frame_start: Some(1001),
+            ..ExportOptions::default()
+        };
+        let doc = parse(&glb_bytes(&it, None, &opts).unwrap());
+        assert_eq!(doc["extras"]["topoformer"]["frame_start"], 1001);
+        let color = |name: &str| -> Vec<f32> {
+            let mat = doc["materials"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|m| m["name"] == name)
+                .unwrap_or_else(|| panic!("no material {name}"));
+            serde_json::from_value(mat["pbrMetallicRoughness"]["baseColorFactor"].clone()).unwrap()
+        };
+        for (person, name) in PERSONS.iter().enumerate() {
+            for (chain, chain_name) in CHAIN_NAMES.iter().enumerate() {
+                assert_eq!(
+                    color(&format!("{name}_{chain_name}")),
+                    PALETTE[person][chain].to_vec()
+                );
+            }
+        }
+        // The leader is blue and the follower is not: the two people stay apart.
+        assert!(PALETTE[0].iter().all(|c| c[2] > c[0]));
+        assert!(PALETTE[1].iter().all(|c| c[0] > c[2]));
+        let plain = parse(&glb_bytes(&it, None, &ExportOptions::default()).unwrap());
+        assert!(plain["extras"]["topoformer"].get("frame_start").is_none());
+    }
+
+    #[test]
+    fn a_gltf_name_is_refused_before_writing() {
+        let dir = std::env::temp_dir().join(format!("tf-gltf-ext-{}", std::process::id()));
+        let it = sample(LayoutId::Kinect15, 3);
+        for name in ["x.gltf", "x.GLTF"] {
+            let path = dir.join(name);
+            let err = write_glb(&path, &it, None, &ExportOptions::default())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("name the file .glb"), "{err}");
+            assert!(!path.exists());
+        }
+        write_glb(&dir.join("x.glb"), &it, None, &ExportOptions::default()).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

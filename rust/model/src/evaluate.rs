@@ -218,6 +218,12 @@ impl ClassPoseBaseline {
         Ok(Self { poses, kind })
     }
 
+    /// Whether the training data had a sequence of `action` (a class seen only in testing
+    /// has no pose: [`ClassPoseBaseline::predict`] refuses it).
+    pub fn knows(&self, action: &str) -> bool {
+        self.poses.contains_key(action)
+    }
+
     /// Places the pose of `action` relative to every leader frame.
     pub fn predict(
         &self,

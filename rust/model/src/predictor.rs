@@ -5,6 +5,7 @@ use std::path::Path;
 use burn::tensor::Device;
 use ndarray::{s, Array3, ArrayView3};
 use topoformer_core::features::resample;
+use topoformer_core::floor::on_floor_of;
 use topoformer_core::LayoutId;
 
 use crate::backend::{on_compute_thread, CpuBackend};
@@ -17,6 +18,10 @@ use crate::network::{Decoding, TopoFormer};
 use crate::prep::prepare;
 
 /// A loaded model, ready to predict.
+///
+/// By default the predicted follower is put on the leader's floor after the network
+/// ([`Predictor::set_floor_contact`], core `floor::on_floor_of`: one vertical shift per
+/// prediction, docs/model.md, "The leader's floor").
 pub struct Predictor {
     model: TopoFormer,
     /// The weights laid out for the fused parallel-decoding path, where it covers the model;
@@ -25,6 +30,8 @@ pub struct Predictor {
     fused: std::sync::OnceLock<Option<FusedParallel>>,
     meta: CheckpointMeta,
     device: Device,
+    /// Whether predictions are shifted onto the leader's floor (default true).
+    floor_contact: bool,
 }
 
 impl std::fmt::Debug for Predictor {
@@ -32,6 +39,7 @@ impl std::fmt::Debug for Predictor {
         f.debug_struct("Predictor")
             .field("meta", &self.meta)
             .field("fused_parallel", &self.fused.get().map(Option::is_some))
+            .field("floor_contact", &self.floor_contact)
             .finish_non_exhaustive()
     }
 }
@@ -56,7 +64,27 @@ impl Predictor {
             model,
             meta,
             device,
+            floor_contact: true,
         }
+    }
+
+    /// Whether predictions stand on the leader's floor: shifted vertically, one shift per
+    /// prediction, so that the follower's floor (the median over the frames of its lowest
+    /// joint's height) is the leader's measured the same way. On by default; off gives the
+    /// network's own height (what `topoformer eval` measures unless `--floor-contact`).
+    pub fn set_floor_contact(&mut self, on: bool) {
+        self.floor_contact = on;
+    }
+
+    /// [`Predictor::set_floor_contact`] as a builder.
+    pub fn with_floor_contact(mut self, on: bool) -> Predictor {
+        self.floor_contact = on;
+        self
+    }
+
+    /// Whether predictions are put on the leader's floor ([`Predictor::set_floor_contact`]).
+    pub fn floor_contact(&self) -> bool {
+        self.floor_contact
     }
 
     /// Skeleton layout the model expects and produces.
@@ -90,7 +118,8 @@ impl Predictor {
     }
 
     /// Predicts the follower `[T, J, 3]` (metres, Z-up world, the leader's frame) for a
-    /// leader `[T, J, 3]` and an action label, with the checkpoint's default decoding.
+    /// leader `[T, J, 3]` and an action label, with the checkpoint's default decoding; on the
+    /// leader's floor unless [`Predictor::set_floor_contact`] turned that off.
     pub fn predict(&self, leader: ArrayView3<f32>, action: &str) -> Result<Array3<f32>> {
         self.predict_with(leader, action, self.meta.decoding)
     }
@@ -99,7 +128,8 @@ impl Predictor {
     /// (a Blender scene at 24 or 30 fps): the leader is resampled to the model's rate,
     /// predicted there, and the follower resampled back to `fps`, one pose per leader frame.
     /// The model frames end up to one model frame period before the leader's last frame;
-    /// the leader frames after them hold the last predicted pose.
+    /// the leader frames after them hold the last predicted pose. The floor step is taken at
+    /// the model's rate (resampling back is linear, so the follower's height is kept).
     pub fn predict_at_rate(
         &self,
         leader: ArrayView3<f32>,
@@ -130,8 +160,26 @@ impl Predictor {
     /// [`Predictor::predict`] with an explicit decoding mode.
     ///
     /// Sequences longer than the model's `max_frames` are cut into consecutive windows of
-    /// `max_frames`, each normalised on its own first frame and predicted independently.
+    /// `max_frames`, each normalised on its own and predicted independently. The follower is
+    /// then put on the leader's floor, one shift for the whole sequence, unless
+    /// [`Predictor::set_floor_contact`] turned that off.
     pub fn predict_with(
+        &self,
+        leader: ArrayView3<f32>,
+        action: &str,
+        mode: Decoding,
+    ) -> Result<Array3<f32>> {
+        let network = self.predict_network(leader, action, mode)?;
+        if self.floor_contact {
+            Ok(on_floor_of(network.view(), leader)?)
+        } else {
+            Ok(network)
+        }
+    }
+
+    /// The network's prediction as it comes out, at its own height whatever
+    /// [`Predictor::floor_contact`] says: [`Predictor::predict_with`] without the floor step.
+    pub fn predict_network(
         &self,
         leader: ArrayView3<f32>,
         action: &str,

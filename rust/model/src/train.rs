@@ -306,10 +306,121 @@ impl Outputs {
     }
 }
 
+/// What a run trains on, kept in its resume state so that `--resume` can refuse other data:
+/// class slot k of the weights has learnt `labels[k]`, and the weights have seen the
+/// training sequences, so continuing them on other labels would relabel what they learnt,
+/// and on another split could train on what is then tested.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainedOn {
+    /// The class labels, in slot order.
+    pub labels: Vec<String>,
+    /// The dataset, data folder and protocol, as the checkpoint's `data` records them
+    /// (`dataset`, `root`, `protocol`; null where absent).
+    pub dataset: serde_json::Value,
+    /// See [`TrainedOn::dataset`].
+    pub root: serde_json::Value,
+    /// See [`TrainedOn::dataset`].
+    pub protocol: serde_json::Value,
+    /// The ids of the training items (mirrored copies included), in training order.
+    pub train_ids: Vec<String>,
+    /// The ids of the validation items.
+    pub validation_ids: Vec<String>,
+}
+
+impl TrainedOn {
+    /// What a run of `meta` on these items trains on.
+    pub fn of(meta: &CheckpointMeta, train_items: &[Item], val_items: &[Item]) -> Self {
+        let field = |name: &str| meta.data.get(name).cloned().unwrap_or_default();
+        Self {
+            labels: meta.labels.clone(),
+            dataset: field("dataset"),
+            root: field("root"),
+            protocol: field("protocol"),
+            train_ids: train_items.iter().map(|i| i.id.clone()).collect(),
+            validation_ids: val_items.iter().map(|i| i.id.clone()).collect(),
+        }
+    }
+}
+
+/// The ways in which `now` differs from `was`, as `name: was → now`; lists of ids by their
+/// counts and a few of the ids only one side has.
+fn trained_on_differences(was: &TrainedOn, now: &TrainedOn) -> Vec<String> {
+    let mut out = Vec::new();
+    if was.labels != now.labels {
+        out.push(format!(
+            "classes: [{}] → [{}]",
+            was.labels.join(", "),
+            now.labels.join(", ")
+        ));
+    }
+    for (name, a, b) in [
+        ("dataset", &was.dataset, &now.dataset),
+        ("data folder", &was.root, &now.root),
+        ("protocol", &was.protocol, &now.protocol),
+    ] {
+        if a != b {
+            out.push(format!("{name}: {a} → {b}"));
+        }
+    }
+    for (name, a, b) in [
+        ("training sequences", &was.train_ids, &now.train_ids),
+        (
+            "validation sequences",
+            &was.validation_ids,
+            &now.validation_ids,
+        ),
+    ] {
+        if a != b {
+            out.push(format!("{name}: {}", id_list_difference(a, b)));
+        }
+    }
+    out
+}
+
+/// `20 → 14 (only before: a, b, c and 3 more; only now: d)`, or `the same ids in another
+/// order`.
+fn id_list_difference(was: &[String], now: &[String]) -> String {
+    let few = |ids: Vec<&String>| -> String {
+        const SHOWN: usize = 3;
+        let mut s = ids
+            .iter()
+            .take(SHOWN)
+            .map(|i| i.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        if ids.len() > SHOWN {
+            s.push_str(&format!(" and {} more", ids.len() - SHOWN));
+        }
+        s
+    };
+    let only_before: Vec<&String> = was.iter().filter(|i| !now.contains(i)).collect();
+    let only_now: Vec<&String> = now.iter().filter(|i| !was.contains(i)).collect();
+    let mut parts = Vec::new();
+    if !only_before.is_empty() {
+        parts.push(format!("only before: {}", few(only_before)));
+    }
+    if !only_now.is_empty() {
+        parts.push(format!("only now: {}", few(only_now)));
+    }
+    if parts.is_empty() {
+        parts.push("the same ids in another order or number".into());
+    }
+    format!("{} → {} ({})", was.len(), now.len(), parts.join("; "))
+}
+
+/// The options a resumed run may change: how many epochs or steps to run, and how the
+/// checkpoint is stored. Every other option changes what the weights learn (the batches,
+/// the rate, the loss, the seed of the dropout masks), so a resume refuses a change to it.
+const OPTIONS_A_RESUME_MAY_CHANGE: [&str; 3] = ["epochs", "max_steps", "precision"];
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct ResumeState {
     config: TopoFormerConfig,
     options: TrainOptions,
+    /// Absent from states written before it was recorded: such a state is refused, since
+    /// nothing says it was written for the same data.
+    #[serde(default)]
+    trained_on: Option<TrainedOn>,
     epochs_done: usize,
     steps_done: usize,
     rng: SplitMix,
@@ -428,7 +539,9 @@ pub fn validate(
 
 /// Trains a network. `meta` is written into every checkpoint (its `training` field is
 /// completed with the options, epochs and time). With `resume`, continues from
-/// `outputs.state` when it exists (and refuses a state of another config).
+/// `outputs.state` when it exists, refusing a state written for another config, other
+/// options that change what is learnt, or other data ([`TrainedOn`]); the log is then cut
+/// back to the state's epochs.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     config: &TopoFormerConfig,
@@ -514,6 +627,7 @@ fn train_on_this_thread(
     let mut elapsed_before = 0.0;
     let mut history = Vec::new();
 
+    let trained_on = TrainedOn::of(meta, train_items, val_items);
     let state_file = outputs.state.join("state.json");
     if resume && state_file.exists() {
         let text =
@@ -521,13 +635,46 @@ fn train_on_this_thread(
         let st: ResumeState = serde_json::from_str(&text).map_err(|e| {
             ModelError::checkpoint(&state_file, format!("resume state does not parse: {e}"))
         })?;
+        let mut refusals = Vec::new();
         if st.config != *config {
+            refusals.push(format!(
+                "for a different model config ({})",
+                config_differences(&st.config, config)
+            ));
+        }
+        let option_changes = json_differences(&st.options, options, &OPTIONS_A_RESUME_MAY_CHANGE);
+        if !option_changes.is_empty() {
+            refusals.push(format!(
+                "with other training options ({})",
+                option_changes.join(", ")
+            ));
+        }
+        match &st.trained_on {
+            Some(was) => {
+                let data_changes = trained_on_differences(was, &trained_on);
+                if !data_changes.is_empty() {
+                    refusals.push(format!(
+                        "for other training data ({})",
+                        data_changes.join(", ")
+                    ));
+                }
+            }
+            None => {
+                return Err(ModelError::checkpoint(
+                    &state_file,
+                    "resume state predates the record of what a run trains on (classes, data \
+                     folder, protocol, training sequences), so --resume cannot check that this \
+                     run continues on the same: train afresh without --resume",
+                ))
+            }
+        }
+        if !refusals.is_empty() {
             return Err(ModelError::checkpoint(
                 &state_file,
                 format!(
-                    "resume state was written for a different model config ({}); pass the \
-                     options of the killed run, or train afresh without --resume",
-                    config_differences(&st.config, config)
+                    "resume state was written {}; pass the options and data of the killed run, \
+                     or train afresh without --resume",
+                    refusals.join("; ")
                 ),
             ));
         }
@@ -550,6 +697,10 @@ fn train_on_this_thread(
         rng = st.rng;
         elapsed_before = st.elapsed_s;
         history = st.history;
+        // The log gets its line of an epoch before the state commits that epoch, so a run
+        // killed in between has logged an epoch it will run again: the log is cut back to the
+        // committed epochs (written whole, then renamed, so a kill now loses no line).
+        write_jsonl(&outputs.log, &history)?;
     } else {
         // A fresh run (also `resume` with nothing to resume) starts a fresh log.
         if outputs.log.exists() {
@@ -665,6 +816,7 @@ fn train_on_this_thread(
             ResumeState {
                 config: config.clone(),
                 options: options.clone(),
+                trained_on: Some(trained_on.clone()),
                 epochs_done: epoch + 1,
                 steps_done,
                 rng,
@@ -690,6 +842,17 @@ fn train_on_this_thread(
 /// The fields in which two configs differ, as `name: was → now` (dotted paths, e.g.
 /// `encoder.blocks: 6 → 1`), so that a refused resume says which option changed.
 fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String {
+    let out = json_differences(was, now, &[]);
+    if out.is_empty() {
+        "no field differs in its serialised form".into()
+    } else {
+        out.join(", ")
+    }
+}
+
+/// The fields in which the serialised forms of two values differ, as `name: was → now`
+/// (dotted paths), leaving out the top-level fields `ignored`.
+fn json_differences<T: Serialize>(was: &T, now: &T, ignored: &[&str]) -> Vec<String> {
     fn walk(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
         match (a, b) {
             (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
@@ -713,16 +876,19 @@ fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String 
             _ => {}
         }
     }
-    let (Ok(a), Ok(b)) = (serde_json::to_value(was), serde_json::to_value(now)) else {
-        return "the configs do not serialise".into();
+    let (Ok(mut a), Ok(mut b)) = (serde_json::to_value(was), serde_json::to_value(now)) else {
+        return vec!["the values do not serialise".into()];
     };
+    for value in [&mut a, &mut b] {
+        if let serde_json::Value::Object(fields) = value {
+            for name in ignored {
+                fields.remove(*name);
+            }
+        }
+    }
     let mut out = Vec::new();
     walk("", &a, &b, &mut out);
-    if out.is_empty() {
-        "no field differs in its serialised form".into()
-    } else {
-        out.join(", ")
-    }
+    out
 }
 
 /// Per class, the Procrustes mean or median (core `metrics::procrustes_mean`,
@@ -834,6 +1000,18 @@ fn append_jsonl(path: &Path, record: &EpochRecord) -> Result<()> {
         .open(path)
         .map_err(|e| ModelError::io(path, e))?;
     writeln!(f, "{line}").map_err(|e| ModelError::io(path, e))
+}
+
+/// Writes `records` as the whole JSONL log, atomically.
+fn write_jsonl(path: &Path, records: &[EpochRecord]) -> Result<()> {
+    let mut text = String::new();
+    for record in records {
+        text.push_str(
+            &serde_json::to_string(record).map_err(|e| ModelError::Config(e.to_string()))?,
+        );
+        text.push('\n');
+    }
+    write_atomic(path, text.as_bytes())
 }
 
 fn save_state(

@@ -445,6 +445,130 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(y1, y4.as_slice::<f32>().unwrap());
 }
 
+/// Review H2 and L1: `--resume` refuses a state written for other class labels, another
+/// data folder, protocol or training sequences, or options that change what is learnt
+/// (naming what differs), but lets the epochs grow; resuming cuts the log back to the
+/// state's epochs, so that an epoch logged before a kill is not logged twice. A state of
+/// before this record is refused.
+#[test]
+fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(4, 9);
+    let options = TrainOptions {
+        epochs: 1,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 8,
+        seed: 3,
+        parallel_prob: 0.0,
+        precision: Precision::F32,
+        warmup_steps: 0,
+        loss: topoformer_model::train::Loss::Mpjpe,
+        max_steps: None,
+        prior_start: Default::default(),
+    };
+    let mut base = meta(&config);
+    base.data = serde_json::json!({"dataset": "takes", "root": "/data/mine", "protocol": "takes_cross_trial"});
+    let dev = device();
+    let dir = tempdir("resume-refusals");
+    let outputs = Outputs::beside(&dir.join("m.safetensors"));
+    let _ = std::fs::remove_dir_all(&outputs.state);
+    let run = |options: &TrainOptions, meta: &CheckpointMeta, train_items: &[Item]| {
+        train(
+            &config,
+            options,
+            train_items,
+            &data[3..],
+            meta,
+            &outputs,
+            &dev,
+            true,
+            |_| {},
+        )
+    };
+    run(&options, &base, &data[..3]).unwrap();
+    let refusal = |options: &TrainOptions, meta: &CheckpointMeta, train_items: &[Item]| {
+        run(options, meta, train_items).unwrap_err().to_string()
+    };
+
+    let mut renamed = base.clone();
+    renamed.labels = vec!["a".into(), "wave".into()];
+    let e = refusal(&options, &renamed, &data[..3]);
+    assert!(
+        e.contains(
+            "resume state was written for other training data (classes: [a, b] → [a, wave])"
+        ),
+        "{e}"
+    );
+    let mut elsewhere = base.clone();
+    elsewhere.data["root"] = "/data/other".into();
+    elsewhere.data["protocol"] = "takes_split".into();
+    let e = refusal(&options, &elsewhere, &data[..3]);
+    assert!(
+        e.contains(r#"data folder: "/data/mine" → "/data/other""#)
+            && e.contains(r#"protocol: "takes_cross_trial" → "takes_split""#),
+        "{e}"
+    );
+    let e = refusal(&options, &base, &data[..2]);
+    assert!(
+        e.contains("training sequences: 3 → 2 (only before: syn2)"),
+        "{e}"
+    );
+    let faster = TrainOptions {
+        learning_rate: 1e-2,
+        seed: 4,
+        ..options.clone()
+    };
+    let e = refusal(&faster, &base, &data[..3]);
+    assert!(
+        e.contains("with other training options (learning_rate: 0.001 → 0.01, seed: 3 → 4)"),
+        "{e}"
+    );
+
+    // The killed run had logged its next epoch before committing it: resuming drops that
+    // line and logs the epoch once.
+    let log_line = |epoch: usize| {
+        format!("{{\"epoch\":{epoch},\"train_loss\":1.0,\"val_teacher_forced\":null,\"val_parallel\":null,\"val_autoregressive\":null,\"elapsed_s\":0.0}}\n")
+    };
+    let mut log = std::fs::read_to_string(&outputs.log).unwrap();
+    log.push_str(&log_line(2));
+    std::fs::write(&outputs.log, log).unwrap();
+    let longer = TrainOptions {
+        epochs: 2,
+        precision: Precision::F16,
+        ..options.clone()
+    };
+    let report = run(&longer, &base, &data[..3]).unwrap();
+    assert_eq!(report.history.len(), 2);
+    let epochs: Vec<u64> = std::fs::read_to_string(&outputs.log)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["epoch"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(epochs, [1, 2]);
+
+    // A state without the record (written before it existed) is refused, not trusted.
+    let state_file = outputs.state.join("state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state_file).unwrap()).unwrap();
+    state.as_object_mut().unwrap().remove("trained_on");
+    std::fs::write(&state_file, serde_json::to_vec(&state).unwrap()).unwrap();
+    let e = refusal(
+        &TrainOptions {
+            epochs: 3,
+            ..longer
+        },
+        &base,
+        &data[..3],
+    );
+    assert!(e.contains("resume state predates the record"), "{e}");
+}
+
 /// `[1, T, 45]` follower frames: the synthetic leader's motion.
 fn poses(frames: usize) -> Tensor<3> {
     let (leader, _) = synthetic(frames, 0.3);

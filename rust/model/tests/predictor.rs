@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use ndarray::Array3;
+use topoformer_core::floor::floor_height;
 use topoformer_core::LayoutId;
 use topoformer_model::checkpoint::{self, normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::TopoFormerConfig;
@@ -107,19 +108,39 @@ fn default_checkpoint_loads_and_predicts() {
 fn shipped_model_stands_the_follower_on_the_leaders_floor() {
     // The demo's leader stands on z = 0, as every reader's people do: the predicted follower
     // must stand there too, upright, not under the floor (the SBU captures' sensor frame
-    // once put it 1.3 m lower; docs/formats.md, "Levelling").
+    // once put it 1.3 m lower; docs/formats.md, "Levelling"). The floor step makes its
+    // floor the leader's exactly; the network alone must already be near it (its feet
+    // within 15 cm of the floor: the step corrects a bias, not a network that is lost).
+    // The demo's joints sit 8 cm above z = 0 (ankles), so its floor is at 0.08 m.
     let path = repo_root().join("models/topoformer-sbu.safetensors");
     let p = Predictor::load(&path).unwrap();
     let sample = topoformer_core::datasets::synthetic::handshake().unwrap();
+    let leaders_floor = floor_height(sample.leader.view()).unwrap();
     for mode in [Decoding::Parallel, Decoding::Autoregressive] {
         let f = p
             .predict_with(sample.leader.view(), &sample.action, mode)
             .unwrap();
+        let floor = floor_height(f.view()).unwrap();
+        assert!(
+            (floor - leaders_floor).abs() < 1e-3,
+            "{mode:?}: the follower's floor at {floor} m, the leader's at {leaders_floor} m"
+        );
+        // The network alone, as before the step: its lower foot within 15 cm of z = 0.
+        let network = p
+            .predict_network(sample.leader.view(), &sample.action, mode)
+            .unwrap();
+        for t in 0..network.shape()[0] {
+            let foot = network[[t, 11, 2]].min(network[[t, 14, 2]]);
+            assert!(
+                foot.abs() < 0.15,
+                "{mode:?}, frame {t}: the network's lower foot at z = {foot} m"
+            );
+        }
         for t in 0..f.shape()[0] {
             let foot = f[[t, 11, 2]].min(f[[t, 14, 2]]);
             let head = f[[t, 0, 2]];
             assert!(
-                foot.abs() < 0.15,
+                (foot - leaders_floor).abs() < FOOT_OFF_THE_FLOOR,
                 "{mode:?}, frame {t}: the lower foot at z = {foot} m"
             );
             assert!(
@@ -128,4 +149,90 @@ fn shipped_model_stands_the_follower_on_the_leaders_floor() {
             );
         }
     }
+}
+
+/// How far the lower foot of the shipped model's follower strays from its floor on any frame
+/// of the demo (the floor is a median over frames: a step or a Kinect-like jitter moves the
+/// lower foot of single frames).
+const FOOT_OFF_THE_FLOOR: f32 = 0.05;
+
+/// `a` and `b` differ only by one vertical shift (returned), to `tol`.
+fn vertical_shift(a: &Array3<f32>, b: &Array3<f32>, tol: f32) -> f32 {
+    assert_eq!(a.shape(), b.shape());
+    let shift = a[[0, 0, 2]] - b[[0, 0, 2]];
+    for ((idx, x), y) in a.indexed_iter().zip(b.iter()) {
+        let d = x - y - if idx.2 == 2 { shift } else { 0.0 };
+        assert!(d.abs() <= tol, "{idx:?}: {x} against {y} (shift {shift})");
+    }
+    shift
+}
+
+#[test]
+fn a_raised_leader_raises_the_followers_floor_with_it() {
+    // The floor step: the follower's floor (median over frames of its lowest joint) is the
+    // leader's, on any floor — a scene whose floor is not at z = 0 (the network alone keeps
+    // an absolute height: the reviewer's follower stayed at z = -0.07 under a leader lifted
+    // by 1 m). Keeping the network's height gives its output untouched.
+    let path = repo_root().join("models/topoformer-sbu.safetensors");
+    let p = Predictor::load(&path).unwrap();
+    assert!(p.floor_contact(), "the floor step is on by default");
+    let sample = topoformer_core::datasets::synthetic::handshake().unwrap();
+    let mut raised = sample.leader.clone();
+    raised
+        .slice_mut(ndarray::s![.., .., 2])
+        .mapv_inplace(|z| z + 1.0);
+    let keep = Predictor::load(&path).unwrap().with_floor_contact(false);
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let on_ground = p
+            .predict_with(sample.leader.view(), &sample.action, mode)
+            .unwrap();
+        let lifted = p.predict_with(raised.view(), &sample.action, mode).unwrap();
+        let (ground, up) = (
+            floor_height(on_ground.view()).unwrap(),
+            floor_height(lifted.view()).unwrap(),
+        );
+        assert!(
+            (up - ground - 1.0).abs() < 1e-3,
+            "{mode:?}: the leader lifted by 1 m, the follower's floor by {} m",
+            up - ground
+        );
+        let leaders = floor_height(raised.view()).unwrap();
+        assert!(
+            (up - leaders).abs() < 1e-3,
+            "{mode:?}: the follower's floor {up} m, the leader's {leaders} m"
+        );
+        // Keeping the network's height: the network's output, which the step only shifts.
+        for leader in [&sample.leader, &raised] {
+            let network = p
+                .predict_network(leader.view(), &sample.action, mode)
+                .unwrap();
+            let kept = keep
+                .predict_with(leader.view(), &sample.action, mode)
+                .unwrap();
+            assert_eq!(kept, network);
+            let stepped = p.predict_with(leader.view(), &sample.action, mode).unwrap();
+            vertical_shift(&stepped, &network, 1e-5);
+        }
+        let own_lifted = floor_height(
+            keep.predict_with(raised.view(), &sample.action, mode)
+                .unwrap()
+                .view(),
+        )
+        .unwrap();
+        assert!(
+            (own_lifted - leaders).abs() > 0.3,
+            "{mode:?}: the network alone followed the lifted leader ({own_lifted} m)"
+        );
+    }
+    // At another frame rate too (the step is taken at the model's rate).
+    let at_30 = topoformer_core::features::resample(raised.view(), 15.0, 30.0).unwrap();
+    let f = p
+        .predict_at_rate(at_30.view(), 30.0, &sample.action, Decoding::Parallel)
+        .unwrap();
+    let floor = floor_height(f.view()).unwrap();
+    let leaders = floor_height(at_30.view()).unwrap();
+    assert!(
+        (floor - leaders).abs() < 0.01,
+        "at 30 fps: the follower's floor {floor} m, the leader's {leaders} m"
+    );
 }

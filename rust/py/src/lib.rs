@@ -20,7 +20,7 @@ use pyo3::types::{PyDict, PyList};
 use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 use topoformer_core::{
-    body, features, gli as core_gli, metrics, retarget, rig, Error, Interaction, LayoutId,
+    body, features, floor, gli as core_gli, metrics, retarget, rig, Error, Interaction, LayoutId,
 };
 use topoformer_gltf::ExportOptions;
 
@@ -271,19 +271,64 @@ fn layout<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
+/// A BVH file's up axis: `"x"`, `"y"` or `"z"` (any case).
+fn up_arg(up: &str) -> PyResult<Axis> {
+    match up.to_ascii_lowercase().as_str() {
+        "x" => Ok(Axis::X),
+        "y" => Ok(Axis::Y),
+        "z" => Ok(Axis::Z),
+        other => Err(TopoformerError::new_err(format!(
+            "up axis must be x, y or z, got '{other}'"
+        ))),
+    }
+}
+
 /// Reads one interaction file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, two-skeleton
-/// BVH, interchange .json). `format` None detects it.
+/// BVH, interchange .json). `format` None detects it. For BVH input, `unit_to_metres`
+/// (None: 0.01, centimetres), `up` (None: "y") and `check_height` (None: True) as in
+/// `read_bvh_pair`; given for another format, they are an error.
 #[pyfunction]
-#[pyo3(signature = (path, format=None))]
-fn read<'py>(py: Python<'py>, path: PathBuf, format: Option<&str>) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (path, format=None, *, unit_to_metres=None, up=None, check_height=None))]
+fn read<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    format: Option<&str>,
+    unit_to_metres: Option<f64>,
+    up: Option<&str>,
+    check_height: Option<bool>,
+) -> PyResult<Bound<'py, PyDict>> {
     let format = format.map(Format::parse).transpose().map_err(core_err)?;
-    let it = heavy(py, move || Ok(datasets::read(&path, format)?))?;
+    let mut options = datasets::ReadOptions::default();
+    if let Some(unit) = unit_to_metres {
+        options.bvh.unit_to_metres = unit;
+    }
+    if let Some(up) = up {
+        options.bvh.up = up_arg(up)?;
+    }
+    if let Some(check) = check_height {
+        options.bvh.check_height = check;
+    }
+    let bvh_given = unit_to_metres.is_some() || up.is_some() || check_height.is_some();
+    let it = heavy(py, move || {
+        let format = match format {
+            Some(f) => Some(f),
+            None if bvh_given => Some(Format::detect(&path)?),
+            None => None,
+        };
+        if let Some(f) = format.filter(|f| bvh_given && *f != Format::Bvh) {
+            return Err(Fail::Other(format!(
+                "{}: unit_to_metres, up and check_height apply to BVH files; this is {f}",
+                path.display()
+            )));
+        }
+        Ok(datasets::read_with(&path, format, &options)?)
+    })?;
     interaction_dict(py, it)
 }
 
 /// Reads two one-person BVH files of one capture (leader, follower).
 #[pyfunction]
-#[pyo3(signature = (leader, follower, layout="kinect15", unit_to_metres=0.01, up="y"))]
+#[pyo3(signature = (leader, follower, layout="kinect15", unit_to_metres=0.01, up="y", *, check_height=true))]
 fn read_bvh_pair<'py>(
     py: Python<'py>,
     leader: PathBuf,
@@ -291,27 +336,32 @@ fn read_bvh_pair<'py>(
     layout: &str,
     unit_to_metres: f64,
     up: &str,
+    check_height: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let layout = LayoutId::parse(layout).map_err(core_err)?;
-    let up = match up.to_ascii_lowercase().as_str() {
-        "x" => Axis::X,
-        "y" => Axis::Y,
-        "z" => Axis::Z,
-        other => {
-            return Err(TopoformerError::new_err(format!(
-                "up axis must be x, y or z, got '{other}'"
-            )))
-        }
-    };
     let options = bvh::BvhOptions {
         layout,
         unit_to_metres,
-        up,
+        up: up_arg(up)?,
+        check_height,
     };
     let it = heavy(py, move || {
         Ok(bvh::read_pair(&leader, &follower, &options)?)
     })?;
     interaction_dict(py, it)
+}
+
+/// For each joint of `layout`, the name in `names` that the BVH reader would map to it (the
+/// core's joint-name table and normalisation: `mixamorig:` prefixes dropped, CMU's
+/// `LeftShoulder` clavicle not taken for the shoulder), or None.
+#[pyfunction]
+fn match_joint_names(layout: &str, names: Vec<String>) -> PyResult<Vec<Option<String>>> {
+    let layout = LayoutId::parse(layout).map_err(core_err)?;
+    let found = bvh::match_names(layout, &names).map_err(core_err)?;
+    Ok(found
+        .into_iter()
+        .map(|k| k.map(|k| names[k].clone()))
+        .collect())
 }
 
 /// An interaction dict in another layout and/or frame rate: `layout` retargets both people
@@ -628,6 +678,29 @@ fn with_bone_lengths<'py>(
     np(py, out)
 }
 
+/// The floor under a motion `[T, J, 3]`: the median over the frames of the height (z) of its
+/// lowest joint, metres.
+#[pyfunction]
+fn floor_height(motion: &Bound<'_, PyAny>) -> PyResult<f32> {
+    let m = array3(motion, "motion")?;
+    floor::floor_height(m.view()).map_err(core_err)
+}
+
+/// `motion` shifted vertically (one shift for every joint and frame) so that its
+/// `floor_height` is `reference`'s: e.g. a follower put on its leader's floor after
+/// `with_bone_lengths` (which keeps the root, so moves the feet).
+#[pyfunction]
+fn on_floor_of<'py>(
+    py: Python<'py>,
+    motion: &Bound<'py, PyAny>,
+    reference: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = array3(motion, "motion")?;
+    let r = array3(reference, "reference")?;
+    let out = heavy(py, move || Ok(floor::on_floor_of(m.view(), r.view())?))?;
+    np(py, out)
+}
+
 // ---------------------------------------------------------------------------------------
 // Rig
 // ---------------------------------------------------------------------------------------
@@ -737,9 +810,14 @@ fn local_trs<'py>(
 /// Writes an interaction as one GLB (atomic; missing parent folders are created). `flags`
 /// `[T-1, 6, 6]` bool colour the limbs (e.g. `aif(...)["flags"]` or
 /// `interpenetration_flags(...)["flags"]`); None = no colour animation. `aif` is stored in
-/// the file's extras when given.
+/// the file's extras when given, and so is `frame_start` (the scene frame of time 0).
 #[pyfunction]
-#[pyo3(signature = (path, interaction, flags=None, aif=None, limb_radius=0.03))]
+// The default radius spelt out for help() (pyo3 renders a constant as `...`); a test
+// checks it equals `LIMB_RADIUS`.
+#[pyo3(
+    signature = (path, interaction, flags=None, aif=None, limb_radius=topoformer_gltf::LIMB_RADIUS, frame_start=None),
+    text_signature = "(path, interaction, flags=None, aif=None, limb_radius=0.045, frame_start=None)"
+)]
 fn export_gltf(
     py: Python<'_>,
     path: PathBuf,
@@ -747,6 +825,7 @@ fn export_gltf(
     flags: Option<&Bound<'_, PyAny>>,
     aif: Option<f64>,
     limb_radius: f32,
+    frame_start: Option<i64>,
 ) -> PyResult<()> {
     let it = interaction_arg(interaction)?;
     let flags = match flags {
@@ -756,6 +835,7 @@ fn export_gltf(
     let opts = ExportOptions {
         limb_radius,
         aif,
+        frame_start,
         ..ExportOptions::default()
     };
     heavy(py, move || {
@@ -853,10 +933,21 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CHAINS", CHAINS)?;
     m.add("CHAIN_NAMES", PyList::new(m.py(), CHAIN_NAMES)?)?;
     m.add("DEFAULT_AIF_THRESHOLD", metrics::DEFAULT_AIF_THRESHOLD)?;
+    let palette = PyDict::new(m.py());
+    for (person, colors) in topoformer_gltf::PERSONS
+        .iter()
+        .zip(topoformer_gltf::PALETTE.iter())
+    {
+        palette.set_item(*person, colors.to_vec())?;
+    }
+    m.add("CHAIN_COLORS", palette)?;
+    m.add("FLAG_COLOR", topoformer_gltf::FLAG_COLOR)?;
+    m.add("LIMB_RADIUS", topoformer_gltf::LIMB_RADIUS)?;
     m.add_function(wrap_pyfunction!(layouts, m)?)?;
     m.add_function(wrap_pyfunction!(layout, m)?)?;
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(read_bvh_pair, m)?)?;
+    m.add_function(wrap_pyfunction!(match_joint_names, m)?)?;
     m.add_function(wrap_pyfunction!(write_interaction, m)?)?;
     m.add_function(wrap_pyfunction!(convert, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_sample, m)?)?;
@@ -871,6 +962,8 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(limb_flags, m)?)?;
     m.add_function(wrap_pyfunction!(bone_lengths, m)?)?;
     m.add_function(wrap_pyfunction!(with_bone_lengths, m)?)?;
+    m.add_function(wrap_pyfunction!(floor_height, m)?)?;
+    m.add_function(wrap_pyfunction!(on_floor_of, m)?)?;
     m.add_function(wrap_pyfunction!(rest_armature, m)?)?;
     m.add_function(wrap_pyfunction!(pose_basis, m)?)?;
     m.add_function(wrap_pyfunction!(local_trs, m)?)?;

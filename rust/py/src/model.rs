@@ -94,8 +94,10 @@ impl Model {
     /// (default: the checkpoint's `decoding`). The leader is at the model's `fps`, or at
     /// `fps` when given: then it is resampled to the model's rate, predicted, and the
     /// follower resampled back, one pose per leader frame (the last frames, within one model
-    /// frame of the end, hold the last predicted pose).
-    #[pyo3(signature = (leader, action, decoding=None, fps=None))]
+    /// frame of the end, hold the last predicted pose). With `floor_contact` (the default)
+    /// the follower is shifted vertically so that its floor (the median over the frames of
+    /// its lowest joint's height) is the leader's; `False` keeps the network's own height.
+    #[pyo3(signature = (leader, action, decoding=None, fps=None, floor_contact=true))]
     fn predict<'py>(
         &self,
         py: Python<'py>,
@@ -103,6 +105,7 @@ impl Model {
         action: &str,
         decoding: Option<&str>,
         fps: Option<f32>,
+        floor_contact: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
         let leader = array3(leader, "leader")?;
         let action = action.to_string();
@@ -119,9 +122,11 @@ impl Model {
         };
         let inner = &self.inner;
         let out = heavy(py, move || {
-            let guard = inner
+            let mut guard = inner
                 .lock()
                 .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
+            // Set per call, under the lock: the setting belongs to this call only.
+            guard.set_floor_contact(floor_contact);
             match fps {
                 Some(fps) => guard.predict_at_rate(leader.view(), fps, &action, mode),
                 None => guard.predict_with(leader.view(), &action, mode),

@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use topoformer_core::datasets::{self, Format};
+use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::interaction::MAX_FPS;
 use topoformer_core::{features, retarget, LayoutId};
 
-use super::{refuse_overwriting_inputs, same_file};
+use super::{refuse_overwriting_inputs, same_file, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,6 +33,8 @@ pub struct Args {
     /// Output interchange file (.json).
     #[arg(short, long)]
     pub output: PathBuf,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -62,9 +64,11 @@ pub fn run(args: Args) -> Result<()> {
         refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     }
     topoformer_core::files::check_file_target(&args.output)?;
+    let options = args.bvh.options()?;
+    args.bvh.check_applies(&[(&args.input, None)])?;
     let mut interaction = match &args.second {
-        Some(second) => datasets::read_bvh_pair(&args.input, second)?,
-        None => datasets::read(&args.input, None)?,
+        Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
+        None => datasets::read_with(&args.input, None, &options)?,
     };
     if let Some(action) = &args.action {
         if action.trim().is_empty() {

@@ -8,7 +8,7 @@ use topoformer_core::datasets::{self, Format};
 use topoformer_core::metrics::{self, DEFAULT_AIF_THRESHOLD};
 use topoformer_gltf::{write_glb, ExportOptions};
 
-use super::{refuse_overwriting_inputs, write_output};
+use super::{refuse_overwriting_inputs, write_output, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -31,8 +31,10 @@ pub struct Args {
     #[arg(long)]
     pub no_flags: bool,
     /// Radius of the limb cylinders in metres (above 0, at most 1).
-    #[arg(long, default_value_t = 0.03, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = topoformer_gltf::LIMB_RADIUS, allow_negative_numbers = true)]
     pub limb_radius: f32,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
 }
 
 /// The largest `--limb-radius`: a limb a metre thick hides the skeleton, so a bigger value
@@ -58,7 +60,13 @@ pub fn run(args: Args) -> Result<()> {
         .as_deref()
         .map(Format::parse)
         .transpose()?;
-    let interaction = datasets::read(&args.input, format)?;
+    let options = args.bvh.options()?;
+    let mut read_inputs = vec![(args.input.as_path(), format)];
+    if let Some(gt) = &args.ground_truth {
+        read_inputs.push((gt.as_path(), None));
+    }
+    args.bvh.check_applies(&read_inputs)?;
+    let interaction = datasets::read_with(&args.input, format, &options)?;
     let layout = interaction.layout();
     let frames = interaction.frames();
     let mut opts = ExportOptions {
@@ -71,7 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         None
     } else if let Some(gt_path) = &args.ground_truth {
-        let gt = datasets::read(gt_path, None)?;
+        let gt = datasets::read_with(gt_path, None, &options)?;
         if gt.layout != interaction.layout {
             bail!(
                 "{}: layout {} differs from the input's {}",

@@ -10,7 +10,7 @@ use topoformer_core::datasets;
 use topoformer_core::gli::{cross_gli, intra_gli};
 use topoformer_core::skeleton::{CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 
-use super::{refuse_overwriting_inputs, write_output, FormatArg};
+use super::{refuse_overwriting_inputs, write_output, BvhArgs, FormatArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -26,6 +26,8 @@ pub struct Args {
     /// Output file (default: standard output).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -56,7 +58,9 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(output) = &args.output {
         refuse_overwriting_inputs("--output", output, &[("input", &args.input)])?;
     }
-    let interaction = datasets::read(&args.input, None)?;
+    let options = args.bvh.options()?;
+    args.bvh.check_applies(&[(&args.input, None)])?;
+    let interaction = datasets::read_with(&args.input, None, &options)?;
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);

@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use topoformer_core::datasets;
+use topoformer_core::datasets::{self, bvh, Format};
 
-use super::write_output;
+use super::{write_output, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -15,19 +15,96 @@ pub struct Args {
     /// Print JSON instead of the human-readable summary.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     if is_checkpoint(&args.path) {
         return checkpoint(&args);
     }
+    if args.path.is_file() && matches!(Format::detect(&args.path), Ok(Format::Bvh)) {
+        return bvh_file(&args);
+    }
+    args.bvh.check_applies(&[(&args.path, None)])?;
     let summary = datasets::describe(&args.path)?;
+    for note in &summary.notes {
+        eprintln!("note: {note}");
+    }
     write_output(None, |out| {
         if args.json {
             writeln!(out, "{}", serde_json::to_string_pretty(&summary)?)?;
         } else {
             writeln!(out, "{summary}")?;
         }
+        Ok(())
+    })?;
+    // The summary lists the bad takes; the exit status says the folder cannot be used
+    // as it is (`train` and `eval` would refuse it).
+    if !summary.bad_takes.is_empty() {
+        anyhow::bail!(
+            "{}: {} take(s) cannot be used (listed above); train and eval refuse the folder \
+             until they are fixed or moved out",
+            args.path.display(),
+            summary.bad_takes.len()
+        );
+    }
+    Ok(())
+}
+
+/// A BVH file: one person or two, read with the `--bvh-*` options, with each person's
+/// standing height (what tells a unit or up-axis mistake).
+fn bvh_file(args: &Args) -> Result<()> {
+    let people = datasets::read_people(&args.path, Some(Format::Bvh), &args.bvh.options()?)?;
+    let heights: Vec<f64> = people
+        .people
+        .iter()
+        .filter_map(|p| bvh::standing_height(people.layout, p.view()))
+        .collect();
+    let (frames, fps, n) = (people.frames(), people.fps, people.people.len());
+    let joints = people.layout.layout().joint_count();
+    write_output(None, |out| {
+        if args.json {
+            let value = serde_json::json!({
+                "path": args.path,
+                "format": Format::Bvh,
+                "layout": people.layout,
+                "joints": joints,
+                "persons": n,
+                "sequences": 1,
+                "frames": frames,
+                "min_frames": frames,
+                "max_frames": frames,
+                "fps": fps,
+                "actions": { "": 1 },
+                "protocols": [],
+                "standing_heights_m": heights,
+            });
+            writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
+            return Ok(());
+        }
+        writeln!(out, "path:      {}", args.path.display())?;
+        writeln!(out, "format:    bvh")?;
+        writeln!(out, "layout:    {} ({joints} joints)", people.layout)?;
+        if n == 1 {
+            writeln!(
+                out,
+                "persons:   1 (the leader only: `predict --input` takes it as it is; a \
+                 follower needs its own file, `convert <leader> --second <follower>`)"
+            )?;
+        } else {
+            writeln!(out, "persons:   2 (leader, follower)")?;
+        }
+        writeln!(out, "sequences: 1")?;
+        writeln!(out, "frames:    {frames}")?;
+        writeln!(out, "fps:       {fps} ({:.2} s)", frames as f32 / fps)?;
+        let h: Vec<String> = heights.iter().map(|h| format!("{h:.2} m")).collect();
+        writeln!(
+            out,
+            "heights:   {} (standing: median head to lowest joint)",
+            h.join(", ")
+        )?;
+        writeln!(out, "actions:   (none)")?;
         Ok(())
     })
 }

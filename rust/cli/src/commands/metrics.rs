@@ -10,7 +10,7 @@ use topoformer_core::metrics::{
     self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
 
-use super::write_output;
+use super::{write_output, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -26,6 +26,8 @@ pub struct Args {
     /// Print JSON (with the per-frame, per-pair AIF flags) instead of a table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
 }
 
 #[derive(Serialize)]
@@ -38,8 +40,11 @@ struct MetricsOutput {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let pred = datasets::read(&args.prediction, None)?;
-    let gt = datasets::read(&args.ground_truth, None)?;
+    let options = args.bvh.options()?;
+    args.bvh
+        .check_applies(&[(&args.prediction, None), (&args.ground_truth, None)])?;
+    let pred = datasets::read_with(&args.prediction, None, &options)?;
+    let gt = datasets::read_with(&args.ground_truth, None, &options)?;
     if pred.layout != gt.layout {
         bail!(
             "{} uses layout {} but {} uses {}",

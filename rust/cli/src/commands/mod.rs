@@ -15,7 +15,9 @@ use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use topoformer_core::datasets::Protocol;
+use topoformer_core::datasets::bvh::BvhOptions;
+use topoformer_core::datasets::{Format, Protocol, ReadOptions};
+use topoformer_core::skeleton::Axis;
 
 /// `--protocol`, as `train` and `eval` take it.
 #[derive(clap::Args)]
@@ -36,6 +38,87 @@ impl ProtocolArg {
             Some(name) => Protocol::parse(name)?,
             None => Protocol::default_for(data)?,
         })
+    }
+}
+
+/// How BVH input is read: the options of every command that reads a motion file (a flattened
+/// clap group, so the flags and their help are the same everywhere).
+#[derive(clap::Args, Debug, Default, Clone)]
+pub struct BvhArgs {
+    /// BVH input: metres per file unit — 0.01 centimetres (default: Mixamo and most BVH
+    /// files), 1 metres (Blender's own BVH exporter), 0.0254 inches, 0.056444 CMU units.
+    #[arg(
+        long = "bvh-unit",
+        value_name = "METRES",
+        allow_negative_numbers = true
+    )]
+    pub unit: Option<f64>,
+    /// BVH input: the file's up axis — y (default, the BVH convention) or z (Blender's own
+    /// BVH exporter).
+    #[arg(long = "bvh-up", value_name = "AXIS", value_enum)]
+    pub up: Option<UpAxis>,
+    /// BVH input: read a person whose standing height is outside 0.8–2.6 m (a small child, a
+    /// take lying down) instead of refusing it as a unit or up-axis mistake.
+    #[arg(long = "bvh-any-height")]
+    pub any_height: bool,
+}
+
+/// `--bvh-up`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum UpAxis {
+    X,
+    Y,
+    Z,
+}
+
+impl BvhArgs {
+    /// Whether any BVH option was given.
+    pub fn given(&self) -> bool {
+        self.unit.is_some() || self.up.is_some() || self.any_height
+    }
+
+    /// The reading options these flags make (checked: a unit must be a positive number).
+    pub fn options(&self) -> Result<ReadOptions> {
+        let mut bvh = BvhOptions::default();
+        if let Some(unit) = self.unit {
+            if !(unit.is_finite() && unit > 0.0) {
+                anyhow::bail!(
+                    "--bvh-unit is the metres per BVH length unit and must be positive (0.01 \
+                     centimetres, 1 metres, 0.0254 inches, 0.056444 CMU), got {unit}"
+                );
+            }
+            bvh.unit_to_metres = unit;
+        }
+        if let Some(up) = self.up {
+            bvh.up = match up {
+                UpAxis::X => Axis::X,
+                UpAxis::Y => Axis::Y,
+                UpAxis::Z => Axis::Z,
+            };
+        }
+        bvh.check_height = !self.any_height;
+        Ok(ReadOptions { bvh })
+    }
+
+    /// Refuses BVH flags on a command none of whose `inputs` (path, format given) is BVH:
+    /// an option that changes nothing is a mistake the user should hear about.
+    pub fn check_applies(&self, inputs: &[(&Path, Option<Format>)]) -> Result<()> {
+        if !self.given() {
+            return Ok(());
+        }
+        let formats: Vec<Option<Format>> = inputs
+            .iter()
+            .map(|(p, f)| f.or_else(|| Format::detect(p).ok()))
+            .collect();
+        if formats.contains(&Some(Format::Bvh)) {
+            return Ok(());
+        }
+        let (path, format) = (inputs[0].0, formats[0]);
+        anyhow::bail!(
+            "--bvh-unit, --bvh-up and --bvh-any-height apply to BVH input; {} is {}",
+            path.display(),
+            format.map_or("not a BVH file".to_string(), |f| format!("{f}, not BVH"))
+        )
     }
 }
 

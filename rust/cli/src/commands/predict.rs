@@ -4,21 +4,23 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use topoformer_core::body::{bone_lengths, with_bone_lengths};
-use topoformer_core::datasets::{self, interchange, Format};
+use topoformer_core::datasets::{self, interchange, Format, People, ReadOptions};
 use topoformer_core::features::resample;
+use topoformer_core::floor::on_floor_of;
 use topoformer_core::{retarget, Interaction};
 use topoformer_model::{CpuBackend, Predictor};
 
-use super::{parse_decoding, refuse_overwriting_inputs};
+use super::{parse_decoding, refuse_overwriting_inputs, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Trained checkpoint (.safetensors).
     #[arg(long)]
     pub checkpoint: PathBuf,
-    /// Motion file holding the leader (any format `topoformer info` reads); its leader is used
-    /// and its follower, if any, ignored. An ExPI or CHI3D take is retargeted to a Kinect-15
-    /// model's layout, another frame rate resampled to the model's.
+    /// Motion file holding the leader (any format `topoformer info` reads, or a one-person
+    /// BVH file: the leader alone); its leader is used and its follower, if any, ignored. An
+    /// ExPI or CHI3D take is retargeted to a Kinect-15 model's layout, another frame rate
+    /// resampled to the model's.
     #[arg(long)]
     pub input: PathBuf,
     /// Input format (default: detected).
@@ -40,10 +42,18 @@ pub struct Args {
     #[arg(long)]
     pub backend: Option<String>,
     /// Put the predicted reaction on the body of the follower (second person) in this
-    /// motion file: each bone's median length over its frames, bone directions the model's.
-    /// The input itself is fine: then the person who is not the leader.
+    /// motion file, or of the one person of a one-person BVH file: each bone's median length
+    /// over its frames, bone directions the model's. The input itself is fine: then the
+    /// person who is not the leader.
     #[arg(long, value_name = "FILE")]
     pub follower_body: Option<PathBuf>,
+    #[command(flatten)]
+    pub bvh: BvhArgs,
+    /// Keep the network's own height for the follower. By default it is shifted vertically
+    /// (after --follower-body) so that its floor — the median over the frames of its lowest
+    /// joint's height — is the leader's.
+    #[arg(long)]
+    pub keep_model_height: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -58,16 +68,32 @@ pub fn run(args: Args) -> Result<()> {
     refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     topoformer_core::files::check_file_target(&args.output)?;
     let requested_mode = args.decoding.as_deref().map(parse_decoding).transpose()?;
+    let format = args.format.as_deref().map(Format::parse).transpose()?;
+    let options = args.bvh.options()?;
+    let mut read_inputs = vec![(args.input.as_path(), format)];
+    if let Some(body) = &args.follower_body {
+        read_inputs.push((body.as_path(), None));
+    }
+    args.bvh.check_applies(&read_inputs)?;
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
         None => CpuBackend::default_backend()?,
     };
+    // The floor step is taken here, after the body step (which moves the feet: it keeps
+    // the root and changes the legs' lengths).
     let predictor = Predictor::load_on(&args.checkpoint, backend)
-        .with_context(|| format!("loading {}", args.checkpoint.display()))?;
-    let format = args.format.as_deref().map(Format::parse).transpose()?;
-    let input = datasets::read(&args.input, format)
+        .with_context(|| format!("loading {}", args.checkpoint.display()))?
+        .with_floor_contact(false);
+    let input = datasets::read_people(&args.input, format, &options)
         .with_context(|| format!("reading {}", args.input.display()))?;
     let input = in_models_layout(input, &args.input, &predictor)?;
+    if args.second_person && input.people.len() < 2 {
+        bail!(
+            "--second-person: {} holds one person (a one-person BVH file), who is the leader; \
+             leave out --second-person",
+            args.input.display()
+        );
+    }
     let action = match &args.action {
         Some(a) => a.clone(),
         None if !input.action.is_empty() => input.action.clone(),
@@ -77,11 +103,7 @@ pub fn run(args: Args) -> Result<()> {
             predictor.labels()
         ),
     };
-    let mut leader = if args.second_person {
-        input.follower.clone()
-    } else {
-        input.leader.clone()
-    };
+    let mut leader = input.people[usize::from(args.second_person)].clone();
     let fps = predictor.fps();
     if (input.fps - fps).abs() > 1e-3 {
         eprintln!(
@@ -101,12 +123,15 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.follower_body {
         // Reading the input again: its format and its non-leading person; another file: its
         // own detected format and its follower.
-        let (format, first_person) = if path == &args.input {
-            (format, args.second_person)
-        } else {
-            (None, false)
-        };
-        let lengths = follower_body(path, format, first_person, &predictor)?;
+        let is_input = path == &args.input;
+        let format = if is_input { format } else { None };
+        let lengths = follower_body(
+            path,
+            format,
+            is_input.then_some(args.second_person),
+            &options,
+            &predictor,
+        )?;
         follower = with_bone_lengths(predictor.layout().layout(), follower.view(), &lengths)
             .with_context(|| {
                 format!(
@@ -116,6 +141,13 @@ pub fn run(args: Args) -> Result<()> {
             })?;
         source.push_str(&format!(", on the follower's body of {}", path.display()));
     }
+    if args.keep_model_height {
+        source.push_str(", at the network's own height");
+    } else {
+        follower = on_floor_of(follower.view(), leader.view())
+            .context("putting the follower on the leader's floor")?;
+        source.push_str(", on the leader's floor");
+    }
     let out = Interaction::new(predictor.layout(), fps, action, source, leader, follower)?;
     interchange::write(&args.output, &out)
         .with_context(|| format!("writing {}", args.output.display()))?;
@@ -123,27 +155,34 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The bone lengths of the follower in `path` (of its first person with `first_person`).
+/// The bone lengths of the follower in `path`: its second person, or the one person of a
+/// one-person BVH file. `input_second_person` is `Some(--second-person)` when `path` is the
+/// input itself: then the person who is not the leader.
 fn follower_body(
     path: &Path,
     format: Option<Format>,
-    first_person: bool,
+    input_second_person: Option<bool>,
+    options: &ReadOptions,
     predictor: &Predictor,
 ) -> Result<Vec<f32>> {
-    let take =
-        datasets::read(path, format).with_context(|| format!("reading {}", path.display()))?;
+    let take = datasets::read_people(path, format, options)
+        .with_context(|| format!("reading {}", path.display()))?;
     let take = in_models_layout(take, path, predictor)?;
-    let person = if first_person {
-        &take.leader
-    } else {
-        &take.follower
+    let person = match (input_second_person, take.people.len()) {
+        (Some(_), 1) => bail!(
+            "--follower-body {}: the input holds one person, the leader; give the follower's \
+             own file (a one-person BVH of the follower is fine)",
+            path.display()
+        ),
+        (Some(true), _) | (None, 1) => &take.people[0],
+        _ => &take.people[1],
     };
     bone_lengths(take.layout.layout(), person.view())
         .with_context(|| format!("measuring the follower's body in {}", path.display()))
 }
 
 /// `take` in the model's layout: as it is, or retargeted (with a note) where a map exists.
-fn in_models_layout(take: Interaction, path: &Path, predictor: &Predictor) -> Result<Interaction> {
+fn in_models_layout(take: People, path: &Path, predictor: &Predictor) -> Result<People> {
     let (from, to) = (take.layout, predictor.layout());
     if from == to {
         return Ok(take);
@@ -159,5 +198,10 @@ fn in_models_layout(take: Interaction, path: &Path, predictor: &Predictor) -> Re
         "retargeting {} from {from} to the model's {to}",
         path.display()
     );
-    Ok(retarget::interaction(&take, to)?)
+    let people = take
+        .people
+        .iter()
+        .map(|p| retarget::motion(p.view(), from, to))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(People::new(to, take.fps, take.action, take.source, people)?)
 }

@@ -6,10 +6,12 @@ use std::time::Duration;
 use super::{parse_decoding, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use topoformer_core::datasets::protocol::{action_counts, label_case_notes, single_take_notes};
+use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{normalisation_description, CheckpointMeta, Precision};
 use topoformer_model::config::{Ablation, TopoFormerConfig};
-use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items};
+use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items, ProtocolData};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
@@ -151,6 +153,16 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!("loading {} ({})", args.data.display(), protocol.title());
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
+    if data.train.is_empty() {
+        bail!(
+            "no training sequence in {} under {protocol}: {} test sequences, nothing to train on",
+            args.data.display(),
+            data.test.len()
+        );
+    }
+    for note in data_notes(&data, protocol) {
+        eprintln!("note: {note}");
+    }
     let joints = data.layout.layout().joint_count();
     let config = model_config(&args, ablation, normalisation, joints, data.labels.len())?;
     let all = items(&data.train, &data.labels, &config)?;
@@ -196,7 +208,12 @@ pub fn run(args: Args) -> Result<()> {
         decoding,
         data: serde_json::json!({
             "dataset": protocol.dataset().as_str(),
-            "root": args.data.display().to_string(),
+            // Absolute, so that `eval` and `--resume` can tell the same folder named
+            // another way (`mine`, `./mine`) from another folder.
+            "root": std::fs::canonicalize(&args.data)
+                .unwrap_or_else(|_| args.data.clone())
+                .display()
+                .to_string(),
             "protocol": protocol,
             "train_sequences": train_items.len(),
             "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
@@ -238,6 +255,21 @@ pub fn run(args: Args) -> Result<()> {
                 steps_per_epoch,
             } => {
                 epochs_total = *epochs;
+                if *epoch >= *epochs {
+                    eprintln!(
+                        "note: --resume: the state has {epoch} epochs done and --epochs is \
+                         {epochs}: nothing left to train (raise --epochs to go on)"
+                    );
+                } else if *epoch > 0 && !args.quiet {
+                    say(
+                        &bar,
+                        format!(
+                            "resuming at epoch {} of {epochs} ({epoch} done, from {})",
+                            epoch + 1,
+                            outputs.state.display()
+                        ),
+                    );
+                }
                 let total = (epochs * steps_per_epoch) as u64;
                 let total = args.max_steps.map_or(total, |m| total.min(m as u64));
                 bar.set_length(total);
@@ -268,7 +300,7 @@ pub fn run(args: Args) -> Result<()> {
                 if args.quiet {
                     eprintln!("{line}");
                 } else {
-                    bar.println(line);
+                    say(&bar, line);
                 }
             }
         },
@@ -282,6 +314,50 @@ pub fn run(args: Args) -> Result<()> {
         outputs.log.display()
     );
     Ok(())
+}
+
+/// Prints `line` above the progress bar, or on stderr where the bar is not drawn (stderr
+/// not a terminal), where indicatif would drop it.
+fn say(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+/// What about the loaded data is probably not what the user meant, though it trains: a
+/// class that is tested but has no training take (the model and the class-pose baselines
+/// know nothing of it), class labels differing only in case, a class of one take under the
+/// cross-trial rule, no test sequence at all.
+fn data_notes(data: &ProtocolData, protocol: Protocol) -> Vec<String> {
+    let train_counts = action_counts(&data.train);
+    let test_counts = action_counts(&data.test);
+    let mut notes: Vec<String> = test_counts
+        .iter()
+        .filter(|(label, _)| !train_counts.contains_key(*label))
+        .map(|(label, n)| {
+            format!(
+                "class '{label}' has no training take under {protocol} ({n} test take{}): the \
+                 model learns nothing of it, and `eval` scores the class-pose baselines without \
+                 its test takes",
+                if *n == 1 { "" } else { "s" }
+            )
+        })
+        .collect();
+    if protocol.dataset() == Dataset::Takes {
+        let all = action_counts(data.train.iter().chain(&data.test));
+        notes.extend(label_case_notes(&all));
+        if protocol == Protocol::TakesCrossTrial {
+            notes.extend(single_take_notes(&all));
+        }
+    }
+    if data.test.is_empty() {
+        notes.push(format!(
+            "no test sequence under {protocol}: `eval` will have nothing to score"
+        ));
+    }
+    notes
 }
 
 /// The model configuration the options ask for, for `joints` and `classes`, validated.

@@ -11,7 +11,13 @@
 //!   (BVH: Y) is rotated to the canonical Z up with a proper rotation (`(x, y, z) → (x, −z, y)`).
 //!
 //! A file may hold several `ROOT` skeletons: a two-person capture in one file is read by
-//! [`read`]; two one-person files of one capture by [`read_pair`].
+//! [`read`]; two one-person files of one capture by [`read_pair`]; one or two people, for what
+//! needs no follower (`predict`, `info`), by [`read_people`].
+//!
+//! Every person read is checked to stand like a person: its standing height (the median over
+//! frames of head minus lowest joint along the up axis) must be within
+//! [`MIN_STANDING_HEIGHT_M`]–[`MAX_STANDING_HEIGHT_M`], else the error names the unit and up
+//! axis that would give one ([`BvhOptions::check_height`] turns this off).
 
 use std::path::Path;
 
@@ -22,17 +28,22 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{Axis, LayoutId};
 
-use super::{apply, fps_f32, parse_number, read_text, to_f32, up_to_z};
+use super::{apply, fps_f32, median, parse_number, read_text, to_f32, up_to_z, People};
 
 /// Options of the BVH reader.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct BvhOptions {
     /// Target layout (must have a name table, see [`name_table`]).
     pub layout: LayoutId,
-    /// Metres per BVH length unit (0.01 for centimetres, 0.0254 for inches, …).
+    /// Metres per BVH length unit (0.01 for centimetres, 1 for metres as Blender's BVH
+    /// exporter writes, 0.0254 for inches, [`CMU_UNIT_M`] for CMU files, …).
     pub unit_to_metres: f64,
-    /// The up axis of the file (BVH convention: Y).
+    /// The up axis of the file (BVH convention: Y; Blender's BVH exporter: Z).
     pub up: Axis,
+    /// Refuse a person whose standing height is outside [`MIN_STANDING_HEIGHT_M`]–
+    /// [`MAX_STANDING_HEIGHT_M`] (a unit or up-axis mistake); on by default.
+    pub check_height: bool,
 }
 
 impl Default for BvhOptions {
@@ -41,9 +52,32 @@ impl Default for BvhOptions {
             layout: LayoutId::Kinect15,
             unit_to_metres: 0.01,
             up: Axis::Y,
+            check_height: true,
         }
     }
 }
+
+/// Metres per length unit of the CMU motion-capture database's BVH files (1 unit ≈ 5.64 cm).
+pub const CMU_UNIT_M: f64 = 0.056444;
+
+/// The shortest standing height (median over frames of head minus lowest joint along the
+/// up axis) a person read from BVH may have: a small child, or an adult sitting or kneeling;
+/// less is a unit or axis mistake (an adult in inches read as centimetres is 0.6–0.75 m, one
+/// lying along the wrong up axis a few centimetres).
+pub const MIN_STANDING_HEIGHT_M: f64 = 0.8;
+
+/// The tallest standing height a person read from BVH may have.
+pub const MAX_STANDING_HEIGHT_M: f64 = 2.6;
+
+/// The units the height check tries when a reading gives no person-sized height, with how
+/// a message names them.
+const UNITS: [(f64, &str); 5] = [
+    (0.01, "centimetres"),
+    (1.0, "metres"),
+    (0.0254, "inches"),
+    (CMU_UNIT_M, "CMU units (0.056444 m)"),
+    (0.001, "millimetres"),
+];
 
 /// One channel of a BVH joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,7 +122,11 @@ pub struct BvhJoint {
 pub struct Bvh {
     pub joints: Vec<BvhJoint>,
     pub skeletons: usize,
+    /// `Frame Time` in seconds, as written.
     pub frame_time: f64,
+    /// Frames per second: 1 / `frame_time`, snapped to the whole or NTSC rate the file's
+    /// rounded `Frame Time` stands for ([`frame_rate`]).
+    pub fps: f64,
     /// `[frames][channels]`.
     pub motion: Vec<Vec<f64>>,
 }
@@ -171,6 +209,10 @@ struct Tokens<'a> {
 }
 
 impl<'a> Tokens<'a> {
+    fn peek(&self) -> Option<(usize, &'a str)> {
+        self.items.get(self.pos).copied()
+    }
+
     fn next(&mut self, expected: &str) -> Result<(usize, &'a str)> {
         match self.items.get(self.pos) {
             Some(&t) => {
@@ -268,10 +310,8 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
             "missing 'Frames:'",
         )
     })?;
-    let frames = frames_line
-        .trim()
-        .strip_prefix("Frames:")
-        .and_then(|v| v.trim().parse::<usize>().ok())
+    let frames = after_label(frames_line, "Frames:")
+        .and_then(|v| v.parse::<usize>().ok())
         .ok_or_else(|| {
             Error::format(
                 path,
@@ -282,10 +322,9 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     let (ti, time_line) = rest
         .next()
         .ok_or_else(|| Error::format(path, format!("line {}", fi + 1), "missing 'Frame Time:'"))?;
-    let frame_time = time_line
-        .trim()
-        .strip_prefix("Frame Time:")
-        .and_then(|v| v.trim().parse::<f64>().ok())
+    let time_token = after_label(time_line, "Frame Time:").unwrap_or("");
+    let frame_time = Some(time_token)
+        .and_then(|v| v.parse::<f64>().ok())
         // The frame rate 1 / dt must also be a positive f32: 1e-300 s would overflow it.
         .filter(|v| v.is_finite() && *v > 0.0 && fps_f32(1.0 / v).is_some())
         .ok_or_else(|| {
@@ -330,7 +369,17 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
             .collect::<Result<Vec<f64>>>()?;
         motion.push(values);
     }
-    if motion.len() != frames || frames == 0 {
+    if frames == 0 {
+        return Err(Error::format(
+            path,
+            format!("line {}", fi + 1),
+            format!(
+                "'{}': the file has no frames (a motion needs at least one)",
+                frames_line.trim()
+            ),
+        ));
+    }
+    if motion.len() != frames {
         return Err(Error::format(
             path,
             format!("line {}", fi + 1),
@@ -344,8 +393,62 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
         joints,
         skeletons,
         frame_time,
+        fps: frame_rate(time_token, frame_time),
         motion,
     })
+}
+
+/// `line` after its leading `label`, trimmed; the label is compared ignoring ASCII case, as
+/// everything else in BVH (and Blender's importer) is: `Frame time: 0.04`.
+fn after_label<'a>(line: &'a str, label: &str) -> Option<&'a str> {
+    let line = line.trim();
+    let head = line.get(..label.len())?;
+    head.eq_ignore_ascii_case(label)
+        .then(|| line[label.len()..].trim())
+}
+
+/// Half a unit of the last digit `token` prints (`0.033333` → 5e-7, `3.3333e-02` → 5e-7).
+fn half_last_digit(token: &str) -> Option<f64> {
+    let t = token.trim().trim_start_matches(['+', '-']);
+    let (mantissa, exponent) = match t.find(['e', 'E']) {
+        Some(i) => (&t[..i], t[i + 1..].parse::<i32>().ok()?),
+        None => (t, 0),
+    };
+    let decimals = mantissa
+        .find('.')
+        .map_or(0, |i| (mantissa.len() - i - 1) as i32);
+    Some(0.5 * 10f64.powi(exponent - decimals))
+}
+
+/// The frame rate of a BVH `Frame Time` written as `token` (`seconds` its value): 1 /
+/// `seconds`, unless exactly one whole rate `n` or NTSC rate `n · 1000 / 1001` has a frame
+/// time that, printed with the token's own number of decimals, is the token — i.e. lies
+/// within half a unit of its last digit. Then that rate: writers round the frame time
+/// (Blender's exporter prints `%.6f`, so 30 fps becomes `0.033333`, 30.0003 fps), and the
+/// capture ran at the rate, not at its rounding. A token too coarse to single out one rate
+/// (`0.04` fits 24, 25 and 26 fps) keeps 1 / `seconds`.
+pub fn frame_rate(token: &str, seconds: f64) -> f64 {
+    let raw = 1.0 / seconds;
+    let Some(half) = half_last_digit(token) else {
+        return raw;
+    };
+    // A little slack for the binary representation of the token and of 1 / n.
+    let half = half * (1.0 + 1e-9);
+    if half.is_nan() || half >= seconds {
+        return raw;
+    }
+    let (lo, hi) = (1.0 / (seconds + half), 1.0 / (seconds - half));
+    // Whole rates n >= 1 in [lo, hi]; NTSC rates n·1000/1001 in it have n in 1.001·[lo, hi].
+    let count = |lo: f64, hi: f64| (hi.floor() - lo.ceil().max(1.0) + 1.0).max(0.0);
+    let (whole, ntsc) = (count(lo, hi), count(lo * 1.001, hi * 1.001));
+    if whole + ntsc != 1.0 {
+        return raw;
+    }
+    if whole == 1.0 {
+        lo.ceil().max(1.0)
+    } else {
+        (lo * 1.001).ceil().max(1.0) * 1000.0 / 1001.0
+    }
 }
 
 fn parse_joint(
@@ -355,7 +458,25 @@ fn parse_joint(
     parent: Option<usize>,
     skeleton: usize,
 ) -> Result<()> {
-    let (_, name) = tok.next("a joint name")?;
+    let (name_line, first) = tok.next("a joint name")?;
+    if first == "{" {
+        return Err(Error::format(
+            tok.path,
+            format!("line {name_line}"),
+            "a joint without a name (expected 'ROOT <name>' or 'JOINT <name>')",
+        ));
+    }
+    // A name with spaces ("Bip01 L Thigh", "Left Hand") is one name, its words joined by '_'
+    // as Blender's importer does: every word on the keyword's line up to '{'.
+    let mut words = vec![first];
+    while let Some((line, t)) = tok.peek() {
+        if line != name_line || t == "{" {
+            break;
+        }
+        words.push(t);
+        tok.pos += 1;
+    }
+    let name = words.join("_");
     tok.expect("{")?;
     tok.expect("OFFSET")?;
     let offset = [
@@ -402,6 +523,29 @@ fn parse_joint(
     *channels += joint.channels.len();
     joints.push(joint);
     loop {
+        if tok.peek().is_none() {
+            // The hierarchy ends inside this joint: name it and the joints around it.
+            let mut open = vec![joints[index].name.as_str()];
+            let mut p = joints[index].parent;
+            while let Some(k) = p {
+                open.push(joints[k].name.as_str());
+                p = joints[k].parent;
+            }
+            open.reverse();
+            let around = if open.len() > 1 {
+                format!(" (open joints: {})", open.join(" > "))
+            } else {
+                String::new()
+            };
+            return Err(Error::format(
+                tok.path,
+                format!("line {}", tok.last_line + 1),
+                format!(
+                    "MOTION starts while joint '{name}' (line {name_line}) is still open: a \
+                     closing '}}' is missing{around}"
+                ),
+            ));
+        }
         let (line, t) = tok.next("'JOINT', 'End Site' or '}'")?;
         if t == "}" {
             return Ok(());
@@ -416,10 +560,15 @@ fn parse_joint(
             }
             tok.expect("}")?;
         } else {
+            let hint = if t.eq_ignore_ascii_case("ROOT") {
+                format!(" (joint '{name}' of line {name_line} is not closed: a '}}' is missing)")
+            } else {
+                String::new()
+            };
             return Err(Error::format(
                 tok.path,
                 format!("line {line}"),
-                format!("expected 'JOINT', 'End Site' or '}}' in joint '{name}', got '{t}'"),
+                format!("expected 'JOINT', 'End Site' or '}}' in joint '{name}', got '{t}'{hint}"),
             ));
         }
     }
@@ -545,54 +694,218 @@ pub fn normalise_name(name: &str) -> String {
         .unwrap_or(lower)
 }
 
-/// For skeleton `skeleton` of `bvh`, the BVH joint index of each layout joint.
-pub fn map_joints(path: &Path, bvh: &Bvh, skeleton: usize, layout: LayoutId) -> Result<Vec<usize>> {
+/// For each joint of `layout`, the index in `names` of the name that stands for it (the
+/// first candidate of [`name_table`] that some name equals after [`normalise_name`]), or
+/// `None`. What the BVH reader maps by, for other skeletons too (the add-on's bone mapping).
+pub fn match_names<S: AsRef<str>>(layout: LayoutId, names: &[S]) -> Result<Vec<Option<usize>>> {
     let table = name_table(layout).ok_or_else(|| {
         Error::InvalidInput(format!(
             "no BVH joint-name table for layout {layout} (BVH can be mapped onto kinect15)"
         ))
     })?;
-    let names: Vec<(usize, String)> = bvh
+    let normalised: Vec<String> = names.iter().map(|n| normalise_name(n.as_ref())).collect();
+    Ok(table
+        .iter()
+        .map(|(_, candidates)| {
+            candidates.iter().find_map(|c| {
+                let c = normalise_name(c);
+                normalised.iter().position(|n| *n == c)
+            })
+        })
+        .collect())
+}
+
+/// For skeleton `skeleton` of `bvh`, the BVH joint index of each layout joint.
+pub fn map_joints(path: &Path, bvh: &Bvh, skeleton: usize, layout: LayoutId) -> Result<Vec<usize>> {
+    let own: Vec<(usize, &str)> = bvh
         .joints
         .iter()
         .enumerate()
         .filter(|(_, j)| j.skeleton == skeleton)
-        .map(|(k, j)| (k, normalise_name(&j.name)))
+        .map(|(k, j)| (k, j.name.as_str()))
         .collect();
-    let mut out = Vec::with_capacity(table.len());
+    let names: Vec<&str> = own.iter().map(|(_, n)| *n).collect();
+    let found = match_names(layout, &names)?;
+    let table = name_table(layout).unwrap_or_default();
+    let mut out = Vec::with_capacity(found.len());
     let mut missing = Vec::new();
-    for (joint, candidates) in table {
-        let found = candidates.iter().find_map(|c| {
-            let c = normalise_name(c);
-            names.iter().find(|(_, n)| *n == c).map(|(k, _)| *k)
-        });
-        match found {
-            Some(k) => out.push(k),
+    for ((joint, candidates), f) in table.iter().zip(&found) {
+        match f {
+            Some(i) => out.push(own[*i].0),
             None => missing.push(format!("{joint} (one of {})", candidates.join("/"))),
         }
     }
     if !missing.is_empty() {
-        let available: Vec<&str> = bvh
-            .joints
-            .iter()
-            .filter(|j| j.skeleton == skeleton)
-            .map(|j| j.name.as_str())
-            .collect();
         return Err(Error::format(
             path,
             format!("skeleton {}", skeleton + 1),
             format!(
                 "no joint for {}; the file has {}",
                 missing.join(", "),
-                available.join(", ")
+                names.join(", ")
             ),
         ));
     }
     Ok(out)
 }
 
+/// The index of an axis in a point (`Axis::Y` → 1).
+fn axis_index(axis: Axis) -> usize {
+    match axis {
+        Axis::X => 0,
+        Axis::Y => 1,
+        Axis::Z => 2,
+    }
+}
+
+fn axis_name(axis: Axis) -> &'static str {
+    match axis {
+        Axis::X => "x",
+        Axis::Y => "y",
+        Axis::Z => "z",
+    }
+}
+
+/// A person's standing height: the median over frames of head minus lowest joint along Z,
+/// in metres (`motion` `[T, J, 3]` in `layout`, canonical Z up). `None` for a layout
+/// without a `HEAD` joint.
+pub fn standing_height(layout: LayoutId, motion: ndarray::ArrayView3<f32>) -> Option<f64> {
+    let head = layout.layout().joint_index("HEAD")?;
+    let heights = motion
+        .outer_iter()
+        .map(|frame| {
+            let lowest = frame
+                .outer_iter()
+                .map(|p| f64::from(p[2]))
+                .fold(f64::INFINITY, f64::min);
+            f64::from(frame[[head, 2]]) - lowest
+        })
+        .collect();
+    Some(median(heights))
+}
+
+/// A length in metres for a message: two decimals, more when it is small.
+fn metres(h: f64) -> String {
+    if h.abs() >= 0.1 {
+        format!("{h:.2}")
+    } else if h.abs() >= 0.001 || h == 0.0 {
+        format!("{h:.3}")
+    } else {
+        format!("{h:.1e}")
+    }
+}
+
+fn unit_words(unit: f64) -> String {
+    UNITS
+        .iter()
+        .find(|(u, _)| (u - unit).abs() <= 1e-9 * u)
+        .map_or_else(|| format!("units of {unit} m"), |(_, w)| (*w).to_string())
+}
+
+/// Refuses a person who does not stand like one as read (a unit or up-axis mistake), naming
+/// the reading that would give a person-sized, upright body. `fk` is the file's forward
+/// kinematics (file units and axes), `map` the person's BVH joint of each layout joint.
+fn check_height(
+    path: &Path,
+    bvh: &Bvh,
+    skeleton: usize,
+    options: &BvhOptions,
+    fk: &[Vec<[f64; 3]>],
+    map: &[usize],
+) -> Result<()> {
+    let Some(head) = options.layout.layout().joint_index("HEAD") else {
+        return Ok(());
+    };
+    if !options.check_height {
+        return Ok(());
+    }
+    // Head minus lowest joint along a file axis, median over frames, in file units.
+    let extent = |axis: usize| {
+        median(
+            fk.iter()
+                .map(|frame| {
+                    let lowest = map
+                        .iter()
+                        .map(|&k| frame[k][axis])
+                        .fold(f64::INFINITY, f64::min);
+                    frame[map[head]][axis] - lowest
+                })
+                .collect(),
+        )
+    };
+    let range = MIN_STANDING_HEIGHT_M..=MAX_STANDING_HEIGHT_M;
+    let height = options.unit_to_metres * extent(axis_index(options.up));
+    if range.contains(&height) {
+        return Ok(());
+    }
+    // An upright body is longest along its up axis: try that axis first, and the unit that
+    // gives the height nearest an adult's.
+    let mut axes = [(Axis::Y, extent(1)), (Axis::Z, extent(2))];
+    axes.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let suggestion = axes.iter().find_map(|&(axis, ext)| {
+        UNITS
+            .iter()
+            .map(|&(unit, _)| (axis, unit, unit * ext))
+            .filter(|(_, _, h)| range.contains(h))
+            .min_by(|a, b| (a.2 / 1.7).ln().abs().total_cmp(&(b.2 / 1.7).ln().abs()))
+    });
+    let root = bvh
+        .joints
+        .iter()
+        .find(|j| j.skeleton == skeleton)
+        .map_or("", |j| j.name.as_str());
+    let found = format!(
+        "the person (ROOT {root}) is {} m tall (median head to lowest joint) read as {} up \
+         in {}, outside a person's {MIN_STANDING_HEIGHT_M}–{MAX_STANDING_HEIGHT_M} m",
+        metres(height),
+        axis_name(options.up).to_uppercase(),
+        unit_words(options.unit_to_metres)
+    );
+    let escape = "if the take is right as read (a small child, lying down throughout), pass \
+                  --bvh-any-height (Python: check_height=False)";
+    let message = match suggestion {
+        Some((axis, unit, h)) => format!(
+            "{found}; read as {} up in {} it is {} m tall: pass --bvh-up {} --bvh-unit {unit} \
+             (Python: up='{}', unit_to_metres={unit:?}){}; {escape}",
+            axis_name(axis).to_uppercase(),
+            unit_words(unit),
+            metres(h),
+            axis_name(axis),
+            axis_name(axis),
+            if axis == Axis::Z && unit == 1.0 {
+                ", as Blender's own BVH exporter writes"
+            } else {
+                ""
+            }
+        ),
+        None => {
+            let (axis, ext) = axes[0];
+            format!(
+                "{found}, and no common unit (centimetres, metres, inches, CMU units, \
+                 millimetres) with Y or Z up gives a person's height; along {} it is {ext:.4} \
+                 file units tall: pass --bvh-up {} and --bvh-unit <metres per file unit> \
+                 (Python: up=, unit_to_metres=); {escape}",
+                axis_name(axis).to_uppercase(),
+                axis_name(axis)
+            )
+        }
+    };
+    Err(Error::format(
+        path,
+        format!("skeleton {}", skeleton + 1),
+        message,
+    ))
+}
+
 /// Positions of skeleton `skeleton` on the target layout, metres, canonical Z-up frame.
-fn person(path: &Path, bvh: &Bvh, skeleton: usize, options: &BvhOptions) -> Result<Array3<f32>> {
+/// `fk` is [`Bvh::forward_kinematics`] of `bvh`.
+fn person(
+    path: &Path,
+    bvh: &Bvh,
+    skeleton: usize,
+    options: &BvhOptions,
+    fk: &[Vec<[f64; 3]>],
+) -> Result<Array3<f32>> {
     if !(options.unit_to_metres.is_finite() && options.unit_to_metres > 0.0) {
         return Err(Error::InvalidInput(format!(
             "unit_to_metres must be positive, got {}",
@@ -600,13 +913,7 @@ fn person(path: &Path, bvh: &Bvh, skeleton: usize, options: &BvhOptions) -> Resu
         )));
     }
     let map = map_joints(path, bvh, skeleton, options.layout)?;
-    let axis = match options.up {
-        Axis::X => 0,
-        Axis::Y => 1,
-        Axis::Z => 2,
-    };
-    let rot = up_to_z(axis, true);
-    let fk = bvh.forward_kinematics();
+    let rot = up_to_z(axis_index(options.up), true);
     let mut a = Array3::<f32>::zeros((fk.len(), map.len(), 3));
     for (t, frame) in fk.iter().enumerate() {
         for (j, &k) in map.iter().enumerate() {
@@ -628,7 +935,18 @@ fn person(path: &Path, bvh: &Bvh, skeleton: usize, options: &BvhOptions) -> Resu
             }
         }
     }
+    check_height(path, bvh, skeleton, options, fk, &map)?;
     Ok(a)
+}
+
+/// Where to go with a file of the wrong number of skeletons (the add-on shows this too, so it
+/// names every route).
+const PAIR_ROUTES: &str = "for one person per file, give both files (CLI: the leader's file \
+                           and --second FILE; Python: read_bvh_pair; Blender: select both \
+                           files or set Follower BVH)";
+
+fn skeletons_word(n: usize) -> String {
+    format!("{n} skeleton{}", if n == 1 { "" } else { "s" })
 }
 
 /// Reads one BVH file holding two skeletons (two `ROOT`s): the first leads.
@@ -639,21 +957,65 @@ pub fn read(path: &Path, options: &BvhOptions) -> Result<Interaction> {
             path,
             "HIERARCHY",
             format!(
-                "holds {} skeleton(s); a two-person file needs 2 ROOTs (for one person per \
-                 file, read the two files as a pair)",
-                bvh.skeletons
+                "holds {}; a two-person BVH needs 2 ROOTs, the first the leader — \
+                 {PAIR_ROUTES}{}",
+                skeletons_word(bvh.skeletons),
+                if bvh.skeletons == 1 {
+                    "; `topoformer predict` and `info` take a one-person file as it is"
+                } else {
+                    ""
+                }
             ),
         ));
     }
-    let leader = person(path, &bvh, 0, options)?;
-    let follower = person(path, &bvh, 1, options)?;
+    let fk = bvh.forward_kinematics();
+    let leader = person(path, &bvh, 0, options, &fk)?;
+    let follower = person(path, &bvh, 1, options, &fk)?;
     Interaction::new(
         options.layout,
-        (1.0 / bvh.frame_time) as f32,
+        fps_of(path, &bvh)?,
         "",
         path.display().to_string(),
         leader,
         follower,
+    )
+}
+
+/// `bvh.fps` as the `f32` of an interaction (the parser checked that 1 / frame time fits).
+fn fps_of(path: &Path, bvh: &Bvh) -> Result<f32> {
+    fps_f32(bvh.fps).ok_or_else(|| {
+        Error::format(
+            path,
+            "MOTION",
+            format!("frame rate {} fps is out of range", bvh.fps),
+        )
+    })
+}
+
+/// Reads the people of one BVH file holding one or two skeletons, for what needs no
+/// follower (`topoformer predict` takes a one-person file as the leader; `info`).
+pub fn read_people(path: &Path, options: &BvhOptions) -> Result<People> {
+    let bvh = read_bvh(path)?;
+    if !(1..=2).contains(&bvh.skeletons) {
+        return Err(Error::format(
+            path,
+            "HIERARCHY",
+            format!(
+                "holds {}; a BVH file holds one person or two (2 ROOTs, the first the leader)",
+                skeletons_word(bvh.skeletons)
+            ),
+        ));
+    }
+    let fk = bvh.forward_kinematics();
+    let people = (0..bvh.skeletons)
+        .map(|k| person(path, &bvh, k, options, &fk))
+        .collect::<Result<Vec<_>>>()?;
+    People::new(
+        options.layout,
+        fps_of(path, &bvh)?,
+        "",
+        path.display().to_string(),
+        people,
     )
 }
 
@@ -668,21 +1030,35 @@ pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result
                 path,
                 "HIERARCHY",
                 format!(
-                    "holds {} skeletons; expected one person per file",
-                    bvh.skeletons
+                    "holds {}; a pair needs one person per file (a two-person BVH is read \
+                     alone: CLI without --second, Python read, Blender: select that file only)",
+                    skeletons_word(bvh.skeletons)
                 ),
             ));
         }
     }
     if a.frames() != b.frames() {
+        let (longer, d) = if a.frames() > b.frames() {
+            (leader, a.frames() - b.frames())
+        } else {
+            (follower, b.frames() - a.frames())
+        };
         return Err(Error::format(
             follower,
             "MOTION",
             format!(
-                "has {} frames but {} has {}; the two files must be one capture",
+                "has {} frames but {} has {}: {} is {d} frame{} longer. The two files must be \
+                 one capture (the same take, one file per person) with the same frame count: \
+                 export both over the same frame range, or delete the last {d} frame line{} \
+                 of {} and set its 'Frames:' to {}",
                 b.frames(),
                 leader.display(),
-                a.frames()
+                a.frames(),
+                longer.display(),
+                if d == 1 { "" } else { "s" },
+                if d == 1 { "" } else { "s" },
+                longer.display(),
+                a.frames().min(b.frames())
             ),
         ));
     }
@@ -698,11 +1074,11 @@ pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result
             ),
         ));
     }
-    let la = person(leader, &a, 0, options)?;
-    let fb = person(follower, &b, 0, options)?;
+    let la = person(leader, &a, 0, options, &a.forward_kinematics())?;
+    let fb = person(follower, &b, 0, options, &b.forward_kinematics())?;
     Interaction::new(
         options.layout,
-        (1.0 / a.frame_time) as f32,
+        fps_of(leader, &a)?,
         "",
         format!("{} + {}", leader.display(), follower.display()),
         la,
@@ -738,6 +1114,7 @@ mod tests {
                 .collect(),
             skeletons: 1,
             frame_time: 0.04,
+            fps: 25.0,
             motion: vec![Vec::new()],
         }
     }

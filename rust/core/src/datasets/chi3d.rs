@@ -25,7 +25,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::{LayoutId, CHI3D};
 
-use super::{apply, parse_json, read_text, to_f32, up_to_z};
+use super::{apply, median, parse_json, read_text, to_f32, up_to_z};
 
 /// The JSON key holding the joints.
 pub const KEY: &str = "joints3d_25";
@@ -249,15 +249,6 @@ fn unit(a: [f64; 3]) -> [f64; 3] {
         scale(a, 1.0 / n)
     } else {
         [0.0; 3]
-    }
-}
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 

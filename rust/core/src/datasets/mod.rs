@@ -169,10 +169,28 @@ fn json_format(path: &Path, value: &serde_json::Value) -> Result<Format> {
     }
 }
 
+/// How files are read where a format has choices: for BVH input, its unit, up axis, target
+/// layout and height check ([`bvh::BvhOptions`]). Other formats state theirs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReadOptions {
+    pub bvh: bvh::BvhOptions,
+}
+
 /// Reads one file into an [`Interaction`]; `format` `None` detects it ([`Format::detect`]).
+/// BVH files are read with the default [`bvh::BvhOptions`] (centimetres, Y up): see
+/// [`read_with`].
 ///
 /// BVH files must hold two skeletons here; for one skeleton per file use [`read_bvh_pair`].
 pub fn read(path: impl AsRef<Path>, format: Option<Format>) -> Result<Interaction> {
+    read_with(path, format, &ReadOptions::default())
+}
+
+/// [`read`] with options (a BVH file's unit and up axis).
+pub fn read_with(
+    path: impl AsRef<Path>,
+    format: Option<Format>,
+    options: &ReadOptions,
+) -> Result<Interaction> {
     let path = path.as_ref();
     let is_json = path
         .extension()
@@ -205,7 +223,7 @@ pub fn read(path: impl AsRef<Path>, format: Option<Format>) -> Result<Interactio
         Format::Expi => expi::read(path),
         Format::Chi3d => chi3d::read(path),
         Format::Sbu => sbu::read(path),
-        Format::Bvh => bvh::read(path, &bvh::BvhOptions::default()),
+        Format::Bvh => bvh::read(path, &options.bvh),
         Format::Interchange => interchange::read(path),
     }
     // What `Interaction::validate` finds (a coordinate out of range, …) names the file too.
@@ -220,6 +238,92 @@ pub fn read_bvh_pair(leader: impl AsRef<Path>, follower: impl AsRef<Path>) -> Re
         follower.as_ref(),
         &bvh::BvhOptions::default(),
     )
+}
+
+/// The people of one motion file, for what needs no second person (`predict`'s leader,
+/// `info`): two for every format, one or two for a BVH file (a one-person BVH has only the
+/// leader). Same layout, frame rate and frame count for all.
+#[derive(Debug, Clone, PartialEq)]
+pub struct People {
+    pub layout: crate::LayoutId,
+    pub fps: f32,
+    pub action: String,
+    pub source: String,
+    /// `[T, J, 3]` per person, metres, canonical Z up; the first leads.
+    pub people: Vec<ndarray::Array3<f32>>,
+}
+
+impl People {
+    /// Validated as an [`Interaction`] is: 1 or 2 people of the layout's joints, the same
+    /// frames, coordinates and rate in range.
+    pub fn new(
+        layout: crate::LayoutId,
+        fps: f32,
+        action: impl Into<String>,
+        source: impl Into<String>,
+        people: Vec<ndarray::Array3<f32>>,
+    ) -> Result<People> {
+        if !(1..=2).contains(&people.len()) {
+            return Err(Error::Shape(format!(
+                "a motion file holds 1 or 2 people, got {}",
+                people.len()
+            )));
+        }
+        let joints = layout.layout().joint_count();
+        for (k, p) in people.iter().enumerate() {
+            let what = if k == 0 { "leader" } else { "follower" };
+            crate::interaction::check_motion(p.view(), joints, what)?;
+            if p.shape()[0] != people[0].shape()[0] {
+                return Err(Error::Shape(format!(
+                    "leader has {} frames, follower {}",
+                    people[0].shape()[0],
+                    p.shape()[0]
+                )));
+            }
+        }
+        crate::interaction::check_fps(fps, "the motion's")?;
+        Ok(People {
+            layout,
+            fps,
+            action: action.into(),
+            source: source.into(),
+            people,
+        })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.people[0].shape()[0]
+    }
+}
+
+impl From<Interaction> for People {
+    fn from(i: Interaction) -> People {
+        People {
+            layout: i.layout,
+            fps: i.fps,
+            action: i.action,
+            source: i.source,
+            people: vec![i.leader, i.follower],
+        }
+    }
+}
+
+/// The people of one motion file ([`People`]): a BVH file's one or two skeletons, every
+/// other format's leader and follower. `format` `None` detects it.
+pub fn read_people(
+    path: impl AsRef<Path>,
+    format: Option<Format>,
+    options: &ReadOptions,
+) -> Result<People> {
+    let path = path.as_ref();
+    let format = match format {
+        Some(f) => f,
+        None => Format::detect(path)?,
+    };
+    match format {
+        Format::Bvh => bvh::read_people(path, &options.bvh).map_err(|e| e.in_file(path)),
+        other => read_with(path, Some(other), options).map(People::from),
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -239,6 +343,20 @@ pub(crate) fn read_text(path: &Path) -> Result<String> {
         text.drain(..'\u{feff}'.len_utf8());
     }
     Ok(text)
+}
+
+/// The median of `values` (the mean of the middle two for an even count; NaN for none).
+pub(crate) fn median(mut values: Vec<f64>) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
 }
 
 /// `v` as the `f32` every motion array holds, or `None` where it does not fit (finite as

@@ -376,10 +376,23 @@ fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// The takes of a takes folder: id = the path under `root` without `.json`, group = its
-/// first folder (`.` at the top), class from the file, trial = its rank among the takes of
-/// its group and class (by id, from 1). Every file is read, so a bad one fails here.
+/// first folder (`.` at the top), class from the file (surrounding whitespace trimmed, as
+/// `convert --action` trims it), trial = its rank among the takes of its group and class (by
+/// id, from 1). Every file is read, so a bad one fails here.
 fn enumerate_takes(root: &Path) -> Result<Vec<SequenceRef>> {
+    let (refs, bad) = enumerate_takes_collecting(root)?;
+    match bad.into_iter().next() {
+        Some(first_error) => Err(first_error),
+        None => Ok(refs),
+    }
+}
+
+/// [`enumerate_takes`] that goes on past bad takes: the usable takes (numbered among
+/// themselves), and for each bad file why it cannot be used (the error names the file), for `topoformer info` to list
+/// them all. Only a folder that cannot be read is an error.
+fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Error>)> {
     let mut out = Vec::new();
+    let mut bad = Vec::new();
     for path in take_files(root)? {
         let relative = path.strip_prefix(root).unwrap_or(&path);
         let parts: Vec<String> = relative
@@ -393,30 +406,45 @@ fn enumerate_takes(root: &Path) -> Result<Vec<SequenceRef>> {
         } else {
             ".".to_string()
         };
-        let take = interchange::read(&path)?;
-        if take.action.trim().is_empty() {
-            return Err(Error::InvalidInput(format!(
+        let take = match interchange::read(&path) {
+            Ok(take) => take,
+            Err(e) => {
+                bad.push(e);
+                continue;
+            }
+        };
+        let action = take.action.trim();
+        if action.is_empty() {
+            let why = Error::InvalidInput(format!(
                 "{}: the take has no class: set its \"action\" (topoformer convert --action LABEL)",
                 path.display()
-            )));
+            ));
+            bad.push(why);
+            continue;
         }
         out.push(SequenceRef {
             id,
             path,
             dataset: Dataset::Takes,
             group,
-            action: take.action,
+            action: action.to_string(),
             trial: 0,
         });
     }
     out.sort_by(|a, b| a.id.cmp(&b.id));
+    number_trials(&mut out);
+    Ok((out, bad))
+}
+
+/// Numbers each take of `refs` (sorted by id) by its rank among the takes of its group
+/// and class, from 1: the trial number of the cross-trial rule.
+fn number_trials(refs: &mut [SequenceRef]) {
     let mut seen: BTreeMap<(String, String), u32> = BTreeMap::new();
-    for r in &mut out {
+    for r in refs {
         let n = seen.entry((r.group.clone(), r.action.clone())).or_insert(0);
         *n += 1;
         r.trial = *n;
     }
-    Ok(out)
 }
 
 /// Lists the sequences of a dataset folder, sorted by id.
@@ -557,7 +585,12 @@ fn load(
             let actor = annotations.and_then(|a| a.get(&r.id)).and_then(|a| a.actor);
             sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
         }
-        Dataset::Takes => interchange::read(&r.path)?,
+        Dataset::Takes => {
+            // Trimmed as in `enumerate_takes`: "handover " is the class "handover".
+            let mut take = interchange::read(&r.path)?;
+            take.action = take.action.trim().to_string();
+            take
+        }
     };
     Ok(Sequence {
         id: r.id.clone(),
@@ -594,42 +627,227 @@ fn load_enumerated(root: &Path, dataset: Dataset, refs: &[SequenceRef]) -> Resul
     } else {
         None
     };
-    let all = refs
+    let mut all = refs
         .iter()
         .map(|r| load(r, ann.as_ref()))
         .collect::<Result<Vec<_>>>()?;
-    check_takes_agree(root, dataset, &all)?;
+    check_takes_agree(root, dataset, all.iter_mut())?;
     Ok(all)
 }
 
+/// Frame rates of the takes of one folder that differ by at most this share of the larger
+/// count as one rate: a BVH frame time of 0.033333 s reads as 30.0003 fps, which is the 30
+/// fps of the other takes, while a real difference (25 against 30 fps, or even 29.97 against
+/// 30, 0.1 %) changes how many frames a window or a horizon holds. The add-on, which
+/// only compares rates to warn, allows 1 %.
+pub const TAKES_FPS_TOLERANCE: f32 = 1e-3;
+
+/// Whether two frame rates count as one ([`TAKES_FPS_TOLERANCE`]).
+pub fn same_frame_rate(a: f32, b: f32) -> bool {
+    (a - b).abs() <= TAKES_FPS_TOLERANCE * a.abs().max(b.abs())
+}
+
+/// The interchange file of the take `id` in the takes folder `root`.
+fn take_path(root: &Path, id: &str) -> PathBuf {
+    root.join(format!("{id}.json"))
+}
+
 /// A takes folder's files must share one layout and frame rate: one model is trained on
-/// them, and its windows and horizons are counted in frames.
+/// them, and its windows and horizons are counted in frames. The folder's rate is the one
+/// most of its takes have (the earliest take's among equally common ones); a take within
+/// [`TAKES_FPS_TOLERANCE`] of it is given exactly that rate, so that every later count of
+/// frames agrees. Every take that differs is named by its file, with the fix.
 fn check_takes_agree<'a>(
     root: &Path,
     dataset: Dataset,
-    sequences: impl IntoIterator<Item = &'a Sequence>,
+    sequences: impl IntoIterator<Item = &'a mut Sequence>,
 ) -> Result<()> {
     if dataset != Dataset::Takes {
         return Ok(());
     }
-    let mut sequences = sequences.into_iter();
-    let Some(first) = sequences.next() else {
-        return Ok(());
-    };
-    let (layout, fps) = (first.interaction.layout, first.interaction.fps);
-    for s in sequences {
-        let (l, f) = (s.interaction.layout, s.interaction.fps);
-        if l != layout || f != fps {
-            return Err(Error::InvalidInput(format!(
-                "{}: take '{}' is {l} at {f} fps but take '{}' is {layout} at {fps} fps; the \
-                 takes of one folder must share layout and frame rate",
-                root.display(),
-                s.id,
-                first.id
-            )));
+    let mut sequences: Vec<&mut Sequence> = sequences.into_iter().collect();
+    let problems = unify_takes(&mut sequences);
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::InvalidInput(takes_disagree_message(
+            root, &sequences, &problems,
+        )))
+    }
+}
+
+/// One take that does not share the folder's layout or rate.
+struct Disagreement {
+    /// Index into the sequences checked.
+    index: usize,
+    /// `is chi3d` or `is at 30 fps`.
+    what: String,
+    /// Whether it is the rate (the fix is `convert --fps`) rather than the layout.
+    rate: bool,
+}
+
+/// The reference take of a takes folder (the first of the most common exact rate).
+fn reference_take(sequences: &[&mut Sequence]) -> Option<usize> {
+    let mut counts: Vec<(f32, usize, usize)> = Vec::new(); // (rate, takes, first index)
+    for (i, s) in sequences.iter().enumerate() {
+        match counts.iter_mut().find(|c| c.0 == s.interaction.fps) {
+            Some(c) => c.1 += 1,
+            None => counts.push((s.interaction.fps, 1, i)),
         }
     }
-    Ok(())
+    // Most takes first, then the earliest; `max_by` would keep the last of equals.
+    counts
+        .iter()
+        .min_by(|a, b| b.1.cmp(&a.1).then(a.2.cmp(&b.2)))
+        .map(|c| c.2)
+}
+
+/// Gives every take within tolerance the folder's exact rate, and returns the takes whose
+/// layout or rate differs from the folder's.
+fn unify_takes(sequences: &mut [&mut Sequence]) -> Vec<Disagreement> {
+    let Some(reference) = reference_take(sequences) else {
+        return Vec::new();
+    };
+    let (layout, fps) = (
+        sequences[reference].interaction.layout,
+        sequences[reference].interaction.fps,
+    );
+    let mut problems = Vec::new();
+    for (index, s) in sequences.iter_mut().enumerate() {
+        let (l, f) = (s.interaction.layout, s.interaction.fps);
+        if l != layout {
+            problems.push(Disagreement {
+                index,
+                what: format!("is {l}"),
+                rate: false,
+            });
+        } else if !same_frame_rate(f, fps) {
+            problems.push(Disagreement {
+                index,
+                what: format!("is at {f} fps"),
+                rate: true,
+            });
+        } else {
+            s.interaction.fps = fps;
+        }
+    }
+    problems
+}
+
+/// One line naming the folder's layout and rate, every take that differs by its file, and
+/// the fix.
+fn takes_disagree_message(
+    root: &Path,
+    sequences: &[&mut Sequence],
+    problems: &[Disagreement],
+) -> String {
+    let reference = reference_take(sequences).unwrap_or(0);
+    let first = &sequences[reference];
+    let (layout, fps) = (first.interaction.layout, first.interaction.fps);
+    let sharing = sequences
+        .iter()
+        .filter(|s| s.interaction.layout == layout && same_frame_rate(s.interaction.fps, fps))
+        .count();
+    let listed: Vec<String> = problems
+        .iter()
+        .map(|p| {
+            format!(
+                "{} {}",
+                take_path(root, &sequences[p.index].id).display(),
+                p.what
+            )
+        })
+        .collect();
+    let mut fixes = Vec::new();
+    if problems.iter().any(|p| p.rate) {
+        fixes.push(format!(
+            "resample a take with `topoformer convert FILE --fps {fps} -o FILE`"
+        ));
+    }
+    if problems.iter().any(|p| !p.rate) {
+        fixes.push(if layout == LayoutId::Kinect15 {
+            "`topoformer convert FILE --layout kinect15 -o FILE` puts an ExPI or CHI3D take in \
+             Kinect-15"
+                .to_string()
+        } else {
+            "keep the takes of one layout in a folder of their own".to_string()
+        });
+    }
+    format!(
+        "{}: the takes of one folder must share one layout and frame rate (within {} %); the \
+         folder's is {layout} at {fps} fps ({sharing} of {} takes, e.g. {}), but {}: {}",
+        root.display(),
+        TAKES_FPS_TOLERANCE * 100.0,
+        sequences.len(),
+        take_path(root, &first.id).display(),
+        listed.join(", "),
+        fixes.join("; ")
+    )
+}
+
+/// Takes per class label.
+pub fn action_counts<'a>(
+    sequences: impl IntoIterator<Item = &'a Sequence>,
+) -> BTreeMap<String, usize> {
+    let mut counts = BTreeMap::new();
+    for s in sequences {
+        *counts.entry(s.interaction.action.clone()).or_insert(0) += 1;
+    }
+    counts
+}
+
+fn takes(n: usize) -> String {
+    if n == 1 {
+        "1 take".into()
+    } else {
+        format!("{n} takes")
+    }
+}
+
+/// Class labels that differ only in case (`Greet` and `greet`): most likely one class typed
+/// two ways, which would train as two. One note per set of such labels, naming each with
+/// its number of takes.
+pub fn label_case_notes(counts: &BTreeMap<String, usize>) -> Vec<String> {
+    let mut by_folded: BTreeMap<String, Vec<(&String, usize)>> = BTreeMap::new();
+    for (label, n) in counts {
+        by_folded
+            .entry(label.to_lowercase())
+            .or_default()
+            .push((label, *n));
+    }
+    by_folded
+        .into_values()
+        .filter(|labels| labels.len() > 1)
+        .map(|labels| {
+            let listed: Vec<String> = labels
+                .iter()
+                .map(|(l, n)| format!("'{l}' ({})", takes(*n)))
+                .collect();
+            format!(
+                "class labels {} differ only in case: they are {} classes; if they are one, \
+                 set the same \"action\" in their takes (topoformer convert FILE --action \
+                 LABEL -o FILE)",
+                listed.join(" and "),
+                labels.len()
+            )
+        })
+        .collect()
+}
+
+/// Classes of a takes folder with a single take: the cross-trial rule trains on it and
+/// tests nothing of the class (it needs 2 takes to put one in each part).
+pub fn single_take_notes(counts: &BTreeMap<String, usize>) -> Vec<String> {
+    counts
+        .iter()
+        .filter(|(_, n)| **n == 1)
+        .map(|(label, _)| {
+            format!(
+                "class '{label}' has 1 take: {} trains on it and tests nothing of '{label}' \
+                 (a class needs 2 takes to be tested)",
+                Protocol::TakesCrossTrial
+            )
+        })
+        .collect()
 }
 
 /// ExPI's common action split: (couple, action, trials) for train, then for test.
@@ -883,15 +1101,19 @@ pub fn load_split(root: impl AsRef<Path>, protocol: Protocol) -> Result<Split> {
     } else {
         None
     };
-    let train = train
+    let mut train = train
         .iter()
         .map(|r| load(r, ann.as_ref()))
         .collect::<Result<Vec<_>>>()?;
-    let test = test
+    let mut test = test
         .iter()
         .map(|r| load(r, ann.as_ref()))
         .collect::<Result<Vec<_>>>()?;
-    check_takes_agree(root, protocol.dataset(), train.iter().chain(&test))?;
+    check_takes_agree(
+        root,
+        protocol.dataset(),
+        train.iter_mut().chain(test.iter_mut()),
+    )?;
     Ok(Split { train, test })
 }
 
@@ -982,6 +1204,13 @@ pub struct Description {
     /// For a dataset folder, the protocols that apply to it, the default (what `train` and
     /// `eval` use unnamed) first: what each trains and tests on.
     pub protocols: Vec<ProtocolSummary>,
+    /// For a takes folder, what is probably a mistake but not an error: class labels that
+    /// differ only in case, classes with one take ([`label_case_notes`],
+    /// [`single_take_notes`]). `topoformer info` prints them on stderr.
+    pub notes: Vec<String>,
+    /// For a takes folder, every take that cannot be used, with why (the figures above
+    /// leave them out).
+    pub bad_takes: Vec<String>,
 }
 
 /// How a protocol splits a dataset folder.
@@ -1049,6 +1278,16 @@ impl std::fmt::Display for Description {
                 if k == 0 { ", the default" } else { "" }
             )?;
         }
+        if !self.bad_takes.is_empty() {
+            write!(
+                f,
+                "\nbad takes: {}, left out of the figures above:",
+                self.bad_takes.len()
+            )?;
+            for why in &self.bad_takes {
+                write!(f, "\n  {why}")?;
+            }
+        }
         Ok(())
     }
 }
@@ -1087,13 +1326,26 @@ fn protocol_summaries(
 }
 
 /// Summarises a dataset folder (every sequence is loaded, so errors surface) or one file.
+///
+/// A takes folder is summarised over its usable takes: a take that cannot be read, has no
+/// class or differs from the folder's layout or rate is listed in
+/// [`Description::bad_takes`] rather than stopping the summary, so that one look shows
+/// every file to fix.
 pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let path = path.as_ref();
+    let mut bad_takes = Vec::new();
     // A folder is enumerated once: its loads and its protocols' splits share the list.
     let (dataset, format, interactions, protocols) = if path.is_dir() {
         let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
-        let refs = enumerate(path, dataset)?;
-        let all = load_enumerated(path, dataset, &refs)?;
+        let (refs, all) = if dataset == Dataset::Takes {
+            let (refs, all, bad) = usable_takes(path)?;
+            bad_takes = bad;
+            (refs, all)
+        } else {
+            let refs = enumerate(path, dataset)?;
+            let all = load_enumerated(path, dataset, &refs)?;
+            (refs, all)
+        };
         (
             Some(dataset),
             None,
@@ -1109,10 +1361,21 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
             Vec::new(),
         )
     };
-    let first = &interactions[0];
+    let Some(first) = interactions.first() else {
+        return Err(Error::InvalidInput(format!(
+            "{}: no usable take: {}",
+            path.display(),
+            bad_takes.join("; ")
+        )));
+    };
     let mut actions = BTreeMap::new();
     for i in &interactions {
         *actions.entry(i.action.clone()).or_insert(0) += 1;
+    }
+    let mut notes = Vec::new();
+    if dataset == Some(Dataset::Takes) {
+        notes.extend(label_case_notes(&actions));
+        notes.extend(single_take_notes(&actions));
     }
     let lengths: Vec<usize> = interactions.iter().map(Interaction::frames).collect();
     Ok(Description {
@@ -1129,7 +1392,58 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         fps: first.fps,
         actions,
         protocols,
+        notes,
+        bad_takes,
     })
+}
+
+/// The usable takes of a takes folder (refs renumbered among themselves, and loaded), and
+/// one line per bad take saying why it cannot be used.
+fn usable_takes(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Sequence>, Vec<String>)> {
+    let (refs, bad) = enumerate_takes_collecting(root)?;
+    let mut bad_takes: Vec<String> = bad.into_iter().map(|e| e.to_string()).collect();
+    let (mut good_refs, mut loaded) = (Vec::new(), Vec::new());
+    for r in refs {
+        match load(&r, None) {
+            Ok(s) => {
+                loaded.push(s);
+                good_refs.push(r);
+            }
+            Err(e) => bad_takes.push(e.to_string()),
+        }
+    }
+    let mut views: Vec<&mut Sequence> = loaded.iter_mut().collect();
+    let problems = unify_takes(&mut views);
+    let mut odd = vec![false; views.len()];
+    if let Some(reference) = reference_take(&views) {
+        let (layout, fps) = (
+            views[reference].interaction.layout,
+            views[reference].interaction.fps,
+        );
+        for p in &problems {
+            let file = take_path(root, &views[p.index].id);
+            let fix = if p.rate {
+                format!(
+                    "resample it: topoformer convert {0} --fps {fps} -o {0}",
+                    file.display()
+                )
+            } else {
+                "a folder's takes share one layout".to_string()
+            };
+            bad_takes.push(format!(
+                "{}: {}, not the folder's {layout} at {fps} fps ({fix})",
+                file.display(),
+                p.what
+            ));
+            odd[p.index] = true;
+        }
+    }
+    let mut keep = odd.iter().map(|o| !o);
+    loaded.retain(|_| keep.next().unwrap_or(true));
+    let mut keep = odd.iter().map(|o| !o);
+    good_refs.retain(|_| keep.next().unwrap_or(true));
+    number_trials(&mut good_refs);
+    Ok((good_refs, loaded, bad_takes))
 }
 
 #[cfg(test)]

@@ -1,0 +1,103 @@
+"""The panel's interaction class is kept by name, follows the imported take, and the status
+line reports a failed prediction."""
+
+import json
+import os
+import subprocess
+
+import bpy
+import pytest
+from conftest import ROOT
+
+
+def _cli():
+    path = os.environ.get("TOPOFORMER_CLI") or str(ROOT / "target/release/topoformer")
+    if not os.path.isfile(path):
+        pytest.skip("no topoformer CLI binary (scripts/test.sh builds it)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def own_checkpoint(tmp_path_factory, tf):
+    """A tiny checkpoint trained on takes of the user's own classes, 'greet' and 'wave'."""
+    import blender_fixtures as fixtures
+
+    root = tmp_path_factory.mktemp("own")
+    takes = root / "takes"
+    for k in range(3):
+        for label in ("greet", "wave"):
+            path = fixtures.write_interchange(
+                takes / f"pair{k}" / f"{label}-{k}.json", frames=20 + k
+            )
+            data = json.loads(path.read_text())
+            data["action"] = label
+            path.write_text(json.dumps(data))
+    out = root / "own.safetensors"
+    proc = subprocess.run(
+        [_cli(), "train", "--data", str(takes), "--protocol", "takes-ct"]
+        + ["--output", str(out), "--d-model", "16", "--blocks", "1"]
+        + ["--decoder-layers", "1", "--d-ff", "32", "--epochs", "1", "--quiet"],
+        check=False,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return {"path": str(out), "take": takes / "pair0" / "wave-0.json"}
+
+
+def _predict():
+    return bpy.ops.topoformer.predict_reaction()
+
+
+def test_switching_checkpoints_never_predicts_another_class(
+    scene, tf, checkpoint, own_checkpoint
+):
+    props = scene.topoformer
+    props.checkpoint = own_checkpoint["path"]
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(own_checkpoint["take"])
+    ) == {"FINISHED"}
+    props.action = "wave"
+    assert _predict() == {"FINISHED"}
+    # Back to the shipped model: 'wave' is not one of its classes. A dynamic enum kept by
+    # number would now read the shipped model's second class and predict it silently.
+    props.checkpoint = ""
+    assert props.action == "wave"
+    with pytest.raises(RuntimeError, match="'wave' is not in the checkpoint"):
+        _predict()
+    assert "'wave' is not in the checkpoint" in props.status
+    props.action = "05-shaking-hands"
+    props.checkpoint = own_checkpoint["path"]
+    assert props.action == "05-shaking-hands"
+    props.action = "greet"
+    assert props.action_name == "greet"
+
+
+def test_import_sets_the_class_to_the_takes_own(scene, tf, checkpoint, own_checkpoint):
+    props = scene.topoformer
+    props.checkpoint = own_checkpoint["path"]
+    assert props.action == "greet"  # the checkpoint's first class: the UI default
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(own_checkpoint["take"]))
+    assert props.action == "wave"
+    assert _predict() == {"FINISHED"}
+    assert "of 'wave'" in props.status
+    # A take whose class the checkpoint does not know leaves the choice alone.
+    props.checkpoint = ""
+    props.action = "04-pushing"
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(own_checkpoint["take"]))
+    assert props.action == "04-pushing"
+
+
+def test_status_reports_a_failed_prediction(scene, tf, checkpoint, tmp_path):
+    import blender_fixtures as fixtures
+
+    bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixtures.write_interchange(tmp_path / "take.json"))
+    )
+    assert _predict() == {"FINISHED"}
+    assert scene.topoformer.status.startswith("Predicted")
+    with pytest.raises(RuntimeError):
+        bpy.ops.topoformer.predict_reaction(
+            checkpoint=str(tmp_path / "missing.safetensors")
+        )
+    assert scene.topoformer.status.startswith("Predict Reaction failed")

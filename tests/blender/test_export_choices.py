@@ -1,0 +1,108 @@
+"""What File ▸ Export ▸ TopoFormer writes: where (``//`` paths, the extension), which
+frames and which interaction, and that it looks as the scene does."""
+
+import json
+import struct
+
+import bpy
+import numpy as np
+import pytest
+
+
+def _doc(path) -> dict:
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20 : 20 + length])
+
+
+def _import(path):
+    assert bpy.ops.import_scene.topoformer_interaction(filepath=str(path)) == {
+        "FINISHED"
+    }
+
+
+def test_a_blend_relative_path_is_written_next_to_the_blend(
+    scene, tf, fixture_dir, tmp_path
+):
+    _import(fixture_dir["interchange"])
+    blend_dir = tmp_path / "shot"
+    blend_dir.mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend_dir / "shot.blend"))
+    assert bpy.ops.export_scene.topoformer_gltf(filepath="//exports/take") == {
+        "FINISHED"
+    }
+    # Next to the .blend, with the extension added as Blender's exporters do.
+    assert (blend_dir / "exports" / "take.glb").is_file()
+
+
+def test_a_gltf_name_is_refused(scene, tf, fixture_dir, tmp_path):
+    _import(fixture_dir["interchange"])
+    with pytest.raises(RuntimeError, match=r"name the file \.glb"):
+        bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "x.gltf"))
+    assert not (tmp_path / "x.gltf").exists()
+
+
+def test_an_excluded_collection_is_refused_not_frozen(scene, tf, fixture_dir, tmp_path):
+    _import(fixture_dir["interchange"])
+    follower = bpy.data.objects["Follower"]
+    layer = bpy.context.view_layer.layer_collection.children[
+        follower.users_collection[0].name
+    ]
+    layer.exclude = True
+    with pytest.raises(RuntimeError, match="not in the view layer"):
+        bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "x.glb"))
+    assert not (tmp_path / "x.glb").exists()
+
+
+def test_frames_and_interaction_are_the_users_choice(scene, tf, fixture_dir, tmp_path):
+    _import(fixture_dir["interchange"])  # Leader / Follower, 30 frames
+    _import(fixture_dir["overlap"])  # Leader.001 / Follower.001, the panel's now
+    sc = bpy.context.scene
+    props = sc.topoformer
+    props.use_scene_range = False
+    props.frame_start, props.frame_end = 5, 14
+    sc.frame_start, sc.frame_end = 1, 30
+    panel = tmp_path / "panel.glb"
+    assert bpy.ops.export_scene.topoformer_gltf(filepath=str(panel)) == {"FINISHED"}
+    extras = _doc(panel)["extras"]["topoformer"]
+    assert (extras["frames"], extras["frame_start"]) == (10, 5)
+    whole = tmp_path / "scene.glb"
+    bpy.ops.export_scene.topoformer_gltf(
+        filepath=str(whole), frame_range="SCENE", leader="Leader"
+    )
+    extras = _doc(whole)["extras"]["topoformer"]
+    assert (extras["frames"], extras["frame_start"]) == (30, 1)
+    # The first interaction, not the panel's (its people overlap: flags; the other's not).
+    first = tf.read(str(fixture_dir["interchange"]))
+    assert extras.get("flags") is not None
+    assert not any(extras["flags"]) and first["action"] == extras["action"]
+
+
+def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
+    from topoformer_blender import scene as tscene
+
+    _import(fixture_dir["interchange"])
+    out = tmp_path / "x.glb"
+    bpy.ops.export_scene.topoformer_gltf(filepath=str(out))
+    doc = _doc(out)
+    colors = {
+        m["name"]: m["pbrMetallicRoughness"]["baseColorFactor"]
+        for m in doc["materials"]
+    }
+    for obj, person in (
+        (bpy.data.objects["Leader"], "leader"),
+        (bpy.data.objects["Follower"], "follower"),
+    ):
+        for chain, mat in zip(
+            tf.CHAIN_NAMES, tscene.person_materials(obj), strict=True
+        ):
+            np.testing.assert_allclose(
+                colors[f"{person}_{chain}"], tuple(mat["topoformer_color"]), atol=1e-6
+            )
+    # The limb cylinders have the scene's radius (a vertex's distance from its bone axis).
+    limb = next(
+        o for o in bpy.data.objects["Leader"].children if "topoformer_chain" in o
+    )
+    # The cylinder's axis is the bone's (+Y).
+    radius = max(np.hypot(v.co.x, v.co.z) for v in limb.data.vertices)
+    assert radius == pytest.approx(tf.LIMB_RADIUS, rel=1e-3)
