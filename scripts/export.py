@@ -29,7 +29,11 @@ def parser() -> argparse.ArgumentParser:
     headless.add_input_arguments(p)
     headless.add_predict_arguments(p)
     p.add_argument("--predict", action="store_true", help="predict the follower first")
-    p.add_argument("--output", default="out/interaction.glb", help="GLB to write")
+    p.add_argument(
+        "--output",
+        default="out/interaction.glb",
+        help="GLB to write (default: out/interaction.glb)",
+    )
     p.add_argument(
         "--no-flags", action="store_true", help="no interpenetration colours"
     )
@@ -40,11 +44,18 @@ def main(argv=None) -> int:
     args = parser().parse_args(headless.script_argv(argv))
     headless.check_predict_options(args)
     import bpy
+    from topoformer_blender import io_export
 
-    out = Path(args.output).resolve()
-    if not out.suffix and not out.is_dir() and not args.output.endswith(("/", "\\")):
-        out = out.with_suffix(".glb")  # as the export operator names it
-    out = headless.check_output_file(out)
+    try:
+        # As the export operator names it (.glb added to a name without an extension).
+        path = io_export.glb_path(args.output)
+    except ValueError as exc:
+        raise SystemExit(f"--output: {exc}") from None
+    if path.endswith(("/", "\\")):
+        raise SystemExit(
+            f"--output {args.output} names a folder; give a .glb file name"
+        )
+    out = headless.check_output_file(Path(path).resolve())
     headless.load_scene(args)
     headless.apply_frames(args)
     if args.predict:

@@ -36,7 +36,9 @@ def parser() -> argparse.ArgumentParser:
     headless.add_input_arguments(p)
     headless.add_predict_arguments(p)
     p.add_argument("--predict", action="store_true", help="predict the follower first")
-    p.add_argument("--output", default="out/render", help="output folder")
+    p.add_argument(
+        "--output", default="out/render", help="output folder (default: out/render)"
+    )
     p.add_argument(
         "--engine",
         default="CYCLES",

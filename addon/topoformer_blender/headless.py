@@ -95,6 +95,12 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         help="put the prediction on the input follower's bone lengths "
         "(default: the model's body)",
     )
+    grp.add_argument(
+        "--keep-model-height",
+        action="store_true",
+        help="leave the follower at the network's height (default: on the leader's "
+        "floor)",
+    )
 
 
 def check_predict_options(args) -> None:
@@ -109,6 +115,7 @@ def check_predict_options(args) -> None:
             ("--checkpoint", args.checkpoint),
             ("--decoding", args.decoding),
             ("--follower-body", args.follower_body),
+            ("--keep-model-height", args.keep_model_height),
         )
         if value
     ]
@@ -219,11 +226,11 @@ def load_scene(args) -> dict:
                 )
             except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
                 raise SystemExit(f"--for-checkpoint: {exc}") from None
-        bvh = bvh_options(args)
+        flags = bvh_options(args)
+        bvh = dict(flags.values())
         if bvh and not io_import.is_bvh(paths, args.format):
             raise SystemExit(
-                f"{', '.join(f'--bvh-{k}' for k in bvh_flags(args))}: only with a BVH "
-                f"--input, and {args.input} is not one"
+                f"{', '.join(flags)}: only with a BVH --input, and {args.input} is not one"
             )
         try:
             data = io_import.read_interaction(paths, args.format, "", *target, bvh=bvh)
@@ -240,28 +247,15 @@ def load_scene(args) -> dict:
     return data
 
 
-def bvh_flags(args) -> list[str]:
-    return [
-        name
-        for name, given in (
-            ("unit", args.bvh_unit is not None),
-            ("up", args.bvh_up is not None),
-            ("any-height", args.bvh_any_height),
-        )
-        if given
-    ]
-
-
 def bvh_options(args) -> dict:
-    """The BVH reading options given on the command line (the core's keywords)."""
-    out = {}
-    if args.bvh_unit is not None:
-        out["unit_to_metres"] = args.bvh_unit
-    if args.bvh_up is not None:
-        out["up"] = args.bvh_up
-    if args.bvh_any_height:
-        out["check_height"] = False
-    return out
+    """The BVH reading options given on the command line (the core's keywords), keyed by
+    the flag that gave them."""
+    given = {
+        "--bvh-unit": ("unit_to_metres", args.bvh_unit),
+        "--bvh-up": ("up", args.bvh_up),
+        "--bvh-any-height": ("check_height", False if args.bvh_any_height else None),
+    }
+    return {flag: kv for flag, kv in given.items() if kv[1] is not None}
 
 
 def report_text(exc: RuntimeError) -> str:
@@ -322,6 +316,7 @@ def run_predict(args) -> dict:
         "checkpoint": checkpoint,
         "decoding": args.decoding,
         "body": "FOLLOWER" if args.follower_body else "MODEL",
+        "floor": "MODEL" if args.keep_model_height else "LEADER",
     }
     leader = bpy.context.scene.topoformer.leader
     if not kwargs["action"]:

@@ -29,12 +29,27 @@ def glb_path(path: str) -> str:
     when the name has no extension (as Blender's own exporters do)."""
     if not path:
         raise ValueError("no output file given")
+    if path.startswith("//") and not bpy.data.filepath:
+        # Blender would resolve it against the process's working folder.
+        raise ValueError(
+            f"{path} is relative to the .blend file, which is not saved yet: save it "
+            "first, or give an absolute path"
+        )
     path = bpy.path.abspath(path)
-    # A folder stays as given, for the core to refuse by name.
-    is_folder = os.path.isdir(path) or path.endswith(("/", os.sep))
-    if not is_folder and not os.path.splitext(path)[1]:
+    if os.path.isdir(path) or path.endswith(("/", os.sep)):
+        return path  # a folder stays as given, for the core to refuse by name
+    if not os.path.splitext(path)[1]:
         path += ".glb"
-    return path
+    return os.path.abspath(path)
+
+
+def take_source(leader) -> str:
+    """Where the take came from, for the GLB's extras: its file's name, the built-in
+    sample, or (a take made in Blender) the .blend's name."""
+    props = leader.topoformer
+    if props.source_format == "synthetic":
+        return "synthetic sample"
+    return os.path.basename(props.source) or os.path.basename(bpy.data.filepath)
 
 
 def export_range(context, which: str) -> tuple[int, int]:
@@ -73,8 +88,7 @@ def export_glb(
         "fps": float(fps),
         "action": follower.topoformer.action_label or leader.topoformer.action_label,
         # The take's origin (not a path of this machine: the file gets shared).
-        "source": os.path.basename(leader.topoformer.source)
-        or os.path.basename(bpy.data.filepath),
+        "source": take_source(leader),
         "leader": a,
         "follower": b,
     }

@@ -43,17 +43,23 @@ BVH_UNITS = [
 BVH_UPS = [
     ("y", "Y up", "Most BVH files"),
     ("z", "Z up", "Blender's own BVH exporter"),
+    ("x", "X up", "Rare"),
 ]
 #: How a BVH file is read unless told otherwise (the core's defaults).
 DEFAULT_BVH = {"unit_to_metres": 0.01, "up": "y", "check_height": True}
 
 
 def is_bvh(paths: list[str], fmt: str) -> bool:
-    return (
-        len(paths) == 2
-        or fmt == "bvh"
-        or (fmt == "AUTO" and paths[0].lower().endswith(".bvh"))
-    )
+    """Whether the input is read as BVH: a pair always is; one file as chosen, or as the
+    core detects it (by its contents, whatever the extension)."""
+    if len(paths) == 2 or fmt == "bvh":
+        return True
+    if fmt != "AUTO" or not os.path.isfile(paths[0]):
+        return False
+    try:
+        return bridge.module().detect_format(paths[0]) == "bvh"
+    except Exception:  # noqa: BLE001 - the read that follows reports what is wrong
+        return False
 
 
 def read_interaction(

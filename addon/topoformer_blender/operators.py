@@ -271,11 +271,14 @@ def predict(
     end=None,
     decoding="",
     keep_body=None,
+    on_floor=None,
 ) -> dict:
     """Predict the follower for the leader armature; create/update the follower armature
     with a NEW action. `decoding` is "autoregressive", "parallel" or "" (the panel's
     choice); `keep_body` True puts the prediction on the existing follower's bone lengths,
-    None takes the panel's choice. Returns timing and metric figures."""
+    `on_floor` True stands it on the leader's floor (the core's floor step), False keeps
+    the network's height; None takes the panel's choice for either. Returns timing and
+    metric figures."""
     t0 = time.perf_counter()
     props = context.scene.topoformer
     tf = bridge.module()
@@ -296,7 +299,10 @@ def predict(
     # resamples the leader to the model's rate and the prediction back to the scene's.
     resample_fps = scene_fps if abs(scene_fps - model_fps) > 0.01 * model_fps else None
     labels = list(model.labels)
-    action = action or props.action
+    # By name, against the model actually loaded (the panel's enum is resolved against the
+    # panel's checkpoint, which the operator's `checkpoint` may override); no choice made
+    # means the first class, as the chooser shows it.
+    action = action or props.action_name or labels[0]
     if action not in labels:
         raise ValueError(
             f"interaction class '{action}' is not in the checkpoint (labels: {', '.join(labels)})"
@@ -318,18 +324,26 @@ def predict(
         wm.progress_update(50)
         if not decoding and props.decoding != "CHECKPOINT":
             decoding = props.decoding.lower()
+        if on_floor is None:
+            on_floor = not props.keep_model_height
         pred = np.ascontiguousarray(
-            model.predict(motion, action, decoding or None, fps=resample_fps),
+            model.predict(
+                motion,
+                action,
+                decoding or None,
+                fps=resample_fps,
+                floor_contact=on_floor,
+            ),
             dtype=np.float32,
         )
         if body_motion:
             lengths = tf.bone_lengths(layout, body_motion[0])
-            # The body step keeps the root, so new leg lengths move the feet: back onto
-            # the leader's floor, as the model's own step put them.
-            pred = np.ascontiguousarray(
-                tf.on_floor_of(tf.with_bone_lengths(layout, pred, lengths), motion),
-                dtype=np.float32,
-            )
+            pred = tf.with_bone_lengths(layout, pred, lengths)
+            if on_floor:
+                # The body step keeps the root, so new leg lengths move the feet: back
+                # onto the leader's floor, as the model's own step put them.
+                pred = tf.on_floor_of(pred, motion)
+            pred = np.ascontiguousarray(pred, dtype=np.float32)
         t2 = time.perf_counter()
         wm.progress_update(80)
         follower, note = _key_follower(
@@ -389,6 +403,7 @@ def predict(
             f"{scene_fps:g} → {model_fps:g} → {scene_fps:g} fps" if resample_fps else ""
         ),
         "body": "the follower's" if body_motion else "the model's",
+        "height": "the leader's floor" if on_floor else "the model's height",
     }
 
 
@@ -428,6 +443,16 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
         ),
         default="PANEL",
     )
+    floor: EnumProperty(
+        name="Floor",
+        description="Where the predicted follower stands",
+        items=(
+            ("PANEL", "Panel's choice", "As 'Keep model's height' in the panel"),
+            ("LEADER", "Leader's floor", "Shifted onto the leader's floor"),
+            ("MODEL", "Model's height", "The height the network predicts"),
+        ),
+        default="PANEL",
+    )
 
     def execute(self, context):
         try:
@@ -442,6 +467,7 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
                 end,
                 self.decoding,
                 {"PANEL": None, "FOLLOWER": True, "MODEL": False}[self.body],
+                {"PANEL": None, "LEADER": True, "MODEL": False}[self.floor],
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
             # The status line under the button must not keep showing an earlier success.
@@ -452,7 +478,7 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             f"Predicted {len(res['frames'])} frames of '{res['label']}' in "
             f"{res['seconds']:.2f} s "
             f"(model {res['seconds_model']:.2f} s, {res['decoding']}, "
-            f"{res['body']} body"
+            f"{res['body']} body, on {res['height']}"
             + (f", resampled {res['resampled']}" if res["resampled"] else "")
             + "); "
             f"{res['kind']} {res['mean']:.4f}"

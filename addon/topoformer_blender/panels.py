@@ -53,6 +53,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
         # Only a follower that exists has a body to keep.
         body_row.enabled = leader is not None and leader.topoformer.partner is not None
         body_row.prop(props, "keep_follower_body")
+        layout.prop(props, "keep_model_height")
         row = layout.row(align=True)
         row.prop(props, "use_scene_range")
         sub = row.row(align=True)

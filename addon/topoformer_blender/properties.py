@@ -23,18 +23,22 @@ def _action_items(self, context):
     """The checkpoint's labels, numbered in order; a chosen class the checkpoint does not
     know stays listed (marked) so the chooser never shows another class in its place."""
     _ACTION_ITEMS.clear()
-    labels = bridge.cached_labels(self.checkpoint) or []
+    loaded = bridge.cached_labels(self.checkpoint)
+    labels = loaded or []
     _ACTION_ITEMS.extend(
         (label, label, f"Interaction class '{label}'", k)
         for k, label in enumerate(labels)
     )
     chosen = self.action_name
     if chosen and chosen not in labels:
+        why = "not in the checkpoint" if loaded else "the checkpoint did not load"
         _ACTION_ITEMS.append(
             (
                 chosen,
-                f"{chosen} (not in the checkpoint)",
-                "The chosen class is not one of this checkpoint's: choose another",
+                f"{chosen} ({why})",
+                "The chosen class is not one of this checkpoint's: choose another"
+                if loaded
+                else "The checkpoint could not be loaded",
                 len(labels),
             )
         )
@@ -227,6 +231,15 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         description=(
             "Put the prediction on the existing follower's proportions (each bone's median "
             "length over the frame range) instead of the average body the model learnt"
+        ),
+        default=False,
+    )
+    keep_model_height: BoolProperty(
+        name="Keep model's height",
+        description=(
+            "Leave the follower at the height the network predicts instead of standing it "
+            "on the leader's floor (e.g. a follower lifted off the ground for most of the "
+            "shot)"
         ),
         default=False,
     )

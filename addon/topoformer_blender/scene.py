@@ -436,6 +436,15 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     long = progress is None and len(frames) > 200
     if long:
         wm.progress_begin(0, len(frames))
+    # Every frame_set evaluates what is visible; the add-on's limb meshes (Stretch To
+    # constraints) cost a third of it and are not read here.
+    limbs = [
+        o
+        for o in context.view_layer.objects
+        if "topoformer_chain" in o and o.type == "MESH" and not o.hide_viewport
+    ]
+    for limb in limbs:
+        limb.hide_viewport = True
     try:
         for t, f in enumerate(frames):
             scene.frame_set(f)
@@ -458,6 +467,8 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
                 elif progress is not None:
                     progress(t / len(frames))
     finally:
+        for limb in limbs:
+            limb.hide_viewport = False
         if long:
             wm.progress_end()
         scene.frame_set(current)

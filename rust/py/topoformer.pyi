@@ -40,6 +40,7 @@ __all__ = [
     "layouts",
     "layout",
     "read",
+    "detect_format",
     "read_bvh_pair",
     "match_joint_names",
     "write_interaction",
@@ -178,6 +179,14 @@ def read(
     1.0 for Blender's own BVH exporter, 0.0254 inches, 0.056444 CMU), ``up`` (None: ``"y"``;
     ``"z"`` for Blender's exporter) and ``check_height`` (None: True). Given for another
     format they raise :class:`TopoformerError`."""
+
+def detect_format(path: _Path) -> str:
+    """The format of one motion file as :func:`read` detects it: ``"expi"``, ``"chi3d"``,
+    ``"sbu"``, ``"bvh"`` or ``"interchange"`` — from the name (``.tsv``, ``.bvh``,
+    ``skeleton_pos.txt``), a JSON file's top-level keys, or else the content (a
+    ``HIERARCHY`` header is BVH whatever the file is called). Raises :class:`OSError` for a
+    missing or unreadable file and :class:`TopoformerError` for a folder or a file of no
+    known format, naming the file."""
 
 def read_bvh_pair(
     leader: _Path,

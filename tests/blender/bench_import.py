@@ -42,6 +42,25 @@ def main() -> None:
     t3 = time.perf_counter()
     print(f"import {args.frames} frames (2 people, {args.layout}): {t1 - t0:.3f} s")
     print(f"sample {n} frames of the leader (frame_set + foreach_get): {t3 - t2:.3f} s")
+    # Why sample_joints hides the limb meshes while it samples: frame_set with the limbs
+    # visible against hidden, alternated in one run (best of 3 each).
+    limbs = [o for o in bpy.context.view_layer.objects if "topoformer_chain" in o]
+    frames = range(1, min(args.frames, 3000) + 1)
+    best = {True: float("inf"), False: float("inf")}
+    for _ in range(3):
+        for hidden in (False, True):
+            for limb in limbs:
+                limb.hide_viewport = hidden
+            t = time.perf_counter()
+            for f in frames:
+                bpy.context.scene.frame_set(f)
+            best[hidden] = min(best[hidden], time.perf_counter() - t)
+    for limb in limbs:
+        limb.hide_viewport = False
+    print(
+        f"frame_set over {len(frames)} frames: limbs visible {best[False]:.3f} s, hidden "
+        f"{best[True]:.3f} s (ratio {best[True] / best[False]:.2f})"
+    )
     print(f"blender {bpy.app.version_string}")
 
 

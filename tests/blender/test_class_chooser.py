@@ -101,3 +101,29 @@ def test_status_reports_a_failed_prediction(scene, tf, checkpoint, tmp_path):
             checkpoint=str(tmp_path / "missing.safetensors")
         )
     assert scene.topoformer.status.startswith("Predict Reaction failed")
+
+
+def test_the_class_is_resolved_against_the_checkpoint_used(
+    scene, tf, checkpoint, own_checkpoint, tmp_path
+):
+    """With no class chosen, the operator's own checkpoint gives its first class — not the
+    panel checkpoint's, and never the chooser's '(no checkpoint)' placeholder."""
+    from topoformer_blender import properties
+
+    props = scene.topoformer
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(own_checkpoint["take"]))
+    props.action_name = ""
+    props.checkpoint = str(tmp_path / "missing.safetensors")
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {"FINISHED"}
+    first = next(iter(tf.Model(checkpoint).labels))
+    assert f"of '{first}'" in props.status
+    props.checkpoint = ""
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=own_checkpoint["path"]) == {
+        "FINISHED"
+    }
+    assert "of 'greet'" in props.status
+    # A kept class under a checkpoint that does not load says so.
+    props.checkpoint = str(tmp_path / "missing.safetensors")
+    props.action_name = "wave"
+    names = [item[1] for item in properties._action_items(props, bpy.context)]
+    assert names == ["wave (the checkpoint did not load)"]

@@ -35,6 +35,16 @@ def test_a_blend_relative_path_is_written_next_to_the_blend(
     assert (blend_dir / "exports" / "take.glb").is_file()
 
 
+def test_a_blend_relative_path_needs_a_saved_blend(
+    scene, tf, fixture_dir, tmp_path, monkeypatch
+):
+    _import(fixture_dir["interchange"])
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(RuntimeError, match="not saved yet"):
+        bpy.ops.export_scene.topoformer_gltf(filepath="//take.glb")
+    assert not list(tmp_path.iterdir())
+
+
 def test_a_gltf_name_is_refused(scene, tf, fixture_dir, tmp_path):
     _import(fixture_dir["interchange"])
     with pytest.raises(RuntimeError, match=r"name the file \.glb"):
@@ -99,10 +109,24 @@ def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
             np.testing.assert_allclose(
                 colors[f"{person}_{chain}"], tuple(mat["topoformer_color"]), atol=1e-6
             )
-    # The limb cylinders have the scene's radius (a vertex's distance from its bone axis).
+
+    # The GLB's limbs have the scene's radius: the operator's file equals the core's
+    # at LIMB_RADIUS and differs from one at another radius.
+    def limb_extent(path):
+        d = _doc(path)
+        mesh = next(m for m in d["meshes"] if m["name"] == "leader_limbs")
+        acc = d["accessors"][mesh["primitives"][0]["attributes"]["POSITION"]]
+        return np.subtract(acc["max"], acc["min"])
+
+    data = tf.read(str(fixture_dir["interchange"]))
+    same, thin = tmp_path / "same.glb", tmp_path / "thin.glb"
+    tf.export_gltf(str(same), data, limb_radius=tf.LIMB_RADIUS)
+    tf.export_gltf(str(thin), data, limb_radius=0.02)
+    np.testing.assert_allclose(limb_extent(out), limb_extent(same), atol=1e-4)
+    assert np.abs(limb_extent(out) - limb_extent(thin)).max() > 0.01
     limb = next(
         o for o in bpy.data.objects["Leader"].children if "topoformer_chain" in o
     )
-    # The cylinder's axis is the bone's (+Y).
+    # The scene's own cylinders (axis +Y, the bone's) have that radius too.
     radius = max(np.hypot(v.co.x, v.co.z) for v in limb.data.vertices)
     assert radius == pytest.approx(tf.LIMB_RADIUS, rel=1e-3)

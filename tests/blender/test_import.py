@@ -203,3 +203,32 @@ def test_a_bvh_pair_from_blenders_exporter_reads_with_its_unit_and_axis(
         "FINISHED"
     }
     assert "; AIF " in bpy.context.scene.topoformer.status
+
+
+def _two_skeleton_bvh(a, b, out):
+    """One BVH holding both people of the one-person files ``a`` and ``b`` (two ROOTs)."""
+    (ha, ma), (hb, mb) = (p.read_text().split("MOTION\n") for p in (a, b))
+    la, lb = ma.strip().splitlines(), mb.strip().splitlines()
+    assert la[:2] == lb[:2], "the two files must be one capture"
+    rows = [f"{x} {y}" for x, y in zip(la[2:], lb[2:], strict=True)]
+    body = hb.split("HIERARCHY\n", 1)[1]
+    out.write_text(ha + body + "MOTION\n" + "\n".join(la[:2] + rows) + "\n")
+    return out
+
+
+def test_a_bvh_without_the_extension_is_read_with_the_dialogs_settings(
+    scene, tf, fixture_dir, tmp_path
+):
+    """The core detects BVH by its contents, whatever the name: the dialog's unit and
+    axis apply to it (they did not, when the add-on went by the extension)."""
+    a = _blender_exported_bvh(fixture_dir["bvh_leader"], tmp_path / "a.bvh")
+    b = _blender_exported_bvh(fixture_dir["bvh_follower"], tmp_path / "b.bvh")
+    take = _two_skeleton_bvh(a, b, tmp_path / "take.mocap")
+    want = tf.read(str(take), up="z", unit_to_metres=1.0)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(take), bvh_unit="1.0", bvh_up="z"
+    ) == {"FINISHED"}
+    names = list(tf.layout("kinect15")["joints"])
+    got = world_heads(bpy.data.objects["Leader"], names, [1])
+    assert np.linalg.norm(got[0] - want["leader"][0], axis=-1).max() < 1e-3

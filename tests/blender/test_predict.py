@@ -313,3 +313,37 @@ def test_import_for_the_checkpoint_then_predict_with_ground_truth(
     ) == {"FINISHED"}
     status = sc.topoformer.status
     assert "AIF" in status and "no ground truth" not in status, status
+
+
+def test_the_follower_stands_on_the_leaders_floor_unless_told(scene, tf, checkpoint):
+    """A leader on a stage 1 m up gets a follower on the stage, not on the model's floor;
+    'Keep model's height' (or the operator's floor=MODEL) leaves the network's height."""
+    from topoformer_blender import io_import
+
+    data = tf.synthetic_sample()
+    leader = np.asarray(data["leader"], np.float32) + np.float32([0, 0, 1])
+    data["leader"], data["follower"] = leader, np.asarray(data["follower"]) + [0, 0, 1]
+    io_import.add_interaction(bpy.context, data, fmt="synthetic")
+    label = _label(tf, checkpoint)
+    layout = str(data["layout"])
+    model = tf.Model(checkpoint)
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "on the leader's floor" in bpy.context.scene.topoformer.status
+    on_floor = np.asarray(model.predict(leader, label))
+    assert tf.floor_height(on_floor) == pytest.approx(tf.floor_height(leader), abs=1e-4)
+    _assert_follower_follows(tf, layout, on_floor)
+    bpy.context.scene.topoformer.keep_model_height = True
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert "on the model's height" in bpy.context.scene.topoformer.status
+    _assert_follower_follows(
+        tf, layout, np.asarray(model.predict(leader, label, floor_contact=False))
+    )
+    # The operator's own choice overrides the panel's.
+    assert bpy.ops.topoformer.predict_reaction(
+        checkpoint=checkpoint, action=label, floor="LEADER"
+    ) == {"FINISHED"}
+    _assert_follower_follows(tf, layout, on_floor)

@@ -92,7 +92,20 @@ def test_predict_script(tf, checkpoint, tmp_path):
     )
     assert np.abs(np.asarray(data["follower"]) - want).max() < 1e-3
     assert (out / "prediction.blend").stat().st_size > 10_000
-    assert "the model's body" in proc.stdout
+    assert "the model's body, on the leader's floor" in proc.stdout
+    proc = run_script(
+        "predict.py", "--sample", "--action", labels[0], "--checkpoint", checkpoint,
+        "--keep-model-height", "--no-blend", "--output", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "on the model's height" in proc.stdout
+    want = np.asarray(
+        model.predict(
+            np.asarray(tf.synthetic_sample()["leader"]), labels[0], floor_contact=False
+        )
+    )
+    data = tf.read(str(out / "prediction.json"))
+    assert np.abs(np.asarray(data["follower"]) - want).max() < 1e-3
 
 
 def test_predict_script_on_the_followers_body(tf, checkpoint, tmp_path):

@@ -101,7 +101,9 @@ def test_model_errors(tf, tmp_path):
 def test_predict_at_another_frame_rate(tf):
     """A leader at twice the model's rate: the core resamples it to the model's rate (every
     second frame, exactly), predicts there and resamples back, one pose per leader frame —
-    so the even frames are the model-rate prediction itself and the odd ones lie between."""
+    so the even frames are the model-rate prediction itself and the odd ones lie between
+    (compared at the network's height: the floor step is taken last, on the leader as
+    given, code review L2)."""
     model = tf.Model(model_checkpoint(tf))
     sample = tf.synthetic_sample()
     label = next(iter(model.labels))
@@ -109,16 +111,22 @@ def test_predict_at_another_frame_rate(tf):
     twice = np.empty((2 * len(leader) - 1, *leader.shape[1:]), np.float32)
     twice[0::2] = leader
     twice[1::2] = 0.5 * (leader[:-1] + leader[1:])
-    at_model_rate = np.asarray(model.predict(leader, label))
-    out = np.asarray(model.predict(twice, label, fps=2 * model.fps))
+    at_model_rate = np.asarray(model.predict(leader, label, floor_contact=False))
+    out = np.asarray(
+        model.predict(twice, label, fps=2 * model.fps, floor_contact=False)
+    )
     assert out.shape == twice.shape
     np.testing.assert_allclose(out[0::2], at_model_rate, atol=1e-5)
     np.testing.assert_allclose(
         out[1::2], 0.5 * (at_model_rate[:-1] + at_model_rate[1:]), atol=1e-5
     )
+    # With the step: that motion shifted vertically onto the leader's floor at this rate.
+    stepped = np.asarray(model.predict(twice, label, fps=2 * model.fps))
+    np.testing.assert_allclose(tf.on_floor_of(out, twice), stepped, atol=1e-6)
     # The model's own rate is the plain prediction; a rate leaving one frame is an error.
     np.testing.assert_array_equal(
-        np.asarray(model.predict(leader, label, fps=model.fps)), at_model_rate
+        np.asarray(model.predict(leader, label, fps=model.fps)),
+        np.asarray(model.predict(leader, label)),
     )
     with pytest.raises(tf.TopoformerError, match="fewer than 2 frames"):
         model.predict(leader[:2], label, fps=10 * model.fps)
@@ -158,7 +166,15 @@ def test_predict_puts_the_follower_on_the_leaders_floor(tf):
     )
     # The module function is the same step (for use after with_bone_lengths).
     np.testing.assert_allclose(tf.on_floor_of(own, raised), lifted, atol=1e-5)
-    # At another rate: the step is taken at the model's rate, the height kept.
-    twice = np.repeat(raised, 2, axis=0)
-    at_30 = np.asarray(model.predict(twice, action, fps=2 * model.fps))
-    assert floor(at_30) == pytest.approx(floor(raised), abs=0.01)
+    # At another rate: the step is taken last, against the leader as given, so the floors
+    # agree exactly there too (code review L2: taken at the model's rate, resampling back
+    # moved the floor by a fraction of a millimetre).
+    for factor in (2.0, 1.6):
+        frames = int((len(raised) - 1) * factor) + 1
+        src = np.linspace(0.0, len(raised) - 1, frames)
+        lo = np.floor(src).astype(int)
+        hi = np.minimum(lo + 1, len(raised) - 1)
+        w = (src - lo)[:, None, None].astype(np.float32)
+        at_rate = ((1 - w) * raised[lo] + w * raised[hi]).astype(np.float32)
+        out = np.asarray(model.predict(at_rate, action, fps=factor * model.fps))
+        assert floor(out) == pytest.approx(floor(at_rate), abs=1e-5)

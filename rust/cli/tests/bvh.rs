@@ -229,7 +229,63 @@ fn every_reading_command_takes_the_bvh_unit_and_up_axis() {
         "1",
     ]);
     assert!(
-        stderr(&out).contains("apply to BVH input") && stderr(&out).contains("interchange"),
+        stderr(&out).contains("applies to BVH input") && stderr(&out).contains("interchange"),
+        "{}",
+        stderr(&out)
+    );
+    // Code review M3: only the flags given are named; a missing input is reported as
+    // missing, not as "not BVH"; a folder is not BVH.
+    assert!(
+        stderr(&out).contains("error: --bvh-unit applies to BVH input;"),
+        "{}",
+        stderr(&out)
+    );
+    let out = topoformer(&[
+        "convert",
+        s(&out_json),
+        "-o",
+        s(&dir.join("x.json")),
+        "--bvh-up",
+        "z",
+        "--bvh-any-height",
+    ]);
+    assert!(
+        stderr(&out).contains(&format!(
+            "error: --bvh-up and --bvh-any-height apply to BVH input; {} is interchange, not BVH",
+            s(&out_json)
+        )),
+        "{}",
+        stderr(&out)
+    );
+    for (command, name) in [
+        ("convert", "nothere.json"),
+        ("info", "nothere.json"),
+        ("export-gltf", "nothere.txt"),
+        ("convert", "nothere.tsv"),
+    ] {
+        let missing = dir.join(name);
+        let mut args = vec![command, s(&missing)];
+        if command != "info" {
+            args.extend(["-o", "x.out"]);
+        }
+        args.extend(["--bvh-up", "z"]);
+        let out = topoformer(&args);
+        let err = stderr(&out);
+        assert!(
+            !out.status.success()
+                && err.contains(&format!("{}: ", s(&missing)))
+                && err.contains("No such file")
+                && !err.contains("apply to BVH")
+                && !err.contains("applies to BVH"),
+            "{command} {name}: {err}"
+        );
+    }
+    let out = topoformer(&["info", s(&dir), "--bvh-up", "z"]);
+    assert!(
+        stderr(&out).contains(&format!(
+            "--bvh-up applies to BVH input; {} is a folder, not a BVH file",
+            s(&dir)
+        )),
         "{}",
         stderr(&out)
     );

@@ -914,7 +914,7 @@ fn training_into_the_takes_folder_keeps_the_folder_usable() {
     ]);
     assert!(!out.status.success());
     assert!(
-        stderr(&out).contains("d_model: 32 → 16"),
+        stderr(&out).contains("--d-model: 32 → 16"),
         "{}",
         stderr(&out)
     );

@@ -478,6 +478,44 @@ fn a_pair_of_different_lengths_says_which_is_longer() {
     );
 }
 
+/// Code review H2: a pair is compared by the rates its frame times stand for, not by the
+/// tokens: `0.033333` (Blender's `%.6f`) and `0.0333333` are both 30 fps; 30 against 24 fps
+/// is refused in fps.
+#[test]
+fn a_pair_is_compared_by_its_snapped_frame_rates() {
+    let dir = TempDir::new("pair-rates");
+    let file = |name: &str, frame_time: &'static str| {
+        dir.write(
+            name,
+            &bvh_text(
+                &Style {
+                    frame_time,
+                    frames: 20,
+                    ..Style::default()
+                },
+                1,
+            ),
+        )
+    };
+    let a = file("a.bvh", "0.033333");
+    let b = file("b.bvh", "0.0333333");
+    let pair = datasets::read_bvh_pair(&a, &b).unwrap();
+    assert_eq!((pair.fps, pair.frames()), (30.0, 20));
+
+    let c = file("c.bvh", "0.041667");
+    let err = message(datasets::read_bvh_pair(&a, &c).unwrap_err());
+    assert!(
+        err.starts_with(&format!("{}: MOTION: ", c.display()))
+            && err.contains(&format!("differs from that of {}", a.display()))
+            && err.contains("30 fps vs 24 fps"),
+        "{err}"
+    );
+    // NTSC against the whole rate: 29.97 fps is not 30.
+    let d = file("d.bvh", "0.0333667");
+    let err = message(datasets::read_bvh_pair(&a, &d).unwrap_err());
+    assert!(err.contains("30 fps vs 29.97 fps"), "{err}");
+}
+
 /// M2: the matcher the add-on's Auto-fill gets: CMU's `LeftShoulder` is the clavicle, and
 /// `mixamorig:` prefixes go.
 fn matched(names: &[&str]) -> Vec<Option<String>> {

@@ -1625,6 +1625,59 @@ fn takes_frame_rates_within_a_tolerance_are_one_and_others_are_named_by_file() {
     );
 }
 
+/// Code review M2: NTSC 29.97 fps (30000/1001 = 29.97003, 0.0999 % below 30) is not the 30
+/// fps of a folder, and is refused naming its file; 30.0003 fps still is 30.
+#[test]
+fn takes_at_ntsc_and_whole_rates_are_not_one_rate() {
+    let dir = TempDir::new("takes-ntsc");
+    let mut base = synthetic::handshake().unwrap();
+    base.fps = 30.0;
+    for group in ["pairA", "pairB"] {
+        for n in 1..=3 {
+            let mut take = base.clone();
+            take.action = "greet".into();
+            interchange::write(&dir.path().join(format!("{group}/hello {n}.json")), &take).unwrap();
+        }
+    }
+    let mut odd = base.clone();
+    odd.action = "greet".into();
+    odd.fps = 30.0003;
+    let file = dir.path().join("pairA/hello 9.json");
+    interchange::write(&file, &odd).unwrap();
+    let split = datasets::load_split(dir.path(), Protocol::TakesCrossTrial).unwrap();
+    assert!(split
+        .train
+        .iter()
+        .chain(&split.test)
+        .all(|s| s.interaction.fps == 30.0));
+
+    odd.fps = 29.97003;
+    interchange::write(&file, &odd).unwrap();
+    let e = datasets::load_split(dir.path(), Protocol::TakesCrossTrial)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&format!("{} is at 29.97003 fps", file.display()))
+            && e.contains(&format!(
+                "the folder's is kinect15 at 30 fps (6 of 7 takes, e.g. {}",
+                dir.path().join("pairA/hello 1.json").display()
+            ))
+            && e.contains("(within 0.05 %)")
+            && e.contains("--fps 30 -o FILE"),
+        "{e}"
+    );
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.bad_takes.len(), 1, "{:?}", d.bad_takes);
+    assert!(
+        d.bad_takes[0].contains(&format!(
+            "{}: is at 29.97003 fps, not the folder's kinect15 at 30 fps",
+            file.display()
+        )),
+        "{:?}",
+        d.bad_takes
+    );
+}
+
 /// Review M3: "handover " is the class "handover"; "Greet" beside "greet" is kept (they
 /// may be meant as two) but noted by name and number of takes. Review M4: a class of one
 /// take is noted, since the cross-trial rule tests none of it.

@@ -128,8 +128,10 @@ impl Predictor {
     /// (a Blender scene at 24 or 30 fps): the leader is resampled to the model's rate,
     /// predicted there, and the follower resampled back to `fps`, one pose per leader frame.
     /// The model frames end up to one model frame period before the leader's last frame;
-    /// the leader frames after them hold the last predicted pose. The floor step is taken at
-    /// the model's rate (resampling back is linear, so the follower's height is kept).
+    /// the leader frames after them hold the last predicted pose. The floor step is taken
+    /// last, against the leader as given: the follower's floor is exactly the leader's at
+    /// `fps` (taken at the model's rate, the resampling back would move the floor, a median
+    /// of per-frame minima, by up to a fraction of a millimetre).
     pub fn predict_at_rate(
         &self,
         leader: ArrayView3<f32>,
@@ -143,7 +145,7 @@ impl Predictor {
         }
         let frames = leader.shape()[0];
         let at_model_rate = resample(leader, fps, model_fps)?;
-        let predicted = self.predict_with(at_model_rate.view(), action, mode)?;
+        let predicted = self.predict_network(at_model_rate.view(), action, mode)?;
         let back = resample(predicted.view(), model_fps, fps)?;
         // `back` covers the model frames' span, so it never has more frames than the leader.
         let kept = back.shape()[0].min(frames);
@@ -154,7 +156,11 @@ impl Predictor {
             out.slice_mut(s![t, .., ..])
                 .assign(&back.slice(s![kept - 1, .., ..]));
         }
-        Ok(out)
+        if self.floor_contact {
+            Ok(on_floor_of(out.view(), leader)?)
+        } else {
+            Ok(out)
+        }
     }
 
     /// [`Predictor::predict`] with an explicit decoding mode.

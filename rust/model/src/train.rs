@@ -642,7 +642,11 @@ fn train_on_this_thread(
                 config_differences(&st.config, config)
             ));
         }
-        let option_changes = json_differences(&st.options, options, &OPTIONS_A_RESUME_MAY_CHANGE);
+        let option_changes = flagged(json_differences(
+            &st.options,
+            options,
+            &OPTIONS_A_RESUME_MAY_CHANGE,
+        ));
         if !option_changes.is_empty() {
             refusals.push(format!(
                 "with other training options ({})",
@@ -843,6 +847,7 @@ fn train_on_this_thread(
 /// `encoder.blocks: 6 → 1`), so that a refused resume says which option changed.
 fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String {
     let out = json_differences(was, now, &[]);
+    let out = flagged(out);
     if out.is_empty() {
         "no field differs in its serialised form".into()
     } else {
@@ -850,10 +855,62 @@ fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String 
     }
 }
 
-/// The fields in which the serialised forms of two values differ, as `name: was → now`
+/// The `topoformer train` flag that sets a field of the resume state's options or of the
+/// model configuration (a dotted path of [`json_differences`]), and whether the field holds
+/// the flag's value as given (`--lr: 0.0001 → 0.0005`) rather than something the flag
+/// decides (`--ablation (tst.enabled: true → false)`). None for a field no flag sets.
+fn train_flag(path: &str) -> Option<(&'static str, bool)> {
+    let mut parts = path.split('.');
+    let first = parts.next().unwrap_or_default();
+    Some(match (first, parts.next(), parts.next()) {
+        ("learning_rate", None, _) => ("--lr", true),
+        ("batch_size", None, _) => ("--batch-size", true),
+        ("window", None, _) => ("--window", true),
+        ("seed", None, _) => ("--seed", true),
+        ("parallel_prob", None, _) => ("--parallel-prob", true),
+        ("warmup_steps", None, _) => ("--warmup-steps", true),
+        ("prior_start", None, _) => ("--class-prior-start", true),
+        // `{"aligned": {"mpjpe_weight": 0.1}}`: the weight is --loss-weight, the variant --loss.
+        ("loss", Some(_), Some(_)) => ("--loss-weight", true),
+        ("loss", _, _) => ("--loss", false),
+        ("d_model", None, _) => ("--d-model", true),
+        ("dropout", None, _) => ("--dropout", true),
+        ("encoder", Some("blocks"), None) => ("--blocks", true),
+        ("decoder", Some("layers"), None) => ("--decoder-layers", true),
+        ("encoder" | "decoder", Some("d_ff"), None) => ("--d-ff", true),
+        ("class_prior", None, _) => ("--no-class-prior", false),
+        ("normalisation", None, _) => ("--normalisation", false),
+        ("tst", Some("enabled"), None) | ("encoder", Some("relative"), _) => ("--ablation", false),
+        _ => return None,
+    })
+}
+
+/// [`json_differences`] named by the `topoformer train` flag where one sets the field
+/// ([`train_flag`]); a line repeated (`--d-ff` sets the encoder's and the decoder's) once.
+fn flagged(differences: Vec<(String, String)>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for (path, change) in differences {
+        let line = match train_flag(&path) {
+            Some((flag, true)) => format!("{flag}: {change}"),
+            Some((flag, false)) => format!("{flag} ({path}: {change})"),
+            None => format!("{path}: {change}"),
+        };
+        if !out.contains(&line) {
+            out.push(line);
+        }
+    }
+    out
+}
+
+/// The fields in which the serialised forms of two values differ, as (`name`, `was → now`)
 /// (dotted paths), leaving out the top-level fields `ignored`.
-fn json_differences<T: Serialize>(was: &T, now: &T, ignored: &[&str]) -> Vec<String> {
-    fn walk(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+fn json_differences<T: Serialize>(was: &T, now: &T, ignored: &[&str]) -> Vec<(String, String)> {
+    fn walk(
+        prefix: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        out: &mut Vec<(String, String)>,
+    ) {
         match (a, b) {
             (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
                 let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
@@ -872,12 +929,12 @@ fn json_differences<T: Serialize>(was: &T, now: &T, ignored: &[&str]) -> Vec<Str
                     );
                 }
             }
-            _ if a != b => out.push(format!("{prefix}: {a} → {b}")),
+            _ if a != b => out.push((prefix.to_string(), format!("{a} → {b}"))),
             _ => {}
         }
     }
     let (Ok(mut a), Ok(mut b)) = (serde_json::to_value(was), serde_json::to_value(now)) else {
-        return vec!["the values do not serialise".into()];
+        return vec![("the values".into(), "do not serialise".into())];
     };
     for value in [&mut a, &mut b] {
         if let serde_json::Value::Object(fields) = value {
@@ -1059,12 +1116,51 @@ mod tests {
         let mut now = was.clone();
         now.encoder.blocks = 1;
         now.d_model = 16;
+        // Docs review B3: named by the CLI flag where one sets the field.
         assert_eq!(
             config_differences(&was, &now),
             format!(
-                "d_model: {} → 16, encoder.blocks: {} → 1",
+                "--d-model: {} → 16, --blocks: {} → 1",
                 was.d_model, was.encoder.blocks
             )
+        );
+        // A flag that sets two fields is named once; what a flag decides shows the field; a
+        // field no flag sets keeps its name.
+        let mut other = was.clone();
+        other.encoder.d_ff = 64;
+        other.decoder.d_ff = 64;
+        other.tst.enabled = false;
+        other.class_prior = !was.class_prior;
+        other.max_frames = 64;
+        assert_eq!(
+            config_differences(&was, &other),
+            format!(
+                "--no-class-prior (class_prior: {} → {}), --d-ff: {} → 64, max_frames: {} → \
+                 64, --ablation (tst.enabled: true → false)",
+                was.class_prior, other.class_prior, was.encoder.d_ff, was.max_frames
+            )
+        );
+    }
+
+    #[test]
+    fn training_options_are_named_by_their_flags() {
+        let lines = |path: &str, change: &str| flagged(vec![(path.into(), change.into())]);
+        assert_eq!(
+            lines("learning_rate", "0.0001 → 0.0005"),
+            ["--lr: 0.0001 → 0.0005"]
+        );
+        assert_eq!(lines("batch_size", "6 → 8"), ["--batch-size: 6 → 8"]);
+        assert_eq!(
+            lines("prior_start", "\"mean\" → \"median\""),
+            ["--class-prior-start: \"mean\" → \"median\""]
+        );
+        assert_eq!(
+            lines("loss.aligned.mpjpe_weight", "0.1 → 0.2"),
+            ["--loss-weight: 0.1 → 0.2"]
+        );
+        assert_eq!(
+            lines("loss", "\"mpjpe\" → {}"),
+            ["--loss (loss: \"mpjpe\" → {})"]
         );
     }
 }

@@ -522,7 +522,7 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
     };
     let e = refusal(&faster, &base, &data[..3]);
     assert!(
-        e.contains("with other training options (learning_rate: 0.001 → 0.01, seed: 3 → 4)"),
+        e.contains("with other training options (--lr: 0.001 → 0.01, --seed: 3 → 4)"),
         "{e}"
     );
 

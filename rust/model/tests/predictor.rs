@@ -224,15 +224,25 @@ fn a_raised_leader_raises_the_followers_floor_with_it() {
             "{mode:?}: the network alone followed the lifted leader ({own_lifted} m)"
         );
     }
-    // At another frame rate too (the step is taken at the model's rate).
-    let at_30 = topoformer_core::features::resample(raised.view(), 15.0, 30.0).unwrap();
-    let f = p
-        .predict_at_rate(at_30.view(), 30.0, &sample.action, Decoding::Parallel)
-        .unwrap();
-    let floor = floor_height(f.view()).unwrap();
-    let leaders = floor_height(at_30.view()).unwrap();
-    assert!(
-        (floor - leaders).abs() < 0.01,
-        "at 30 fps: the follower's floor {floor} m, the leader's {leaders} m"
-    );
+    // At another frame rate too. Code review L2: the step is taken after resampling back,
+    // against the leader as given, so the floors agree exactly (taken at the model's rate,
+    // resampling moved the floor by a fraction of a millimetre); and it only shifts what the
+    // network predicts at that rate.
+    for fps in [24.0, 30.0] {
+        let at_rate = topoformer_core::features::resample(raised.view(), 15.0, fps).unwrap();
+        let f = p
+            .predict_at_rate(at_rate.view(), fps, &sample.action, Decoding::Parallel)
+            .unwrap();
+        assert_eq!(f.shape()[0], at_rate.shape()[0]);
+        let floor = floor_height(f.view()).unwrap();
+        let leaders = floor_height(at_rate.view()).unwrap();
+        assert!(
+            (floor - leaders).abs() < 1e-5,
+            "at {fps} fps: the follower's floor {floor} m, the leader's {leaders} m"
+        );
+        let network = keep
+            .predict_at_rate(at_rate.view(), fps, &sample.action, Decoding::Parallel)
+            .unwrap();
+        vertical_shift(&f, &network, 1e-5);
+    }
 }

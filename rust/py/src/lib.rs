@@ -15,7 +15,7 @@ use ndarray::{Array1, Array2, Array3};
 use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyTuple};
 
 use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
@@ -324,6 +324,20 @@ fn read<'py>(
         Ok(datasets::read_with(&path, format, &options)?)
     })?;
     interaction_dict(py, it)
+}
+
+/// The format of one motion file as `read` would detect it (the core's `Format::detect`):
+/// `"expi"`, `"chi3d"`, `"sbu"`, `"bvh"` or `"interchange"`, from the name (`.tsv`, `.bvh`,
+/// `skeleton_pos.txt`), a JSON file's top-level keys, or else the content (a `HIERARCHY`
+/// header is BVH whatever the name). A missing or unreadable file raises OSError, a folder or
+/// a file of no known format TopoformerError, each naming the file.
+#[pyfunction]
+fn detect_format(py: Python<'_>, path: PathBuf) -> PyResult<&'static str> {
+    heavy(py, move || {
+        // Named by its extension alone, a missing file would still get a format.
+        std::fs::metadata(&path).map_err(|e| Error::io(&path, e))?;
+        Ok(Format::detect(&path)?.as_str())
+    })
 }
 
 /// Reads two one-person BVH files of one capture (leader, follower).
@@ -938,14 +952,23 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
         .iter()
         .zip(topoformer_gltf::PALETTE.iter())
     {
-        palette.set_item(*person, colors.to_vec())?;
+        // Each colour an RGBA tuple, as the stub says (constants are not to be edited).
+        let colors = colors
+            .iter()
+            .map(|c| PyTuple::new(m.py(), c))
+            .collect::<PyResult<Vec<_>>>()?;
+        palette.set_item(*person, colors)?;
     }
     m.add("CHAIN_COLORS", palette)?;
-    m.add("FLAG_COLOR", topoformer_gltf::FLAG_COLOR)?;
+    m.add(
+        "FLAG_COLOR",
+        PyTuple::new(m.py(), topoformer_gltf::FLAG_COLOR)?,
+    )?;
     m.add("LIMB_RADIUS", topoformer_gltf::LIMB_RADIUS)?;
     m.add_function(wrap_pyfunction!(layouts, m)?)?;
     m.add_function(wrap_pyfunction!(layout, m)?)?;
     m.add_function(wrap_pyfunction!(read, m)?)?;
+    m.add_function(wrap_pyfunction!(detect_format, m)?)?;
     m.add_function(wrap_pyfunction!(read_bvh_pair, m)?)?;
     m.add_function(wrap_pyfunction!(match_joint_names, m)?)?;
     m.add_function(wrap_pyfunction!(write_interaction, m)?)?;

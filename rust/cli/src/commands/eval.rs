@@ -201,30 +201,141 @@ fn check_checkpoint_fits(
             data_root.display()
         );
     }
-    let resolved = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let stored_root = meta
-        .data
+    let train_ids: Vec<&str> = data.train.iter().map(|s| s.id.as_str()).collect();
+    let test_ids: Vec<&str> = data.test.iter().map(|s| s.id.as_str()).collect();
+    if let Some(note) = leakage_note(&meta.data, &train_ids, &test_ids, data_root, protocol) {
+        eprintln!("note: -c {name} {note}");
+    }
+    Ok(())
+}
+
+/// `a, b, c and 4 more`.
+fn some_ids(ids: &[&str]) -> String {
+    const SHOWN: usize = 3;
+    let shown = ids[..ids.len().min(SHOWN)].join(", ");
+    if ids.len() > SHOWN {
+        format!("{shown} and {} more", ids.len() - SHOWN)
+    } else {
+        shown
+    }
+}
+
+/// Why some test sequences (`test_ids`, of `data_root` under `protocol`, whose training part
+/// is `train_ids`) may have been trained on by a checkpoint whose `meta.data` is `stored`,
+/// or `None` when nothing says so. What the checkpoint recorded decides, most telling first:
+/// - its training ids (`train_ids`, checkpoints since this check): a test id among them;
+/// - on the same dataset and protocol, its validation ids and training count (older
+///   checkpoints): the same split of the same data puts every validation id in the
+///   training part, and as many training sequences there as it had (twice as many with
+///   `--mirror`); anything else is another split, or data changed since;
+/// - otherwise the data folder (only when it can be resolved: a relative one is relative to
+///   where training ran) and the protocol.
+fn leakage_note(
+    stored: &serde_json::Value,
+    train_ids: &[&str],
+    test_ids: &[&str],
+    data_root: &Path,
+    protocol: Protocol,
+) -> Option<String> {
+    let ids = |key: &str| -> Option<Vec<&str>> {
+        stored
+            .get(key)?
+            .as_array()?
+            .iter()
+            .map(|v| v.as_str())
+            .collect()
+    };
+    let stored_dataset = stored.get("dataset").and_then(|d| d.as_str());
+    let stored_root = stored
         .get("root")
         .and_then(|r| r.as_str())
         .map(PathBuf::from);
-    let stored_protocol = meta
-        .data
+    let stored_protocol = stored
         .get("protocol")
         .and_then(|p| serde_json::from_value::<Protocol>(p.clone()).ok());
-    let other_root = stored_root
-        .as_ref()
-        .is_some_and(|r| resolved(r) != resolved(data_root));
+    let same_dataset = stored_dataset.is_none_or(|d| d == protocol.dataset().as_str());
+    let here = format!("{} under {protocol}", data_root.display());
+    if let (true, Some(trained)) = (same_dataset, ids("train_ids")) {
+        let trained: BTreeSet<&str> = trained.into_iter().collect();
+        let shared: Vec<&str> = test_ids
+            .iter()
+            .copied()
+            .filter(|id| trained.contains(id))
+            .collect();
+        return (!shared.is_empty()).then(|| {
+            format!(
+                "was trained on sequences with the ids of {} of the {} test sequences of {here} \
+                 ({}): if they are the same takes, those were trained on",
+                shared.len(),
+                test_ids.len(),
+                some_ids(&shared)
+            )
+        });
+    }
+    if same_dataset && stored_protocol == Some(protocol) {
+        if let Some(validation) = ids("validation_sequences") {
+            let training: BTreeSet<&str> = train_ids.iter().copied().collect();
+            let tested: BTreeSet<&str> = test_ids.iter().copied().collect();
+            let in_test: Vec<&str> = validation
+                .iter()
+                .copied()
+                .filter(|id| tested.contains(id))
+                .collect();
+            let elsewhere: Vec<&str> = validation
+                .iter()
+                .copied()
+                .filter(|id| !training.contains(id) && !tested.contains(id))
+                .collect();
+            let expected = train_ids.len().saturating_sub(validation.len());
+            let count = stored.get("train_sequences").and_then(|n| n.as_u64());
+            let count_fits = count.is_none_or(|n| {
+                usize::try_from(n).is_ok_and(|n| n == expected || n == 2 * expected)
+            });
+            let why = if !in_test.is_empty() {
+                format!(
+                    "validated on {} of the test sequences of {here} ({})",
+                    in_test.len(),
+                    some_ids(&in_test)
+                )
+            } else if !elsewhere.is_empty() {
+                format!(
+                    "validated on sequences that {here} does not hold ({})",
+                    some_ids(&elsewhere)
+                )
+            } else if !count_fits {
+                format!(
+                    "trained on {} sequences, but {here} has {expected} training sequences \
+                     besides its validation ones (takes added or removed since?)",
+                    count.unwrap_or_default()
+                )
+            } else {
+                return None;
+            };
+            return Some(format!(
+                "was {why}: it was trained on another split, and some test sequences may have \
+                 been trained on"
+            ));
+        }
+    }
     let other_protocol = stored_protocol.is_some_and(|p| p != protocol);
-    if other_root || other_protocol {
-        eprintln!(
-            "note: -c {name} was trained on {} under {}, and is evaluated on {} under \
-             {protocol}: if they share sequences, some test sequences may have been trained on",
+    // A relative folder was relative to where training ran: resolved from here it names
+    // another folder or none, so it tells nothing unless it exists from here.
+    let other_root = stored_root.as_ref().is_some_and(|r| {
+        match (std::fs::canonicalize(r), std::fs::canonicalize(data_root)) {
+            (Ok(a), Ok(b)) => a != b,
+            (Err(_), _) if r.is_relative() => false,
+            (Err(_), Ok(b)) => r.as_path() != b,
+            (_, Err(_)) => r.as_path() != data_root,
+        }
+    });
+    (other_root || other_protocol).then(|| {
+        format!(
+            "was trained on {} under {}, and is evaluated on {here}: if they share sequences, \
+             some test sequences may have been trained on",
             stored_root.map_or("?".into(), |r| r.display().to_string()),
             stored_protocol.map_or("?".into(), |p| p.to_string()),
-            data_root.display()
-        );
-    }
-    Ok(())
+        )
+    })
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -303,14 +414,8 @@ pub fn run(args: Args) -> Result<()> {
         let predictor = Predictor::load_on(&path, backend)
             .with_context(|| format!("loading checkpoint {}", path.display()))?
             .with_floor_contact(false);
-        if predictor.layout() != data.layout {
-            bail!(
-                "{}: the model is for layout {}, the data is {}",
-                path.display(),
-                predictor.layout(),
-                data.layout
-            );
-        }
+        // Its layout was checked against the data by `check_checkpoint_fits` (the same
+        // metadata, parsed the same way).
         let mut mine = Vec::new();
         for &mode in &modes {
             let started = Instant::now();
@@ -517,4 +622,92 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    const TRAIN: [&str; 5] = ["s01/01/001", "s01/02/001", "s02/01/001", "s02/02/001", "v1"];
+    const TEST: [&str; 2] = ["s03/01/001", "s03/02/001"];
+
+    fn note(stored: serde_json::Value, protocol: Protocol) -> Option<String> {
+        let here = std::env::temp_dir();
+        leakage_note(&stored, &TRAIN, &TEST, &here, protocol)
+    }
+
+    /// Code review M1: the shipped model stores the folder relative to where it was trained
+    /// (`../shared/data/sbu-kinect`); evaluated from elsewhere on the same dataset and
+    /// protocol, its validation ids and training count say it is the same split: no note.
+    #[test]
+    fn the_same_split_from_another_folder_is_not_noted() {
+        let shipped = json!({
+            "dataset": "sbu",
+            "protocol": "sbu_interformer",
+            "root": "../shared/data/sbu-kinect-not-here",
+            "train_sequences": 4,
+            "validation_sequences": ["v1"],
+        });
+        assert_eq!(note(shipped.clone(), Protocol::SbuInterformer), None);
+        // Trained with --mirror: twice as many training items.
+        let mut mirrored = shipped.clone();
+        mirrored["train_sequences"] = json!(8);
+        assert_eq!(note(mirrored, Protocol::SbuInterformer), None);
+
+        // Another split of the same data: a validation sequence is tested here.
+        let mut other = shipped.clone();
+        other["validation_sequences"] = json!(["s03/02/001"]);
+        let n = note(other, Protocol::SbuInterformer).unwrap();
+        assert!(
+            n.contains("validated on 1 of the test sequences") && n.contains("s03/02/001"),
+            "{n}"
+        );
+        // Takes added since: the training count no longer fits.
+        let mut grown = shipped.clone();
+        grown["train_sequences"] = json!(3);
+        let n = note(grown, Protocol::SbuInterformer).unwrap();
+        assert!(n.contains("trained on 3 sequences"), "{n}");
+        // Another protocol: the folder and protocol are named.
+        let n = note(shipped, Protocol::SbuFold(1)).unwrap();
+        assert!(
+            n.contains("../shared/data/sbu-kinect-not-here under sbu-interformer"),
+            "{n}"
+        );
+    }
+
+    /// Checkpoints that store their training ids are judged by them, whatever the folder.
+    #[test]
+    fn stored_training_ids_decide() {
+        let stored = json!({
+            "dataset": "sbu",
+            "protocol": "sbu_fold",
+            "root": "/elsewhere/sbu",
+            "train_ids": ["s01/01/001", "s03/01/001"],
+            "validation_sequences": [],
+        });
+        let n = note(stored.clone(), Protocol::SbuInterformer).unwrap();
+        assert!(
+            n.contains("the ids of 1 of the 2 test sequences") && n.contains("s03/01/001"),
+            "{n}"
+        );
+        let mut apart = stored;
+        apart["train_ids"] = json!(["s01/01/001"]);
+        assert_eq!(note(apart, Protocol::SbuInterformer), None);
+    }
+
+    /// Without ids, the folder decides, and only when it can be resolved.
+    #[test]
+    fn without_ids_the_folder_decides_when_it_resolves() {
+        let relative = json!({"dataset": "sbu", "protocol": "sbu_interformer",
+            "root": "../no/such/folder"});
+        assert_eq!(note(relative, Protocol::SbuInterformer), None);
+        let here = std::env::temp_dir();
+        let same = json!({"dataset": "sbu", "protocol": "sbu_interformer",
+            "root": here.display().to_string()});
+        assert_eq!(note(same, Protocol::SbuInterformer), None);
+        let other = json!({"dataset": "sbu", "protocol": "sbu_interformer", "root": "/"});
+        let n = note(other, Protocol::SbuInterformer).unwrap();
+        assert!(n.contains("was trained on / under sbu-interformer"), "{n}");
+    }
 }

@@ -100,24 +100,52 @@ impl BvhArgs {
         Ok(ReadOptions { bvh })
     }
 
+    /// The BVH flags given, as spelled on the command line.
+    fn given_flags(&self) -> Vec<&'static str> {
+        [
+            (self.unit.is_some(), "--bvh-unit"),
+            (self.up.is_some(), "--bvh-up"),
+            (self.any_height, "--bvh-any-height"),
+        ]
+        .into_iter()
+        .filter_map(|(given, flag)| given.then_some(flag))
+        .collect()
+    }
+
     /// Refuses BVH flags on a command none of whose `inputs` (path, format given) is BVH:
-    /// an option that changes nothing is a mistake the user should hear about.
+    /// an option that changes nothing is a mistake the user should hear about. An input that
+    /// is missing or cannot be read is reported as such (the error of reading it), not as
+    /// "not BVH"; a folder (a dataset for `info`) is not BVH.
     pub fn check_applies(&self, inputs: &[(&Path, Option<Format>)]) -> Result<()> {
         if !self.given() {
             return Ok(());
         }
-        let formats: Vec<Option<Format>> = inputs
-            .iter()
-            .map(|(p, f)| f.or_else(|| Format::detect(p).ok()))
-            .collect();
+        let mut formats = Vec::with_capacity(inputs.len());
+        for &(path, format) in inputs {
+            let metadata =
+                std::fs::metadata(path).map_err(|e| topoformer_core::Error::io(path, e))?;
+            formats.push(match format {
+                Some(f) => Some(f),
+                None if metadata.is_dir() => None,
+                None => Some(Format::detect(path)?),
+            });
+        }
         if formats.contains(&Some(Format::Bvh)) {
             return Ok(());
         }
+        let flags = self.given_flags();
+        let named = match flags.as_slice() {
+            [one] => format!("{one} applies"),
+            [init @ .., last] => format!("{} and {last} apply", init.join(", ")),
+            [] => return Ok(()),
+        };
         let (path, format) = (inputs[0].0, formats[0]);
         anyhow::bail!(
-            "--bvh-unit, --bvh-up and --bvh-any-height apply to BVH input; {} is {}",
+            "{named} to BVH input; {} is {}",
             path.display(),
-            format.map_or("not a BVH file".to_string(), |f| format!("{f}, not BVH"))
+            format.map_or("a folder, not a BVH file".to_string(), |f| format!(
+                "{f}, not BVH"
+            ))
         )
     }
 }

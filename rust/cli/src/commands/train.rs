@@ -167,6 +167,9 @@ pub fn run(args: Args) -> Result<()> {
     let config = model_config(&args, ablation, normalisation, joints, data.labels.len())?;
     let all = items(&data.train, &data.labels, &config)?;
     let (mut train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
+    // The sequences trained on (mirrored copies aside), for `eval` to tell test sequences
+    // that were trained on.
+    let train_ids: Vec<String> = train_items.iter().map(|i| i.id.clone()).collect();
     if args.mirror {
         let mirrored = mirrored_items(&data.train, &train_items, &data.labels, &config)?;
         train_items.extend(mirrored);
@@ -216,6 +219,7 @@ pub fn run(args: Args) -> Result<()> {
                 .to_string(),
             "protocol": protocol,
             "train_sequences": train_items.len(),
+            "train_ids": train_ids,
             "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
         }),
         training: serde_json::json!({

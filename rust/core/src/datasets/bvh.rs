@@ -1019,8 +1019,24 @@ pub fn read_people(path: &Path, options: &BvhOptions) -> Result<People> {
     )
 }
 
+/// Two frame rates as short texts (`30`, `29.97`), with more digits where three decimals
+/// would print them alike.
+fn rate_texts(a: f64, b: f64) -> (String, String) {
+    let short = |x: f64| {
+        let t = format!("{x:.3}");
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    let (sa, sb) = (short(a), short(b));
+    if sa == sb {
+        (a.to_string(), b.to_string())
+    } else {
+        (sa, sb)
+    }
+}
+
 /// Reads two one-person BVH files of one capture: `leader` and `follower`. Both must have
-/// the same frame count and frame time.
+/// the same frame count and frame rate ([`Bvh::fps`], the `Frame Time` snapped by
+/// [`frame_rate`], equal within [`crate::features::RATE_TOLERANCE`]).
 pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result<Interaction> {
     let a = read_bvh(leader)?;
     let b = read_bvh(follower)?;
@@ -1062,15 +1078,19 @@ pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result
             ),
         ));
     }
-    if (a.frame_time - b.frame_time).abs() > 1e-6 * a.frame_time {
+    // The rates the frame times stand for, not the tokens: two writers of one capture may
+    // print 30 fps as `0.033333` and `0.0333333`, and both are 30 fps.
+    if (a.fps - b.fps).abs() > crate::features::RATE_TOLERANCE * a.fps.max(b.fps) {
+        let (fa, fb) = rate_texts(a.fps, b.fps);
         return Err(Error::format(
             follower,
             "MOTION",
             format!(
-                "frame time {} s differs from {} s in {}",
-                b.frame_time,
+                "the frame rate differs from that of {}: {fa} fps vs {fb} fps (Frame Time {} s \
+                 vs {} s); the two files must be one capture at one frame rate",
+                leader.display(),
                 a.frame_time,
-                leader.display()
+                b.frame_time,
             ),
         ));
     }

@@ -636,11 +636,12 @@ fn load_enumerated(root: &Path, dataset: Dataset, refs: &[SequenceRef]) -> Resul
 }
 
 /// Frame rates of the takes of one folder that differ by at most this share of the larger
-/// count as one rate: a BVH frame time of 0.033333 s reads as 30.0003 fps, which is the 30
-/// fps of the other takes, while a real difference (25 against 30 fps, or even 29.97 against
-/// 30, 0.1 %) changes how many frames a window or a horizon holds. The add-on, which
-/// only compares rates to warn, allows 1 %.
-pub const TAKES_FPS_TOLERANCE: f32 = 1e-3;
+/// (0.05 %) count as one rate: a rate written with a rounded frame time (30.0003 fps for a
+/// BVH frame time of 0.033333 s read unsnapped, 15.0001 fps for 0.066666 s) is the 30 or 15
+/// fps of the other takes, while a real difference (25 against 30 fps, or even NTSC 29.97
+/// against 30, 1/1001 ≈ 0.0999 %) changes how many frames a window or a horizon holds and
+/// is refused. The add-on, which only compares rates to warn, allows 1 %.
+pub const TAKES_FPS_TOLERANCE: f32 = 5e-4;
 
 /// Whether two frame rates count as one ([`TAKES_FPS_TOLERANCE`]).
 pub fn same_frame_rate(a: f32, b: f32) -> bool {
@@ -774,10 +775,10 @@ fn takes_disagree_message(
         });
     }
     format!(
-        "{}: the takes of one folder must share one layout and frame rate (within {} %); the \
+        "{}: the takes of one folder must share one layout and frame rate (within {:.2} %); the \
          folder's is {layout} at {fps} fps ({sharing} of {} takes, e.g. {}), but {}: {}",
         root.display(),
-        TAKES_FPS_TOLERANCE * 100.0,
+        f64::from(TAKES_FPS_TOLERANCE) * 100.0,
         sequences.len(),
         take_path(root, &first.id).display(),
         listed.join(", "),
