@@ -38,7 +38,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = parser().parse_args(headless.script_argv(argv))
     import bpy
-    from topoformer_blender import operators
+    from topoformer_blender import operators, scene
 
     out = headless.check_output_folder(args.output)
     prediction = headless.check_output_file(out / "prediction.json")
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
             ) from None
         print(f"blend: {blend}")
     leader = operators.leader_object(bpy.context)
-    follower = leader.topoformer.partner
+    follower = scene.partner_of(leader)
     try:
         path = headless.write_scene_interaction(
             bpy.context, leader, follower, prediction

@@ -236,7 +236,7 @@ def main(argv=None) -> int:
     context = bpy.context
     sc = context.scene
     leader = operators.leader_object(context)
-    follower = leader.topoformer.partner
+    follower = scene.partner_of(leader)
     people = [leader] + ([follower] if follower is not None else [])
     if not args.no_flags and follower is not None:
         try:

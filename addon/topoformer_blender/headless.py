@@ -27,6 +27,18 @@ def script_argv(argv: list[str] | None = None) -> list[str]:
     return argv[1:]
 
 
+def _bvh_units_listed() -> str:
+    """The core's BVH units as ``--help`` lists them, the default first."""
+    from . import bridge
+
+    try:
+        units = bridge.module().BVH_UNITS
+    except bridge.TopoformerUnavailable:
+        return "default 0.01, centimetres"
+    default, *others = (f"{metres:g} {name}" for metres, name, _ in units)
+    return f"default {default}; " + ", ".join(others)
+
+
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     src = parser.add_argument_group("input (one of)")
     src.add_argument(
@@ -41,8 +53,7 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
         "--bvh-unit",
         type=float,
         default=None,
-        help="with a BVH --input: metres per file unit (default 0.01, centimetres; 1 for "
-        "Blender's own BVH exporter, 0.0254 inches, 0.056444 CMU)",
+        help=f"with a BVH --input: metres per file unit ({_bvh_units_listed()})",
     )
     src.add_argument(
         "--bvh-up",

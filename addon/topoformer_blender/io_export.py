@@ -73,7 +73,7 @@ def export_glb(
             f"'{leader.name}' has no TopoFormer layout: import an interaction, or map its "
             "bones in the TopoFormer panel"
         )
-    follower = leader.topoformer.partner
+    follower = scene.partner_of(leader)
     if follower is None:
         raise ValueError(
             f"'{leader.name}' has no follower: import or predict one first"

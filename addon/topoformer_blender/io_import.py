@@ -32,14 +32,27 @@ FORMATS = [
 ]
 
 
-#: BVH length units (metres per file unit), as the core's readers take them.
-BVH_UNITS = [
-    ("0.01", "Centimetres", "Mixamo and most BVH files"),
-    ("1.0", "Metres", "Blender's own BVH exporter (an armature made in Blender)"),
-    ("0.0254", "Inches", "Inches"),
-    ("0.056444", "CMU units", "CMU motion-capture BVH files"),
-    ("0.001", "Millimetres", "Millimetres"),
-]
+_bvh_unit_items: list[tuple[str, str, str]] = []
+
+
+def bvh_unit_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
+    """The import dialog's BVH units: the core's ``BVH_UNITS`` (metres per file unit as
+    the identifier, so ``float(identifier)`` is what the readers take)."""
+    if not _bvh_unit_items:
+        try:
+            units = bridge.module().BVH_UNITS
+        except bridge.TopoformerUnavailable as exc:
+            # Nothing can be imported then; the dialog still opens and the import
+            # reports the missing module.
+            return [("0.01", "Centimetres", str(exc))]
+        # Blender keeps only pointers to these strings: the list must outlive the call.
+        _bvh_unit_items.extend(
+            (repr(float(metres)), name.capitalize(), f"{name.capitalize()}: {used_by}")
+            for metres, name, used_by in units
+        )
+    return _bvh_unit_items
+
+
 BVH_UPS = [
     ("y", "Y up", "Most BVH files"),
     ("z", "Z up", "Blender's own BVH exporter"),
@@ -97,7 +110,9 @@ def read_interaction(
     else:
         raise ValueError(f"select one file, or two BVH files (got {len(paths)})")
     if to_layout or to_fps:
+        notes = data.get("notes", [])
         data = tf.convert(data, to_layout or None, to_fps or None)
+        data["notes"] = notes
     return data
 
 
@@ -215,8 +230,8 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
     bvh_unit: EnumProperty(
         name="BVH unit",
         description="Length unit of the BVH file(s)",
-        items=BVH_UNITS,
-        default="0.01",
+        items=bvh_unit_items,
+        default=0,  # the core's default (centimetres) comes first
     )
     bvh_up: EnumProperty(
         name="BVH up axis",
@@ -313,7 +328,11 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                 f"; the scene is now {after[0]:g} fps, frames {after[1]}–{after[2]} (was "
                 f"{before[0]:g} fps, frames {before[1]}–{before[2]})"
             )
-        self.report({"INFO"}, msg)
+        notes = list(data.get("notes", []))
+        if notes:
+            # How the people were cast where the file does not say: worth a warning.
+            msg += "; note: " + "; ".join(notes)
+        self.report({"WARNING"} if notes else {"INFO"}, msg)
         return {"FINISHED"}
 
     def draw(self, context):

@@ -102,6 +102,21 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     ), ""
 
 
+def keys_outside(leader: bpy.types.Object, start: int, end: int) -> str:
+    """A note when the leader is keyed beyond the frames predicted (another pair's scene
+    range, a frame range set for a shot), else ""."""
+    target = compat.assigned_action(leader)
+    if target is None:
+        return ""
+    first, last = (round(f) for f in target.action.frame_range)
+    if first >= start and last <= end:
+        return ""
+    return (
+        f"'{leader.name}' is keyed on frames {first}–{last}, only {start}–{end} were "
+        "predicted (the panel's frame range)"
+    )
+
+
 def source_first_frame(leader: bpy.types.Object, total: int) -> int:
     """The scene frame of the source's first pose: where the leader's imported keys now
     begin when the animator has moved them as a whole (still one key per source frame),
@@ -175,7 +190,7 @@ def interaction_flags(
 def show_interpenetrations(context) -> dict:
     props = context.scene.topoformer
     leader = leader_object(context)
-    follower = leader.topoformer.partner
+    follower = scene.partner_of(leader)
     if follower is None:
         raise ValueError(
             f"'{leader.name}' has no follower yet: import or predict one first"
@@ -204,7 +219,7 @@ def show_interpenetrations(context) -> dict:
 
 def clear_interpenetrations(context) -> None:
     leader = leader_object(context)
-    for obj in (leader, leader.topoformer.partner):
+    for obj in (leader, scene.partner_of(leader)):
         if obj is not None:
             for mat in scene.person_materials(obj):
                 scene.clear_flag_colors(mat)
@@ -217,9 +232,12 @@ def _key_follower(context, leader, layout, pred, start, action):
     Only a follower the add-on built is re-keyed; any other partner (an animator's own rig)
     is left as it is and the prediction gets a new armature. Returns (follower, note).
     """
-    follower = leader.topoformer.partner
     name = f"Follower predicted {action}"
     note = ""
+    deleted = scene.remove_deleted_partner(leader)
+    if deleted:
+        note = f"the deleted follower '{deleted}' was replaced by a new one"
+    follower = leader.topoformer.partner
     if follower is not None and not scene.is_built_person(follower):
         note = (
             f"'{follower.name}' is not an armature built by TopoFormer and was left as it "
@@ -236,7 +254,10 @@ def _key_follower(context, leader, layout, pred, start, action):
         follower.topoformer.partner = leader
         leader.topoformer.partner = follower
     else:
-        scene.update_person(context, follower, layout, pred, start, name)
+        # `pred` is in world space; the follower's keys are in its own, which the
+        # animator may have moved, rotated or parented with the leader.
+        local = scene.world_to_object(follower, pred)
+        scene.update_person(context, follower, layout, local, start, name)
     follower.topoformer.predicted = True
     follower.topoformer.action_label = action
     return follower, note
@@ -249,7 +270,7 @@ def body_source(context, leader, layout: str, keep_body: bool | None):
         keep_body = context.scene.topoformer.keep_follower_body
     if not keep_body:
         return None
-    follower = leader.topoformer.partner
+    follower = scene.partner_of(leader)
     if follower is None:
         raise ValueError(
             f"'Keep follower's body' is on but '{leader.name}' has no follower yet: import "
@@ -361,6 +382,9 @@ def predict(
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
+    uncovered = keys_outside(leader, int(start), int(end))
+    if uncovered:
+        notes.append(uncovered)
     # The metric is a report on a prediction already keyed: a source file that can no
     # longer be read costs the AIF figure (said in the report), not the prediction.
     try:
@@ -380,11 +404,15 @@ def predict(
         try:
             show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
+            from . import properties
+
             clear_interpenetrations(context)
+            properties.untick_show_interpenetrations(props)
             notes.append(f"interpenetration colours cleared ({exc})")
             warn = True
     return {
         "follower": follower,
+        "leader_name": leader.name,
         "prediction": pred,
         "leader_motion": motion,
         "frames": frames,
@@ -475,7 +503,8 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
             return {"CANCELLED"}
         msg = (
-            f"Predicted {len(res['frames'])} frames of '{res['label']}' in "
+            f"Predicted '{res['follower'].name}' for '{res['leader_name']}': "
+            f"{len(res['frames'])} frames of '{res['label']}' in "
             f"{res['seconds']:.2f} s "
             f"(model {res['seconds_model']:.2f} s, {res['decoding']}, "
             f"{res['body']} body, on {res['height']}"

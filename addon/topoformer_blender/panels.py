@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge
+from . import bridge, scene
 
 
 class TOPOFORMER_UL_bone_map(bpy.types.UIList):
@@ -51,7 +51,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
         layout.prop(props, "decoding")
         body_row = layout.row()
         # Only a follower that exists has a body to keep.
-        body_row.enabled = leader is not None and leader.topoformer.partner is not None
+        body_row.enabled = leader is not None and scene.partner_of(leader) is not None
         body_row.prop(props, "keep_follower_body")
         layout.prop(props, "keep_model_height")
         row = layout.row(align=True)

@@ -79,7 +79,6 @@ _resetting_toggle = False
 
 def _show_update(self, context):
     # The toggle calls the same code as the operators (never raises into the UI).
-    global _resetting_toggle
     from . import operators
 
     if _resetting_toggle:
@@ -92,12 +91,18 @@ def _show_update(self, context):
     except Exception as exc:  # noqa: BLE001 - shown in the panel's status line
         self.status = f"Error: {exc}"
         if self.show_interpenetrations:
-            # Nothing is shown: the toggle says so rather than staying ticked.
-            _resetting_toggle = True
-            try:
-                self.show_interpenetrations = False
-            finally:
-                _resetting_toggle = False
+            untick_show_interpenetrations(self)
+
+
+def untick_show_interpenetrations(props) -> None:
+    """Untick 'Show interpenetrations' without running its update: nothing is shown, and
+    the toggle says so rather than staying ticked."""
+    global _resetting_toggle
+    _resetting_toggle = True
+    try:
+        props.show_interpenetrations = False
+    finally:
+        _resetting_toggle = False
 
 
 class TOPOFORMER_PG_bone_map(bpy.types.PropertyGroup):

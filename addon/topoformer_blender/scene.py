@@ -113,6 +113,44 @@ def is_built_person(obj: bpy.types.Object) -> bool:
     )
 
 
+def partner_of(obj: bpy.types.Object) -> bpy.types.Object | None:
+    """``obj``'s partner (leader ↔ follower), or None when there is none or it was deleted.
+
+    Deleting an object (X ▸ Delete) unlinks it from every scene, but the partner pointer
+    keeps it alive in the file: such a partner counts as gone.
+    """
+    partner = obj.topoformer.partner
+    if partner is None or not partner.users_scene:
+        return None
+    return partner
+
+
+def remove_deleted_partner(obj: bpy.types.Object) -> str:
+    """Let go of a partner the user deleted (kept alive only by ``obj``'s pointer), with
+    the limbs X ▸ Delete leaves behind. Returns its name, or "" when there was none."""
+    partner = obj.topoformer.partner
+    if partner is None or partner.users_scene:
+        return ""
+    name = partner.name
+    obj.topoformer.partner = None
+    for limb in limb_objects(partner):
+        bpy.data.objects.remove(limb)
+    if partner.users == 0:
+        bpy.data.objects.remove(partner)
+    return name
+
+
+def world_to_object(obj: bpy.types.Object, points: np.ndarray) -> np.ndarray:
+    """World positions ``[..., 3]`` in ``obj``'s own space (its ``matrix_world`` undone),
+    where the keys of its bones live."""
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    if np.allclose(m, np.eye(4), atol=1e-9):
+        return points
+    inverse = np.linalg.inv(m)
+    local = np.asarray(points, dtype=np.float64) @ inverse[:3, :3].T + inverse[:3, 3]
+    return local.astype(np.float32)
+
+
 def check_editable(context, obj: bpy.types.Object) -> None:
     """Raise before anything changes if ``obj``'s bones cannot be rebuilt (Blender enters
     Edit Mode only on a visible object of the current view layer)."""
@@ -329,11 +367,21 @@ def update_person(
         if old_target is not None:
             compat.assign_action(obj, old_target)
         raise
-    if old_target is not None and PREDICTED_KEY not in old_target.action:
-        old_target.action.use_fake_user = True
+    if old_target is not None:
+        old_action = old_target.action
+        if PREDICTED_KEY not in old_action:
+            old_action.use_fake_user = True
+        elif old_action.users == 0:
+            # An earlier prediction nobody else uses: gone now rather than at the next
+            # save, so the new one takes its name instead of "<name>.001".
+            bpy.data.actions.remove(old_action)
+            action.name = name
     if rebuild:
         if PREDICTED_KEY not in old_data:
             old_data.use_fake_user = True
+        elif old_data.users == 0:
+            bpy.data.armatures.remove(old_data)
+            obj.data.name = obj.name
         # Limb offsets depend on the bone lengths: rebuild them.
         layout = layout_info(layout_name)
         mats = person_materials(obj) or ensure_materials(
@@ -441,7 +489,12 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     limbs = [
         o
         for o in context.view_layer.objects
-        if "topoformer_chain" in o and o.type == "MESH" and not o.hide_viewport
+        # Objects removed earlier in this operator call are None until the view layer
+        # is updated.
+        if o is not None
+        and "topoformer_chain" in o
+        and o.type == "MESH"
+        and not o.hide_viewport
     ]
     for limb in limbs:
         limb.hide_viewport = True
@@ -504,16 +557,32 @@ def clear_flag_colors(mat: bpy.types.Material) -> None:
 def key_flag_colors(
     mat: bpy.types.Material, frames: np.ndarray, flagged: np.ndarray
 ) -> None:
-    """Key a material's colour to red where ``flagged`` and its own colour elsewhere
-    (CONSTANT interpolation, one key per frame)."""
+    """Key a material's colour to red where ``flagged`` and its own colour elsewhere.
+
+    CONSTANT interpolation holds a key until the next one, so only the first frame, the
+    frames where the flag changes and the last frame are keyed: a two-minute take at
+    120 fps costs a few keys per limb instead of 14 400.
+    """
     clear_flag_colors(mat)
+    frames = np.asarray(frames)
+    flagged = np.asarray(flagged, dtype=bool)
+    if frames.shape != flagged.shape or frames.ndim != 1:
+        raise ValueError(
+            f"frames {frames.shape} and flags {flagged.shape} must be equal 1-D shapes"
+        )
+    keep = np.zeros(len(frames), dtype=bool)
+    if len(frames):
+        keep[0] = keep[-1] = True
+        keep[1:] |= flagged[1:] != flagged[:-1]
+    frames, flagged = frames[keep], flagged[keep]
     own = np.array(mat.get("topoformer_color", mat.diffuse_color), dtype=np.float32)
     red = np.array(flag_color(), dtype=np.float32)
-    colors = np.where(np.asarray(flagged, dtype=bool)[:, None], red, own)
+    colors = np.where(flagged[:, None], red, own)
     for id_block, path in _color_targets(mat):
         id_type = "MATERIAL" if id_block == mat else "NODETREE"
+        suffix = "" if id_block == mat else " (nodes)"
         target = compat.new_action(
-            f"{FLAGS_ACTION_PREFIX} {mat.name}", id_type, mat.name
+            f"{FLAGS_ACTION_PREFIX} {mat.name}{suffix}", id_type, mat.name
         )
         for k in range(4):
             fc = target.new_fcurve(path, k)
@@ -522,12 +591,15 @@ def key_flag_colors(
 
 
 def flagged_frames(mat: bpy.types.Material) -> np.ndarray | None:
-    """Frames on which a material is keyed to the flag colour (for tests and the UI)."""
+    """Whole frames on which a material shows the flag colour (for tests and the UI).
+
+    The keys mark only where the colour changes (``key_flag_colors``); each key holds
+    until the next, so a red key stands for every frame up to the next key.
+    """
     target = compat.assigned_action(mat)
     if target is None or not target.action.name.startswith(FLAGS_ACTION_PREFIX):
         return None
-    red_g = target.find_fcurve("diffuse_color", 1)
-    frames, g = compat.fcurve_values(red_g)
+    keys, g = compat.fcurve_values(target.find_fcurve("diffuse_color", 1))
     r = compat.fcurve_values(target.find_fcurve("diffuse_color", 0))[1]
     b = compat.fcurve_values(target.find_fcurve("diffuse_color", 2))[1]
     flag = flag_color()
@@ -536,4 +608,7 @@ def flagged_frames(mat: bpy.types.Material) -> np.ndarray | None:
         & (np.abs(g - flag[1]) < 1e-6)
         & (np.abs(b - flag[2]) < 1e-6)
     )
-    return frames[red]
+    keys = np.rint(keys).astype(np.int64)
+    ends = np.append(keys[1:], keys[-1] + 1) if len(keys) else keys
+    spans = [np.arange(k, end) for k, end, on in zip(keys, ends, red) if on]
+    return np.concatenate(spans) if spans else np.empty(0, dtype=np.int64)

@@ -23,7 +23,7 @@ shapes.
 """
 
 from os import PathLike
-from typing import Any, TypedDict, final
+from typing import Any, NotRequired, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +37,7 @@ __all__ = [
     "CHAIN_COLORS",
     "FLAG_COLOR",
     "LIMB_RADIUS",
+    "BVH_UNITS",
     "layouts",
     "layout",
     "read",
@@ -91,6 +92,9 @@ CHAIN_COLORS: dict[str, list[tuple[float, float, float, float]]]
 FLAG_COLOR: tuple[float, float, float, float]
 #: Radius of the limb cylinders in metres (the GLB's default and the add-on's limbs).
 LIMB_RADIUS: float
+#: The common BVH length units: (metres per file unit, name, which files use it), the
+#: default (centimetres) first; ``read(..., unit_to_metres=)`` takes the first field.
+BVH_UNITS: tuple[tuple[float, str, str], ...]
 
 _Path = str | PathLike[str]
 _F32 = npt.NDArray[np.float32]
@@ -107,6 +111,9 @@ class Interaction(TypedDict):
     source: str
     leader: _F32
     follower: _F32
+    #: How the file was read where it does not say (an SBU take outside its dataset
+    #: folder: the leader guessed); what the module returns always has it.
+    notes: NotRequired[list[str]]
 
 class LayoutInfo(TypedDict):
     name: str
@@ -178,7 +185,9 @@ def read(
     For BVH input, as in :func:`read_bvh_pair`: ``unit_to_metres`` (None: 0.01, centimetres;
     1.0 for Blender's own BVH exporter, 0.0254 inches, 0.056444 CMU), ``up`` (None: ``"y"``;
     ``"z"`` for Blender's exporter) and ``check_height`` (None: True). Given for another
-    format they raise :class:`TopoformerError`."""
+    format they raise :class:`TopoformerError`. ``notes`` says how the people were cast
+    where the file does not say: an SBU take outside its dataset folder (no
+    ``annotations.csv`` above it) gets the farther-travelling person as its leader."""
 
 def detect_format(path: _Path) -> str:
     """The format of one motion file as :func:`read` detects it: ``"expi"``, ``"chi3d"``,

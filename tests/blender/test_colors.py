@@ -36,8 +36,14 @@ def test_colored_frames_equal_core_flags(scene, tf, fixture_dir):
             )
             target = compat.assigned_action(mat)
             constant = compat.interpolation_value("CONSTANT")
+            # Keys only where the colour changes, plus the first and last frame.
+            column = want[key][:, k]
+            keyed = {0, len(column) - 1} | set(
+                1 + np.flatnonzero(column[1:] != column[:-1])
+            )
             for fc in target.fcurves():
                 assert (compat.keyframe_interpolations(fc) == constant).all()
+                assert len(fc.keyframe_points) == len(keyed)
             # The node tree (Cycles/EEVEE colour) is keyed the same way.
             assert compat.assigned_action(mat.node_tree) is not None
 

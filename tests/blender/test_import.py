@@ -232,3 +232,15 @@ def test_a_bvh_without_the_extension_is_read_with_the_dialogs_settings(
     names = list(tf.layout("kinect15")["joints"])
     got = world_heads(bpy.data.objects["Leader"], names, [1])
     assert np.linalg.norm(got[0] - want["leader"][0], axis=-1).max() < 1e-3
+
+
+def test_import_warns_when_an_sbu_leader_is_guessed(scene, tmp_path, capfd):
+    """An SBU take copied out of its dataset folder gets a guessed leader: the import
+    report is a warning that says so (the core's reading note)."""
+    from blender_fixtures import write_sbu
+
+    take = write_sbu(tmp_path / "s01s02" / "05" / "001" / "skeleton_pos.txt")
+    assert _import(take) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "Warning: Imported skeleton_pos.txt" in out, out
+    assert "no annotations.csv at" in out and "travels farther" in out, out

@@ -65,11 +65,6 @@ def run_cli(cli: Path, *args: str | os.PathLike) -> subprocess.CompletedProcess:
     )
 
 
-def ndarray_json(value: dict) -> np.ndarray:
-    """An ndarray serialised by Rust's ndarray/serde (``{"v", "dim", "data"}``)."""
-    return np.asarray(value["data"]).reshape(value["dim"])
-
-
 def read_interchange_json(path: Path) -> dict:
     """Reads the interchange JSON with plain Python (independent of the module)."""
     doc = json.loads(Path(path).read_text())

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ndarray_json, run_cli
+from conftest import run_cli
 
 
 @pytest.fixture(scope="module")
@@ -58,13 +58,13 @@ def test_gli_matches_cli_and_chain_polylines(tf, cli, sample, tmp_path):
     cross = tf.cross_gli("kinect15", sample["leader"], sample["follower"])
     assert intra.shape == (sample["leader"].shape[0], 15)
     assert cross.shape == (sample["leader"].shape[0], 6, 6)
-    np.testing.assert_allclose(intra, ndarray_json(doc["leader_intra"]), atol=1e-9)
+    np.testing.assert_allclose(intra, np.asarray(doc["leader_intra"]), atol=1e-9)
     np.testing.assert_allclose(
         tf.intra_gli("kinect15", sample["follower"]),
-        ndarray_json(doc["follower_intra"]),
+        np.asarray(doc["follower_intra"]),
         atol=1e-9,
     )
-    np.testing.assert_allclose(cross, ndarray_json(doc["cross"]), atol=1e-9)
+    np.testing.assert_allclose(cross, np.asarray(doc["cross"]), atol=1e-9)
     # The per-motion functions are the two-chain GLI of the chain polylines.
     t = sample["leader"].shape[0] // 2
     for k, (a, b) in enumerate(lay["intra_pairs"]):
@@ -126,7 +126,7 @@ def test_ame_jme_aif_match_cli(tf, cli, sample, noisy, tmp_path):
         "the noisy prediction must produce flags for this test to mean much"
     )
     np.testing.assert_array_equal(
-        a["flags"], ndarray_json(doc["aif"]["flags"]).astype(bool)
+        a["flags"], np.asarray(doc["aif"]["flags"]).astype(bool)
     )
     assert a["mean"] == pytest.approx(doc["aif"]["mean"], rel=1e-6)
     np.testing.assert_array_equal(a["per_frame"], a["flags"].sum(axis=(1, 2)))

@@ -128,3 +128,21 @@ def test_reader_errors_are_exceptions_with_the_cli_message(tf, cli, tmp_path):
         tf.layout("smpl")
     with pytest.raises(tf.TopoformerError, match="no 'leader'"):
         tf.write_interaction(tmp_path / "y.json", {"layout": "expi", "fps": 25.0})
+
+
+def test_read_says_when_an_sbu_leader_is_guessed(tf, tmp_path):
+    """A take outside its dataset folder has no annotations.csv above it: its leader is
+    guessed (the person who travels farther) and ``notes`` says so."""
+    inside = write_sbu(tmp_path / "data" / "s01s02" / "03" / "001" / "skeleton_pos.txt")
+    (tmp_path / "data" / "annotations.csv").write_text(
+        "sequence,actor,interformer_split\ns01s02/03/001,1,train\n"
+    )
+    assert tf.read(inside)["notes"] == []
+    staged = tmp_path / "staging" / "s01s02" / "03" / "001" / "skeleton_pos.txt"
+    staged.parent.mkdir(parents=True)
+    staged.write_bytes(inside.read_bytes())
+    notes = tf.read(staged)["notes"]
+    assert len(notes) == 1 and "no annotations.csv at" in notes[0], notes
+    assert "travels farther" in notes[0]
+    # Every returned interaction has the key; other formats never need it.
+    assert tf.synthetic_sample()["notes"] == []

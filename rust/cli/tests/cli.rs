@@ -177,12 +177,19 @@ fn gli_json_matches_the_library() {
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);
     let expected = cross_gli(interaction.layout(), leader.view(), follower.view()).unwrap();
-    let data = report["cross"]["data"]
-        .as_array()
-        .expect("ndarray serde layout");
-    assert_eq!(data.len(), expected.len());
-    for (got, want) in data.iter().zip(expected.iter()) {
-        assert!((got.as_f64().unwrap() - want).abs() < 1e-12);
+    // Nested lists [T][6][6], as json.load and numpy.asarray read them.
+    let frames = report["cross"].as_array().expect("nested lists");
+    assert_eq!(frames.len(), expected.shape()[0]);
+    for (t, frame) in frames.iter().enumerate() {
+        let rows = frame.as_array().unwrap();
+        assert_eq!(rows.len(), 6);
+        for (i, row) in rows.iter().enumerate() {
+            let row = row.as_array().unwrap();
+            assert_eq!(row.len(), 6);
+            for (j, got) in row.iter().enumerate() {
+                assert!((got.as_f64().unwrap() - expected[[t, i, j]]).abs() < 1e-12);
+            }
+        }
     }
     assert!(report.get("leader_intra").is_none());
 
@@ -658,6 +665,42 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
 // ---------------------------------------------------------------------------------------
 // Review findings: refusals before any work, clear messages, no panics, inputs kept.
 
+#[cfg(feature = "model")]
+#[test]
+fn predict_uses_the_shipped_model_unless_given_one() {
+    let dir = scratch("default-checkpoint");
+    let sample = sample_file(&dir);
+    let out = dir.join("pred.json");
+    let run = |env: Option<&Path>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_topoformer"));
+        cmd.args(["predict", "--input", sample.to_str().unwrap(), "-o"])
+            .arg(&out)
+            .env_remove("TOPOFORMER_CHECKPOINT");
+        if let Some(path) = env {
+            cmd.env("TOPOFORMER_CHECKPOINT", path);
+        }
+        cmd.output().unwrap()
+    };
+    let done = run(None);
+    assert!(done.status.success(), "{}", stderr(&done));
+    let take = interchange::read(&out).unwrap();
+    assert!(
+        take.source.contains("topoformer-sbu.safetensors"),
+        "{}",
+        take.source
+    );
+    // $TOPOFORMER_CHECKPOINT names another; one that is not a file is refused, by name.
+    let missing = dir.join("nowhere.safetensors");
+    let refused = run(Some(&missing));
+    assert!(!refused.status.success());
+    assert!(
+        stderr(&refused).contains("TOPOFORMER_CHECKPOINT is set to")
+            && stderr(&refused).contains("nowhere.safetensors"),
+        "{}",
+        stderr(&refused)
+    );
+}
+
 fn shipped_model() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors")
 }
@@ -718,6 +761,9 @@ fn a_closed_stdout_is_not_a_panic() {
             "--json",
         ],
         vec!["metrics", "--prediction", sample, "--ground-truth", sample],
+        // serde_json's writer wraps the broken pipe in its own error.
+        vec!["gli", long_path, "--format", "json"],
+        vec!["gli", long_path],
     ] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_topoformer"))
             .args(&args)

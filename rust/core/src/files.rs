@@ -24,10 +24,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         std::process::id(),
         unique_counter()
     ));
+    // Errors name the file asked for: the temporary one is an implementation detail.
     let result = (|| {
-        let mut file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        file.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
-        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        let mut file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+        file.write_all(bytes).map_err(|e| Error::io(path, e))?;
+        file.sync_all().map_err(|e| Error::io(path, e))?;
         drop(file);
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
     })();
@@ -90,5 +91,15 @@ mod tests {
         assert_eq!(std::fs::read(dir.join("file.txt")).unwrap(), b"x");
         let err = write_atomic(Path::new(""), b"x").unwrap_err().to_string();
         assert_eq!(err, "no output file given");
+    }
+
+    #[test]
+    fn a_failed_write_names_the_file_asked_for() {
+        // A folder where no file can be created (procfs), as an unwritable one would be.
+        let err = write_atomic(Path::new("/proc/x.glb"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/proc/x.glb"), "{err}");
+        assert!(!err.contains(".tmp"), "the temporary file is named: {err}");
     }
 }

@@ -587,6 +587,43 @@ fn sbu_unnormalises_to_metres_z_up_with_the_annotated_actor() {
 }
 
 #[test]
+fn sbu_reading_notes_say_when_the_leader_is_guessed() {
+    let dir = TempDir::new("sbu-notes");
+    let take = |t: usize| sbu_line(t, &sbu_values(t, 0.01)) + "\n";
+    let text: String = (0..3).map(take).collect();
+    let annotated = dir.write("data/s01s02/05/001/skeleton_pos.txt", &text);
+    let blank = dir.write("data/s01s02/08/002/skeleton_pos.txt", &text);
+    dir.write(
+        "data/annotations.csv",
+        "sequence,actor,interformer_split\ns01s02/05/001,2,train\ns01s02/08/002,,\n",
+    );
+    let copied = dir.write("staging/s01s02/05/001/skeleton_pos.txt", &text);
+    let flat = dir.write("flat/skeleton_pos.txt", &text);
+    assert!(datasets::reading_notes(&annotated, None).is_empty());
+    let note = |path: &Path| datasets::reading_notes(path, None).join(" | ");
+    assert!(
+        note(&blank).contains("names no actor for s01s02/08/002"),
+        "{}",
+        note(&blank)
+    );
+    let staged = note(&copied);
+    assert!(
+        staged.contains("no annotations.csv at")
+            && staged.contains("staging")
+            && staged.contains("travels farther"),
+        "{staged}"
+    );
+    assert!(
+        note(&flat).contains("is not inside an SBU dataset folder"),
+        "{}",
+        note(&flat)
+    );
+    // Other formats name their roles: no notes.
+    let json = dir.write("x/take.json", "{}");
+    assert!(datasets::reading_notes(&json, Some(Format::Interchange)).is_empty());
+}
+
+#[test]
 fn sbu_levels_a_tilted_sensor_and_puts_the_floor_at_zero() {
     // Two people standing upright on a floor, seen by a sensor 1.3 m above it whose up axis
     // is tilted by the dataset's tilt: written in the file's normalised values, read back
@@ -782,6 +819,24 @@ fn sbu_real_data_loads_all_261_sequences() {
         (1.2..1.9).contains(&mean_height),
         "mean height {mean_height}"
     );
+}
+
+/// The figure `sbu::leader_note` gives users: how often the travel rule, all a take read
+/// outside its dataset folder has, casts the other person than the annotated actor.
+#[test]
+fn sbu_real_data_travel_rule_misses_about_one_take_in_five() {
+    let Some(root) = sbu_root() else { return };
+    let annotations = sbu::read_annotations(&root.join("annotations.csv")).unwrap();
+    let (mut annotated, mut missed) = (0, 0);
+    for (id, row) in &annotations {
+        let Some(actor) = row.actor else { continue };
+        let path = root.join(id).join("skeleton_pos.txt");
+        let (by_actor, _) = sbu::read_with_actor(&path, Some(actor), "", "t").unwrap();
+        let (by_travel, _) = sbu::read_with_actor(&path, None, "", "t").unwrap();
+        annotated += 1;
+        missed += usize::from(by_actor.leader != by_travel.leader);
+    }
+    assert_eq!((missed, annotated), (48, 225));
 }
 
 #[test]

@@ -154,6 +154,42 @@ impl ModuleMapper for Load<'_> {
     }
 }
 
+/// Every float parameter of `model` as `(path, shape, values)`, in visiting order (what a
+/// checkpoint stores).
+pub fn weights(model: &TopoFormer) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+    let mut c = Collect {
+        path: Vec::new(),
+        out: Vec::new(),
+    };
+    model.visit(&mut c);
+    c.out
+}
+
+/// `model` with every float parameter replaced by the one of `tensors` of the same path.
+pub(crate) fn with_weights(
+    model: TopoFormer,
+    tensors: &HashMap<String, (Vec<usize>, Vec<f32>)>,
+    device: &Device,
+) -> Result<TopoFormer> {
+    let mut loader = Load {
+        path: Vec::new(),
+        tensors,
+        device: device.clone(),
+        used: 0,
+        errors: Vec::new(),
+    };
+    let model = model.map(&mut loader);
+    if !loader.errors.is_empty() || loader.used != tensors.len() {
+        return Err(ModelError::Config(format!(
+            "weights do not fit the model: {} ({} of {} used)",
+            loader.errors.join("; "),
+            loader.used,
+            tensors.len()
+        )));
+    }
+    Ok(model)
+}
+
 /// Writes `bytes` to `path` atomically, creating missing parent folders (the core's one
 /// writer).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -162,6 +162,22 @@ impl Default for DecoderConfig {
     }
 }
 
+/// How the MLPs' Linear layers (the TST's eight, the query MLP, the MLP PE) start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MlpInit {
+    /// Burn's and PyTorch's Linear default: weights and biases uniform in ±1/√fan_in. Through
+    /// the TST's eight Linear + ReLU layers the input's part of the activations shrinks
+    /// about 2.5× a layer while the biases' constant part stays: the leader's pose reaches
+    /// the embedding at 1e-4 of the rest (docs/model.md, "Initialisation"). What every
+    /// checkpoint written before this field used.
+    #[default]
+    Uniform,
+    /// He: weights normal with variance 2/fan_in, biases zero — what a ReLU stack needs to
+    /// pass its input through.
+    He,
+}
+
 /// The whole network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TopoFormerConfig {
@@ -194,6 +210,9 @@ pub struct TopoFormerConfig {
     /// "Normalisation").
     #[serde(default)]
     pub normalisation: Normalisation,
+    /// How the MLPs start (training only; absent from older checkpoints: `uniform`).
+    #[serde(default)]
+    pub mlp_init: MlpInit,
 }
 
 impl TopoFormerConfig {
@@ -210,6 +229,7 @@ impl TopoFormerConfig {
             decoder: DecoderConfig::default(),
             class_prior: false,
             normalisation: Normalisation::FirstPersonFacing,
+            mlp_init: MlpInit::He,
         }
     }
 
@@ -243,6 +263,7 @@ impl TopoFormerConfig {
             },
             class_prior: false,
             normalisation: Normalisation::FirstPersonFacing,
+            mlp_init: MlpInit::He,
         }
     }
 

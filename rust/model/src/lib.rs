@@ -32,7 +32,7 @@ pub mod train;
 
 pub use backend::{on_compute_thread, CpuBackend};
 pub use burn;
-pub use config::{Ablation, RelativeEncoding, SrRpeParams, TopoFormerConfig};
+pub use config::{Ablation, MlpInit, RelativeEncoding, SrRpeParams, TopoFormerConfig};
 pub use error::{ModelError, Result};
 pub use network::{Decoding, TopoFormer};
 pub use predictor::Predictor;

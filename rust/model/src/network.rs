@@ -9,11 +9,13 @@ use burn::nn::attention::generate_autoregressive_mask;
 use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput,
 };
-use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{
+    Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
+};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Distribution, IndexingUpdateOp, Int, Tensor, TensorData};
 
-use crate::config::{RelativeEncoding, TopoFormerConfig};
+use crate::config::{MlpInit, RelativeEncoding, TopoFormerConfig};
 use crate::error::ModelError;
 use crate::incremental::IncrementalDecoder;
 use crate::{decoder, dropout};
@@ -105,10 +107,24 @@ pub struct Mlp {
 impl Mlp {
     /// `widths = [in, h1, ..., out]`; every layer is followed by ReLU when `relu_last`, all
     /// but the last otherwise.
-    pub fn new(widths: &[usize], device: &Device) -> Self {
+    ///
+    /// `init`: see [`MlpInit`] (the default uniform init silenced the TST's input).
+    pub fn new(widths: &[usize], init: MlpInit, device: &Device) -> Self {
         let layers = widths
             .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .map(|w| match init {
+                MlpInit::Uniform => LinearConfig::new(w[0], w[1]).init(device),
+                MlpInit::He => {
+                    let mut layer = LinearConfig::new(w[0], w[1])
+                        .with_initializer(Initializer::KaimingNormal {
+                            gain: std::f64::consts::SQRT_2,
+                            fan_out_only: false,
+                        })
+                        .init(device);
+                    layer.bias = layer.bias.map(|b| Param::from_tensor(b.val().zeros_like()));
+                    layer
+                }
+            })
             .collect();
         Self { layers }
     }
@@ -148,9 +164,9 @@ impl TstEmbedding {
             let mut widths = vec![input];
             widths.extend(std::iter::repeat_n(c.tst.hidden, c.tst.hidden_layers));
             widths.push(c.tst.output);
-            Mlp::new(&widths, device)
+            Mlp::new(&widths, c.mlp_init, device)
         } else {
-            Mlp::new(&[c.joints * 3, c.tst.output], device)
+            Mlp::new(&[c.joints * 3, c.tst.output], c.mlp_init, device)
         };
         let project =
             LinearConfig::new(c.tst.output + c.classes + c.d_model, c.d_model).init(device);
@@ -302,6 +318,7 @@ impl SrMsa {
                 None,
                 Some(Mlp::new(
                     &[c.joints * 3, c.encoder.mlp_pe_hidden, dh],
+                    c.mlp_init,
                     device,
                 )),
             ),
@@ -449,7 +466,11 @@ impl TopoFormer {
         Self {
             embedding: TstEmbedding::new(c, device),
             blocks,
-            query_mlp: Mlp::new(&[c.joints * 3, c.decoder.query_hidden, d], device),
+            query_mlp: Mlp::new(
+                &[c.joints * 3, c.decoder.query_hidden, d],
+                c.mlp_init,
+                device,
+            ),
             start: Param::from_tensor(Tensor::random([d], Distribution::Normal(0.0, 0.02), device)),
             decoder,
             head: LinearConfig::new(d, c.joints * 3).init(device),
@@ -822,6 +843,47 @@ mod tests {
             .convert::<f32>()
             .try_into_vec::<f32>()
             .unwrap()
+    }
+
+    /// How much of the embedding changes when the leader's features do (same class, same
+    /// frames), relative to the embedding's own size, for the paper's TST at initialisation.
+    fn leader_share_of_embedding(init: MlpInit) -> f32 {
+        let device = CpuBackend::default_backend().unwrap().device().unwrap();
+        device.seed(11);
+        let c = TopoFormerConfig {
+            mlp_init: init,
+            ..TopoFormerConfig::paper(15, 3)
+        };
+        let embedding = TstEmbedding::new(&c, &device);
+        let (b, t, d) = (1usize, 20usize, c.frame_features());
+        // Two leaders: normalised poses (tenths of a metre) and GLIs of unit scale.
+        let features = |seed: u64| {
+            device.seed(seed);
+            Tensor::<3>::random([b, t, d], Distribution::Normal(0.0, 0.3), &device)
+        };
+        let class = Tensor::<2>::from_data(TensorData::new(vec![1f32, 0.0, 0.0], [b, 3]), &device);
+        let one = values(embedding.forward(features(1), class.clone()));
+        let other = values(embedding.forward(features(2), class));
+        let norm = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        let difference: Vec<f32> = one.iter().zip(&other).map(|(a, b)| a - b).collect();
+        norm(&difference) / norm(&one)
+    }
+
+    /// The regression of session 11: under the Linear default init the TST's eight Linear +
+    /// ReLU layers shrank the input's part of the activations to nothing, and the trained
+    /// network ignored the leader. He init (zero biases) keeps the leader in the embedding.
+    #[test]
+    fn the_tst_passes_the_leader_through_at_initialisation() {
+        let he = leader_share_of_embedding(MlpInit::He);
+        let uniform = leader_share_of_embedding(MlpInit::Uniform);
+        assert!(
+            he > 0.05,
+            "He init: the leader is {he:.2e} of the embedding"
+        );
+        assert!(
+            he > 100.0 * uniform,
+            "He init {he:.2e} against the uniform init's {uniform:.2e}"
+        );
     }
 
     /// SR-MSA through the bucket index equals the contextual iRPE formula written out per

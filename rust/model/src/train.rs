@@ -213,6 +213,95 @@ pub struct TrainOptions {
     /// it existed, which started at the mean.
     #[serde(default)]
     pub prior_start: ClassPose,
+    /// Adam's ε: Burn's default 1e-5 (PyTorch's is 1e-8). The loss is in metres, so the
+    /// gradients far from the output are small against 1e-5 and those layers move slowly;
+    /// with 1e-8 the network fitted the training takes faster and generalised worse
+    /// (docs/model.md, "Initialisation"). Runs begun before the option existed used 1e-5.
+    #[serde(default = "burn_adam_epsilon")]
+    pub adam_epsilon: f32,
+    /// Average the weights of every epoch from this one (1-based) to the last, and write
+    /// and validate that average (stochastic weight averaging along one run, docs/model.md,
+    /// "Weight averaging"); `None` keeps the last epoch's weights. The running sums are part
+    /// of the resume state.
+    #[serde(default)]
+    pub average_from: Option<usize>,
+}
+
+/// The running mean of the weights of the epochs averaged so far ([`TrainOptions::average_from`]).
+struct WeightAverage {
+    sums: Vec<(String, Vec<usize>, Vec<f64>)>,
+    epochs: usize,
+}
+
+impl WeightAverage {
+    fn add(average: &mut Option<WeightAverage>, model: &TopoFormer) {
+        let weights = checkpoint::weights(model);
+        match average {
+            None => {
+                *average = Some(WeightAverage {
+                    sums: weights
+                        .into_iter()
+                        .map(|(name, shape, v)| {
+                            (name, shape, v.iter().map(|&x| f64::from(x)).collect())
+                        })
+                        .collect(),
+                    epochs: 1,
+                })
+            }
+            Some(avg) => {
+                for ((_, _, sum), (_, _, v)) in avg.sums.iter_mut().zip(weights) {
+                    for (s, x) in sum.iter_mut().zip(v) {
+                        *s += f64::from(x);
+                    }
+                }
+                avg.epochs += 1;
+            }
+        }
+    }
+
+    /// The sums, flat, as little-endian f64 bytes (the resume state's file).
+    fn to_bytes(&self) -> Vec<u8> {
+        self.sums
+            .iter()
+            .flat_map(|(_, _, sum)| sum.iter().flat_map(|s| s.to_le_bytes()))
+            .collect()
+    }
+
+    /// The sums read back from [`WeightAverage::to_bytes`], laid out as `model`'s weights.
+    fn from_bytes(bytes: &[u8], epochs: usize, model: &TopoFormer) -> Option<WeightAverage> {
+        let layout = checkpoint::weights(model);
+        let total: usize = layout.iter().map(|(_, _, v)| v.len()).sum();
+        if bytes.len() != total * 8 {
+            return None;
+        }
+        let mut values = bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().unwrap_or_default()));
+        let sums = layout
+            .into_iter()
+            .map(|(name, shape, v)| (name, shape, values.by_ref().take(v.len()).collect()))
+            .collect();
+        Some(WeightAverage { sums, epochs })
+    }
+
+    /// `model` carrying the mean weights.
+    fn model(&self, model: TopoFormer, device: &Device) -> Result<TopoFormer> {
+        let n = self.epochs as f64;
+        let mean = self
+            .sums
+            .iter()
+            .map(|(name, shape, sum)| {
+                let values = sum.iter().map(|s| (s / n) as f32).collect();
+                (name.clone(), (shape.clone(), values))
+            })
+            .collect();
+        checkpoint::with_weights(model, &mean, device)
+    }
+}
+
+/// Burn's default Adam ε (`AdamConfig`'s), the default of [`TrainOptions::adam_epsilon`].
+fn burn_adam_epsilon() -> f32 {
+    1e-5
 }
 
 impl Default for TrainOptions {
@@ -232,6 +321,8 @@ impl Default for TrainOptions {
             },
             max_steps: None,
             prior_start: ClassPose::Mean,
+            adam_epsilon: burn_adam_epsilon(),
+            average_from: None,
         }
     }
 }
@@ -428,6 +519,17 @@ struct ResumeState {
     model_file: String,
     optim_file: String,
     history: Vec<EpochRecord>,
+    /// The running sums of [`TrainOptions::average_from`] once averaging has begun: a file
+    /// of the sums (f64, little-endian, in the order and shapes of the model's weights)
+    /// and how many epochs they hold.
+    #[serde(default)]
+    average: Option<AverageFile>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct AverageFile {
+    file: String,
+    epochs: usize,
 }
 
 /// The result of a run.
@@ -620,12 +722,13 @@ fn train_on_this_thread(
     } else {
         model.with_output_bias(&mean_follower(train_items))
     };
-    let mut optim = AdamConfig::new().init();
+    let mut optim = AdamConfig::new().with_epsilon(options.adam_epsilon).init();
     let mut rng = SplitMix(options.seed);
     let mut epochs_done = 0;
     let mut steps_done = 0;
     let mut elapsed_before = 0.0;
     let mut history = Vec::new();
+    let mut average: Option<WeightAverage> = None;
 
     let trained_on = TrainedOn::of(meta, train_items, val_items);
     let state_file = outputs.state.join("state.json");
@@ -696,6 +799,15 @@ fn train_on_this_thread(
         optim = optim.from_bytes(read(&st.optim_file)?).map_err(|e| {
             ModelError::checkpoint(outputs.state.join(&st.optim_file), e.to_string())
         })?;
+        if let Some(saved) = &st.average {
+            let path = outputs.state.join(&saved.file);
+            let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
+            average = Some(
+                WeightAverage::from_bytes(&bytes, saved.epochs, &model.valid()).ok_or_else(
+                    || ModelError::checkpoint(&path, "the weight average does not fit the model"),
+                )?,
+            );
+        }
         epochs_done = st.epochs_done;
         steps_done = st.steps_done;
         rng = st.rng;
@@ -764,7 +876,14 @@ fn train_on_this_thread(
                 break;
             }
         }
-        let valid_model = model.valid();
+        let mut valid_model = model.valid();
+        if options.average_from.is_some_and(|first| epoch + 1 >= first) {
+            // What is validated and written is the average: the network this run yields.
+            WeightAverage::add(&mut average, &valid_model);
+            if let Some(avg) = &average {
+                valid_model = avg.model(valid_model, device)?;
+            }
+        }
         let val = validate(
             &valid_model,
             val_items,
@@ -828,18 +947,27 @@ fn train_on_this_thread(
                 model_file: format!("model-{:04}.bpk", epoch + 1),
                 optim_file: format!("optim-{:04}.bpk", epoch + 1),
                 history: history.clone(),
+                average: average.as_ref().map(|avg| AverageFile {
+                    file: format!("average-{:04}.f64", epoch + 1),
+                    epochs: avg.epochs,
+                }),
             },
+            average.as_ref(),
         )?;
         if stop {
             break;
         }
     }
     let elapsed = elapsed_before + started.elapsed().as_secs_f64();
+    let model = match &average {
+        Some(avg) => avg.model(model.valid(), device)?,
+        None => model.valid(),
+    };
     Ok(TrainReport {
         history,
         elapsed_s: elapsed,
         steps: steps_done,
-        model: model.valid(),
+        model,
     })
 }
 
@@ -870,6 +998,9 @@ fn train_flag(path: &str) -> Option<(&'static str, bool)> {
         ("parallel_prob", None, _) => ("--parallel-prob", true),
         ("warmup_steps", None, _) => ("--warmup-steps", true),
         ("prior_start", None, _) => ("--class-prior-start", true),
+        ("adam_epsilon", None, _) => ("--adam-epsilon", true),
+        ("mlp_init", None, _) => ("--mlp-init", true),
+        ("average_from", None, _) => ("--average-from", true),
         // `{"aligned": {"mpjpe_weight": 0.1}}`: the weight is --loss-weight, the variant --loss.
         ("loss", Some(_), Some(_)) => ("--loss-weight", true),
         ("loss", _, _) => ("--loss", false),
@@ -1076,6 +1207,7 @@ fn save_state(
     model: &TopoFormer,
     optim: &burn::optim::ModuleOptimizer,
     state: ResumeState,
+    average: Option<&WeightAverage>,
 ) -> Result<()> {
     let dir = &outputs.state;
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
@@ -1089,15 +1221,22 @@ fn save_state(
         .into_bytes()
         .map_err(|e| ModelError::checkpoint(dir, e.to_string()))?;
     write_atomic(&dir.join(&state.optim_file), &optim_bytes)?;
+    if let (Some(avg), Some(file)) = (average, &state.average) {
+        write_atomic(&dir.join(&file.file), &avg.to_bytes())?;
+    }
     let json = serde_json::to_vec_pretty(&state).map_err(|e| ModelError::Config(e.to_string()))?;
     write_atomic(&dir.join("state.json"), &json)?;
     // Older state files are no longer referenced.
     if let Ok(entries) = std::fs::read_dir(dir) {
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
-            if (name.starts_with("model-") || name.starts_with("optim-"))
+            let average_file = state.average.as_ref().map(|a| a.file.as_str());
+            if (name.starts_with("model-")
+                || name.starts_with("optim-")
+                || name.starts_with("average-"))
                 && name != state.model_file
                 && name != state.optim_file
+                && Some(name.as_str()) != average_file
             {
                 let _ = std::fs::remove_file(e.path());
             }

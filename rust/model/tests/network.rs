@@ -128,6 +128,7 @@ fn tiny_config_overfits_one_batch() {
         loss: topoformer_model::train::Loss::Distance { mpjpe_weight: 1.0 },
         max_steps: None,
         prior_start: Default::default(),
+        ..TrainOptions::default()
     };
     let mut losses = Vec::new();
     let report = train(
@@ -389,6 +390,7 @@ fn resumed_run_matches_an_uninterrupted_one() {
         },
         max_steps: None,
         prior_start: Default::default(),
+        ..TrainOptions::default()
     };
     let dev = device();
     let run = |dir: &std::path::Path, stop_after: Option<usize>, resume: bool| {
@@ -445,6 +447,84 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(y1, y4.as_slice::<f32>().unwrap());
 }
 
+/// `average_from`: the network written (and returned) carries the mean of the weights of
+/// the epochs averaged — here epochs 2 and 3 of a run that, without averaging, would have
+/// ended at epoch 2's or epoch 3's weights; a run killed after averaging began resumes
+/// with its running sums.
+#[test]
+fn weight_averaging_writes_the_mean_of_the_epochs() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(4, 9);
+    let options = TrainOptions {
+        epochs: 3,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 8,
+        seed: 5,
+        parallel_prob: 0.5,
+        ..TrainOptions::default()
+    };
+    let dev = device();
+    let run = |dir: &std::path::Path, epochs: usize, average_from: Option<usize>, resume: bool| {
+        train(
+            &config,
+            &TrainOptions {
+                epochs,
+                average_from,
+                ..options.clone()
+            },
+            &data,
+            &data[..1],
+            &meta(&config),
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            resume,
+            |_| {},
+        )
+    };
+    let two = run(&tempdir("avg-two"), 2, None, false).unwrap();
+    let three = run(&tempdir("avg-three"), 3, None, false).unwrap();
+    let dir = tempdir("avg");
+    let averaged = run(&dir, 3, Some(2), false).unwrap();
+    let (loaded, _) = checkpoint::load(&dir.join("m.safetensors"), &dev).unwrap();
+    let (w2, w3) = (
+        checkpoint::weights(&two.model),
+        checkpoint::weights(&three.model),
+    );
+    let mut moved = 0f32;
+    for model in [&averaged.model, &loaded] {
+        for (((name, _, got), (_, _, a)), (_, _, b)) in
+            checkpoint::weights(model).iter().zip(&w2).zip(&w3)
+        {
+            for ((g, x), y) in got.iter().zip(a).zip(b) {
+                assert!(
+                    (g - (x + y) / 2.0).abs() < 1e-6,
+                    "{name}: {g} against {x} and {y}"
+                );
+                moved = moved.max((x - y).abs());
+            }
+        }
+    }
+    assert!(
+        moved > 1e-4,
+        "epoch 3 must have changed the weights ({moved})"
+    );
+    // Killed after averaging began and resumed: the running sums are in the resume state,
+    // so the result is the uninterrupted run's.
+    let killed = tempdir("avg-killed");
+    run(&killed, 2, Some(2), false).unwrap();
+    let resumed = run(&killed, 3, Some(2), true).unwrap();
+    for ((name, _, got), (_, _, want)) in checkpoint::weights(&resumed.model)
+        .iter()
+        .zip(&checkpoint::weights(&averaged.model))
+    {
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-6, "{name}: resumed {g} against {w}");
+        }
+    }
+}
+
 /// Review H2 and L1: `--resume` refuses a state written for other class labels, another
 /// data folder, protocol or training sequences, or options that change what is learnt
 /// (naming what differs), but lets the epochs grow; resuming cuts the log back to the
@@ -467,6 +547,7 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
         loss: topoformer_model::train::Loss::Mpjpe,
         max_steps: None,
         prior_start: Default::default(),
+        ..TrainOptions::default()
     };
     let mut base = meta(&config);
     base.data = serde_json::json!({"dataset": "takes", "root": "/data/mine", "protocol": "takes_cross_trial"});
@@ -701,6 +782,7 @@ fn every_cpu_backend_predicts_the_same_and_trains() {
             loss: topoformer_model::train::Loss::Mpjpe,
             max_steps: None,
             prior_start: Default::default(),
+            ..TrainOptions::default()
         };
         let mut losses = Vec::new();
         train(

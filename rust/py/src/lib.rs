@@ -230,6 +230,7 @@ fn interaction_dict<'py>(py: Python<'py>, it: Interaction) -> PyResult<Bound<'py
     d.set_item("source", it.source)?;
     d.set_item("leader", np(py, it.leader)?)?;
     d.set_item("follower", np(py, it.follower)?)?;
+    d.set_item("notes", PyList::empty(py))?;
     Ok(d)
 }
 
@@ -321,9 +322,13 @@ fn read<'py>(
                 path.display()
             )));
         }
-        Ok(datasets::read_with(&path, format, &options)?)
+        let it = datasets::read_with(&path, format, &options)?;
+        Ok((it, datasets::reading_notes(&path, format)))
     })?;
-    interaction_dict(py, it)
+    let (it, notes) = it;
+    let d = interaction_dict(py, it)?;
+    d.set_item("notes", notes)?;
+    Ok(d)
 }
 
 /// The format of one motion file as `read` would detect it (the core's `Format::detect`):
@@ -965,6 +970,9 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
         PyTuple::new(m.py(), topoformer_gltf::FLAG_COLOR)?,
     )?;
     m.add("LIMB_RADIUS", topoformer_gltf::LIMB_RADIUS)?;
+    // (metres per file unit, name, which files use it), the default first.
+    let units = bvh::BVH_UNITS.map(|u| (u.metres, u.name, u.used_by));
+    m.add("BVH_UNITS", PyTuple::new(m.py(), units)?)?;
     m.add_function(wrap_pyfunction!(layouts, m)?)?;
     m.add_function(wrap_pyfunction!(layout, m)?)?;
     m.add_function(wrap_pyfunction!(read, m)?)?;

@@ -4,6 +4,7 @@
 # `add_typed_dicts`); the definitions must match `topoformer.pyi`
 # (tests/python/test_robustness_module.py checks that each matches what the module returns).
 # The functions return plain dicts: a TypedDict is a dict at run time.
+from typing import NotRequired as _NotRequired
 from typing import TypedDict as _TypedDict
 
 import numpy as _np
@@ -20,6 +21,7 @@ class Interaction(_TypedDict):
     source: str
     leader: _F32
     follower: _F32
+    notes: _NotRequired[list[str]]
 
 
 class LayoutInfo(_TypedDict):

@@ -70,6 +70,7 @@ pub fn run(args: Args) -> Result<()> {
         Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
         None => datasets::read_with(&args.input, None, &options)?,
     };
+    super::note_reading(&args.input, None);
     if let Some(action) = &args.action {
         if action.trim().is_empty() {
             bail!("--action must be a non-empty class label");

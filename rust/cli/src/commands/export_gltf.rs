@@ -67,6 +67,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     args.bvh.check_applies(&read_inputs)?;
     let interaction = datasets::read_with(&args.input, format, &options)?;
+    super::note_reading(&args.input, format);
     let layout = interaction.layout();
     let frames = interaction.frames();
     let mut opts = ExportOptions {
@@ -80,6 +81,7 @@ pub fn run(args: Args) -> Result<()> {
         None
     } else if let Some(gt_path) = &args.ground_truth {
         let gt = datasets::read_with(gt_path, None, &options)?;
+        super::note_reading(gt_path, None);
         if gt.layout != interaction.layout {
             bail!(
                 "{}: layout {} differs from the input's {}",

@@ -45,13 +45,25 @@ struct GliReport {
     chains: [&'static str; CHAINS],
     /// Column names of the intra arrays (pairs of chain names).
     intra_pairs: Vec<String>,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// `[T][15]` (nested lists), columns in `intra_pairs` order.
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "as_nested")]
     leader_intra: Option<Array2<f64>>,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "as_nested")]
     follower_intra: Option<Array2<f64>>,
-    /// `[T, 6, 6]`: leader chain i against follower chain j.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// `[T][6][6]`: leader chain i against follower chain j.
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "as_nested")]
     cross: Option<Array3<f64>>,
+}
+
+fn as_nested<S: serde::Serializer, D: ndarray::Dimension>(
+    array: &Option<ndarray::Array<f64, D>>,
+    serializer: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    use serde::Serialize;
+    array
+        .as_ref()
+        .map(|a| super::nested(a.view().into_dyn()))
+        .serialize(serializer)
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -61,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
     let options = args.bvh.options()?;
     args.bvh.check_applies(&[(&args.input, None)])?;
     let interaction = datasets::read_with(&args.input, None, &options)?;
+    super::note_reading(&args.input, None);
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);

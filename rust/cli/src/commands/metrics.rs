@@ -36,7 +36,27 @@ struct MetricsOutput {
     fps: f32,
     frames: usize,
     errors: ErrorReport,
-    aif: metrics::Aif,
+    aif: AifOutput,
+}
+
+/// [`metrics::Aif`] with its arrays as nested lists (`counts [T−1]`, `flags [T−1][6][6]`).
+#[derive(Serialize)]
+struct AifOutput {
+    threshold: f32,
+    mean: f32,
+    counts: serde_json::Value,
+    flags: serde_json::Value,
+}
+
+impl From<&metrics::Aif> for AifOutput {
+    fn from(aif: &metrics::Aif) -> Self {
+        AifOutput {
+            threshold: aif.threshold,
+            mean: aif.mean,
+            counts: super::nested(aif.counts.view().into_dyn()),
+            flags: super::nested(aif.flags.view().into_dyn()),
+        }
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -45,6 +65,8 @@ pub fn run(args: Args) -> Result<()> {
         .check_applies(&[(&args.prediction, None), (&args.ground_truth, None)])?;
     let pred = datasets::read_with(&args.prediction, None, &options)?;
     let gt = datasets::read_with(&args.ground_truth, None, &options)?;
+    super::note_reading(&args.prediction, None);
+    super::note_reading(&args.ground_truth, None);
     if pred.layout != gt.layout {
         bail!(
             "{} uses layout {} but {} uses {}",
@@ -95,13 +117,13 @@ pub fn run(args: Args) -> Result<()> {
         fps: gt.fps,
         frames: gt.frames(),
         errors: report,
-        aif,
+        aif: AifOutput::from(&aif),
     };
     write_output(None, |w| {
         if args.json {
             writeln!(w, "{}", serde_json::to_string(&out)?)?;
         } else {
-            print_table(w, &out)?;
+            print_table(w, &out, aif.total())?;
         }
         Ok(())
     })
@@ -111,7 +133,7 @@ fn mm(v: Option<f32>) -> String {
     v.map_or_else(|| "-".to_string(), |v| format!("{:.1}", v * 1000.0))
 }
 
-fn print_table(w: &mut dyn Write, out: &MetricsOutput) -> Result<()> {
+fn print_table(w: &mut dyn Write, out: &MetricsOutput, flagged: u64) -> Result<()> {
     writeln!(
         w,
         "{} frames at {} fps, layout {}",
@@ -123,7 +145,7 @@ fn print_table(w: &mut dyn Write, out: &MetricsOutput) -> Result<()> {
         mm(out.errors.ame_mean),
         mm(out.errors.jme_mean),
         out.aif.mean,
-        out.aif.total()
+        flagged
     )?;
     writeln!(w)?;
     writeln!(

@@ -15,8 +15,8 @@ use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use topoformer_core::datasets::bvh::BvhOptions;
-use topoformer_core::datasets::{Format, Protocol, ReadOptions};
+use topoformer_core::datasets::bvh::{bvh_units_listed, BvhOptions};
+use topoformer_core::datasets::{self, Format, Protocol, ReadOptions};
 use topoformer_core::skeleton::Axis;
 
 /// `--protocol`, as `train` and `eval` take it.
@@ -38,6 +38,56 @@ impl ProtocolArg {
             Some(name) => Protocol::parse(name)?,
             None => Protocol::default_for(data)?,
         })
+    }
+}
+
+/// The checkpoint `predict` uses unless given one: `$TOPOFORMER_CHECKPOINT`, else the
+/// shipped model of the checkout this binary was built from (as the Python module's
+/// `default_checkpoint`, which also looks inside its installed package).
+pub fn default_checkpoint() -> Result<std::path::PathBuf> {
+    if let Some(path) = std::env::var_os("TOPOFORMER_CHECKPOINT") {
+        let path = std::path::PathBuf::from(path);
+        if !path.is_file() {
+            anyhow::bail!(
+                "TOPOFORMER_CHECKPOINT is set to {}, which is not a file",
+                path.display()
+            );
+        }
+        return Ok(path);
+    }
+    // The checkout's root is two levels above this crate (rust/cli).
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let shipped = manifest
+        .ancestors()
+        .nth(2)
+        .unwrap_or(manifest)
+        .join("models")
+        .join("topoformer-sbu.safetensors");
+    if shipped.is_file() {
+        return Ok(shipped);
+    }
+    anyhow::bail!(
+        "no --checkpoint given, TOPOFORMER_CHECKPOINT is not set and the shipped model {} is \
+         not there: give --checkpoint",
+        shipped.display()
+    )
+}
+
+/// An array as JSON nests it (`[T][6][6]` lists, row-major): what a script's `json.load`
+/// gives back as the array (`numpy.asarray(value)`), rather than ndarray's own serde form.
+pub fn nested<T: serde::Serialize>(array: ndarray::ArrayViewD<'_, T>) -> serde_json::Value {
+    if array.ndim() <= 1 {
+        let items: Vec<&T> = array.iter().collect();
+        return serde_json::to_value(items).unwrap_or(serde_json::Value::Null);
+    }
+    serde_json::Value::Array(array.outer_iter().map(nested).collect())
+}
+
+/// Prints, as notes on stderr, what the user should know about how `path` is read where the
+/// file does not say (an SBU take outside its dataset folder gets a guessed leader).
+pub fn note_reading(path: &Path, format: Option<Format>) {
+    for note in datasets::reading_notes(path, format) {
+        eprintln!("note: {note}");
     }
 }
 
@@ -83,8 +133,9 @@ impl BvhArgs {
         if let Some(unit) = self.unit {
             if !(unit.is_finite() && unit > 0.0) {
                 anyhow::bail!(
-                    "--bvh-unit is the metres per BVH length unit and must be positive (0.01 \
-                     centimetres, 1 metres, 0.0254 inches, 0.056444 CMU), got {unit}"
+                    "--bvh-unit is the metres per BVH length unit and must be positive ({}), \
+                     got {unit}",
+                    bvh_units_listed()
                 );
             }
             bvh.unit_to_metres = unit;

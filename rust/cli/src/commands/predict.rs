@@ -14,9 +14,10 @@ use super::{parse_decoding, refuse_overwriting_inputs, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Trained checkpoint (.safetensors).
+    /// Trained checkpoint (.safetensors); default: $TOPOFORMER_CHECKPOINT, else the shipped
+    /// model (`models/topoformer-sbu.safetensors` of the checkout this binary was built from).
     #[arg(long)]
-    pub checkpoint: PathBuf,
+    pub checkpoint: Option<PathBuf>,
     /// Motion file holding the leader (any format `topoformer info` reads, or a one-person
     /// BVH file: the leader alone); its leader is used and its follower, if any, ignored. An
     /// ExPI or CHI3D take is retargeted to a Kinect-15 model's layout, another frame rate
@@ -57,9 +58,13 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let checkpoint = match &args.checkpoint {
+        Some(path) => path.clone(),
+        None => super::default_checkpoint()?,
+    };
     // Everything that can be checked without the model first.
     let mut inputs = vec![
-        ("--checkpoint", args.checkpoint.as_path()),
+        ("--checkpoint", checkpoint.as_path()),
         ("--input", args.input.as_path()),
     ];
     if let Some(body) = &args.follower_body {
@@ -81,11 +86,12 @@ pub fn run(args: Args) -> Result<()> {
     };
     // The floor step is taken here, after the body step (which moves the feet: it keeps
     // the root and changes the legs' lengths).
-    let predictor = Predictor::load_on(&args.checkpoint, backend)
-        .with_context(|| format!("loading {}", args.checkpoint.display()))?
+    let predictor = Predictor::load_on(&checkpoint, backend)
+        .with_context(|| format!("loading {}", checkpoint.display()))?
         .with_floor_contact(false);
     let input = datasets::read_people(&args.input, format, &options)
         .with_context(|| format!("reading {}", args.input.display()))?;
+    super::note_reading(&args.input, format);
     let input = in_models_layout(input, &args.input, &predictor)?;
     if args.second_person && input.people.len() < 2 {
         bail!(
@@ -116,7 +122,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut follower = predictor.predict_with(leader.view(), &action, mode)?;
     let mut source = format!(
         "topoformer predict --checkpoint {} ({}) from {}",
-        args.checkpoint.display(),
+        checkpoint.display(),
         mode.as_str(),
         args.input.display()
     );
@@ -167,6 +173,7 @@ fn follower_body(
 ) -> Result<Vec<f32>> {
     let take = datasets::read_people(path, format, options)
         .with_context(|| format!("reading {}", path.display()))?;
+    super::note_reading(path, format);
     let take = in_models_layout(take, path, predictor)?;
     let person = match (input_second_person, take.people.len()) {
         (Some(_), 1) => bail!(

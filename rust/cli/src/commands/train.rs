@@ -10,11 +10,18 @@ use topoformer_core::datasets::protocol::{action_counts, label_case_notes, singl
 use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{normalisation_description, CheckpointMeta, Precision};
-use topoformer_model::config::{Ablation, TopoFormerConfig};
+use topoformer_model::config::{Ablation, MlpInit, TopoFormerConfig};
 use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items, ProtocolData};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
+
+/// `--mlp-init`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum MlpInitArg {
+    He,
+    Uniform,
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -45,6 +52,12 @@ pub struct Args {
     /// Dropout in the encoder and decoder (paper config: 0.1).
     #[arg(long, allow_negative_numbers = true)]
     pub dropout: Option<f64>,
+    /// How the MLPs' layers start: `he` (normal, zero biases) or `uniform` (Burn's Linear
+    /// default, under which the TST's eight layers silence its input, so that the network
+    /// ignores the leader; checkpoints written before this option used it; docs/model.md,
+    /// "Initialisation").
+    #[arg(long, value_enum, default_value = "he")]
+    pub mlp_init: MlpInitArg,
     /// Epochs (paper: 50).
     #[arg(long, default_value_t = 50)]
     pub epochs: usize,
@@ -81,6 +94,18 @@ pub struct Args {
     /// Linear learning-rate warm-up steps (0: constant, the paper's).
     #[arg(long, default_value_t = 0)]
     pub warmup_steps: usize,
+    /// Adam's ε (Burn's default; PyTorch's is 1e-8, which on SBU fitted the training takes
+    /// faster and generalised worse: docs/model.md, "Initialisation").
+    #[arg(long, default_value_t = 1e-5)]
+    pub adam_epsilon: f32,
+    /// Average the weights of every epoch from this one (1-based) to the last and write
+    /// that average (stochastic weight averaging; docs/model.md, "Weight averaging").
+    /// Default: the last four fifths of the run, from epoch epochs / 5 + 1 (11 of 50).
+    #[arg(long, value_name = "EPOCH", conflicts_with = "no_average")]
+    pub average_from: Option<usize>,
+    /// Write the last epoch's weights, not an average.
+    #[arg(long)]
+    pub no_average: bool,
     /// Training loss: aligned (rigidly aligned MPJPE, i.e. AME, + w × MPJPE; the shipped
     /// model's), root-relative (root-relative MPJPE + w × root error), distance
     /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
@@ -201,6 +226,12 @@ pub fn run(args: Args) -> Result<()> {
         loss: loss_name.loss(data.layout.layout().root, args.loss_weight),
         max_steps: args.max_steps,
         prior_start,
+        adam_epsilon: args.adam_epsilon,
+        average_from: match (args.no_average, args.average_from) {
+            (true, _) => None,
+            (false, Some(first)) => Some(first),
+            (false, None) => Some(args.epochs / 5 + 1),
+        },
     };
     let meta = CheckpointMeta {
         config: config.clone(),
@@ -391,6 +422,10 @@ fn model_config(
     }
     config.class_prior = !args.no_class_prior;
     config.normalisation = normalisation;
+    config.mlp_init = match args.mlp_init {
+        MlpInitArg::He => MlpInit::He,
+        MlpInitArg::Uniform => MlpInit::Uniform,
+    };
     let config = ablation.apply(config);
     if let Err(e) = config.validate() {
         bail!("invalid model configuration: {e}");
@@ -425,6 +460,14 @@ fn check_numbers(args: &Args) -> Result<()> {
     if let Some(p) = args.dropout {
         if !(0.0..1.0).contains(&p) {
             problems.push(format!("--dropout must be at least 0 and below 1, got {p}"));
+        }
+    }
+    if let Some(first) = args.average_from {
+        if !(1..=args.epochs).contains(&first) {
+            problems.push(format!(
+                "--average-from is the first epoch averaged, 1 to --epochs ({}), got {first}",
+                args.epochs
+            ));
         }
     }
     for (option, value) in [

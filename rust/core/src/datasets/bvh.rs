@@ -69,15 +69,54 @@ pub const MIN_STANDING_HEIGHT_M: f64 = 0.8;
 /// The tallest standing height a person read from BVH may have.
 pub const MAX_STANDING_HEIGHT_M: f64 = 2.6;
 
-/// The units the height check tries when a reading gives no person-sized height, with how
-/// a message names them.
-const UNITS: [(f64, &str); 5] = [
-    (0.01, "centimetres"),
-    (1.0, "metres"),
-    (0.0254, "inches"),
-    (CMU_UNIT_M, "CMU units (0.056444 m)"),
-    (0.001, "millimetres"),
+/// A length unit BVH files come in: what the readers take (`metres`, metres per file unit),
+/// how messages name it and which files use it. The one list of the product: the CLI's
+/// messages, the Python module's `BVH_UNITS` and the Blender import dialog come from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BvhUnit {
+    pub metres: f64,
+    pub name: &'static str,
+    pub used_by: &'static str,
+}
+
+/// The common BVH units, the default first; the height check tries them, in this order,
+/// when a reading gives no person-sized height.
+pub const BVH_UNITS: [BvhUnit; 5] = [
+    BvhUnit {
+        metres: 0.01,
+        name: "centimetres",
+        used_by: "Mixamo and most BVH files",
+    },
+    BvhUnit {
+        metres: 1.0,
+        name: "metres",
+        used_by: "Blender's own BVH exporter",
+    },
+    BvhUnit {
+        metres: 0.0254,
+        name: "inches",
+        used_by: "some older motion-capture libraries",
+    },
+    BvhUnit {
+        metres: CMU_UNIT_M,
+        name: "CMU units",
+        used_by: "the CMU motion-capture database",
+    },
+    BvhUnit {
+        metres: 0.001,
+        name: "millimetres",
+        used_by: "some motion-capture exports",
+    },
 ];
+
+/// The units as a message lists them: "0.01 centimetres, 1 metres, …".
+pub fn bvh_units_listed() -> String {
+    BVH_UNITS
+        .iter()
+        .map(|u| format!("{} {}", u.metres, u.name))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
 
 /// One channel of a BVH joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -796,10 +835,17 @@ fn metres(h: f64) -> String {
 }
 
 fn unit_words(unit: f64) -> String {
-    UNITS
+    BVH_UNITS
         .iter()
-        .find(|(u, _)| (u - unit).abs() <= 1e-9 * u)
-        .map_or_else(|| format!("units of {unit} m"), |(_, w)| (*w).to_string())
+        .find(|u| (u.metres - unit).abs() <= 1e-9 * u.metres)
+        .map_or_else(
+            || format!("units of {unit} m"),
+            // "CMU units" alone does not say how long one is.
+            |u| match u.metres == CMU_UNIT_M {
+                true => format!("{} ({} m)", u.name, u.metres),
+                false => u.name.to_string(),
+            },
+        )
 }
 
 /// Refuses a person who does not stand like one as read (a unit or up-axis mistake), naming
@@ -843,9 +889,9 @@ fn check_height(
     let mut axes = [(Axis::Y, extent(1)), (Axis::Z, extent(2))];
     axes.sort_by(|a, b| b.1.total_cmp(&a.1));
     let suggestion = axes.iter().find_map(|&(axis, ext)| {
-        UNITS
+        BVH_UNITS
             .iter()
-            .map(|&(unit, _)| (axis, unit, unit * ext))
+            .map(|u| (axis, u.metres, u.metres * ext))
             .filter(|(_, _, h)| range.contains(h))
             .min_by(|a, b| (a.2 / 1.7).ln().abs().total_cmp(&(b.2 / 1.7).ln().abs()))
     });

@@ -230,6 +230,18 @@ pub fn read_with(
     .map_err(|e| e.in_file(path))
 }
 
+/// What a user should know about how [`read`] casts the people of `path` where the file
+/// itself does not say (an SBU take outside its dataset folder: the leader is guessed,
+/// [`sbu::leader_note`]). Empty for every other format, whose files name their roles.
+pub fn reading_notes(path: impl AsRef<Path>, format: Option<Format>) -> Vec<String> {
+    let path = path.as_ref();
+    let format = format.or_else(|| Format::detect(path).ok());
+    match format {
+        Some(Format::Sbu) => sbu::leader_note(path).into_iter().collect(),
+        _ => Vec::new(),
+    }
+}
+
 /// Reads two one-person BVH files of one capture (leader, follower) with default options
 /// (Kinect-15 target layout, centimetre offsets); see [`bvh::read_pair`] for options.
 pub fn read_bvh_pair(leader: impl AsRef<Path>, follower: impl AsRef<Path>) -> Result<Interaction> {

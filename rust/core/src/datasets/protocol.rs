@@ -1374,6 +1374,9 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         *actions.entry(i.action.clone()).or_insert(0) += 1;
     }
     let mut notes = Vec::new();
+    if let Some(format) = format {
+        notes.extend(super::reading_notes(path, Some(format)));
+    }
     if dataset == Some(Dataset::Takes) {
         notes.extend(label_case_notes(&actions));
         notes.extend(single_take_notes(&actions));

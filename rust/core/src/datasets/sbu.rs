@@ -211,6 +211,36 @@ pub fn read(path: &Path) -> Result<Interaction> {
     read_with_actor(path, actor, action, &path.display().to_string()).map(|(i, _)| i)
 }
 
+/// Why [`read`] of `path` cannot take the leader from `annotations.csv` and falls back on
+/// the travel rule, or `None` when it finds the annotated actor. The travel rule picks the
+/// other person in about one take of five (48 of the 225 takes with an annotated actor), so a
+/// take copied out of its dataset folder must say so rather than be silently mis-cast.
+pub fn leader_note(path: &Path) -> Option<String> {
+    const RULE: &str = "so the person who travels farther leads — the other person than \
+                        the annotated actor in about one SBU take of five";
+    let Some((id, root)) = sequence_id(path) else {
+        return Some(format!(
+            "{} is not inside an SBU dataset folder (<root>/sXXsYY/CC/TTT/), so its leader is \
+             not looked up in {ANNOTATIONS}: {RULE}",
+            path.display()
+        ));
+    };
+    let ann = root.join(ANNOTATIONS);
+    if !ann.is_file() {
+        return Some(format!(
+            "no {ANNOTATIONS} at {} (the dataset's root) for {id}, {RULE}; read the take \
+             inside the dataset folder",
+            root.display()
+        ));
+    }
+    match read_annotations(&ann) {
+        Ok(rows) if rows.get(&id).and_then(|a| a.actor).is_some() => None,
+        Ok(_) => Some(format!("{} names no actor for {id}, {RULE}", ann.display())),
+        // `read` reports the broken file itself.
+        Err(_) => None,
+    }
+}
+
 /// Reads one `skeleton_pos.txt` with a known actor (1 or 2) or `None` for the travel rule.
 pub fn read_with_actor(
     path: &Path,
