@@ -31,13 +31,16 @@ enum Command {
     ExportGltf(commands::export_gltf::Args),
     /// Train a TopoFormer model.
     #[cfg(feature = "model")]
-    Train(commands::train::Args),
+    Train(Box<commands::train::Args>),
     /// Evaluate checkpoints and baselines with the paper's tables.
     #[cfg(feature = "model")]
     Eval(commands::eval::Args),
     /// Predict the follower for one leader motion.
     #[cfg(feature = "model")]
     Predict(commands::predict::Args),
+    /// One checkpoint with the mean weights of forks of one run (a weight soup).
+    #[cfg(feature = "model")]
+    Average(commands::average::Args),
 }
 
 fn main() {
@@ -49,11 +52,13 @@ fn main() {
         Command::Metrics(args) => commands::metrics::run(args),
         Command::ExportGltf(args) => commands::export_gltf::run(args),
         #[cfg(feature = "model")]
-        Command::Train(args) => commands::train::run(args),
+        Command::Train(args) => commands::train::run(*args),
         #[cfg(feature = "model")]
         Command::Eval(args) => commands::eval::run(args),
         #[cfg(feature = "model")]
         Command::Predict(args) => commands::predict::run(args),
+        #[cfg(feature = "model")]
+        Command::Average(args) => commands::average::run(args),
     };
     if let Err(err) = result {
         if is_broken_pipe(&err) {

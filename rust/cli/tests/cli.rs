@@ -1283,6 +1283,12 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     );
     let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 2, "{log}");
+    // Raising --epochs moves the default averaging window (epochs / 5 + 1); a resume keeps
+    // the one its run began with instead of refusing the change.
+    let out = train_tiny(t, &checkpoint, &["--resume", "--epochs", "5"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 5, "{log}");
 }
 
 /// M1, M3, L3: a class with no training take trains with a note and evaluates with the
@@ -1426,4 +1432,127 @@ fn a_folder_with_nothing_to_test_or_train_is_refused_clearly() {
             &["no training sequence in", "under sbu-fold1"],
         );
     }
+}
+
+/// `train --init-from` forks a run (on the same data it validates on the start's held-out
+/// takes, whatever its seed) and `average` writes one checkpoint of the forks' mean weights,
+/// refusing a single checkpoint or networks of another config.
+#[cfg(feature = "model")]
+#[test]
+fn forks_of_a_run_average_into_one_checkpoint() {
+    use topoformer_model::checkpoint::read_meta;
+    let dir = scratch("soup");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let held_out = ["--val-fraction", "0.34"];
+    let start = dir.join("start.safetensors");
+    let out = train_tiny(
+        t,
+        &start,
+        &[&["--epochs", "1", "--seed", "1"], &held_out[..]].concat(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let start_arg = start.to_str().unwrap();
+    let mut forks = Vec::new();
+    for seed in ["2", "3"] {
+        let fork = dir.join(format!("fork{seed}.safetensors"));
+        let _ = std::fs::remove_dir_all(dir.join(format!("fork{seed}.state")));
+        let args = [
+            &["--epochs", "1", "--seed", seed, "--init-from", start_arg],
+            &held_out[..],
+        ];
+        let out = train_tiny(t, &fork, &args.concat());
+        assert!(out.status.success(), "{}", stderr(&out));
+        forks.push(fork);
+    }
+    let weights = |p: &Path| {
+        let device = topoformer_model::CpuBackend::default_backend()
+            .unwrap()
+            .device()
+            .unwrap();
+        topoformer_model::checkpoint::weights(
+            &topoformer_model::checkpoint::load(p, &device).unwrap().0,
+        )
+    };
+    assert_ne!(
+        weights(&forks[0]),
+        weights(&forks[1]),
+        "the forks trained apart"
+    );
+    let validation = |p: &Path| read_meta(p).unwrap().data["validation_sequences"].clone();
+    assert_eq!(validation(&forks[0]), validation(&start));
+    assert_eq!(validation(&forks[1]), validation(&start));
+    // Another seed alone holds out other takes: the fork's split is the start's, not chance.
+    let other = dir.join("other.safetensors");
+    let out = train_tiny(
+        t,
+        &other,
+        &[&["--epochs", "1", "--seed", "3"], &held_out[..]].concat(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_ne!(validation(&other), validation(&start));
+
+    let soup = dir.join("soup.safetensors");
+    let (a, b, s) = (
+        forks[0].to_str().unwrap(),
+        forks[1].to_str().unwrap(),
+        soup.to_str().unwrap(),
+    );
+    let out = topoformer(&["average", a, b, "--output", s]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let meta = read_meta(&soup).unwrap();
+    assert_eq!(meta.training["soup_of"].as_array().map(Vec::len), Some(2));
+    assert!(meta.training["command"]
+        .as_str()
+        .unwrap()
+        .contains("average"));
+    let info = topoformer(&["info", s]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        text.contains("the mean of the weights of 2 runs:")
+            && text.contains("1 epochs")
+            && text.contains("seed 2, started from")
+            && !text.contains("NaN"),
+        "{text}"
+    );
+    fails_with(
+        &["average", a, a, "--output", s],
+        &["are the same checkpoint"],
+    );
+    fails_with(
+        &[
+            "train",
+            "--data",
+            t,
+            "--output",
+            start_arg,
+            "--init-from",
+            start_arg,
+        ],
+        &["--output", "is the same file as the --init-from"],
+    );
+    let alone = topoformer(&["average", a, "--output", s]);
+    assert!(!alone.status.success());
+    assert!(stderr(&alone).contains("CHECKPOINTS"), "{}", stderr(&alone));
+    let wider = dir.join("wider.safetensors");
+    let out = train_tiny(t, &wider, &["--epochs", "1", "--dropout", "0.3"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    fails_with(
+        &["average", a, wider.to_str().unwrap(), "--output", s],
+        &["wider.safetensors", "they differ in model config"],
+    );
+    fails_with(
+        &[
+            "train",
+            "--data",
+            t,
+            "--output",
+            s,
+            "--init-from",
+            start_arg,
+            "--epochs",
+            "1",
+        ],
+        &["start.safetensors", "another model config", "--d-model"],
+    );
 }

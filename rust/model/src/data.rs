@@ -122,3 +122,25 @@ pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, V
     items.sort_by(|a, b| a.id.cmp(&b.id));
     (items, val)
 }
+
+/// Splits `items` into (train, validation) with exactly the sequences `validation_ids`
+/// held out, in that order (a run started from another run's weights keeps the validation
+/// sequences of that run, which its weights have not seen). Errors with the first id that
+/// is not among `items`.
+pub fn hold_out_ids(
+    items: Vec<Item>,
+    validation_ids: &[String],
+) -> std::result::Result<(Vec<Item>, Vec<Item>), String> {
+    let (mut val, mut train): (Vec<Item>, Vec<Item>) = items
+        .into_iter()
+        .partition(|it| validation_ids.contains(&it.id));
+    if let Some(missing) = validation_ids
+        .iter()
+        .find(|id| !val.iter().any(|it| &it.id == *id))
+    {
+        return Err(missing.clone());
+    }
+    val.sort_by_key(|it| validation_ids.iter().position(|id| *id == it.id));
+    train.sort_by(|a, b| a.id.cmp(&b.id));
+    Ok((train, val))
+}

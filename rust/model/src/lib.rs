@@ -12,6 +12,7 @@
 //! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
 //! - [`predictor`]: the public inference API ([`Predictor`]).
 //! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
+//! - [`soup`]: one network from the mean of the weights of forks of one run.
 //! - [`evaluate`]: AME / JME / AIF tables for models and baselines.
 
 pub mod backend;
@@ -28,6 +29,7 @@ pub mod incremental;
 pub mod network;
 pub mod predictor;
 pub mod prep;
+pub mod soup;
 pub mod train;
 
 pub use backend::{on_compute_thread, CpuBackend};

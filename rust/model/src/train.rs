@@ -52,6 +52,12 @@ impl SplitMix {
     pub fn unit(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
+    /// A standard normal draw (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.unit();
+        let v = self.unit();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
     /// Fisher–Yates shuffle.
     pub fn shuffle<T>(&mut self, v: &mut [T]) {
         for i in (1..v.len()).rev() {
@@ -184,6 +190,27 @@ pub fn batch_gradients(
     (sum.grads(), total)
 }
 
+/// Adds Gaussian noise of standard deviation `sigma` (metres) to the leader's pose
+/// coordinates — the first `J·3` feature columns — of the real frames of `batch`.
+pub fn jitter_leader(batch: &mut Batch, sigma: f32, rng: &mut SplitMix) {
+    let [b, t, d] = batch.input.features.dims();
+    let pose = d - topoformer_core::skeleton::INTRA_PAIRS;
+    let mut noise = vec![0f32; b * t * d];
+    for (n, &len) in batch.lengths.iter().enumerate() {
+        for f in 0..len {
+            for x in 0..pose {
+                noise[(n * t + f) * d + x] = sigma * rng.normal() as f32;
+            }
+        }
+    }
+    let device = batch.input.features.device();
+    let noise = burn::tensor::Tensor::<3>::from_data(
+        burn::tensor::TensorData::new(noise, [b, t, d]),
+        &device,
+    );
+    batch.input.features = batch.input.features.clone() + noise;
+}
+
 /// Training hyper-parameters (not part of the network).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
@@ -225,6 +252,18 @@ pub struct TrainOptions {
     /// of the resume state.
     #[serde(default)]
     pub average_from: Option<usize>,
+    /// Start from this checkpoint's weights instead of a fresh initialisation (fine-tuning;
+    /// forks of one run for a weight soup, docs/model.md, "Weight soup"). Its config and
+    /// classes must be this run's. The optimizer starts afresh.
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
+    /// Standard deviation (metres) of Gaussian noise added to every coordinate of the
+    /// leader's pose in each training step's inputs (after normalisation; the GLI features
+    /// are left as they are): 0 adds none. A regulariser: the network learns a function of
+    /// the leader that does not hang on a few centimetres of a Kinect joint (docs/model.md,
+    /// "Leader noise"). Runs begun before the option existed used none.
+    #[serde(default)]
+    pub leader_noise: f32,
 }
 
 /// The running mean of the weights of the epochs averaged so far ([`TrainOptions::average_from`]).
@@ -323,6 +362,8 @@ impl Default for TrainOptions {
             prior_start: ClassPose::Mean,
             adam_epsilon: burn_adam_epsilon(),
             average_from: None,
+            init_from: None,
+            leader_noise: 0.0,
         }
     }
 }
@@ -530,6 +571,15 @@ struct ResumeState {
 struct AverageFile {
     file: String,
     epochs: usize,
+}
+
+/// The training options of the resume state in `state` (a run's `<stem>.state/` folder).
+pub fn saved_options(state: &Path) -> Result<TrainOptions> {
+    let file = state.join("state.json");
+    let text = std::fs::read_to_string(&file).map_err(|e| ModelError::io(&file, e))?;
+    let st: ResumeState = serde_json::from_str(&text)
+        .map_err(|e| ModelError::checkpoint(&file, format!("resume state does not parse: {e}")))?;
+    Ok(st.options)
 }
 
 /// The result of a run.
@@ -818,6 +868,9 @@ fn train_on_this_thread(
         // committed epochs (written whole, then renamed, so a kill now loses no line).
         write_jsonl(&outputs.log, &history)?;
     } else {
+        if let Some(start) = &options.init_from {
+            model = started_from(model, start, config, &meta.labels, &ad)?;
+        }
         // A fresh run (also `resume` with nothing to resume) starts a fresh log.
         if outputs.log.exists() {
             std::fs::remove_file(&outputs.log).map_err(|e| ModelError::io(&outputs.log, e))?;
@@ -846,7 +899,15 @@ fn train_on_this_thread(
                 .iter()
                 .map(|&(i, w)| (&train_items[i].prepared, train_items[i].class, w))
                 .collect();
-            let shards = shard_batches(&refs, config.classes, &ad);
+            let mut shards = shard_batches(&refs, config.classes, &ad);
+            if options.leader_noise > 0.0 {
+                // Drawn only with noise on, so that the batches of a run without it stay
+                // those of the runs before the option.
+                let mut noise = SplitMix(rng.next_u64());
+                for shard in &mut shards {
+                    jitter_leader(shard, options.leader_noise, &mut noise);
+                }
+            }
             let parallel = rng.unit() < options.parallel_prob;
             let (grads, value) =
                 batch_gradients(&model, &shards, parallel, &options.loss, rng.next_u64());
@@ -971,6 +1032,42 @@ fn train_on_this_thread(
     })
 }
 
+/// `model` carrying the weights of the checkpoint `start`, which must have been written for
+/// the same config and classes (class slot k of its weights has learnt its `labels[k]`).
+fn started_from(
+    model: TopoFormer,
+    start: &Path,
+    config: &TopoFormerConfig,
+    labels: &[String],
+    device: &Device,
+) -> Result<TopoFormer> {
+    let (start_model, start_meta) = checkpoint::load(start, device)?;
+    if start_meta.config != *config {
+        return Err(ModelError::checkpoint(
+            start,
+            format!(
+                "cannot start from it: it was written for another model config ({})",
+                config_differences(&start_meta.config, config)
+            ),
+        ));
+    }
+    if start_meta.labels != labels {
+        return Err(ModelError::checkpoint(
+            start,
+            format!(
+                "cannot start from it: its classes [{}] are not this run's [{}]",
+                start_meta.labels.join(", "),
+                labels.join(", ")
+            ),
+        ));
+    }
+    let weights = checkpoint::weights(&start_model)
+        .into_iter()
+        .map(|(name, shape, values)| (name, (shape, values)))
+        .collect();
+    checkpoint::with_weights(model, &weights, device)
+}
+
 /// The fields in which two configs differ, as `name: was → now` (dotted paths, e.g.
 /// `encoder.blocks: 6 → 1`), so that a refused resume says which option changed.
 fn config_differences(was: &TopoFormerConfig, now: &TopoFormerConfig) -> String {
@@ -995,6 +1092,8 @@ fn train_flag(path: &str) -> Option<(&'static str, bool)> {
         ("batch_size", None, _) => ("--batch-size", true),
         ("window", None, _) => ("--window", true),
         ("seed", None, _) => ("--seed", true),
+        ("init_from", None, _) => ("--init-from", true),
+        ("leader_noise", None, _) => ("--leader-noise", true),
         ("parallel_prob", None, _) => ("--parallel-prob", true),
         ("warmup_steps", None, _) => ("--warmup-steps", true),
         ("prior_start", None, _) => ("--class-prior-start", true),

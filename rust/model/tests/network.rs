@@ -525,6 +525,248 @@ fn weight_averaging_writes_the_mean_of_the_epochs() {
     }
 }
 
+/// `init_from`: a run starts from a checkpoint's weights (with a learning rate too small to
+/// move them, it ends where the checkpoint is, where a fresh run does not), and refuses a
+/// checkpoint of another config or other classes, naming what differs.
+#[test]
+fn a_run_started_from_a_checkpoint_begins_with_its_weights() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(4, 9);
+    let dev = device();
+    let options = TrainOptions {
+        epochs: 1,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 8,
+        seed: 5,
+        ..TrainOptions::default()
+    };
+    let run = |dir: &std::path::Path,
+               config: &TopoFormerConfig,
+               meta: &CheckpointMeta,
+               options: &TrainOptions| {
+        train(
+            config,
+            options,
+            &data,
+            &data[..1],
+            meta,
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            false,
+            |_| {},
+        )
+    };
+    let start_dir = tempdir("init-start");
+    let start = run(&start_dir, &config, &meta(&config), &options).unwrap();
+    let start_file = start_dir.join("m.safetensors");
+    let still = TrainOptions {
+        learning_rate: 1e-12,
+        seed: 9,
+        ..options.clone()
+    };
+    let forked = run(
+        &tempdir("init-fork"),
+        &config,
+        &meta(&config),
+        &TrainOptions {
+            init_from: Some(start_file.clone()),
+            ..still.clone()
+        },
+    )
+    .unwrap();
+    let fresh = run(&tempdir("init-fresh"), &config, &meta(&config), &still).unwrap();
+    let largest_gap = |a: &TopoFormer, b: &TopoFormer| {
+        checkpoint::weights(a)
+            .iter()
+            .zip(&checkpoint::weights(b))
+            .flat_map(|((_, _, x), (_, _, y))| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
+            .fold(0f32, f32::max)
+    };
+    assert!(largest_gap(&forked.model, &start.model) < 1e-6);
+    assert!(largest_gap(&fresh.model, &start.model) > 1e-2);
+    // At a working rate the fork trains on from there: its weights are trainable.
+    let trained_on = run(
+        &tempdir("init-train"),
+        &config,
+        &meta(&config),
+        &TrainOptions {
+            init_from: Some(start_file.clone()),
+            seed: 9,
+            ..options.clone()
+        },
+    )
+    .unwrap();
+    let moved = largest_gap(&trained_on.model, &start.model);
+    assert!(moved > 1e-4 && moved < 1e-1, "{moved}");
+
+    let mut wider = config.clone();
+    wider.dropout = 0.3;
+    let err = run(
+        &tempdir("init-other-config"),
+        &wider,
+        &meta(&wider),
+        &TrainOptions {
+            init_from: Some(start_file.clone()),
+            ..options.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("another model config") && err.contains("dropout"),
+        "{err}"
+    );
+    let mut relabelled = meta(&config);
+    relabelled.labels = vec!["b".into(), "a".into()];
+    let err = run(
+        &tempdir("init-other-labels"),
+        &config,
+        &relabelled,
+        &TrainOptions {
+            init_from: Some(start_file),
+            ..options
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("its classes [a, b]"), "{err}");
+}
+
+/// `leader_noise`: the jitter touches the leader's pose columns of real frames only, with
+/// the standard deviation asked for, and leaves the GLI columns and the padding alone.
+#[test]
+fn leader_noise_jitters_the_pose_of_real_frames_only() {
+    use topoformer_model::train::{jitter_leader, SplitMix};
+    let dev = device();
+    let long = items(1, 12);
+    let short = items(1, 7);
+    let refs = vec![
+        (&long[0].prepared, 0, (0, 12)),
+        (&short[0].prepared, 1, (0, 7)),
+    ];
+    let mut batch = collate(&refs, 2, &dev);
+    let before = batch
+        .input
+        .features
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    jitter_leader(&mut batch, 0.05, &mut SplitMix(3));
+    let after = batch
+        .input
+        .features
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let [_, t, d] = batch.input.features.dims();
+    let pose = d - topoformer_core::skeleton::INTRA_PAIRS;
+    let (mut sum_sq, mut n) = (0f64, 0usize);
+    for (item, len) in [(0, 12), (1, 7)] {
+        for f in 0..t {
+            for x in 0..d {
+                let k = (item * t + f) * d + x;
+                let change = (after[k] - before[k]) as f64;
+                if f < len && x < pose {
+                    sum_sq += change * change;
+                    n += 1;
+                } else {
+                    assert_eq!(change, 0.0, "item {item} frame {f} column {x}");
+                }
+            }
+        }
+    }
+    let std = (sum_sq / n as f64).sqrt();
+    assert!((std - 0.05).abs() < 0.005, "{std} over {n} values");
+}
+
+/// A weight soup is the mean of its checkpoints' weights, takes the union of what they
+/// trained on, and refuses one checkpoint alone or checkpoints of different networks.
+#[test]
+fn a_weight_soup_is_the_mean_of_its_checkpoints() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(4, 9);
+    let dev = device();
+    let trained = |name: &str, seed: u64, config: &TopoFormerConfig, train_ids: &[&str]| {
+        let dir = tempdir(name);
+        let mut meta = meta(config);
+        meta.data = serde_json::json!({
+            "dataset": "synthetic",
+            "train_ids": train_ids,
+            "validation_sequences": ["s2", "s3"],
+        });
+        let report = train(
+            config,
+            &TrainOptions {
+                epochs: 1,
+                batch_size: 2,
+                learning_rate: 1e-3,
+                window: 8,
+                seed,
+                ..TrainOptions::default()
+            },
+            &data,
+            &[],
+            &meta,
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            false,
+            |_| {},
+        )
+        .unwrap();
+        (dir.join("m.safetensors"), report.model)
+    };
+    let (a, model_a) = trained("soup-a", 1, &config, &["s0", "s1"]);
+    let (b, model_b) = trained("soup-b", 2, &config, &["s0", "s2"]);
+    let (soup, meta) = topoformer_model::soup::average(&[a.clone(), b.clone()], &dev).unwrap();
+    let mut compared = 0;
+    for (((name, _, got), (_, _, x)), (_, _, y)) in checkpoint::weights(&soup)
+        .iter()
+        .zip(&checkpoint::weights(&model_a))
+        .zip(&checkpoint::weights(&model_b))
+    {
+        for ((g, x), y) in got.iter().zip(x).zip(y) {
+            assert!(
+                (g - (x + y) / 2.0).abs() < 1e-6,
+                "{name}: {g} against {x}, {y}"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared > 1000);
+    assert_eq!(
+        meta.data["train_ids"],
+        serde_json::json!(["s0", "s1", "s2"])
+    );
+    assert_eq!(meta.data["validation_sequences"], serde_json::json!(["s3"]));
+    assert_eq!(meta.training["soup_of"].as_array().map(Vec::len), Some(2));
+
+    // A member that does not list what it trained on: the soup does not claim to know.
+    let (unlisted, _) = trained("soup-unlisted", 4, &config, &[]);
+    let mut unlisted_meta = checkpoint::read_meta(&unlisted).unwrap();
+    unlisted_meta.data = serde_json::json!({"dataset": "synthetic"});
+    let (model_u, _) = checkpoint::load(&unlisted, &dev).unwrap();
+    checkpoint::save(&unlisted, &model_u, &unlisted_meta, Precision::F32).unwrap();
+    let (_, meta) = topoformer_model::soup::average(&[a.clone(), unlisted], &dev).unwrap();
+    assert!(meta.data.get("train_ids").is_none(), "{}", meta.data);
+
+    let err = topoformer_model::soup::average(std::slice::from_ref(&a), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("two or more"), "{err}");
+    let mut other = config.clone();
+    other.dropout = 0.3;
+    let (c, _) = trained("soup-c", 3, &other, &["s0"]);
+    let err = topoformer_model::soup::average(&[a, c], &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("they differ in model config"), "{err}");
+}
+
 /// Review H2 and L1: `--resume` refuses a state written for other class labels, another
 /// data folder, protocol or training sequences, or options that change what is learnt
 /// (naming what differs), but lets the epochs grow; resuming cuts the log back to the

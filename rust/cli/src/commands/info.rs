@@ -207,16 +207,37 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
             text(&data["train_sequences"])
         ),
     );
-    line(
-        "training",
-        format!(
-            "{} epochs, {} steps, {:.0} s, seed {}",
+    // One run: its epochs, steps, time, seed and the checkpoint it started from.
+    let run = |training: &Value| {
+        let mut s = format!(
+            "{} epochs, {} steps, {} s, seed {}",
             text(&training["epochs_done"]),
             text(&training["steps"]),
-            training["elapsed_s"].as_f64().unwrap_or(f64::NAN),
+            training["elapsed_s"]
+                .as_f64()
+                .map_or("–".into(), |t| format!("{t:.0}")),
             text(&training["options"]["seed"])
-        ),
-    );
+        );
+        if let Some(start) = training["options"]["init_from"].as_str() {
+            s.push_str(&format!(", started from {start}"));
+        }
+        s
+    };
+    match training["soup_of"].as_array() {
+        Some(members) => {
+            line(
+                "training",
+                format!("the mean of the weights of {} runs:", members.len()),
+            );
+            for m in members {
+                line(
+                    "",
+                    format!("{}: {}", text(&m["checkpoint"]), run(&m["training"])),
+                );
+            }
+        }
+        None => line("training", run(training)),
+    }
     line("command", text(&training["command"]));
     let results = meta.eval["results"].as_array().cloned().unwrap_or_default();
     if results.is_empty() {

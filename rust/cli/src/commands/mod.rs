@@ -1,3 +1,5 @@
+#[cfg(feature = "model")]
+pub mod average;
 pub mod convert;
 #[cfg(feature = "model")]
 pub mod eval;

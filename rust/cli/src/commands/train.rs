@@ -3,17 +3,21 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use super::{parse_decoding, ProtocolArg};
+use super::{parse_decoding, refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::datasets::protocol::{action_counts, label_case_notes, single_take_notes};
 use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
-use topoformer_model::checkpoint::{normalisation_description, CheckpointMeta, Precision};
+use topoformer_model::checkpoint::{
+    normalisation_description, read_meta, CheckpointMeta, Precision,
+};
 use topoformer_model::config::{Ablation, MlpInit, TopoFormerConfig};
-use topoformer_model::data::{hold_out, items, load_protocol, mirrored_items, ProtocolData};
+use topoformer_model::data::{
+    hold_out, hold_out_ids, items, load_protocol, mirrored_items, ProtocolData,
+};
 use topoformer_model::evaluate::ClassPose;
-use topoformer_model::train::{train, Event, Loss, Outputs, TrainOptions};
+use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
 
 /// `--mlp-init`.
@@ -106,6 +110,17 @@ pub struct Args {
     /// Write the last epoch's weights, not an average.
     #[arg(long)]
     pub no_average: bool,
+    /// Start from this checkpoint's weights (fine-tuning, or a fork of a run for a weight
+    /// soup: docs/model.md, "Weight soup"). Pass the architecture options it was trained
+    /// with; on the same data and protocol the run validates on the start's validation
+    /// sequences, which its weights have not seen.
+    #[arg(long, value_name = "CHECKPOINT")]
+    pub init_from: Option<PathBuf>,
+    /// Standard deviation in metres of Gaussian noise added to the leader's joints in
+    /// every training step (a regulariser; 0, the default, adds none: docs/model.md,
+    /// "Leader noise").
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub leader_noise: f32,
     /// Training loss: aligned (rigidly aligned MPJPE, i.e. AME, + w × MPJPE; the shipped
     /// model's), root-relative (root-relative MPJPE + w × root error), distance
     /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
@@ -167,12 +182,44 @@ pub fn run(args: Args) -> Result<()> {
         None => CpuBackend::default_backend()?,
     };
     let device = backend.device()?;
-    if args.resume && !outputs.state.join("state.json").is_file() {
+    let resuming = args.resume && outputs.state.join("state.json").is_file();
+    if args.resume && !resuming {
         eprintln!(
             "note: --resume: no saved state in {}; starting a fresh run",
             outputs.state.display()
         );
     }
+    let saved = if resuming {
+        Some(saved_options(&outputs.state)?)
+    } else {
+        None
+    };
+    // The start's path as the run records it: absolute, so that a resume from another
+    // folder, or `./base` for `base`, names the same start.
+    let init_from = match &args.init_from {
+        Some(path) => {
+            refuse_overwriting_inputs("--output", &args.output, &[("--init-from", path)])?;
+            Some(
+                std::path::absolute(path)
+                    .with_context(|| format!("--init-from {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    // Where a fork's validation sequences come from: its start's checkpoint on a fresh run;
+    // resumed, its own last checkpoint (the start is not read again, and may be gone).
+    let split_source = match (&init_from, resuming) {
+        (Some(_), true) => Some(args.output.clone()),
+        (Some(path), false) => Some(path.clone()),
+        (None, _) => None,
+    };
+    let start = match &split_source {
+        Some(path) => Some((
+            path.clone(),
+            read_meta(path).with_context(|| format!("--init-from {}", path.display()))?,
+        )),
+        None => None,
+    };
 
     let protocol = args.protocol.resolve(&args.data)?;
     eprintln!("loading {} ({})", args.data.display(), protocol.title());
@@ -191,7 +238,40 @@ pub fn run(args: Args) -> Result<()> {
     let joints = data.layout.layout().joint_count();
     let config = model_config(&args, ablation, normalisation, joints, data.labels.len())?;
     let all = items(&data.train, &data.labels, &config)?;
-    let (mut train_items, val_items) = hold_out(all, args.val_fraction, args.seed);
+    let root = std::fs::canonicalize(&args.data).unwrap_or_else(|_| args.data.clone());
+    if let Some((path, meta)) = &start {
+        if (meta.fps - data.fps).abs() > 1e-3 {
+            eprintln!(
+                "note: --init-from {}: its network learnt motion at {} fps, this data is at {} fps",
+                path.display(),
+                meta.fps,
+                data.fps
+            );
+        }
+    }
+    let start_split = start.as_ref().and_then(|(path, meta)| {
+        validation_of_same_data(meta, &root, protocol).map(|ids| (path, ids))
+    });
+    let (mut train_items, val_items) = match start_split {
+        Some((path, ids)) => {
+            if !resuming {
+                eprintln!(
+                    "note: --init-from {}: validating on its {} held-out sequences (its \
+                     weights have seen the others), not on a split of --seed and --val-fraction",
+                    path.display(),
+                    ids.len()
+                );
+            }
+            hold_out_ids(all, &ids).map_err(|id| {
+                anyhow::anyhow!(
+                    "{}: its validation sequence {id} is not in {} under {protocol}",
+                    path.display(),
+                    args.data.display()
+                )
+            })?
+        }
+        None => hold_out(all, args.val_fraction, args.seed),
+    };
     // The sequences trained on (mirrored copies aside), for `eval` to tell test sequences
     // that were trained on.
     let train_ids: Vec<String> = train_items.iter().map(|i| i.id.clone()).collect();
@@ -230,8 +310,15 @@ pub fn run(args: Args) -> Result<()> {
         average_from: match (args.no_average, args.average_from) {
             (true, _) => None,
             (false, Some(first)) => Some(first),
-            (false, None) => Some(args.epochs / 5 + 1),
+            // A resumed run keeps the window it began with (the default moves with
+            // --epochs, which a resume may raise).
+            (false, None) => match &saved {
+                Some(options) => options.average_from,
+                None => Some(args.epochs / 5 + 1),
+            },
         },
+        init_from,
+        leader_noise: args.leader_noise,
     };
     let meta = CheckpointMeta {
         config: config.clone(),
@@ -244,10 +331,7 @@ pub fn run(args: Args) -> Result<()> {
             "dataset": protocol.dataset().as_str(),
             // Absolute, so that `eval` and `--resume` can tell the same folder named
             // another way (`mine`, `./mine`) from another folder.
-            "root": std::fs::canonicalize(&args.data)
-                .unwrap_or_else(|_| args.data.clone())
-                .display()
-                .to_string(),
+            "root": root.display().to_string(),
             "protocol": protocol,
             "train_sequences": train_items.len(),
             "train_ids": train_ids,
@@ -351,6 +435,21 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The validation sequences of the start checkpoint `meta` when it was trained on the data
+/// folder `root` under `protocol` too (its weights have seen the rest of them).
+fn validation_of_same_data(
+    meta: &CheckpointMeta,
+    root: &Path,
+    protocol: Protocol,
+) -> Option<Vec<String>> {
+    let same_root = meta.data.get("root").and_then(|r| r.as_str()) == root.to_str();
+    let same_protocol = meta.data.get("protocol") == serde_json::to_value(protocol).ok().as_ref();
+    if !(same_root && same_protocol) {
+        return None;
+    }
+    serde_json::from_value(meta.data.get("validation_sequences")?.clone()).ok()
+}
+
 /// Prints `line` above the progress bar, or on stderr where the bar is not drawn (stderr
 /// not a terminal), where indicatif would drop it.
 fn say(bar: &ProgressBar, line: String) {
@@ -449,6 +548,12 @@ fn check_numbers(args: &Args) -> Result<()> {
         problems.push(format!(
             "--parallel-prob must be between 0 and 1, got {}",
             args.parallel_prob
+        ));
+    }
+    if !(args.leader_noise.is_finite() && args.leader_noise >= 0.0) {
+        problems.push(format!(
+            "--leader-noise must be a finite number of metres, at least 0, got {}",
+            args.leader_noise
         ));
     }
     if !(args.loss_weight.is_finite() && args.loss_weight >= 0.0) {

@@ -1,0 +1,68 @@
+//! `topoformer average`: one checkpoint whose weights are the mean of several forks of one
+//! run (`train --init-from`), a weight soup (docs/model.md, "Weight soup").
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use topoformer_model::checkpoint::{self, Precision};
+use topoformer_model::{soup, CpuBackend};
+
+use super::{refuse_overwriting_inputs, same_file};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The checkpoints to average (two or more of one config and classes, forked from one
+    /// start: the weights of independently initialised networks do not average).
+    #[arg(required = true, num_args = 2..)]
+    pub checkpoints: Vec<PathBuf>,
+    /// The averaged checkpoint (.safetensors).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Store the weights as 16-bit floats (half the size).
+    #[arg(long)]
+    pub f16: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let inputs: Vec<(&str, &std::path::Path)> = args
+        .checkpoints
+        .iter()
+        .map(|p| ("checkpoint", p.as_path()))
+        .collect();
+    refuse_overwriting_inputs("--output", &args.output, &inputs)?;
+    for (k, a) in args.checkpoints.iter().enumerate() {
+        if let Some(b) = args.checkpoints[k + 1..].iter().find(|b| same_file(a, b)) {
+            bail!(
+                "{} and {} are the same checkpoint: each run is averaged once",
+                a.display(),
+                b.display()
+            );
+        }
+    }
+    topoformer_core::files::check_file_target(&args.output)?;
+    if args.output.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        bail!(
+            "--output {}: give a checkpoint file name ending in .safetensors",
+            args.output.display()
+        );
+    }
+    let device = CpuBackend::default_backend()?.device()?;
+    let (model, mut meta) = soup::average(&args.checkpoints, &device)?;
+    if let Some(training) = meta.training.as_object_mut() {
+        let command: Vec<String> = std::env::args().collect();
+        training.insert("command".into(), command.join(" ").into());
+    }
+    let precision = if args.f16 {
+        Precision::F16
+    } else {
+        Precision::F32
+    };
+    checkpoint::save(&args.output, &model, &meta, precision)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!(
+        "wrote {}: the mean of the weights of {} checkpoints",
+        args.output.display(),
+        args.checkpoints.len()
+    );
+    Ok(())
+}

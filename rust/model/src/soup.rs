@@ -1,0 +1,133 @@
+//! Weight soups: one network whose weights are the mean of several networks' (docs/model.md,
+//! "Weight soup").
+//!
+//! Averaging weights only makes sense for networks that share a start — forks of one run
+//! (`topoformer train --init-from`) — since independently initialised networks put the same
+//! feature in different units and their mean is none of them. What it buys is most of an
+//! ensemble's gain at the size and speed of one network.
+
+use std::collections::{BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+
+use burn::tensor::Device;
+
+use crate::checkpoint::{self, CheckpointMeta};
+use crate::error::{ModelError, Result};
+use crate::network::TopoFormer;
+
+/// The mean of the weights of `checkpoints` (two or more, of one config, layout, class list,
+/// frame rate and data), with the first one's metadata: its `data` lists every distinct
+/// sequence any of them trained on (none where one of them does not list its own), and
+/// `training.soup_of` each checkpoint's file (absolute) and training record.
+pub fn average(checkpoints: &[PathBuf], device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
+    let Some((first, rest)) = checkpoints.split_first() else {
+        return Err(ModelError::Input("no checkpoint to average".into()));
+    };
+    if rest.is_empty() {
+        return Err(ModelError::Input(format!(
+            "{}: averaging needs two or more checkpoints",
+            first.display()
+        )));
+    }
+    let (model, meta) = checkpoint::load(first, device)?;
+    let mut sums: Vec<(String, Vec<usize>, Vec<f64>)> = checkpoint::weights(&model)
+        .into_iter()
+        .map(|(name, shape, v)| (name, shape, v.into_iter().map(f64::from).collect()))
+        .collect();
+    let mut members = vec![member(first, &meta)];
+    let mut every_member_lists_its_training = meta.data.get("train_ids").is_some();
+    let mut train_ids = ids(&meta, "train_ids");
+    for path in rest {
+        let (other, other_meta) = checkpoint::load(path, device)?;
+        check_same_kind(first, &meta, path, &other_meta)?;
+        for ((_, _, sum), (_, _, v)) in sums.iter_mut().zip(checkpoint::weights(&other)) {
+            for (s, x) in sum.iter_mut().zip(v) {
+                *s += f64::from(x);
+            }
+        }
+        members.push(member(path, &other_meta));
+        every_member_lists_its_training &= other_meta.data.get("train_ids").is_some();
+        train_ids.extend(ids(&other_meta, "train_ids"));
+    }
+    let n = checkpoints.len() as f64;
+    let mean: HashMap<String, (Vec<usize>, Vec<f32>)> = sums
+        .into_iter()
+        .map(|(name, shape, sum)| (name, (shape, sum.iter().map(|s| (s / n) as f32).collect())))
+        .collect();
+    let model = checkpoint::with_weights(model, &mean, device)?;
+
+    let mut meta = meta;
+    // A validation sequence of one member that another trained on is not held out any more.
+    let validation: Vec<String> = ids(&meta, "validation_sequences")
+        .into_iter()
+        .filter(|id| !train_ids.contains(id))
+        .collect();
+    if let Some(data) = meta.data.as_object_mut() {
+        if every_member_lists_its_training {
+            data.insert("train_sequences".into(), train_ids.len().into());
+            data.insert("train_ids".into(), serde_json::json!(train_ids));
+            data.insert("validation_sequences".into(), serde_json::json!(validation));
+        } else {
+            // A member of before the record: what the soup trained on is not known, and a
+            // partial list would tell `eval` that test sequences were not trained on.
+            for field in ["train_sequences", "train_ids", "validation_sequences"] {
+                data.remove(field);
+            }
+        }
+    }
+    meta.training = serde_json::json!({ "soup_of": members });
+    meta.eval = serde_json::json!({});
+    Ok((model, meta))
+}
+
+/// The ids of the list `field` of a checkpoint's `data` (empty where absent).
+fn ids(meta: &CheckpointMeta, field: &str) -> BTreeSet<String> {
+    meta.data
+        .get(field)
+        .and_then(|v| serde_json::from_value::<Vec<String>>(v.clone()).ok())
+        .unwrap_or_default()
+        .into_iter()
+        .collect()
+}
+
+fn member(path: &Path, meta: &CheckpointMeta) -> serde_json::Value {
+    let path = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    serde_json::json!({ "checkpoint": path.display().to_string(), "training": meta.training })
+}
+
+/// Refuses to average `path` with `first` unless both are networks of one kind, trained on
+/// one dataset folder under one protocol.
+fn check_same_kind(
+    first: &Path,
+    a: &CheckpointMeta,
+    path: &Path,
+    b: &CheckpointMeta,
+) -> Result<()> {
+    let data = |m: &CheckpointMeta, k: &str| m.data.get(k).cloned().unwrap_or_default();
+    let differs = [
+        ("model config", a.config != b.config),
+        ("skeleton layout", a.layout != b.layout),
+        ("classes", a.labels != b.labels),
+        ("frame rate", a.fps != b.fps),
+        ("dataset", data(a, "dataset") != data(b, "dataset")),
+        ("data folder", data(a, "root") != data(b, "root")),
+        ("protocol", data(a, "protocol") != data(b, "protocol")),
+    ];
+    let what: Vec<&str> = differs
+        .iter()
+        .filter(|(_, d)| *d)
+        .map(|(name, _)| *name)
+        .collect();
+    if what.is_empty() {
+        Ok(())
+    } else {
+        Err(ModelError::checkpoint(
+            path,
+            format!(
+                "cannot be averaged with {}: they differ in {}",
+                first.display(),
+                what.join(", ")
+            ),
+        ))
+    }
+}
