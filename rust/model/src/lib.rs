@@ -12,7 +12,8 @@
 //! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
 //! - [`predictor`]: the public inference API ([`Predictor`]).
 //! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
-//! - [`soup`]: one network from the mean of the weights of forks of one run.
+//! - [`soup`]: means of weights: a weight soup of forks of one run, and the running sum
+//!   training keeps to average its epochs.
 //! - [`evaluate`]: AME / JME / AIF tables for models and baselines.
 
 pub mod backend;

@@ -1,12 +1,13 @@
-//! Weight soups: one network whose weights are the mean of several networks' (docs/model.md,
-//! "Weight soup").
+//! Means of weights: one network whose weights are the mean of several networks' — a weight
+//! soup of forks (docs/model.md, "Weight soup") — and the running sum behind it, which
+//! training also keeps to average its epochs (docs/model.md, "Weight averaging").
 //!
 //! Averaging weights only makes sense for networks that share a start — forks of one run
 //! (`topoformer train --init-from`) — since independently initialised networks put the same
 //! feature in different units and their mean is none of them. What it buys is most of an
 //! ensemble's gain at the size and speed of one network.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use burn::tensor::Device;
@@ -30,31 +31,23 @@ pub fn average(checkpoints: &[PathBuf], device: &Device) -> Result<(TopoFormer, 
         )));
     }
     let (model, meta) = checkpoint::load(first, device)?;
-    let mut sums: Vec<(String, Vec<usize>, Vec<f64>)> = checkpoint::weights(&model)
-        .into_iter()
-        .map(|(name, shape, v)| (name, shape, v.into_iter().map(f64::from).collect()))
-        .collect();
+    let mut sum = None;
+    WeightAverage::add(&mut sum, &model);
     let mut members = vec![member(first, &meta)];
     let mut every_member_lists_its_training = meta.data.get("train_ids").is_some();
     let mut train_ids = ids(&meta, "train_ids");
     for path in rest {
         let (other, other_meta) = checkpoint::load(path, device)?;
         check_same_kind(first, &meta, path, &other_meta)?;
-        for ((_, _, sum), (_, _, v)) in sums.iter_mut().zip(checkpoint::weights(&other)) {
-            for (s, x) in sum.iter_mut().zip(v) {
-                *s += f64::from(x);
-            }
-        }
+        WeightAverage::add(&mut sum, &other);
         members.push(member(path, &other_meta));
         every_member_lists_its_training &= other_meta.data.get("train_ids").is_some();
         train_ids.extend(ids(&other_meta, "train_ids"));
     }
-    let n = checkpoints.len() as f64;
-    let mean: HashMap<String, (Vec<usize>, Vec<f32>)> = sums
-        .into_iter()
-        .map(|(name, shape, sum)| (name, (shape, sum.iter().map(|s| (s / n) as f32).collect())))
-        .collect();
-    let model = checkpoint::with_weights(model, &mean, device)?;
+    let model = match &sum {
+        Some(sum) => sum.model(model, device)?,
+        None => model,
+    };
 
     let mut meta = meta;
     // A validation sequence of one member that another trained on is not held out any more.
@@ -129,5 +122,83 @@ fn check_same_kind(
                 what.join(", ")
             ),
         ))
+    }
+}
+
+/// A running sum of networks' weights (f64) and how many it holds: the epochs of one run
+/// (`TrainOptions::average_from`, whose resume state keeps the sums) or the runs of a soup.
+pub(crate) struct WeightAverage {
+    sums: Vec<(String, Vec<usize>, Vec<f64>)>,
+    pub(crate) epochs: usize,
+}
+
+impl WeightAverage {
+    /// Adds `model`'s weights (starting the sum when there is none).
+    pub(crate) fn add(average: &mut Option<WeightAverage>, model: &TopoFormer) {
+        let weights = checkpoint::weights(model);
+        match average {
+            None => {
+                *average = Some(WeightAverage {
+                    sums: weights
+                        .into_iter()
+                        .map(|(name, shape, v)| {
+                            (name, shape, v.iter().map(|&x| f64::from(x)).collect())
+                        })
+                        .collect(),
+                    epochs: 1,
+                })
+            }
+            Some(avg) => {
+                for ((_, _, sum), (_, _, v)) in avg.sums.iter_mut().zip(weights) {
+                    for (s, x) in sum.iter_mut().zip(v) {
+                        *s += f64::from(x);
+                    }
+                }
+                avg.epochs += 1;
+            }
+        }
+    }
+
+    /// The sums, flat, as little-endian f64 bytes (the resume state's file).
+    pub(crate) fn to_bytes(&self) -> Vec<u8> {
+        self.sums
+            .iter()
+            .flat_map(|(_, _, sum)| sum.iter().flat_map(|s| s.to_le_bytes()))
+            .collect()
+    }
+
+    /// The sums read back from [`WeightAverage::to_bytes`], laid out as `model`'s weights.
+    pub(crate) fn from_bytes(
+        bytes: &[u8],
+        epochs: usize,
+        model: &TopoFormer,
+    ) -> Option<WeightAverage> {
+        let layout = checkpoint::weights(model);
+        let total: usize = layout.iter().map(|(_, _, v)| v.len()).sum();
+        if bytes.len() != total * 8 {
+            return None;
+        }
+        let mut values = bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().unwrap_or_default()));
+        let sums = layout
+            .into_iter()
+            .map(|(name, shape, v)| (name, shape, values.by_ref().take(v.len()).collect()))
+            .collect();
+        Some(WeightAverage { sums, epochs })
+    }
+
+    /// `model` carrying the mean weights.
+    pub(crate) fn model(&self, model: TopoFormer, device: &Device) -> Result<TopoFormer> {
+        let n = self.epochs as f64;
+        let mean = self
+            .sums
+            .iter()
+            .map(|(name, shape, sum)| {
+                let values = sum.iter().map(|s| (s / n) as f32).collect();
+                (name.clone(), (shape.clone(), values))
+            })
+            .collect();
+        checkpoint::with_weights(model, &mean, device)
     }
 }

@@ -30,6 +30,7 @@ use crate::network::{
     aligned_loss, mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer,
 };
 use crate::prep::Prepared;
+use crate::soup::WeightAverage;
 
 /// A small deterministic RNG (SplitMix64) for shuffling and window starts.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -264,78 +265,6 @@ pub struct TrainOptions {
     /// "Leader noise"). Runs begun before the option existed used none.
     #[serde(default)]
     pub leader_noise: f32,
-}
-
-/// The running mean of the weights of the epochs averaged so far ([`TrainOptions::average_from`]).
-struct WeightAverage {
-    sums: Vec<(String, Vec<usize>, Vec<f64>)>,
-    epochs: usize,
-}
-
-impl WeightAverage {
-    fn add(average: &mut Option<WeightAverage>, model: &TopoFormer) {
-        let weights = checkpoint::weights(model);
-        match average {
-            None => {
-                *average = Some(WeightAverage {
-                    sums: weights
-                        .into_iter()
-                        .map(|(name, shape, v)| {
-                            (name, shape, v.iter().map(|&x| f64::from(x)).collect())
-                        })
-                        .collect(),
-                    epochs: 1,
-                })
-            }
-            Some(avg) => {
-                for ((_, _, sum), (_, _, v)) in avg.sums.iter_mut().zip(weights) {
-                    for (s, x) in sum.iter_mut().zip(v) {
-                        *s += f64::from(x);
-                    }
-                }
-                avg.epochs += 1;
-            }
-        }
-    }
-
-    /// The sums, flat, as little-endian f64 bytes (the resume state's file).
-    fn to_bytes(&self) -> Vec<u8> {
-        self.sums
-            .iter()
-            .flat_map(|(_, _, sum)| sum.iter().flat_map(|s| s.to_le_bytes()))
-            .collect()
-    }
-
-    /// The sums read back from [`WeightAverage::to_bytes`], laid out as `model`'s weights.
-    fn from_bytes(bytes: &[u8], epochs: usize, model: &TopoFormer) -> Option<WeightAverage> {
-        let layout = checkpoint::weights(model);
-        let total: usize = layout.iter().map(|(_, _, v)| v.len()).sum();
-        if bytes.len() != total * 8 {
-            return None;
-        }
-        let mut values = bytes
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().unwrap_or_default()));
-        let sums = layout
-            .into_iter()
-            .map(|(name, shape, v)| (name, shape, values.by_ref().take(v.len()).collect()))
-            .collect();
-        Some(WeightAverage { sums, epochs })
-    }
-
-    /// `model` carrying the mean weights.
-    fn model(&self, model: TopoFormer, device: &Device) -> Result<TopoFormer> {
-        let n = self.epochs as f64;
-        let mean = self
-            .sums
-            .iter()
-            .map(|(name, shape, sum)| {
-                let values = sum.iter().map(|s| (s / n) as f32).collect();
-                (name.clone(), (shape.clone(), values))
-            })
-            .collect();
-        checkpoint::with_weights(model, &mean, device)
-    }
 }
 
 /// Burn's default Adam ε (`AdamConfig`'s), the default of [`TrainOptions::adam_epsilon`].
