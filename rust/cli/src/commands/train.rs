@@ -216,7 +216,8 @@ pub fn run(args: Args) -> Result<()> {
     let start = match &split_source {
         Some(path) => Some((
             path.clone(),
-            read_meta(path).with_context(|| format!("--init-from {}", path.display()))?,
+            read_meta(path)
+                .with_context(|| format!("reading the validation split of {}", path.display()))?,
         )),
         None => None,
     };
