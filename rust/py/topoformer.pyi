@@ -367,6 +367,10 @@ class Model:
     @property
     def decoding(self) -> str:
         """The checkpoint's default decoding: ``"autoregressive"`` or ``"parallel"``."""
+    @property
+    def networks(self) -> int:
+        """How many networks the checkpoint holds: 1, or an ensemble's count (its
+        prediction is the mean of theirs)."""
     def predict(
         self,
         leader: npt.ArrayLike,

@@ -62,6 +62,9 @@ def test_model_loads_and_predicts_like_the_cli(tf, cli, tmp_path):
     help_text = run_cli(cli, "predict", "--help")
     if help_text.returncode != 0:
         pytest.skip("the CLI binary was built without the model (no `predict` command)")
+    info = run_cli(cli, "info", path, "--json")
+    assert info.returncode == 0, info.stderr
+    assert model.networks == json.loads(info.stdout)["networks"] >= 1
     if abs(sample["fps"] - model.fps) > 1e-6:
         pytest.skip(f"the sample is at {sample['fps']} fps, the model at {model.fps}")
     src = tmp_path / "in.json"

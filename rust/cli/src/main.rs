@@ -41,6 +41,10 @@ enum Command {
     /// One checkpoint with the mean weights of forks of one run (a weight soup).
     #[cfg(feature = "model")]
     Average(commands::average::Args),
+    /// One checkpoint holding several networks, predicting the mean of their predictions
+    /// (an ensemble of independently trained runs).
+    #[cfg(feature = "model")]
+    Ensemble(commands::average::Args),
 }
 
 fn main() {
@@ -58,7 +62,11 @@ fn main() {
         #[cfg(feature = "model")]
         Command::Predict(args) => commands::predict::run(args),
         #[cfg(feature = "model")]
-        Command::Average(args) => commands::average::run(args),
+        Command::Average(args) => commands::average::run(args, commands::average::Combine::Soup),
+        #[cfg(feature = "model")]
+        Command::Ensemble(args) => {
+            commands::average::run(args, commands::average::Combine::Ensemble)
+        }
     };
     if let Err(err) = result {
         if is_broken_pipe(&err) {

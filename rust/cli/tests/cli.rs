@@ -1491,6 +1491,37 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     );
     assert!(out.status.success(), "{}", stderr(&out));
     assert_ne!(validation(&other), validation(&start));
+    // --split-seed: another seed holding out the start's takes (an ensemble's members).
+    let same_split = dir.join("same-split.safetensors");
+    let out = train_tiny(
+        t,
+        &same_split,
+        &[
+            &["--epochs", "1", "--seed", "3", "--split-seed", "1"],
+            &held_out[..],
+        ]
+        .concat(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(validation(&same_split), validation(&start));
+    assert_ne!(
+        weights(&same_split),
+        weights(&start),
+        "seed 3 trained apart"
+    );
+    let both = topoformer(&[
+        "train",
+        "--data",
+        t,
+        "--output",
+        same_split.to_str().unwrap(),
+        "--split-seed",
+        "1",
+        "--init-from",
+        start_arg,
+    ]);
+    assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
+    assert!(stderr(&both).contains("--init-from"), "{}", stderr(&both));
 
     let soup = dir.join("soup.safetensors");
     let (a, b, s) = (
@@ -1554,5 +1585,65 @@ fn forks_of_a_run_average_into_one_checkpoint() {
             "1",
         ],
         &["start.safetensors", "another model config", "--d-model"],
+    );
+
+    // Independent runs go into an ensemble instead: every network kept, evaluated whole,
+    // kept whole by eval --export, refused where one network is needed.
+    let ensemble = dir.join("ensemble.safetensors");
+    let e = ensemble.to_str().unwrap();
+    let out = topoformer(&["ensemble", a, other.to_str().unwrap(), "--output", e]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("an ensemble of 2 networks"),
+        "{}",
+        stderr(&out)
+    );
+    let info = topoformer(&["info", e]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        text.contains("an ensemble of 2 networks (the mean of their predictions) from 2")
+            && text.contains("fork2.safetensors: 1 epochs")
+            && !text.contains("NaN"),
+        "{text}"
+    );
+    let info = topoformer(&["info", e, "--json"]);
+    let json: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(json["networks"], 2);
+    let exported = dir.join("exported.safetensors");
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        e,
+        "--no-baselines",
+        "--export",
+        exported.to_str().unwrap(),
+        "--f16",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        topoformer_model::checkpoint::read_meta_and_networks(&exported)
+            .unwrap()
+            .1,
+        2
+    );
+    fails_with(
+        &["average", e, a, "--output", s],
+        &["ensemble.safetensors", "an ensemble of 2 networks"],
+    );
+    fails_with(
+        &[
+            "train",
+            "--data",
+            t,
+            "--output",
+            s,
+            "--init-from",
+            e,
+            "--epochs",
+            "1",
+        ],
+        &["ensemble.safetensors", "an ensemble of 2 networks"],
     );
 }

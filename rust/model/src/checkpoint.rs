@@ -5,6 +5,11 @@
 //! Files are written atomically (temporary file in the same folder, fsync, rename). Loading
 //! refuses truncated or corrupt files (safetensors framing + an FNV-1a checksum of the tensor
 //! bytes), foreign files (missing `format`), and weights that do not fit the stored config.
+//!
+//! A checkpoint may hold an ensemble: several networks of one config whose predictions are
+//! averaged ([`crate::soup::ensemble`], docs/model.md, "Ensemble"). Its metadata then has
+//! `networks` (their number, 2 or more) and network `k`'s tensors are named
+//! `network{k}.<path>`; a single network's tensors carry no prefix, as before.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -202,43 +207,67 @@ pub fn to_bytes(
     meta: &CheckpointMeta,
     precision: Precision,
 ) -> Result<Vec<u8>> {
-    let mut c = Collect {
-        path: Vec::new(),
-        out: Vec::new(),
-    };
-    model.visit(&mut c);
+    ensemble_to_bytes(&[model], meta, precision)
+}
+
+/// The tensor-name prefix of network `k` of `count` (none for a single network).
+fn prefix(k: usize, count: usize) -> String {
+    if count == 1 {
+        String::new()
+    } else {
+        format!("network{k}.")
+    }
+}
+
+/// Serialises networks of one config (an ensemble when more than one) and their metadata to
+/// safetensors bytes.
+pub fn ensemble_to_bytes(
+    networks: &[&TopoFormer],
+    meta: &CheckpointMeta,
+    precision: Precision,
+) -> Result<Vec<u8>> {
+    if networks.is_empty() {
+        return Err(ModelError::Input(
+            "a checkpoint needs at least one network".into(),
+        ));
+    }
     let mut buffers: BTreeMap<String, (Vec<usize>, Vec<u8>)> = BTreeMap::new();
     let mut hash = 0xcbf29ce484222325u64;
-    for (name, shape, values) in c.out {
-        // `parse` refuses non-finite weights on load; refusing them here too means a diverged
-        // run never leaves a checkpoint that cannot be used (f16 also overflows above 65504).
-        let finite = match precision {
-            Precision::F32 => values.iter().all(|v| v.is_finite()),
-            Precision::F16 => values.iter().all(|v| half::f16::from_f32(*v).is_finite()),
-        };
-        if !finite {
-            return Err(ModelError::Input(format!(
-                "tensor {name} holds non-finite values{}; not writing a checkpoint that \
-                 cannot be loaded",
-                match precision {
-                    Precision::F32 => "",
-                    Precision::F16 => " as f16",
-                }
-            )));
+    for (k, model) in networks.iter().enumerate() {
+        let prefix = prefix(k, networks.len());
+        for (name, shape, values) in weights(model) {
+            let name = format!("{prefix}{name}");
+            // `parse` refuses non-finite weights on load; refusing them here too means a
+            // diverged run never leaves a checkpoint that cannot be used (f16 also overflows
+            // above 65504).
+            let finite = match precision {
+                Precision::F32 => values.iter().all(|v| v.is_finite()),
+                Precision::F16 => values.iter().all(|v| half::f16::from_f32(*v).is_finite()),
+            };
+            if !finite {
+                return Err(ModelError::Input(format!(
+                    "tensor {name} holds non-finite values{}; not writing a checkpoint that \
+                     cannot be loaded",
+                    match precision {
+                        Precision::F32 => "",
+                        Precision::F16 => " as f16",
+                    }
+                )));
+            }
+            let bytes: Vec<u8> = match precision {
+                Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                Precision::F16 => values
+                    .iter()
+                    .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
+                    .collect(),
+            };
+            if buffers.contains_key(&name) {
+                return Err(ModelError::Config(format!(
+                    "duplicate parameter path {name}"
+                )));
+            }
+            buffers.insert(name, (shape, bytes));
         }
-        let bytes: Vec<u8> = match precision {
-            Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
-            Precision::F16 => values
-                .iter()
-                .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
-                .collect(),
-        };
-        if buffers.contains_key(&name) {
-            return Err(ModelError::Config(format!(
-                "duplicate parameter path {name}"
-            )));
-        }
-        buffers.insert(name, (shape, bytes));
     }
     for (name, (_, bytes)) in &buffers {
         fnv1a(&mut hash, name.as_bytes());
@@ -263,6 +292,9 @@ pub fn to_bytes(
         serde_json::to_string(meta).map_err(|e| ModelError::Config(e.to_string()))?,
     );
     md.insert("checksum".to_string(), format!("{hash:016x}"));
+    if networks.len() > 1 {
+        md.insert("networks".to_string(), networks.len().to_string());
+    }
     safetensors::serialize(views, &Some(md)).map_err(|e| ModelError::Config(e.to_string()))
 }
 
@@ -277,15 +309,35 @@ pub fn save(
     write_atomic(path, &bytes)
 }
 
+/// Saves an ensemble (or, given one network, a plain checkpoint) atomically.
+pub fn save_ensemble(
+    path: &Path,
+    networks: &[&TopoFormer],
+    meta: &CheckpointMeta,
+    precision: Precision,
+) -> Result<()> {
+    let bytes = ensemble_to_bytes(networks, meta, precision)?;
+    write_atomic(path, &bytes)
+}
+
 /// Reads only the metadata of a checkpoint (validating the framing and checksum).
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
     let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
     Ok(parse(path, &bytes)?.0)
 }
 
+/// The metadata of a checkpoint and how many networks it holds (1, or an ensemble's count),
+/// validating the file.
+pub fn read_meta_and_networks(path: &Path) -> Result<(CheckpointMeta, usize)> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    let (meta, _, networks) = parse(path, &bytes)?;
+    Ok((meta, networks))
+}
+
 type Tensors = HashMap<String, (Vec<usize>, Vec<f32>)>;
 
-fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
+/// The metadata, the tensors (by stored name) and the number of networks.
+fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors, usize)> {
     let bad = |m: String| ModelError::checkpoint(path, m);
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| {
         bad(format!(
@@ -369,49 +421,130 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors)> {
             "checksum mismatch (stored {stored}, computed {hash:016x}): the file is corrupt"
         )));
     }
-    Ok((meta, tensors))
+    let networks = match md.get("networks") {
+        None => 1,
+        Some(n) => match n.parse::<usize>() {
+            Ok(n) if n >= 2 => n,
+            _ => {
+                return Err(bad(format!(
+                    "metadata `networks` is {n:?}: an ensemble holds 2 or more networks"
+                )))
+            }
+        },
+    };
+    Ok((meta, tensors, networks))
 }
 
-/// Loads a checkpoint from bytes onto `device`.
+/// Loads a single-network checkpoint from bytes onto `device` (an ensemble is refused:
+/// [`ensemble_from_bytes`] loads both).
 pub fn from_bytes(
     path: &Path,
     bytes: &[u8],
     device: &Device,
 ) -> Result<(TopoFormer, CheckpointMeta)> {
-    let (meta, tensors) = parse(path, bytes)?;
-    let model = TopoFormer::new(&meta.config, device);
-    let mut loader = Load {
-        path: Vec::new(),
-        tensors: &tensors,
-        device: device.clone(),
-        used: 0,
-        errors: Vec::new(),
-    };
-    let model = model.map(&mut loader);
-    if !loader.errors.is_empty() {
+    let (mut networks, meta) = ensemble_from_bytes(path, bytes, device)?;
+    if networks.len() > 1 {
         return Err(ModelError::checkpoint(
             path,
             format!(
-                "weights do not match the stored config: {}",
-                loader.errors.join("; ")
+                "an ensemble of {} networks (`topoformer ensemble`): only predicting and \
+                 evaluating use it whole; averaging and --init-from take one network's \
+                 checkpoint (one of those it was made of)",
+                networks.len()
             ),
         ));
     }
-    if loader.used != tensors.len() {
-        return Err(ModelError::checkpoint(
-            path,
-            format!(
-                "{} stored tensors, the config uses {}: weights and config disagree",
-                tensors.len(),
-                loader.used
-            ),
-        ));
-    }
+    let model = networks
+        .pop()
+        .ok_or_else(|| ModelError::checkpoint(path, "the checkpoint holds no network"))?;
     Ok((model, meta))
 }
 
-/// Loads a checkpoint file onto `device`.
+/// Loads every network of a checkpoint (one, or an ensemble's) from bytes onto `device`.
+pub fn ensemble_from_bytes(
+    path: &Path,
+    bytes: &[u8],
+    device: &Device,
+) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
+    let (meta, mut tensors, count) = parse(path, bytes)?;
+    let mut networks = Vec::with_capacity(count);
+    for k in 0..count {
+        let prefix = prefix(k, count);
+        let mine: Tensors = if prefix.is_empty() {
+            std::mem::take(&mut tensors)
+        } else {
+            let names: Vec<String> = tensors
+                .keys()
+                .filter(|n| n.starts_with(&prefix))
+                .cloned()
+                .collect();
+            names
+                .into_iter()
+                .filter_map(|n| {
+                    let v = tensors.remove(&n)?;
+                    Some((n[prefix.len()..].to_string(), v))
+                })
+                .collect()
+        };
+        let which = if count == 1 {
+            String::new()
+        } else {
+            format!("network {k} of {count}: ")
+        };
+        let model = TopoFormer::new(&meta.config, device);
+        let mut loader = Load {
+            path: Vec::new(),
+            tensors: &mine,
+            device: device.clone(),
+            used: 0,
+            errors: Vec::new(),
+        };
+        let model = model.map(&mut loader);
+        if !loader.errors.is_empty() {
+            return Err(ModelError::checkpoint(
+                path,
+                format!(
+                    "{which}weights do not match the stored config: {}",
+                    loader.errors.join("; ")
+                ),
+            ));
+        }
+        if loader.used != mine.len() {
+            return Err(ModelError::checkpoint(
+                path,
+                format!(
+                    "{which}{} stored tensors, the config uses {}: weights and config disagree",
+                    mine.len(),
+                    loader.used
+                ),
+            ));
+        }
+        networks.push(model);
+    }
+    if !tensors.is_empty() {
+        let mut stray: Vec<&String> = tensors.keys().collect();
+        stray.sort();
+        return Err(ModelError::checkpoint(
+            path,
+            format!(
+                "{} stored tensors belong to none of its {count} networks (first: {})",
+                stray.len(),
+                stray[0]
+            ),
+        ));
+    }
+    Ok((networks, meta))
+}
+
+/// Loads a single-network checkpoint file onto `device` (an ensemble is refused, naming
+/// the file: [`load_ensemble`] loads both).
 pub fn load(path: &Path, device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
     let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
     from_bytes(path, &bytes, device)
+}
+
+/// Loads every network of a checkpoint file (one, or an ensemble's) onto `device`.
+pub fn load_ensemble(path: &Path, device: &Device) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    ensemble_from_bytes(path, &bytes, device)
 }

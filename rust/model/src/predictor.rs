@@ -17,28 +17,49 @@ use crate::fused::FusedParallel;
 use crate::network::{Decoding, TopoFormer};
 use crate::prep::prepare;
 
-/// A loaded model, ready to predict.
+/// A loaded model, ready to predict: one network, or an ensemble whose prediction is the
+/// mean of its networks' (docs/model.md, "Ensemble").
 ///
 /// By default the predicted follower is put on the leader's floor after the network
 /// ([`Predictor::set_floor_contact`], core `floor::on_floor_of`: one vertical shift per
 /// prediction, docs/model.md, "The leader's floor").
 pub struct Predictor {
-    model: TopoFormer,
-    /// The weights laid out for the fused parallel-decoding path, where it covers the model;
-    /// copied out on the first parallel prediction, so a model only ever decoded
-    /// autoregressively does not hold its weights twice.
-    fused: std::sync::OnceLock<Option<FusedParallel>>,
+    networks: Vec<Network>,
     meta: CheckpointMeta,
     device: Device,
     /// Whether predictions are shifted onto the leader's floor (default true).
     floor_contact: bool,
 }
 
+/// One network of a predictor.
+struct Network {
+    model: TopoFormer,
+    /// The weights laid out for the fused parallel-decoding path, where it covers the model;
+    /// copied out on the first parallel prediction, so a model only ever decoded
+    /// autoregressively does not hold its weights twice.
+    fused: std::sync::OnceLock<Option<FusedParallel>>,
+}
+
+impl Network {
+    fn new(model: TopoFormer) -> Network {
+        Network {
+            model,
+            fused: std::sync::OnceLock::new(),
+        }
+    }
+}
+
 impl std::fmt::Debug for Predictor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let fused: Vec<Option<bool>> = self
+            .networks
+            .iter()
+            .map(|n| n.fused.get().map(Option::is_some))
+            .collect();
         f.debug_struct("Predictor")
             .field("meta", &self.meta)
-            .field("fused_parallel", &self.fused.get().map(Option::is_some))
+            .field("networks", &self.networks.len())
+            .field("fused_parallel", &fused)
             .field("floor_contact", &self.floor_contact)
             .finish_non_exhaustive()
     }
@@ -50,22 +71,39 @@ impl Predictor {
         Self::load_on(path, CpuBackend::default_backend()?)
     }
 
-    /// Loads a checkpoint on a given backend.
+    /// Loads a checkpoint (one network or an ensemble) on a given backend.
     pub fn load_on(path: impl AsRef<Path>, backend: CpuBackend) -> Result<Predictor> {
         let device = backend.device()?;
-        let (model, meta) = checkpoint::load(path.as_ref(), &device)?;
-        Ok(Self::from_parts(model, meta, device))
+        let (networks, meta) = checkpoint::load_ensemble(path.as_ref(), &device)?;
+        Self::from_ensemble(networks, meta, device)
     }
 
     /// Wraps an in-memory model (e.g. straight after training).
     pub fn from_parts(model: TopoFormer, meta: CheckpointMeta, device: Device) -> Predictor {
         Predictor {
-            fused: std::sync::OnceLock::new(),
-            model,
+            networks: vec![Network::new(model)],
             meta,
             device,
             floor_contact: true,
         }
+    }
+
+    /// Wraps in-memory networks of one config (`meta.config`) as an ensemble: its
+    /// prediction is the mean of theirs.
+    pub fn from_ensemble(
+        networks: Vec<TopoFormer>,
+        meta: CheckpointMeta,
+        device: Device,
+    ) -> Result<Predictor> {
+        if networks.is_empty() {
+            return Err(ModelError::Input("an ensemble needs a network".into()));
+        }
+        Ok(Predictor {
+            networks: networks.into_iter().map(Network::new).collect(),
+            meta,
+            device,
+            floor_contact: true,
+        })
     }
 
     /// Whether predictions stand on the leader's floor: shifted vertically, one shift per
@@ -107,9 +145,9 @@ impl Predictor {
         &self.meta
     }
 
-    /// The network.
-    pub fn model(&self) -> &TopoFormer {
-        &self.model
+    /// The networks: one, or an ensemble's (whose predictions are averaged).
+    pub fn networks(&self) -> impl ExactSizeIterator<Item = &TopoFormer> {
+        self.networks.iter().map(|n| &n.model)
     }
 
     /// The default decoding mode stored in the checkpoint.
@@ -206,36 +244,17 @@ impl Predictor {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config)?;
-            let fused = match mode {
-                Decoding::Parallel => self
-                    .fused
-                    .get_or_init(|| FusedParallel::new(&self.model))
-                    .as_ref(),
-                Decoding::Autoregressive => None,
-            };
-            let values = match (fused, mode) {
-                (Some(fused), Decoding::Parallel) => {
-                    let features = prepared.features.as_standard_layout();
-                    let buckets = prepared.buckets.as_standard_layout();
-                    // Standard layout is contiguous, so both views are slices.
-                    let (Some(features), Some(buckets)) = (features.as_slice(), buckets.as_slice())
-                    else {
-                        return Err(ModelError::Input("non-contiguous network inputs".into()));
-                    };
-                    on_compute_thread(|| fused.predict(features, len, buckets, class))
+            let mut values = self.predict_window(&self.networks[0], &prepared, len, class, mode)?;
+            for network in &self.networks[1..] {
+                let more = self.predict_window(network, &prepared, len, class, mode)?;
+                for (v, m) in values.iter_mut().zip(more) {
+                    *v += m;
                 }
-                _ => {
-                    let batch = collate(
-                        &[(&prepared, class, (0, len))],
-                        self.meta.config.classes,
-                        &self.device,
-                    );
-                    let y = on_compute_thread(|| self.model.infer(&batch.input, mode).into_data());
-                    y.convert::<f32>()
-                        .try_to_vec::<f32>()
-                        .map_err(|e| ModelError::Input(format!("reading the prediction: {e:?}")))?
-                }
-            };
+            }
+            if self.networks.len() > 1 {
+                let n = self.networks.len() as f32;
+                values.iter_mut().for_each(|v| *v /= n);
+            }
             let normalised = Array3::from_shape_vec((len, j, 3), values)
                 .map_err(|e| ModelError::Input(e.to_string()))?;
             let world = prepared.transform.to_world(normalised.view())?;
@@ -248,5 +267,49 @@ impl Predictor {
             start += len;
         }
         Ok(out)
+    }
+
+    /// One network's prediction for one prepared window, flat `[len, J, 3]` in the
+    /// normalised frame.
+    fn predict_window(
+        &self,
+        network: &Network,
+        prepared: &crate::prep::Prepared,
+        len: usize,
+        class: usize,
+        mode: Decoding,
+    ) -> Result<Vec<f32>> {
+        let fused = match mode {
+            Decoding::Parallel => network
+                .fused
+                .get_or_init(|| FusedParallel::new(&network.model))
+                .as_ref(),
+            Decoding::Autoregressive => None,
+        };
+        match (fused, mode) {
+            (Some(fused), Decoding::Parallel) => {
+                let features = prepared.features.as_standard_layout();
+                let buckets = prepared.buckets.as_standard_layout();
+                // Standard layout is contiguous, so both views are slices.
+                let (Some(features), Some(buckets)) = (features.as_slice(), buckets.as_slice())
+                else {
+                    return Err(ModelError::Input("non-contiguous network inputs".into()));
+                };
+                Ok(on_compute_thread(|| {
+                    fused.predict(features, len, buckets, class)
+                }))
+            }
+            _ => {
+                let batch = collate(
+                    &[(prepared, class, (0, len))],
+                    self.meta.config.classes,
+                    &self.device,
+                );
+                let y = on_compute_thread(|| network.model.infer(&batch.input, mode).into_data());
+                y.convert::<f32>()
+                    .try_to_vec::<f32>()
+                    .map_err(|e| ModelError::Input(format!("reading the prediction: {e:?}")))
+            }
+        }
     }
 }

@@ -1,11 +1,14 @@
-//! Means of weights: one network whose weights are the mean of several networks' — a weight
-//! soup of forks (docs/model.md, "Weight soup") — and the running sum behind it, which
-//! training also keeps to average its epochs (docs/model.md, "Weight averaging").
+//! Several checkpoints made into one: a weight soup, one network whose weights are the mean
+//! of several networks' (docs/model.md, "Weight soup"), and the running sum behind it, which
+//! training also keeps to average its epochs (docs/model.md, "Weight averaging"); or an
+//! ensemble, which keeps every network and predicts the mean of their predictions
+//! (docs/model.md, "Ensemble").
 //!
 //! Averaging weights only makes sense for networks that share a start — forks of one run
 //! (`topoformer train --init-from`) — since independently initialised networks put the same
-//! feature in different units and their mean is none of them. What it buys is most of an
-//! ensemble's gain at the size and speed of one network.
+//! feature in different units and their mean is none of them. What it buys is part of an
+//! ensemble's gain at the size and speed of one network; independently initialised networks
+//! go into an ensemble instead.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -16,38 +19,75 @@ use crate::checkpoint::{self, CheckpointMeta};
 use crate::error::{ModelError, Result};
 use crate::network::TopoFormer;
 
-/// The mean of the weights of `checkpoints` (two or more, of one config, layout, class list,
-/// frame rate and data), with the first one's metadata: its `data` lists every distinct
-/// sequence any of them trained on (none where one of them does not list its own), and
-/// `training.soup_of` each checkpoint's file (absolute) and training record.
+/// The mean of the weights of `checkpoints` (two or more single networks of one config,
+/// layout, class list, frame rate and data), with the first one's metadata: its `data` lists
+/// every distinct sequence any of them trained on (none where one of them does not list its
+/// own), and `training.soup_of` each checkpoint's file (absolute) and training record.
 pub fn average(checkpoints: &[PathBuf], device: &Device) -> Result<(TopoFormer, CheckpointMeta)> {
-    let Some((first, rest)) = checkpoints.split_first() else {
+    let (networks, meta) = gather(checkpoints, device, Combine::Soup)?;
+    let mut sum = None;
+    for network in &networks {
+        WeightAverage::add(&mut sum, network);
+    }
+    let Some((model, sum)) = networks.into_iter().next().zip(sum) else {
         return Err(ModelError::Input("no checkpoint to average".into()));
+    };
+    Ok((sum.model(model, device)?, meta))
+}
+
+/// Every network of `checkpoints` (two or more, single networks or ensembles, of one config,
+/// layout, class list, frame rate and data) as one ensemble, whose prediction is the mean of
+/// theirs; its metadata is merged as [`average`]'s, with `training.ensemble_of` in place of
+/// `soup_of`.
+pub fn ensemble(
+    checkpoints: &[PathBuf],
+    device: &Device,
+) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
+    gather(checkpoints, device, Combine::Ensemble)
+}
+
+#[derive(Clone, Copy)]
+enum Combine {
+    Soup,
+    Ensemble,
+}
+
+/// The networks of `checkpoints` and their merged metadata (the first one's, with the union
+/// of their training sequences and a record of each under `soup_of` / `ensemble_of`).
+fn gather(
+    checkpoints: &[PathBuf],
+    device: &Device,
+    combine: Combine,
+) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
+    let (verb, record) = match combine {
+        Combine::Soup => ("averaging", "soup_of"),
+        Combine::Ensemble => ("an ensemble", "ensemble_of"),
+    };
+    let Some((first, rest)) = checkpoints.split_first() else {
+        return Err(ModelError::Input(format!("{verb} needs checkpoints")));
     };
     if rest.is_empty() {
         return Err(ModelError::Input(format!(
-            "{}: averaging needs two or more checkpoints",
+            "{}: {verb} needs two or more checkpoints",
             first.display()
         )));
     }
-    let (model, meta) = checkpoint::load(first, device)?;
-    let mut sum = None;
-    WeightAverage::add(&mut sum, &model);
+    let load = |path: &Path| match combine {
+        Combine::Soup => checkpoint::load(path, device).map(|(m, meta)| (vec![m], meta)),
+        Combine::Ensemble => checkpoint::load_ensemble(path, device),
+    };
+    let (mut networks, meta) = load(first)?;
     let mut members = vec![member(first, &meta)];
     let mut every_member_lists_its_training = meta.data.get("train_ids").is_some();
     let mut train_ids = ids(&meta, "train_ids");
     for path in rest {
-        let (other, other_meta) = checkpoint::load(path, device)?;
-        check_same_kind(first, &meta, path, &other_meta)?;
-        WeightAverage::add(&mut sum, &other);
+        let (more, other_meta) = load(path)?;
+        check_same_kind(first, &meta, path, &other_meta, combine)?;
+        networks.extend(more);
         members.push(member(path, &other_meta));
         every_member_lists_its_training &= other_meta.data.get("train_ids").is_some();
         train_ids.extend(ids(&other_meta, "train_ids"));
     }
-    let model = match &sum {
-        Some(sum) => sum.model(model, device)?,
-        None => model,
-    };
 
     let mut meta = meta;
     // A validation sequence of one member that another trained on is not held out any more.
@@ -61,16 +101,16 @@ pub fn average(checkpoints: &[PathBuf], device: &Device) -> Result<(TopoFormer, 
             data.insert("train_ids".into(), serde_json::json!(train_ids));
             data.insert("validation_sequences".into(), serde_json::json!(validation));
         } else {
-            // A member of before the record: what the soup trained on is not known, and a
+            // A member of before the record: what the whole trained on is not known, and a
             // partial list would tell `eval` that test sequences were not trained on.
             for field in ["train_sequences", "train_ids", "validation_sequences"] {
                 data.remove(field);
             }
         }
     }
-    meta.training = serde_json::json!({ "soup_of": members });
+    meta.training = serde_json::json!({ record: members });
     meta.eval = serde_json::json!({});
-    Ok((model, meta))
+    Ok((networks, meta))
 }
 
 /// The ids of the list `field` of a checkpoint's `data` (empty where absent).
@@ -88,13 +128,14 @@ fn member(path: &Path, meta: &CheckpointMeta) -> serde_json::Value {
     serde_json::json!({ "checkpoint": path.display().to_string(), "training": meta.training })
 }
 
-/// Refuses to average `path` with `first` unless both are networks of one kind, trained on
+/// Refuses to combine `path` with `first` unless both are networks of one kind, trained on
 /// one dataset folder under one protocol.
 fn check_same_kind(
     first: &Path,
     a: &CheckpointMeta,
     path: &Path,
     b: &CheckpointMeta,
+    combine: Combine,
 ) -> Result<()> {
     let data = |m: &CheckpointMeta, k: &str| m.data.get(k).cloned().unwrap_or_default();
     let differs = [
@@ -117,7 +158,11 @@ fn check_same_kind(
         Err(ModelError::checkpoint(
             path,
             format!(
-                "cannot be averaged with {}: they differ in {}",
+                "cannot be {} with {}: they differ in {}",
+                match combine {
+                    Combine::Soup => "averaged",
+                    Combine::Ensemble => "put in an ensemble",
+                },
                 first.display(),
                 what.join(", ")
             ),

@@ -246,3 +246,120 @@ fn a_raised_leader_raises_the_followers_floor_with_it() {
         vertical_shift(&f, &network, 1e-5);
     }
 }
+
+/// An ensemble checkpoint predicts the mean of its networks' predictions, in both decodings;
+/// it loads whole only where predicting, and a checkpoint of ensembles flattens them.
+#[test]
+fn an_ensemble_predicts_the_mean_of_its_networks() {
+    let device = CpuBackend::default_backend().unwrap().device().unwrap();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let meta = CheckpointMeta {
+        config: config.clone(),
+        layout: LayoutId::Kinect15,
+        labels: vec!["wave".into(), "push".into()],
+        fps: 15.0,
+        normalisation: normalisation_description(config.normalisation).into(),
+        decoding: Decoding::Parallel,
+        data: serde_json::json!({"dataset": "synthetic", "train_ids": ["s0"]}),
+        training: serde_json::json!({"seed": 0}),
+        eval: serde_json::json!({}),
+    };
+    let dir = std::env::temp_dir().join(format!("topoformer-ensemble-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let single = |seed: u64| {
+        device.seed(seed);
+        let path = dir.join(format!("net{seed}.safetensors"));
+        checkpoint::save(
+            &path,
+            &TopoFormer::new(&config, &device),
+            &meta,
+            Precision::F32,
+        )
+        .unwrap();
+        path
+    };
+    let (a, b, c) = (single(11), single(12), single(13));
+    let (networks, ens_meta) =
+        topoformer_model::soup::ensemble(&[a.clone(), b.clone()], &device).unwrap();
+    assert_eq!(networks.len(), 2);
+    assert_eq!(
+        ens_meta.training["ensemble_of"].as_array().map(Vec::len),
+        Some(2)
+    );
+    let ens = dir.join("ens.safetensors");
+    let refs: Vec<_> = networks.iter().collect();
+    checkpoint::save_ensemble(&ens, &refs, &ens_meta, Precision::F32).unwrap();
+    assert_eq!(checkpoint::read_meta_and_networks(&ens).unwrap().1, 2);
+    assert_eq!(checkpoint::read_meta_and_networks(&a).unwrap().1, 1);
+
+    let l = leader(20);
+    let predict = |path: &PathBuf, mode| {
+        Predictor::load(path)
+            .unwrap()
+            .predict_network(l.view(), "push", mode)
+            .unwrap()
+    };
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let (pa, pb) = (predict(&a, mode), predict(&b, mode));
+        let apart = (&pa - &pb).mapv(f32::abs).fold(0.0f32, |m, v| m.max(*v));
+        assert!(apart > 1e-3, "{mode:?}: the two networks agree ({apart})");
+        let mean = (&pa + &pb) / 2.0;
+        let got = predict(&ens, mode);
+        let off = (&got - &mean).mapv(f32::abs).fold(0.0f32, |m, v| m.max(*v));
+        assert!(
+            off < 1e-4,
+            "{mode:?}: {off} m from the mean of its networks"
+        );
+    }
+
+    // Averaging and --init-from take one network: the ensemble is refused, named.
+    let err = checkpoint::load(&ens, &device).unwrap_err().to_string();
+    assert!(
+        err.contains("ens.safetensors") && err.contains("an ensemble of 2 networks"),
+        "{err}"
+    );
+    let err = topoformer_model::soup::average(&[ens.clone(), c.clone()], &device)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("an ensemble of 2 networks"), "{err}");
+
+    // An ensemble of an ensemble and a network holds all three, in f16 too.
+    let (three, three_meta) = topoformer_model::soup::ensemble(&[ens, c.clone()], &device).unwrap();
+    assert_eq!(three.len(), 3);
+    let p16 = dir.join("three16.safetensors");
+    let refs: Vec<_> = three.iter().collect();
+    checkpoint::save_ensemble(&p16, &refs, &three_meta, Precision::F16).unwrap();
+    let loaded = Predictor::load(&p16).unwrap();
+    assert_eq!(loaded.networks().len(), 3);
+    let mean3 = (predict(&a, Decoding::Parallel)
+        + predict(&b, Decoding::Parallel)
+        + predict(&c, Decoding::Parallel))
+        / 3.0;
+    let got = loaded
+        .predict_network(l.view(), "push", Decoding::Parallel)
+        .unwrap();
+    let off = (&got - &mean3)
+        .mapv(f32::abs)
+        .fold(0.0f32, |m, v| m.max(*v));
+    assert!(off < 5e-3, "f16 ensemble of three: {off} m from the mean");
+
+    // A network of another config cannot join.
+    let mut other = meta.clone();
+    other.config.dropout = 0.3;
+    let d = dir.join("other.safetensors");
+    checkpoint::save(
+        &d,
+        &TopoFormer::new(&other.config, &device),
+        &other,
+        Precision::F32,
+    )
+    .unwrap();
+    let err = topoformer_model::soup::ensemble(&[a, d], &device)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("cannot be put in an ensemble with") && err.contains("model config"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -28,6 +28,7 @@ pub struct Model {
     labels: Vec<String>,
     fps: f32,
     decoding: Decoding,
+    networks: usize,
 }
 
 #[pymethods]
@@ -49,6 +50,7 @@ impl Model {
         let labels = predictor.labels().to_vec();
         let fps = predictor.fps();
         let decoding = predictor.decoding();
+        let networks = predictor.networks().len();
         Ok(Model {
             inner: Mutex::new(predictor),
             path: shown,
@@ -56,6 +58,7 @@ impl Model {
             labels,
             fps,
             decoding,
+            networks,
         })
     }
 
@@ -81,6 +84,13 @@ impl Model {
     #[getter]
     fn decoding(&self) -> &'static str {
         self.decoding.as_str()
+    }
+
+    /// How many networks the checkpoint holds: 1, or an ensemble's count (its prediction is
+    /// the mean of theirs).
+    #[getter]
+    fn networks(&self) -> usize {
+        self.networks
     }
 
     /// The checkpoint path (absolute, symbolic links and `..` resolved).

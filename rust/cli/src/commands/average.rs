@@ -1,5 +1,7 @@
 //! `topoformer average`: one checkpoint whose weights are the mean of several forks of one
-//! run (`train --init-from`), a weight soup (docs/model.md, "Weight soup").
+//! run (`train --init-from`), a weight soup (docs/model.md, "Weight soup"); and
+//! `topoformer ensemble`: one checkpoint holding several networks, predicting the mean of
+//! their predictions (docs/model.md, "Ensemble").
 
 use std::path::PathBuf;
 
@@ -11,11 +13,12 @@ use super::{refuse_overwriting_inputs, same_file};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The checkpoints to average (two or more of one config and classes, forked from one
-    /// start: the weights of independently initialised networks do not average).
+    /// The checkpoints (two or more of one config, classes and data). `average`: single
+    /// networks forked from one start (the weights of independently initialised networks do
+    /// not average); `ensemble`: any, ensembles included.
     #[arg(required = true, num_args = 2..)]
     pub checkpoints: Vec<PathBuf>,
-    /// The averaged checkpoint (.safetensors).
+    /// The checkpoint written (.safetensors).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Store the weights as 16-bit floats (half the size).
@@ -23,7 +26,16 @@ pub struct Args {
     pub f16: bool,
 }
 
-pub fn run(args: Args) -> Result<()> {
+/// What `run` makes of the checkpoints.
+#[derive(Clone, Copy)]
+pub enum Combine {
+    /// One network with their mean weights.
+    Soup,
+    /// All their networks, predicting the mean of their predictions.
+    Ensemble,
+}
+
+pub fn run(args: Args, combine: Combine) -> Result<()> {
     let inputs: Vec<(&str, &std::path::Path)> = args
         .checkpoints
         .iter()
@@ -33,7 +45,7 @@ pub fn run(args: Args) -> Result<()> {
     for (k, a) in args.checkpoints.iter().enumerate() {
         if let Some(b) = args.checkpoints[k + 1..].iter().find(|b| same_file(a, b)) {
             bail!(
-                "{} and {} are the same checkpoint: each run is averaged once",
+                "{} and {} are the same checkpoint: each run goes in once",
                 a.display(),
                 b.display()
             );
@@ -47,7 +59,13 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let device = CpuBackend::default_backend()?.device()?;
-    let (model, mut meta) = soup::average(&args.checkpoints, &device)?;
+    let (networks, mut meta) = match combine {
+        Combine::Soup => {
+            let (model, meta) = soup::average(&args.checkpoints, &device)?;
+            (vec![model], meta)
+        }
+        Combine::Ensemble => soup::ensemble(&args.checkpoints, &device)?,
+    };
     if let Some(training) = meta.training.as_object_mut() {
         let command: Vec<String> = std::env::args().collect();
         training.insert("command".into(), command.join(" ").into());
@@ -57,12 +75,21 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         Precision::F32
     };
-    checkpoint::save(&args.output, &model, &meta, precision)
+    let refs: Vec<_> = networks.iter().collect();
+    checkpoint::save_ensemble(&args.output, &refs, &meta, precision)
         .with_context(|| format!("writing {}", args.output.display()))?;
-    eprintln!(
-        "wrote {}: the mean of the weights of {} checkpoints",
-        args.output.display(),
-        args.checkpoints.len()
-    );
+    match combine {
+        Combine::Soup => eprintln!(
+            "wrote {}: the mean of the weights of {} checkpoints",
+            args.output.display(),
+            args.checkpoints.len()
+        ),
+        Combine::Ensemble => eprintln!(
+            "wrote {}: an ensemble of {} networks from {} checkpoints",
+            args.output.display(),
+            networks.len(),
+            args.checkpoints.len()
+        ),
+    }
     Ok(())
 }

@@ -590,7 +590,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--export needs a --checkpoint");
         };
         let device = backend.device()?;
-        let (model, mut meta) = checkpoint::load(path, &device)?;
+        let (networks, mut meta) = checkpoint::load_ensemble(path, &device)?;
         meta.decoding = match export_decoding {
             Some(d) => d,
             None => mine
@@ -613,7 +613,8 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             Precision::F32
         };
-        checkpoint::save(out, &model, &meta, precision)?;
+        let refs: Vec<_> = networks.iter().collect();
+        checkpoint::save_ensemble(out, &refs, &meta, precision)?;
         eprintln!(
             "wrote {} ({:?}, default decoding {})",
             out.display(),

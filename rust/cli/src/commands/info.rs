@@ -125,19 +125,27 @@ fn checkpoint(args: &Args) -> Result<()> {
 /// The checkpoint's metadata: everything but the weights (`--json`: all of it).
 #[cfg(feature = "model")]
 fn checkpoint(args: &Args) -> Result<()> {
-    let meta = topoformer_model::checkpoint::read_meta(&args.path)?;
+    let (meta, networks) = topoformer_model::checkpoint::read_meta_and_networks(&args.path)?;
     write_output(None, |out| {
         if args.json {
-            writeln!(out, "{}", serde_json::to_string_pretty(&meta)?)?;
+            let mut value = serde_json::to_value(&meta)?;
+            if let Some(fields) = value.as_object_mut() {
+                fields.insert("networks".into(), networks.into());
+            }
+            writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
         } else {
-            write!(out, "{}", describe(&args.path, &meta))?;
+            write!(out, "{}", describe(&args.path, &meta, networks))?;
         }
         Ok(())
     })
 }
 
 #[cfg(feature = "model")]
-fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) -> String {
+fn describe(
+    path: &Path,
+    meta: &topoformer_model::checkpoint::CheckpointMeta,
+    networks: usize,
+) -> String {
     use std::fmt::Write;
 
     use serde_json::Value;
@@ -223,20 +231,44 @@ fn describe(path: &Path, meta: &topoformer_model::checkpoint::CheckpointMeta) ->
         }
         s
     };
-    match training["soup_of"].as_array() {
-        Some(members) => {
+    // A soup's or an ensemble's members, one line each (a member that is itself a soup or
+    // an ensemble says so, with its count).
+    let member = |m: &Value| {
+        let t = &m["training"];
+        let what = match (t["soup_of"].as_array(), t["ensemble_of"].as_array()) {
+            (Some(runs), _) => format!("a weight soup of {} runs", runs.len()),
+            (_, Some(members)) => format!("an ensemble of {} checkpoints", members.len()),
+            _ => run(t),
+        };
+        format!("{}: {what}", text(&m["checkpoint"]))
+    };
+    match (
+        training["soup_of"].as_array(),
+        training["ensemble_of"].as_array(),
+    ) {
+        (Some(members), _) => {
             line(
                 "training",
                 format!("the mean of the weights of {} runs:", members.len()),
             );
             for m in members {
-                line(
-                    "",
-                    format!("{}: {}", text(&m["checkpoint"]), run(&m["training"])),
-                );
+                line("", member(m));
             }
         }
-        None => line("training", run(training)),
+        (_, Some(members)) => {
+            line(
+                "training",
+                format!(
+                    "an ensemble of {networks} networks (the mean of their predictions) from \
+                     {} checkpoints:",
+                    members.len()
+                ),
+            );
+            for m in members {
+                line("", member(m));
+            }
+        }
+        _ => line("training", run(training)),
     }
     line("command", text(&training["command"]));
     let results = meta.eval["results"].as_array().cloned().unwrap_or_default();

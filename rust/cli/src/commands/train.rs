@@ -83,6 +83,12 @@ pub struct Args {
     /// Share of training sequences held out for per-epoch validation.
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub val_fraction: f64,
+    /// Seed that chooses the held-out validation sequences (default: --seed). Runs of other
+    /// seeds given one split seed validate on the same sequences, so that an ensemble of
+    /// them can be measured on sequences none of them trained on (docs/training.md,
+    /// "Ensembles"). Give it again on --resume.
+    #[arg(long, value_name = "SEED", conflicts_with = "init_from")]
+    pub split_seed: Option<u64>,
     /// Default decoding stored in the checkpoint: parallel or autoregressive.
     #[arg(long, default_value = "parallel")]
     pub decoding: String,
@@ -271,7 +277,7 @@ pub fn run(args: Args) -> Result<()> {
                 )
             })?
         }
-        None => hold_out(all, args.val_fraction, args.seed),
+        None => hold_out(all, args.val_fraction, args.split_seed.unwrap_or(args.seed)),
     };
     // The sequences trained on (mirrored copies aside), for `eval` to tell test sequences
     // that were trained on.
