@@ -15,7 +15,7 @@ use crate::data::class_index;
 use crate::error::{ModelError, Result};
 use crate::fused::FusedParallel;
 use crate::network::{Decoding, TopoFormer};
-use crate::prep::prepare;
+use crate::prep::{prepare, Prepared};
 
 /// A loaded model, ready to predict: one network, or an ensemble whose prediction is the
 /// mean of its networks' (docs/model.md, "Ensemble").
@@ -274,7 +274,7 @@ impl Predictor {
     fn predict_window(
         &self,
         network: &Network,
-        prepared: &crate::prep::Prepared,
+        prepared: &Prepared,
         len: usize,
         class: usize,
         mode: Decoding,

@@ -21,6 +21,21 @@ fn leader(frames: usize) -> Array3<f32> {
     m
 }
 
+/// The metadata of a tiny two-class Kinect model decoding `decoding` by default.
+fn tiny_meta(config: &TopoFormerConfig, decoding: Decoding) -> CheckpointMeta {
+    CheckpointMeta {
+        config: config.clone(),
+        layout: LayoutId::Kinect15,
+        labels: vec!["wave".into(), "push".into()],
+        fps: 15.0,
+        normalisation: normalisation_description(config.normalisation).into(),
+        decoding,
+        data: serde_json::json!({}),
+        training: serde_json::json!({}),
+        eval: serde_json::json!({}),
+    }
+}
+
 fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -31,17 +46,7 @@ fn predictor_predicts_long_sequences_in_the_world_frame() {
     device.seed(2);
     let config = TopoFormerConfig::tiny(15, 2);
     let model = TopoFormer::new(&config, &device);
-    let meta = CheckpointMeta {
-        config: config.clone(),
-        layout: LayoutId::Kinect15,
-        labels: vec!["wave".into(), "push".into()],
-        fps: 15.0,
-        normalisation: normalisation_description(config.normalisation).into(),
-        decoding: Decoding::Autoregressive,
-        data: serde_json::json!({}),
-        training: serde_json::json!({}),
-        eval: serde_json::json!({}),
-    };
+    let meta = tiny_meta(&config, Decoding::Autoregressive);
     let dir = std::env::temp_dir().join(format!("topoformer-predictor-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("tiny.safetensors");
@@ -254,15 +259,9 @@ fn an_ensemble_predicts_the_mean_of_its_networks() {
     let device = CpuBackend::default_backend().unwrap().device().unwrap();
     let config = TopoFormerConfig::tiny(15, 2);
     let meta = CheckpointMeta {
-        config: config.clone(),
-        layout: LayoutId::Kinect15,
-        labels: vec!["wave".into(), "push".into()],
-        fps: 15.0,
-        normalisation: normalisation_description(config.normalisation).into(),
-        decoding: Decoding::Parallel,
         data: serde_json::json!({"dataset": "synthetic", "train_ids": ["s0"]}),
         training: serde_json::json!({"seed": 0}),
-        eval: serde_json::json!({}),
+        ..tiny_meta(&config, Decoding::Parallel)
     };
     let dir = std::env::temp_dir().join(format!("topoformer-ensemble-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

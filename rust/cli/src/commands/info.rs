@@ -268,7 +268,15 @@ fn describe(
                 line("", member(m));
             }
         }
-        _ => line("training", run(training)),
+        _ => {
+            line("training", run(training));
+            if networks > 1 {
+                line(
+                    "networks",
+                    format!("{networks} (the mean of their predictions)"),
+                );
+            }
+        }
     }
     line("command", text(&training["command"]));
     let results = meta.eval["results"].as_array().cloned().unwrap_or_default();
