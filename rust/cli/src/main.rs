@@ -62,10 +62,12 @@ fn main() {
         #[cfg(feature = "model")]
         Command::Predict(args) => commands::predict::run(args),
         #[cfg(feature = "model")]
-        Command::Average(args) => commands::average::run(args, commands::average::Combine::Soup),
+        Command::Average(args) => {
+            commands::average::run(args, topoformer_model::soup::Combine::Soup)
+        }
         #[cfg(feature = "model")]
         Command::Ensemble(args) => {
-            commands::average::run(args, commands::average::Combine::Ensemble)
+            commands::average::run(args, topoformer_model::soup::Combine::Ensemble)
         }
     };
     if let Err(err) = result {

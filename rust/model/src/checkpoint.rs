@@ -466,26 +466,33 @@ pub fn ensemble_from_bytes(
     bytes: &[u8],
     device: &Device,
 ) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
-    let (meta, mut tensors, count) = parse(path, bytes)?;
+    let (meta, tensors, count) = parse(path, bytes)?;
+    // Each stored tensor goes to the network its name's prefix says, under its module path.
+    let mut per_network: Vec<Tensors> = vec![HashMap::new(); count];
+    let mut stray = Vec::new();
+    for (name, value) in tensors {
+        let owner = (0..count).find_map(|k| {
+            let rest = name.strip_prefix(&prefix(k, count))?;
+            Some((k, rest.to_string()))
+        });
+        match owner {
+            Some((k, rest)) => {
+                per_network[k].insert(rest, value);
+            }
+            None => stray.push(name),
+        }
+    }
+    if let Some(first) = stray.iter().min() {
+        return Err(ModelError::checkpoint(
+            path,
+            format!(
+                "{} stored tensors belong to none of its {count} networks (first: {first})",
+                stray.len()
+            ),
+        ));
+    }
     let mut networks = Vec::with_capacity(count);
-    for k in 0..count {
-        let prefix = prefix(k, count);
-        let mine: Tensors = if prefix.is_empty() {
-            std::mem::take(&mut tensors)
-        } else {
-            let names: Vec<String> = tensors
-                .keys()
-                .filter(|n| n.starts_with(&prefix))
-                .cloned()
-                .collect();
-            names
-                .into_iter()
-                .filter_map(|n| {
-                    let v = tensors.remove(&n)?;
-                    Some((n[prefix.len()..].to_string(), v))
-                })
-                .collect()
-        };
+    for (k, mine) in per_network.iter().enumerate() {
         let which = if count == 1 {
             String::new()
         } else {
@@ -494,7 +501,7 @@ pub fn ensemble_from_bytes(
         let model = TopoFormer::new(&meta.config, device);
         let mut loader = Load {
             path: Vec::new(),
-            tensors: &mine,
+            tensors: mine,
             device: device.clone(),
             used: 0,
             errors: Vec::new(),
@@ -520,18 +527,6 @@ pub fn ensemble_from_bytes(
             ));
         }
         networks.push(model);
-    }
-    if !tensors.is_empty() {
-        let mut stray: Vec<&String> = tensors.keys().collect();
-        stray.sort();
-        return Err(ModelError::checkpoint(
-            path,
-            format!(
-                "{} stored tensors belong to none of its {count} networks (first: {})",
-                stray.len(),
-                stray[0]
-            ),
-        ));
     }
     Ok((networks, meta))
 }

@@ -46,10 +46,26 @@ pub fn ensemble(
     gather(checkpoints, device, Combine::Ensemble)
 }
 
-#[derive(Clone, Copy)]
-enum Combine {
+/// What several checkpoints are made into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Combine {
+    /// One network with their mean weights ([`average`]).
     Soup,
+    /// All their networks, predicting the mean of their predictions ([`ensemble`]).
     Ensemble,
+}
+
+/// [`average`] (one network) or [`ensemble`] (all of them), as `combine` says: the networks
+/// a checkpoint of the result holds, and its metadata.
+pub fn combine(
+    checkpoints: &[PathBuf],
+    device: &Device,
+    combine: Combine,
+) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
+    match combine {
+        Combine::Soup => average(checkpoints, device).map(|(model, meta)| (vec![model], meta)),
+        Combine::Ensemble => ensemble(checkpoints, device),
+    }
 }
 
 /// The networks of `checkpoints` and their merged metadata (the first one's, with the union

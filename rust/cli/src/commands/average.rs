@@ -7,7 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use topoformer_model::checkpoint::{self, Precision};
-use topoformer_model::{soup, CpuBackend};
+use topoformer_model::soup::{self, Combine};
+use topoformer_model::CpuBackend;
 
 use super::{refuse_overwriting_inputs, same_file};
 
@@ -24,15 +25,6 @@ pub struct Args {
     /// Store the weights as 16-bit floats (half the size).
     #[arg(long)]
     pub f16: bool,
-}
-
-/// What `run` makes of the checkpoints.
-#[derive(Clone, Copy)]
-pub enum Combine {
-    /// One network with their mean weights.
-    Soup,
-    /// All their networks, predicting the mean of their predictions.
-    Ensemble,
 }
 
 pub fn run(args: Args, combine: Combine) -> Result<()> {
@@ -59,13 +51,7 @@ pub fn run(args: Args, combine: Combine) -> Result<()> {
         );
     }
     let device = CpuBackend::default_backend()?.device()?;
-    let (networks, mut meta) = match combine {
-        Combine::Soup => {
-            let (model, meta) = soup::average(&args.checkpoints, &device)?;
-            (vec![model], meta)
-        }
-        Combine::Ensemble => soup::ensemble(&args.checkpoints, &device)?,
-    };
+    let (networks, mut meta) = soup::combine(&args.checkpoints, &device, combine)?;
     if let Some(training) = meta.training.as_object_mut() {
         let command: Vec<String> = std::env::args().collect();
         training.insert("command".into(), command.join(" ").into());
