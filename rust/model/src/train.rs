@@ -339,6 +339,10 @@ pub struct EpochRecord {
     /// autoregressive decoding. Absent in logs written before it was recorded.
     #[serde(default)]
     pub val_ame_autoregressive: Option<f32>,
+    /// Validation AME, parallel decoding (the shipped checkpoints' default decoding).
+    /// Absent in logs written before it was recorded.
+    #[serde(default)]
+    pub val_ame_parallel: Option<f32>,
     /// Wall-clock seconds of training so far.
     pub elapsed_s: f64,
 }
@@ -548,10 +552,12 @@ pub struct Validation {
     pub autoregressive: Option<f32>,
     /// AME (rigidly aligned MPJPE), autoregressive decoding.
     pub ame_autoregressive: Option<f32>,
+    /// AME, parallel decoding.
+    pub ame_parallel: Option<f32>,
 }
 
 /// Validation MPJPE (metres, normalised frame) with teacher forcing, parallel and
-/// autoregressive decoding, and the autoregressive AME; whole sequences up to `window`
+/// autoregressive decoding, and the AME of both decodings; whole sequences up to `window`
 /// frames.
 pub fn validate(
     model: &TopoFormer,
@@ -564,7 +570,8 @@ pub fn validate(
     if items.is_empty() {
         return Validation::default();
     }
-    let (mut tf, mut par, mut ar, mut ame, mut n) = (0f64, 0f64, 0f64, 0f64, 0f64);
+    let (mut tf, mut par, mut ar, mut n) = (0f64, 0f64, 0f64, 0f64);
+    let (mut ame_par, mut ame_ar) = (0f64, 0f64);
     for chunk in items.chunks(batch_size.max(1)) {
         let refs: Vec<_> = chunk
             .iter()
@@ -590,31 +597,30 @@ pub fn validate(
             b.follower.clone(),
             b.valid.clone(),
         ));
+        // The aligned loss without its MPJPE term is the AME (frame-weighted in the batch).
+        let ame = |prediction| aligned_loss(prediction, b.follower.clone(), b.valid.clone(), 0.0);
+        let parallel = model.infer(&b.input, Decoding::Parallel);
         par += w * scalar(mpjpe_loss(
-            model.infer(&b.input, Decoding::Parallel),
+            parallel.clone(),
             b.follower.clone(),
             b.valid.clone(),
         ));
+        ame_par += w * scalar(ame(parallel));
         let autoregressive = model.infer(&b.input, Decoding::Autoregressive);
         ar += w * scalar(mpjpe_loss(
             autoregressive.clone(),
             b.follower.clone(),
             b.valid.clone(),
         ));
-        // The aligned loss without its MPJPE term is the AME (frame-weighted in the batch).
-        ame += w * scalar(aligned_loss(
-            autoregressive,
-            b.follower.clone(),
-            b.valid.clone(),
-            0.0,
-        ));
+        ame_ar += w * scalar(ame(autoregressive));
         n += w;
     }
     Validation {
         teacher_forced: Some((tf / n) as f32),
         parallel: Some((par / n) as f32),
         autoregressive: Some((ar / n) as f32),
-        ame_autoregressive: Some((ame / n) as f32),
+        ame_autoregressive: Some((ame_ar / n) as f32),
+        ame_parallel: Some((ame_par / n) as f32),
     }
 }
 
@@ -891,6 +897,7 @@ fn train_on_this_thread(
             ("parallel validation MPJPE", val.parallel),
             ("autoregressive validation MPJPE", val.autoregressive),
             ("autoregressive validation AME", val.ame_autoregressive),
+            ("parallel validation AME", val.ame_parallel),
         ];
         if let Some((what, _)) = figures
             .iter()
@@ -910,6 +917,7 @@ fn train_on_this_thread(
             val_parallel: val.parallel,
             val_autoregressive: val.autoregressive,
             val_ame_autoregressive: val.ame_autoregressive,
+            val_ame_parallel: val.ame_parallel,
             elapsed_s: elapsed,
         };
         history.push(record.clone());

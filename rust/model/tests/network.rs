@@ -10,7 +10,7 @@ use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
 use topoformer_model::prep::prepare;
-use topoformer_model::train::{train, Item, Outputs, TrainOptions};
+use topoformer_model::train::{train, validate, Item, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
 
 /// Burn's device RNG is process-global: tests that seed it or train run one at a time.
@@ -953,6 +953,46 @@ fn aligned_loss_is_the_ame_metric_and_ignores_rigid_motion() {
             .mean()
             .unwrap();
     assert!((loss - ame).abs() < 1e-4, "loss {loss} vs AME {ame}");
+}
+
+/// Each validation figure is its own decoding's: the two AMEs are those of the parallel and
+/// the autoregressive prediction of the same sequences, and differ where the decodings do.
+#[test]
+fn validation_reports_the_ame_of_both_decodings() {
+    let _serial = serial();
+    let dev = device();
+    dev.seed(5);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let data = items(3, 10);
+    let val = validate(&model, &data, config.classes, 10, 8, &dev);
+    let refs: Vec<_> = data
+        .iter()
+        .map(|it| (&it.prepared, it.class, (0, 10)))
+        .collect();
+    let b = collate(&refs, config.classes, &dev);
+    let ame = |decoding| {
+        scalar(aligned_loss(
+            model.infer(&b.input, decoding),
+            b.follower.clone(),
+            b.valid.clone(),
+            0.0,
+        ))
+    };
+    let (parallel, autoregressive) = (ame(Decoding::Parallel), ame(Decoding::Autoregressive));
+    assert!(
+        (parallel - autoregressive).abs() > 1e-4,
+        "the decodings should differ: {parallel} vs {autoregressive}"
+    );
+    let close = |a: Option<f32>, b: f32| a.is_some_and(|a| (a - b).abs() < 1e-5);
+    assert!(close(val.ame_parallel, parallel), "{val:?} vs {parallel}");
+    assert!(
+        close(val.ame_autoregressive, autoregressive),
+        "{val:?} vs {autoregressive}"
+    );
+    assert!(validate(&model, &[], config.classes, 10, 8, &dev)
+        .ame_parallel
+        .is_none());
 }
 
 #[test]

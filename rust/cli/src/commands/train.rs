@@ -414,12 +414,14 @@ pub fn run(args: Args) -> Result<()> {
                 let mm =
                     |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
                 let line = format!(
-                    "epoch {:>3}: train {:.1} mm | val MPJPE tf {} / parallel {} / autoregressive {} mm, AME {} mm | {:.0} s",
+                    "epoch {:>3}: train {:.1} mm | val MPJPE tf {} / parallel {} / autoregressive {} mm, \
+                     AME parallel {} / autoregressive {} mm | {:.0} s",
                     r.epoch,
                     r.train_loss * 1000.0,
                     mm(r.val_teacher_forced),
                     mm(r.val_parallel),
                     mm(r.val_autoregressive),
+                    mm(r.val_ame_parallel),
                     mm(r.val_ame_autoregressive),
                     r.elapsed_s
                 );
