@@ -10,9 +10,14 @@ the numbers here.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
+
+# The BVH writer shared with the other test folder's fixtures.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "common"))
+from bvh_text import bvh_hierarchy
 
 # Template poses: joint → (x, y, z) metres, facing +Y (the person's right is +X).
 _BODY = {
@@ -225,35 +230,20 @@ def write_bvh(path: Path, person: int, frames: int = 30, gap: float = 1.6) -> Pa
     sign = -1.0 if person == 1 else 1.0
     # Person 1 is turned 180° about the up axis by its root rotation, not by its offsets.
     pos = {n: native(np.array(_BODY[t])) for n, _, t in BVH_JOINTS}
-    children: dict[str | None, list[str]] = {}
-    for n, p, _ in BVH_JOINTS:
-        children.setdefault(p, []).append(n)
-    lines = ["HIERARCHY"]
-
-    def emit(name, parent, depth):
-        pad = "  " * depth
-        off = pos[name] - pos[parent] if parent else pos[name] * 0.0
-        kind = "ROOT" if parent is None else "JOINT"
-        lines.append(f"{pad}{kind} {name}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}  OFFSET {off[0]:.4f} {off[1]:.4f} {off[2]:.4f}")
-        if parent is None:
-            lines.append(
-                f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
-            )
-        else:
-            lines.append(f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation")
-        kids = children.get(name, [])
-        for kid in kids:
-            emit(kid, name, depth + 1)
-        if not kids:
-            lines.append(f"{pad}  End Site")
-            lines.append(pad + "  {")
-            lines.append(f"{pad}    OFFSET 0.0000 5.0000 0.0000")
-            lines.append(pad + "  }")
-        lines.append(pad + "}")
-
-    emit("Hips", None, 0)
+    bones = [
+        (n, p, tuple(pos[n] - pos[p]) if p else (0.0, 0.0, 0.0))
+        for n, p, _ in BVH_JOINTS
+    ]
+    hierarchy, order = bvh_hierarchy(
+        bones,
+        root_channels="6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+        joint_channels="3 Zrotation Xrotation Yrotation",
+        end_site="0.0000 5.0000 0.0000",
+        offset_format="{:.4f}",
+    )
+    # The MOTION rows below are written in BVH_JOINTS order.
+    assert order == list(range(len(BVH_JOINTS))), "BVH_JOINTS must be depth-first"
+    lines = ["HIERARCHY", *hierarchy]
     lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.0666667"]
     walk = np.linspace(0.0, 40.0, frames)
     for t in range(frames):

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
+
+# The BVH writer shared with the other test folder's fixtures.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "common"))
+from bvh_text import bvh_hierarchy
 
 EXPI_JOINTS = [
     "fhead", "lhead", "rhead", "back", "lshoulder", "rshoulder", "lelbow", "relbow",
@@ -106,36 +111,13 @@ _BVH_BONES = [
 
 def write_bvh(path: Path, frames: int = 6, x0: float = 0.0, phase: float = 0.0) -> Path:
     """A one-person BVH (centimetres, Y up) with Kinect-15 joint names."""
-    children: dict[str | None, list[int]] = {}
-    for i, (_, parent, _) in enumerate(_BVH_BONES):
-        children.setdefault(parent, []).append(i)
-    lines: list[str] = ["HIERARCHY"]
-    order: list[int] = []
-
-    def emit(i: int, depth: int) -> None:
-        name, parent, off = _BVH_BONES[i]
-        pad = "  " * depth
-        lines.append(f"{pad}{'ROOT' if parent is None else 'JOINT'} {name}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}  OFFSET {off[0]} {off[1]} {off[2]}")
-        if parent is None:
-            lines.append(
-                f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
-            )
-        else:
-            lines.append(f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation")
-        order.append(i)
-        kids = children.get(name, [])
-        for k in kids:
-            emit(k, depth + 1)
-        if not kids:
-            lines.append(f"{pad}  End Site")
-            lines.append(pad + "  {")
-            lines.append(f"{pad}    OFFSET 0.0 5.0 0.0")
-            lines.append(pad + "  }")
-        lines.append(pad + "}")
-
-    emit(0, 0)
+    hierarchy, order = bvh_hierarchy(
+        _BVH_BONES,
+        root_channels="6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+        joint_channels="3 Zrotation Xrotation Yrotation",
+        end_site="0.0 5.0 0.0",
+    )
+    lines = ["HIERARCHY", *hierarchy]
     lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.0333333"]
     for t in range(frames):
         vals: list[float] = []

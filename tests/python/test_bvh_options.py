@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import read_interchange_json, run_cli
-from module_fixtures import write_bvh, write_sbu
+from module_fixtures import bvh_hierarchy, write_bvh, write_sbu
 
 # (name, parent, offset in metres, Y up): head 1.65 m, feet 0.11 m, so 1.54 m tall.
 _BONES = [
@@ -41,31 +41,17 @@ def _blender_bvh(path: Path, people: int = 2, frames: int = 20) -> Path:
         return (p[0], -p[2], p[1])
 
     lines = ["HIERARCHY"]
-
-    def emit(i: int, depth: int, prefix: str) -> None:
-        name, parent, off = _BONES[i]
-        pad = "  " * depth
-        lines.append(f"{pad}{'ROOT' if parent is None else 'JOINT'} {prefix}{name}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.6f}' for v in native(off))}")
-        if parent is None:
-            lines.append(
-                f"{pad}  CHANNELS 6 Xposition Yposition Zposition "
-                "Xrotation Yrotation Zrotation"
-            )
-        else:
-            lines.append(f"{pad}  CHANNELS 3 Xrotation Yrotation Zrotation")
-        kids = [k for k, b in enumerate(_BONES) if b[1] == name]
-        for k in kids:
-            emit(k, depth + 1, prefix)
-        if not kids:
-            lines.extend(
-                [f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET 0 0 0", pad + "  }"]
-            )
-        lines.append(pad + "}")
-
     for p in range(people):
-        emit(0, 0, "" if p == 0 else "B:")
+        native_bones = [(name, parent, native(off)) for name, parent, off in _BONES]
+        hierarchy, _ = bvh_hierarchy(
+            native_bones,
+            root_channels="6 Xposition Yposition Zposition Xrotation Yrotation Zrotation",
+            joint_channels="3 Xrotation Yrotation Zrotation",
+            end_site="0 0 0",
+            prefix="" if p == 0 else "B:",
+            offset_format="{:.6f}",
+        )
+        lines += hierarchy
     lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.033333"]
     for t in range(frames):
         vals: list[float] = []
