@@ -40,9 +40,9 @@ def _blender_bvh(path: Path, people: int = 2, frames: int = 20) -> Path:
     def native(p):  # Y-up metres -> Z-up metres
         return (p[0], -p[2], p[1])
 
+    native_bones = [(name, parent, native(off)) for name, parent, off in _BONES]
     lines = ["HIERARCHY"]
     for p in range(people):
-        native_bones = [(name, parent, native(off)) for name, parent, off in _BONES]
         hierarchy, _ = bvh_hierarchy(
             native_bones,
             root_channels="6 Xposition Yposition Zposition Xrotation Yrotation Zrotation",
