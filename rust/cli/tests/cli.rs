@@ -973,6 +973,98 @@ fn training_into_the_takes_folder_keeps_the_folder_usable() {
     assert!(!diverged.exists());
 }
 
+/// `--swap-roles` trains on a leader/follower-exchanged copy of the named classes' training
+/// takes only (validation takes stay as they are), `--mirror` mirrors those copies too, the
+/// checkpoint records both, and a class the data does not have is refused by name.
+#[cfg(feature = "model")]
+#[test]
+fn swapping_roles_adds_exchanged_copies_of_the_named_classes_only() {
+    let dir = scratch("swap-roles");
+    let takes = takes_folder(&dir);
+    // One step of a run into `name`, with every take a training take.
+    let train_one_step = |name: &str, augmentation: &[&str]| {
+        let checkpoint = dir.join(name);
+        let mut extra = vec!["--max-steps", "1", "--val-fraction", "0"];
+        extra.extend_from_slice(augmentation);
+        let out = train_tiny(takes.to_str().unwrap(), &checkpoint, &extra);
+        (checkpoint, out)
+    };
+    let trained_on = |checkpoint: &Path| -> Vec<String> {
+        let state = checkpoint.with_extension("state").join("state.json");
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(state).unwrap()).unwrap();
+        let mut ids: Vec<String> =
+            serde_json::from_value(state["trained_on"]["train_ids"].clone()).unwrap();
+        ids.sort();
+        ids
+    };
+
+    let (swapped, out) = train_one_step("swapped.safetensors", &["--swap-roles", "greet"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("--swap-roles greet: 3 role-swapped copies"),
+        "{}",
+        stderr(&out)
+    );
+    // The cross-trial rule trains on 3 of each class's 4 takes (pairB's trial 2 is tested).
+    let originals = [
+        "pairA/greet-1",
+        "pairA/greet-2",
+        "pairA/shove-1",
+        "pairA/shove-2",
+        "pairB/greet-1",
+        "pairB/shove-1",
+    ];
+    let mut expected: Vec<String> = originals.iter().map(|s| s.to_string()).collect();
+    for greet in ["pairA/greet-1", "pairA/greet-2", "pairB/greet-1"] {
+        expected.push(format!("{greet} (roles swapped)"));
+    }
+    expected.sort();
+    assert_eq!(trained_on(&swapped), expected);
+    let out = topoformer(&["info", swapped.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        meta["data"]["role_swapped_classes"],
+        serde_json::json!(["greet"])
+    );
+    let out = topoformer(&["info", swapped.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("9 training sequences, role-swapped copies of greet"),
+        "{text}"
+    );
+    // The sequences `eval` counts as trained on are the takes, not the copies.
+    let mut recorded: Vec<String> =
+        serde_json::from_value(meta["data"]["train_ids"].clone()).unwrap();
+    recorded.sort();
+    assert_eq!(recorded, originals);
+
+    let (both, out) = train_one_step(
+        "both.safetensors",
+        &["--swap-roles", "greet,shove", "--mirror"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let ids = trained_on(&both);
+    assert_eq!(
+        ids.len(),
+        24,
+        "6 takes, 6 swapped, all 12 mirrored: {ids:?}"
+    );
+    assert!(
+        ids.contains(&"pairB/shove-1 (roles swapped) (mirrored)".to_string()),
+        "{ids:?}"
+    );
+
+    let (refused, out) = train_one_step("refused.safetensors", &["--swap-roles", "greet,hug"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("--swap-roles") && err.contains("\"hug\""),
+        "{err}"
+    );
+    assert!(!err.contains("panicked") && !refused.exists(), "{err}");
+}
+
 #[cfg(feature = "model")]
 #[test]
 fn eval_checks_its_arguments_before_evaluating() {

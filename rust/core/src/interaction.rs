@@ -87,6 +87,19 @@ impl Interaction {
         }
     }
 
+    /// The same interaction with the two people's roles exchanged: the follower leads and
+    /// the leader follows. For classes where who acts first is close to arbitrary (shaking
+    /// hands, exchanging an object), this is another equally valid training example; it
+    /// is used to augment training data (docs/model.md, "Augmentation by role swapping").
+    pub fn role_swapped(&self) -> Interaction {
+        Interaction {
+            leader: self.follower.clone(),
+            follower: self.leader.clone(),
+            source: format!("{} (roles swapped)", self.source),
+            ..self.clone()
+        }
+    }
+
     /// Checks the invariants every consumer relies on.
     pub fn validate(&self) -> Result<()> {
         let joints = self.layout().joint_count();
@@ -184,6 +197,30 @@ mod tests {
         let back = fortran.t();
         let msg = check_motion(back, 15, "m").unwrap_err().to_string();
         assert!(msg.starts_with("m at frame 2, joint 0:"), "{msg}");
+    }
+
+    #[test]
+    fn swapping_roles_exchanges_the_people_and_nothing_else() {
+        let leader = Array3::from_shape_fn((3, 15, 3), |(t, j, c)| (t + j + c) as f32 * 0.01);
+        let follower = leader.mapv(|v| v + 1.0);
+        let take = Interaction::new(
+            LayoutId::Kinect15,
+            15.0,
+            "05",
+            "s01s02/05/001",
+            leader.clone(),
+            follower.clone(),
+        )
+        .unwrap();
+        let swapped = take.role_swapped();
+        swapped.validate().unwrap();
+        assert_eq!(swapped.leader, follower);
+        assert_eq!(swapped.follower, leader);
+        assert_eq!((swapped.layout, swapped.fps), (take.layout, take.fps));
+        assert_eq!(swapped.action, "05");
+        assert_eq!(swapped.source, "s01s02/05/001 (roles swapped)");
+        let back = swapped.role_swapped();
+        assert_eq!((back.leader, back.follower), (take.leader, take.follower));
     }
 
     #[test]

@@ -109,6 +109,30 @@ pub fn mirrored_items(
         .collect()
 }
 
+/// Copies of the sequences behind `train` whose class is one of `classes`, with leader and
+/// follower exchanged ([`Interaction::role_swapped`]), to augment the training set where
+/// who acts is close to arbitrary (shaking hands); ids get a ` (roles swapped)` suffix.
+/// Validation items are not swapped. Errors with the known labels when a class is not one.
+pub fn role_swapped_sequences(
+    seqs: &[Sequence],
+    train: &[Item],
+    labels: &[String],
+    classes: &[String],
+) -> Result<Vec<Sequence>> {
+    for class in classes {
+        class_index(labels, class)?;
+    }
+    Ok(seqs
+        .iter()
+        .filter(|s| classes.contains(&s.interaction.action))
+        .filter(|s| train.iter().any(|i| i.id == s.id))
+        .map(|s| Sequence {
+            id: format!("{} (roles swapped)", s.id),
+            interaction: s.interaction.role_swapped(),
+        })
+        .collect())
+}
+
 /// Splits `items` into (train, validation) with `fraction` of them (at least one when
 /// `fraction > 0` and there are two or more) held out, chosen by `seed`.
 pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, Vec<Item>) {

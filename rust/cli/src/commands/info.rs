@@ -206,10 +206,21 @@ fn describe(
         "decoding",
         format!("{:?} by default", meta.decoding).to_lowercase(),
     );
+    let mut augmented = String::new();
+    if let Some(classes) = data["role_swapped_classes"]
+        .as_array()
+        .filter(|c| !c.is_empty())
+    {
+        let classes: Vec<String> = classes.iter().map(&text).collect();
+        augmented += &format!(", role-swapped copies of {}", classes.join(", "));
+    }
+    if data["mirrored"] == Value::Bool(true) {
+        augmented += ", mirrored copies";
+    }
     line(
         "data",
         format!(
-            "{}, protocol {}, {} training sequences",
+            "{}, protocol {}, {} training sequences{augmented}",
             text(&data["dataset"]),
             protocol_option(&data["protocol"]),
             text(&data["train_sequences"])

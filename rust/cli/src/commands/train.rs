@@ -6,7 +6,9 @@ use std::time::Duration;
 use super::{parse_decoding, refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use topoformer_core::datasets::protocol::{action_counts, label_case_notes, single_take_notes};
+use topoformer_core::datasets::protocol::{
+    action_counts, label_case_notes, single_take_notes, Sequence,
+};
 use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{
@@ -14,7 +16,8 @@ use topoformer_model::checkpoint::{
 };
 use topoformer_model::config::{Ablation, MlpInit, TopoFormerConfig};
 use topoformer_model::data::{
-    hold_out, hold_out_ids, items, load_protocol, mirrored_items, ProtocolData,
+    hold_out, hold_out_ids, items, load_protocol, mirrored_items, role_swapped_sequences,
+    ProtocolData,
 };
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions};
@@ -148,9 +151,17 @@ pub struct Args {
     /// `first-person-facing` (its first frame, the paper's).
     #[arg(long, default_value = "leader-mean-facing")]
     pub normalisation: String,
-    /// Add a left/right mirrored copy of every training sequence (not of the validation ones).
+    /// Add a left/right mirrored copy of every training sequence (not of the validation
+    /// ones), role-swapped copies included.
     #[arg(long)]
     pub mirror: bool,
+    /// Add a copy of every training sequence of these classes (comma-separated labels, as
+    /// `info` lists them) with leader and follower exchanged: for mutual interactions, where
+    /// who acts is close to arbitrary (SBU's 05 shaking hands and 07 exchanging: the
+    /// shipped model's; docs/model.md, "Augmentation by role swapping"). Validation
+    /// sequences are never swapped.
+    #[arg(long, value_name = "CLASS,...", value_delimiter = ',')]
+    pub swap_roles: Vec<String>,
     /// Stop after this many optimizer steps (smoke tests).
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -279,11 +290,23 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => hold_out(all, args.val_fraction, args.split_seed.unwrap_or(args.seed)),
     };
-    // The sequences trained on (mirrored copies aside), for `eval` to tell test sequences
+    // The sequences trained on (augmented copies aside), for `eval` to tell test sequences
     // that were trained on.
     let train_ids: Vec<String> = train_items.iter().map(|i| i.id.clone()).collect();
+    let swapped = role_swapped_sequences(&data.train, &train_items, &data.labels, &args.swap_roles)
+        .context("--swap-roles")?;
+    if !args.swap_roles.is_empty() {
+        eprintln!(
+            "note: --swap-roles {}: {} role-swapped copies of training sequences",
+            args.swap_roles.join(","),
+            swapped.len()
+        );
+    }
+    train_items.extend(items(&swapped, &data.labels, &config)?);
     if args.mirror {
-        let mirrored = mirrored_items(&data.train, &train_items, &data.labels, &config)?;
+        let originals_and_swapped: Vec<Sequence> =
+            data.train.iter().chain(&swapped).cloned().collect();
+        let mirrored = mirrored_items(&originals_and_swapped, &train_items, &data.labels, &config)?;
         train_items.extend(mirrored);
     }
     eprintln!(
@@ -342,6 +365,8 @@ pub fn run(args: Args) -> Result<()> {
             "protocol": protocol,
             "train_sequences": train_items.len(),
             "train_ids": train_ids,
+            "role_swapped_classes": args.swap_roles,
+            "mirrored": args.mirror,
             "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
         }),
         training: serde_json::json!({
