@@ -6,9 +6,7 @@ use std::time::Duration;
 use super::{parse_decoding, refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use topoformer_core::datasets::protocol::{
-    action_counts, label_case_notes, single_take_notes, Sequence,
-};
+use topoformer_core::datasets::protocol::{action_counts, label_case_notes, single_take_notes};
 use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{
@@ -304,9 +302,13 @@ pub fn run(args: Args) -> Result<()> {
     }
     train_items.extend(items(&swapped, &data.labels, &config)?);
     if args.mirror {
-        let originals_and_swapped: Vec<Sequence> =
-            data.train.iter().chain(&swapped).cloned().collect();
-        let mirrored = mirrored_items(&originals_and_swapped, &train_items, &data.labels, &config)?;
+        let mut mirrored = mirrored_items(&data.train, &train_items, &data.labels, &config)?;
+        mirrored.extend(mirrored_items(
+            &swapped,
+            &train_items,
+            &data.labels,
+            &config,
+        )?);
         train_items.extend(mirrored);
     }
     eprintln!(
