@@ -1065,6 +1065,65 @@ fn swapping_roles_adds_exchanged_copies_of_the_named_classes_only() {
     assert!(!err.contains("panicked") && !refused.exists(), "{err}");
 }
 
+/// `--val-by groups` holds out whole groups (a takes folder's first folders): every
+/// validation take is of a held-out group, no training take is, the checkpoint and `info`
+/// name the groups, and data of one group is refused.
+#[cfg(feature = "model")]
+#[test]
+fn validation_by_groups_holds_out_whole_groups() {
+    let dir = scratch("val-by-groups");
+    let takes = takes_folder(&dir);
+    let checkpoint = dir.join("groups.safetensors");
+    let by_groups = [
+        "--max-steps",
+        "1",
+        "--val-by",
+        "groups",
+        "--val-fraction",
+        "0.5",
+    ];
+    let out = train_tiny(takes.to_str().unwrap(), &checkpoint, &by_groups);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = topoformer(&["info", checkpoint.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = |field: &str| -> Vec<String> {
+        serde_json::from_value(meta["data"][field].clone()).unwrap()
+    };
+    let groups = list("validation_groups");
+    assert_eq!(groups.len(), 1, "half of pairA, pairB: {groups:?}");
+    let held = &groups[0];
+    let of_held = |id: &String| id.starts_with(&format!("{held}/"));
+    let (validation, trained) = (list("validation_sequences"), list("train_ids"));
+    assert!(
+        !validation.is_empty() && validation.iter().all(of_held),
+        "{validation:?}"
+    );
+    assert!(
+        !trained.is_empty() && !trained.iter().any(of_held),
+        "{trained:?}"
+    );
+    // The cross-trial rule trains on 3 takes of each group's 4 or on 2 (pairB's trial 2 is
+    // tested): all of them are on one side.
+    assert_eq!(validation.len() + trained.len(), 6);
+    let out = topoformer(&["info", checkpoint.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains(&format!("validation on the held-out groups {held}")),
+        "{text}"
+    );
+
+    std::fs::remove_dir_all(takes.join("pairB")).unwrap();
+    let refused = dir.join("one-group.safetensors");
+    let out = train_tiny(takes.to_str().unwrap(), &refused, &by_groups);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("--val-by groups") && err.contains("two or more groups"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked") && !refused.exists(), "{err}");
+}
+
 #[cfg(feature = "model")]
 #[test]
 fn eval_checks_its_arguments_before_evaluating() {

@@ -205,6 +205,8 @@ fn expi_cross_subject_is_the_common_action_split() {
     assert!(!split.test.iter().any(|s| s.id == "acro1/noser5"));
     assert!(split.train.iter().any(|s| s.id == "acro2/cartwheel6"));
     assert_eq!(split.train[0].interaction.source, "expi/acro2/a-frame1");
+    let refs = datasets::enumerate(dir.path(), Dataset::Expi).unwrap();
+    assert!(refs.iter().all(|r| datasets::group_of(&r.id) == r.group));
 
     // A missing sequence is named.
     std::fs::remove_dir_all(dir.path().join("acro1/cartwheel7")).unwrap();
@@ -471,6 +473,7 @@ fn chi3d_cross_trial_split_and_paper_options() {
     let refs = datasets::enumerate(&root, Dataset::Chi3d).unwrap();
     assert_eq!(refs.len(), 24);
     assert_eq!(refs[0].id, "s02/Grab 1");
+    assert!(refs.iter().all(|r| datasets::group_of(&r.id) == r.group));
     let split = datasets::load_split(&root, Protocol::Chi3dCrossTrial).unwrap();
     // 12 per action: round(8.4) = 8 train, 4 test; trials sorted (1,s02),(1,s03),…
     assert_eq!((split.train.len(), split.test.len()), (16, 8));
@@ -718,6 +721,8 @@ fn sbu_real_data_loads_all_261_sequences() {
     assert_eq!(datasets::detect_dataset(&root), Some(Dataset::Sbu));
     let all = datasets::load_all(&root, Dataset::Sbu).unwrap();
     assert_eq!(all.len(), 261);
+    let refs = datasets::enumerate(&root, Dataset::Sbu).unwrap();
+    assert!(refs.iter().all(|r| datasets::group_of(&r.id) == r.group));
     let frames: usize = all.iter().map(|s| s.interaction.frames()).sum();
     assert_eq!(frames, 6179);
     let labels = datasets::labels(Dataset::Sbu);

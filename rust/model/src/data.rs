@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use topoformer_core::datasets::{self, LoadOptions, Protocol, Sequence};
+use topoformer_core::datasets::{self, group_of, LoadOptions, Protocol, Sequence};
 use topoformer_core::{Interaction, LayoutId};
 
 use crate::config::TopoFormerConfig;
@@ -147,6 +147,50 @@ pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, V
     (items, val)
 }
 
+/// The groups to hold out for validation by whole groups: `fraction` of the distinct
+/// groups (`group_of` the `ids`: SBU's subject pairs, ExPI's couples, CHI3D's subjects, a
+/// takes folder's first folders), at least one and never all, chosen by `seed`; sorted.
+/// None for `fraction <= 0`. Fails when there are fewer than two groups.
+pub fn validation_groups<'a>(
+    ids: impl IntoIterator<Item = &'a str>,
+    fraction: f64,
+    seed: u64,
+) -> Result<Vec<String>> {
+    let mut groups: Vec<String> = ids.into_iter().map(|id| group_of(id).to_string()).collect();
+    groups.sort();
+    groups.dedup();
+    if fraction <= 0.0 {
+        return Ok(Vec::new());
+    }
+    if groups.len() < 2 {
+        return Err(ModelError::Input(format!(
+            "validation by groups needs training sequences of two or more groups (the first \
+             folder of their ids), and there is only {groups:?}"
+        )));
+    }
+    let mut rng = SplitMix(seed ^ 0x005e_ed0f_da7a);
+    rng.shuffle(&mut groups);
+    let n = ((groups.len() as f64 * fraction).round() as usize).clamp(1, groups.len() - 1);
+    let mut held = groups.split_off(groups.len() - n);
+    held.sort();
+    Ok(held)
+}
+
+/// Splits `items` into (train, validation) by whole groups, holding out every sequence of
+/// the [`validation_groups`] (so that validation, like the protocols' tests, is on people or
+/// recordings the training has not seen), and returns those groups too.
+pub fn hold_out_groups(
+    items: Vec<Item>,
+    fraction: f64,
+    seed: u64,
+) -> Result<(Vec<Item>, Vec<Item>, Vec<String>)> {
+    let held = validation_groups(items.iter().map(|i| i.id.as_str()), fraction, seed)?;
+    let (val, train): (Vec<Item>, Vec<Item>) = items
+        .into_iter()
+        .partition(|i| held.iter().any(|g| g == group_of(&i.id)));
+    Ok((train, val, held))
+}
+
 /// Splits `items` into (train, validation) with exactly the sequences `validation_ids`
 /// held out, in that order (a run started from another run's weights keeps the validation
 /// sequences of that run, which its weights have not seen). Errors with the first id that
@@ -167,4 +211,43 @@ pub fn hold_out_ids(
     val.sort_by_key(|it| validation_ids.iter().position(|id| *id == it.id));
     train.sort_by(|a, b| a.id.cmp(&b.id));
     Ok((train, val))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_by_groups_holds_out_a_share_of_the_groups_never_all() {
+        let ids = [
+            "a/1", "a/2", "b/1", "c/1", "c/2", "c/3", "d/1", "e/1", "f/1", "g/1",
+        ];
+        let held = validation_groups(ids, 0.3, 7).unwrap();
+        assert_eq!(held.len(), 2, "30 % of 7 groups, rounded: {held:?}");
+        assert!(held
+            .iter()
+            .all(|g| ["a", "b", "c", "d", "e", "f", "g"].contains(&g.as_str())));
+        assert_eq!(
+            held,
+            validation_groups(ids, 0.3, 7).unwrap(),
+            "the seed decides"
+        );
+        let seeds: std::collections::BTreeSet<Vec<String>> = (0..20)
+            .map(|seed| validation_groups(ids, 0.3, seed).unwrap())
+            .collect();
+        assert!(seeds.len() > 1, "other seeds hold out other groups");
+        assert_eq!(
+            validation_groups(ids, 0.01, 1).unwrap().len(),
+            1,
+            "at least one"
+        );
+        assert_eq!(
+            validation_groups(ids, 0.99, 1).unwrap().len(),
+            6,
+            "never all"
+        );
+        assert!(validation_groups(ids, 0.0, 1).unwrap().is_empty());
+        let one = validation_groups(["a/1", "a/2"], 0.5, 1).unwrap_err();
+        assert!(one.to_string().contains("two or more groups"), "{one}");
+    }
 }

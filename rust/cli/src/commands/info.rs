@@ -217,10 +217,18 @@ fn describe(
     if data["mirrored"] == Value::Bool(true) {
         augmented += ", mirrored copies";
     }
+    let mut validation = String::new();
+    if let Some(groups) = data["validation_groups"]
+        .as_array()
+        .filter(|g| !g.is_empty())
+    {
+        let groups: Vec<String> = groups.iter().map(&text).collect();
+        validation = format!("; validation on the held-out groups {}", groups.join(", "));
+    }
     line(
         "data",
         format!(
-            "{}, protocol {}, {} training sequences{augmented}",
+            "{}, protocol {}, {} training sequences{augmented}{validation}",
             text(&data["dataset"]),
             protocol_option(&data["protocol"]),
             text(&data["train_sequences"])

@@ -14,12 +14,22 @@ use topoformer_model::checkpoint::{
 };
 use topoformer_model::config::{Ablation, MlpInit, TopoFormerConfig};
 use topoformer_model::data::{
-    hold_out, hold_out_ids, items, load_protocol, mirrored_items, role_swapped_sequences,
-    ProtocolData,
+    hold_out, hold_out_groups, hold_out_ids, items, load_protocol, mirrored_items,
+    role_swapped_sequences, ProtocolData,
 };
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions};
 use topoformer_model::CpuBackend;
+
+/// `--val-by`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ValBy {
+    /// Single sequences, drawn from all of them.
+    Takes,
+    /// Whole groups: SBU subject pairs, ExPI couples, CHI3D subjects, a takes folder's
+    /// first folders.
+    Groups,
+}
 
 /// `--mlp-init`.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -84,6 +94,17 @@ pub struct Args {
     /// Share of training sequences held out for per-epoch validation.
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub val_fraction: f64,
+    /// What --val-fraction holds out: `takes` (single sequences) or `groups` (every
+    /// sequence of a share of the groups — SBU's subject pairs, ExPI's couples, CHI3D's
+    /// subjects, a takes folder's first folders — so that validation, like the protocols'
+    /// tests, is on people or recordings not trained on: docs/training.md, "Validation").
+    #[arg(
+        long,
+        value_enum,
+        default_value = "takes",
+        conflicts_with = "init_from"
+    )]
+    pub val_by: ValBy,
     /// Seed that chooses the held-out validation sequences (default: --seed). Runs of other
     /// seeds given one split seed validate on the same sequences, so that an ensemble of
     /// them can be measured on sequences none of them trained on (docs/training.md,
@@ -266,10 +287,10 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     let start_split = start.as_ref().and_then(|(path, meta)| {
-        validation_of_same_data(meta, &root, protocol).map(|ids| (path, ids))
+        validation_of_same_data(meta, &root, protocol).map(|ids| (path, meta, ids))
     });
-    let (mut train_items, val_items) = match start_split {
-        Some((path, ids)) => {
+    let (mut train_items, val_items, val_groups) = match start_split {
+        Some((path, meta, ids)) => {
             if !resuming {
                 eprintln!(
                     "note: --init-from {}: validating on its {} held-out sequences (its \
@@ -278,15 +299,27 @@ pub fn run(args: Args) -> Result<()> {
                     ids.len()
                 );
             }
-            hold_out_ids(all, &ids).map_err(|id| {
+            let (train, val) = hold_out_ids(all, &ids).map_err(|id| {
                 anyhow::anyhow!(
                     "{}: its validation sequence {id} is not in {} under {protocol}",
                     path.display(),
                     args.data.display()
                 )
-            })?
+            })?;
+            (train, val, validation_groups_of(meta))
         }
-        None => hold_out(all, args.val_fraction, args.split_seed.unwrap_or(args.seed)),
+        None => {
+            let seed = args.split_seed.unwrap_or(args.seed);
+            match args.val_by {
+                ValBy::Takes => {
+                    let (train, val) = hold_out(all, args.val_fraction, seed);
+                    (train, val, Vec::new())
+                }
+                ValBy::Groups => {
+                    hold_out_groups(all, args.val_fraction, seed).context("--val-by groups")?
+                }
+            }
+        }
     };
     // The sequences trained on (augmented copies aside), for `eval` to tell test sequences
     // that were trained on.
@@ -370,6 +403,7 @@ pub fn run(args: Args) -> Result<()> {
             "role_swapped_classes": args.swap_roles,
             "mirrored": args.mirror,
             "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
+            "validation_groups": val_groups,
         }),
         training: serde_json::json!({
             "command": command.join(" "),
@@ -484,6 +518,15 @@ fn validation_of_same_data(
         return None;
     }
     serde_json::from_value(meta.data.get("validation_sequences")?.clone()).ok()
+}
+
+/// The whole groups a start checkpoint held out for validation (empty where it held out
+/// single takes, or was written before the record).
+fn validation_groups_of(meta: &CheckpointMeta) -> Vec<String> {
+    meta.data
+        .get("validation_groups")
+        .and_then(|g| serde_json::from_value(g.clone()).ok())
+        .unwrap_or_default()
 }
 
 /// Prints `line` above the progress bar, or on stderr where the bar is not drawn (stderr

@@ -118,6 +118,17 @@ pub struct SequenceRef {
     pub trial: u32,
 }
 
+/// The group (couple, subject, subject pair, or a takes folder's first folder) of the
+/// sequence `id`: its first path component, `.` for a take at a takes folder's root. A
+/// loaded [`Sequence`] keeps only its id; this is how its [`SequenceRef::group`] is
+/// recovered, for validation on whole groups (`train --val-by groups`).
+pub fn group_of(id: &str) -> &str {
+    match id.split_once('/') {
+        Some((group, _)) => group,
+        None => ".",
+    }
+}
+
 /// A loaded sequence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequence {
@@ -401,11 +412,7 @@ fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Erro
             .collect();
         let id = parts.join("/");
         let id = id.strip_suffix(".json").unwrap_or(&id).to_string();
-        let group = if parts.len() > 1 {
-            parts[0].clone()
-        } else {
-            ".".to_string()
-        };
+        let group = group_of(&id).to_string();
         let take = match interchange::read(&path) {
             Ok(take) => take,
             Err(e) => {
@@ -1474,6 +1481,16 @@ mod tests {
         let refs = enumerate(&root, Dataset::Takes).unwrap();
         let ids: Vec<&str> = refs.iter().map(|r| r.id.as_str()).collect();
         assert_eq!(ids, ["pairA/greet-1"]);
+        assert_eq!(refs[0].group, "pairA");
         assert!(describe(&root).is_ok());
+    }
+
+    #[test]
+    fn a_group_is_the_first_path_component_of_the_id() {
+        assert_eq!(group_of("s01s02/05/001"), "s01s02");
+        assert_eq!(group_of("acro1/a-frame3"), "acro1");
+        assert_eq!(group_of("s03/Grab 1"), "s03");
+        assert_eq!(group_of("pairA/sub/greet-1"), "pairA");
+        assert_eq!(group_of("greet-1"), ".");
     }
 }
