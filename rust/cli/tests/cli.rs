@@ -1102,8 +1102,8 @@ fn validation_by_groups_holds_out_whole_groups() {
         !trained.is_empty() && !trained.iter().any(of_held),
         "{trained:?}"
     );
-    // The cross-trial rule trains on 3 takes of each group's 4 or on 2 (pairB's trial 2 is
-    // tested): all of them are on one side.
+    // The cross-trial rule trains on pairA's 4 takes and pairB's 2 (its trial 2 is tested),
+    // each on one side of the split.
     assert_eq!(validation.len() + trained.len(), 6);
     let out = topoformer(&["info", checkpoint.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);

@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 
 use burn::tensor::Device;
 
+use topoformer_core::datasets::group_of;
+
 use crate::checkpoint::{self, CheckpointMeta};
 use crate::error::{ModelError, Result};
 use crate::network::TopoFormer;
@@ -116,10 +118,25 @@ fn gather(
             data.insert("train_sequences".into(), train_ids.len().into());
             data.insert("train_ids".into(), serde_json::json!(train_ids));
             data.insert("validation_sequences".into(), serde_json::json!(validation));
+            // Likewise a held-out group (`train --val-by groups`) of which another member
+            // trained on a sequence.
+            if let Some(groups) = data.get("validation_groups").and_then(|g| g.as_array()) {
+                let unseen: Vec<serde_json::Value> = groups
+                    .iter()
+                    .filter(|g| !train_ids.iter().any(|id| Some(group_of(id)) == g.as_str()))
+                    .cloned()
+                    .collect();
+                data.insert("validation_groups".into(), unseen.into());
+            }
         } else {
             // A member of before the record: what the whole trained on is not known, and a
             // partial list would tell `eval` that test sequences were not trained on.
-            for field in ["train_sequences", "train_ids", "validation_sequences"] {
+            for field in [
+                "train_sequences",
+                "train_ids",
+                "validation_sequences",
+                "validation_groups",
+            ] {
                 data.remove(field);
             }
         }

@@ -684,7 +684,8 @@ fn leader_noise_jitters_the_pose_of_real_frames_only() {
 }
 
 /// A weight soup is the mean of its checkpoints' weights, takes the union of what they
-/// trained on, and refuses one checkpoint alone or checkpoints of different networks.
+/// trained on (a validation sequence or group one of them trained on is no longer held
+/// out), and refuses one checkpoint alone or checkpoints of different networks.
 #[test]
 fn a_weight_soup_is_the_mean_of_its_checkpoints() {
     let _serial = serial();
@@ -697,7 +698,8 @@ fn a_weight_soup_is_the_mean_of_its_checkpoints() {
         meta.data = serde_json::json!({
             "dataset": "synthetic",
             "train_ids": train_ids,
-            "validation_sequences": ["s2", "s3"],
+            "validation_sequences": ["g2/s2", "g3/s3"],
+            "validation_groups": ["g2", "g3"],
         });
         let report = train(
             config,
@@ -720,8 +722,8 @@ fn a_weight_soup_is_the_mean_of_its_checkpoints() {
         .unwrap();
         (dir.join("m.safetensors"), report.model)
     };
-    let (a, model_a) = trained("soup-a", 1, &config, &["s0", "s1"]);
-    let (b, model_b) = trained("soup-b", 2, &config, &["s0", "s2"]);
+    let (a, model_a) = trained("soup-a", 1, &config, &["g0/s0", "g1/s1"]);
+    let (b, model_b) = trained("soup-b", 2, &config, &["g0/s0", "g2/s2"]);
     let (soup, meta) = topoformer_model::soup::average(&[a.clone(), b.clone()], &dev).unwrap();
     let mut compared = 0;
     for (((name, _, got), (_, _, x)), (_, _, y)) in checkpoint::weights(&soup)
@@ -740,9 +742,13 @@ fn a_weight_soup_is_the_mean_of_its_checkpoints() {
     assert!(compared > 1000);
     assert_eq!(
         meta.data["train_ids"],
-        serde_json::json!(["s0", "s1", "s2"])
+        serde_json::json!(["g0/s0", "g1/s1", "g2/s2"])
     );
-    assert_eq!(meta.data["validation_sequences"], serde_json::json!(["s3"]));
+    assert_eq!(
+        meta.data["validation_sequences"],
+        serde_json::json!(["g3/s3"])
+    );
+    assert_eq!(meta.data["validation_groups"], serde_json::json!(["g3"]));
     assert_eq!(meta.training["soup_of"].as_array().map(Vec::len), Some(2));
 
     // A member that does not list what it trained on: the soup does not claim to know.
@@ -753,6 +759,11 @@ fn a_weight_soup_is_the_mean_of_its_checkpoints() {
     checkpoint::save(&unlisted, &model_u, &unlisted_meta, Precision::F32).unwrap();
     let (_, meta) = topoformer_model::soup::average(&[a.clone(), unlisted], &dev).unwrap();
     assert!(meta.data.get("train_ids").is_none(), "{}", meta.data);
+    assert!(
+        meta.data.get("validation_groups").is_none(),
+        "{}",
+        meta.data
+    );
 
     let err = topoformer_model::soup::average(std::slice::from_ref(&a), &dev)
         .unwrap_err()
