@@ -139,12 +139,18 @@ pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, V
     if fraction <= 0.0 || items.len() < 2 {
         return (items, Vec::new());
     }
-    let mut rng = SplitMix(seed ^ 0x005e_ed0f_da7a);
-    rng.shuffle(&mut items);
-    let n = ((items.len() as f64 * fraction).round() as usize).clamp(1, items.len() - 1);
-    let val = items.split_off(items.len() - n);
+    let val = draw_share(&mut items, fraction, seed);
     items.sort_by(|a, b| a.id.cmp(&b.id));
     (items, val)
+}
+
+/// Moves `fraction` of `items` (two or more; at least one, never all), chosen by `seed`,
+/// out of `items`.
+fn draw_share<T>(items: &mut Vec<T>, fraction: f64, seed: u64) -> Vec<T> {
+    let mut rng = SplitMix(seed ^ 0x005e_ed0f_da7a);
+    rng.shuffle(items);
+    let n = ((items.len() as f64 * fraction).round() as usize).clamp(1, items.len() - 1);
+    items.split_off(items.len() - n)
 }
 
 /// The groups to hold out for validation by whole groups: `fraction` of the distinct
@@ -168,10 +174,7 @@ pub fn validation_groups<'a>(
              folder of their ids), and there is only {groups:?}"
         )));
     }
-    let mut rng = SplitMix(seed ^ 0x005e_ed0f_da7a);
-    rng.shuffle(&mut groups);
-    let n = ((groups.len() as f64 * fraction).round() as usize).clamp(1, groups.len() - 1);
-    let mut held = groups.split_off(groups.len() - n);
+    let mut held = draw_share(&mut groups, fraction, seed);
     held.sort();
     Ok(held)
 }
