@@ -156,7 +156,7 @@ fn draw_share<T>(items: &mut Vec<T>, fraction: f64, seed: u64) -> Vec<T> {
 /// The groups to hold out for validation by whole groups: `fraction` of the distinct
 /// groups (`group_of` the `ids`: SBU's subject pairs, ExPI's couples, CHI3D's subjects, a
 /// takes folder's first folders), at least one and never all, chosen by `seed`; sorted.
-/// None for `fraction <= 0`. Fails when there are fewer than two groups.
+/// Empty for `fraction <= 0`. Fails when there are fewer than two groups.
 pub fn validation_groups<'a>(
     ids: impl IntoIterator<Item = &'a str>,
     fraction: f64,
