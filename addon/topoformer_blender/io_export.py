@@ -133,6 +133,8 @@ class TOPOFORMER_OT_export_gltf(bpy.types.Operator, ExportHelper):
     leader: StringProperty(
         name="Leader",
         description="Leader armature to export with its follower (empty = the panel's)",
+        # An override for one call: remembered, it would beat the panel's leader later.
+        options={"SKIP_SAVE"},
     )
 
     def draw(self, context):

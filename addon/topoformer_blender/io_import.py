@@ -150,6 +150,8 @@ def add_interaction(
     frames = leader_motion.shape[0]
     label = str(data.get("action", "") or "")
     paths = [os.path.abspath(p) for p in (paths or [])]
+    # A deleted pair kept alive by its partner pointers would take the names.
+    scene.purge_deleted_people()
     base = name or (label if label else "Interaction")
     collection = bpy.data.collections.new(f"TopoFormer {base}")
     context.scene.collection.children.link(collection)
@@ -216,12 +218,18 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         type=bpy.types.OperatorFileListElement, options={"HIDDEN"}
     )
     directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN"})
-    format: EnumProperty(name="Format", items=FORMATS, default="AUTO")
+    format: EnumProperty(
+        name="Format",
+        description="Dataset format of the file (Detect: from its name and contents)",
+        items=FORMATS,
+        default="AUTO",
+    )
     follower_filepath: StringProperty(
         name="Follower BVH",
         description="Second one-person BVH file (the follower); or select two BVH files",
         subtype="FILE_PATH",
-        options=compat.BLEND_RELATIVE_PATH,
+        # The follower of one take: remembered, it would be paired with the next file.
+        options=compat.BLEND_RELATIVE_PATH | {"SKIP_SAVE"},
     )
     bvh_layout: StringProperty(
         name="BVH layout",
@@ -329,6 +337,12 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                 f"{before[0]:g} fps, frames {before[1]}–{before[2]})"
             )
         notes = list(data.get("notes", []))
+        if frames < 2:
+            # Imported fine, but the first Predict would refuse it: say so now.
+            notes.append(
+                "the take has one frame, and Predict Reaction needs at least two (the "
+                "interpenetration flags compare consecutive frames)"
+            )
         if notes:
             # How the people were cast where the file does not say: worth a warning.
             msg += "; note: " + "; ".join(notes)

@@ -88,7 +88,9 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     else:
         return None, "the leader was not imported from a dataset file"
     total = np.asarray(data["leader"]).shape[0]
-    first = source_first_frame(leader, total)
+    first, why = source_first_frame(leader, total)
+    if first is None:
+        return None, why
     offset = frames - first
     if offset.min() < 0 or offset.max() >= total:
         why = (
@@ -102,31 +104,79 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     ), ""
 
 
-def keys_outside(leader: bpy.types.Object, start: int, end: int) -> str:
-    """A note when the leader is keyed beyond the frames predicted (another pair's scene
-    range, a frame range set for a shot), else ""."""
+def keys_outside(leader: bpy.types.Object, start: int, end: int) -> tuple[str, bool]:
+    """A note when the frames predicted and the leader's keys differ, and whether it is
+    a warning: beyond its keys the leader holds its first or last pose, which the model
+    takes for a person standing still; keys beyond the range (another pair's scene range,
+    a frame range set for a shot) are only said."""
     target = compat.assigned_action(leader)
     if target is None:
-        return ""
+        return "", False
     first, last = (round(f) for f in target.action.frame_range)
-    if first >= start and last <= end:
-        return ""
-    return (
-        f"'{leader.name}' is keyed on frames {first}–{last}, only {start}–{end} were "
-        "predicted (the panel's frame range)"
-    )
+    notes = []
+    outside = []
+    if start < first:
+        outside.append(f"{start}–{min(end, first - 1)}")
+    if end > last:
+        outside.append(f"{max(start, last + 1)}–{end}")
+    if outside:
+        notes.append(
+            f"frames {' and '.join(outside)} lie outside '{leader.name}''s keys "
+            f"({first}–{last}): there the leader holds its first or last pose"
+        )
+    if first < start or last > end:
+        notes.append(
+            f"'{leader.name}' is keyed on frames {first}–{last}; only {start}–{end} were "
+            "predicted (the panel's frame range)"
+        )
+    return "; ".join(notes), bool(outside)
 
 
-def source_first_frame(leader: bpy.types.Object, total: int) -> int:
+def source_first_frame(leader: bpy.types.Object, total: int) -> tuple[int | None, str]:
     """The scene frame of the source's first pose: where the leader's imported keys now
     begin when the animator has moved them as a whole (still one key per source frame),
-    else the frame it was imported at."""
+    else the frame it was imported at; shifted by the NLA strip the take was pushed down
+    to. None and the reason where the NLA plays it other than one shifted copy."""
     target = compat.assigned_action(leader)
-    if target is not None and "topoformer" in target.action:
-        first, last = target.action.frame_range
+    if target is not None:
+        return _first_key(target.action, total, leader), ""
+    strips = _playing_strips(leader)
+    if not strips:
+        return leader.topoformer.frame_start, ""
+    if len(strips) > 1:
+        return None, (
+            f"'{leader.name}' plays {len(strips)} NLA strips, so which source frame is at "
+            "which scene frame is not known"
+        )
+    strip = strips[0]
+    if abs(strip.scale - 1.0) > 1e-6 or abs(strip.repeat - 1.0) > 1e-6:
+        return None, (
+            f"'{leader.name}''s NLA strip '{strip.name}' is scaled or repeated (scale "
+            f"{strip.scale:g}, repeat {strip.repeat:g}), so its frames are not the source's"
+        )
+    first = _first_key(strip.action, total, leader) if strip.action else None
+    if first is None:
+        first = leader.topoformer.frame_start
+    return round(strip.frame_start + first - strip.action_frame_start), ""
+
+
+def _first_key(action, total: int, leader: bpy.types.Object) -> int:
+    if "topoformer" in action:
+        first, last = action.frame_range
         if round(last - first) + 1 == total:
             return round(first)
     return leader.topoformer.frame_start
+
+
+def _playing_strips(obj: bpy.types.Object) -> list:
+    """The NLA strips Blender evaluates for ``obj`` (none when its NLA is off)."""
+    ad = obj.animation_data
+    if ad is None or not ad.use_nla:
+        return []
+    tracks = [t for t in ad.nla_tracks if not t.mute]
+    # A soloed track is the only one played.
+    tracks = [t for t in tracks if t.is_solo] or tracks
+    return [strip for track in tracks for strip in track.strips if not strip.mute]
 
 
 def interaction_flags(
@@ -283,6 +333,10 @@ def body_source(context, leader, layout: str, keep_body: bool | None):
     return follower
 
 
+#: What Predict's ``decoding`` accepts, in any case ("checkpoint": the checkpoint's own).
+DECODINGS = ("autoregressive", "parallel", "checkpoint")
+
+
 def predict(
     context,
     leader_name="",
@@ -295,13 +349,24 @@ def predict(
     on_floor=None,
 ) -> dict:
     """Predict the follower for the leader armature; create/update the follower armature
-    with a NEW action. `decoding` is "autoregressive", "parallel" or "" (the panel's
-    choice); `keep_body` True puts the prediction on the existing follower's bone lengths,
-    `on_floor` True stands it on the leader's floor (the core's floor step), False keeps
+    with a NEW action. `decoding` is "autoregressive", "parallel", "checkpoint" (its
+    default), in any case, or "" (the panel's choice); `keep_body` True puts the
+    prediction on the existing follower's bone lengths, `on_floor` True stands it on the leader's floor (the core's floor step), False keeps
     the network's height; None takes the panel's choice for either. Returns timing and
     metric figures."""
     t0 = time.perf_counter()
     props = context.scene.topoformer
+    # The panel's identifiers are upper-case and scripts pass lower-case ones: both go.
+    decoding = (decoding or "").strip().lower()
+    if decoding and decoding not in DECODINGS:
+        raise ValueError(
+            f"unknown decoding '{decoding}': use {', '.join(DECODINGS)} (or leave it empty "
+            "for the panel's choice)"
+        )
+    if not decoding and props.decoding != "CHECKPOINT":
+        decoding = props.decoding.lower()
+    if decoding == "checkpoint":
+        decoding = ""
     tf = bridge.module()
     leader = leader_object(context, leader_name)
     layout, _, _ = scene.joint_sources(leader)
@@ -343,8 +408,6 @@ def predict(
         )
         t1 = time.perf_counter()
         wm.progress_update(50)
-        if not decoding and props.decoding != "CHECKPOINT":
-            decoding = props.decoding.lower()
         if on_floor is None:
             on_floor = not props.keep_model_height
         pred = np.ascontiguousarray(
@@ -382,9 +445,10 @@ def predict(
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
-    uncovered = keys_outside(leader, int(start), int(end))
+    uncovered, beyond_keys = keys_outside(leader, int(start), int(end))
     if uncovered:
         notes.append(uncovered)
+        warn = warn or beyond_keys
     # The metric is a report on a prediction already keyed: a source file that can no
     # longer be read costs the AIF figure (said in the report), not the prediction.
     try:
@@ -436,6 +500,11 @@ def predict(
 
 
 # --------------------------------------------------------------------------- operators
+#: Options of an operator's override of a panel setting: a value given once (a script, or
+#: Adjust Last Operation) must not be remembered and override the panel at later clicks.
+_SKIP_SAVE = {"SKIP_SAVE"}
+
+
 class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
     """Predict the follower's reaction to the leader armature with the TopoFormer model"""
 
@@ -444,22 +513,33 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012
 
     leader: StringProperty(
-        name="Leader", description="Leader armature (empty = panel's)"
+        name="Leader",
+        description="Leader armature (empty = panel's)",
+        options=_SKIP_SAVE,
     )
     checkpoint: StringProperty(
         name="Checkpoint",
         description="Checkpoint (empty = panel's / shipped)",
         subtype="FILE_PATH",
-        options=compat.BLEND_RELATIVE_PATH,
+        options=compat.BLEND_RELATIVE_PATH | _SKIP_SAVE,
     )
     action: StringProperty(
-        name="Interaction", description="Class label (empty = panel's)"
+        name="Interaction",
+        description="Class label (empty = panel's)",
+        options=_SKIP_SAVE,
     )
-    frame_start: IntProperty(name="Start", default=-1, description="-1 = panel's range")
-    frame_end: IntProperty(name="End", default=-1, description="-1 = panel's range")
+    frame_start: IntProperty(
+        name="Start", default=-1, description="-1 = panel's range", options=_SKIP_SAVE
+    )
+    frame_end: IntProperty(
+        name="End", default=-1, description="-1 = panel's range", options=_SKIP_SAVE
+    )
     decoding: StringProperty(
         name="Decoding",
-        description="autoregressive or parallel (empty = panel's)",
+        description=(
+            "autoregressive, parallel or checkpoint, in any case (empty = panel's)"
+        ),
+        options=_SKIP_SAVE,
     )
     body: EnumProperty(
         name="Body",
@@ -470,6 +550,7 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             ("MODEL", "Model's", "The average body the model learnt"),
         ),
         default="PANEL",
+        options=_SKIP_SAVE,
     )
     floor: EnumProperty(
         name="Floor",
@@ -480,6 +561,7 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             ("MODEL", "Model's height", "The height the network predicts"),
         ),
         default="PANEL",
+        options=_SKIP_SAVE,
     )
 
     def execute(self, context):
@@ -637,11 +719,25 @@ classes = (
 )
 
 
+@bpy.app.handlers.persistent
+def purge_before_save(*_args):
+    """Deleted pairs go before a save rather than live on in the file. Not on undo: the
+    data an undo step brings back must stay."""
+    try:
+        scene.purge_deleted_people()
+    except Exception as exc:  # noqa: BLE001 - a save must never fail because of this
+        print(f"TopoFormer: deleted people not purged before saving: {exc}")
+
+
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
+    if purge_before_save not in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.append(purge_before_save)
 
 
 def unregister():
+    if purge_before_save in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.remove(purge_before_save)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

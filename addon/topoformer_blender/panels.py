@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import bpy
 
 from . import bridge, scene
@@ -21,6 +23,31 @@ class TOPOFORMER_UL_bone_map(bpy.types.UIList):
         row.prop(item, "use_tail", text="", icon="BONE_DATA")
 
 
+#: Characters per status line where the region's width is not known (a script's draw).
+_FALLBACK_CHARS = 40
+
+
+def status_lines(context, text: str) -> list[str]:
+    """``text`` wrapped to the sidebar's width: one label shows a single line and cuts
+    the rest off, and errors with their reason run past 200 characters."""
+    chars = _FALLBACK_CHARS
+    region = getattr(context, "region", None)
+    try:
+        scale = context.preferences.view.ui_scale
+        if region is not None and region.width > 0 and scale > 0:
+            # About 7 pixels per character of Blender's UI font at scale 1.
+            chars = max(12, int(region.width / (7 * scale)))
+    except (AttributeError, TypeError):
+        pass
+    return textwrap.wrap(text, chars, break_long_words=True) or [text]
+
+
+def draw_wrapped(layout, context, text: str, icon: str = "NONE") -> None:
+    col = layout.column(align=True)
+    for k, line in enumerate(status_lines(context, text)):
+        col.label(text=line, icon=icon if k == 0 else "NONE")
+
+
 class TOPOFORMER_PT_main(bpy.types.Panel):
     bl_label = "TopoFormer"
     bl_idname = "TOPOFORMER_PT_main"
@@ -35,7 +62,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
             bridge.module()
         except bridge.TopoformerUnavailable as exc:
             layout.label(text="topoformer module missing", icon="ERROR")
-            layout.label(text=str(exc)[:80])
+            draw_wrapped(layout, context, str(exc))
             return
         layout.prop(props, "leader")
         leader = props.leader
@@ -63,7 +90,7 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
         layout.operator("topoformer.predict_reaction", icon="ARMATURE_DATA")
         layout.prop(props, "show_interpenetrations")
         if props.status:
-            layout.label(text=props.status)
+            draw_wrapped(layout, context, props.status)
 
 
 class TOPOFORMER_PT_mapping(bpy.types.Panel):

@@ -130,6 +130,7 @@ class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
             ("LEADER", "Leader", "The person whose motion drives the prediction"),
             ("FOLLOWER", "Follower", "The reacting person"),
         ],
+        description="Whether this armature leads or follows in its interaction",
         default="NONE",
     )
     source: StringProperty(
@@ -177,16 +178,32 @@ class TOPOFORMER_PG_object(bpy.types.PropertyGroup):
     action_label: StringProperty(
         name="Interaction class", description="Label from the source"
     )
-    frame_start: IntProperty(name="First frame", default=1)
+    frame_start: IntProperty(
+        name="First frame",
+        description="Scene frame the imported take's first pose was keyed at",
+        default=1,
+    )
     partner: PointerProperty(
         name="Partner",
         type=bpy.types.Object,
         poll=_is_armature,
         description="The other person",
     )
-    predicted: BoolProperty(name="Predicted", default=False)
-    mapping: CollectionProperty(type=TOPOFORMER_PG_bone_map)
-    mapping_index: IntProperty(default=0)
+    predicted: BoolProperty(
+        name="Predicted",
+        description="This armature's motion is a TopoFormer prediction",
+        default=False,
+    )
+    mapping: CollectionProperty(
+        type=TOPOFORMER_PG_bone_map,
+        name="Bone mapping",
+        description="The bone giving each layout joint (empty = bones named after them)",
+    )
+    mapping_index: IntProperty(
+        name="Active joint",
+        description="The bone mapping row selected in the list",
+        default=0,
+    )
 
 
 class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
@@ -253,15 +270,29 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         description="Predict, colour and export over the scene's frame range (off: Start–End below)",
         default=True,
     )
-    frame_start: IntProperty(name="Start", default=1, min=0)
-    frame_end: IntProperty(name="End", default=250, min=0)
+    frame_start: IntProperty(
+        name="Start",
+        description="First frame to predict, colour and export (with Scene range off)",
+        default=1,
+        min=0,
+    )
+    frame_end: IntProperty(
+        name="End",
+        description="Last frame to predict, colour and export (with Scene range off)",
+        default=250,
+        min=0,
+    )
     show_interpenetrations: BoolProperty(
         name="Show interpenetrations",
         description="Colour limbs red on the frames where the core flags their chain pair",
         default=False,
         update=_show_update,
     )
-    status: StringProperty(name="Status", default="")
+    status: StringProperty(
+        name="Status",
+        description="Outcome of the last TopoFormer operation, or why it failed",
+        default="",
+    )
 
 
 classes = (TOPOFORMER_PG_bone_map, TOPOFORMER_PG_object, TOPOFORMER_PG_scene)
@@ -270,8 +301,16 @@ classes = (TOPOFORMER_PG_bone_map, TOPOFORMER_PG_object, TOPOFORMER_PG_scene)
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
-    bpy.types.Scene.topoformer = PointerProperty(type=TOPOFORMER_PG_scene)
-    bpy.types.Object.topoformer = PointerProperty(type=TOPOFORMER_PG_object)
+    bpy.types.Scene.topoformer = PointerProperty(
+        type=TOPOFORMER_PG_scene,
+        name="TopoFormer",
+        description="The TopoFormer panel's settings",
+    )
+    bpy.types.Object.topoformer = PointerProperty(
+        type=TOPOFORMER_PG_object,
+        name="TopoFormer",
+        description="This armature's TopoFormer role, layout, source and bone mapping",
+    )
 
 
 def unregister():

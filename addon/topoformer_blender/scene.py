@@ -72,13 +72,14 @@ def segment_chain(layout: dict) -> dict[tuple[int, int], int]:
 
 
 # --------------------------------------------------------------------------- materials
-def ensure_materials(
+def new_materials(
     prefix: str, role: str, chain_names: list[str]
 ) -> list[bpy.types.Material]:
+    """NEW chain materials for a person. Never looked up by name: a material called
+    "Leader.torso" may be a renamed person's, or a deleted one's with its flag keys."""
     mats = []
     for k, chain in enumerate(chain_names):
-        name = f"{prefix}.{chain}"
-        mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+        mat = bpy.data.materials.new(f"{prefix}.{chain}")
         compat.use_material_nodes(mat)
         color = chain_color(role, k)
         mat["topoformer_color"] = list(color)
@@ -138,6 +139,74 @@ def remove_deleted_partner(obj: bpy.types.Object) -> str:
     if partner.users == 0:
         bpy.data.objects.remove(partner)
     return name
+
+
+def purge_deleted_people() -> list[str]:
+    """Remove the people (add-on roles) that were deleted but are kept in the file only by
+    each other's partner pointers (or the panel's leader): X ▸ Delete on a whole pair
+    leaves both alive, surviving save and reload, and every later import becomes
+    "Leader.001". Their limbs and the data only they used go too. Returns their names."""
+    gone = {
+        o
+        for o in bpy.data.objects
+        if o.topoformer.role in ROLES and not o.users_scene and not o.use_fake_user
+    }
+
+    def referrers(obj):
+        pointers = [p for p in gone if p.topoformer.partner == obj]
+        panels = [sc for sc in bpy.data.scenes if sc.topoformer.leader == obj]
+        return pointers, panels
+
+    # Anyone still used elsewhere stays, and so do the people only it points at.
+    changed = True
+    while changed:
+        changed = False
+        for obj in list(gone):
+            pointers, panels = referrers(obj)
+            if obj.users != len(pointers) + len(panels):
+                gone.discard(obj)
+                changed = True
+    names = sorted(o.name for o in gone)
+    for obj in gone:
+        for sc in referrers(obj)[1]:
+            sc.topoformer.leader = None
+    for obj in gone:
+        obj.topoformer.partner = None
+    meshes, armatures, materials, actions = [], [], [], []
+    for obj in gone:
+        materials.extend(m for m in person_materials(obj) if m not in materials)
+        for limb in limb_objects(obj):
+            if limb.data not in meshes:
+                meshes.append(limb.data)
+            bpy.data.objects.remove(limb)
+        armatures.append(obj.data)
+        target = compat.assigned_action(obj)
+        if target is not None:
+            actions.append(target.action)
+        bpy.data.objects.remove(obj)
+    # Meshes before materials: a material is free once its meshes are gone. Data that
+    # another person (or the animator) still uses stays.
+    for blocks, store in (
+        (meshes, bpy.data.meshes),
+        (armatures, bpy.data.armatures),
+        (materials, bpy.data.materials),
+        (actions, bpy.data.actions),
+    ):
+        for block in blocks:
+            if block is not None and block.users == 0 and not block.use_fake_user:
+                store.remove(block)
+    if gone:
+        # X ▸ Delete frees the limbs at once, so their meshes and materials were not
+        # reached through the people; unused, they would take the new pair's names.
+        for store in (bpy.data.meshes, bpy.data.materials):
+            for block in list(store):
+                if (
+                    "topoformer_chain" in block
+                    and block.users == 0
+                    and not block.use_fake_user
+                ):
+                    store.remove(block)
+    return names
 
 
 def world_to_object(obj: bpy.types.Object, points: np.ndarray) -> np.ndarray:
@@ -235,20 +304,27 @@ def key_pose(
 
 
 def build_limbs(
-    obj: bpy.types.Object, layout: dict, materials, role: str, collection
+    obj: bpy.types.Object,
+    layout: dict,
+    materials,
+    role: str,
+    collection,
+    meshes: dict | None = None,
 ) -> None:
     """One cylinder per bone segment, parented to the parent joint's bone and stretched to
-    the child joint's bone head by a Stretch To constraint (Blender evaluates both)."""
+    the child joint's bone head by a Stretch To constraint (Blender evaluates both).
+
+    ``meshes`` (chain → mesh) are this person's own limb meshes to reuse; chains without
+    one get a NEW mesh (never one found by name, which may be another person's)."""
     prefix = obj.name
     chain_of = segment_chain(layout)
     joints = list(layout["joints"])
     radius = limb_radius()
-    meshes = {}
+    meshes = dict(meshes or {})
     for k, mat in enumerate(materials):
-        mesh_name = f"{prefix}.{layout['chain_names'][k]}.limb"
-        mesh = bpy.data.meshes.get(mesh_name)
+        mesh = meshes.get(k)
         if mesh is None:
-            mesh = bpy.data.meshes.new(mesh_name)
+            mesh = bpy.data.meshes.new(f"{prefix}.{layout['chain_names'][k]}.limb")
             bm = bmesh.new()
             bmesh.ops.create_cone(
                 bm,
@@ -266,6 +342,11 @@ def build_limbs(
             bm.to_mesh(mesh)
             bm.free()
             mesh.materials.append(mat)
+            mesh["topoformer_chain"] = k
+        elif len(mesh.materials) == 0:
+            mesh.materials.append(mat)
+        elif mesh.materials[0] != mat:
+            mesh.materials[0] = mat
         meshes[k] = mesh
     bones = obj.data.bones
     for (p, c), k in chain_of.items():
@@ -322,7 +403,7 @@ def build_person(
     build_rest(context, obj, rest)
     frames = frame_start + np.arange(motion.shape[0])
     key_pose(obj, list(rest["names"]), basis, frames, action_name)
-    mats = ensure_materials(obj.name, role, list(layout["chain_names"]))
+    mats = new_materials(obj.name, role, list(layout["chain_names"]))
     build_limbs(obj, layout, mats, role, collection)
     props = obj.topoformer
     props.layout = layout_name
@@ -384,15 +465,20 @@ def update_person(
             obj.data.name = obj.name
         # Limb offsets depend on the bone lengths: rebuild them.
         layout = layout_info(layout_name)
-        mats = person_materials(obj) or ensure_materials(
+        mats = person_materials(obj) or new_materials(
             obj.name, obj.topoformer.role, list(layout["chain_names"])
         )
         collection = (
             obj.users_collection[0] if obj.users_collection else context.collection
         )
+        # The unit cylinders do not depend on the bones: the person's own are reused,
+        # so re-predicting does not pile meshes up in the file.
+        meshes = {}
         for limb in limb_objects(obj):
+            if limb.type == "MESH":
+                meshes.setdefault(int(limb["topoformer_chain"]), limb.data)
             bpy.data.objects.remove(limb)
-        build_limbs(obj, layout, mats, obj.topoformer.role, collection)
+        build_limbs(obj, layout, mats, obj.topoformer.role, collection, meshes)
     obj.topoformer.layout = layout_name
     obj.topoformer.frame_start = frame_start
     return action
@@ -455,6 +541,25 @@ def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
     return props.layout, names, tails
 
 
+def _hidden_collections_above(scene, objects) -> list[bpy.types.Collection]:
+    """The viewport-disabled collections on the paths from the scene collection to the
+    collections holding ``objects``."""
+    wanted = {c for obj in objects for c in obj.users_collection}
+    found: list[bpy.types.Collection] = []
+
+    def walk(collection, path):
+        for child in collection.children:
+            here = [*path, child]
+            if child in wanted:
+                for c in here:
+                    if c.hide_viewport and c not in found:
+                        found.append(c)
+            walk(child, here)
+
+    walk(scene.collection, [])
+    return found
+
+
 def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     """World positions ``[T, J, 3]`` (float32) of each armature's layout joints at ``frames``.
 
@@ -498,6 +603,13 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     ]
     for limb in limbs:
         limb.hide_viewport = True
+    # A viewport-disabled object (the monitor icon, on it or on a collection above it)
+    # is left out of the depsgraph: frame_set would not move it and every frame would
+    # read one frozen pose. Enabled for the sampling only, as the limbs are disabled.
+    shown = [o for o in objects if o.hide_viewport]
+    shown_collections = _hidden_collections_above(scene, objects)
+    for item in (*shown, *shown_collections):
+        item.hide_viewport = False
     try:
         for t, f in enumerate(frames):
             scene.frame_set(f)
@@ -522,6 +634,8 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     finally:
         for limb in limbs:
             limb.hide_viewport = False
+        for item in (*shown, *shown_collections):
+            item.hide_viewport = True
         if long:
             wm.progress_end()
         scene.frame_set(current)

@@ -125,4 +125,4 @@ def test_report_names_the_pair_and_frames_left_out(scene, tf, checkpoint):
     status = sc.topoformer.status
     follower = tscene.partner_of(leader)
     assert f"Predicted '{follower.name}' for 'Leader'" in status, status
-    assert f"keyed on frames {first}–{last}, only {first}–{first + 20}" in status
+    assert f"keyed on frames {first}–{last}; only {first}–{first + 20}" in status
