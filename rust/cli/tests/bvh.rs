@@ -265,8 +265,11 @@ fn every_reading_command_takes_the_bvh_unit_and_up_axis() {
     ] {
         let missing = dir.join(name);
         let mut args = vec![command, s(&missing)];
-        if command != "info" {
-            args.extend(["-o", "x.out"]);
+        // An output of the command's own extension, so that the missing input is the error.
+        match command {
+            "convert" => args.extend(["-o", "x.json"]),
+            "export-gltf" => args.extend(["-o", "x.glb"]),
+            _ => {}
         }
         args.extend(["--bvh-up", "z"]);
         let out = topoformer(&args);
@@ -350,11 +353,10 @@ fn predict_takes_a_one_person_bvh_as_the_leader() {
     let out = topoformer(&args);
     assert!(out.status.success(), "{}", stderr(&out));
     let p = interchange::read(&out_json).unwrap();
-    assert_eq!(
-        p.frames(),
-        10,
-        "20 frames at 30 fps are 10 at the model's 15"
-    );
+    // Written at the input's rate: the leader as given, one follower pose per leader frame
+    // (predicted at the model's 15 fps and resampled back).
+    assert_eq!(p.frames(), 20, "the 20 frames of the 30 fps leader");
+    assert_eq!(p.fps, 30.0);
     // The follower's body from the follower's own one-person file.
     let mut with_body = args.clone();
     with_body.extend(["--follower-body", s(&follower)]);

@@ -5,6 +5,7 @@ use std::process::{Command, Output};
 
 use topoformer_core::datasets::{interchange, synthetic};
 use topoformer_core::gli::cross_gli;
+use topoformer_core::Interaction;
 
 fn topoformer(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_topoformer"))
@@ -641,7 +642,21 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
     );
     let predicted = interchange::read(&predicted).unwrap();
     assert_eq!(predicted.layout, LayoutId::Kinect15);
-    assert_eq!(predicted.leader, converted.leader);
+    // The leader retargeted but at its own 25 fps (predict writes at the input's rate): the
+    // conversion to kinect15 without --fps.
+    let retargeted = dir.join("retargeted.json");
+    let out = topoformer(&[
+        "convert",
+        expi.to_str().unwrap(),
+        "--layout",
+        "kinect15",
+        "-o",
+        retargeted.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "convert: {}", stderr(&out));
+    let retargeted = interchange::read(&retargeted).unwrap();
+    assert_eq!((predicted.fps, predicted.frames()), (25.0, 50));
+    assert_eq!(predicted.leader, retargeted.leader);
     assert!(predicted.follower.iter().all(|v| v.is_finite()));
 
     let back = dir.join("back.json");
@@ -1797,4 +1812,342 @@ fn forks_of_a_run_average_into_one_checkpoint() {
         ],
         &["ensemble.safetensors", "an ensemble of 2 networks"],
     );
+}
+
+#[cfg(unix)]
+#[test]
+fn an_output_through_a_symbolic_link_or_into_a_pipe_keeps_the_target() {
+    use std::io::Read;
+    use std::os::unix::fs::FileTypeExt;
+    let dir = scratch("link-output");
+    let input = sample_file(&dir);
+    let input = input.to_str().unwrap();
+    std::fs::write(dir.join("real.csv"), b"old").unwrap();
+    let _ = std::fs::remove_file(dir.join("link.csv"));
+    std::os::unix::fs::symlink("real.csv", dir.join("link.csv")).unwrap();
+    let link = dir.join("link.csv");
+    let out = topoformer(&["gli", input, "-o", link.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let meta = std::fs::symlink_metadata(&link).unwrap();
+    assert!(meta.file_type().is_symlink(), "the link was replaced");
+    let text = std::fs::read_to_string(dir.join("real.csv")).unwrap();
+    assert!(text.starts_with("frame,"), "{text}");
+
+    // A named pipe is written into (a reader on the other end), not replaced.
+    let fifo = dir.join("pipe.csv");
+    let _ = std::fs::remove_file(&fifo);
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            std::fs::File::open(&fifo)
+                .unwrap()
+                .read_to_string(&mut text)
+                .unwrap();
+            text
+        })
+    };
+    let out = topoformer(&["gli", input, "-o", fifo.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(reader.join().unwrap(), text);
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+}
+
+#[test]
+fn eval_refuses_an_output_that_is_a_take_of_its_data() {
+    let dir = scratch("eval-over-data");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    for group in ["pairA", "pairB"] {
+        for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            let path = takes.join(format!("{group}/{class}-{n}.json"));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            walk_take(
+                &path,
+                topoformer_core::LayoutId::Kinect15,
+                15.0,
+                class,
+                40,
+                n,
+            );
+        }
+    }
+    let victim = takes.join("pairB/shove-2.json");
+    let before = std::fs::read(&victim).unwrap();
+    for option in ["--json", "--markdown"] {
+        let out = topoformer(&[
+            "eval",
+            "--data",
+            takes.to_str().unwrap(),
+            option,
+            victim.to_str().unwrap(),
+        ]);
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(
+            err.contains(&format!(
+                "{option} {} is the same file as the --data file",
+                victim.display()
+            )),
+            "{err}"
+        );
+        assert_eq!(
+            std::fs::read(&victim).unwrap(),
+            before,
+            "the take was replaced"
+        );
+    }
+}
+
+/// `predict` on a 30 fps leader writes the leader as given and one follower pose per leader
+/// frame at 30 fps (the library's `predict_at_rate`, as the Python module and the add-on),
+/// not both people resampled to the model's 15 fps.
+#[cfg(feature = "model")]
+#[test]
+fn predict_writes_at_the_inputs_frame_rate() {
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let dir = scratch("predict-rate");
+    let input = walk_take(
+        &dir.join("walk30.json"),
+        topoformer_core::LayoutId::Kinect15,
+        30.0,
+        "05-shaking-hands",
+        61,
+        7,
+    );
+    let output = dir.join("out.json");
+    let out = topoformer(&[
+        "predict",
+        "--checkpoint",
+        shipped.to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let given = interchange::read(&input).unwrap();
+    let written = interchange::read(&output).unwrap();
+    assert_eq!(written.fps, 30.0);
+    assert_eq!(written.frames(), given.frames());
+    assert_eq!(written.leader, given.leader);
+    assert!(written.follower.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn metrics_and_export_refuse_a_prediction_for_another_leader() {
+    let dir = scratch("other-leader");
+    let gt_path = sample_file(&dir);
+    let gt = interchange::read(&gt_path).unwrap();
+    let (p, g) = (dir.join("p.json"), gt_path.to_str().unwrap());
+    let glb = dir.join("x.glb");
+    let run_both = |pred: &Interaction| {
+        interchange::write(&p, pred).unwrap();
+        let ps = p.to_str().unwrap();
+        let metrics = topoformer(&["metrics", "--prediction", ps, "--ground-truth", g]);
+        let export = topoformer(&[
+            "export-gltf",
+            ps,
+            "--ground-truth",
+            g,
+            "-o",
+            glb.to_str().unwrap(),
+        ]);
+        (metrics, export)
+    };
+    // Roles swapped: the prediction's leader is the ground truth's follower.
+    let swapped = Interaction::new(
+        gt.layout,
+        gt.fps,
+        gt.action.clone(),
+        "swapped",
+        gt.follower.clone(),
+        gt.leader.clone(),
+    )
+    .unwrap();
+    for out in <[Output; 2]>::from(run_both(&swapped)) {
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(err.contains("roles swapped"), "{err}");
+        assert!(
+            err.contains(&p.display().to_string()) && err.contains(g),
+            "{err}"
+        );
+    }
+    // Another leader altogether (moved by 20 cm).
+    let mut moved = gt.clone();
+    moved.leader.mapv_inplace(|v| v + 0.2);
+    for out in <[Output; 2]>::from(run_both(&moved)) {
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(err.contains("is not the leader of"), "{err}");
+    }
+    assert!(!glb.exists());
+    // Rounding-sized differences of the leader (a rebake) are accepted.
+    let mut rebaked = gt.clone();
+    rebaked.leader.mapv_inplace(|v| v + 1e-4);
+    for out in <[Output; 2]>::from(run_both(&rebaked)) {
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+}
+
+/// Outputs are named so that they can be read back: interchange `.json`, checkpoints
+/// `.safetensors`, GLB `.glb`; `eval --f16` without `--export` is refused, not ignored.
+#[test]
+fn outputs_need_the_extension_they_are_read_back_by() {
+    let dir = scratch("extensions");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    for name in ["x.bvh", "x.tsv", "skeleton_pos.txt", "x"] {
+        let out = dir.join(name);
+        let o = out.to_str().unwrap();
+        fails_with(
+            &["convert", s, "-o", o],
+            &["--output", name, "ending in .json"],
+        );
+        assert!(!out.exists(), "{name} was written");
+    }
+    // Any case of the extension is one the readers recognise.
+    let upper = dir.join("X.JSON");
+    let out = topoformer(&["convert", s, "-o", upper.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json = dir.join("x.json");
+    fails_with(
+        &["export-gltf", s, "-o", json.to_str().unwrap()],
+        &["x.json", "ending in .glb"],
+    );
+    assert!(!json.exists());
+    fails_with(
+        &["eval", "--data", s, "-c", s, "--export", "x.txt"],
+        &["--export x.txt", "ending in .safetensors"],
+    );
+    let out = topoformer(&["eval", "--data", s, "--f16"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--export"), "{}", stderr(&out));
+}
+
+#[cfg(feature = "model")]
+#[test]
+fn predict_output_needs_json() {
+    let dir = scratch("predict-ext");
+    let sample = sample_file(&dir);
+    let out = dir.join("x.bvh");
+    fails_with(
+        &[
+            "predict",
+            "--input",
+            sample.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &["ending in .json"],
+    );
+    assert!(!out.exists());
+}
+
+/// A label with a comma could never be named in `train --swap-roles a,b`: refused where
+/// it is given, as an empty one is.
+#[test]
+fn a_class_label_with_a_comma_or_empty_is_refused() {
+    let dir = scratch("labels");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let out = dir.join("o.json");
+    let o = out.to_str().unwrap();
+    fails_with(
+        &["convert", s, "--action", "a,b", "-o", o],
+        &["--action \"a,b\"", "holds a comma"],
+    );
+    fails_with(
+        &["convert", s, "--action", "  ", "-o", o],
+        &["must not be empty"],
+    );
+    assert!(!out.exists());
+    fails_with(
+        &[
+            "train",
+            "--data",
+            s,
+            "--output",
+            dir.join("m.safetensors").to_str().unwrap(),
+            "--swap-roles",
+            "05,,07",
+        ],
+        &["--swap-roles 05,,07", "must not be empty"],
+    );
+}
+
+/// `--bvh-unit`'s help names every unit of the core's one list (it once lacked millimetres).
+#[test]
+fn bvh_unit_help_lists_every_known_unit() {
+    let out = topoformer(&["convert", "--help"]);
+    let help = String::from_utf8_lossy(&out.stdout).into_owned();
+    for unit in topoformer_core::datasets::bvh::BVH_UNITS {
+        assert!(
+            help.contains(&format!("{} {}", unit.metres, unit.name)),
+            "{} missing from {help}",
+            unit.name
+        );
+    }
+}
+
+/// docs/cli.md's `gli --pairs` values are the ones the CLI takes (it once said `all`).
+#[test]
+fn the_documented_gli_pairs_are_the_clis() {
+    let doc = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/cli.md"),
+    )
+    .unwrap();
+    let line = doc
+        .lines()
+        .find(|l| l.contains("`gli IN"))
+        .expect("docs/cli.md documents gli");
+    let values = line
+        .split("--pairs ")
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .expect("the --pairs values");
+    let help = String::from_utf8_lossy(&topoformer(&["gli", "--help"]).stdout).into_owned();
+    let possible = help
+        .lines()
+        .find(|l| l.contains("--pairs"))
+        .and_then(|l| l.split("[possible values: ").nth(1))
+        .and_then(|r| r.split(']').next())
+        .expect("gli --help lists the --pairs values");
+    let possible: Vec<&str> = possible.split(", ").collect();
+    let documented: Vec<&str> = values.split("\\|").collect();
+    assert_eq!(documented, possible, "docs/cli.md against gli --help");
+}
+
+/// `convert A --second B` with a file that is not BVH says what --second is for, not the
+/// BVH reader's "no MOTION section".
+#[test]
+fn convert_second_names_the_bvh_pairing() {
+    let dir = scratch("second");
+    let sample = sample_file(&dir);
+    let bvh = dir.join("b.bvh");
+    std::fs::write(&bvh, "HIERARCHY\n").unwrap();
+    let o = dir.join("o.json");
+    let err = fails_with(
+        &[
+            "convert",
+            sample.to_str().unwrap(),
+            "--second",
+            bvh.to_str().unwrap(),
+            "-o",
+            o.to_str().unwrap(),
+        ],
+        &[
+            "--second pairs two one-person BVH files",
+            "sample.json",
+            "not BVH",
+        ],
+    );
+    assert!(!err.contains("MOTION"), "{err}");
 }

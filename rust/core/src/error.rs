@@ -56,7 +56,7 @@ pub enum Error {
 
 /// A frame count for a message: exact while it reads easily, then in scientific notation
 /// (`8.1e9`) so an absurd count stays short.
-fn frame_count(n: f64) -> String {
+pub(crate) fn frame_count(n: f64) -> String {
     if n < 1e9 {
         format!("{n:.0}")
     } else {

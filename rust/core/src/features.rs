@@ -16,7 +16,7 @@ use glam::{DMat3, DVec3};
 use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3, Axis};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{frame_count, Error, Result};
 use crate::gli::intra_gli;
 use crate::interaction::{check_fps, check_motion, Interaction};
 use crate::skeleton::{Layout, CHAINS, INTRA_PAIRS};
@@ -635,6 +635,23 @@ fn resampled_frames(frames: usize, ratio: f64) -> f64 {
     (span + (span * RATE_TOLERANCE).min(0.05) + 1e-9).floor() + 1.0
 }
 
+/// The fewest input frames that [`resampled_frames`] turns into 2 at `ratio` (input frames
+/// per output frame): about `ratio + 1`, found exactly around that estimate so the message
+/// agrees with the rounding tolerance. As f64, so an absurd ratio cannot overflow.
+fn frames_for_two(ratio: f64) -> f64 {
+    let mut t = (ratio.ceil() + 1.0).max(2.0);
+    if t > 1e15 {
+        return t;
+    }
+    while t > 2.0 && resampled_frames(t as usize - 1, ratio) >= 2.0 {
+        t -= 1.0;
+    }
+    while resampled_frames(t as usize, ratio) < 2.0 {
+        t += 1.0;
+    }
+    t
+}
+
 /// Resamples a `[T, J, 3]` motion from `from_fps` to `to_fps`. When `from_fps / to_fps` is
 /// a whole number `n` (CHI3D 50 → 25: n = 2) this is exact decimation: frames `0, n, 2n, …`.
 /// Otherwise output frame `k` is at time `k / to_fps` and is linearly interpolated between
@@ -669,9 +686,13 @@ pub fn resample(motion: ArrayView3<f32>, from_fps: f32, to_fps: f32) -> Result<A
         reason,
     };
     if frames >= 2 && out_frames < 2.0 {
-        return Err(refuse(
-            "fewer than 2 frames, so no motion would be left (choose a higher target rate)".into(),
-        ));
+        // Said as the clip length it takes, not as a rate to choose: the Blender panel
+        // passes the scene's rate and `predict` the model's, so only the clip can change.
+        return Err(refuse(format!(
+            "fewer than 2 frames, so no motion would be left (at {from_fps} fps the clip \
+             needs at least {} frames)",
+            frame_count(frames_for_two(ratio))
+        )));
     }
     if out_frames > frames as f64 {
         if out_frames > MAX_UPSAMPLING * frames as f64 {
@@ -811,4 +832,33 @@ pub fn frame_features(layout: &Layout, motion: ArrayView3<f32>) -> Result<Array2
     }
     out.slice_mut(s![.., pose_dim..]).assign(&gli);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A clip too short for the rate says how long it must be (the rate is the scene's or
+    /// the model's, which the user of the Blender panel or `predict` cannot choose).
+    #[test]
+    fn a_too_short_clip_is_told_how_many_frames_it_needs() {
+        let clip = |t: usize| Array3::<f32>::zeros((t, 2, 3));
+        // 120 → 15 fps: 8 input frames per output frame, so 9 give two.
+        let err = resample(clip(5).view(), 120.0, 15.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("at 120 fps the clip needs at least 9 frames"),
+            "{err}"
+        );
+        assert!(!err.contains("target rate"), "{err}");
+        assert!(resample(clip(8).view(), 120.0, 15.0).is_err());
+        assert_eq!(resample(clip(9).view(), 120.0, 15.0).unwrap().shape()[0], 2);
+        // A ratio that is not whole: 25 → 15 fps, 1.67 frames per output frame, so 3.
+        let err = resample(clip(2).view(), 25.0, 15.0)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("at least 3 frames"), "{err}");
+        assert_eq!(resample(clip(3).view(), 25.0, 15.0).unwrap().shape()[0], 2);
+    }
 }

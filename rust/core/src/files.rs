@@ -1,5 +1,6 @@
 //! Writing files so that a failure never leaves a half-written one: every product file
-//! (interchange takes, GLB, checkpoints, training state) goes through [`write_atomic`].
+//! (interchange takes, GLB, checkpoints, training state, the CLI's outputs) goes through
+//! [`write_atomic`].
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -8,14 +9,24 @@ use crate::error::{Error, Result};
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed, then
 /// renamed over the target. Missing parent folders are created (`-o out/take/x.json`).
+///
+/// The rename would replace whatever `path` names, so two kinds of target are treated
+/// apart: a symbolic link is followed, and the real file it names is the one written
+/// (atomically, beside it), so the link stays a link; an existing target that is not a
+/// regular file (a named pipe, `/dev/null`, `/dev/stdout`'s terminal) is opened and written
+/// directly, since replacing it with a plain file would break it for everyone else, and
+/// such a target has no "half-written" state to protect anyway.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    check_file_target(path)?;
-    let dir = match path.parent() {
+    let real = match target_of(path)? {
+        Target::InPlace(real) => return write_in_place(path, &real, bytes),
+        Target::Replace(real) => real,
+    };
+    let dir = match real.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let name = path
+    let name = real
         .file_name()
         .ok_or_else(|| Error::InvalidInput(format!("{} has no file name", path.display())))?;
     let tmp = dir.join(format!(
@@ -30,12 +41,124 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         file.write_all(bytes).map_err(|e| Error::io(path, e))?;
         file.sync_all().map_err(|e| Error::io(path, e))?;
         drop(file);
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        std::fs::rename(&tmp, &real).map_err(|e| Error::io(path, e))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// How [`write_atomic`] writes a path: which file, and whether by rename or in place.
+#[derive(Debug, PartialEq, Eq)]
+enum Target {
+    /// A regular file, or none yet: written beside and renamed over.
+    Replace(PathBuf),
+    /// An existing pipe or device: opened and written directly.
+    InPlace(PathBuf),
+}
+
+/// Decides [`Target`] for `path`, following symbolic links, before anything is written.
+fn target_of(path: &Path) -> Result<Target> {
+    check_file_target(path)?;
+    // A pipe or device, also through links, is opened by the path as given: the kernel
+    // follows `/dev/stdout` → `/proc/self/fd/1` → `pipe:[…]`, whose "target" is no path
+    // that `resolve_links` could follow.
+    if is_stream(path) {
+        return Ok(Target::InPlace(path.to_path_buf()));
+    }
+    let real = resolve_links(path)?;
+    if real != path {
+        // The link may name a folder: refuse that as the path itself would be.
+        check_file_target(&real).map_err(|_| {
+            Error::InvalidInput(format!(
+                "{} is a link to the folder {}; give a file name",
+                path.display(),
+                real.display()
+            ))
+        })?;
+    }
+    Ok(match std::fs::metadata(&real) {
+        Ok(meta) if !meta.is_file() => Target::InPlace(real),
+        _ => Target::Replace(real),
+    })
+}
+
+/// Whether `path` is a stream to write into rather than a file to replace: an existing
+/// pipe, socket or device (links followed), or an open file descriptor named through
+/// `/dev/stdout`, `/dev/fd/N` or `/proc/<pid>/fd/N`, whatever it is open on (`-o
+/// /dev/stdout > out.json` must write into the shell's `out.json`, appending as `>>` asks,
+/// not replace it under the shell). Such an output has no name to be read back by, so
+/// callers need not check its extension.
+pub fn is_stream(path: &Path) -> bool {
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+        return true;
+    }
+    // Walk the chain of links (bounded as `resolve_links` is) looking for a descriptor.
+    let mut current = path.to_path_buf();
+    for _ in 0..40 {
+        if is_descriptor_path(&current) {
+            return true;
+        }
+        match std::fs::read_link(&current) {
+            Ok(target) => {
+                current = match current.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            Err(_) => return false,
+        }
+    }
+    false
+}
+
+/// `/dev/fd/N` or `/proc/<anything>/fd/N`: a link the kernel resolves to an open descriptor.
+fn is_descriptor_path(path: &Path) -> bool {
+    let Some(dir) = path.parent() else {
+        return false;
+    };
+    dir == Path::new("/dev/fd")
+        || (dir.file_name().is_some_and(|n| n == "fd") && dir.starts_with("/proc"))
+}
+
+/// Writes into a stream ([`is_stream`]) without a temporary file: appending (a descriptor
+/// open on a regular file is reopened at offset 0 otherwise, overwriting what `>>` keeps;
+/// pipes and devices do not care), no truncation and no `sync_all`, which pipes and
+/// terminals refuse.
+fn write_in_place(asked: &Path, real: &Path, bytes: &[u8]) -> Result<()> {
+    let mut file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(real)
+        .map_err(|e| Error::io(asked, e))?;
+    file.write_all(bytes).map_err(|e| Error::io(asked, e))?;
+    file.flush().map_err(|e| Error::io(asked, e))
+}
+
+/// Follows `path` through symbolic links (a chain of them, and dangling ones, whose target
+/// is then created) to the path that is not a link. Relative link targets are relative to
+/// the link's own folder. `canonicalize` is not used because it fails on a dangling link
+/// and would rewrite the parent folders, which the error messages should keep as given.
+fn resolve_links(path: &Path) -> Result<PathBuf> {
+    // The system's own limit on a chain (Linux's MAXSYMLINKS), so a loop ends in an error.
+    const MAX_LINKS: usize = 40;
+    let mut current = path.to_path_buf();
+    for _ in 0..MAX_LINKS {
+        match std::fs::symlink_metadata(&current) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let target = std::fs::read_link(&current).map_err(|e| Error::io(path, e))?;
+                current = match current.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            _ => return Ok(current),
+        }
+    }
+    Err(Error::InvalidInput(format!(
+        "{}: too many levels of symbolic links",
+        path.display()
+    )))
 }
 
 /// Refuses an output path that names a folder: an existing one, or one written with a
@@ -101,5 +224,129 @@ mod tests {
             .to_string();
         assert!(err.contains("/proc/x.glb"), "{err}");
         assert!(!err.contains(".tmp"), "the temporary file is named: {err}");
+    }
+
+    #[cfg(unix)]
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!(
+            "topoformer-core-files-{name}-{}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_symbolic_link_stays_a_link_and_its_file_is_written() {
+        let dir = scratch("link");
+        std::fs::create_dir_all(dir.join("real")).unwrap();
+        std::fs::write(dir.join("real/out.csv"), b"old").unwrap();
+        // A relative target, resolved against the link's folder, not the working one.
+        std::os::unix::fs::symlink("real/out.csv", dir.join("link.csv")).unwrap();
+        write_atomic(&dir.join("link.csv"), b"new").unwrap();
+        let meta = std::fs::symlink_metadata(dir.join("link.csv")).unwrap();
+        assert!(meta.file_type().is_symlink(), "the link was replaced");
+        assert_eq!(std::fs::read(dir.join("real/out.csv")).unwrap(), b"new");
+        // No temporary file is left beside either.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
+        assert_eq!(std::fs::read_dir(dir.join("real")).unwrap().count(), 1);
+        // A dangling link: its target is created, the link kept.
+        std::os::unix::fs::symlink(dir.join("made.csv"), dir.join("dangling.csv")).unwrap();
+        write_atomic(&dir.join("dangling.csv"), b"made").unwrap();
+        assert!(std::fs::symlink_metadata(dir.join("dangling.csv"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(dir.join("made.csv")).unwrap(), b"made");
+        // A link loop ends in an error naming the file asked for.
+        std::os::unix::fs::symlink(dir.join("b"), dir.join("a")).unwrap();
+        std::os::unix::fs::symlink(dir.join("a"), dir.join("b")).unwrap();
+        let err = write_atomic(&dir.join("a"), b"x").unwrap_err().to_string();
+        assert!(err.contains("too many levels of symbolic links"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_named_pipe_is_written_into_not_replaced() {
+        use std::io::Read;
+        use std::os::unix::ffi::OsStrExt;
+        use std::os::unix::fs::FileTypeExt;
+        let dir = scratch("fifo");
+        let fifo = dir.join("pipe");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_bytes()).unwrap();
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        // The reader must open the pipe for the writer's open to return.
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || {
+                let mut text = Vec::new();
+                std::fs::File::open(&fifo)
+                    .unwrap()
+                    .read_to_end(&mut text)
+                    .unwrap();
+                text
+            })
+        };
+        write_atomic(&fifo, b"through the pipe").unwrap();
+        assert_eq!(reader.join().unwrap(), b"through the pipe");
+        let meta = std::fs::symlink_metadata(&fifo).unwrap();
+        assert!(meta.file_type().is_fifo(), "the pipe was replaced");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_descriptor_link_as_dev_stdout_is_written_into_not_replaced() {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::MetadataExt;
+        let dir = scratch("proc-fd");
+        // A file open for appending, named through /proc/self/fd as `/dev/stdout` names
+        // the shell's `>> log.json`: the output goes into that very file, after its text.
+        let log = dir.join("log.json");
+        std::fs::write(&log, b"kept;").unwrap();
+        let inode = std::fs::metadata(&log).unwrap().ino();
+        let open = std::fs::OpenOptions::new().append(true).open(&log).unwrap();
+        let fd = Path::new("/proc/self/fd").join(open.as_raw_fd().to_string());
+        if !fd.exists() {
+            return;
+        }
+        let link = dir.join("stdout");
+        std::os::unix::fs::symlink(&fd, &link).unwrap();
+        assert!(is_stream(&link) && is_stream(&fd));
+        write_atomic(&link, b"written").unwrap();
+        drop(open);
+        assert_eq!(std::fs::read(&log).unwrap(), b"kept;written");
+        assert_eq!(
+            std::fs::metadata(&log).unwrap().ino(),
+            inode,
+            "the file was replaced"
+        );
+        assert!(!is_stream(&log));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn dev_null_stays_a_character_device() {
+        use std::os::unix::fs::FileTypeExt;
+        // If /dev/null is not a character device here, the test does not write to it.
+        let null = Path::new("/dev/null");
+        let before = std::fs::metadata(null).unwrap();
+        if !before.file_type().is_char_device() {
+            return;
+        }
+        // The decision is checked first, so that a regression fails here rather than
+        // replacing the system's /dev/null (tests may run as root).
+        assert_eq!(
+            target_of(null).unwrap(),
+            Target::InPlace(null.to_path_buf())
+        );
+        write_atomic(null, b"discarded").unwrap();
+        let after = std::fs::symlink_metadata(null).unwrap();
+        assert!(after.file_type().is_char_device(), "/dev/null was replaced");
     }
 }

@@ -512,7 +512,7 @@ pub fn ensemble_from_bytes(
                 path,
                 format!(
                     "{which}weights do not match the stored config: {}",
-                    loader.errors.join("; ")
+                    first_of(&loader.errors, SHOWN_MISMATCHES)
                 ),
             ));
         }
@@ -529,6 +529,19 @@ pub fn ensemble_from_bytes(
         networks.push(model);
     }
     Ok((networks, meta))
+}
+
+/// How many tensor mismatches a load error lists: a checkpoint of another size mismatches
+/// in every tensor (hundreds), and one line of all of them (~25 KB) hides the point.
+const SHOWN_MISMATCHES: usize = 3;
+
+/// The first `n` of `items` joined with "; ", then "and N more" for the rest.
+fn first_of(items: &[String], n: usize) -> String {
+    let shown = items[..items.len().min(n)].join("; ");
+    match items.len().saturating_sub(n) {
+        0 => shown,
+        more => format!("{shown}; and {more} more"),
+    }
 }
 
 /// Loads a single-network checkpoint file onto `device` (an ensemble is refused, naming

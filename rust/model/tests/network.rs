@@ -353,6 +353,10 @@ fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
     std::fs::write(&w, bytes).unwrap();
     let e = checkpoint::load(&w, &dev).unwrap_err().to_string();
     assert!(e.contains("do not match"), "{e}");
+    // Every tensor mismatches: the first three are listed, then a count, not all of them.
+    assert!(e.contains(" more"), "{e}");
+    assert_eq!(e.matches("; ").count(), 3, "{e}");
+    assert!(e.len() < 2000, "{} bytes: {e}", e.len());
     // Layout mismatch: 15 joints declared as ExPI.
     let mut wrong = meta(&config);
     wrong.layout = topoformer_core::LayoutId::Expi;

@@ -44,12 +44,13 @@ pub fn run(args: Args, combine: Combine) -> Result<()> {
         }
     }
     topoformer_core::files::check_file_target(&args.output)?;
-    if args.output.extension().and_then(|e| e.to_str()) != Some("safetensors") {
-        bail!(
-            "--output {}: give a checkpoint file name ending in .safetensors",
-            args.output.display()
-        );
-    }
+    super::require_extension(
+        "--output",
+        &args.output,
+        "safetensors",
+        "a checkpoint file name",
+        None,
+    )?;
     let device = CpuBackend::default_backend()?.device()?;
     let (networks, mut meta) = soup::combine(&args.checkpoints, &device, combine)?;
     if let Some(training) = meta.training.as_object_mut() {

@@ -37,7 +37,12 @@ pub struct Args {
     pub bvh: BvhArgs,
 }
 
-pub fn run(args: Args) -> Result<()> {
+pub fn run(mut args: Args) -> Result<()> {
+    if let Some(action) = &args.action {
+        let checked =
+            datasets::check_label(action).with_context(|| format!("--action {action:?}"))?;
+        args.action = Some(checked.to_string());
+    }
     if let Some(fps) = args.fps {
         // Checked before any reading so a typo costs nothing; the same range as the core's.
         if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
@@ -64,18 +69,38 @@ pub fn run(args: Args) -> Result<()> {
         refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     }
     topoformer_core::files::check_file_target(&args.output)?;
+    super::require_extension(
+        "--output",
+        &args.output,
+        "json",
+        "an interchange file name",
+        Some("the output is interchange JSON, which the readers recognise by .json"),
+    )?;
     let options = args.bvh.options()?;
     args.bvh.check_applies(&[(&args.input, None)])?;
+    if let Some(second) = &args.second {
+        // The BVH reader's own error for another format ("line 1: no MOTION section") does
+        // not say that --second is what made it read the file as BVH.
+        for (what, path) in [("the input", &args.input), ("--second", second)] {
+            if let Ok(format) = Format::detect(path) {
+                if format != Format::Bvh {
+                    bail!(
+                        "--second pairs two one-person BVH files (the leader's, then the \
+                         follower's), but {what} {} is {format}, not BVH; convert a \
+                         two-person file without --second",
+                        path.display()
+                    );
+                }
+            }
+        }
+    }
     let mut interaction = match &args.second {
         Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
         None => datasets::read_with(&args.input, None, &options)?,
     };
     super::note_reading(&args.input, None);
     if let Some(action) = &args.action {
-        if action.trim().is_empty() {
-            bail!("--action must be a non-empty class label");
-        }
-        interaction.action = action.trim().to_string();
+        interaction.action = action.clone();
     }
     if let Some(name) = &args.layout {
         let to = LayoutId::parse(name)?;

@@ -48,8 +48,9 @@ pub struct Args {
     /// (e.g. the shipped model under models/).
     #[arg(long)]
     pub export: Option<PathBuf>,
-    /// Store the exported checkpoint's weights as f16.
-    #[arg(long)]
+    /// Store the exported checkpoint's weights as f16 (with --export, the only file it
+    /// applies to: without it clap refuses the flag rather than ignoring it).
+    #[arg(long, requires = "export")]
     pub f16: bool,
     /// Default decoding of the exported checkpoint (default: the one with the lower
     /// whole-sequence AME).
@@ -355,6 +356,15 @@ pub fn run(args: Args) -> Result<()> {
     if args.export.is_some() && checkpoints.is_empty() {
         bail!("--export needs a --checkpoint (it writes the first one again)");
     }
+    if let Some(export) = &args.export {
+        super::require_extension(
+            "--export",
+            export,
+            "safetensors",
+            "a checkpoint file name",
+            None,
+        )?;
+    }
     if export_decoding.is_some() && args.export.is_none() {
         bail!("--export-decoding is the default decoding of the --export file; give --export");
     }
@@ -383,6 +393,17 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     let protocol = args.protocol.resolve(&args.data)?;
+    // The data's files too: `--json data/s01s02/01/001/skeleton_pos.txt` (or a take of a
+    // takes folder) would be replaced by the report, destroying the dataset.
+    let data_files = topoformer_core::datasets::protocol::files_read(&args.data, protocol)
+        .with_context(|| format!("listing {}", args.data.display()))?;
+    let data_inputs: Vec<(&str, &std::path::Path)> = data_files
+        .iter()
+        .map(|p| ("--data file", p.as_path()))
+        .collect();
+    for (option, path) in &outputs {
+        refuse_overwriting_inputs(option, path, &data_inputs)?;
+    }
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
         None => CpuBackend::default_backend()?,

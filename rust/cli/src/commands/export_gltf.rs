@@ -55,6 +55,15 @@ pub fn run(args: Args) -> Result<()> {
     }
     refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     topoformer_core::files::check_file_target(&args.output)?;
+    // Binary glTF only (the library refuses .gltf itself, with its own reason): a GLB
+    // under another name is opened by no viewer nor by `topoformer info`.
+    super::require_extension(
+        "--output",
+        &args.output,
+        "glb",
+        "a binary glTF file name",
+        None,
+    )?;
     let format = args
         .input_format
         .as_deref()
@@ -90,6 +99,7 @@ pub fn run(args: Args) -> Result<()> {
                 interaction.layout
             );
         }
+        super::check_same_leader(&args.input, &interaction, gt_path, &gt)?;
         let aif = metrics::aif(
             layout,
             interaction.leader.view(),

@@ -94,6 +94,7 @@ pub fn run(args: Args) -> Result<()> {
             gt.fps
         );
     }
+    super::check_same_leader(&args.prediction, &pred, &args.ground_truth, &gt)?;
     if gt.frames() < 2 {
         bail!(
             "{} has {} frame(s): AIF needs at least two frames (it counts GLI jumps between \

@@ -93,16 +93,72 @@ pub fn note_reading(path: &Path, format: Option<Format>) {
     }
 }
 
+/// The mean distance (metres, over frames and joints) above which a prediction's leader is
+/// not the ground truth's: 1 cm. A prediction writes its leader as given (`predict`, the
+/// add-on), so a real pair differs by float rounding or a rebake, far below this; another
+/// take, or the other person, differs by tens of centimetres.
+const SAME_LEADER_TOLERANCE_M: f32 = 0.01;
+
+/// Refuses a prediction whose leader is not the ground truth's: its follower would be scored
+/// against another reaction (and AIF computed on a pair that never met). When the
+/// prediction's leader is the ground truth's follower the roles are swapped, which is what
+/// an SBU take read outside its dataset folder (no `annotations.csv`, see its note) gives in
+/// about one take of five, so the message says so. Shapes that differ are left to the
+/// callers' own checks (layout, frame count).
+pub fn check_same_leader(
+    prediction: &Path,
+    pred: &topoformer_core::Interaction,
+    ground_truth: &Path,
+    gt: &topoformer_core::Interaction,
+) -> Result<()> {
+    fn mean_distance(a: ndarray::ArrayView3<f32>, b: ndarray::ArrayView3<f32>) -> f32 {
+        let (frames, joints) = (a.shape()[0], a.shape()[1]);
+        let mut total = 0.0f64;
+        for (p, q) in a.rows().into_iter().zip(b.rows()) {
+            let d: f32 = p.iter().zip(q).map(|(x, y)| (x - y) * (x - y)).sum();
+            total += f64::from(d.sqrt());
+        }
+        (total / (frames * joints).max(1) as f64) as f32
+    }
+    if pred.leader.shape() != gt.leader.shape() {
+        return Ok(());
+    }
+    let apart = mean_distance(pred.leader.view(), gt.leader.view());
+    if apart.is_finite() && apart <= SAME_LEADER_TOLERANCE_M {
+        return Ok(());
+    }
+    let swapped = mean_distance(pred.leader.view(), gt.follower.view());
+    let cm = |m: f32| format!("{:.1} cm", m * 100.0);
+    if swapped <= SAME_LEADER_TOLERANCE_M {
+        anyhow::bail!(
+            "the leader of {} is the follower of {} (roles swapped): the prediction answers \
+             the other person. Read the ground truth as the prediction's input was read (an \
+             SBU take outside its dataset folder has no annotations.csv and may cast the \
+             other person as leader), or predict from the ground truth's leader",
+            prediction.display(),
+            ground_truth.display()
+        );
+    }
+    anyhow::bail!(
+        "the leader of {} is not the leader of {} (they are {} apart on average, more than \
+         {}): the prediction was made for another motion",
+        prediction.display(),
+        ground_truth.display(),
+        cm(apart),
+        cm(SAME_LEADER_TOLERANCE_M)
+    )
+}
+
 /// How BVH input is read: the options of every command that reads a motion file (a flattened
 /// clap group, so the flags and their help are the same everywhere).
 #[derive(clap::Args, Debug, Default, Clone)]
 pub struct BvhArgs {
-    /// BVH input: metres per file unit — 0.01 centimetres (default: Mixamo and most BVH
-    /// files), 1 metres (Blender's own BVH exporter), 0.0254 inches, 0.056444 CMU units.
+    /// BVH input: metres per file unit (the help lists the core's `BVH_UNITS`).
     #[arg(
         long = "bvh-unit",
         value_name = "METRES",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        help = bvh_unit_help()
     )]
     pub unit: Option<f64>,
     /// BVH input: the file's up axis — y (default, the BVH convention) or z (Blender's own
@@ -113,6 +169,20 @@ pub struct BvhArgs {
     /// take lying down) instead of refusing it as a unit or up-axis mistake.
     #[arg(long = "bvh-any-height")]
     pub any_height: bool,
+}
+
+/// `--bvh-unit`'s help, from the core's one list of units (`BVH_UNITS`), so that it names
+/// every unit the readers and the Python module know (a hand-written list went stale).
+fn bvh_unit_help() -> String {
+    let units: Vec<String> = topoformer_core::datasets::bvh::BVH_UNITS
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let default = if i == 0 { "default: " } else { "" };
+            format!("{} {} ({default}{})", u.metres, u.name, u.used_by)
+        })
+        .collect();
+    format!("BVH input: metres per file unit — {}", units.join(", "))
 }
 
 /// `--bvh-up`.
@@ -212,17 +282,14 @@ pub enum FormatArg {
 
 /// Runs `write` against standard output (locked and buffered; every command prints through
 /// here, because `println!` panics on a closed pipe where `writeln!` returns the error that
-/// `main` recognises), or against a temporary file next to `path` that is
-/// renamed into place only when everything was written: a failure never leaves half a file.
-/// Missing parent folders are created, as the library's writers do.
+/// `main` recognises), or against a buffer that the library's `files::write_atomic` writes
+/// to `path` only when everything was written: a failure never leaves half a file, and a
+/// symbolic link, pipe or device named by `path` stays what it is (one writer for the CLI
+/// and the libraries, so they cannot differ on that).
 pub fn write_output(
     path: Option<&Path>,
     write: impl FnOnce(&mut dyn Write) -> Result<()>,
 ) -> Result<()> {
-    if let Some(path) = path {
-        // Before any work, so a folder never gets a half-made temporary file either.
-        topoformer_core::files::check_file_target(path)?;
-    }
     let Some(path) = path else {
         let stdout = io::stdout();
         let mut out = BufWriter::new(stdout.lock());
@@ -230,34 +297,38 @@ pub fn write_output(
         out.flush()?;
         return Ok(());
     };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let tmp = temp_path(path);
-    let result = (|| {
-        let file = fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut out = BufWriter::new(file);
-        write(&mut out)?;
-        out.into_inner()
-            .map_err(|e| e.into_error())
-            .and_then(|f| f.sync_all())
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+    // Before any work, so a folder is refused before the output is computed.
+    topoformer_core::files::check_file_target(path)?;
+    let mut bytes = Vec::new();
+    write(&mut bytes)?;
+    topoformer_core::files::write_atomic(path, &bytes)?;
+    Ok(())
 }
 
-/// `.<name>.tmp-<pid>-0`, the naming of the library's `files::write_atomic` (docs/formats.md);
-/// one CLI process writes each output once, so the counter part is always 0.
-fn temp_path(path: &Path) -> std::path::PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}-0", std::process::id()))
+/// Refuses an output `path` whose extension is not `ext` (any case): every reader, and
+/// `topoformer info`, chooses how to read a file by its extension, so an interchange take
+/// named `.bvh` or a checkpoint named `.txt` could not be read back. `what` names the file
+/// kind for the message ("an interchange file name"), `why` optionally says more.
+pub fn require_extension(
+    option: &str,
+    path: &Path,
+    ext: &str,
+    what: &str,
+    why: Option<&str>,
+) -> Result<()> {
+    // A pipe or device (`-o /dev/stdout`) is streamed, not read back by its name.
+    if topoformer_core::files::is_stream(path)
+        || path
+            .extension()
+            .is_some_and(|e| e.to_string_lossy().eq_ignore_ascii_case(ext))
+    {
+        return Ok(());
+    }
+    let why = why.map_or(String::new(), |w| format!(" ({w})"));
+    anyhow::bail!(
+        "{option} {}: give {what} ending in .{ext}{why}",
+        path.display()
+    )
 }
 
 /// Whether `a` and `b` are one existing file (the same device and inode on Unix, so that

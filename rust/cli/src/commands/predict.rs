@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::{self, interchange, Format, People, ReadOptions};
-use topoformer_core::features::resample;
 use topoformer_core::floor::on_floor_of;
 use topoformer_core::{retarget, Interaction};
 use topoformer_model::{CpuBackend, Predictor};
@@ -20,8 +19,8 @@ pub struct Args {
     pub checkpoint: Option<PathBuf>,
     /// Motion file holding the leader (any format `topoformer info` reads, or a one-person
     /// BVH file: the leader alone); its leader is used and its follower, if any, ignored. An
-    /// ExPI or CHI3D take is retargeted to a Kinect-15 model's layout, another frame rate
-    /// resampled to the model's.
+    /// ExPI or CHI3D take is retargeted to a Kinect-15 model's layout; at another frame rate
+    /// than the model's it is predicted at the model's and the follower resampled back.
     #[arg(long)]
     pub input: PathBuf,
     /// Input format (default: detected).
@@ -33,7 +32,8 @@ pub struct Args {
     /// Interaction class (one of the checkpoint's labels; default: the file's own action).
     #[arg(long)]
     pub action: Option<String>,
-    /// Output interchange file (.json): the leader as given and the predicted follower.
+    /// Output interchange file (.json): the leader as given and the predicted follower, at
+    /// the input's frame rate (one follower pose per leader frame).
     #[arg(long, short)]
     pub output: PathBuf,
     /// parallel or autoregressive (default: the checkpoint's).
@@ -72,6 +72,13 @@ pub fn run(args: Args) -> Result<()> {
     }
     refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     topoformer_core::files::check_file_target(&args.output)?;
+    super::require_extension(
+        "--output",
+        &args.output,
+        "json",
+        "an interchange file name",
+        Some("the output is interchange JSON, which the readers recognise by .json"),
+    )?;
     let requested_mode = args.decoding.as_deref().map(parse_decoding).transpose()?;
     let format = args.format.as_deref().map(Format::parse).transpose()?;
     let options = args.bvh.options()?;
@@ -109,17 +116,20 @@ pub fn run(args: Args) -> Result<()> {
             predictor.labels()
         ),
     };
-    let mut leader = input.people[usize::from(args.second_person)].clone();
-    let fps = predictor.fps();
-    if (input.fps - fps).abs() > 1e-3 {
+    let leader = input.people[usize::from(args.second_person)].clone();
+    let fps = input.fps;
+    if (fps - predictor.fps()).abs() > 1e-3 {
         eprintln!(
-            "resampling the leader from {} to the model's {} fps",
-            input.fps, fps
+            "predicting at the model's {} fps and resampling the follower back to the \
+             input's {fps} fps",
+            predictor.fps()
         );
-        leader = resample(leader.view(), input.fps, fps)?;
     }
     let mode = requested_mode.unwrap_or_else(|| predictor.decoding());
-    let mut follower = predictor.predict_with(leader.view(), &action, mode)?;
+    // The library's rate handling, as the Python module's `Model.predict(fps=)` and the
+    // add-on use: the leader is written as given and the follower has one pose per leader
+    // frame. (The floor step is off on `predictor`; it is taken below, after the body.)
+    let mut follower = predictor.predict_at_rate(leader.view(), fps, &action, mode)?;
     let mut source = format!(
         "topoformer predict --checkpoint {} ({}) from {}",
         checkpoint.display(),

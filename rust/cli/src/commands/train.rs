@@ -194,6 +194,11 @@ pub fn run(args: Args) -> Result<()> {
     // Everything that can be checked without the data first: loading and preparing a
     // dataset takes seconds to minutes, and a typo should not cost a whole run either.
     check_numbers(&args)?;
+    for label in &args.swap_roles {
+        // `05,,07`: an empty entry is a typo, refused before the data is loaded.
+        topoformer_core::datasets::check_label(label)
+            .with_context(|| format!("--swap-roles {}", args.swap_roles.join(",")))?;
+    }
     let outputs = check_output(&args.output)?;
     let ablation = Ablation::parse(&args.ablation).with_context(|| {
         format!(
@@ -685,13 +690,16 @@ fn check_numbers(args: &Args) -> Result<()> {
 /// folder that exists or can be created.
 fn check_output(output: &Path) -> Result<Outputs> {
     topoformer_core::files::check_file_target(output)?;
-    if output.extension().and_then(|e| e.to_str()) != Some("safetensors") {
-        bail!(
-            "--output {}: give a checkpoint file name ending in .safetensors (the log and the \
-             resume state are named after its stem: <stem>.log.jsonl, <stem>.state/)",
-            output.display()
-        );
-    }
+    super::require_extension(
+        "--output",
+        output,
+        "safetensors",
+        "a checkpoint file name",
+        Some(
+            "the log and the resume state are named after its stem: <stem>.log.jsonl, \
+             <stem>.state/",
+        ),
+    )?;
     // The nearest existing ancestor must be a folder for the parents to be creatable.
     if let Some(existing) = output
         .ancestors()

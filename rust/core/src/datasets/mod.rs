@@ -29,9 +29,9 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 
 pub use protocol::{
-    describe, detect_dataset, enumerate, group_of, labels, labels_of, load_all, load_split,
-    load_split_with, Dataset, Description, LoadOptions, Protocol, ProtocolSummary, Sequence,
-    SequenceRef, Split,
+    check_label, describe, detect_dataset, enumerate, group_of, labels, labels_of, load_all,
+    load_split, load_split_with, Dataset, Description, LoadOptions, Protocol, ProtocolSummary,
+    Sequence, SequenceRef, Split,
 };
 
 /// A file format the readers understand.

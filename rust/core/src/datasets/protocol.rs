@@ -83,6 +83,26 @@ pub fn labels(dataset: Dataset) -> Vec<String> {
     }
 }
 
+/// Checks a class label the user gives (`convert --action`, a `--swap-roles` entry) and
+/// returns it trimmed: it must not be empty (a takes folder needs a class on every take) and
+/// must not hold a comma, because lists of labels are written comma-separated
+/// (`train --swap-roles 05,07`) and such a label could never be named in one.
+pub fn check_label(label: &str) -> Result<&str> {
+    let trimmed = label.trim();
+    if trimmed.is_empty() {
+        return Err(Error::InvalidInput(
+            "a class label must not be empty".into(),
+        ));
+    }
+    if trimmed.contains(',') {
+        return Err(Error::InvalidInput(format!(
+            "class label {trimmed:?} holds a comma, which separates labels in lists \
+             (train --swap-roles a,b): use another character, such as '-'"
+        )));
+    }
+    Ok(trimmed)
+}
+
 /// The class labels of a protocol's sequences: the dataset's fixed ones, or for a takes
 /// folder every action found, sorted.
 pub fn labels_of<'a>(
@@ -452,6 +472,25 @@ fn number_trials(refs: &mut [SequenceRef]) {
         *n += 1;
         r.trial = *n;
     }
+}
+
+/// Every file that loading `protocol` from `root` reads: the enumerated takes, plus the
+/// SBU `annotations.csv` and a takes folder's `split.csv` where they are. Listed without
+/// reading any of them, so that a command can refuse an output that would overwrite its
+/// data before it starts (`eval --json data/take.json`).
+pub fn files_read(root: &Path, protocol: Protocol) -> Result<Vec<PathBuf>> {
+    let dataset = protocol.dataset();
+    let mut files: Vec<PathBuf> = enumerate(root, dataset)?
+        .into_iter()
+        .map(|r| r.path)
+        .collect();
+    let extra = match dataset {
+        Dataset::Sbu => Some(root.join(sbu::ANNOTATIONS)),
+        Dataset::Takes => Some(root.join(TAKES_SPLIT_FILE)),
+        Dataset::Expi | Dataset::Chi3d => None,
+    };
+    files.extend(extra.filter(|p| p.is_file()));
+    Ok(files)
 }
 
 /// Lists the sequences of a dataset folder, sorted by id.
@@ -1460,6 +1499,14 @@ fn usable_takes(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Sequence>, Vec<Str
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_class_label_is_non_empty_and_holds_no_comma() {
+        assert_eq!(check_label("  greet ").unwrap(), "greet");
+        assert!(check_label(" ").unwrap_err().to_string().contains("empty"));
+        let err = check_label("a,b").unwrap_err().to_string();
+        assert!(err.contains("\"a,b\" holds a comma"), "{err}");
+    }
 
     #[test]
     fn a_takes_folder_ignores_training_outputs_saved_in_it() {
