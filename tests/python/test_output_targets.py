@@ -49,7 +49,11 @@ def test_every_model_property_is_documented():
         pytest.skip("built without the model feature")
     doc = (REPO / "docs" / "python.md").read_text(encoding="utf-8")
     row = next(line for line in doc.splitlines() if line.startswith("| `Model(path)`"))
-    props = [n for n, v in vars(tf.Model).items() if not n.startswith("_") and not callable(v)]
+    props = [
+        n
+        for n, v in vars(tf.Model).items()
+        if not n.startswith("_") and not callable(v)
+    ]
     assert "networks" in props
     for name in props:
         assert f"`.{name}`" in row or f"`.{name}(" in row, name
