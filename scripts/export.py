@@ -56,6 +56,8 @@ def main(argv=None) -> int:
             f"--output {args.output} names a folder; give a .glb file name"
         )
     out = headless.check_output_file(Path(path).resolve())
+    if args.predict:
+        headless.check_checkpoint(args)
     headless.load_scene(args)
     headless.apply_frames(args)
     if args.predict:

@@ -43,18 +43,18 @@ def main(argv=None) -> int:
     out = headless.check_output_folder(args.output)
     prediction = headless.check_output_file(out / "prediction.json")
     blend = headless.check_output_file(out / "prediction.blend")
+    headless.check_checkpoint(args)
     headless.load_scene(args)
     headless.apply_frames(args)
     headless.run_predict(args)
     headless.make_output_folder(out)
+    # This run's outputs replace the last run's: removed before the first write, so a kill
+    # or failure between the two writes leaves this run's .blend alone (or nothing), never
+    # beside an earlier prediction.json. --no-blend keeps the earlier .blend (noted below).
+    headless.remove_outputs(prediction, *(() if args.no_blend else (blend,)))
     if not args.no_blend:
         # The .blend first: should saving fail, no prediction.json pretends all went well.
-        try:
-            bpy.ops.wm.save_as_mainfile(filepath=str(blend), check_existing=False)
-        except RuntimeError as exc:
-            raise SystemExit(
-                f"cannot save {blend}: {headless.report_text(exc)}"
-            ) from None
+        headless.save_blend(blend)
         print(f"blend: {blend}")
     leader = operators.leader_object(bpy.context)
     follower = scene.partner_of(leader)

@@ -7,9 +7,10 @@ Cycles on the CPU by default (works without a GPU or a display); ``--engine`` pi
 Workbench or EEVEE where an EGL/GL context exists.  Limbs show the interpenetration
 colours (red on flagged frames) unless ``--no-flags``.  The contact sheet is composed inside
 Blender from the rendered PNGs' pixel buffers (numpy), no imaging library needed.
-Writes ``<output>/frames/frame_####.png`` (those of an earlier run there are replaced),
-``<output>/interaction.mp4`` and ``<output>/contact_sheet.png``. ``--frames START:END``
-renders (and with ``--predict`` predicts) only those scene frames.
+Writes ``<output>/frames/frame_####.png``, ``<output>/interaction.mp4`` and
+``<output>/contact_sheet.png`` (an earlier run's frames, video and sheet there are removed
+first). ``--frames START:END`` renders (and with ``--predict`` predicts) only those scene
+frames.
 """
 
 from __future__ import annotations
@@ -168,9 +169,11 @@ def compose_sheet(bpy, pngs, columns, path):
         sheet[y0 : y0 + h, x0 : x0 + w] = tile
     out = bpy.data.images.new("contact_sheet", sheet_w, sheet_h, alpha=True)
     out.pixels.foreach_set(sheet.ravel())
-    out.filepath_raw = str(path)
     out.file_format = "PNG"
-    out.save()
+    with headless.replacing(path) as tmp:
+        out.filepath_raw = str(tmp)
+        out.save()
+    bpy.data.images.remove(out)
     return path
 
 
@@ -196,10 +199,17 @@ def encode_video(bpy, pngs, fps, path, compat):
     sc.frame_start = 1
     sc.frame_end = len(pngs)
     sc.render.use_sequencer = True
-    sc.render.filepath = str(path)
-    with bpy.context.temp_override(scene=sc):
-        bpy.ops.render.render(animation=True, scene=sc.name)
-    bpy.data.scenes.remove(sc)
+    try:
+        # The temporary name ends in .mp4 too: Blender then writes it as it is (to a name
+        # without the extension it would add the frame range and ".mp4").
+        with headless.replacing(path) as tmp:
+            sc.render.filepath = str(tmp)
+            with bpy.context.temp_override(scene=sc):
+                bpy.ops.render.render(animation=True, scene=sc.name)
+            if not tmp.is_file():
+                raise SystemExit(f"the video encoder wrote no {path}")
+    finally:
+        bpy.data.scenes.remove(sc)
     return path
 
 
@@ -215,10 +225,19 @@ def main(argv=None) -> int:
         raise SystemExit(
             f"--resolution must be WIDTHxHEIGHT, got '{args.resolution}'"
         ) from None
-    # Blender would clamp these silently (4 × 10 pixels, 1 sample): say so instead.
+    # Blender would clamp these silently (4 × 10 pixels, 1 sample; its RNA maxima above):
+    # say so instead.
     if width < 16 or height < 16:
         raise SystemExit(
             f"--resolution must be at least 16x16, got '{args.resolution}'"
+        )
+    most_x, most_y = (
+        bpy.types.RenderSettings.bl_rna.properties[f"resolution_{axis}"].hard_max
+        for axis in "xy"
+    )
+    if width > most_x or height > most_y:
+        raise SystemExit(
+            f"--resolution must be at most {most_x}x{most_y}, got '{args.resolution}'"
         )
     for option, value, least in (
         ("--samples", args.samples, 1),
@@ -228,7 +247,16 @@ def main(argv=None) -> int:
     ):
         if value < least:
             raise SystemExit(f"{option} must be at least {least}, got {value}")
+    # The Cycles add-on (enabled in every bpy build) defines scene.cycles; its settings
+    # type is not in bpy.types, so it is read through the scene's property.
+    cycles = bpy.types.Scene.bl_rna.properties.get("cycles")
+    if cycles is not None:
+        most = cycles.fixed_type.properties["samples"].hard_max
+        if args.samples > most:
+            raise SystemExit(f"--samples must be at most {most}, got {args.samples}")
     out = headless.check_output_folder(args.output)
+    if args.predict:
+        headless.check_checkpoint(args)
     headless.load_scene(args)
     headless.apply_frames(args)
     if args.predict:
@@ -251,9 +279,15 @@ def main(argv=None) -> int:
     frames = list(range(start, end + 1, step))
     setup_stage(bpy, context, scene.sample_joints(context, people, frames))
     headless.make_output_folder(out / "frames")
-    # Frames of an earlier run into this folder would mix with this run's.
-    for old in (out / "frames").glob("frame_*.png"):
-        old.unlink()
+    # An earlier run's outputs would mix with this run's (its frames beyond this run's, its
+    # sheet and video beside new frames after a kill): all go before the first render.
+    sheet_path, video_path = out / "contact_sheet.png", out / "interaction.mp4"
+    earlier_video = video_path.is_file()
+    headless.remove_outputs(
+        *sorted((out / "frames").glob("frame_*.png")), sheet_path, video_path
+    )
+    if args.no_video and earlier_video:
+        print(f"note: removed {video_path} of an earlier run (--no-video)")
     if args.engine == "CYCLES":
         compat.cycles_cpu(sc, args.samples)
     elif args.engine == "EEVEE":
@@ -291,12 +325,12 @@ def main(argv=None) -> int:
         bpy,
         [pngs[frames.index(f)] for f in picks],
         args.sheet_columns,
-        out / "contact_sheet.png",
+        sheet_path,
     )
     print(f"contact sheet: {sheet}")
     if not args.no_video:
         fps = sc.render.fps / sc.render.fps_base / step
-        video = encode_video(bpy, pngs, fps, out / "interaction.mp4", compat)
+        video = encode_video(bpy, pngs, fps, video_path, compat)
         print(
             f"video: {video}"
             if video

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import contextlib
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -251,11 +253,93 @@ def load_scene(args) -> dict:
                 what = (
                     f"the BVH pair {what} (--follower-input takes one-person BVH files)"
                 )
-            raise SystemExit(f"cannot read {what}: {exc}") from None
+            raise SystemExit(
+                f"cannot read {what}: {follower_hint(str(exc), paths, args.format)}"
+            ) from None
         io_import.add_interaction(
             bpy.context, data, paths, args.format, converted=target, bvh=bvh
         )
     return data
+
+
+#: The stable part of the core's message for a BVH file of the wrong number of people
+#: read alone (its routes name the CLI's and Python's ways to give the follower's file).
+_ONE_PERSON = re.compile(r"\bone[- ]person\b|\b1 skeleton\b", re.IGNORECASE)
+
+
+def follower_hint(message: str, paths: list[str], fmt: str) -> str:
+    """The core's error for one BVH file read alone, with this script's option for the
+    follower's file added: the core names the CLI's (``--second``), which the scripts do
+    not have. Appended, not substituted, so it stays right whatever wording the core uses."""
+    from . import io_import
+
+    if len(paths) == 1 and _ONE_PERSON.search(message):
+        with contextlib.suppress(Exception):  # no hint rather than a second error
+            if io_import.is_bvh(paths, fmt):
+                return f"{message} (in this script: --follower-input FILE)"
+    return message
+
+
+def check_checkpoint(args) -> None:
+    """Load the checkpoint the prediction will use before the scene is loaded (seconds on a
+    long take): a missing or corrupt one is then found before any work. The bridge caches
+    the model by path, so the operator's own load of the same path costs nothing."""
+    from . import bridge
+
+    if not args.checkpoint and args.blend:
+        # The operator then uses the checkpoint saved in the .blend's panel, known only
+        # once the file is open; it reports a bad one itself.
+        return
+    checkpoint = os.path.abspath(args.checkpoint) if args.checkpoint else ""
+    try:
+        bridge.load_model(checkpoint)
+    except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
+        what = "--checkpoint" if args.checkpoint else "the shipped checkpoint"
+        raise SystemExit(f"{what}: {exc}") from None
+
+
+def remove_outputs(*paths: Path) -> None:
+    """Remove an earlier run's outputs that this run rewrites, before its first write: a kill
+    or failure in between then leaves fewer files, never one run's beside another's."""
+    for path in paths:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise SystemExit(
+                f"cannot remove {path} of an earlier run: {exc.strerror or exc}"
+            ) from None
+
+
+@contextlib.contextmanager
+def replacing(path: Path):
+    """A temporary name beside ``path`` to write to, renamed to ``path`` when the block
+    succeeds and removed when it fails: ``path`` is never half-written. Same folder (a
+    rename within one file system is atomic) and same extension (writers choose the format
+    by it: the core's interchange writer, Blender's movie writer)."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+
+
+def save_blend(path: Path) -> None:
+    """Save the open file as ``path`` without Blender's ``.blend1`` backup of the file it
+    replaces (a re-run would otherwise leave the previous take beside the new one, tens of
+    MB on a long take). ``save_as_mainfile`` has no option for it in 4.2–5.0, so the
+    preference is set for the save and restored. Blender writes ``path@`` and renames it,
+    so the save itself is atomic."""
+    filepaths = bpy.context.preferences.filepaths
+    versions = filepaths.save_version
+    filepaths.save_version = 0
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+    except RuntimeError as exc:
+        raise SystemExit(f"cannot save {path}: {report_text(exc)}") from None
+    finally:
+        filepaths.save_version = versions
 
 
 def bvh_options(args) -> dict:
@@ -377,5 +461,6 @@ def write_scene_interaction(context, leader, follower, path) -> str:
     from . import bridge
 
     data = scene_interaction(context, leader, follower)
-    bridge.module().write_interaction(str(path), data)
+    with replacing(Path(path)) as tmp:
+        bridge.module().write_interaction(str(tmp), data)
     return str(path)

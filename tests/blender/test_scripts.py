@@ -4,7 +4,7 @@ predict.py a prediction + .blend (with the checkpoint)."""
 import bpy
 import numpy as np
 import pytest
-from conftest import ROOT, run_script
+from conftest import ROOT, run_python, run_script
 
 SCRIPTS = ["predict.py", "render.py", "export.py"]
 
@@ -161,3 +161,49 @@ def test_predict_script_on_an_expi_take_for_the_checkpoint(
     data = tf.read(str(out / "prediction.json"))
     assert str(data["layout"]) == str(tf.Model(checkpoint).layout)
     assert "AIF" in proc.stdout
+
+
+def _predict_args(tf, checkpoint, out):
+    label = next(iter(tf.Model(checkpoint).labels))
+    return ["--sample", "--action", label, "--checkpoint", checkpoint,
+            "--output", str(out)]  # fmt: skip
+
+
+def test_predict_reruns_leave_no_blend_backup(tf, checkpoint, tmp_path):
+    """Blender keeps the replaced file as prediction.blend1 by default: not the scripts."""
+    out = tmp_path / "pred"
+    for _ in range(2):
+        proc = run_script("predict.py", *_predict_args(tf, checkpoint, out))
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "prediction.blend",
+        "prediction.json",
+    ]
+
+
+def test_a_failed_write_leaves_no_earlier_runs_prediction(tf, checkpoint, tmp_path):
+    """The earlier prediction.json goes before this run's first write: a failure (or kill)
+    after the .blend is saved leaves that .blend alone, not beside the old JSON."""
+    out = tmp_path / "pred"
+    args = _predict_args(tf, checkpoint, out)
+    proc = run_script("predict.py", *args)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    old_blend = (out / "prediction.blend").stat().st_mtime_ns
+    code = f"""
+import sys
+sys.path[:0] = [{str(ROOT / "scripts")!r}, {str(ROOT / "addon")!r}]
+from topoformer_blender import headless
+def fails(*args):
+    raise OSError("disk full")
+headless.write_scene_interaction = fails
+import predict
+sys.exit(predict.main(["predict.py", *{args!r}]))
+"""
+    proc = run_python(code)
+    out_text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out_text[-2000:]
+    assert "cannot write" in out_text and "disk full" in out_text
+    assert "Traceback" not in out_text
+    assert not (out / "prediction.json").exists()
+    assert (out / "prediction.blend").stat().st_mtime_ns != old_blend
+    assert sorted(p.name for p in out.iterdir()) == ["prediction.blend"]

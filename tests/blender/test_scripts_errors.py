@@ -2,7 +2,7 @@
 work where the problem is in the arguments; and outputs that cover exactly `--frames`."""
 
 import pytest
-from conftest import run_script
+from conftest import ROOT, run_python, run_script
 
 
 def _fails(proc, *needles):
@@ -112,7 +112,8 @@ def test_a_bad_checkpoint_is_not_blamed_on_the_input(fixture_dir, tmp_path):
         "--checkpoint", str(tmp_path / "missing.safetensors"),
         "--output", str(tmp_path / "out"),
     )  # fmt: skip
-    _fails(proc, "--for-checkpoint: checkpoint not found")
+    # Found before the input is read (so before --for-checkpoint uses it).
+    _fails(proc, "--checkpoint: checkpoint not found")
     assert "cannot read" not in proc.stdout + proc.stderr
 
 
@@ -122,6 +123,21 @@ def test_a_bad_checkpoint_is_not_blamed_on_the_input(fixture_dir, tmp_path):
         (["--resolution", "0x10"], "--resolution must be at least 16x16"),
         (["--samples", "0"], "--samples must be at least 1"),
         (["--sheet", "0"], "--sheet must be at least 1"),
+        # Blender's RNA maxima (65536 pixels, 2^24 samples), which it would clamp to.
+        # `--frames 7:7` is refused only after the scene is loaded: were the check gone,
+        # the test would fail there instead of rendering 100000 pixels wide.
+        (
+            ["--resolution", "100000x48", "--frames", "7:7"],
+            "--resolution must be at most 65536x65536",
+        ),
+        (
+            ["--resolution", "48x70000", "--frames", "7:7"],
+            "--resolution must be at most 65536x65536",
+        ),
+        (
+            ["--samples", "20000000", "--frames", "7:7"],
+            "--samples must be at most 16777216",
+        ),
     ],
 )
 def test_render_numbers_blender_would_clamp(fixture_dir, tmp_path, args, needle):
@@ -172,3 +188,71 @@ def test_bvh_options_need_a_bvh_input(fixture_dir, tmp_path):
     _fails(proc, "--bvh-up: only with a BVH --input")
     proc = run_script("predict.py", "--sample", "--bvh-unit", "1")
     _fails(proc, "--bvh-unit: only with --input FILE")
+
+
+def test_a_render_replaces_the_earlier_runs_sheet_and_video(tf, fixture_dir, tmp_path):
+    """An earlier take's sheet and video are removed with its frames (else they would sit
+    beside new frames after a kill, or stay silently under --no-video); the new ones are
+    written under a temporary name and renamed, none of which is left behind."""
+    out = tmp_path / "render"
+    (out / "frames").mkdir(parents=True)
+    (out / "frames" / "frame_0999.png").write_bytes(b"old")
+    (out / "contact_sheet.png").write_bytes(b"old")
+    (out / "interaction.mp4").write_bytes(b"old")
+    args = ["--input", str(fixture_dir["sbu"]), "--output", str(out),
+            "--resolution", "32x24", "--samples", "1", "--max-frames", "2",
+            "--sheet", "2"]  # fmt: skip
+    proc = run_script("render.py", *args, "--no-video")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert not (out / "interaction.mp4").exists()
+    assert (
+        "removed" in proc.stdout and "interaction.mp4 of an earlier run" in proc.stdout
+    )
+    assert (out / "contact_sheet.png").read_bytes()[:4] == b"\x89PNG"
+    assert not (out / "frames" / "frame_0999.png").exists()
+    proc = run_script("render.py", *args)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    expected = {"contact_sheet.png", "frames"}
+    if "video: skipped" not in proc.stdout:
+        assert (out / "interaction.mp4").read_bytes()[4:8] == b"ftyp"
+        expected.add("interaction.mp4")
+    assert "earlier run" not in proc.stdout
+    # No temporary file left beside them.
+    assert {p.name for p in out.iterdir()} == expected
+
+
+@pytest.mark.parametrize("script", ["render.py", "export.py"])
+def test_a_one_person_bvh_names_the_scripts_follower_option(
+    tf, fixture_dir, tmp_path, script
+):
+    """The core's hint names the CLI's option for the follower's file; the scripts add
+    theirs."""
+    out = tmp_path / ("x.glb" if script == "export.py" else "render")
+    proc = run_script(
+        script, "--input", str(fixture_dir["bvh_leader"]), "--output", str(out)
+    )
+    _fails(proc, "in this script: --follower-input FILE")
+
+
+@pytest.mark.parametrize(
+    "script", [["predict.py"], ["export.py", "--predict"], ["render.py", "--predict"]]
+)
+def test_a_corrupt_checkpoint_is_found_before_the_scene_is_loaded(tf, tmp_path, script):
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"\xff" * 64)
+    out = tmp_path / ("x.glb" if script[0] == "export.py" else "out")
+    args = [*script[1:], "--sample", "--action", "x", "--checkpoint", str(bad),
+            "--output", str(out)]  # fmt: skip
+    code = f"""
+import sys
+sys.path[:0] = [{str(ROOT / "scripts")!r}, {str(ROOT / "addon")!r}]
+from topoformer_blender import headless
+def loaded(args):
+    raise SystemExit("the scene was loaded before the checkpoint was checked")
+headless.load_scene = loaded
+import {script[0].removesuffix(".py")} as script
+sys.exit(script.main([{script[0]!r}, *{args!r}]))
+"""
+    proc = run_python(code)
+    _fails(proc, "--checkpoint: checkpoint", "bad.safetensors")
+    assert "scene was loaded" not in proc.stdout + proc.stderr
