@@ -117,11 +117,14 @@ def test_read_bvh_pair_checks_the_height_too(tf, tmp_path):
     duo = tf.read(_blender_bvh(tmp_path / "duo.bvh"), unit_to_metres=1.0, up="z")
     np.testing.assert_array_equal(pair["leader"], duo["leader"])
     assert tf.read_bvh_pair(a, b, check_height=False)["leader"].shape == (20, 15, 3)
-    # The one-person message names every front end, not only the CLI.
+    # The one-person message is the same for every front end ("one person", which the
+    # add-on's scripts match on) and names Python's and Blender's routes; the CLI adds its
+    # own (only `convert` has --second).
     with pytest.raises(tf.TopoformerError) as info:
         tf.read(write_bvh(tmp_path / "one.bvh"))
     msg = str(info.value)
-    assert "read_bvh_pair" in msg and "--second FILE" in msg and "Follower BVH" in msg
+    assert "one person" in msg and "read_bvh_pair" in msg and "Follower BVH" in msg
+    assert "--second" not in msg
 
 
 def test_match_joint_names_is_the_readers_matcher(tf):

@@ -316,7 +316,7 @@ fn info_describes_a_one_person_bvh() {
     let out = topoformer(&["convert", s(&one), "-o", s(&dir.join("x.json"))]);
     let err = stderr(&out);
     assert!(
-        err.contains("--second FILE") && err.contains("Follower BVH"),
+        err.contains("--second FOLLOWER.bvh") && err.contains("Follower BVH"),
         "{err}"
     );
 }

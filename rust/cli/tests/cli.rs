@@ -2151,3 +2151,234 @@ fn convert_second_names_the_bvh_pairing() {
     );
     assert!(!err.contains("MOTION"), "{err}");
 }
+
+/// A checkpoint trained on some of the test takes has its rows marked in the files people
+/// paste into reports, not only on stderr: `†` and a footnote in the markdown, and
+/// `trained_on_test` in the JSON.
+#[cfg(feature = "model")]
+#[test]
+fn eval_marks_the_rows_of_a_model_trained_on_its_test_takes() {
+    let dir = scratch("trained-on-test");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    // No split.csv yet: takes-ct trains on 3 of the 4 takes of each class.
+    let checkpoint = dir.join("leaky.safetensors");
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1", "--val-fraction", "0"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut csv = String::from("take,split\n");
+    for (group, split) in [("pairA", "train"), ("pairB", "test")] {
+        for take in ["greet-1", "greet-2", "shove-1", "shove-2"] {
+            csv.push_str(&format!("{group}/{take},{split}\n"));
+        }
+    }
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    let (markdown, json) = (dir.join("t.md"), dir.join("t.json"));
+    let c = format!("leaky={}", checkpoint.display());
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        &c,
+        "--markdown",
+        markdown.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    assert!(table.contains("| leaky (parallel) † |"), "{table}");
+    assert!(
+        table.contains("| baseline: mean training pose |"),
+        "{table}"
+    );
+    assert!(
+        table.contains(
+            "† leaky: trained on 2 of the 4 test sequences (pairB/greet-1, pairB/shove-1)"
+        ),
+        "{table}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = report["results"].as_array().unwrap();
+    let row = |name: &str| rows.iter().find(|r| r["name"] == name).unwrap();
+    let leaked = &row("leaky (autoregressive)")["trained_on_test"];
+    assert_eq!(leaked["sequences"], 2, "{leaked}");
+    assert_eq!(leaked["of"], 4, "{leaked}");
+    assert_eq!(
+        leaked["ids"],
+        serde_json::json!(["pairB/greet-1", "pairB/shove-1"])
+    );
+    assert!(row("baseline: mean training pose")
+        .get("trained_on_test")
+        .is_none());
+}
+
+/// Takes a split.csv does not list are left out on purpose or by mistake: `info`, `train`
+/// and `eval` note how many and which (not an error). `info` gives the default protocol's
+/// notes for takes-split too: a class it tests but never trains.
+#[cfg(feature = "model")]
+#[test]
+fn takes_a_split_csv_does_not_list_are_noted() {
+    let dir = scratch("unlisted-takes");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    std::fs::write(
+        takes.join("split.csv"),
+        "take,split\npairA/greet-1,train\npairA/greet-2,train\npairB/greet-1,train\n\
+         pairB/greet-2,test\npairA/shove-1,test\npairB/shove-1,test\n",
+    )
+    .unwrap();
+    let unlisted = "split.csv does not list 2 of the 8 takes (pairA/shove-2, pairB/shove-2)";
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains(unlisted), "{err}");
+    assert!(
+        err.contains("class 'shove' has no training take under takes-split (2 test takes)"),
+        "{err}"
+    );
+    let out = topoformer(&["info", t, "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["notes"].to_string().contains(unlisted), "{summary}");
+    let out = train_tiny(
+        t,
+        &dir.join("m.safetensors"),
+        &["--max-steps", "1", "--val-fraction", "0"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains(unlisted), "{}", stderr(&out));
+    let out = topoformer(&["eval", "--data", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains(unlisted), "{}", stderr(&out));
+    // Every take listed: no note.
+    let mut csv = std::fs::read_to_string(takes.join("split.csv")).unwrap();
+    csv.push_str("pairA/shove-2,train\npairB/shove-2,train\n");
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    let out = topoformer(&["info", t]);
+    assert!(!stderr(&out).contains("does not list"), "{}", stderr(&out));
+}
+
+/// `info` exits non-zero when the folder's default protocol cannot split it (train and
+/// eval would refuse it), naming the line; with --json the error does not point "above".
+#[test]
+fn info_fails_when_the_default_protocol_cannot_split_the_folder() {
+    let dir = scratch("info-split-fails");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let mut csv = String::from("take,split\n");
+    for take in ["greet-1", "greet-2", "shove-1", "shove-2"] {
+        csv.push_str(&format!("pairA/{take},train\npairB/{take},test\n"));
+    }
+    std::fs::write(takes.join("split.csv"), &csv).unwrap();
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    csv.push_str("s09s09/ghost,test\n");
+    std::fs::write(takes.join("split.csv"), &csv).unwrap();
+    fails_with(
+        &["info", t],
+        &[
+            "default protocol takes-split cannot split it",
+            "split.csv:10: no take 's09s09/ghost'",
+        ],
+    );
+    let err = fails_with(&["info", t, "--json"], &["split.csv:10"]);
+    assert!(!err.contains("listed above"), "{err}");
+    let out = topoformer(&["info", t, "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["protocols"][0]["error"].is_string(), "{summary}");
+    // A bad take, with --json: the list is in the JSON, not above.
+    std::fs::remove_file(takes.join("split.csv")).unwrap();
+    std::fs::write(takes.join("pairA/broken.json"), "{").unwrap();
+    let err = fails_with(&["info", t, "--json"], &["listed in bad_takes of the JSON"]);
+    assert!(!err.contains("listed above"), "{err}");
+}
+
+/// A one-person BVH where a pair is needed: the core's message is the same for every
+/// command (no `--second`, which only `convert` has); `convert` adds `--second`, the
+/// commands without it the `convert` command that pairs the files first.
+#[test]
+fn a_one_person_bvh_is_told_how_each_command_pairs_it() {
+    let dir = scratch("one-person");
+    let one = dir.join("leader.bvh");
+    std::fs::write(
+        &one,
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition \
+         Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\n\
+         Frames: 2\nFrame Time: 0.0333333\n0 1 0 0 0 0\n0.1 1 0 0 0 0\n",
+    )
+    .unwrap();
+    let b = one.to_str().unwrap();
+    let (glb, json) = (dir.join("o.glb"), dir.join("o.json"));
+    let convert_first = format!("topoformer convert {b} --second FOLLOWER.bvh -o pair.json");
+    for args in [
+        vec!["gli", b],
+        vec!["export-gltf", b, "-o", glb.to_str().unwrap()],
+        vec!["metrics", "--prediction", b, "--ground-truth", b],
+    ] {
+        let err = fails_with(&args, &["one person", &convert_first]);
+        assert_eq!(err.matches("--second").count(), 1, "{err}");
+    }
+    let err = fails_with(
+        &["convert", b, "-o", json.to_str().unwrap()],
+        &[
+            "one person",
+            "give the follower's file too: --second FOLLOWER.bvh",
+        ],
+    );
+    assert!(!err.contains("topoformer convert"), "{err}");
+}
+
+/// A stray JSON in a takes folder (an `eval --json` report saved in it) is named as no take
+/// to move out; `eval` refuses to write a report where it would be read as a take.
+#[cfg(feature = "model")]
+#[test]
+fn a_report_in_a_takes_folder_is_named_and_eval_will_not_write_one_there() {
+    let dir = scratch("stray-json");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let inside = takes.join("results.json");
+    fails_with(
+        &["eval", "--data", t, "--json", inside.to_str().unwrap()],
+        &[
+            "--json",
+            "results.json",
+            "inside the takes folder",
+            "outside the folder",
+        ],
+    );
+    assert!(!inside.exists());
+    // Markdown is no take, and a `.state` folder is skipped: both fine.
+    let md = takes.join("results.md");
+    let out = topoformer(&["eval", "--data", t, "--markdown", md.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::remove_file(&md).unwrap();
+    // A report saved there anyway: `info` says what it is.
+    std::fs::write(
+        &inside,
+        r#"{"protocol": "takes_cross_trial", "results": []}"#,
+    )
+    .unwrap();
+    let err = fails_with(&["info", t], &["take(s) cannot be used"]);
+    let out = topoformer(&["info", t]);
+    let listing = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        listing.contains("results.json: top level: is not an interchange take (no \"format\"")
+            && listing.contains("move it out of the takes folder"),
+        "{listing}\n{err}"
+    );
+    assert!(!listing.contains("key format: missing"), "{listing}");
+}
+
+/// A protocol of another dataset says what the folder is and which protocols fit it.
+#[cfg(feature = "model")]
+#[test]
+fn the_wrong_protocol_names_the_folder_and_its_protocols() {
+    let dir = scratch("wrong-protocol");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", t, "--protocol", "sbu-fold1"],
+        &["holds no sbu sequences: it is a takes folder, whose protocols are takes-ct"],
+    );
+}

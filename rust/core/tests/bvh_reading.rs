@@ -403,16 +403,22 @@ fn parsing_accepts_what_blender_does_and_says_what_is_wrong() {
 fn a_one_person_file_is_a_leader_and_the_message_names_every_route() {
     let dir = TempDir::new("one");
     let one = dir.write("leader.bvh", &bvh_text(&Style::default(), 1));
-    let err = message(datasets::read(&one, None).unwrap_err());
+    let error = datasets::read(&one, None).unwrap_err();
+    assert!(datasets::bvh::is_one_person(&error), "{error}");
+    let err = message(error);
     for part in [
-        "holds 1 skeleton;",
-        "needs 2 ROOTs",
-        "--second FILE",
+        "holds 1 skeleton, one person",
+        "2 ROOTs",
         "read_bvh_pair",
         "Follower BVH",
     ] {
         assert!(err.contains(part), "{part:?} in {err}");
     }
+    // Command-neutral: only `convert` has --second, and the CLI says so itself.
+    assert!(!err.contains("--second"), "{err}");
+    let three = dir.write("trio.bvh", &bvh_text(&Style::default(), 3));
+    let error = datasets::read(&three, None).unwrap_err();
+    assert!(!datasets::bvh::is_one_person(&error), "{error}");
     let people = datasets::read_people(&one, None, &ReadOptions::default()).unwrap();
     assert_eq!(people.people.len(), 1);
     assert_eq!(people.fps, 30.0);

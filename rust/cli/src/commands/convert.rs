@@ -96,7 +96,7 @@ pub fn run(mut args: Args) -> Result<()> {
     }
     let mut interaction = match &args.second {
         Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
-        None => datasets::read_with(&args.input, None, &options)?,
+        None => super::read_pair_of_people(&args.input, None, &options, super::Pairing::Second)?,
     };
     super::note_reading(&args.input, None);
     if let Some(action) = &args.action {

@@ -165,16 +165,58 @@ fn why_no_test(data: &ProtocolData, protocol: Protocol) -> String {
     }
 }
 
+/// Why a checkpoint's figures may be flattered: test sequences it trained on.
+#[derive(Debug, Clone, PartialEq)]
+struct Leakage {
+    /// The note printed on stderr.
+    note: String,
+    /// The test ids it recorded training on; empty when only "may have" is known (older
+    /// checkpoints, another split or folder).
+    ids: Vec<String>,
+}
+
+impl Leakage {
+    /// The footnote under the tables, for the rows of checkpoint `name` (marked `†`).
+    fn footnote(&self, name: &str, tests: usize) -> String {
+        if self.ids.is_empty() {
+            format!(
+                "† {name}: may have been trained on test sequences: it {}",
+                self.note
+            )
+        } else {
+            let ids: Vec<&str> = self.ids.iter().map(String::as_str).collect();
+            format!(
+                "† {name}: trained on {} of the {tests} test sequences ({})",
+                self.ids.len(),
+                some_ids(&ids)
+            )
+        }
+    }
+
+    /// The `trained_on_test` field of each of its rows in the JSON report: the count and
+    /// ids when known (`sequences` is null when not), with the note.
+    fn json(&self, tests: usize) -> serde_json::Value {
+        serde_json::json!({
+            "sequences": (!self.ids.is_empty()).then_some(self.ids.len()),
+            "of": tests,
+            "ids": self.ids,
+            "note": self.note,
+        })
+    }
+}
+
 /// Refuses a checkpoint `-c name=path` whose layout or classes do not fit the test data
 /// (naming it and the classes it lacks), and notes when it was trained on another folder or
-/// protocol than the one evaluated: the test sequences may then have been trained on.
+/// protocol than the one evaluated: the test sequences may then have been trained on. The
+/// note is returned too, for the tables and the JSON to mark its rows: the files people
+/// paste into reports must carry it, not only the terminal.
 fn check_checkpoint_fits(
     name: &str,
     path: &Path,
     data: &ProtocolData,
     data_root: &Path,
     protocol: Protocol,
-) -> Result<()> {
+) -> Result<Option<Leakage>> {
     let meta = checkpoint::read_meta(path)
         .with_context(|| format!("-c {name}={}: reading the checkpoint", path.display()))?;
     if meta.layout != data.layout {
@@ -204,10 +246,11 @@ fn check_checkpoint_fits(
     }
     let train_ids: Vec<&str> = data.train.iter().map(|s| s.id.as_str()).collect();
     let test_ids: Vec<&str> = data.test.iter().map(|s| s.id.as_str()).collect();
-    if let Some(note) = leakage_note(&meta.data, &train_ids, &test_ids, data_root, protocol) {
-        eprintln!("note: -c {name} {note}");
+    let leakage = leakage_note(&meta.data, &train_ids, &test_ids, data_root, protocol);
+    if let Some(l) = &leakage {
+        eprintln!("note: -c {name} {}", l.note);
     }
-    Ok(())
+    Ok(leakage)
 }
 
 /// `a, b, c and 4 more`.
@@ -237,7 +280,7 @@ fn leakage_note(
     test_ids: &[&str],
     data_root: &Path,
     protocol: Protocol,
-) -> Option<String> {
+) -> Option<Leakage> {
     let ids = |key: &str| -> Option<Vec<&str>> {
         stored
             .get(key)?
@@ -263,14 +306,15 @@ fn leakage_note(
             .copied()
             .filter(|id| trained.contains(id))
             .collect();
-        return (!shared.is_empty()).then(|| {
-            format!(
+        return (!shared.is_empty()).then(|| Leakage {
+            note: format!(
                 "was trained on sequences with the ids of {} of the {} test sequences of {here} \
                  ({}): if they are the same takes, those were trained on",
                 shared.len(),
                 test_ids.len(),
                 some_ids(&shared)
-            )
+            ),
+            ids: shared.iter().map(|id| id.to_string()).collect(),
         });
     }
     if same_dataset && stored_protocol == Some(protocol) {
@@ -312,10 +356,13 @@ fn leakage_note(
             } else {
                 return None;
             };
-            return Some(format!(
-                "was {why}: it was trained on another split, and some test sequences may have \
-                 been trained on"
-            ));
+            return Some(Leakage {
+                note: format!(
+                    "was {why}: it was trained on another split, and some test sequences may \
+                     have been trained on"
+                ),
+                ids: Vec::new(),
+            });
         }
     }
     let other_protocol = stored_protocol.is_some_and(|p| p != protocol);
@@ -329,13 +376,14 @@ fn leakage_note(
             (_, Err(_)) => r.as_path() != data_root,
         }
     });
-    (other_root || other_protocol).then(|| {
-        format!(
+    (other_root || other_protocol).then(|| Leakage {
+        note: format!(
             "was trained on {} under {}, and is evaluated on {here}: if they share sequences, \
              some test sequences may have been trained on",
             stored_root.map_or("?".into(), |r| r.display().to_string()),
             stored_protocol.map_or("?".into(), |p| p.to_string()),
-        )
+        ),
+        ids: Vec::new(),
     })
 }
 
@@ -403,6 +451,20 @@ pub fn run(args: Args) -> Result<()> {
         .collect();
     for (option, path) in &outputs {
         refuse_overwriting_inputs(option, path, &data_inputs)?;
+        // A report saved among the takes is read as one next time, and, being no take,
+        // makes `info`, `train` and `eval` refuse the folder: refused now, before minutes
+        // of evaluating, rather than breaking the next run.
+        if protocol.dataset() == topoformer_core::datasets::Dataset::Takes
+            && topoformer_core::datasets::protocol::is_read_as_take(&args.data, path)
+        {
+            bail!(
+                "{option} {}: the file would be inside the takes folder {}, where every .json \
+                 file is read as a take, and the next train, eval or info would refuse the \
+                 folder; write it outside the folder",
+                path.display(),
+                args.data.display()
+            );
+        }
     }
     let backend = match &args.backend {
         Some(b) => CpuBackend::parse(b)?,
@@ -410,6 +472,16 @@ pub fn run(args: Args) -> Result<()> {
     };
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
+    for note in topoformer_core::datasets::protocol::split_notes(
+        &args.data,
+        protocol,
+        &data.train,
+        &data.test,
+    )
+    .with_context(|| format!("listing {}", args.data.display()))?
+    {
+        eprintln!("note: {note}");
+    }
     if data.test.is_empty() {
         bail!(
             "no test sequence in {} under {protocol}: {}",
@@ -419,8 +491,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     // Every checkpoint is checked against the data before any of them is evaluated: a
     // mismatch found after minutes of predicting would waste them.
+    let mut leakages = Vec::new();
     for (name, path) in &checkpoints {
-        check_checkpoint_fits(name, path, &data, &args.data, protocol)?;
+        leakages.push(check_checkpoint_fits(
+            name, path, &data, &args.data, protocol,
+        )?);
     }
     let layout = data.layout.layout();
     let bodies = args
@@ -429,8 +504,12 @@ pub fn run(args: Args) -> Result<()> {
         .transpose()?;
     let mut results: Vec<MethodResult> = Vec::new();
     let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
+    // The rows of each checkpoint that trained on test sequences (every row of it: each
+    // mode, body and floor variant), its name and why.
+    let mut leaked_rows: Vec<(std::ops::Range<usize>, String, Leakage)> = Vec::new();
 
-    for (name, path) in checkpoints {
+    for ((name, path), leakage) in checkpoints.into_iter().zip(leakages) {
+        let first_row = results.len();
         // The network at its own height; --floor-contact adds the rows with the floor step.
         let predictor = Predictor::load_on(&path, backend)
             .with_context(|| format!("loading checkpoint {}", path.display()))?
@@ -486,6 +565,9 @@ pub fn run(args: Args) -> Result<()> {
                     results.push(score(&row, layout, &data.test, &given, secs)?);
                 }
             }
+        }
+        if let Some(l) = leakage {
+            leaked_rows.push((first_row..results.len(), name.clone(), l));
         }
         per_checkpoint.push((name, path, mine));
     }
@@ -588,15 +670,18 @@ pub fn run(args: Args) -> Result<()> {
         data.test.len(),
         data.fps
     );
-    let md = markdown(&title, &results);
+    let tests = data.test.len();
+    let md = marked_markdown(&title, &results, &leaked_rows, tests);
     write_output(None, |out| Ok(writeln!(out, "{md}")?))?;
+    let mut rows = serde_json::to_value(&results)?;
+    mark_json_rows(&mut rows, &leaked_rows, tests);
     let json = serde_json::json!({
         "protocol": protocol,
         "data": args.data.display().to_string(),
         "test_sequences": data.test.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
         "fps": data.fps,
         "command": std::env::args().collect::<Vec<_>>().join(" "),
-        "results": results,
+        "results": rows,
     });
     if let Some(p) = &args.markdown {
         write_output(Some(p), |w| Ok(w.write_all(md.as_bytes())?))?;
@@ -624,10 +709,19 @@ pub fn run(args: Args) -> Result<()> {
                 .map(|m| m.0)
                 .unwrap_or(meta.decoding),
         };
+        let mut exported = serde_json::to_value(mine.iter().map(|m| &m.1).collect::<Vec<_>>())?;
+        // The first checkpoint's rows are the first of `results`: its marks carry over.
+        if let Some((_, name, l)) = leaked_rows.first().filter(|(r, ..)| r.start == 0) {
+            mark_json_rows(
+                &mut exported,
+                &[(0..mine.len(), name.clone(), l.clone())],
+                tests,
+            );
+        }
         meta.eval = serde_json::json!({
             "protocol": protocol,
             "command": std::env::args().collect::<Vec<_>>().join(" "),
-            "results": mine.iter().map(|m| &m.1).collect::<Vec<_>>(),
+            "results": exported,
         });
         let precision = if args.f16 {
             Precision::F16
@@ -646,6 +740,50 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The tables of `results`, with the rows of a checkpoint that trained on test sequences
+/// marked `†` and a footnote per such checkpoint under them.
+fn marked_markdown(
+    title: &str,
+    results: &[MethodResult],
+    leaked: &[(std::ops::Range<usize>, String, Leakage)],
+    tests: usize,
+) -> String {
+    let mut marked = results.to_vec();
+    for (rows, ..) in leaked {
+        for r in &mut marked[rows.clone()] {
+            r.name.push_str(" †");
+        }
+    }
+    let mut md = markdown(title, &marked);
+    if !leaked.is_empty() {
+        md.push('\n');
+        for (_, name, l) in leaked {
+            md.push_str(&l.footnote(name, tests));
+            md.push_str("\n\n");
+        }
+        md.pop();
+    }
+    md
+}
+
+/// Adds `trained_on_test` ([`Leakage::json`]) to the leaked rows of the JSON `rows`.
+fn mark_json_rows(
+    rows: &mut serde_json::Value,
+    leaked: &[(std::ops::Range<usize>, String, Leakage)],
+    tests: usize,
+) {
+    let Some(rows) = rows.as_array_mut() else {
+        return;
+    };
+    for (range, _, l) in leaked {
+        for row in rows[range.clone()].iter_mut() {
+            if let Some(fields) = row.as_object_mut() {
+                fields.insert("trained_on_test".into(), l.json(tests));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -656,7 +794,7 @@ mod tests {
 
     fn note(stored: serde_json::Value, protocol: Protocol) -> Option<String> {
         let here = std::env::temp_dir();
-        leakage_note(&stored, &TRAIN, &TEST, &here, protocol)
+        leakage_note(&stored, &TRAIN, &TEST, &here, protocol).map(|l| l.note)
     }
 
     /// Code review M1: the shipped model stores the folder relative to where it was trained

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use topoformer_core::datasets::{self, Format};
+use topoformer_core::datasets::Format;
 use topoformer_core::metrics::{self, DEFAULT_AIF_THRESHOLD};
 use topoformer_gltf::{write_glb, ExportOptions};
 
@@ -75,7 +75,8 @@ pub fn run(args: Args) -> Result<()> {
         read_inputs.push((gt.as_path(), None));
     }
     args.bvh.check_applies(&read_inputs)?;
-    let interaction = datasets::read_with(&args.input, format, &options)?;
+    let interaction =
+        super::read_pair_of_people(&args.input, format, &options, super::Pairing::ConvertFirst)?;
     super::note_reading(&args.input, format);
     let layout = interaction.layout();
     let frames = interaction.frames();
@@ -89,7 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         None
     } else if let Some(gt_path) = &args.ground_truth {
-        let gt = datasets::read_with(gt_path, None, &options)?;
+        let gt = super::read_pair_of_people(gt_path, None, &options, super::Pairing::ConvertFirst)?;
         super::note_reading(gt_path, None);
         if gt.layout != interaction.layout {
             bail!(

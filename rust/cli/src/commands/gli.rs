@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use ndarray::{Array2, Array3};
 use serde::Serialize;
-use topoformer_core::datasets;
 use topoformer_core::gli::{cross_gli, intra_gli};
 use topoformer_core::skeleton::{CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 
@@ -72,7 +71,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let options = args.bvh.options()?;
     args.bvh.check_applies(&[(&args.input, None)])?;
-    let interaction = datasets::read_with(&args.input, None, &options)?;
+    let interaction =
+        super::read_pair_of_people(&args.input, None, &options, super::Pairing::ConvertFirst)?;
     super::note_reading(&args.input, None);
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);

@@ -39,15 +39,32 @@ pub fn run(args: Args) -> Result<()> {
         }
         Ok(())
     })?;
-    // The summary lists the bad takes; the exit status says the folder cannot be used
-    // as it is (`train` and `eval` would refuse it).
+    // The summary lists the bad takes and why each protocol cannot split the folder; the
+    // exit status says the folder cannot be used as it is (`train` and `eval` would refuse
+    // it), for scripts. With --json the list is in the JSON on stdout, not "above".
+    let listed = if args.json {
+        "listed in bad_takes of the JSON"
+    } else {
+        "listed above"
+    };
     if !summary.bad_takes.is_empty() {
         anyhow::bail!(
-            "{}: {} take(s) cannot be used (listed above); train and eval refuse the folder \
+            "{}: {} take(s) cannot be used ({listed}); train and eval refuse the folder \
              until they are fixed or moved out",
             args.path.display(),
             summary.bad_takes.len()
         );
+    }
+    // The default protocol (first) is what `train` and `eval` use unnamed.
+    if let Some(default) = summary.protocols.first() {
+        if let Some(why) = &default.error {
+            anyhow::bail!(
+                "{}: its default protocol {} cannot split it, so train and eval refuse the \
+                 folder without another --protocol: {why}",
+                args.path.display(),
+                default.protocol
+            );
+        }
     }
     Ok(())
 }

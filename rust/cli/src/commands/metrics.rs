@@ -5,7 +5,6 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use serde::Serialize;
-use topoformer_core::datasets;
 use topoformer_core::metrics::{
     self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
@@ -63,8 +62,18 @@ pub fn run(args: Args) -> Result<()> {
     let options = args.bvh.options()?;
     args.bvh
         .check_applies(&[(&args.prediction, None), (&args.ground_truth, None)])?;
-    let pred = datasets::read_with(&args.prediction, None, &options)?;
-    let gt = datasets::read_with(&args.ground_truth, None, &options)?;
+    let pred = super::read_pair_of_people(
+        &args.prediction,
+        None,
+        &options,
+        super::Pairing::ConvertFirst,
+    )?;
+    let gt = super::read_pair_of_people(
+        &args.ground_truth,
+        None,
+        &options,
+        super::Pairing::ConvertFirst,
+    )?;
     super::note_reading(&args.prediction, None);
     super::note_reading(&args.ground_truth, None);
     if pred.layout != gt.layout {

@@ -21,6 +21,40 @@ use topoformer_core::datasets::bvh::{bvh_units_listed, BvhOptions};
 use topoformer_core::datasets::{self, Format, Protocol, ReadOptions};
 use topoformer_core::skeleton::Axis;
 
+/// How a command reads a file it needs two people from: `convert` has `--second` for the
+/// follower's own file, the others do not.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Pairing {
+    /// The command pairs a one-person BVH with `--second FOLLOWER.bvh`.
+    Second,
+    /// The command reads pairs only: `convert` must pair the files first.
+    ConvertFirst,
+}
+
+/// [`datasets::read_with`] of a two-person file, where a one-person BVH file (the core's
+/// message is the same for every front end) is told how this command pairs it.
+pub fn read_pair_of_people(
+    path: &Path,
+    format: Option<Format>,
+    options: &ReadOptions,
+    pairing: Pairing,
+) -> Result<topoformer_core::Interaction> {
+    datasets::read_with(path, format, options).map_err(|e| {
+        if !datasets::bvh::is_one_person(&e) {
+            return e.into();
+        }
+        let hint = match pairing {
+            Pairing::Second => "give the follower's file too: --second FOLLOWER.bvh".to_string(),
+            Pairing::ConvertFirst => format!(
+                "pair it with the follower's file first: topoformer convert {} --second \
+                 FOLLOWER.bvh -o pair.json, then give pair.json",
+                path.display()
+            ),
+        };
+        anyhow::anyhow!("{e}; {hint}")
+    })
+}
+
 /// `--protocol`, as `train` and `eval` take it.
 #[derive(clap::Args)]
 pub struct ProtocolArg {

@@ -6,7 +6,9 @@ use std::time::Duration;
 use super::{parse_decoding, refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use topoformer_core::datasets::protocol::{action_counts, label_case_notes, single_take_notes};
+use topoformer_core::datasets::protocol::{
+    action_counts, label_case_notes, single_take_notes, split_notes, untrained_class_notes,
+};
 use topoformer_core::datasets::{Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{
@@ -274,7 +276,7 @@ pub fn run(args: Args) -> Result<()> {
             data.test.len()
         );
     }
-    for note in data_notes(&data, protocol) {
+    for note in data_notes(&args.data, &data, protocol)? {
         eprintln!("note: {note}");
     }
     let joints = data.layout.layout().joint_count();
@@ -544,25 +546,21 @@ fn say(bar: &ProgressBar, line: String) {
     }
 }
 
-/// What about the loaded data is probably not what the user meant, though it trains: a
-/// class that is tested but has no training take (the model and the class-pose baselines
-/// know nothing of it), class labels differing only in case, a class of one take under the
-/// cross-trial rule, no test sequence at all.
-fn data_notes(data: &ProtocolData, protocol: Protocol) -> Vec<String> {
-    let train_counts = action_counts(&data.train);
-    let test_counts = action_counts(&data.test);
-    let mut notes: Vec<String> = test_counts
-        .iter()
-        .filter(|(label, _)| !train_counts.contains_key(*label))
-        .map(|(label, n)| {
-            format!(
-                "class '{label}' has no training take under {protocol} ({n} test take{}): the \
-                 model learns nothing of it, and `eval` scores the class-pose baselines without \
-                 its test takes",
-                if *n == 1 { "" } else { "s" }
-            )
-        })
-        .collect();
+/// What about the loaded data of the folder `root` is probably not what the user meant,
+/// though it trains: a class that is tested but has no training take (the model and the
+/// class-pose baselines know nothing of it), takes a `split.csv` does not list, class labels
+/// differing only in case, a class of one take under the cross-trial rule, no test sequence
+/// at all.
+fn data_notes(root: &Path, data: &ProtocolData, protocol: Protocol) -> Result<Vec<String>> {
+    let mut notes = untrained_class_notes(
+        protocol,
+        &action_counts(&data.train),
+        &action_counts(&data.test),
+    );
+    notes.extend(
+        split_notes(root, protocol, &data.train, &data.test)
+            .with_context(|| format!("listing {}", root.display()))?,
+    );
     if protocol.dataset() == Dataset::Takes {
         let all = action_counts(data.train.iter().chain(&data.test));
         notes.extend(label_case_notes(&all));
@@ -575,7 +573,7 @@ fn data_notes(data: &ProtocolData, protocol: Protocol) -> Vec<String> {
             "no test sequence under {protocol}: `eval` will have nothing to score"
         ));
     }
-    notes
+    Ok(notes)
 }
 
 /// The model configuration the options ask for, for `joints` and `classes`, validated.

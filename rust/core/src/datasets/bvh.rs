@@ -986,10 +986,22 @@ fn person(
 }
 
 /// Where to go with a file of the wrong number of skeletons (the add-on shows this too, so it
-/// names every route).
-const PAIR_ROUTES: &str = "for one person per file, give both files (CLI: the leader's file \
-                           and --second FILE; Python: read_bvh_pair; Blender: select both \
-                           files or set Follower BVH)";
+/// names every route; the CLI's is a command, which works whatever command read the file).
+const PAIR_ROUTES: &str = "for one person per file, read both files together (CLI: topoformer \
+                           convert A.bvh --second B.bvh -o pair.json; Python: read_bvh_pair; \
+                           Blender: select both files or set Follower BVH)";
+
+/// How the message of [`read`] given a one-person file begins. The message is the same
+/// whoever reads the file: each front end adds its own way to pair two files (which CLI
+/// command has `--second` is the CLI's business), and the add-on's scripts match on "one
+/// person". See [`is_one_person`].
+pub const ONE_PERSON: &str = "holds 1 skeleton, one person, where a pair is needed";
+
+/// Whether `err` is [`read`]'s error for a one-person BVH file (to add how to pair it).
+pub fn is_one_person(err: &Error) -> bool {
+    matches!(err, Error::Format { location, message, .. }
+        if location == "HIERARCHY" && message.starts_with(ONE_PERSON))
+}
 
 fn skeletons_word(n: usize) -> String {
     format!("{n} skeleton{}", if n == 1 { "" } else { "s" })
@@ -998,19 +1010,26 @@ fn skeletons_word(n: usize) -> String {
 /// Reads one BVH file holding two skeletons (two `ROOT`s): the first leads.
 pub fn read(path: &Path, options: &BvhOptions) -> Result<Interaction> {
     let bvh = read_bvh(path)?;
+    if bvh.skeletons == 1 {
+        return Err(Error::format(
+            path,
+            "HIERARCHY",
+            format!(
+                "{ONE_PERSON} (a two-person BVH has 2 ROOTs, the first the leader): read it \
+                 together with the follower's own file (Python: read_bvh_pair; Blender: \
+                 select both files or set Follower BVH); `topoformer predict` and `info` take \
+                 a one-person file as it is"
+            ),
+        ));
+    }
     if bvh.skeletons != 2 {
         return Err(Error::format(
             path,
             "HIERARCHY",
             format!(
                 "holds {}; a two-person BVH needs 2 ROOTs, the first the leader — \
-                 {PAIR_ROUTES}{}",
+                 {PAIR_ROUTES}",
                 skeletons_word(bvh.skeletons),
-                if bvh.skeletons == 1 {
-                    "; `topoformer predict` and `info` take a one-person file as it is"
-                } else {
-                    ""
-                }
             ),
         ));
     }

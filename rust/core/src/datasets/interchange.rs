@@ -22,6 +22,17 @@ use crate::files::write_atomic;
 
 /// The value of the `format` key.
 pub const FORMAT_NAME: &str = "topoformer-interaction";
+/// The message of a JSON document that has no "format" key (see [`is_not_a_take`]).
+pub const NOT_A_TAKE: &str =
+    "is not an interchange take (no \"format\": \"topoformer-interaction\" key)";
+
+/// Whether `err` is the error of reading a JSON document that is no interchange take at all
+/// (no "format" key), e.g. a report saved in a takes folder.
+pub fn is_not_a_take(err: &Error) -> bool {
+    matches!(err, Error::Format { location, message, .. }
+        if location == "top level" && message == NOT_A_TAKE)
+}
+
 /// The version this code writes and the only one it reads.
 pub const VERSION: u64 = 1;
 
@@ -45,7 +56,11 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
         obj.get(key)
             .ok_or_else(|| Error::format(path, format!("key {key}"), "missing"))
     };
-    let format = get("format")?;
+    // Another JSON document (an `eval --json` report, a config) has no "format" at all:
+    // say what the file is not, rather than only that a key is missing.
+    let Some(format) = obj.get("format") else {
+        return Err(Error::format(path, "top level", NOT_A_TAKE));
+    };
     if format.as_str() != Some(FORMAT_NAME) {
         return Err(Error::format(
             path,

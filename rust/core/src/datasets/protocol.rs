@@ -16,7 +16,7 @@
 //! into train, the rest into test. Later trials are tested; every action is in both parts
 //! when it has at least two sequences.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -313,6 +313,16 @@ fn chi3d_subjects_dir(root: &Path) -> PathBuf {
     }
 }
 
+/// "an ExPI", "a takes": the dataset with its article, for messages.
+fn dataset_article(dataset: Dataset) -> String {
+    match dataset {
+        Dataset::Expi => "an ExPI".into(),
+        Dataset::Chi3d => "a CHI3D".into(),
+        Dataset::Sbu => "an SBU".into(),
+        Dataset::Takes => "a takes".into(),
+    }
+}
+
 /// Recognises a dataset folder by its structure: `acroN/<take>/mocap_cleaned.tsv` (ExPI),
 /// `[train/]sXX/joints3d_25/` (CHI3D), `sXXsYY/<class>/<take>/skeleton_pos.txt` (SBU), or
 /// else any `*.json` file at any depth (a takes folder, whose names may borrow a dataset's).
@@ -406,6 +416,47 @@ fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// Whether a file written at `path` would be read as a take of the takes folder `root`
+/// next time (a `.json` file under it, outside the folders [`take_files`] skips). `path`
+/// need not exist; its folder is resolved where it exists, so `./x.json` from inside the
+/// folder counts.
+pub fn is_read_as_take(root: &Path, path: &Path) -> bool {
+    if path.extension().is_none_or(|e| e != "json") {
+        return false;
+    }
+    let Ok(root) = root.canonicalize() else {
+        return false;
+    };
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(parent) = parent.canonicalize() else {
+        return false;
+    };
+    let Ok(inside) = parent.strip_prefix(&root) else {
+        return false;
+    };
+    !inside.components().any(|c| {
+        let name = c.as_os_str().to_string_lossy();
+        name.starts_with('.') || name.ends_with(".state")
+    }) && !path
+        .file_name()
+        .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+}
+
+/// The id of the take file `path` of the takes folder `root`: its path under `root`, with
+/// `/` between folders, without `.json`.
+fn take_id(root: &Path, path: &Path) -> String {
+    let relative = path.strip_prefix(root).unwrap_or(path);
+    let parts: Vec<String> = relative
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    let id = parts.join("/");
+    id.strip_suffix(".json").unwrap_or(&id).to_string()
+}
+
 /// The takes of a takes folder: id = the path under `root` without `.json`, group = its
 /// first folder (`.` at the top), class from the file (surrounding whitespace trimmed, as
 /// `convert --action` trims it), trial = its rank among the takes of its group and class (by
@@ -425,16 +476,25 @@ fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Erro
     let mut out = Vec::new();
     let mut bad = Vec::new();
     for path in take_files(root)? {
-        let relative = path.strip_prefix(root).unwrap_or(&path);
-        let parts: Vec<String> = relative
-            .components()
-            .map(|c| c.as_os_str().to_string_lossy().into_owned())
-            .collect();
-        let id = parts.join("/");
-        let id = id.strip_suffix(".json").unwrap_or(&id).to_string();
+        let id = take_id(root, &path);
         let group = group_of(&id).to_string();
         let take = match interchange::read(&path) {
             Ok(take) => take,
+            // Every *.json of the folder is read as a take: one that is no take at all (a
+            // report saved here) is to be moved out, not fixed.
+            Err(e) if interchange::is_not_a_take(&e) => {
+                bad.push(Error::format(
+                    &path,
+                    "top level",
+                    format!(
+                        "{}: move it out of the takes folder {} (every .json file in it is \
+                         read as a take)",
+                        interchange::NOT_A_TAKE,
+                        root.display()
+                    ),
+                ));
+                continue;
+            }
             Err(e) => {
                 bad.push(e);
                 continue;
@@ -603,8 +663,26 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
         Dataset::Takes => out = enumerate_takes(root)?,
     }
     if out.is_empty() {
+        // Mostly a protocol of another dataset (`--protocol sbu-fold1` on a takes folder):
+        // say what the folder is and which protocols fit it.
+        let what = match detect_dataset(root) {
+            Some(found) if found != dataset => {
+                let fits: Vec<String> = Protocol::all()
+                    .into_iter()
+                    .filter(|p| p.dataset() == found)
+                    .filter(|p| *p != Protocol::TakesSplit || root.join(TAKES_SPLIT_FILE).is_file())
+                    .map(|p| p.to_string())
+                    .collect();
+                format!(
+                    ": it is {} folder, whose protocols are {}",
+                    dataset_article(found),
+                    fits.join(", ")
+                )
+            }
+            _ => String::new(),
+        };
         return Err(Error::InvalidInput(format!(
-            "{} holds no {dataset} sequences",
+            "{} holds no {dataset} sequences{what}",
             root.display()
         )));
     }
@@ -895,6 +973,81 @@ pub fn single_take_notes(counts: &BTreeMap<String, usize>) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// Classes tested under `protocol` with no training take: a model trained on the folder
+/// learns nothing of them. `train` and `test` count takes per class.
+pub fn untrained_class_notes(
+    protocol: Protocol,
+    train: &BTreeMap<String, usize>,
+    test: &BTreeMap<String, usize>,
+) -> Vec<String> {
+    test.iter()
+        .filter(|(label, _)| !train.contains_key(*label))
+        .map(|(label, n)| {
+            format!(
+                "class '{label}' has no training take under {protocol} ({n} test take{}): the \
+                 model learns nothing of it, and `eval` scores the class-pose baselines without \
+                 its test takes",
+                if *n == 1 { "" } else { "s" }
+            )
+        })
+        .collect()
+}
+
+/// The ids shown of a longer list in a note: the first few, then how many more.
+fn first_ids(ids: &[&str]) -> String {
+    const SHOWN: usize = 3;
+    let shown = ids[..ids.len().min(SHOWN)].join(", ");
+    if ids.len() > SHOWN {
+        format!("{shown} and {} more", ids.len() - SHOWN)
+    } else {
+        shown
+    }
+}
+
+/// The note on the takes of `all` (a takes folder's ids) that `split.csv` does not list,
+/// `split` being the ids it does. Leaving takes out is allowed (a take kept aside on
+/// purpose), so this is a note, not an error; but a take added to the folder and forgotten
+/// in the file would otherwise vanish from training and testing unseen.
+fn unlisted_note(root: &Path, all: &[&str], split: &BTreeSet<&str>) -> Option<String> {
+    let unlisted: Vec<&str> = all
+        .iter()
+        .copied()
+        .filter(|id| !split.contains(id))
+        .collect();
+    (!unlisted.is_empty()).then(|| {
+        format!(
+            "{} does not list {} of the {} takes ({}): {} trains and tests on none of them; \
+             add a 'take-id,train|test' line for each to use",
+            root.join(TAKES_SPLIT_FILE).display(),
+            unlisted.len(),
+            all.len(),
+            first_ids(&unlisted),
+            Protocol::TakesSplit
+        )
+    })
+}
+
+/// What `train` and `eval` should know about how `protocol` split the folder at `root`
+/// into `train` and `test` (loaded by [`load_split`]): for `takes-split`, the takes its
+/// `split.csv` does not list. Only the folder is listed (no take is read again).
+pub fn split_notes(
+    root: &Path,
+    protocol: Protocol,
+    train: &[Sequence],
+    test: &[Sequence],
+) -> Result<Vec<String>> {
+    if protocol != Protocol::TakesSplit {
+        return Ok(Vec::new());
+    }
+    let ids: Vec<String> = take_files(root)?
+        .iter()
+        .map(|path| take_id(root, path))
+        .collect();
+    let all: Vec<&str> = ids.iter().map(String::as_str).collect();
+    let split: BTreeSet<&str> = train.iter().chain(test).map(|s| s.id.as_str()).collect();
+    Ok(unlisted_note(root, &all, &split).into_iter().collect())
 }
 
 /// ExPI's common action split: (couple, action, trials) for train, then for test.
@@ -1382,9 +1535,11 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let path = path.as_ref();
     let mut bad_takes = Vec::new();
     // A folder is enumerated once: its loads and its protocols' splits share the list.
+    let mut refs = Vec::new();
     let (dataset, format, interactions, protocols) = if path.is_dir() {
         let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
-        let (refs, all) = if dataset == Dataset::Takes {
+        let all;
+        (refs, all) = if dataset == Dataset::Takes {
             let (refs, all, bad) = usable_takes(path)?;
             bad_takes = bad;
             (refs, all)
@@ -1427,6 +1582,7 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         notes.extend(label_case_notes(&actions));
         notes.extend(single_take_notes(&actions));
     }
+    notes.extend(default_protocol_notes(path, &refs));
     let lengths: Vec<usize> = interactions.iter().map(Interaction::frames).collect();
     Ok(Description {
         path: path.to_path_buf(),
@@ -1445,6 +1601,31 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         notes,
         bad_takes,
     })
+}
+
+/// What `train` and `eval` would note about the default protocol's split of the takes
+/// folder `root` (its usable takes `refs`): with a `split.csv`, the classes it tests but
+/// never trains and the takes it does not list. Nothing when the split fails (the protocol
+/// summary says why) or for other folders.
+fn default_protocol_notes(root: &Path, refs: &[SequenceRef]) -> Vec<String> {
+    if refs.is_empty() || !matches!(Protocol::default_for(root), Ok(Protocol::TakesSplit)) {
+        return Vec::new();
+    }
+    let Ok((train, test)) = split_enumerated(root, Protocol::TakesSplit, refs) else {
+        return Vec::new();
+    };
+    let counts = |part: &[SequenceRef]| {
+        let mut counts = BTreeMap::new();
+        for r in part {
+            *counts.entry(r.action.clone()).or_insert(0) += 1;
+        }
+        counts
+    };
+    let mut notes = untrained_class_notes(Protocol::TakesSplit, &counts(&train), &counts(&test));
+    let all: Vec<&str> = refs.iter().map(|r| r.id.as_str()).collect();
+    let split: BTreeSet<&str> = train.iter().chain(&test).map(|r| r.id.as_str()).collect();
+    notes.extend(unlisted_note(root, &all, &split));
+    notes
 }
 
 /// The usable takes of a takes folder (refs renumbered among themselves, and loaded), and
@@ -1530,6 +1711,80 @@ mod tests {
         assert_eq!(ids, ["pairA/greet-1"]);
         assert_eq!(refs[0].group, "pairA");
         assert!(describe(&root).is_ok());
+    }
+
+    /// A protocol of another dataset names what the folder is and its protocols.
+    #[test]
+    fn the_wrong_protocol_names_the_folder_s_dataset_and_protocols() {
+        let root = std::env::temp_dir().join(format!(
+            "topoformer-core-protocol-{}-wrong",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut take = crate::datasets::synthetic::handshake().unwrap();
+        take.action = "greet".into();
+        interchange::write(&root.join("pairA/greet-1.json"), &take).unwrap();
+        let err = split_refs(&root, Protocol::SbuFold(1))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(
+                "holds no sbu sequences: it is a takes folder, whose protocols are \
+                          takes-ct"
+            ),
+            "{err}"
+        );
+        std::fs::write(root.join(TAKES_SPLIT_FILE), "take,split\n").unwrap();
+        let err = split_refs(&root, Protocol::ExpiCrossTrial)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.ends_with("whose protocols are takes-ct, takes-split"),
+            "{err}"
+        );
+    }
+
+    /// Takes the split.csv does not list are noted with their count and first ids.
+    #[test]
+    fn unlisted_takes_are_noted_with_count_and_ids() {
+        let root = Path::new("/data/mine");
+        let all = ["a/1", "a/2", "b/1", "b/2", "c/1", "c/2"];
+        let split: BTreeSet<&str> = ["a/1", "b/1"].into_iter().collect();
+        let note = unlisted_note(root, &all, &split).unwrap();
+        assert!(
+            note.contains("split.csv does not list 4 of the 6 takes (a/2, b/2, c/1 and 1 more)"),
+            "{note}"
+        );
+        let every: BTreeSet<&str> = all.into_iter().collect();
+        assert_eq!(unlisted_note(root, &all, &every), None);
+    }
+
+    /// A stray JSON document in a takes folder is named as no take, to move out; a report
+    /// written there is recognised before it is written.
+    #[test]
+    fn a_json_that_is_no_take_is_named_in_a_takes_folder() {
+        let root = std::env::temp_dir().join(format!(
+            "topoformer-core-protocol-{}-stray",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut take = crate::datasets::synthetic::handshake().unwrap();
+        take.action = "greet".into();
+        interchange::write(&root.join("pairA/greet-1.json"), &take).unwrap();
+        std::fs::write(root.join("results.json"), r#"{"results": []}"#).unwrap();
+        let err = enumerate(&root, Dataset::Takes).unwrap_err().to_string();
+        assert!(
+            err.contains("results.json: top level: is not an interchange take (no \"format\"")
+                && err.contains("move it out of the takes folder"),
+            "{err}"
+        );
+        assert!(is_read_as_take(&root, &root.join("pairA/new.json")));
+        assert!(!is_read_as_take(&root, &root.join("report.md")));
+        assert!(!is_read_as_take(&root, &root.join("m.state/x.json")));
+        assert!(!is_read_as_take(
+            &root,
+            &std::env::temp_dir().join("x.json")
+        ));
     }
 
     #[test]
