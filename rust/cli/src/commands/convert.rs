@@ -69,13 +69,7 @@ pub fn run(mut args: Args) -> Result<()> {
         refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     }
     topoformer_core::files::check_file_target(&args.output)?;
-    super::require_extension(
-        "--output",
-        &args.output,
-        "json",
-        "an interchange file name",
-        Some("the output is interchange JSON, which the readers recognise by .json"),
-    )?;
+    super::require_interchange_output(&args.output)?;
     let options = args.bvh.options()?;
     args.bvh.check_applies(&[(&args.input, None)])?;
     if let Some(second) = &args.second {

@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use ndarray::Array3;
 use topoformer_core::body::{bone_lengths, with_bone_lengths};
-use topoformer_core::datasets::protocol::action_counts;
+use topoformer_core::datasets::protocol::{action_counts, some_ids};
 use topoformer_core::datasets::{Protocol, Sequence};
 use topoformer_core::floor::on_floor_of;
 use topoformer_core::Layout;
@@ -251,17 +251,6 @@ fn check_checkpoint_fits(
         eprintln!("note: -c {name} {}", l.note);
     }
     Ok(leakage)
-}
-
-/// `a, b, c and 4 more`.
-fn some_ids(ids: &[&str]) -> String {
-    const SHOWN: usize = 3;
-    let shown = ids[..ids.len().min(SHOWN)].join(", ");
-    if ids.len() > SHOWN {
-        format!("{shown} and {} more", ids.len() - SHOWN)
-    } else {
-        shown
-    }
 }
 
 /// Why some test sequences (`test_ids`, of `data_root` under `protocol`, whose training part

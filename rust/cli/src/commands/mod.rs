@@ -339,6 +339,17 @@ pub fn write_output(
     Ok(())
 }
 
+/// `--output` of a command writing an interchange take (`convert`, `predict`): `.json`.
+pub fn require_interchange_output(path: &Path) -> Result<()> {
+    require_extension(
+        "--output",
+        path,
+        "json",
+        "an interchange file name",
+        Some("the output is interchange JSON, which the readers recognise by .json"),
+    )
+}
+
 /// Refuses an output `path` whose extension is not `ext` (any case): every reader, and
 /// `topoformer info`, chooses how to read a file by its extension, so an interchange take
 /// named `.bvh` or a checkpoint named `.txt` could not be read back. `what` names the file

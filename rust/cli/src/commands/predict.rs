@@ -72,13 +72,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     topoformer_core::files::check_file_target(&args.output)?;
-    super::require_extension(
-        "--output",
-        &args.output,
-        "json",
-        "an interchange file name",
-        Some("the output is interchange JSON, which the readers recognise by .json"),
-    )?;
+    super::require_interchange_output(&args.output)?;
     let requested_mode = args.decoding.as_deref().map(parse_decoding).transpose()?;
     let format = args.format.as_deref().map(Format::parse).transpose()?;
     let options = args.bvh.options()?;

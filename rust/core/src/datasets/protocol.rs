@@ -995,8 +995,9 @@ pub fn untrained_class_notes(
         .collect()
 }
 
-/// The ids shown of a longer list in a note: the first few, then how many more.
-fn first_ids(ids: &[&str]) -> String {
+/// The ids shown of a longer list in a note or message: the first few, then how many more
+/// (`a, b, c and 4 more`).
+pub fn some_ids(ids: &[&str]) -> String {
     const SHOWN: usize = 3;
     let shown = ids[..ids.len().min(SHOWN)].join(", ");
     if ids.len() > SHOWN {
@@ -1023,7 +1024,7 @@ fn unlisted_note(root: &Path, all: &[&str], split: &BTreeSet<&str>) -> Option<St
             root.join(TAKES_SPLIT_FILE).display(),
             unlisted.len(),
             all.len(),
-            first_ids(&unlisted),
+            some_ids(&unlisted),
             Protocol::TakesSplit
         )
     })
