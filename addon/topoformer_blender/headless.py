@@ -461,6 +461,6 @@ def write_scene_interaction(context, leader, follower, path) -> str:
     from . import bridge
 
     data = scene_interaction(context, leader, follower)
-    with replacing(Path(path)) as tmp:
-        bridge.module().write_interaction(str(tmp), data)
+    # The core's writer is atomic itself (a temporary file, then a rename).
+    bridge.module().write_interaction(str(path), data)
     return str(path)
