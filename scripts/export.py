@@ -3,7 +3,7 @@
     blender -b -P scripts/export.py -- --sample --predict --output out/interaction.glb
     python scripts/export.py --blend out/prediction.blend --output out/interaction.glb
 
-Both people become skinned armatures with limb meshes; the interpenetration flags animate
+Both people become animated armatures with limb meshes; the interpenetration flags animate
 the limb colours (KHR_animation_pointer) and are stored in extras (see docs/addon.md). ``--frames
 START:END`` exports (and with ``--predict`` predicts) only those scene frames.
 """

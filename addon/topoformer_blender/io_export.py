@@ -52,12 +52,6 @@ def take_source(leader) -> str:
     return os.path.basename(props.source) or os.path.basename(bpy.data.filepath)
 
 
-def export_range(context, which: str) -> tuple[int, int]:
-    if which == "SCENE":
-        return context.scene.frame_start, context.scene.frame_end
-    return operators.frame_range(context)
-
-
 def export_glb(
     context,
     path: str,
@@ -78,7 +72,8 @@ def export_glb(
         raise ValueError(
             f"'{leader.name}' has no follower: import or predict one first"
         )
-    start, end = export_range(context, which_range)
+    # One frame is a valid export (a still pose, as the CLI and the module write it).
+    start, end = operators.frame_range(context, which_range, one_frame=True)
     res = operators.interaction_flags(context, leader, follower, (start, end))
     a, b = res["motion"]
     sc = context.scene
@@ -93,7 +88,7 @@ def export_glb(
         "follower": b,
     }
     # The core writes the file atomically (temporary file, then rename).
-    flags = res["pair_flags"] if with_flags else None
+    flags = res["pair_flags"] if with_flags and res["pair_flags"] is not None else None
     aif = res["mean"] if with_flags and res["kind"] == "aif" else None
     tf.export_gltf(
         path,

@@ -14,22 +14,26 @@ from . import bridge, compat, scene
 
 
 # --------------------------------------------------------------------------- helpers
-def frame_range(context) -> tuple[int, int]:
+def frame_range(
+    context, which: str = "PANEL", one_frame: bool = False
+) -> tuple[int, int]:
+    """The scene's frames (``which="SCENE"``) or the panel's range, checked."""
     sc = context.scene
     props = sc.topoformer
-    if props.use_scene_range:
+    if which == "SCENE" or props.use_scene_range:
         start, end = sc.frame_start, sc.frame_end
     else:
         start, end = props.frame_start, props.frame_end
-    check_range(start, end)
+    check_range(start, end, one_frame)
     return start, end
 
 
-def check_range(start: int, end: int) -> None:
-    """An interaction needs two frames: the flags compare consecutive frames."""
+def check_range(start: int, end: int, one_frame: bool = False) -> None:
+    """A prediction or flags need two frames: the flags compare consecutive frames. One
+    frame (``one_frame``) is still a pose to export."""
     if end < start:
         raise ValueError(f"frame range {start}–{end} is empty")
-    if end == start:
+    if end == start and not one_frame:
         raise ValueError(
             f"frame range {start}–{end} has one frame: choose at least two (the "
             "interpenetration flags compare consecutive frames)"
@@ -192,19 +196,34 @@ def interaction_flags(
     the leader's source file gives ground truth; the ground-truth-free variant otherwise.
     Returns a dict: frames, leader/follower ``[T, 6]`` per-chain flags aligned to frames,
     pair flags, mean, kind ("aif" or "ground-truth-free"), note, and the sampled motions.
+    A one-frame ``frames_range`` (an export of a still pose) has no frame transition and
+    so no flags: kind "no", ``pair_flags`` None.
     """
     tf = bridge.module()
     if frames_range is None:
         start, end = frame_range(context)
     else:
         start, end = frames_range
-        check_range(start, end)
+        check_range(start, end, one_frame=True)
     frames = np.arange(start, end + 1)
     layout, _, _ = scene.joint_sources(leader)
     flayout, _, _ = scene.joint_sources(follower)
     if layout != flayout:
         raise ValueError(f"leader layout {layout} and follower layout {flayout} differ")
     a, b = scene.sample_joints(context, [leader, follower], frames)
+    if len(frames) == 1:
+        none = np.zeros((1, tf.CHAINS), dtype=bool)
+        return {
+            "frames": frames,
+            "leader": none,
+            "follower": none.copy(),
+            "pair_flags": None,
+            "mean": 0.0,
+            "kind": "no",
+            "note": "one frame has no frame transitions to flag",
+            "motion": (a, b),
+            "layout": layout,
+        }
     note = ""
     gt = None
     if follower.topoformer.predicted:

@@ -328,8 +328,9 @@ def export_gltf(
     limb_radius: float = 0.045,
     frame_start: int | None = None,
 ) -> None:
-    """Write one GLB: both people as skinned armatures (``leader``, ``follower``), limb
-    cylinders with one material per chain and person (``CHAIN_COLORS``), the motion, and —
+    """Write one GLB: both people as armatures (``leader``, ``follower``, with skins), limb
+    cylinders (a node per bone under its parent joint, aimed and stretched to the child
+    joint) with one material per chain and person (``CHAIN_COLORS``), the motion, and —
     with ``flags`` ``[T-1, 6, 6]`` — the limb colours animated through
     ``KHR_animation_pointer`` plus the flags (and ``aif``) in ``extras.topoformer``;
     ``frame_start`` (the scene frame of time 0) goes to the extras too. A ``.gltf`` name is

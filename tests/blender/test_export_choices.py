@@ -88,6 +88,56 @@ def test_frames_and_interaction_are_the_users_choice(scene, tf, fixture_dir, tmp
     assert not any(extras["flags"]) and first["action"] == extras["action"]
 
 
+@pytest.mark.parametrize("with_flags", [True, False])
+@pytest.mark.parametrize("which", ["SCENE", "PANEL"])
+def test_one_frame_exports_a_still_pose(
+    scene, tf, fixture_dir, tmp_path, with_flags, which
+):
+    """One frame is a still pose, as the CLI and the module export it: no flags (there is
+    no frame transition), whether flags were asked for or not."""
+    _import(fixture_dir["interchange"])
+    sc = bpy.context.scene
+    if which == "SCENE":
+        sc.frame_start = sc.frame_end = 7
+    else:
+        sc.topoformer.use_scene_range = False
+        sc.topoformer.frame_start = sc.topoformer.frame_end = 7
+    out = tmp_path / "still.glb"
+    assert bpy.ops.export_scene.topoformer_gltf(
+        filepath=str(out), with_flags=with_flags, frame_range=which
+    ) == {"FINISHED"}
+    doc = _doc(out)
+    extras = doc["extras"]["topoformer"]
+    assert (extras["frames"], extras["frame_start"]) == (1, 7)
+    assert "flags" not in extras and "extensionsUsed" not in doc
+    # The pose is the scene's frame 7 (take frame 6): the root joint node's translation
+    # key, back in Z up.
+    data = tf.read(str(fixture_dir["interchange"]))
+    lay = tf.layout(data["layout"])
+    root = lay["joints"][lay["root"]]
+    node = next(i for i, n in enumerate(doc["nodes"]) if n.get("name") == root)
+    assert doc["skins"][0]["joints"][lay["root"]] == node
+    anim = doc["animations"][0]
+    channel = next(
+        c
+        for c in anim["channels"]
+        if c["target"].get("node") == node and c["target"]["path"] == "translation"
+    )
+    acc = doc["accessors"][anim["samplers"][channel["sampler"]]["output"]]
+    assert acc["count"] == 1
+    x, y, z = _floats(out, doc, acc, 3)
+    np.testing.assert_allclose((x, -z, y), data["leader"][6, lay["root"]], atol=1e-5)
+
+
+def _floats(path, doc, acc, width):
+    data = path.read_bytes()
+    (jlen,) = struct.unpack_from("<I", data, 12)
+    binary = data[20 + jlen + 8 :]
+    view = doc["bufferViews"][acc["bufferView"]]
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    return struct.unpack_from(f"<{acc['count'] * width}f", binary, start)
+
+
 def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
     from topoformer_blender import scene as tscene
 
@@ -114,7 +164,7 @@ def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
     # at LIMB_RADIUS and differs from one at another radius.
     def limb_extent(path):
         d = _doc(path)
-        mesh = next(m for m in d["meshes"] if m["name"] == "leader_limbs")
+        mesh = next(m for m in d["meshes"] if m["name"] == "leader_torso_limb")
         acc = d["accessors"][mesh["primitives"][0]["attributes"]["POSITION"]]
         return np.subtract(acc["max"], acc["min"])
 

@@ -11,6 +11,7 @@ bpy = pytest.importorskip(
     "bpy", reason="the bpy module (Blender as a Python module) is needed"
 )
 
+from gltf_utils import tube_errors
 from test_rig import random_motion
 
 
@@ -25,6 +26,25 @@ def _fresh_scene(fps: int):
 def _heads(obj, names) -> np.ndarray:
     mw = obj.matrix_world
     return np.array([tuple(mw @ obj.pose.bones[n].head) for n in names])
+
+
+def _limb_vertices(role: str) -> np.ndarray:
+    """World positions of the evaluated (posed, skinned) vertices of every mesh object
+    Blender's importer made for ``role`` (the armature's own name as their prefix)."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    out = []
+    for obj in bpy.data.objects:
+        if obj.type != "MESH" or not obj.name.startswith(role):
+            continue
+        ev = obj.evaluated_get(depsgraph)
+        mesh = ev.to_mesh()
+        co = np.zeros(len(mesh.vertices) * 3)
+        mesh.vertices.foreach_get("co", co)
+        mw = np.array(ev.matrix_world)
+        out.append(co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3])
+        ev.to_mesh_clear()
+    assert out, f"no limb meshes for {role}"
+    return np.concatenate(out)
 
 
 @pytest.mark.parametrize("case", ["synthetic", "chi3d_random"])
@@ -61,12 +81,22 @@ def test_blender_imports_our_glb(tf, tmp_path, case):
         assert len(obj.data.bones) == len(names)
         assert obj.animation_data is not None and obj.animation_data.action is not None
     worst = 0.0
+    tube = np.zeros(2)
+    bones = tf.layout(it["layout"])["bones"]
     for frame in sorted({0, 1, frames // 3, frames // 2, frames - 1}):
         scene.frame_set(frame)
         for role, obj in arms.items():
             err = np.abs(_heads(obj, names) - it[role][frame]).max()
             worst = max(worst, err)
+            verts = _limb_vertices(role)
+            tube = np.maximum(
+                tube, tube_errors(verts, it[role][frame], bones, tf.LIMB_RADIUS)
+            )
     assert worst < 1e-3, f"joint positions differ by {worst * 1000:.3f} mm"
+    # The limbs Blender builds are round tubes from joint to joint (a bent elbow must not
+    # flatten the upper arm).
+    assert tube[0] < 1e-3, f"a limb leaves its tube by {tube[0] * 1000:.2f} mm"
+    assert tube[1] < 1e-3, f"a limb stops {tube[1] * 1000:.2f} mm short of a joint"
 
 
 def test_armature_from_rest_and_pose_basis(tf):

@@ -7,7 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 from conftest import run_cli
-from gltf_utils import accessor, read_glb
+from gltf_utils import Evaluator, accessor, gltf_to_z_up, read_glb, tube_errors
 
 
 @pytest.fixture(scope="module")
@@ -180,3 +180,37 @@ def test_export_errors(tf, cli, sample, tmp_path):
         cli, "export-gltf", tmp_path / "missing.json", "-o", tmp_path / "y.glb"
     )
     assert res.returncode != 0 and "missing.json" in res.stderr
+
+
+def _tube_errors(tf, path, it):
+    """Worst (surface, gap) of ``gltf_utils.tube_errors`` over all keyframes and people."""
+    ev = Evaluator(path)
+    bones = tf.layout(it["layout"])["bones"]
+    worst = np.zeros(2)
+    for t in range(ev.frames):
+        meshes = ev.mesh_vertices(t)
+        for person in ("leader", "follower"):
+            v = np.concatenate([x for n, x in meshes if n.startswith(person)])
+            errs = tube_errors(gltf_to_z_up(v), it[person][t], bones, tf.LIMB_RADIUS)
+            worst = np.maximum(worst, errs)
+    return tuple(worst)
+
+
+@pytest.mark.parametrize("layout", ["kinect15", "expi", "chi3d"])
+def test_limbs_stay_round_tubes_between_their_joints(tf, tmp_path, layout):
+    """A bent elbow must not flatten the upper arm: every limb stays a tube of the limb
+    radius from joint to joint in every frame (random bends, +-30 % bone lengths)."""
+    from test_rig import random_motion
+
+    a = random_motion(tf, layout, 12, seed=31)
+    b = random_motion(tf, layout, 12, seed=32) + np.float32(2.0)
+    it = {"layout": layout, "fps": 25.0, "leader": a, "follower": b}
+    path = tmp_path / "tubes.glb"
+    tf.export_gltf(path, it)
+    surface, gap = _tube_errors(tf, path, it)
+    assert surface < 1e-4, f"a limb leaves its tube by {surface * 1000:.2f} mm"
+    assert gap < 1e-4, f"a limb stops {gap * 1000:.2f} mm short of a joint"
+    names = [n.get("name") for n in read_glb(path)[0]["nodes"]]
+    joints = tf.layout(layout)["joints"]
+    p, c = tf.layout(layout)["bones"][0]
+    assert f"leader.{joints[p]}-{joints[c]}" in names

@@ -1,30 +1,33 @@
 //! glTF binary (GLB) export of a two-person interaction.
 //!
 //! One file holds:
-//! - both people as skinned armatures named `leader` and `follower`: a node per joint (the
-//!   rig of [`topoformer_core::rig`]), a skin with inverse bind matrices;
-//! - simple limb meshes (an open cylinder per bone, its two rings skinned to the bone's two
-//!   joints so the limb always spans the actual joints), one material per chain and person
-//!   (plus one `other` material per person for bones outside the six chains);
-//! - the motion as rotation + translation channels at the source frame rate;
+//! - both people as armatures named `leader` and `follower`: a node per joint (the rig of
+//!   [`topoformer_core::rig`]), a skin with inverse bind matrices;
+//! - simple limbs: per bone a node under its parent joint's node holding an open unit
+//!   cylinder, rotated toward the child joint and stretched along its axis to reach it every
+//!   frame (a rigid tube of constant radius, as the Blender add-on's Stretch To limbs), one
+//!   material per chain and person (plus one `other` material per person for bones outside
+//!   the six chains);
+//! - the motion as rotation + translation channels per joint and rotation + scale channels
+//!   per limb, at the source frame rate;
 //! - the interpenetration flags: per chain material an animated `baseColorFactor` through
 //!   `KHR_animation_pointer` (STEP interpolation; the extension is used, not required), and
 //!   the per-transition flags and the AIF in `extras.topoformer` for tools without it.
 //!
-//! Binary layout: one buffer view per accessor kind (times, rotations, translations,
-//! colours, positions, normals, joints, weights, indices, inverse bind matrices), each
-//! 4-byte aligned. The format decisions are in `docs/gltf.md`.
+//! Binary layout: one buffer view per accessor kind (times, rotations, translations, scales,
+//! colours, positions, normals, indices, inverse bind matrices), each 4-byte aligned. The
+//! format decisions are in `docs/gltf.md`.
 
 use std::collections::HashMap;
 use std::path::Path;
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Quat, Vec3};
 use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 use json::Index;
 use ndarray::{Array2, ArrayView3};
 use serde_json::{json as jv, Value};
-use topoformer_core::rig::{self, RestPose};
+use topoformer_core::rig;
 use topoformer_core::skeleton::{Layout, CHAINS, CHAIN_NAMES};
 use topoformer_core::{Error, Interaction, Result};
 
@@ -145,11 +148,10 @@ enum Kind {
     Time,
     Rotation,
     Translation,
+    Scale,
     Color,
     Position,
     Normal,
-    Joints,
-    Weights,
     Indices,
     InverseBind,
 }
@@ -160,11 +162,10 @@ impl Kind {
             Kind::Time => "times",
             Kind::Rotation => "rotations",
             Kind::Translation => "translations",
+            Kind::Scale => "scales",
             Kind::Color => "colors",
             Kind::Position => "positions",
             Kind::Normal => "normals",
-            Kind::Joints => "joints",
-            Kind::Weights => "weights",
             Kind::Indices => "indices",
             Kind::InverseBind => "inverse_bind_matrices",
         }
@@ -175,8 +176,6 @@ impl Kind {
         use json::buffer::Target::*;
         match self {
             Kind::Position | Kind::Normal => (Some(12), Some(ArrayBuffer)),
-            Kind::Joints => (Some(4), Some(ArrayBuffer)),
-            Kind::Weights => (Some(16), Some(ArrayBuffer)),
             Kind::Indices => (None, Some(ElementArrayBuffer)),
             _ => (None, None),
         }
@@ -192,7 +191,6 @@ struct Builder {
 
 enum Elem {
     F32(json::accessor::Type),
-    U8Vec4,
     U16Scalar,
 }
 
@@ -253,7 +251,6 @@ impl Builder {
         }
         let (component, type_, normalized) = match elem {
             Elem::F32(t) => (ComponentType::F32, t, false),
-            Elem::U8Vec4 => (ComponentType::U8, Type::Vec4, false),
             Elem::U16Scalar => (ComponentType::U16, Type::Scalar, false),
         };
         self.root.push(json::Accessor {
@@ -349,63 +346,100 @@ impl Builder {
     }
 }
 
-/// One person's open cylinders, grouped by material slot (`0..6` chains, `6` other).
-struct LimbGeometry {
+/// The one limb shape: an open `sides`-gon cylinder of radius `radius` around +Y, from
+/// `y = 0` (the parent joint) to `y = 1`. Each limb node scales it by its bone's current
+/// length along Y (the radius stays) and turns +Y toward the child joint.
+struct UnitCylinder {
     positions: Vec<f32>,
     normals: Vec<f32>,
-    joints: Vec<u8>,
-    weights: Vec<f32>,
     indices: Vec<u16>,
 }
 
-fn limb_geometry(
-    layout: &Layout,
-    rest: &RestPose,
-    slot: usize,
-    opts: &ExportOptions,
-) -> Option<LimbGeometry> {
-    let sides = opts.sides;
-    let mut g = LimbGeometry {
+fn unit_cylinder(radius: f32, sides: usize) -> UnitCylinder {
+    let mut g = UnitCylinder {
         positions: Vec::new(),
         normals: Vec::new(),
-        joints: Vec::new(),
-        weights: Vec::new(),
         indices: Vec::new(),
     };
-    for &(p, c) in layout.bones {
-        let s = bone_chain(layout, p, c).unwrap_or(CHAINS);
-        if s != slot {
-            continue;
-        }
-        let (a, b) = (rest.heads[p], rest.heads[c]);
-        let axis = b - a;
-        let dir = if axis.length() > 1e-6 {
-            axis.normalize()
-        } else {
-            rest.directions[p]
-        };
-        let u = dir.any_orthonormal_vector();
-        let v = dir.cross(u);
-        let base = (g.positions.len() / 3) as u16;
-        for (end, joint) in [(a, p), (b, c)] {
-            for k in 0..sides {
-                let ang = std::f32::consts::TAU * k as f32 / sides as f32;
-                let n: Vec3 = (u * ang.cos() + v * ang.sin()).normalize();
-                let pos = end + n * opts.limb_radius;
-                g.positions.extend_from_slice(&pos.to_array());
-                g.normals.extend_from_slice(&n.to_array());
-                g.joints.extend_from_slice(&[joint as u8, 0, 0, 0]);
-                g.weights.extend_from_slice(&[1.0, 0.0, 0.0, 0.0]);
-            }
-        }
-        let s16 = sides as u16;
-        for k in 0..s16 {
-            let k1 = (k + 1) % s16;
-            let (a0, a1, b0, b1) = (base + k, base + k1, base + s16 + k, base + s16 + k1);
-            g.indices.extend_from_slice(&[a0, a1, b1, a0, b1, b0]);
+    for y in [0.0f32, 1.0] {
+        for k in 0..sides {
+            let ang = std::f32::consts::TAU * k as f32 / sides as f32;
+            let (x, z) = (ang.cos(), -ang.sin());
+            g.positions.extend_from_slice(&[radius * x, y, radius * z]);
+            g.normals.extend_from_slice(&[x, 0.0, z]);
         }
     }
-    (!g.indices.is_empty()).then_some(g)
+    let s = sides as u16;
+    for k in 0..s {
+        let k1 = (k + 1) % s;
+        // Counter-clockwise seen from outside (the normals' side).
+        g.indices
+            .extend_from_slice(&[k, k1, s + k1, k, s + k1, s + k]);
+    }
+    g
+}
+
+/// Rotation and Y-scale of one limb node per frame, in its parent joint's node frame.
+struct LimbMotion {
+    /// Rest (bind) rotation: +Y to the rest offset of the child joint.
+    rest_rotation: Quat,
+    /// Rest length (the rest offset's).
+    rest_length: f32,
+    /// `[T · 4]` rotations (x, y, z, w), consecutive ones in the same hemisphere.
+    rotations: Vec<f32>,
+    /// `[T · 3]` scales `(1, length, 1)`.
+    scales: Vec<f32>,
+}
+
+/// The smallest rotation taking unit `from` to unit `to`, accurate for tiny angles too
+/// (glam's `from_rotation_arc` returns the identity below about 7e-4 rad, which leaves a
+/// 44 cm limb 0.3 mm short of its joint); opposite vectors turn half a turn about an axis
+/// perpendicular to them.
+fn arc(from: Vec3, to: Vec3) -> Quat {
+    let d = from.dot(to);
+    if d < -1.0 + 1e-6 {
+        return Quat::from_axis_angle(from.any_orthonormal_vector(), std::f32::consts::PI);
+    }
+    let c = from.cross(to);
+    Quat::from_xyzw(c.x, c.y, c.z, 1.0 + d).normalize()
+}
+
+/// The limb of bone `(p, c)`: `offsets` are the child joint's local translations (its
+/// position in the parent joint's node frame) per frame, `rest_offset` the rest one. The limb
+/// node sits at the parent joint; its +Y turns to each offset's direction by the smallest
+/// rotation from the rest direction (so it follows the parent's frame, never flips), and
+/// its Y scale is the offset's length, so the tube ends exactly at the child joint.
+fn limb_motion(rest_offset: Vec3, fallback: Vec3, offsets: &[Vec3]) -> LimbMotion {
+    const SHORT: f32 = 1e-6;
+    let rest_dir = if rest_offset.length() > SHORT {
+        rest_offset.normalize()
+    } else {
+        fallback.normalize()
+    };
+    let rest_rotation = arc(Vec3::Y, rest_dir);
+    let mut rotations = Vec::with_capacity(offsets.len() * 4);
+    let mut scales = Vec::with_capacity(offsets.len() * 3);
+    let mut dir = rest_dir;
+    let mut prev: Option<Quat> = None;
+    for &v in offsets {
+        let len = v.length();
+        if len > SHORT {
+            dir = v / len; // a zero-length limb keeps the last direction
+        }
+        let mut q = (arc(rest_dir, dir) * rest_rotation).normalize();
+        if prev.is_some_and(|p| p.dot(q) < 0.0) {
+            q = -q; // the same rotation, the short way from the previous key
+        }
+        prev = Some(q);
+        rotations.extend_from_slice(&q.to_array());
+        scales.extend_from_slice(&[1.0, len, 1.0]);
+    }
+    LimbMotion {
+        rest_rotation,
+        rest_length: rest_offset.length().max(SHORT),
+        rotations,
+        scales,
+    }
 }
 
 /// Canonical right-handed Z-up (Blender) to glTF's right-handed Y-up: `(x, y, z) → (x, z, −y)`,
@@ -454,6 +488,22 @@ pub fn glb_bytes(
         .map(|t| (t as f64 / interaction.fps as f64) as f32)
         .collect();
     let time_acc = b.f32s(Kind::Time, &times, Type::Scalar, 1, true);
+    // The one limb shape, shared by every limb mesh.
+    let cylinder = {
+        let g = unit_cylinder(opts.limb_radius, opts.sides);
+        let pos = b.f32s(Kind::Position, &g.positions, Type::Vec3, 3, true);
+        let nor = b.f32s(Kind::Normal, &g.normals, Type::Vec3, 3, false);
+        let idx_bytes: Vec<u8> = g.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+        let idx = b.accessor(
+            Kind::Indices,
+            &idx_bytes,
+            g.indices.len(),
+            Elem::U16Scalar,
+            None,
+            None,
+        );
+        (pos, nor, idx)
+    };
 
     let mut scene_nodes = Vec::new();
     let mut samplers = Vec::new();
@@ -499,7 +549,7 @@ pub fn glb_bytes(
             .flat_map(|h| Mat4::from_translation(-*h).to_cols_array())
             .collect();
         let ibm_acc = b.f32s(Kind::InverseBind, &ibm, Type::Mat4, 16, false);
-        let skin = b.root.push(json::Skin {
+        b.root.push(json::Skin {
             extensions: None,
             extras: Default::default(),
             inverse_bind_matrices: Some(ibm_acc),
@@ -508,18 +558,22 @@ pub fn glb_bytes(
             skeleton: Some(joint_index(layout.root)),
         });
 
-        // Materials and limb primitives.
-        let mut primitives = Vec::new();
-        for slot in 0..=CHAINS {
-            let Some(g) = limb_geometry(layout, &rest, slot, opts) else {
+        // Materials and their limb meshes (the unit cylinder in the slot's material).
+        let mut slot_mesh: [Option<Index<json::Mesh>>; CHAINS + 1] = [None; CHAINS + 1];
+        for (slot, mesh_slot) in slot_mesh.iter_mut().enumerate() {
+            let used = layout
+                .bones
+                .iter()
+                .any(|&(p, c)| bone_chain(layout, p, c).unwrap_or(CHAINS) == slot);
+            if !used {
                 continue;
-            };
+            }
             let (mat_name, color) = match CHAIN_NAMES.get(slot) {
                 Some(chain) => (format!("{name}_{chain}"), chain_color(person, slot)),
                 None => (format!("{name}_other"), OTHER_COLORS[person]),
             };
             let material = b.root.push(json::Material {
-                name: Some(mat_name),
+                name: Some(mat_name.clone()),
                 double_sided: true,
                 pbr_metallic_roughness: json::material::PbrMetallicRoughness {
                     base_color_factor: json::material::PbrBaseColorFactor(color),
@@ -532,56 +586,54 @@ pub fn glb_bytes(
             if slot < CHAINS {
                 chain_materials.push((material.value(), person, slot));
             }
-            let pos = b.f32s(Kind::Position, &g.positions, Type::Vec3, 3, true);
-            let nor = b.f32s(Kind::Normal, &g.normals, Type::Vec3, 3, false);
-            let jnt = b.accessor(
-                Kind::Joints,
-                &g.joints,
-                g.joints.len() / 4,
-                Elem::U8Vec4,
-                None,
-                None,
-            );
-            let wgt = b.f32s(Kind::Weights, &g.weights, Type::Vec4, 4, false);
-            let idx_bytes: Vec<u8> = g.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-            let idx = b.accessor(
-                Kind::Indices,
-                &idx_bytes,
-                g.indices.len(),
-                Elem::U16Scalar,
-                None,
-                None,
-            );
+            let (pos, nor, idx) = cylinder;
             use json::mesh::Semantic;
             let mut attributes = std::collections::BTreeMap::new();
             attributes.insert(Valid(Semantic::Positions), pos);
             attributes.insert(Valid(Semantic::Normals), nor);
-            attributes.insert(Valid(Semantic::Joints(0)), jnt);
-            attributes.insert(Valid(Semantic::Weights(0)), wgt);
-            primitives.push(json::mesh::Primitive {
-                attributes,
+            *mesh_slot = Some(b.root.push(json::Mesh {
                 extensions: None,
                 extras: Default::default(),
-                indices: Some(idx),
-                material: Some(material),
-                mode: Valid(json::mesh::Mode::Triangles),
-                targets: None,
-            });
+                name: Some(format!("{mat_name}_limb")),
+                primitives: vec![json::mesh::Primitive {
+                    attributes,
+                    extensions: None,
+                    extras: Default::default(),
+                    indices: Some(idx),
+                    material: Some(material),
+                    mode: Valid(json::mesh::Mode::Triangles),
+                    targets: None,
+                }],
+                weights: None,
+            }));
         }
-        let mesh = b.root.push(json::Mesh {
-            extensions: None,
-            extras: Default::default(),
-            name: Some(format!("{name}_limbs")),
-            primitives,
-            weights: None,
-        });
-        // The skinned mesh node is a scene root (glTF ignores its parents' transforms).
-        let mesh_node = b.root.push(json::Node {
-            mesh: Some(mesh),
-            skin: Some(skin),
-            name: Some(format!("{name}_limbs")),
-            ..Default::default()
-        });
+        // The limbs: per bone a node under the parent joint's node.
+        let mut limbs_of_person = Vec::new();
+        for &(p, c) in layout.bones {
+            let slot = bone_chain(layout, p, c).unwrap_or(CHAINS);
+            let offsets: Vec<Vec3> = (0..frames)
+                .map(|t| {
+                    Vec3::new(
+                        trs.translation[[t, c, 0]],
+                        trs.translation[[t, c, 1]],
+                        trs.translation[[t, c, 2]],
+                    )
+                })
+                .collect();
+            let m = limb_motion(rest.heads[c] - rest.heads[p], rest.directions[p], &offsets);
+            let node = b.root.push(json::Node {
+                mesh: slot_mesh[slot],
+                name: Some(format!("{name}.{}-{}", layout.joints[p], layout.joints[c])),
+                rotation: Some(json::scene::UnitQuaternion(m.rest_rotation.to_array())),
+                scale: Some([1.0, m.rest_length, 1.0]),
+                ..Default::default()
+            });
+            b.root.nodes[joint_index(p).value()]
+                .children
+                .get_or_insert_with(Vec::new)
+                .push(node);
+            limbs_of_person.push((node, m));
+        }
         // The armature: a group node named after the person holding the joint tree.
         let arm_node = b.root.push(json::Node {
             children: Some(vec![joint_index(layout.root)]),
@@ -589,7 +641,6 @@ pub fn glb_bytes(
             ..Default::default()
         });
         scene_nodes.push(arm_node);
-        scene_nodes.push(mesh_node);
 
         // Motion channels.
         let (tr, rot) = (trs.translation, trs.rotation);
@@ -616,6 +667,34 @@ pub fn glb_bytes(
                         extensions: None,
                         extras: Default::default(),
                         node: joint_index(j),
+                        path: Valid(path),
+                    },
+                    extensions: None,
+                    extras: Default::default(),
+                });
+            }
+        }
+        for (node, m) in limbs_of_person {
+            let r_acc = b.f32s(Kind::Rotation, &m.rotations, Type::Vec4, 4, false);
+            let s_acc = b.f32s(Kind::Scale, &m.scales, Type::Vec3, 3, false);
+            for (acc, path) in [
+                (r_acc, json::animation::Property::Rotation),
+                (s_acc, json::animation::Property::Scale),
+            ] {
+                let sampler = Index::new(samplers.len() as u32);
+                samplers.push(json::animation::Sampler {
+                    extensions: None,
+                    extras: Default::default(),
+                    input: time_acc,
+                    interpolation: Valid(json::animation::Interpolation::Linear),
+                    output: acc,
+                });
+                channels.push(json::animation::Channel {
+                    sampler,
+                    target: json::animation::Target {
+                        extensions: None,
+                        extras: Default::default(),
+                        node,
                         path: Valid(path),
                     },
                     extensions: None,
@@ -835,8 +914,9 @@ mod tests {
                 .collect();
             assert!(names.contains(&"leader") && names.contains(&"follower"));
             assert_eq!(doc["extras"]["topoformer"]["flags"][3][0], jv!([2, 4]));
+            // Translation + rotation per joint, rotation + scale per limb, 12 colours.
             let ch = doc["animations"][0]["channels"].as_array().unwrap();
-            assert_eq!(ch.len(), 4 * n + 12);
+            assert_eq!(ch.len(), 2 * 2 * n + 2 * 2 * id.layout().bones.len() + 12);
             // One buffer view per kind: no two views share a name.
             let views: Vec<&str> = doc["bufferViews"]
                 .as_array()
@@ -849,6 +929,73 @@ mod tests {
             uniq.dedup();
             assert_eq!(uniq.len(), views.len());
         }
+    }
+
+    #[test]
+    fn limbs_are_rigid_nodes_under_their_parent_joint() {
+        for id in LayoutId::ALL {
+            let layout = id.layout();
+            let doc = parse(&glb_bytes(&sample(id, 6), None, &ExportOptions::default()).unwrap());
+            let nodes = doc["nodes"].as_array().unwrap();
+            let named = |name: &str| -> Vec<usize> {
+                (0..nodes.len())
+                    .filter(|&i| nodes[i]["name"] == name)
+                    .collect()
+            };
+            let children = |i: usize| -> Vec<usize> {
+                nodes[i]["children"]
+                    .as_array()
+                    .map(|c| c.iter().map(|x| x.as_u64().unwrap() as usize).collect())
+                    .unwrap_or_default()
+            };
+            for (person, name) in PERSONS.iter().enumerate() {
+                let skin = &doc["skins"][person];
+                let joint = |j: usize| skin["joints"][j].as_u64().unwrap() as usize;
+                for &(p, c) in layout.bones {
+                    let limb = named(&format!("{name}.{}-{}", layout.joints[p], layout.joints[c]));
+                    assert_eq!(limb.len(), 1, "{id}: {name} limb {p}-{c}");
+                    assert!(children(joint(p)).contains(&limb[0]));
+                    assert!(nodes[limb[0]].get("mesh").is_some());
+                    assert!(nodes[limb[0]].get("children").is_none());
+                }
+            }
+            // No skinned mesh: a skinned ring turned with the child joint's own rotation
+            // flattened a limb at a bent elbow.
+            assert!(nodes.iter().all(|n| n.get("skin").is_none()));
+        }
+    }
+
+    #[test]
+    fn a_limb_reaches_its_joint_at_tiny_angles_too() {
+        // glam's from_rotation_arc ignores turns below ~7e-4 rad: 0.3 mm at 0.44 m.
+        let rest = Vec3::new(0.1, -0.4, 0.05);
+        for angle in [0.0f32, 1e-5, 2e-4, 6e-4, 0.3, 2.0, std::f32::consts::PI] {
+            let axis = rest.any_orthonormal_vector();
+            let now = Quat::from_axis_angle(axis, angle) * (rest * 1.1);
+            let m = limb_motion(rest, Vec3::Z, &[now]);
+            let q = Quat::from_slice(&m.rotations[0..4]);
+            let tip = q * Vec3::new(0.0, m.scales[1], 0.0);
+            assert!((tip - now).length() < 1e-6, "{angle}: {tip} vs {now}");
+            let rest_tip = m.rest_rotation * Vec3::new(0.0, m.rest_length, 0.0);
+            assert!((rest_tip - rest).length() < 1e-6);
+        }
+        // Consecutive keys in one hemisphere (LINEAR takes the short way), a zero-length
+        // limb keeps its direction.
+        let turn = |a: f32| Quat::from_rotation_z(a) * Vec3::Y;
+        let m = limb_motion(
+            Vec3::Y,
+            Vec3::Z,
+            &[turn(0.0), turn(3.0), turn(3.3), Vec3::ZERO],
+        );
+        for k in 1..4 {
+            let (a, b) = (
+                Quat::from_slice(&m.rotations[4 * (k - 1)..4 * k]),
+                Quat::from_slice(&m.rotations[4 * k..4 * k + 4]),
+            );
+            assert!(a.dot(b) >= 0.0);
+        }
+        assert_eq!(&m.rotations[8..12], &m.rotations[12..16]);
+        assert_eq!(m.scales[3 * 3 + 1], 0.0);
     }
 
     #[test]

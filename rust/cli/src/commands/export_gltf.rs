@@ -1,4 +1,4 @@
-//! `topoformer export-gltf`: both people of a motion file as one skinned, animated GLB, with
+//! `topoformer export-gltf`: both people of a motion file as animated armatures in one GLB, with
 //! the interpenetration flags as animated limb colours and in the file's extras.
 
 use std::path::PathBuf;
