@@ -3,6 +3,19 @@
 
 use clap::{Parser, Subcommand};
 
+/// Every command's `eprintln!` (this macro shadows std's in the modules below): a line on
+/// stderr that is dropped, not a panic, when stderr is gone — `train … 2>&1 | head`, or a
+/// `| tee log` that was killed. std's panics ("failed printing to stderr"), which ended a
+/// training run there with exit code 101 and no message anyone could read. Notes and
+/// progress are for a reader; a command's product (a checkpoint, a report) does not depend
+/// on one.
+macro_rules! eprintln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 mod commands;
 
 #[derive(Parser)]
@@ -27,7 +40,7 @@ enum Command {
     Gli(commands::gli::Args),
     /// AME / JME / AIF of a predicted interaction against ground truth.
     Metrics(commands::metrics::Args),
-    /// Write both people as a skinned, animated glTF binary (GLB).
+    /// Write both people as animated armatures with limb meshes, one glTF binary (GLB).
     ExportGltf(commands::export_gltf::Args),
     /// Train a TopoFormer model.
     #[cfg(feature = "model")]

@@ -184,6 +184,43 @@ pub fn check_file_target(path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Removes the temporary files that [`write_atomic`] left in `dir` when a process other
+/// than this one was killed while writing (`.NAME.tmp-PID-N`, hidden, and as large as the
+/// file they were to become: a killed training run's can be a hundred megabytes): those
+/// of the file `name` only, or every one in `dir` when `name` is `None` (a folder only one
+/// writer uses, such as a training run's resume state). Returns how many it removed; a
+/// file that cannot be removed is left.
+pub fn remove_stale_temporaries(dir: &Path, name: Option<&str>) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let own = std::process::id().to_string();
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(file) = file.to_str() else { continue };
+        let Some((target, suffix)) = file
+            .strip_prefix('.')
+            .and_then(|rest| rest.rsplit_once(".tmp-"))
+        else {
+            continue;
+        };
+        let Some((pid, n)) = suffix.split_once('-') else {
+            continue;
+        };
+        let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        if !(digits(pid) && digits(n)) || pid == own || name.is_some_and(|w| w != target) {
+            continue;
+        }
+        if entry.file_type().is_ok_and(|t| t.is_file())
+            && std::fs::remove_file(entry.path()).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// A process-wide counter, so that two writers of one file in one process (threads) never
 /// share a temporary name.
 fn unique_counter() -> u64 {

@@ -344,6 +344,11 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
         s.push_str(&format!(" *{}* |", h.sequences));
     }
     s.push_str(&format!(" *{}* | | |\n", first.report.sequences));
+    let counts = |r: &MethodResult| -> Vec<usize> {
+        let mut c: Vec<usize> = r.report.horizons.iter().map(|h| h.sequences).collect();
+        c.push(r.report.sequences);
+        c
+    };
     for r in results {
         s.push_str(&format!("| {} |", r.name));
         for h in &r.report.horizons {
@@ -355,6 +360,15 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
             mm(r.report.jme_mean),
             r.aif.map_or("–".into(), |a| format!("{a:.5}"))
         ));
+        // A row scored on other sequences (a class-pose baseline without the test takes of
+        // a class it has no pose for) gets its own counts: the header's are not its.
+        if counts(r) != counts(first) {
+            s.push_str("| *sequences of the row above* |");
+            for h in &r.report.horizons {
+                s.push_str(&format!(" *{}* |", h.sequences));
+            }
+            s.push_str(&format!(" *{}* | | |\n", r.report.sequences));
+        }
     }
     s.push_str("\nAME (mm) averaged over the first h seconds:\n\n| method |");
     for h in hs {

@@ -205,6 +205,7 @@ fn check_same_kind(
 
 /// A running sum of networks' weights (f64) and how many it holds: the epochs of one run
 /// (`TrainOptions::average_from`, whose resume state keeps the sums) or the runs of a soup.
+#[derive(Clone)]
 pub(crate) struct WeightAverage {
     sums: Vec<(String, Vec<usize>, Vec<f64>)>,
     pub(crate) epochs: usize,

@@ -308,6 +308,9 @@ pub enum Event {
         epochs: usize,
         /// Optimizer steps per epoch.
         steps_per_epoch: usize,
+        /// Optimizer steps done before (a resumed run's; more than `epoch` whole epochs'
+        /// when it stopped inside one).
+        steps_done: usize,
     },
     /// One optimizer step.
     Step {
@@ -320,6 +323,17 @@ pub enum Event {
     },
     /// End of an epoch.
     Epoch(EpochRecord),
+    /// The run stopped inside an epoch (`max_steps` reached): `record` holds the figures of
+    /// the network written (its `train_loss` over the epoch's steps so far). No log line is
+    /// written for it, and the resume state continues the epoch where it stopped.
+    Stopped {
+        /// The figures of the checkpoint written; `record.epoch` is the epoch stopped in.
+        record: EpochRecord,
+        /// Steps of that epoch done.
+        steps: usize,
+        /// Steps of a whole epoch.
+        steps_per_epoch: usize,
+    },
 }
 
 /// One line of the JSONL log.
@@ -498,6 +512,26 @@ struct ResumeState {
     /// and how many epochs they hold.
     #[serde(default)]
     average: Option<AverageFile>,
+    /// A run stopped inside an epoch (by `max_steps`): where, so that a resume finishes that
+    /// epoch with the batches it began, as an uninterrupted run would. Absent when the
+    /// state is at the end of epoch `epochs_done`.
+    #[serde(default)]
+    partial: Option<PartialEpoch>,
+    /// The CPU backend the run computed on (`training.backend` of its checkpoints), when the
+    /// caller named one: another backend's arithmetic gives other weights, so a resume on
+    /// one is refused like another option. Absent from states written before it was kept.
+    #[serde(default)]
+    backend: Option<String>,
+}
+
+/// The epoch a run stopped in ([`ResumeState::partial`]): its 0-based index, its batches
+/// (item and window, in order), how many of them were trained, and their summed loss.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct PartialEpoch {
+    epoch: usize,
+    order: Vec<(usize, (usize, usize))>,
+    steps: usize,
+    loss_sum: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -584,7 +618,10 @@ pub fn validate(
             })
             .collect();
         let b = collate(&refs, classes, device);
-        let w = chunk.len() as f64;
+        // Each loss is a mean over the batch's real frames: weighted by their number, the
+        // figures are means over every validation frame, whatever the batch size (weighted
+        // by the batch's sequences, they changed with --batch-size for one network).
+        let w = refs.iter().map(|(_, _, (_, len))| *len).sum::<usize>() as f64;
         let scalar = |t: burn::tensor::Tensor<1>| -> f64 {
             t.into_data()
                 .convert::<f32>()
@@ -694,6 +731,7 @@ fn train_on_this_thread(
             return Err(ModelError::Input(format!("{}: no follower motion", it.id)));
         }
     }
+    remove_stale_temporaries(outputs);
     let ad = device.clone().autodiff();
     ad.seed(options.seed);
     let mut model = TopoFormer::new(config, &ad);
@@ -714,6 +752,7 @@ fn train_on_this_thread(
     let mut elapsed_before = 0.0;
     let mut history = Vec::new();
     let mut average: Option<WeightAverage> = None;
+    let mut partial: Option<PartialEpoch> = None;
 
     let trained_on = TrainedOn::of(meta, train_items, val_items);
     let state_file = outputs.state.join("state.json");
@@ -730,11 +769,16 @@ fn train_on_this_thread(
                 config_differences(&st.config, config)
             ));
         }
-        let option_changes = flagged(json_differences(
+        let mut option_changes = flagged(json_differences(
             &st.options,
             options,
             &OPTIONS_A_RESUME_MAY_CHANGE,
         ));
+        if let (Some(was), Some(now)) = (&st.backend, backend_of(meta)) {
+            if *was != now {
+                option_changes.push(format!("--backend: {was} → {now}"));
+            }
+        }
         if !option_changes.is_empty() {
             refusals.push(format!(
                 "with other training options ({})",
@@ -793,6 +837,15 @@ fn train_on_this_thread(
                 )?,
             );
         }
+        if let Some(p) = &st.partial {
+            if p.epoch != st.epochs_done || p.order.iter().any(|&(i, _)| i >= train_items.len()) {
+                return Err(ModelError::checkpoint(
+                    &state_file,
+                    "the resume state's unfinished epoch does not follow its finished ones",
+                ));
+            }
+        }
+        partial = st.partial;
         epochs_done = st.epochs_done;
         steps_done = st.steps_done;
         rng = st.rng;
@@ -817,19 +870,39 @@ fn train_on_this_thread(
         epoch: epochs_done,
         epochs: options.epochs,
         steps_per_epoch,
+        steps_done,
     });
     let started = Instant::now();
-    let mut stop = false;
+    let reached = |steps: usize| options.max_steps.is_some_and(|m| steps >= m);
     for epoch in epochs_done..options.epochs {
+        if reached(steps_done) {
+            break;
+        }
         // Not dead although dropout no longer draws from the device RNG: Burn initialises
         // most parameters lazily, on first use, so the first epoch's reseed decides their
         // values (removing it changes the weights of a seeded run).
         ad.seed(options.seed.wrapping_add(epoch as u64 + 1));
-        let mut order = windows(train_items, options.window, &mut rng);
-        rng.shuffle(&mut order);
-        let mut loss_sum = 0f64;
-        let mut loss_n = 0usize;
-        for (step, chunk) in order.chunks(options.batch_size).enumerate() {
+        // An epoch a stopped run began continues with its batches (their windows and order
+        // were drawn from the RNG then); any other draws its own.
+        let (order, first_step, mut loss_sum) = match partial.take() {
+            Some(p) => (p.order, p.steps, p.loss_sum),
+            None => {
+                let mut order = windows(train_items, options.window, &mut rng);
+                rng.shuffle(&mut order);
+                (order, 0, 0f64)
+            }
+        };
+        let mut loss_n = first_step;
+        let mut stopped_at = None;
+        for (step, chunk) in order
+            .chunks(options.batch_size)
+            .enumerate()
+            .skip(first_step)
+        {
+            if reached(steps_done) {
+                stopped_at = Some(step);
+                break;
+            }
             let refs: Vec<_> = chunk
                 .iter()
                 .map(|&(i, w)| (&train_items[i].prepared, train_items[i].class, w))
@@ -867,17 +940,23 @@ fn train_on_this_thread(
                 step,
                 loss: value,
             });
-            if options.max_steps.is_some_and(|m| steps_done >= m) {
-                stop = true;
-                break;
-            }
         }
         let mut valid_model = model.valid();
         if options.average_from.is_some_and(|first| epoch + 1 >= first) {
             // What is validated and written is the average: the network this run yields.
-            WeightAverage::add(&mut average, &valid_model);
-            if let Some(avg) = &average {
+            // A stopped epoch's weights join it in what is written only, not in the sums
+            // the state keeps: the resumed epoch adds its finished weights.
+            let mut with_this = if stopped_at.is_some() {
+                average.clone()
+            } else {
+                average.take()
+            };
+            WeightAverage::add(&mut with_this, &valid_model);
+            if let Some(avg) = &with_this {
                 valid_model = avg.model(valid_model, device)?;
+            }
+            if stopped_at.is_none() {
+                average = with_this;
             }
         }
         let val = validate(
@@ -920,16 +999,49 @@ fn train_on_this_thread(
             val_ame_parallel: val.ame_parallel,
             elapsed_s: elapsed,
         };
-        history.push(record.clone());
-        append_jsonl(&outputs.log, &record)?;
-        on_event(&Event::Epoch(record));
+        let stopped = stopped_at.map(|step| PartialEpoch {
+            epoch,
+            order: order.clone(),
+            steps: step,
+            loss_sum,
+        });
+        match &stopped {
+            Some(p) => on_event(&Event::Stopped {
+                record: record.clone(),
+                steps: p.steps,
+                steps_per_epoch,
+            }),
+            None => {
+                history.push(record.clone());
+                append_jsonl(&outputs.log, &record)?;
+                on_event(&Event::Epoch(record.clone()));
+            }
+        }
 
         // Checkpoint (weights + metadata), then the resume state; the state file is the
         // commit point, so a kill at any moment leaves the previous consistent state.
         let mut meta = meta.clone();
         meta.config = config.clone();
         meta.training = training_meta(&meta.training, options, &history, steps_done, elapsed);
+        if let (Some(p), Some(fields)) = (&stopped, meta.training.as_object_mut()) {
+            fields.insert(
+                "stopped_in_epoch".into(),
+                serde_json::json!({
+                    "epoch": epoch + 1,
+                    "steps": p.steps,
+                    "of": steps_per_epoch,
+                    // The figures of the network written (`last_epoch`'s are an earlier one's).
+                    "figures": record,
+                }),
+            );
+        }
         checkpoint::save(&outputs.checkpoint, &valid_model, &meta, options.precision)?;
+        // A stopped epoch's files are named by the step, its average (of the finished
+        // epochs only) by the last finished epoch.
+        let (files, done) = match &stopped {
+            Some(_) => (format!("{:04}-step{steps_done:06}", epoch + 1), epoch),
+            None => (format!("{:04}", epoch + 1), epoch + 1),
+        };
         save_state(
             outputs,
             &model,
@@ -938,21 +1050,23 @@ fn train_on_this_thread(
                 config: config.clone(),
                 options: options.clone(),
                 trained_on: Some(trained_on.clone()),
-                epochs_done: epoch + 1,
+                epochs_done: done,
                 steps_done,
                 rng,
                 elapsed_s: elapsed,
-                model_file: format!("model-{:04}.bpk", epoch + 1),
-                optim_file: format!("optim-{:04}.bpk", epoch + 1),
+                model_file: format!("model-{files}.bpk"),
+                optim_file: format!("optim-{files}.bpk"),
                 history: history.clone(),
                 average: average.as_ref().map(|avg| AverageFile {
-                    file: format!("average-{:04}.f64", epoch + 1),
+                    file: format!("average-{done:04}.f64"),
                     epochs: avg.epochs,
                 }),
+                partial: stopped.clone(),
+                backend: backend_of(&meta),
             },
             average.as_ref(),
         )?;
-        if stop {
+        if stopped.is_some() {
             break;
         }
     }
@@ -967,6 +1081,14 @@ fn train_on_this_thread(
         steps: steps_done,
         model,
     })
+}
+
+/// The CPU backend a run's checkpoints record (`training.backend`), if the caller set it.
+fn backend_of(meta: &CheckpointMeta) -> Option<String> {
+    meta.training
+        .get("backend")
+        .and_then(|b| b.as_str())
+        .map(str::to_string)
 }
 
 /// `model` carrying the weights of the checkpoint `start`, which must have been written for
@@ -1057,6 +1179,15 @@ fn train_flag(path: &str) -> Option<(&'static str, bool)> {
 fn flagged(differences: Vec<(String, String)>) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for (path, change) in differences {
+        // No window at all is `--no-average`, not an `--average-from` of "null".
+        if path == "average_from" && (change.ends_with("→ null") || change.starts_with("null →"))
+        {
+            let line = format!("--no-average (average_from: {change})");
+            if !out.contains(&line) {
+                out.push(line);
+            }
+            continue;
+        }
         let line = match train_flag(&path) {
             Some((flag, true)) => format!("{flag}: {change}"),
             Some((flag, false)) => format!("{flag} ({path}: {change})"),
@@ -1213,6 +1344,23 @@ fn training_meta(
     serde_json::Value::Object(v)
 }
 
+/// Removes the temporary files a killed run of these outputs left half-written: in the
+/// resume state's folder, every one; beside the checkpoint and the log, theirs (that folder
+/// may hold other runs' outputs, written at the same time).
+fn remove_stale_temporaries(outputs: &Outputs) {
+    use topoformer_core::files::remove_stale_temporaries as remove;
+    remove(&outputs.state, None);
+    for file in [&outputs.checkpoint, &outputs.log] {
+        let dir = match file.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        if let Some(name) = file.file_name().and_then(|n| n.to_str()) {
+            remove(dir, Some(name));
+        }
+    }
+}
+
 fn append_jsonl(path: &Path, record: &EpochRecord) -> Result<()> {
     if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
@@ -1337,5 +1485,15 @@ mod tests {
             lines("loss", "\"mpjpe\" → {}"),
             ["--loss (loss: \"mpjpe\" → {})"]
         );
+        // A resume with or without --no-average, against a run begun the other way.
+        assert_eq!(
+            lines("average_from", "11 → null"),
+            ["--no-average (average_from: 11 → null)"]
+        );
+        assert_eq!(
+            lines("average_from", "null → 11"),
+            ["--no-average (average_from: null → 11)"]
+        );
+        assert_eq!(lines("average_from", "11 → 3"), ["--average-from: 11 → 3"]);
     }
 }

@@ -6,7 +6,7 @@ use topoformer_core::datasets::Sequence;
 use topoformer_core::metrics::ame_per_frame;
 use topoformer_core::skeleton::KINECT15;
 use topoformer_core::{Interaction, LayoutId};
-use topoformer_model::evaluate::{ClassPose, ClassPoseBaseline, MeanPoseBaseline};
+use topoformer_model::evaluate::{markdown, score, ClassPose, ClassPoseBaseline, MeanPoseBaseline};
 
 /// `pose` turned by `angle` about the vertical axis and moved by `shift` along x.
 fn turned(pose: &Array2<f32>, angle: f32, shift: f32) -> Array2<f32> {
@@ -89,4 +89,43 @@ fn class_mean_and_median_poses_recover_each_class_pose_where_the_plain_mean_blur
         .predict(&KINECT15, leader.view(), "c")
         .unwrap_err();
     assert!(err.to_string().contains("class median pose"), "{err}");
+}
+
+/// Every row of the tables says over how many sequences it averages: a row scored on fewer
+/// test sequences than the others (the class-pose baselines, without the takes of a class
+/// that has no training take) gets a counts row of its own under it, since the header's
+/// counts are not its. (It used to show the first row's counts only.)
+#[test]
+fn a_row_scored_on_other_sequences_shows_its_own_counts() {
+    let motion = swinging_motion(&KINECT15, 40, 0.0);
+    let pose = motion.slice(s![0, .., ..]).to_owned();
+    let all = vec![
+        sequence("a1", "a", &pose, 40),
+        sequence("b1", "b", &pose, 12),
+        sequence("b22", "b", &pose, 20),
+    ];
+    let truth = |tests: &[Sequence]| -> Vec<Array3<f32>> {
+        tests
+            .iter()
+            .map(|s| s.interaction.follower.clone())
+            .collect()
+    };
+    let whole = score("whole", &KINECT15, &all, &truth(&all), 0.0).unwrap();
+    let part = score("part", &KINECT15, &all[1..], &truth(&all[1..]), 0.0).unwrap();
+    let same = score("same", &KINECT15, &all, &truth(&all), 0.0).unwrap();
+    let md = markdown("t", &[whole, part, same]);
+    let lines: Vec<&str> = md.lines().collect();
+    let at = |name: &str| lines.iter().position(|l| l.starts_with(name)).unwrap();
+    // 15 fps: 0.2 s is 3 frames, 1.0 s 15 frames, 1.4 s 21 frames, 2.8 s 42 frames.
+    assert!(
+        lines[at("| *sequences* |")].starts_with("| *sequences* | *3* | *3* | *2* | *1* | *1* |"),
+        "{md}"
+    );
+    let own = lines[at("| part |") + 1];
+    assert!(
+        own.starts_with("| *sequences of the row above* | *2* | *2* | *1* | *0* | *0* |")
+            && own.contains("| *2* | | |"),
+        "{md}"
+    );
+    assert!(!lines[at("| same |") + 1].contains("sequences"), "{md}");
 }

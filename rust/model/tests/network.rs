@@ -451,6 +451,163 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(y1, y4.as_slice::<f32>().unwrap());
 }
 
+/// A run stopped inside an epoch by `max_steps` (a smoke test, or a budget) keeps where in
+/// the epoch it stopped: resumed, it finishes that epoch with the batches it began and ends
+/// with the weights, log and running average of an uninterrupted run. (It used to record the
+/// stopped epoch as done, so the resumed run skipped the rest of its batches.)
+#[test]
+fn a_run_stopped_inside_an_epoch_resumes_where_it_stopped() {
+    let _serial = serial();
+    let config = TopoFormerConfig {
+        dropout: 0.1,
+        ..TopoFormerConfig::tiny(15, 2)
+    };
+    let data = items(5, 9);
+    // 5 items in batches of 2: 3 steps an epoch; averaging from epoch 2.
+    let options = TrainOptions {
+        epochs: 3,
+        batch_size: 2,
+        learning_rate: 1e-3,
+        window: 8,
+        seed: 11,
+        average_from: Some(2),
+        ..TrainOptions::default()
+    };
+    let dev = device();
+    let run = |dir: &std::path::Path, max_steps: Option<usize>, resume: bool| {
+        let o = TrainOptions {
+            max_steps,
+            ..options.clone()
+        };
+        let mut stopped = None;
+        let report = train(
+            &config,
+            &o,
+            &data,
+            &data[..1],
+            &meta(&config),
+            &Outputs::beside(&dir.join("m.safetensors")),
+            &dev,
+            resume,
+            |e| {
+                if let topoformer_model::train::Event::Stopped { steps, .. } = e {
+                    stopped = Some(*steps);
+                }
+            },
+        )
+        .unwrap();
+        (report, stopped)
+    };
+    let a = tempdir("stopped-straight");
+    let (straight, _) = run(&a, None, false);
+    let b = tempdir("stopped-resumed");
+    // Stopped after the second step of epoch 2, inside the averaging window; then again
+    // after one more step, and resumed to the end.
+    let (first, stopped) = run(&b, Some(5), false);
+    assert_eq!(stopped, Some(2));
+    assert_eq!((first.steps, first.history.len()), (5, 1));
+    let (_, meta_stopped) = checkpoint::load(&b.join("m.safetensors"), &dev).unwrap();
+    let stopped_in = &meta_stopped.training["stopped_in_epoch"];
+    assert_eq!(
+        (
+            &stopped_in["epoch"],
+            &stopped_in["steps"],
+            &stopped_in["of"]
+        ),
+        (
+            &serde_json::json!(2),
+            &serde_json::json!(2),
+            &serde_json::json!(3)
+        )
+    );
+    assert_eq!(stopped_in["figures"]["epoch"], 2);
+    assert!(stopped_in["figures"]["val_ame_parallel"].is_number());
+    let (_, stopped) = run(&b, Some(6), true);
+    assert_eq!(stopped, None, "step 6 ends epoch 2");
+    let (resumed, _) = run(&b, None, true);
+    assert_eq!(resumed.steps, straight.steps);
+    let losses = |r: &topoformer_model::train::TrainReport| -> Vec<f32> {
+        r.history.iter().map(|h| h.train_loss).collect()
+    };
+    assert_eq!(losses(&resumed), losses(&straight));
+    let log = std::fs::read_to_string(b.join("m.log.jsonl")).unwrap();
+    let epochs: Vec<u64> = log
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["epoch"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(epochs, [1, 2, 3], "{log}");
+    let probe = collate(&[(&data[2].prepared, 0, (0, 9))], 2, &dev);
+    let y1 = straight
+        .model
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data();
+    let y2 = resumed
+        .model
+        .infer(&probe.input, Decoding::Parallel)
+        .into_data();
+    assert_eq!(y1.as_slice::<f32>().unwrap(), y2.as_slice::<f32>().unwrap());
+    let (ca, _) = checkpoint::load(&a.join("m.safetensors"), &dev).unwrap();
+    let (cb, mb) = checkpoint::load(&b.join("m.safetensors"), &dev).unwrap();
+    assert!(mb.training.get("stopped_in_epoch").is_none());
+    let (ya, yb) = (
+        ca.infer(&probe.input, Decoding::Parallel).into_data(),
+        cb.infer(&probe.input, Decoding::Parallel).into_data(),
+    );
+    assert_eq!(ya.as_slice::<f32>().unwrap(), yb.as_slice::<f32>().unwrap());
+}
+
+/// A run killed while writing a file leaves its hidden temporary (`.NAME.tmp-PID-N`, as large
+/// as the file: the paper configuration's Adam state is 96 MB); the next run of those
+/// outputs removes the ones of its state folder, checkpoint and log, and leaves the other
+/// files of the checkpoint's folder, which may be other runs' (they used to stay for good).
+#[test]
+fn a_run_removes_what_a_killed_run_left_half_written() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let data = items(3, 9);
+    let dir = tempdir("half-written");
+    let state = dir.join("m.state");
+    std::fs::create_dir_all(&state).unwrap();
+    // The pid of no live process here (above the kernel's pid_max).
+    let stale = [
+        state.join(".optim-0003.bpk.tmp-99999999-7"),
+        state.join(".state.json.tmp-99999999-8"),
+        dir.join(".m.safetensors.tmp-99999999-2"),
+        dir.join(".m.log.jsonl.tmp-99999999-3"),
+    ];
+    let kept = [
+        dir.join(".other.safetensors.tmp-99999999-4"),
+        dir.join(".m.safetensors.notes"),
+    ];
+    for f in stale.iter().chain(&kept) {
+        std::fs::write(f, b"half").unwrap();
+    }
+    let options = TrainOptions {
+        epochs: 1,
+        batch_size: 3,
+        window: 8,
+        ..TrainOptions::default()
+    };
+    train_without_validation(
+        &config,
+        &options,
+        &data,
+        &Outputs::beside(&dir.join("m.safetensors")),
+        &device(),
+    );
+    for f in &stale {
+        assert!(!f.exists(), "{} left", f.display());
+    }
+    for f in &kept {
+        assert!(f.exists(), "{} removed", f.display());
+    }
+    assert!(state.join("state.json").is_file());
+}
+
 /// `average_from`: the network written (and returned) carries the mean of the weights of
 /// the epochs averaged — here epochs 2 and 3 of a run that, without averaging, would have
 /// ended at epoch 2's or epoch 3's weights; a run killed after averaging began resumes
@@ -1008,6 +1165,52 @@ fn validation_reports_the_ame_of_both_decodings() {
     assert!(validate(&model, &[], config.classes, 10, 8, &dev)
         .ame_parallel
         .is_none());
+}
+
+/// The per-epoch validation figures are means over every validation frame: the same for
+/// one network whatever the batch size the run validates with (they used to weight each
+/// batch by its number of sequences, so that a batch of short sequences counted as much as
+/// one of long ones, and a run's figures moved with --batch-size).
+#[test]
+fn validation_figures_do_not_depend_on_the_batch_size() {
+    let _serial = serial();
+    let dev = device();
+    dev.seed(8);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    // Three sequences of 4 frames and one of 16.
+    let mut data = items(3, 4);
+    data.extend(items(1, 16));
+    let one = validate(&model, &data, config.classes, 16, 1, &dev);
+    let all = validate(&model, &data, config.classes, 16, 4, &dev);
+    let three = validate(&model, &data, config.classes, 16, 3, &dev);
+    for (name, a, b, c) in [
+        (
+            "teacher-forced",
+            one.teacher_forced,
+            all.teacher_forced,
+            three.teacher_forced,
+        ),
+        ("parallel", one.parallel, all.parallel, three.parallel),
+        (
+            "autoregressive",
+            one.autoregressive,
+            all.autoregressive,
+            three.autoregressive,
+        ),
+        (
+            "AME parallel",
+            one.ame_parallel,
+            all.ame_parallel,
+            three.ame_parallel,
+        ),
+    ] {
+        let (a, b, c) = (a.unwrap(), b.unwrap(), c.unwrap());
+        assert!(
+            (a - b).abs() < 1e-5 * a.abs().max(1e-3) && (a - c).abs() < 1e-5 * a.abs().max(1e-3),
+            "{name}: batch 1 {a}, batch 4 {b}, batch 3 {c}"
+        );
+    }
 }
 
 #[test]

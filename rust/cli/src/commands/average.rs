@@ -44,6 +44,7 @@ pub fn run(args: Args, combine: Combine) -> Result<()> {
         }
     }
     topoformer_core::files::check_file_target(&args.output)?;
+    super::check_can_write("--output", &args.output)?;
     super::require_extension(
         "--output",
         &args.output,
@@ -54,8 +55,7 @@ pub fn run(args: Args, combine: Combine) -> Result<()> {
     let device = CpuBackend::default_backend()?.device()?;
     let (networks, mut meta) = soup::combine(&args.checkpoints, &device, combine)?;
     if let Some(training) = meta.training.as_object_mut() {
-        let command: Vec<String> = std::env::args().collect();
-        training.insert("command".into(), command.join(" ").into());
+        training.insert("command".into(), super::command_line().into());
     }
     let precision = if args.f16 {
         Precision::F16

@@ -419,6 +419,7 @@ pub fn run(args: Args) -> Result<()> {
         .collect();
     for (i, (option, path)) in outputs.iter().enumerate() {
         topoformer_core::files::check_file_target(path)?;
+        super::check_can_write(option, path)?;
         refuse_overwriting_inputs(option, path, &inputs)?;
         for (other, other_path) in &outputs[..i] {
             if path == other_path || same_file(path, other_path) {
@@ -505,6 +506,24 @@ pub fn run(args: Args) -> Result<()> {
             .with_floor_contact(false);
         // Its layout was checked against the data by `check_checkpoint_fits` (the same
         // metadata, parsed the same way).
+        let rates: BTreeSet<String> = data
+            .test
+            .iter()
+            .filter(|s| (s.interaction.fps - predictor.fps()).abs() > 1e-3)
+            .map(|s| s.interaction.fps.to_string())
+            .collect();
+        if !rates.is_empty() {
+            // As `predict`, Python and the add-on do: a network fed frames at another rate
+            // than it learnt would see every motion faster or slower than it is.
+            eprintln!(
+                "note: -c {name}: its network learnt motion at {} fps, the test sequences are \
+                 at {} fps: predicting at {} fps and resampling the follower back, as \
+                 `topoformer predict` does",
+                predictor.fps(),
+                rates.into_iter().collect::<Vec<_>>().join(", "),
+                predictor.fps()
+            );
+        }
         let mut mine = Vec::new();
         for &mode in &modes {
             let started = Instant::now();
@@ -513,7 +532,12 @@ pub fn run(args: Args) -> Result<()> {
                 .iter()
                 .map(|s| {
                     predictor
-                        .predict_with(s.interaction.leader.view(), &s.interaction.action, mode)
+                        .predict_at_rate(
+                            s.interaction.leader.view(),
+                            s.interaction.fps,
+                            &s.interaction.action,
+                            mode,
+                        )
                         .with_context(|| format!("predicting {}", s.id))
                 })
                 .collect::<Result<Vec<_>>>()?;
@@ -669,7 +693,7 @@ pub fn run(args: Args) -> Result<()> {
         "data": args.data.display().to_string(),
         "test_sequences": data.test.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
         "fps": data.fps,
-        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "command": super::command_line(),
         "results": rows,
     });
     if let Some(p) = &args.markdown {
@@ -709,7 +733,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         meta.eval = serde_json::json!({
             "protocol": protocol,
-            "command": std::env::args().collect::<Vec<_>>().join(" "),
+            "command": super::command_line(),
             "results": exported,
         });
         let precision = if args.f16 {

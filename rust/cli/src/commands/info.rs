@@ -242,10 +242,13 @@ fn describe(
         let groups: Vec<String> = groups.iter().map(&text).collect();
         validation = format!("; validation on the held-out groups {}", groups.join(", "));
     }
+    let folder = data["root"]
+        .as_str()
+        .map_or(String::new(), |r| format!(" in {r}"));
     line(
         "data",
         format!(
-            "{}, protocol {}, {} training sequences{augmented}{validation}",
+            "{}{folder}, protocol {}, {} training sequences{augmented}{validation}",
             text(&data["dataset"]),
             protocol_option(&data["protocol"]),
             text(&data["train_sequences"])
@@ -265,7 +268,47 @@ fn describe(
         if let Some(start) = training["options"]["init_from"].as_str() {
             s.push_str(&format!(", started from {start}"));
         }
+        let stopped = &training["stopped_in_epoch"];
+        if stopped.is_object() {
+            s.push_str(&format!(
+                ", stopped by --max-steps after {} of the {} steps of epoch {}",
+                text(&stopped["steps"]),
+                text(&stopped["of"]),
+                text(&stopped["epoch"])
+            ));
+        }
         s
+    };
+    // The per-epoch validation figures of the last finished epoch (of the network the run
+    // wrote then: within the averaging window, the average), in mm.
+    let validation_figures = |training: &Value| -> Option<String> {
+        // A run stopped inside an epoch wrote the network of that moment.
+        let stopped = training["stopped_in_epoch"]["figures"].as_object();
+        let last = stopped.or(training["last_epoch"].as_object())?;
+        let when = match stopped {
+            Some(_) => " (stopped in it)",
+            None => "",
+        };
+        let mm = |key: &str| {
+            last.get(key)
+                .and_then(Value::as_f64)
+                .map_or("–".into(), |m| format!("{:.1}", m * 1e3))
+        };
+        let count = data["validation_sequences"].as_array().map(Vec::len);
+        if count == Some(0) {
+            return Some("none (no sequence held out)".into());
+        }
+        Some(format!(
+            "{} held-out sequences; epoch {}{when}: AME parallel {} / autoregressive {} mm, \
+             MPJPE teacher-forced {} / parallel {} / autoregressive {} mm",
+            count.map_or("–".into(), |n| n.to_string()),
+            last.get("epoch").map_or("–".into(), &text),
+            mm("val_ame_parallel"),
+            mm("val_ame_autoregressive"),
+            mm("val_teacher_forced"),
+            mm("val_parallel"),
+            mm("val_autoregressive"),
+        ))
     };
     // A soup's or an ensemble's members, one line each (a member that is itself a soup or
     // an ensemble says so, with its count).
@@ -306,6 +349,9 @@ fn describe(
         }
         _ => {
             line("training", run(training));
+            if let Some(figures) = validation_figures(training) {
+                line("validation", figures);
+            }
             if networks > 1 {
                 line(
                     "networks",

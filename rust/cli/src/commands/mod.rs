@@ -21,6 +21,31 @@ use topoformer_core::datasets::bvh::{bvh_units_listed, BvhOptions};
 use topoformer_core::datasets::{self, Format, Protocol, ReadOptions};
 use topoformer_core::skeleton::Axis;
 
+/// This process's command line as a shell would take it back: each argument that a shell
+/// would split or expand single-quoted (`--swap-roles 'High Five'`), so that the `command`
+/// a checkpoint or a report records runs again when pasted (joined by spaces alone, a
+/// class label with a space became two arguments).
+pub fn command_line() -> String {
+    std::env::args()
+        .map(|arg| shell_quoted(&arg))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// `arg` as one shell word: unchanged when it holds only characters no shell treats
+/// specially, else in single quotes (a `'` inside written `'\''`).
+fn shell_quoted(arg: &str) -> String {
+    let plain = !arg.is_empty()
+        && arg
+            .chars()
+            .all(|c| c.is_alphanumeric() || "-_./=:,+@%^".contains(c));
+    if plain {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', "'\\''"))
+    }
+}
+
 /// How a command reads a file it needs two people from: `convert` has `--second` for the
 /// follower's own file, the others do not.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -339,6 +364,51 @@ pub fn write_output(
     Ok(())
 }
 
+/// Refuses, before any work, an output that cannot be written where it is asked for: the
+/// nearest existing folder on its way is a file, or takes no new file (read-only, a
+/// pseudo-filesystem such as `/proc`). `eval` and `train` write their outputs only after
+/// minutes of work, which such an output used to lose at the end. A stream (`/dev/stdout`)
+/// passes; nothing is left behind (the probe file is removed, no folder is created).
+pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
+    if topoformer_core::files::is_stream(path) {
+        return Ok(());
+    }
+    // Through a symbolic link the file written is the one it names.
+    let real = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let here = Path::new(".");
+    let existing = real
+        .ancestors()
+        .skip(1)
+        .map(|a| if a.as_os_str().is_empty() { here } else { a })
+        .find(|a| a.exists())
+        .unwrap_or(here);
+    if !existing.is_dir() {
+        anyhow::bail!(
+            "{option} {}: cannot create its folder, {} is a file",
+            path.display(),
+            existing.display()
+        );
+    }
+    let probe = existing.join(format!(".topoformer-write-check-{}", std::process::id()));
+    match fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(file) => {
+            drop(file);
+            let _ = fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => anyhow::bail!(
+            "{option} {}: cannot write a file in {}: {e}",
+            path.display(),
+            existing.display()
+        ),
+    }
+}
+
 /// `--output` of a command writing an interchange take (`convert`, `predict`): `.json`.
 pub fn require_interchange_output(path: &Path) -> Result<()> {
     require_extension(
@@ -423,4 +493,20 @@ pub fn refuse_overwriting_inputs(
 pub fn parse_decoding(name: &str) -> Result<topoformer_model::Decoding> {
     topoformer_model::Decoding::parse(name)
         .with_context(|| format!("unknown decoding {name:?} (expected parallel or autoregressive)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shell_quoted;
+
+    #[test]
+    fn arguments_a_shell_would_split_are_quoted() {
+        assert_eq!(shell_quoted("--swap-roles"), "--swap-roles");
+        assert_eq!(shell_quoted("runs/a.safetensors"), "runs/a.safetensors");
+        assert_eq!(shell_quoted("mine=m.safetensors"), "mine=m.safetensors");
+        assert_eq!(shell_quoted("High Five,greet"), "'High Five,greet'");
+        assert_eq!(shell_quoted("it's"), r"'it'\''s'");
+        assert_eq!(shell_quoted("$HOME"), "'$HOME'");
+        assert_eq!(shell_quoted(""), "''");
+    }
 }

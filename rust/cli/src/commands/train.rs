@@ -192,7 +192,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let command: Vec<String> = std::env::args().collect();
+    let command = super::command_line();
     // Everything that can be checked without the data first: loading and preparing a
     // dataset takes seconds to minutes, and a typo should not cost a whole run either.
     check_numbers(&args)?;
@@ -413,7 +413,7 @@ pub fn run(args: Args) -> Result<()> {
             "validation_groups": val_groups,
         }),
         training: serde_json::json!({
-            "command": command.join(" "),
+            "command": command,
             "ablation": ablation.as_str(),
             "backend": backend.as_str(),
         }),
@@ -431,7 +431,6 @@ pub fn run(args: Args) -> Result<()> {
         .expect("static template")
         .progress_chars("=> "),
     );
-    bar.enable_steady_tick(Duration::from_millis(500));
     let mut epochs_total = args.epochs;
     let report = train(
         &config,
@@ -447,18 +446,32 @@ pub fn run(args: Args) -> Result<()> {
                 epoch,
                 epochs,
                 steps_per_epoch,
+                steps_done,
             } => {
                 epochs_total = *epochs;
+                // Steps of epoch `epoch + 1` a stopped run did (`--max-steps`).
+                let into_epoch = steps_done.saturating_sub(epoch * steps_per_epoch);
                 if *epoch >= *epochs {
                     eprintln!(
                         "note: --resume: the state has {epoch} epochs done and --epochs is \
                          {epochs}: nothing left to train (raise --epochs to go on)"
                     );
-                } else if *epoch > 0 && !args.quiet {
+                } else if args.max_steps.is_some_and(|m| *steps_done >= m) {
+                    eprintln!(
+                        "note: --resume: the state has {steps_done} steps done and --max-steps \
+                         is {}: nothing left to train",
+                        args.max_steps.unwrap_or_default()
+                    );
+                } else if (*epoch > 0 || into_epoch > 0) && !args.quiet {
+                    let at = if into_epoch > 0 {
+                        format!(", at step {} of {steps_per_epoch}", into_epoch + 1)
+                    } else {
+                        String::new()
+                    };
                     say(
                         &bar,
                         format!(
-                            "resuming at epoch {} of {epochs} ({epoch} done, from {})",
+                            "resuming at epoch {} of {epochs}{at} ({epoch} done, from {})",
                             epoch + 1,
                             outputs.state.display()
                         ),
@@ -467,8 +480,11 @@ pub fn run(args: Args) -> Result<()> {
                 let total = (epochs * steps_per_epoch) as u64;
                 let total = args.max_steps.map_or(total, |m| total.min(m as u64));
                 bar.set_length(total);
-                bar.set_position((epoch * steps_per_epoch) as u64);
+                bar.set_position(*steps_done as u64);
                 bar.reset_eta();
+                // Ticking only now: before its length is set the bar is drawn full, "0/0
+                // steps", while the network is built.
+                bar.enable_steady_tick(Duration::from_millis(500));
             }
             Event::Step { epoch, loss, .. } => {
                 bar.inc(1);
@@ -479,25 +495,26 @@ pub fn run(args: Args) -> Result<()> {
                 ));
             }
             Event::Epoch(r) => {
-                let mm =
-                    |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
-                let line = format!(
-                    "epoch {:>3}: train {:.1} mm | val MPJPE tf {} / parallel {} / autoregressive {} mm, \
-                     AME parallel {} / autoregressive {} mm | {:.0} s",
-                    r.epoch,
-                    r.train_loss * 1000.0,
-                    mm(r.val_teacher_forced),
-                    mm(r.val_parallel),
-                    mm(r.val_autoregressive),
-                    mm(r.val_ame_parallel),
-                    mm(r.val_ame_autoregressive),
-                    r.elapsed_s
-                );
+                let line = format!("epoch {:>3}: {}", r.epoch, figures(r));
                 if args.quiet {
                     eprintln!("{line}");
                 } else {
                     say(&bar, line);
                 }
+            }
+            Event::Stopped {
+                record,
+                steps,
+                steps_per_epoch,
+            } => {
+                // Said also with --quiet: the checkpoint is of an unfinished epoch.
+                let line = format!(
+                    "stopped by --max-steps after {steps} of the {steps_per_epoch} steps of \
+                     epoch {} (not logged; --resume finishes the epoch): {}",
+                    record.epoch,
+                    figures(record)
+                );
+                say(&bar, line);
             }
         },
     )?;
@@ -510,6 +527,22 @@ pub fn run(args: Args) -> Result<()> {
         outputs.log.display()
     );
     Ok(())
+}
+
+/// An epoch's figures as the progress lines show them.
+fn figures(r: &topoformer_model::train::EpochRecord) -> String {
+    let mm = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{:.1}", v * 1000.0));
+    format!(
+        "train {:.1} mm | val MPJPE tf {} / parallel {} / autoregressive {} mm, AME parallel {} \
+         / autoregressive {} mm | {:.0} s",
+        r.train_loss * 1000.0,
+        mm(r.val_teacher_forced),
+        mm(r.val_parallel),
+        mm(r.val_autoregressive),
+        mm(r.val_ame_parallel),
+        mm(r.val_ame_autoregressive),
+        r.elapsed_s
+    )
 }
 
 /// The validation sequences of the start checkpoint `meta` when it was trained on the data
@@ -712,6 +745,7 @@ fn check_output(output: &Path) -> Result<Outputs> {
             );
         }
     }
+    super::check_can_write("--output", output)?;
     let outputs = Outputs::beside(output);
     if outputs.log.is_dir() {
         bail!(
