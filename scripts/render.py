@@ -57,9 +57,17 @@ def parser() -> argparse.ArgumentParser:
         help="render at most this many frames, evenly spaced (default 24; 0 = all)",
     )
     p.add_argument(
-        "--sheet", type=int, default=8, help="key frames on the contact sheet"
+        "--sheet",
+        type=int,
+        default=8,
+        help="key frames on the contact sheet (default 8)",
     )
-    p.add_argument("--sheet-columns", type=int, default=4)
+    p.add_argument(
+        "--sheet-columns",
+        type=int,
+        default=4,
+        help="columns of the contact sheet (default 4)",
+    )
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
     p.add_argument(
         "--no-flags", action="store_true", help="no interpenetration colours"

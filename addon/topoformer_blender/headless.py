@@ -99,7 +99,9 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
     grp.add_argument(
         "--decoding",
         default="",
-        choices=("", "autoregressive", "parallel"),
+        # No "" among the choices: argparse does not check the default against them, and
+        # `--decoding ""` should be refused rather than mean the checkpoint's.
+        choices=("autoregressive", "parallel"),
         help="decoder mode (default: the checkpoint's)",
     )
     grp.add_argument(
@@ -134,7 +136,8 @@ def check_predict_options(args) -> None:
     ]
     if given:
         raise SystemExit(
-            f"{', '.join(given)} only apply to a prediction: add --predict (or leave "
+            f"{', '.join(given)} only {'applies' if len(given) == 1 else 'apply'} to a "
+            "prediction: add --predict (or leave "
             f"{'it' if len(given) == 1 else 'them'} out to use the input's own follower)"
         )
 

@@ -173,6 +173,24 @@ def test_prediction_options_without_predict_are_refused(tf, tmp_path, script):
     assert not out.exists()
 
 
+def test_one_prediction_option_without_predict_is_named_in_the_singular(tf, tmp_path):
+    out = tmp_path / "x.glb"
+    proc = run_script(
+        "export.py", "--sample", "--keep-model-height", "--output", str(out)
+    )
+    _fails(proc, "--keep-model-height only applies to a prediction: add --predict")
+    assert not out.exists()
+
+
+def test_an_empty_decoding_is_refused_not_read_as_the_checkpoints(tf, tmp_path):
+    out = tmp_path / "x.glb"
+    proc = run_script(
+        "export.py", "--sample", "--predict", "--decoding", "", "--output", str(out)
+    )
+    _fails(proc, "--decoding: invalid choice")
+    assert not out.exists()
+
+
 def test_export_adds_the_glb_extension(tf, tmp_path):
     proc = run_script("export.py", "--sample", "--output", str(tmp_path / "take"))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]

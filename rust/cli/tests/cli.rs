@@ -636,7 +636,8 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
     ]);
     assert!(out.status.success(), "predict: {}", stderr(&out));
     assert!(
-        stderr(&out).contains("from expi to the model's kinect15"),
+        stderr(&out).contains("note: retargeting")
+            && stderr(&out).contains("from expi to the model's kinect15"),
         "{}",
         stderr(&out)
     );
@@ -1932,6 +1933,12 @@ fn predict_writes_at_the_inputs_frame_rate() {
         output.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
+    // A note, as every other such line: scripts filtering stderr on `note:` see it.
+    assert!(
+        stderr(&out).contains("note: predicting at the model's 15 fps"),
+        "{}",
+        stderr(&out)
+    );
     let given = interchange::read(&input).unwrap();
     let written = interchange::read(&output).unwrap();
     assert_eq!(written.fps, 30.0);
@@ -2380,5 +2387,424 @@ fn the_wrong_protocol_names_the_folder_and_its_protocols() {
     fails_with(
         &["eval", "--data", t, "--protocol", "sbu-fold1"],
         &["holds no sbu sequences: it is a takes folder, whose protocols are takes-ct"],
+    );
+}
+
+/// A checkpoint trained at another frame rate than the test takes is evaluated as
+/// `predict` uses it: the leader resampled to the network's rate, the follower back to the
+/// take's, with a note. (`eval` used to feed the takes' frames to the network as they were,
+/// scoring a network that saw every motion faster or slower than it learnt it.)
+#[cfg(feature = "model")]
+#[test]
+fn eval_predicts_at_the_rate_the_checkpoint_learnt() {
+    let dir = scratch("eval-rate");
+    let at = |fps: f32, name: &str| {
+        let takes = dir.join(name);
+        let _ = std::fs::remove_dir_all(&takes);
+        for group in ["pairA", "pairB"] {
+            for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+                write_take(&takes, &format!("{group}/{class}-{n}"), class, fps);
+            }
+        }
+        takes
+    };
+    let (takes25, takes15) = (at(25.0, "takes25"), at(15.0, "takes15"));
+    let checkpoint = dir.join("m25.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m25.state"));
+    let out = train_tiny(
+        takes25.to_str().unwrap(),
+        &checkpoint,
+        &["--epochs", "1", "--val-fraction", "0"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let c = checkpoint.to_str().unwrap();
+    let report = dir.join("report.json");
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        takes15.to_str().unwrap(),
+        "-c",
+        &format!("m={c}"),
+        "--decoding",
+        "parallel",
+        "--no-baselines",
+        "--json",
+        report.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let ids: Vec<String> = report["test_sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert!(!ids.is_empty());
+    // The same figures as `predict` (at the network's own height, as `eval` measures it)
+    // scored take by take with `metrics`.
+    let mut sum = 0.0;
+    for id in &ids {
+        let take = takes15.join(format!("{id}.json"));
+        let prediction = dir.join("prediction.json");
+        let out = topoformer(&[
+            "predict",
+            "--checkpoint",
+            c,
+            "--input",
+            take.to_str().unwrap(),
+            "--decoding",
+            "parallel",
+            "--keep-model-height",
+            "-o",
+            prediction.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let out = topoformer(&[
+            "metrics",
+            "--prediction",
+            prediction.to_str().unwrap(),
+            "--ground-truth",
+            take.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let metrics: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        sum += metrics["errors"]["ame_mean"].as_f64().unwrap();
+    }
+    let by_predict = sum / ids.len() as f64;
+    let by_eval = whole_sequence_ame(&report, "m (parallel)");
+    assert!(
+        (by_eval - by_predict).abs() < 1e-6,
+        "eval {by_eval} against predict {by_predict}"
+    );
+    assert!(
+        err.contains("-c m: its network learnt motion at 25 fps, the test sequences are at 15 fps"),
+        "{err}"
+    );
+}
+
+/// With stderr a pipe nobody reads any more (`train … 2>&1 | head` once `head` is done, a
+/// killed `| tee`), a run trains to its end and `eval` writes its report: their notes and
+/// progress lines are dropped, not a panic (std's `eprintln!` panicked, exit code 101, the
+/// run stopped at its first line).
+#[cfg(feature = "model")]
+#[test]
+fn a_closed_stderr_does_not_stop_a_run() {
+    let dir = scratch("closed-stderr");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let c = checkpoint.to_str().unwrap();
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let report = dir.join("report.md");
+    let _ = std::fs::remove_file(&report);
+    for args in [
+        vec![
+            "train",
+            "--data",
+            t,
+            "--output",
+            c,
+            "--d-model",
+            "32",
+            "--blocks",
+            "1",
+            "--decoder-layers",
+            "1",
+            "--d-ff",
+            "64",
+            "--epochs",
+            "2",
+        ],
+        vec![
+            "eval",
+            "--data",
+            t,
+            "-c",
+            c,
+            "--markdown",
+            report.to_str().unwrap(),
+        ],
+    ] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader); // gone before the command writes anything
+        let status = Command::new(env!("CARGO_BIN_EXE_topoformer"))
+            .args(&args)
+            .stdout(std::process::Stdio::null())
+            .stderr(writer)
+            .status()
+            .unwrap();
+        assert_eq!(status.code(), Some(0), "{args:?}");
+    }
+    let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+    assert_eq!(meta.training["epochs_done"], 2);
+    let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 2, "{log}");
+    assert!(std::fs::read_to_string(&report)
+        .unwrap()
+        .contains("| m (parallel) |"));
+}
+
+/// The weights of a checkpoint file: its bytes after the safetensors header (the metadata,
+/// which holds the command and the time, left out).
+fn weight_bytes(path: &Path) -> Vec<u8> {
+    let bytes = std::fs::read(path).unwrap();
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    bytes[8 + header..].to_vec()
+}
+
+/// A run stopped by `--max-steps` inside an epoch resumes inside it: `--resume` says where,
+/// and the run ends with the weights and the log of an uninterrupted one. (The stopped
+/// epoch used to be recorded as done: the resumed run skipped the rest of its batches and
+/// ended elsewhere.)
+#[cfg(feature = "model")]
+#[test]
+fn a_run_stopped_by_max_steps_resumes_inside_its_epoch() {
+    let dir = scratch("max-steps-resume");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    // 3 steps an epoch (batches of 2), 3 epochs.
+    let flags = ["--epochs", "3", "--batch-size", "2", "--val-fraction", "0"];
+    let run = |name: &str, extra: &[&str]| {
+        let checkpoint = dir.join(format!("{name}.safetensors"));
+        let mut args = flags.to_vec();
+        args.extend_from_slice(extra);
+        let out = train_tiny(t, &checkpoint, &args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        (checkpoint, stderr(&out))
+    };
+    for name in ["straight", "stopped"] {
+        let _ = std::fs::remove_dir_all(dir.join(format!("{name}.state")));
+    }
+    let (straight, _) = run("straight", &[]);
+    let (stopped_checkpoint, stopped) = run("stopped", &["--max-steps", "4"]);
+    let out = topoformer(&["info", stopped_checkpoint.to_str().unwrap()]);
+    let described = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        described.contains("1 epochs, 4 steps")
+            && described.contains("stopped by --max-steps after 1 of the 3 steps of epoch 2")
+            && described.contains("validation    none (no sequence held out)"),
+        "{described}"
+    );
+    // Not --quiet here, so that the resume line is printed.
+    let checkpoint = dir.join("stopped.safetensors");
+    let mut args = vec![
+        "train",
+        "--data",
+        t,
+        "--output",
+        checkpoint.to_str().unwrap(),
+        "--d-model",
+        "32",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--resume",
+    ];
+    args.extend_from_slice(&flags);
+    let out = topoformer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(weight_bytes(&straight) == weight_bytes(&checkpoint));
+    let log = |path: &Path| -> Vec<(u64, f64)> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (
+                    v["epoch"].as_u64().unwrap(),
+                    v["train_loss"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let logged = log(&dir.join("stopped.log.jsonl"));
+    assert_eq!(logged, log(&dir.join("straight.log.jsonl")));
+    assert_eq!(logged.len(), 3);
+    assert!(
+        stopped.contains("stopped by --max-steps after 1 of the 3 steps of epoch 2"),
+        "{stopped}"
+    );
+    assert!(
+        stderr(&out).contains("resuming at epoch 2 of 3, at step 2 of 3 (1 done"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// `info` on a checkpoint shows the data folder it was trained on and the per-epoch
+/// validation figures of its last epoch, besides the rest of its metadata.
+#[cfg(feature = "model")]
+#[test]
+fn info_shows_the_data_folder_and_the_last_validation() {
+    let dir = scratch("info-validation");
+    let takes = takes_folder(&dir);
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(
+        takes.to_str().unwrap(),
+        &checkpoint,
+        &["--epochs", "2", "--val-fraction", "0.3"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = topoformer(&["info", checkpoint.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let root = std::fs::canonicalize(&takes).unwrap();
+    let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+    let held_out = meta.data["validation_sequences"].as_array().unwrap().len();
+    let ame = meta.training["last_epoch"]["val_ame_parallel"]
+        .as_f64()
+        .unwrap();
+    for expected in [
+        format!(
+            "data          takes in {}, protocol takes-ct",
+            root.display()
+        ),
+        format!(
+            "validation    {held_out} held-out sequences; epoch 2: AME parallel {:.1} / \
+             autoregressive",
+            ame * 1e3
+        ),
+    ] {
+        assert!(text.contains(&expected), "{expected:?} in {text}");
+    }
+}
+
+/// The command a checkpoint records runs again when pasted into a shell, also with a class
+/// label holding a space (`--swap-roles 'High Five'`), which used to be recorded unquoted
+/// and so split into two arguments.
+#[cfg(feature = "model")]
+#[test]
+fn the_recorded_training_command_runs_again_in_a_shell() {
+    let dir = scratch("recorded-command");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    for group in ["pairA", "pairB"] {
+        for n in 1..=2 {
+            write_take(&takes, &format!("{group}/high-five-{n}"), "High Five", 15.0);
+            write_take(&takes, &format!("{group}/greet-{n}"), "greet", 15.0);
+        }
+    }
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(
+        takes.to_str().unwrap(),
+        &checkpoint,
+        &["--max-steps", "1", "--swap-roles", "High Five"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+    let command = meta.training["command"].as_str().unwrap().to_string();
+    assert!(command.contains("--swap-roles 'High Five'"), "{command}");
+    std::fs::remove_file(&checkpoint).unwrap();
+    let out = Command::new("sh").args(["-c", &command]).output().unwrap();
+    assert!(out.status.success(), "{command}: {}", stderr(&out));
+    let again = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+    assert_eq!(
+        again.data["role_swapped_classes"],
+        serde_json::json!(["High Five"])
+    );
+}
+
+/// A resume on another CPU backend than the run began on is refused, naming both: the
+/// backends' arithmetic differs, so the run would end with the weights of neither (it used to
+/// go on, and the checkpoint recorded the last backend only).
+#[cfg(feature = "model")]
+#[test]
+fn resume_refuses_another_backend() {
+    let names: Vec<&str> = topoformer_model::CpuBackend::available()
+        .into_iter()
+        .map(topoformer_model::CpuBackend::as_str)
+        .collect();
+    let [first, second, ..] = names.as_slice() else {
+        return; // one backend in this build: nothing to change
+    };
+    let (first, second) = (*first, *second);
+    let dir = scratch("resume-backend");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(t, &checkpoint, &["--epochs", "1", "--backend", first]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = train_tiny(
+        t,
+        &checkpoint,
+        &["--epochs", "2", "--backend", second, "--resume"],
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(&format!("--backend: {first} → {second}")),
+        "{}",
+        stderr(&out)
+    );
+    let out = train_tiny(
+        t,
+        &checkpoint,
+        &["--epochs", "2", "--backend", first, "--resume"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+/// An output that cannot be written (here in `/proc`, which takes no new file, also for
+/// root) is refused before the work: `eval` used to evaluate every checkpoint and fail on
+/// writing, `train` to load the data and train an epoch first.
+#[cfg(all(feature = "model", target_os = "linux"))]
+#[test]
+fn an_output_that_cannot_be_written_is_refused_before_the_work() {
+    let dir = scratch("unwritable");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let c = checkpoint.to_str().unwrap();
+    let err = fails_with(
+        &[
+            "eval",
+            "--data",
+            t,
+            "-c",
+            c,
+            "--json",
+            "/proc/topoformer-report.json",
+        ],
+        &["--json /proc/topoformer-report.json: cannot write a file in /proc"],
+    );
+    assert!(
+        !err.contains("whole-sequence AME"),
+        "evaluated first: {err}"
+    );
+    let err = fails_with(
+        &[
+            "train",
+            "--data",
+            t,
+            "--output",
+            "/proc/topoformer/m.safetensors",
+            "--epochs",
+            "1",
+        ],
+        &["--output /proc/topoformer/m.safetensors: cannot write a file in /proc"],
+    );
+    assert!(!err.contains("loading"), "loaded the data first: {err}");
+    let copy = dir.join("copy.safetensors");
+    std::fs::copy(&checkpoint, &copy).unwrap();
+    fails_with(
+        &[
+            "average",
+            c,
+            copy.to_str().unwrap(),
+            "-o",
+            "/proc/soup.safetensors",
+        ],
+        &["--output /proc/soup.safetensors: cannot write a file in /proc"],
     );
 }

@@ -114,7 +114,7 @@ pub fn run(args: Args) -> Result<()> {
     let fps = input.fps;
     if (fps - predictor.fps()).abs() > 1e-3 {
         eprintln!(
-            "predicting at the model's {} fps and resampling the follower back to the \
+            "note: predicting at the model's {} fps and resampling the follower back to the \
              input's {fps} fps",
             predictor.fps()
         );
@@ -206,7 +206,7 @@ fn in_models_layout(take: People, path: &Path, predictor: &Predictor) -> Result<
         );
     }
     eprintln!(
-        "retargeting {} from {from} to the model's {to}",
+        "note: retargeting {} from {from} to the model's {to}",
         path.display()
     );
     let people = take
