@@ -59,7 +59,8 @@ def main(argv=None) -> int:
     if args.predict:
         headless.check_checkpoint(args)
     headless.load_scene(args)
-    headless.apply_frames(args)
+    # One frame exports as a still pose (as the add-on's export); a prediction needs two.
+    headless.apply_frames(args, one_frame=not args.predict)
     if args.predict:
         headless.run_predict(args)
     # The core creates the GLB's folder when it writes: a failed export leaves nothing.

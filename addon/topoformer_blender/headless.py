@@ -362,10 +362,11 @@ def report_text(exc: RuntimeError) -> str:
     return text.removeprefix("Error: ")
 
 
-def apply_frames(args) -> None:
+def apply_frames(args, one_frame: bool = False) -> None:
     """Restrict the scene's range to ``--frames``: what the scripts predict, write, render
     and export is then exactly that range. The range must lie within the leader's keyed
-    frames (the take as imported, or as saved in a .blend)."""
+    frames (the take as imported, or as saved in a .blend). One frame (``one_frame``) is
+    a range only for an export without prediction: a still pose, without flags."""
     from . import compat, operators
 
     frames = parse_frames(args.frames)
@@ -383,7 +384,7 @@ def apply_frames(args) -> None:
             f"--frames {start}:{end} is outside the take's frames {first}–{last}"
         )
     try:
-        operators.check_range(start, end)
+        operators.check_range(start, end, one_frame)
     except ValueError as exc:
         raise SystemExit(f"--frames {start}:{end}: {exc}") from None
     sc.topoformer.use_scene_range = True
@@ -441,19 +442,23 @@ def run_predict(args) -> dict:
 
 def scene_interaction(context, leader, follower) -> dict:
     """Leader and follower as evaluated in the scene over the frame range (interaction dict)."""
-    from . import operators, scene
+    from . import bridge, operators, scene
 
     start, end = operators.frame_range(context)
     layout, _, _ = scene.joint_sources(leader)
     a, b = scene.sample_joints(context, [leader, follower], range(start, end + 1))
     sc = context.scene
+    source = leader.topoformer.source or leader.topoformer.source_format or "blender"
+    if follower.topoformer.predicted:
+        # Marked as the CLI's predictions are: copied into a takes folder, `train` and
+        # `eval` say it holds a model's follower, not a capture.
+        checkpoint = os.path.basename(sc.topoformer.checkpoint) or "the shipped model"
+        source = f"{bridge.module().PREDICTED_SOURCE}: {checkpoint} from {source}"
     return {
         "layout": layout,
         "fps": float(sc.render.fps / sc.render.fps_base),
         "action": follower.topoformer.action_label or leader.topoformer.action_label,
-        "source": leader.topoformer.source
-        or leader.topoformer.source_format
-        or "blender",
+        "source": source,
         "leader": a,
         "follower": b,
     }

@@ -34,6 +34,7 @@ __all__ = [
     "CHAINS",
     "CHAIN_NAMES",
     "DEFAULT_AIF_THRESHOLD",
+    "PREDICTED_SOURCE",
     "CHAIN_COLORS",
     "FLAG_COLOR",
     "LIMB_RADIUS",
@@ -84,6 +85,9 @@ CHAINS: int
 CHAIN_NAMES: list[str]
 #: GLI jump above which a chain pair counts as interpenetrating (0.5).
 DEFAULT_AIF_THRESHOLD: float
+#: How the ``source`` of an interaction whose follower TopoFormer predicted begins
+#: (``"predicted by TopoFormer"``): `train` and `eval` note such takes in a takes folder.
+PREDICTED_SOURCE: str
 #: The product's one palette: ``{"leader": [...], "follower": [...]}``, the own colour
 #: (linear RGBA) of each chain in ``CHAIN_NAMES`` order — the GLB's materials and the
 #: Blender add-on's.

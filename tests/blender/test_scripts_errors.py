@@ -57,6 +57,8 @@ def test_outputs_cover_exactly_the_frames_asked_for(
     assert proc.returncode == 0, proc.stderr[-2000:]
     written = tf.read(str(out / "prediction.json"))
     assert len(written["leader"]) == len(written["follower"]) == 16
+    # Marked as a prediction: copied into a takes folder, train and eval note it.
+    assert written["source"].startswith(tf.PREDICTED_SOURCE + ": ")
     source = tf.read(str(fixture_dir["sbu"]))
     # Scene frame 5 is the take's fifth pose.
     diff = abs(written["leader"][0] - source["leader"][4]).max()
@@ -189,6 +191,28 @@ def test_an_empty_decoding_is_refused_not_read_as_the_checkpoints(tf, tmp_path):
     )
     _fails(proc, "--decoding: invalid choice")
     assert not out.exists()
+
+
+def test_export_of_one_frame_is_a_still_pose_but_a_prediction_needs_two(tf, tmp_path):
+    """As the add-on's export: one frame is a pose to export (no flags); predicting it
+    is refused."""
+    import json
+    import struct
+
+    out = tmp_path / "still.glb"
+    proc = run_script("export.py", "--sample", "--frames", "7:7", "--output", str(out))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = out.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    extras = json.loads(data[20 : 20 + length])["extras"]["topoformer"]
+    assert (extras["frames"], extras["frame_start"]) == (1, 7)
+    assert not extras.get("flags")
+    proc = run_script(
+        "export.py", "--sample", "--predict", "--frames", "7:7",
+        "--output", str(tmp_path / "predicted.glb"),
+    )  # fmt: skip
+    _fails(proc, "has one frame")
+    assert not (tmp_path / "predicted.glb").exists()
 
 
 def test_export_adds_the_glb_extension(tf, tmp_path):

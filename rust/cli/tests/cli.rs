@@ -1456,6 +1456,18 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     assert!(out.status.success(), "{}", stderr(&out));
     let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 5, "{log}");
+    // A take edited under its id (here its follower moved by 2 cm) is other data too.
+    let mut edited = synthetic::handshake().unwrap();
+    edited.action = "greet".into();
+    edited.follower.mapv_inplace(|v| v + 0.02);
+    interchange::write(&takes.join("pairA/greet-1.json"), &edited).unwrap();
+    let out = train_tiny(t, &checkpoint, &["--resume", "--epochs", "6"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("sequences: the same ids with other contents"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 /// M1, M3, L3: a class with no training take trains with a note and evaluates with the
@@ -2806,5 +2818,131 @@ fn an_output_that_cannot_be_written_is_refused_before_the_work() {
             "/proc/soup.safetensors",
         ],
         &["--output /proc/soup.safetensors: cannot write a file in /proc"],
+    );
+}
+
+/// A checkpoint whose metadata and checksum read but whose weights do not fit its config
+/// (here the config's feed-forward width edited, 64 → 65) is refused by its `-c` name
+/// before any checkpoint is evaluated.
+#[cfg(feature = "model")]
+#[test]
+fn eval_loads_every_checkpoint_before_evaluating_any() {
+    let dir = scratch("eval-broken-weights");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let good = dir.join("good.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("good.state"));
+    let out = train_tiny(t, &good, &["--epochs", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The same length, so every offset stays (the checksum covers the tensors only).
+    let mut bytes = std::fs::read(&good).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header = String::from_utf8(bytes[8..8 + n].to_vec()).unwrap();
+    let (from, to) = (r#"\"d_ff\":64"#, r#"\"d_ff\":65"#);
+    let at = header.find(from).expect("d_ff in the header") + 8;
+    bytes[at..at + from.len()].copy_from_slice(to.as_bytes());
+    let bad = dir.join("bad.safetensors");
+    std::fs::write(&bad, &bytes).unwrap();
+    let json = dir.join("report.json");
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        &format!("good={}", good.display()),
+        "-c",
+        &format!("bad={}", bad.display()),
+        "--no-baselines",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("-c bad=") && err.contains("loading the checkpoint"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("whole-sequence AME"),
+        "evaluated first: {err}"
+    );
+    assert!(!json.exists());
+}
+
+/// A Kinect-15 model on an ExPI folder: refused, saying how to evaluate it on the takes
+/// retargeted (eval does not retarget a dataset's test set behind the user's back).
+#[cfg(feature = "model")]
+#[test]
+fn eval_of_a_model_for_another_layout_says_how_to_retarget() {
+    use topoformer_core::LayoutId;
+
+    let dir = scratch("eval-other-layout");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    for (n, seed) in [(1, 3), (2, 4), (3, 5)] {
+        walk_take(
+            &takes.join(format!("pairA/05-shaking-hands-{n}.json")),
+            LayoutId::Expi,
+            15.0,
+            "05-shaking-hands",
+            30,
+            seed,
+        );
+    }
+    let shipped = shipped_model();
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            takes.to_str().unwrap(),
+            "-c",
+            &format!("sbu={}", shipped.display()),
+        ],
+        &[
+            "the model is for layout kinect15, the data is expi",
+            "topoformer convert FILE --layout kinect15",
+        ],
+    );
+}
+
+/// A `predict` output written into a takes folder is read as a take like any other; its
+/// source marks it, and `train` notes that the folder holds a model's follower.
+#[cfg(feature = "model")]
+#[test]
+fn a_prediction_in_a_takes_folder_is_noted() {
+    let dir = scratch("prediction-in-takes");
+    let takes = takes_folder(&dir);
+    let predicted = takes.join("pairB/greet-3.json");
+    let out = topoformer(&[
+        "predict",
+        "--checkpoint",
+        shipped_model().to_str().unwrap(),
+        "--input",
+        takes.join("pairA/greet-1.json").to_str().unwrap(),
+        "--action",
+        "05-shaking-hands",
+        "-o",
+        predicted.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut take = interchange::read(&predicted).unwrap();
+    assert!(
+        topoformer_core::interaction::is_predicted_source(&take.source),
+        "{}",
+        take.source
+    );
+    take.action = "greet".into();
+    interchange::write(&predicted, &take).unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(takes.to_str().unwrap(), &checkpoint, &["--epochs", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains(
+            "note: takes with a follower predicted by TopoFormer, not captured (their source \
+             says so): 1 test (pairB/greet-3);"
+        ),
+        "{err}"
     );
 }

@@ -18,6 +18,16 @@ pub const MAX_FPS: f32 = 10_000.0;
 /// instead of giving non-finite results (docs/formats.md).
 pub const MAX_COORDINATE_M: f32 = 1e6;
 
+/// How the `source` of every interaction whose follower TopoFormer predicted begins (the
+/// CLI's `predict`, the headless scripts' `prediction.json`), so that such a file copied
+/// into a takes folder is not taken for a capture unnoticed ([`is_predicted_source`]).
+pub const PREDICTED_SOURCE: &str = "predicted by TopoFormer";
+
+/// Whether `source` says the follower was predicted ([`PREDICTED_SOURCE`]).
+pub fn is_predicted_source(source: &str) -> bool {
+    source.starts_with(PREDICTED_SOURCE)
+}
+
 /// A two-person motion: leader and follower as `[T, J, 3]` arrays in metres, in the canonical
 /// right-handed Z-up frame, sampled at `fps`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -442,6 +442,12 @@ fn limb_motion(rest_offset: Vec3, fallback: Vec3, offsets: &[Vec3]) -> LimbMotio
     }
 }
 
+/// `v` as the f64 of its shortest decimal (29.97, not the f32's 29.969999313354492): what
+/// a reader of the JSON sees is the rate the user gave, and it reads back as the same f32.
+fn decimal_f64(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
+}
+
 /// Canonical right-handed Z-up (Blender) to glTF's right-handed Y-up: `(x, y, z) → (x, z, −y)`,
 /// a rotation of −90° about X (importers such as Blender's apply the inverse).
 pub fn to_gltf_axes(motion: &ndarray::Array3<f32>) -> ndarray::Array3<f32> {
@@ -763,7 +769,7 @@ pub fn glb_bytes(
     // Extras: metadata and the flags as plain data.
     let mut extras = jv!({
         "layout": layout.id.as_str(),
-        "fps": interaction.fps,
+        "fps": decimal_f64(interaction.fps),
         "frames": frames,
         "action": interaction.action,
         "source": interaction.source,
@@ -890,6 +896,15 @@ mod tests {
         let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
         assert_eq!(&bytes[16..20], b"JSON");
         serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+    }
+
+    #[test]
+    fn the_frame_rate_in_extras_is_the_decimal_given() {
+        let mut it = sample(LayoutId::Kinect15, 3);
+        it.fps = 29.97;
+        let bytes = glb_bytes(&it, None, &ExportOptions::default()).unwrap();
+        let doc = parse(&bytes);
+        assert_eq!(doc["extras"]["topoformer"]["fps"].as_f64(), Some(29.97));
     }
 
     #[test]

@@ -404,6 +404,14 @@ pub struct TrainedOn {
     pub train_ids: Vec<String>,
     /// The ids of the validation items.
     pub validation_ids: Vec<String>,
+    /// [`content_fingerprint`] of the training items: takes re-converted or edited under
+    /// the same ids (another frame rate, other joints) are other data. Absent from states
+    /// written before it was kept.
+    #[serde(default)]
+    pub train_content: Option<String>,
+    /// [`content_fingerprint`] of the validation items.
+    #[serde(default)]
+    pub validation_content: Option<String>,
 }
 
 impl TrainedOn {
@@ -417,8 +425,39 @@ impl TrainedOn {
             protocol: field("protocol"),
             train_ids: train_items.iter().map(|i| i.id.clone()).collect(),
             validation_ids: val_items.iter().map(|i| i.id.clone()).collect(),
+            train_content: Some(content_fingerprint(train_items)),
+            validation_content: Some(content_fingerprint(val_items)),
         }
     }
+}
+
+/// A 64-bit FNV-1a hash, in hex, of what `items` hold bit for bit: each item's class, its
+/// network inputs and its follower, with their shapes. Not cryptographic: it tells a
+/// resume that the takes under the same ids are no longer the ones it trained on.
+pub fn content_fingerprint(items: &[Item]) -> String {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            hash ^= u64::from(b);
+            hash = hash.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for item in items {
+        eat(&(item.class as u64).to_le_bytes());
+        let arrays = [
+            Some(&item.prepared.features),
+            item.prepared.follower.as_ref(),
+        ];
+        for array in arrays.into_iter().flatten() {
+            for &d in array.shape() {
+                eat(&(d as u64).to_le_bytes());
+            }
+            for v in array.iter() {
+                eat(&v.to_bits().to_le_bytes());
+            }
+        }
+    }
+    format!("{hash:016x}")
 }
 
 /// The ways in which `now` differs from `was`, as `name: was → now`; lists of ids by their
@@ -451,6 +490,29 @@ fn trained_on_differences(was: &TrainedOn, now: &TrainedOn) -> Vec<String> {
     ] {
         if a != b {
             out.push(format!("{name}: {}", id_list_difference(a, b)));
+        }
+    }
+    for (name, ids_same, a, b) in [
+        (
+            "training sequences",
+            was.train_ids == now.train_ids,
+            &was.train_content,
+            &now.train_content,
+        ),
+        (
+            "validation sequences",
+            was.validation_ids == now.validation_ids,
+            &was.validation_content,
+            &now.validation_content,
+        ),
+    ] {
+        if let (true, Some(a), Some(b)) = (ids_same, a, b) {
+            if a != b {
+                out.push(format!(
+                    "{name}: the same ids with other contents (takes re-converted or edited \
+                     since the run began)"
+                ));
+            }
         }
     }
     out

@@ -952,6 +952,10 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CHAINS", CHAINS)?;
     m.add("CHAIN_NAMES", PyList::new(m.py(), CHAIN_NAMES)?)?;
     m.add("DEFAULT_AIF_THRESHOLD", metrics::DEFAULT_AIF_THRESHOLD)?;
+    m.add(
+        "PREDICTED_SOURCE",
+        topoformer_core::interaction::PREDICTED_SOURCE,
+    )?;
     let palette = PyDict::new(m.py());
     for (person, colors) in topoformer_gltf::PERSONS
         .iter()

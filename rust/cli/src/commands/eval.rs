@@ -220,8 +220,20 @@ fn check_checkpoint_fits(
     let meta = checkpoint::read_meta(path)
         .with_context(|| format!("-c {name}={}: reading the checkpoint", path.display()))?;
     if meta.layout != data.layout {
+        // The data can be brought to the model's layout, but that is another test set than
+        // the dataset's protocol defines: the user decides, eval does not do it silently.
+        let hint = if topoformer_core::retarget::can_retarget(data.layout, meta.layout) {
+            format!(
+                ": to evaluate it on these takes retargeted, `topoformer convert FILE --layout \
+                 {} --action CLASS -o TAKES/GROUP/NAME.json` each into a takes folder \
+                 (docs/formats.md, \"Retargeting\") and evaluate on that",
+                meta.layout
+            )
+        } else {
+            String::new()
+        };
         bail!(
-            "-c {name}={}: the model is for layout {}, the data is {}",
+            "-c {name}={}: the model is for layout {}, the data is {}{hint}",
             path.display(),
             meta.layout,
             data.layout
@@ -479,13 +491,21 @@ pub fn run(args: Args) -> Result<()> {
             why_no_test(&data, protocol)
         );
     }
-    // Every checkpoint is checked against the data before any of them is evaluated: a
-    // mismatch found after minutes of predicting would waste them.
+    // Every checkpoint is checked against the data, and loaded whole (a header that reads
+    // but broken weights), before any of them is evaluated: a mismatch found after minutes
+    // of predicting would waste them.
     let mut leakages = Vec::new();
+    let mut predictors = Vec::new();
     for (name, path) in &checkpoints {
         leakages.push(check_checkpoint_fits(
             name, path, &data, &args.data, protocol,
         )?);
+        // The network at its own height; --floor-contact adds the rows with the floor step.
+        predictors.push(
+            Predictor::load_on(path, backend)
+                .with_context(|| format!("-c {name}={}: loading the checkpoint", path.display()))?
+                .with_floor_contact(false),
+        );
     }
     let layout = data.layout.layout();
     let bodies = args
@@ -498,12 +518,10 @@ pub fn run(args: Args) -> Result<()> {
     // mode, body and floor variant), its name and why.
     let mut leaked_rows: Vec<(std::ops::Range<usize>, String, Leakage)> = Vec::new();
 
-    for ((name, path), leakage) in checkpoints.into_iter().zip(leakages) {
+    for (((name, path), leakage), predictor) in
+        checkpoints.into_iter().zip(leakages).zip(predictors)
+    {
         let first_row = results.len();
-        // The network at its own height; --floor-contact adds the rows with the floor step.
-        let predictor = Predictor::load_on(&path, backend)
-            .with_context(|| format!("loading checkpoint {}", path.display()))?
-            .with_floor_contact(false);
         // Its layout was checked against the data by `check_checkpoint_fits` (the same
         // metadata, parsed the same way).
         let rates: BTreeSet<String> = data

@@ -125,7 +125,8 @@ pub fn run(args: Args) -> Result<()> {
     // frame. (The floor step is off on `predictor`; it is taken below, after the body.)
     let mut follower = predictor.predict_at_rate(leader.view(), fps, &action, mode)?;
     let mut source = format!(
-        "topoformer predict --checkpoint {} ({}) from {}",
+        "{}: topoformer predict --checkpoint {} ({}) from {}",
+        topoformer_core::interaction::PREDICTED_SOURCE,
         checkpoint.display(),
         mode.as_str(),
         args.input.display()

@@ -1031,24 +1031,58 @@ fn unlisted_note(root: &Path, all: &[&str], split: &BTreeSet<&str>) -> Option<St
 }
 
 /// What `train` and `eval` should know about how `protocol` split the folder at `root`
-/// into `train` and `test` (loaded by [`load_split`]): for `takes-split`, the takes its
-/// `split.csv` does not list. Only the folder is listed (no take is read again).
+/// into `train` and `test` (loaded by [`load_split`]): for a takes folder, the takes whose
+/// follower TopoFormer predicted ([`predicted_takes_note`]); for `takes-split`, the takes
+/// its `split.csv` does not list. Only the folder is listed (no take is read again).
 pub fn split_notes(
     root: &Path,
     protocol: Protocol,
     train: &[Sequence],
     test: &[Sequence],
 ) -> Result<Vec<String>> {
-    if protocol != Protocol::TakesSplit {
-        return Ok(Vec::new());
+    let mut notes = Vec::new();
+    if protocol.dataset() == Dataset::Takes {
+        notes.extend(predicted_takes_note(train, test));
     }
-    let ids: Vec<String> = take_files(root)?
-        .iter()
-        .map(|path| take_id(root, path))
-        .collect();
-    let all: Vec<&str> = ids.iter().map(String::as_str).collect();
-    let split: BTreeSet<&str> = train.iter().chain(test).map(|s| s.id.as_str()).collect();
-    Ok(unlisted_note(root, &all, &split).into_iter().collect())
+    if protocol == Protocol::TakesSplit {
+        let ids: Vec<String> = take_files(root)?
+            .iter()
+            .map(|path| take_id(root, path))
+            .collect();
+        let all: Vec<&str> = ids.iter().map(String::as_str).collect();
+        let split: BTreeSet<&str> = train.iter().chain(test).map(|s| s.id.as_str()).collect();
+        notes.extend(unlisted_note(root, &all, &split));
+    }
+    Ok(notes)
+}
+
+/// The note on the takes whose follower a TopoFormer model predicted (their `source` says
+/// so, [`crate::interaction::is_predicted_source`]): a `predict` output written into a
+/// takes folder is read as a capture, and would teach a network a model's reactions, or
+/// score one against them. A note, not an error: training on predictions can be meant.
+pub fn predicted_takes_note(train: &[Sequence], test: &[Sequence]) -> Option<String> {
+    fn predicted(part: &[Sequence]) -> Vec<&str> {
+        part.iter()
+            .filter(|s| crate::interaction::is_predicted_source(&s.interaction.source))
+            .map(|s| s.id.as_str())
+            .collect()
+    }
+    let (in_train, in_test) = (predicted(train), predicted(test));
+    if in_train.is_empty() && in_test.is_empty() {
+        return None;
+    }
+    let mut parts = Vec::new();
+    for (ids, part) in [(&in_train, "training"), (&in_test, "test")] {
+        if !ids.is_empty() {
+            parts.push(format!("{} {part} ({})", ids.len(), some_ids(ids)));
+        }
+    }
+    Some(format!(
+        "takes with a follower predicted by TopoFormer, not captured (their source says so): \
+         {}; a network trained on them learns a model's reactions, and a test on them scores \
+         against one: move them out of the folder unless that is meant",
+        parts.join(" and ")
+    ))
 }
 
 /// ExPI's common action split: (couple, action, trials) for train, then for test.
