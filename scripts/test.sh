@@ -20,6 +20,8 @@ cargo test --workspace --release
 
 printf '\n==> lints\n'
 cargo clippy --workspace --all-targets --release -- -D warnings
+# The library docs (`cargo doc`) a pipeline engineer reads: no broken or private links.
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --release --quiet
 
 printf '\n==> Python and Blender tests\n'
 export TOPOFORMER_CLI="$CARGO_TARGET_DIR/release/topoformer"

@@ -1,4 +1,5 @@
-//! Host-side preparation of network inputs from an [`Interaction`]: normalisation into the
+//! Host-side preparation of network inputs from an
+//! [`Interaction`](topoformer_core::Interaction): normalisation into the
 //! leader's body frame, per-frame features (pose + intra-person GLIs) and srRPE buckets.
 //!
 //! Normalisation and chain distances come from `topoformer_core::features` (the mode is the

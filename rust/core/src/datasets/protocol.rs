@@ -417,7 +417,7 @@ fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Whether a file written at `path` would be read as a take of the takes folder `root`
-/// next time (a `.json` file under it, outside the folders [`take_files`] skips). `path`
+/// next time (a `.json` file under it, outside the folders `take_files` skips). `path`
 /// need not exist; its folder is resolved where it exists, so `./x.json` from inside the
 /// folder counts.
 pub fn is_read_as_take(root: &Path, path: &Path) -> bool {
