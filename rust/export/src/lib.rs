@@ -442,6 +442,36 @@ fn limb_motion(rest_offset: Vec3, fallback: Vec3, offsets: &[Vec3]) -> LimbMotio
     }
 }
 
+/// A linear sampler of `values` over `times` and the channel animating `path` of `node`.
+fn push_channel(
+    samplers: &mut Vec<json::animation::Sampler>,
+    channels: &mut Vec<json::animation::Channel>,
+    times: Index<json::Accessor>,
+    values: Index<json::Accessor>,
+    node: Index<json::Node>,
+    path: json::animation::Property,
+) {
+    let sampler = Index::new(samplers.len() as u32);
+    samplers.push(json::animation::Sampler {
+        extensions: None,
+        extras: Default::default(),
+        input: times,
+        interpolation: Valid(json::animation::Interpolation::Linear),
+        output: values,
+    });
+    channels.push(json::animation::Channel {
+        sampler,
+        target: json::animation::Target {
+            extensions: None,
+            extras: Default::default(),
+            node,
+            path: Valid(path),
+        },
+        extensions: None,
+        extras: Default::default(),
+    });
+}
+
 /// `v` as the f64 of its shortest decimal (29.97, not the f32's 29.969999313354492): what
 /// a reader of the JSON sees is the rate the user gave, and it reads back as the same f32.
 fn decimal_f64(v: f32) -> f64 {
@@ -659,25 +689,14 @@ pub fn glb_bytes(
                 (t_acc, json::animation::Property::Translation),
                 (r_acc, json::animation::Property::Rotation),
             ] {
-                let sampler = Index::new(samplers.len() as u32);
-                samplers.push(json::animation::Sampler {
-                    extensions: None,
-                    extras: Default::default(),
-                    input: time_acc,
-                    interpolation: Valid(json::animation::Interpolation::Linear),
-                    output: acc,
-                });
-                channels.push(json::animation::Channel {
-                    sampler,
-                    target: json::animation::Target {
-                        extensions: None,
-                        extras: Default::default(),
-                        node: joint_index(j),
-                        path: Valid(path),
-                    },
-                    extensions: None,
-                    extras: Default::default(),
-                });
+                push_channel(
+                    &mut samplers,
+                    &mut channels,
+                    time_acc,
+                    acc,
+                    joint_index(j),
+                    path,
+                );
             }
         }
         for (node, m) in limbs_of_person {
@@ -687,25 +706,7 @@ pub fn glb_bytes(
                 (r_acc, json::animation::Property::Rotation),
                 (s_acc, json::animation::Property::Scale),
             ] {
-                let sampler = Index::new(samplers.len() as u32);
-                samplers.push(json::animation::Sampler {
-                    extensions: None,
-                    extras: Default::default(),
-                    input: time_acc,
-                    interpolation: Valid(json::animation::Interpolation::Linear),
-                    output: acc,
-                });
-                channels.push(json::animation::Channel {
-                    sampler,
-                    target: json::animation::Target {
-                        extensions: None,
-                        extras: Default::default(),
-                        node,
-                        path: Valid(path),
-                    },
-                    extensions: None,
-                    extras: Default::default(),
-                });
+                push_channel(&mut samplers, &mut channels, time_acc, acc, node, path);
             }
         }
     }
