@@ -133,6 +133,50 @@ def test_ame_jme_aif_match_cli(tf, cli, sample, noisy, tmp_path):
     assert a["mean"] == pytest.approx(a["flags"].sum() / a["flags"].shape[0], rel=1e-6)
 
 
+def _kabsch_ame(pred, gt):
+    """Per-frame AME by SVD Kabsch (rotation + translation, det = +1), in float64."""
+    out = []
+    for p, g in zip(pred.astype(np.float64), gt.astype(np.float64)):
+        pc, gc = p - p.mean(axis=0), g - g.mean(axis=0)
+        u, _, vt = np.linalg.svd(pc.T @ gc)
+        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+        rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+        out.append(np.linalg.norm(pc @ rot.T - gc, axis=1).mean())
+    return np.asarray(out)
+
+
+def test_ame_matches_numpy_kabsch(tf, sample, noisy):
+    """Independent of the Rust code: SVD Kabsch with the reflection fix."""
+    np.testing.assert_allclose(
+        tf.ame(noisy["follower"], sample["follower"])["per_frame"],
+        _kabsch_ame(noisy["follower"], sample["follower"]),
+        atol=2e-6,
+    )
+    rng = np.random.default_rng(4)
+    gt = rng.normal(size=(20, 15, 3)).astype(np.float32)
+    # Mirror images: an aligner allowing reflections would give 0.
+    mirrored = gt * np.array([-1.0, 1.0, 1.0], dtype=np.float32)
+    got = tf.ame(mirrored, gt)["per_frame"]
+    np.testing.assert_allclose(got, _kabsch_ame(mirrored, gt), atol=2e-6)
+    assert got.min() > 0.1
+    # Collinear joints (rotation about the line is free) and scaled copies (no scale).
+    line = (np.linspace(0, 1, 8)[:, None] * [1.0, 2.0, 3.0]).astype(np.float32)[None]
+    np.testing.assert_allclose(
+        tf.ame(0.5 * line, line)["per_frame"], _kabsch_ame(0.5 * line, line), atol=1e-6
+    )
+
+
+def test_aif_flags_match_numpy_definition(tf, sample, noisy):
+    lead = sample["leader"]
+    a = tf.aif("kinect15", lead, noisy["follower"], lead, sample["follower"])
+    gp = np.abs(np.diff(tf.cross_gli("kinect15", lead, noisy["follower"]), axis=0))
+    gg = np.abs(np.diff(tf.cross_gli("kinect15", lead, sample["follower"]), axis=0))
+    ref = (gp > 0.5) & (gg <= 0.5)
+    assert ref.any()
+    np.testing.assert_array_equal(a["flags"], ref)
+    assert a["mean"] == pytest.approx(ref.sum() / ref.shape[0], rel=1e-6)
+
+
 def test_ground_truth_free_flags_are_gli_jumps(tf, sample, noisy):
     f = tf.interpenetration_flags("kinect15", sample["leader"], noisy["follower"])
     g = tf.cross_gli("kinect15", sample["leader"], noisy["follower"])

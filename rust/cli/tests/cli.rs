@@ -2600,7 +2600,7 @@ fn a_run_stopped_by_max_steps_resumes_inside_its_epoch() {
             && described.contains("validation    none (no sequence held out)"),
         "{described}"
     );
-    // Not --quiet here, so that the resume line is printed.
+    // --quiet: the resume line is a log line, said without the progress bar too.
     let checkpoint = dir.join("stopped.safetensors");
     let mut args = vec![
         "train",
@@ -2617,6 +2617,7 @@ fn a_run_stopped_by_max_steps_resumes_inside_its_epoch() {
         "--d-ff",
         "64",
         "--resume",
+        "--quiet",
     ];
     args.extend_from_slice(&flags);
     let out = topoformer(&args);
@@ -2834,12 +2835,17 @@ fn eval_loads_every_checkpoint_before_evaluating_any() {
     let _ = std::fs::remove_dir_all(dir.join("good.state"));
     let out = train_tiny(t, &good, &["--epochs", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    // The same length, so every offset stays (the checksum covers the tensors only).
+    // The same length, so every offset stays (the weights' checksum covers the tensors only).
     let mut bytes = std::fs::read(&good).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header = String::from_utf8(bytes[8..8 + n].to_vec()).unwrap();
     let (from, to) = (r#"\"d_ff\":64"#, r#"\"d_ff\":65"#);
     let at = header.find(from).expect("d_ff in the header") + 8;
+    bytes[at..at + from.len()].copy_from_slice(to.as_bytes());
+    // Read as a file written before the metadata checksum (which would refuse the edit
+    // when the metadata is read), so that the weights are what fails, when loaded.
+    let (from, to) = (r#""meta_checksum""#, r#""meta_checksuX""#);
+    let at = header.find(from).expect("meta_checksum in the header") + 8;
     bytes[at..at + from.len()].copy_from_slice(to.as_bytes());
     let bad = dir.join("bad.safetensors");
     std::fs::write(&bad, &bytes).unwrap();

@@ -725,7 +725,10 @@ fn sbu_real_data_loads_all_261_sequences() {
     assert!(refs.iter().all(|r| datasets::group_of(&r.id) == r.group));
     let frames: usize = all.iter().map(|s| s.interaction.frames()).sum();
     assert_eq!(frames, 6179);
-    let labels = datasets::labels(Dataset::Sbu);
+    // The shipped model's 7 classes: this copy has no hugging.
+    let labels = datasets::labels_of(Dataset::Sbu, &all);
+    assert_eq!(labels.len(), 7);
+    assert!(!labels.iter().any(|l| l == "06-hugging"));
     assert!(all.iter().all(|s| labels.contains(&s.interaction.action)));
     for label in &labels {
         assert!(
@@ -1324,6 +1327,7 @@ fn formats_and_protocols_parse() {
             "03-kicking",
             "04-pushing",
             "05-shaking-hands",
+            "06-hugging",
             "07-exchanging",
             "08-punching"
         ]
@@ -1819,7 +1823,173 @@ fn sbu_as_a_takes_folder_loads_as_the_sbu_protocol() {
     assert_eq!(takes_split, sbu_split);
     let all: Vec<_> = takes_split.train.iter().chain(&takes_split.test).collect();
     assert_eq!(
-        datasets::labels_of(Dataset::Takes, all),
-        datasets::labels(Dataset::Sbu)
+        datasets::labels_of(Dataset::Takes, all.iter().copied()),
+        datasets::labels_of(Dataset::Sbu, all)
+    );
+}
+
+/// A tab-separated `mocap_cleaned.tsv` (re-saved by a spreadsheet, true to its name) is
+/// refused with a short message that says the fields are tab-separated, not with the whole
+/// line echoed as one field.
+#[test]
+fn expi_tab_separated_rows_are_named_as_such() {
+    let dir = TempDir::new("expi-tabs");
+    let text = expi_text(2).replace(',', "\t");
+    let path = dir.write("acro1/a-frame1/mocap_cleaned.tsv", &text);
+    let (p, loc, msg) = format_error(expi::read(&path).unwrap_err());
+    assert_eq!(p, path);
+    assert_eq!(loc, "line 2, field 1");
+    assert!(msg.contains("tab"), "{msg}");
+    assert!(msg.contains("comma-separated"), "{msg}");
+    assert!(msg.len() < 300, "the message echoes the whole line: {msg}");
+}
+
+/// JSON written by Python's `json.dump` spells a missing value `NaN` (or `Infinity`), which
+/// JSON has not: the error says so rather than only "expected value".
+#[test]
+fn json_nan_and_infinity_are_named() {
+    let dir = TempDir::new("json-nan");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&chi3d_json(2, false, to_native_minus_y)).unwrap();
+    v["joints3d_25"][0][1][7][2] = serde_json::json!(123456.5);
+    for word in ["NaN", "Infinity", "-Infinity"] {
+        let text = v.to_string().replace("123456.5", word);
+        let path = dir.write(
+            &format!("train/s04/joints3d_25/Push {}.json", word.len()),
+            &text,
+        );
+        let (p, loc, msg) = format_error(datasets::read(&path, None).unwrap_err());
+        assert_eq!(p, path);
+        assert!(loc.starts_with("line 1, column"), "{loc}");
+        assert!(
+            msg.contains(word) && msg.contains("not a JSON number"),
+            "{word}: {msg}"
+        );
+    }
+}
+
+/// A CHI3D file met as a take (the folder named is above the dataset, or a subject folder)
+/// is named as a CHI3D file, with the folder to read instead, not as a stray document to
+/// move out.
+#[test]
+fn a_chi3d_file_in_a_takes_folder_names_the_chi3d_folder() {
+    let dir = TempDir::new("chi3d-above");
+    dir.write(
+        "data/chi3d/train/s02/joints3d_25/Grab 1.json",
+        &chi3d_json(3, false, to_native_minus_y),
+    );
+    let above = dir.path().join("data");
+    assert_eq!(datasets::detect_dataset(&above), Some(Dataset::Takes));
+    let err = datasets::describe(&above).unwrap_err().to_string();
+    let chi3d_dir = dir.path().join("data/chi3d/train");
+    assert!(
+        err.contains("is a CHI3D joints3d_25 file")
+            && err.contains(&chi3d_dir.display().to_string()),
+        "{err}"
+    );
+    assert!(!err.contains("move it out"), "{err}");
+    let err = datasets::enumerate(&above, Dataset::Takes)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("is a CHI3D joints3d_25 file"), "{err}");
+}
+
+/// An SBU folder without `annotations.csv` (the dataset as downloaded from its authors) or
+/// with blank actors loads with the travel rule's leaders; `info`, `train` and `eval` say so
+/// rather than cast about one take in five silently.
+#[test]
+fn sbu_folder_notes_the_takes_whose_leader_is_guessed() {
+    let dir = TempDir::new("sbu-guessed");
+    let take = |t: usize| sbu_line(t, &sbu_values(t, 0.01)) + "\n";
+    let text: String = (0..3).map(take).collect();
+    dir.write("s01s02/05/001/skeleton_pos.txt", &text);
+    dir.write("s03s04/08/002/skeleton_pos.txt", &text);
+    let split = datasets::load_split(dir.path(), Protocol::SbuFold(1)).unwrap();
+    let notes = datasets::protocol::split_notes(
+        dir.path(),
+        Protocol::SbuFold(1),
+        &split.train,
+        &split.test,
+    )
+    .unwrap();
+    assert!(
+        notes.len() == 1
+            && notes[0].contains("no annotations.csv")
+            && notes[0].contains("all 2 takes")
+            && notes[0].contains("travels farther"),
+        "{notes:?}"
+    );
+    let d = datasets::describe(dir.path()).unwrap();
+    assert!(
+        d.notes.iter().any(|n| n.contains("no annotations.csv")),
+        "{:?}",
+        d.notes
+    );
+    // With the file: only the takes without an actor are named.
+    dir.write(
+        "annotations.csv",
+        "sequence,actor,interformer_split\ns01s02/05/001,2,train\ns03s04/08/002,,test\n",
+    );
+    let split = datasets::load_split(dir.path(), Protocol::SbuFold(1)).unwrap();
+    let notes = datasets::protocol::split_notes(
+        dir.path(),
+        Protocol::SbuFold(1),
+        &split.train,
+        &split.test,
+    )
+    .unwrap();
+    assert!(
+        notes.len() == 1 && notes[0].contains("1 of 2 takes") && notes[0].contains("s03s04/08/002"),
+        "{notes:?}"
+    );
+    let split = datasets::load_split(dir.path(), Protocol::SbuInterformer).unwrap();
+    let notes = datasets::protocol::split_notes(
+        dir.path(),
+        Protocol::SbuInterformer,
+        &split.train,
+        &split.test,
+    )
+    .unwrap();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    dir.write(
+        "annotations.csv",
+        "sequence,actor,interformer_split\ns01s02/05/001,2,train\ns03s04/08/002,1,test\n",
+    );
+    let split = datasets::load_split(dir.path(), Protocol::SbuFold(1)).unwrap();
+    let all: Vec<_> = split.train.iter().chain(&split.test).cloned().collect();
+    assert!(
+        datasets::protocol::split_notes(dir.path(), Protocol::SbuFold(1), &all, &[])
+            .unwrap()
+            .is_empty()
+    );
+}
+
+/// A full SBU download has the hugging class (06), which the copy on this machine lacks:
+/// its folder loads (it used to be refused as a whole), a single hugging file reads with its
+/// class, and the protocol's labels are the classes present, in code order — 8 here, the
+/// shipped model's 7 without hugging.
+#[test]
+fn sbu_hugging_takes_load_and_join_the_labels_when_present() {
+    let dir = TempDir::new("sbu-hugging");
+    let take = |t: usize| sbu_line(t, &sbu_values(t, 0.01)) + "\n";
+    let text: String = (0..3).map(take).collect();
+    dir.write("s01s02/05/001/skeleton_pos.txt", &text);
+    let hug = dir.write("s01s02/06/001/skeleton_pos.txt", &text);
+    dir.write("s03s04/08/001/skeleton_pos.txt", &text);
+    assert_eq!(datasets::read(&hug, None).unwrap().action, "06-hugging");
+    let split = datasets::load_split(dir.path(), Protocol::SbuFold(2)).unwrap();
+    let all: Vec<_> = split.train.iter().chain(&split.test).collect();
+    assert_eq!(all.len(), 3);
+    assert_eq!(
+        datasets::labels_of(Dataset::Sbu, all.iter().copied()),
+        ["05-shaking-hands", "06-hugging", "08-punching"]
+    );
+    let without: Vec<_> = all
+        .into_iter()
+        .filter(|s| s.interaction.action != "06-hugging")
+        .collect();
+    assert_eq!(
+        datasets::labels_of(Dataset::Sbu, without),
+        ["05-shaking-hands", "08-punching"]
     );
 }

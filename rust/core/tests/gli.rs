@@ -752,3 +752,65 @@ fn kernel_is_finite_and_matches_scalar_on_degenerate_skeletons() {
         assert!(intra.iter().all(|v| v.is_finite()));
     }
 }
+
+#[test]
+fn f32_near_crossing_at_equal_fractions_keeps_its_sign() {
+    // Two ~0.4 m segments that cross in projection at the same fraction s of their lengths
+    // (so that c − a and d − b are nearly antipodal), 10–100 µm apart, at ~1 m from the
+    // origin: well-posed in f32 (the gap is hundreds of ulps), value ≈ ±1/2. Splitting the
+    // spherical quadrilateral along the nearly antipodal diagonal made rounding decide the
+    // sign (errors of 1 in about a third of these cases at 10 µm).
+    let mut rng = SplitMix64::new(31);
+    let plan = GliPlan::new(4, vec![(vec![0, 1], vec![2, 3])]).unwrap();
+    let mut checked = 0;
+    for (k, h) in [1e-4f64, 3e-5, 1e-5].into_iter().enumerate() {
+        while checked < 300 * (k + 1) {
+            let s = 0.1 + 0.3 * rng.uniform();
+            let s = if rng.uniform() < 0.5 { s } else { 1.0 - s };
+            let d1 = [0.3 * rng.normal(), 0.3 * rng.normal(), 0.0];
+            let d2 = [0.3 * rng.normal(), 0.3 * rng.normal(), 0.0];
+            // Segments of at least 5 cm that cross at an angle of at least 20° (nearly
+            // parallel, overlapping segments are ill-conditioned in any formula).
+            let (n1, n2) = (norm(d1), norm(d2));
+            if n1.min(n2) < 0.05 || norm(cross(d1, d2)) < 0.34 * n1 * n2 {
+                continue;
+            }
+            let p = [rng.normal(), rng.normal(), 1.0];
+            let at = |d: V, f: f64, z: f64| [p[0] + f * d[0], p[1] + f * d[1], z];
+            let pts = [
+                at(d1, -s, 1.0),
+                at(d1, 1.0 - s, 1.0),
+                at(d2, -s, 1.0 + h),
+                at(d2, 1.0 - s, 1.0 + h),
+            ];
+            let p32 = pts.map(|v| v.map(|x| x as f32));
+            // The reference: f64 on the very same f32-rounded points.
+            let [a, b, c, d] = p32.map(|v| v.map(|x| x as f64));
+            let reference = segment_pair_stable(a, b, c, d);
+            assert!((reference - segment_pair(a, b, c, d)).abs() < 1e-6);
+            assert!(reference.abs() > 0.3, "not a near-crossing: {reference}");
+            let scalar = segment_pair_stable(p32[0], p32[1], p32[2], p32[3]) as f64;
+            assert!(
+                (scalar - reference).abs() < 0.05,
+                "h {h}, s {s}: f32 {scalar} vs f64 {reference} for {p32:?}"
+            );
+            let flat: Vec<f32> = p32.iter().flatten().copied().collect();
+            for backend in [Backend::Portable, Backend::Avx2, Backend::Avx512] {
+                if !backend.is_available() {
+                    continue;
+                }
+                let mut out = [0.0f32];
+                plan.compute_into_with(backend, &flat, &flat, &mut out)
+                    .unwrap();
+                assert!(
+                    (out[0] as f64 - reference).abs() < 0.05,
+                    "{} h {h}, s {s}: {} vs {reference}",
+                    backend.name(),
+                    out[0]
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 900);
+}

@@ -4,7 +4,8 @@
 //!
 //! Files are written atomically (temporary file in the same folder, fsync, rename). Loading
 //! refuses truncated or corrupt files (safetensors framing + an FNV-1a checksum of the tensor
-//! bytes), foreign files (missing `format`), and weights that do not fit the stored config.
+//! bytes, and one of the metadata where the file has it), foreign files (missing `format`),
+//! and weights that do not fit the stored config.
 //!
 //! A checkpoint may hold an ensemble: several networks of one config whose predictions are
 //! averaged ([`crate::soup::ensemble`], docs/model.md, "Ensemble"). Its metadata then has
@@ -295,6 +296,7 @@ pub fn ensemble_to_bytes(
     if networks.len() > 1 {
         md.insert("networks".to_string(), networks.len().to_string());
     }
+    md.insert("meta_checksum".to_string(), metadata_checksum(&md));
     safetensors::serialize(views, &Some(md)).map_err(|e| ModelError::Config(e.to_string()))
 }
 
@@ -318,6 +320,21 @@ pub fn save_ensemble(
 ) -> Result<()> {
     let bytes = ensemble_to_bytes(networks, meta, precision)?;
     write_atomic(path, &bytes)
+}
+
+/// The FNV-1a checksum of every metadata entry but itself (key and value, in key order):
+/// the weights' `checksum` does not cover the metadata, whose labels, normalisation and
+/// config change every prediction.
+fn metadata_checksum(md: &HashMap<String, String>) -> String {
+    let mut entries: Vec<_> = md.iter().filter(|(k, _)| *k != "meta_checksum").collect();
+    entries.sort();
+    let mut hash = 0xcbf29ce484222325u64;
+    for (key, value) in entries {
+        for part in [key.as_bytes(), &[0], value.as_bytes(), &[0]] {
+            fnv1a(&mut hash, part);
+        }
+    }
+    format!("{hash:016x}")
 }
 
 /// Reads only the metadata of a checkpoint (validating the framing and checksum).
@@ -360,6 +377,19 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors, usize)> 
             return Err(bad(
                 "no `format` metadata: not a TopoFormer checkpoint".into()
             ))
+        }
+    }
+    // Absent from checkpoints written before it was kept (the session-16 model under
+    // models/ among them): those are read as before, on the weights' checksum alone.
+    if let Some(stored) = md.get("meta_checksum") {
+        let computed = metadata_checksum(&md);
+        if *stored != computed {
+            return Err(bad(format!(
+                "metadata checksum mismatch (stored {stored}, computed {computed}): the \
+                 metadata (config, labels, normalisation, …) was edited or is corrupt; write \
+                 checkpoints with topoformer (train, eval --export, average, ensemble), not by \
+                 hand"
+            )));
         }
     }
     let meta: CheckpointMeta = serde_json::from_str(

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use burn::tensor::Device;
-use ndarray::{s, Array3, ArrayView3};
+use ndarray::{s, Array3, ArrayView3, Axis};
 use topoformer_core::features::resample;
 use topoformer_core::floor::on_floor_of;
 use topoformer_core::LayoutId;
@@ -203,8 +203,10 @@ impl Predictor {
 
     /// [`Predictor::predict`] with an explicit decoding mode.
     ///
-    /// Sequences longer than the model's `max_frames` are cut into consecutive windows of
-    /// `max_frames`, each normalised on its own and predicted independently. The follower is
+    /// Sequences longer than the model's `max_frames` are predicted in windows of
+    /// `max_frames` that overlap by half ([`window_starts`]), each normalised on its own and
+    /// predicted independently, and cross-faded where they overlap ([`window_weight`]): cut
+    /// back to back, the follower jumped at every window boundary. The follower is
     /// then put on the leader's floor, one shift for the whole sequence, unless
     /// [`Predictor::set_floor_contact`] turned that off.
     pub fn predict_with(
@@ -238,9 +240,9 @@ impl Predictor {
         let class = class_index(&self.meta.labels, action)?;
         let window = self.meta.config.max_frames;
         let j = layout.joint_count();
-        let mut out = Array3::zeros((t, j, 3));
-        let mut start = 0;
-        while start < t {
+        let mut out = Array3::<f32>::zeros((t, j, 3));
+        let mut weights = vec![0f32; t];
+        for start in window_starts(t, window) {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config)?;
@@ -263,8 +265,14 @@ impl Predictor {
                     "the model produced non-finite coordinates".into(),
                 ));
             }
-            out.slice_mut(s![start..start + len, .., ..]).assign(&world);
-            start += len;
+            for (f, frame) in world.outer_iter().enumerate() {
+                let w = window_weight(f, len);
+                weights[start + f] += w;
+                out.index_axis_mut(Axis(0), start + f).scaled_add(w, &frame);
+            }
+        }
+        for (mut frame, w) in out.outer_iter_mut().zip(weights) {
+            frame /= w;
         }
         Ok(out)
     }
@@ -312,4 +320,29 @@ impl Predictor {
             }
         }
     }
+}
+
+/// The first frames of the windows a sequence of `frames` frames is predicted in: one window
+/// when it fits, else full windows of `window` frames every `window / 2` frames, the last
+/// ending at the last frame (a short last window would be predicted from a few frames of
+/// the leader alone).
+pub fn window_starts(frames: usize, window: usize) -> Vec<usize> {
+    let window = window.max(1);
+    if frames <= window {
+        return vec![0];
+    }
+    let hop = (window / 2).max(1);
+    let mut starts: Vec<usize> = (0..)
+        .map(|k| k * hop)
+        .take_while(|start| start + window < frames)
+        .collect();
+    starts.push(frames - window);
+    starts
+}
+
+/// The weight of frame `f` of a window of `len` frames where windows overlap: rising from
+/// each end to the middle, so that the frames a window predicts with the least context on
+/// one side count least, and the cross-fade between two windows is linear.
+pub fn window_weight(f: usize, len: usize) -> f32 {
+    (f + 1).min(len - f) as f32
 }

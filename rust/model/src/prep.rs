@@ -6,8 +6,10 @@
 //! configuration's `normalisation`); the per-frame-pair srRPE bucket is the model's own
 //! interpretation (docs/model.md).
 
-use ndarray::{s, Array2, ArrayView3};
-use topoformer_core::features::{fit_normalisation, min_chain_distances, WindowTransform};
+use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3};
+use topoformer_core::features::{
+    fit_normalisation, min_chain_distances, Normalisation, WindowTransform,
+};
 use topoformer_core::skeleton::{Layout, INTRA_PAIRS};
 
 use crate::config::{SrRpeParams, TopoFormerConfig};
@@ -96,11 +98,77 @@ pub fn prepare(
     })
 }
 
+impl Prepared {
+    /// Frames `frames` (`start..end`) normalised as the predictor normalises the window
+    /// `reference` (`start..end`, holding them) of the source motion: on the leader's frames
+    /// of `reference` alone (docs/model.md, "Normalisation"). A `reference` of the whole
+    /// sequence keeps the sequence's own normalisation (the crop is a copy of its rows).
+    /// The GLIs and the srRPE buckets are kept: every normalisation is a rigid motion, which
+    /// changes neither. The crop's `transform` maps back to this sequence's normalised frame,
+    /// not to the world.
+    pub fn crop(
+        &self,
+        layout: &Layout,
+        mode: Normalisation,
+        frames: (usize, usize),
+        reference: (usize, usize),
+    ) -> Result<Prepared> {
+        let t = self.features.nrows();
+        let ((start, end), (ref_start, ref_end)) = (frames, reference);
+        if start >= end || ref_start > start || end > ref_end || ref_end > t {
+            return Err(ModelError::Input(format!(
+                "frames {start}..{end} normalised on frames {ref_start}..{ref_end} of a \
+                 sequence of {t} frames"
+            )));
+        }
+        let rows = s![start..end, ..];
+        let buckets = self.buckets.slice(s![start..end, start..end]).to_owned();
+        if (ref_start, ref_end) == (0, t) {
+            return Ok(Prepared {
+                features: self.features.slice(rows).to_owned(),
+                buckets,
+                follower: self.follower.as_ref().map(|f| f.slice(rows).to_owned()),
+                transform: self.transform.clone(),
+            });
+        }
+        let j = layout.joint_count();
+        let as_motion = |rows: ArrayView2<f32>| -> Result<Array3<f32>> {
+            rows.slice(s![.., ..j * 3])
+                .to_owned()
+                .into_shape_with_order((rows.nrows(), j, 3))
+                .map_err(|e| ModelError::Input(e.to_string()))
+        };
+        let transform = fit_normalisation(
+            layout,
+            as_motion(self.features.slice(s![ref_start..ref_end, ..]))?.view(),
+            mode,
+        )?;
+        let renormalised = |rows: ArrayView2<f32>| -> Result<Array2<f32>> {
+            let moved = transform.to_normalised(as_motion(rows)?.view())?;
+            moved
+                .into_shape_with_order((end - start, j * 3))
+                .map_err(|e| ModelError::Input(e.to_string()))
+        };
+        let mut features = self.features.slice(rows).to_owned();
+        features
+            .slice_mut(s![.., ..j * 3])
+            .assign(&renormalised(self.features.slice(rows))?);
+        let follower = match &self.follower {
+            Some(f) => Some(renormalised(f.slice(rows))?),
+            None => None,
+        };
+        Ok(Prepared {
+            features,
+            buckets,
+            follower,
+            transform,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ndarray::Array3;
-    use topoformer_core::features::Normalisation;
     use topoformer_core::skeleton::KINECT15;
 
     fn pose() -> Array3<f32> {
@@ -140,6 +208,84 @@ mod tests {
             let p = prepare(&KINECT15, m.view(), None, &config).unwrap();
             let want = fit_normalisation(&KINECT15, m.view(), mode).unwrap();
             assert_eq!(format!("{:?}", p.transform), format!("{want:?}"), "{mode}");
+        }
+    }
+
+    /// A crop of a prepared sequence normalised on its own frames is what `prepare` makes of
+    /// the same frames of the source; normalised on the whole sequence, a copy of its rows.
+    #[test]
+    fn a_crop_is_prepared_as_its_reference_window_alone() {
+        let frames = 12;
+        let mut leader = Array3::zeros((frames, 15, 3));
+        let mut follower = Array3::zeros((frames, 15, 3));
+        let base = pose();
+        for f in 0..frames {
+            // Both walk 0.2 m a frame along x and turn 0.1 rad a frame about z, and the
+            // leader's joints rise by up to 4 cm a frame, each its own way.
+            let (sin, cos) = (0.1 * f as f32).sin_cos();
+            for j in 0..15 {
+                let [x, y, z] = [0, 1, 2].map(|k| base[[0, j, k]]);
+                let z = z + 0.01 * (f * (j % 5)) as f32;
+                let (x, y) = (cos * x - sin * y + 0.2 * f as f32, sin * x + cos * y);
+                leader
+                    .slice_mut(ndarray::s![f, j, ..])
+                    .assign(&ndarray::arr1(&[x, y, z]));
+                follower
+                    .slice_mut(ndarray::s![f, j, ..])
+                    .assign(&ndarray::arr1(&[x + 1.0, y + 0.5 + 0.01 * j as f32, z]));
+            }
+        }
+        let gap = |a: &Array2<f32>, b: &Array2<f32>| {
+            a.iter()
+                .zip(b.iter())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0f32, f32::max)
+        };
+        let mut config = TopoFormerConfig::tiny(15, 1);
+        for mode in [
+            Normalisation::LeaderMeanFacing,
+            Normalisation::FirstPersonFacing,
+        ] {
+            config.normalisation = mode;
+            let whole = prepare(&KINECT15, leader.view(), Some(follower.view()), &config).unwrap();
+            // Frames 5..9 normalised on frames 4..10, and on the whole sequence.
+            let crop = whole.crop(&KINECT15, mode, (5, 9), (4, 10)).unwrap();
+            let reference = prepare(
+                &KINECT15,
+                leader.slice(ndarray::s![4..10, .., ..]),
+                Some(follower.slice(ndarray::s![4..10, .., ..])),
+                &config,
+            )
+            .unwrap();
+            let rows = ndarray::s![1..5, ..];
+            let want = reference.features.slice(rows).to_owned();
+            assert!(gap(&crop.features, &want) < 1e-4, "{mode}");
+            let want = reference.follower.as_ref().unwrap().slice(rows).to_owned();
+            assert!(gap(crop.follower.as_ref().unwrap(), &want) < 1e-4, "{mode}");
+            // The same up to rounding: the paper's alpha of 0.001 mm makes a bucket of
+            // micrometre differences, which the two normalisations' float errors are.
+            let buckets_gap = crop
+                .buckets
+                .iter()
+                .zip(reference.buckets.slice(ndarray::s![1..5, 1..5]).iter())
+                .map(|(a, b)| (a - b).abs())
+                .max();
+            assert!(buckets_gap <= Some(1), "{mode}: {buckets_gap:?}");
+            let sliced = whole.features.slice(ndarray::s![5..9, ..]).to_owned();
+            assert!(gap(&sliced, &crop.features) > 0.1, "{mode}");
+            let same = whole.crop(&KINECT15, mode, (5, 9), (0, frames)).unwrap();
+            assert_eq!(same.features, sliced, "{mode}");
+            assert_eq!(same.buckets, whole.buckets.slice(ndarray::s![5..9, 5..9]));
+        }
+        let whole = prepare(&KINECT15, leader.view(), None, &config).unwrap();
+        for (frames, reference) in [((10, 13), (0, 12)), ((4, 8), (5, 8)), ((3, 3), (0, 12))] {
+            assert!(
+                matches!(
+                    whole.crop(&KINECT15, config.normalisation, frames, reference),
+                    Err(ModelError::Input(_))
+                ),
+                "{frames:?} in {reference:?}"
+            );
         }
     }
 

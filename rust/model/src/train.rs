@@ -18,6 +18,7 @@ use burn::tensor::{Bytes, Device};
 use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use topoformer_core::skeleton::Layout;
 
 use crate::backend::on_compute_thread;
 use crate::batch::{collate, Batch};
@@ -637,6 +638,26 @@ fn windows(items: &[Item], window: usize, rng: &mut SplitMix) -> Vec<(usize, (us
         .collect()
 }
 
+/// The frames a training window `frames` of a sequence of `frames_in_sequence` frames is
+/// normalised on: the whole sequence when the model predicts it in one window (`window`,
+/// its `max_frames`), else the `window` frames centred on it, within the sequence — a
+/// window the predictor normalises and predicts it in (a window of a longer sequence used
+/// to be a slice of the whole sequence's normalisation, a frame inference never gives).
+pub fn prediction_window_around(
+    frames: (usize, usize),
+    frames_in_sequence: usize,
+    window: usize,
+) -> (usize, usize) {
+    if frames_in_sequence <= window {
+        return (0, frames_in_sequence);
+    }
+    let centre = (frames.0 + frames.1) / 2;
+    let start = centre
+        .saturating_sub(window / 2)
+        .min(frames_in_sequence - window);
+    (start, start + window)
+}
+
 /// Validation figures of one epoch (metres).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Validation {
@@ -653,33 +674,40 @@ pub struct Validation {
 }
 
 /// Validation MPJPE (metres, normalised frame) with teacher forcing, parallel and
-/// autoregressive decoding, and the AME of both decodings; whole sequences up to `window`
-/// frames.
+/// autoregressive decoding, and the AME of both decodings, over every frame of the held-out
+/// sequences, in the windows the predictor would cut them into: consecutive windows of the
+/// model's `max_frames`, each normalised on its own — whatever the training window.
 pub fn validate(
     model: &TopoFormer,
     items: &[Item],
-    classes: usize,
-    window: usize,
+    layout: &Layout,
+    config: &TopoFormerConfig,
     batch_size: usize,
     device: &Device,
-) -> Validation {
+) -> Result<Validation> {
     if items.is_empty() {
-        return Validation::default();
+        return Ok(Validation::default());
     }
     let (mut tf, mut par, mut ar, mut n) = (0f64, 0f64, 0f64, 0f64);
     let (mut ame_par, mut ame_ar) = (0f64, 0f64);
-    for chunk in items.chunks(batch_size.max(1)) {
+    let window = config.max_frames.max(1);
+    let mut pieces = Vec::new();
+    for it in items {
+        let t = it.prepared.features.nrows();
+        for start in (0..t).step_by(window) {
+            let piece = (start, t.min(start + window));
+            let prepared = it
+                .prepared
+                .crop(layout, config.normalisation, piece, piece)?;
+            pieces.push((prepared, it.class, piece.1 - piece.0));
+        }
+    }
+    for chunk in pieces.chunks(batch_size.max(1)) {
         let refs: Vec<_> = chunk
             .iter()
-            .map(|it| {
-                (
-                    &it.prepared,
-                    it.class,
-                    (0, it.prepared.features.nrows().min(window)),
-                )
-            })
+            .map(|(p, class, len)| (p, *class, (0, *len)))
             .collect();
-        let b = collate(&refs, classes, device);
+        let b = collate(&refs, config.classes, device);
         // Each loss is a mean over the batch's real frames: weighted by their number, the
         // figures are means over every validation frame, whatever the batch size (weighted
         // by the batch's sequences, they changed with --batch-size for one network).
@@ -714,13 +742,13 @@ pub fn validate(
         ame_ar += w * scalar(ame(autoregressive));
         n += w;
     }
-    Validation {
+    Ok(Validation {
         teacher_forced: Some((tf / n) as f32),
         parallel: Some((par / n) as f32),
         autoregressive: Some((ar / n) as f32),
         ame_autoregressive: Some((ame_ar / n) as f32),
         ame_parallel: Some((ame_par / n) as f32),
-    }
+    })
 }
 
 /// Trains a network. `meta` is written into every checkpoint (its `training` field is
@@ -794,6 +822,7 @@ fn train_on_this_thread(
         }
     }
     remove_stale_temporaries(outputs);
+    let layout = meta.layout.layout();
     let ad = device.clone().autodiff();
     ad.seed(options.seed);
     let mut model = TopoFormer::new(config, &ad);
@@ -965,9 +994,22 @@ fn train_on_this_thread(
                 stopped_at = Some(step);
                 break;
             }
-            let refs: Vec<_> = chunk
+            let crops = chunk
                 .iter()
-                .map(|&(i, w)| (&train_items[i].prepared, train_items[i].class, w))
+                .map(|&(i, (start, len))| {
+                    let item = &train_items[i];
+                    let frames = (start, start + len);
+                    let t = item.prepared.features.nrows();
+                    let reference = prediction_window_around(frames, t, config.max_frames);
+                    let crop = item
+                        .prepared
+                        .crop(layout, config.normalisation, frames, reference);
+                    crop.map(|p| (p, item.class, len))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let refs: Vec<_> = crops
+                .iter()
+                .map(|(p, class, len)| (p, *class, (0, *len)))
                 .collect();
             let mut shards = shard_batches(&refs, config.classes, &ad);
             if options.leader_noise > 0.0 {
@@ -1024,11 +1066,11 @@ fn train_on_this_thread(
         let val = validate(
             &valid_model,
             val_items,
-            config.classes,
-            options.window,
+            layout,
+            config,
             options.batch_size,
             device,
-        );
+        )?;
         // Weights gone non-finite (e.g. by a step with a huge learning rate) show here
         // first: stop before they are written as a checkpoint that cannot be used.
         let train_loss = (loss_sum / loss_n.max(1) as f64) as f32;
@@ -1494,6 +1536,24 @@ fn save_state(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A training window of a sequence the model predicts in one window is normalised on
+    /// the whole sequence (as before); of a longer one, on a full prediction window that
+    /// holds it.
+    #[test]
+    fn training_windows_are_normalised_on_a_prediction_window_that_holds_them() {
+        assert_eq!(prediction_window_around((3, 11), 46, 128), (0, 46));
+        assert_eq!(prediction_window_around((0, 128), 128, 128), (0, 128));
+        assert_eq!(prediction_window_around((100, 164), 300, 128), (68, 196));
+        for t in [129, 200, 1000] {
+            for len in [1, 2, 63, 64, 127, 128] {
+                for start in 0..=t - len {
+                    let (a, b) = prediction_window_around((start, start + len), t, 128);
+                    assert!(b - a == 128 && a <= start && start + len <= b && b <= t);
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_refused_resume_names_the_options_that_differ() {

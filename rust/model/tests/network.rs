@@ -368,6 +368,30 @@ fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
     .unwrap();
     let e = checkpoint::load(&w, &dev).unwrap_err().to_string();
     assert!(e.contains("joints"), "{e}");
+    // Metadata edited in place (the frame rate, 15 → 35 fps: the same length, so the framing
+    // holds): refused, though the weights' checksum still matches.
+    let bytes = std::fs::read(&path).unwrap();
+    let edit = |from: &[u8], to: &[u8], name: &str| {
+        let at = bytes
+            .windows(from.len())
+            .position(|w| w == from)
+            .unwrap_or_else(|| panic!("{} not in the header", String::from_utf8_lossy(from)));
+        let mut edited = bytes.clone();
+        edited[at..at + to.len()].copy_from_slice(to);
+        let file = dir.join(name);
+        std::fs::write(&file, edited).unwrap();
+        file
+    };
+    let fps = edit(br#"\"fps\":15.0"#, br#"\"fps\":35.0"#, "fps.safetensors");
+    let e = checkpoint::load(&fps, &dev).unwrap_err().to_string();
+    assert!(e.contains("metadata checksum mismatch"), "{e}");
+    // A file without the metadata checksum (written before it was kept) loads as before.
+    let legacy = edit(
+        b"\"meta_checksum\"",
+        b"\"meta_checksuX\"",
+        "legacy.safetensors",
+    );
+    assert_eq!(checkpoint::load(&legacy, &dev).unwrap().1.fps, 15.0);
     let _ = TensorData::new(vec![0f32], [1]);
 }
 
@@ -1137,7 +1161,7 @@ fn validation_reports_the_ame_of_both_decodings() {
     let config = TopoFormerConfig::tiny(15, 2);
     let model = TopoFormer::new(&config, &dev);
     let data = items(3, 10);
-    let val = validate(&model, &data, config.classes, 10, 8, &dev);
+    let val = validate(&model, &data, &KINECT15, &config, 8, &dev).unwrap();
     let refs: Vec<_> = data
         .iter()
         .map(|it| (&it.prepared, it.class, (0, 10)))
@@ -1162,9 +1186,59 @@ fn validation_reports_the_ame_of_both_decodings() {
         close(val.ame_autoregressive, autoregressive),
         "{val:?} vs {autoregressive}"
     );
-    assert!(validate(&model, &[], config.classes, 10, 8, &dev)
+    assert!(validate(&model, &[], &KINECT15, &config, 8, &dev)
+        .unwrap()
         .ame_parallel
         .is_none());
+}
+
+/// Validation scores a held-out sequence longer than `max_frames` as the predictor predicts
+/// it: every frame, in consecutive windows of `max_frames`, each normalised on its own (it
+/// used to score the first training window only, normalised with the whole sequence).
+#[test]
+fn validation_scores_long_sequences_in_the_predictors_windows() {
+    let _serial = serial();
+    let dev = device();
+    dev.seed(9);
+    let mut config = TopoFormerConfig::tiny(15, 2);
+    config.max_frames = 8;
+    let model = TopoFormer::new(&config, &dev);
+    let (leader, follower) = synthetic(20, 0.3);
+    let whole = Item {
+        id: "long".into(),
+        prepared: prepare(&KINECT15, leader.view(), Some(follower.view()), &config).unwrap(),
+        class: 1,
+    };
+    let pieces: Vec<Item> = [(0, 8), (8, 16), (16, 20)]
+        .into_iter()
+        .map(|(a, b)| Item {
+            id: format!("long {a}..{b}"),
+            prepared: prepare(
+                &KINECT15,
+                leader.slice(s![a..b, .., ..]),
+                Some(follower.slice(s![a..b, .., ..])),
+                &config,
+            )
+            .unwrap(),
+            class: 1,
+        })
+        .collect();
+    let long = validate(&model, &[whole], &KINECT15, &config, 2, &dev).unwrap();
+    let cut = validate(&model, &pieces, &KINECT15, &config, 2, &dev).unwrap();
+    let first = validate(&model, &pieces[..1], &KINECT15, &config, 2, &dev).unwrap();
+    let close = |a: Option<f32>, b: Option<f32>| (a.unwrap() - b.unwrap()).abs() < 1e-5;
+    assert!(
+        close(long.ame_parallel, cut.ame_parallel),
+        "{long:?} vs {cut:?}"
+    );
+    assert!(
+        close(long.teacher_forced, cut.teacher_forced),
+        "{long:?} vs {cut:?}"
+    );
+    assert!(
+        !close(long.ame_parallel, first.ame_parallel),
+        "{long:?} vs {first:?}"
+    );
 }
 
 /// The per-epoch validation figures are means over every validation frame: the same for
@@ -1181,9 +1255,9 @@ fn validation_figures_do_not_depend_on_the_batch_size() {
     // Three sequences of 4 frames and one of 16.
     let mut data = items(3, 4);
     data.extend(items(1, 16));
-    let one = validate(&model, &data, config.classes, 16, 1, &dev);
-    let all = validate(&model, &data, config.classes, 16, 4, &dev);
-    let three = validate(&model, &data, config.classes, 16, 3, &dev);
+    let one = validate(&model, &data, &KINECT15, &config, 1, &dev).unwrap();
+    let all = validate(&model, &data, &KINECT15, &config, 4, &dev).unwrap();
+    let three = validate(&model, &data, &KINECT15, &config, 3, &dev).unwrap();
     for (name, a, b, c) in [
         (
             "teacher-forced",

@@ -362,3 +362,81 @@ fn an_ensemble_predicts_the_mean_of_its_networks() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Windows overlap by half and the last one is full: every frame is covered, and no
+/// window is shorter than the model's.
+#[test]
+fn long_sequences_are_cut_into_overlapping_full_windows() {
+    use topoformer_model::predictor::window_starts;
+    assert_eq!(window_starts(50, 128), [0]);
+    assert_eq!(window_starts(128, 128), [0]);
+    assert_eq!(window_starts(129, 128), [0, 1]);
+    assert_eq!(window_starts(300, 128), [0, 64, 128, 172]);
+    for frames in [129, 150, 255, 256, 257, 1000] {
+        let starts = window_starts(frames, 128);
+        assert_eq!(starts[0], 0);
+        assert_eq!(starts.last().map(|s| s + 128), Some(frames));
+        assert!(starts.windows(2).all(|w| w[0] < w[1] && w[1] - w[0] <= 64));
+    }
+}
+
+/// A continuous leader longer than the model's window gets a continuous follower: the
+/// largest step between two frames stays near the largest within one window (cut back to
+/// back, the shipped model's follower jumped 82 mm at frame 128 of a 200-frame leader, and
+/// 318 mm before a one-frame last window).
+#[test]
+fn the_follower_does_not_jump_between_windows() {
+    let p = Predictor::load(repo_root().join("models/topoformer-sbu.safetensors")).unwrap();
+    let take = topoformer_core::datasets::synthetic::handshake().unwrap();
+    let t = take.leader.shape()[0];
+    // Played forwards and backwards: a continuous motion of 2.5 windows, then 129 frames.
+    let frames: Vec<usize> = (0..320)
+        .map(|k| {
+            let phase = k % (2 * (t - 1));
+            phase.min(2 * (t - 1) - phase)
+        })
+        .collect();
+    let long = take.leader.select(ndarray::Axis(0), &frames);
+    let largest_step = |f: &Array3<f32>| -> (f32, usize) {
+        (1..f.shape()[0])
+            .map(|k| {
+                let step = (0..f.shape()[1])
+                    .map(|j| {
+                        (0..3)
+                            .map(|x| (f[[k, j, x]] - f[[k - 1, j, x]]).powi(2))
+                            .sum::<f32>()
+                            .sqrt()
+                    })
+                    .sum::<f32>()
+                    / f.shape()[1] as f32;
+                (step, k)
+            })
+            .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a })
+    };
+    for mode in [Decoding::Parallel, Decoding::Autoregressive] {
+        let within = p
+            .predict_network(
+                long.slice(ndarray::s![..128, .., ..]),
+                "05-shaking-hands",
+                mode,
+            )
+            .unwrap();
+        let (bound, _) = largest_step(&within);
+        for len in [320, 129] {
+            let f = p
+                .predict_network(
+                    long.slice(ndarray::s![..len, .., ..]),
+                    "05-shaking-hands",
+                    mode,
+                )
+                .unwrap();
+            let (step, at) = largest_step(&f);
+            assert!(
+                step < 2.0 * bound + 0.005,
+                "{mode:?}, {len} frames: {:.1} mm at frame {at} (within one window {:.1} mm)",
+                step * 1e3,
+                bound * 1e3
+            );
+        }
+    }
+}

@@ -462,20 +462,24 @@ pub fn run(args: Args) -> Result<()> {
                          is {}: nothing left to train",
                         args.max_steps.unwrap_or_default()
                     );
-                } else if (*epoch > 0 || into_epoch > 0) && !args.quiet {
+                } else if *epoch > 0 || into_epoch > 0 {
                     let at = if into_epoch > 0 {
                         format!(", at step {} of {steps_per_epoch}", into_epoch + 1)
                     } else {
                         String::new()
                     };
-                    say(
-                        &bar,
-                        format!(
-                            "resuming at epoch {} of {epochs}{at} ({epoch} done, from {})",
-                            epoch + 1,
-                            outputs.state.display()
-                        ),
+                    // A log line like the epochs', so said also with --quiet: a log of a
+                    // resumed run should show where it resumed.
+                    let line = format!(
+                        "resuming at epoch {} of {epochs}{at} ({epoch} done, from {})",
+                        epoch + 1,
+                        outputs.state.display()
                     );
+                    if args.quiet {
+                        eprintln!("{line}");
+                    } else {
+                        say(&bar, line);
+                    }
                 }
                 let total = (epochs * steps_per_epoch) as u64;
                 let total = args.max_steps.map_or(total, |m| total.min(m as u64));

@@ -392,9 +392,37 @@ pub(crate) fn parse_json(path: &Path, text: &str) -> Result<serde_json::Value> {
         Error::format(
             path,
             format!("line {}, column {}", e.line(), e.column()),
-            format!("invalid JSON: {e}"),
+            format!(
+                "invalid JSON: {e}{}",
+                non_json_number(text, e.line(), e.column())
+            ),
         )
     })
+}
+
+/// What Python's `json.dump` writes for a missing or infinite value (`NaN`, `Infinity`,
+/// `-Infinity`), when a JSON error is at one of them: JSON has no such number, and "expected
+/// value" alone does not say so.
+fn non_json_number(text: &str, line: usize, column: usize) -> String {
+    let Some(at) = text.lines().nth(line.saturating_sub(1)) else {
+        return String::new();
+    };
+    // serde_json's column points at, or just past, the offending character: the token
+    // around it is the letters and sign before it and the letters after.
+    let end = at
+        .char_indices()
+        .nth(column.saturating_sub(1))
+        .map_or(at.len(), |(i, _)| i);
+    let word = |c: char| c.is_ascii_alphabetic() || c == '-';
+    let start = at[..end].trim_end_matches(word).len();
+    let token: String = at[start..].chars().take_while(|c| word(*c)).collect();
+    match token.trim_start_matches('-') {
+        "NaN" | "Infinity" => format!(
+            " ({token} is not a JSON number: the file holds NaN or infinite coordinates, and \
+             every coordinate must be a finite number)"
+        ),
+        _ => String::new(),
+    }
 }
 
 /// Parses one finite number of a text field.
@@ -406,6 +434,16 @@ pub(crate) fn parse_number(path: &Path, line: usize, field: usize, text: &str) -
             path,
             format!("line {line}, field {field}"),
             format!("expected a finite number, got '{t}'"),
+        )),
+        // A tab inside a field: the whole line is one field of a tab-separated file.
+        Err(_) if t.contains('\t') => Err(Error::format(
+            path,
+            format!("line {line}, field {field}"),
+            format!(
+                "expected a number, got tab-separated values ('{}…'): this format is \
+                 comma-separated",
+                t.chars().take(40).collect::<String>()
+            ),
         )),
         Err(_) => Err(Error::format(
             path,

@@ -72,7 +72,7 @@ impl std::fmt::Display for Dataset {
 
 /// The class labels of a dataset, in a stable order (the index is the class id).
 /// ExPI: the 7 common actions, then the couples' own actions; CHI3D: the 8 actions as
-/// spelled in its file names; SBU: `01-approaching` … `08-punching` (no 06 in this copy).
+/// spelled in its file names; SBU: `01-approaching` … `08-punching`, its 8 classes.
 /// A takes folder has no fixed labels: [`labels_of`] gives them from its sequences.
 pub fn labels(dataset: Dataset) -> Vec<String> {
     match dataset {
@@ -103,22 +103,27 @@ pub fn check_label(label: &str) -> Result<&str> {
     Ok(trimmed)
 }
 
-/// The class labels of a protocol's sequences: the dataset's fixed ones, or for a takes
-/// folder every action found, sorted.
+/// The class labels of a protocol's sequences: the dataset's fixed ones (for SBU those of
+/// its classes the sequences hold, in code order: the copy without hugging gives the 7 the
+/// shipped model has, a full download 8), or for a takes folder every action found, sorted.
 pub fn labels_of<'a>(
     dataset: Dataset,
     sequences: impl IntoIterator<Item = &'a Sequence>,
 ) -> Vec<String> {
+    let mut found: Vec<String> = sequences
+        .into_iter()
+        .map(|s| s.interaction.action.clone())
+        .collect();
     match dataset {
         Dataset::Takes => {
-            let mut found: Vec<String> = sequences
-                .into_iter()
-                .map(|s| s.interaction.action.clone())
-                .collect();
             found.sort();
             found.dedup();
             found
         }
+        Dataset::Sbu => labels(dataset)
+            .into_iter()
+            .filter(|label| found.contains(label))
+            .collect(),
         fixed => labels(fixed),
     }
 }
@@ -483,16 +488,22 @@ fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Erro
             // Every *.json of the folder is read as a take: one that is no take at all (a
             // report saved here) is to be moved out, not fixed.
             Err(e) if interchange::is_not_a_take(&e) => {
-                bad.push(Error::format(
-                    &path,
-                    "top level",
-                    format!(
+                let why = match chi3d_folder_of(&path) {
+                    // The folder named is above a CHI3D dataset or inside it.
+                    Some(chi3d) => format!(
+                        "{}: it is a CHI3D joints3d_25 file; read the CHI3D dataset from its \
+                         folder {} (topoformer info {0})",
+                        interchange::NOT_A_TAKE,
+                        chi3d.display()
+                    ),
+                    None => format!(
                         "{}: move it out of the takes folder {} (every .json file in it is \
                          read as a take)",
                         interchange::NOT_A_TAKE,
                         root.display()
                     ),
-                ));
+                };
+                bad.push(Error::format(&path, "top level", why));
                 continue;
             }
             Err(e) => {
@@ -521,6 +532,20 @@ fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Erro
     out.sort_by(|a, b| a.id.cmp(&b.id));
     number_trials(&mut out);
     Ok((out, bad))
+}
+
+/// The CHI3D dataset folder (the one holding the `sXX` subject folders) of a file at
+/// `<folder>/sXX/joints3d_25/<Action N>.json`, or `None` for a file elsewhere.
+fn chi3d_folder_of(path: &Path) -> Option<PathBuf> {
+    let joints = path.parent()?;
+    let subject = joints.parent()?;
+    let is_chi3d =
+        joints.file_name()? == "joints3d_25" && is_subject(&subject.file_name()?.to_string_lossy());
+    let folder = subject.parent()?;
+    is_chi3d.then(|| match folder.as_os_str().is_empty() {
+        true => PathBuf::from("."),
+        false => folder.to_path_buf(),
+    })
 }
 
 /// Numbers each take of `refs` (sorted by id) by its rank among the takes of its group
@@ -626,7 +651,7 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                     }
                     let label = sbu::class_label(&class).ok_or_else(|| {
                         Error::InvalidInput(format!(
-                            "SBU class folder {} is not one of 01–05, 07, 08",
+                            "SBU class folder {} is not one of 01–08",
                             class_dir.display()
                         ))
                     })?;
@@ -1044,6 +1069,10 @@ pub fn split_notes(
     if protocol.dataset() == Dataset::Takes {
         notes.extend(predicted_takes_note(train, test));
     }
+    if protocol.dataset() == Dataset::Sbu {
+        let ids: Vec<&str> = train.iter().chain(test).map(|s| s.id.as_str()).collect();
+        notes.extend(sbu_guessed_leaders_note(root, &ids)?);
+    }
     if protocol == Protocol::TakesSplit {
         let ids: Vec<String> = take_files(root)?
             .iter()
@@ -1054,6 +1083,45 @@ pub fn split_notes(
         notes.extend(unlisted_note(root, &all, &split));
     }
     Ok(notes)
+}
+
+/// The note on the SBU takes `ids` of the folder `root` whose leader is not the annotated
+/// actor but the travel rule's guess ([`sbu::LeaderRule::FartherTravel`]): every take when
+/// the folder has no `annotations.csv` (the dataset as its authors distribute it), else the
+/// takes it gives no actor. The guess casts the other person in about one take of five, so
+/// training or testing on it is said, not silent.
+fn sbu_guessed_leaders_note(root: &Path, ids: &[&str]) -> Result<Option<String>> {
+    const RULE: &str = "the person who travels farther leads, the other person than the \
+                        annotated actor in about one SBU take of five";
+    if ids.is_empty() {
+        return Ok(None);
+    }
+    let path = root.join(sbu::ANNOTATIONS);
+    if !path.is_file() {
+        return Ok(Some(format!(
+            "no {} at {}: in all {} takes {RULE}; put the dataset's {} there to cast the \
+             annotated actors",
+            sbu::ANNOTATIONS,
+            root.display(),
+            ids.len(),
+            sbu::ANNOTATIONS
+        )));
+    }
+    let annotations = sbu::read_annotations(&path)?;
+    let guessed: Vec<&str> = ids
+        .iter()
+        .copied()
+        .filter(|id| annotations.get(*id).and_then(|a| a.actor).is_none())
+        .collect();
+    Ok((!guessed.is_empty()).then(|| {
+        format!(
+            "{} gives no actor for {} of {} takes ({}): in them {RULE}",
+            path.display(),
+            guessed.len(),
+            ids.len(),
+            some_ids(&guessed)
+        )
+    }))
 }
 
 /// The note on the takes whose follower a TopoFormer model predicted (their `source` says
@@ -1618,6 +1686,10 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
         notes.extend(single_take_notes(&actions));
     }
     notes.extend(default_protocol_notes(path, &refs));
+    if dataset == Some(Dataset::Sbu) {
+        let ids: Vec<&str> = refs.iter().map(|r| r.id.as_str()).collect();
+        notes.extend(sbu_guessed_leaders_note(path, &ids)?);
+    }
     let lengths: Vec<usize> = interactions.iter().map(Interaction::frames).collect();
     Ok(Description {
         path: path.to_path_buf(),

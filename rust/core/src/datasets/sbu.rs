@@ -46,14 +46,17 @@ pub const ANNOTATIONS: &str = "annotations.csv";
 /// estimate scatters by 3–5° with how people lean, more than it varies between subject pairs.
 pub const SENSOR_TILT_DEGREES: f64 = 9.5;
 
-/// Class folder codes and the labels used for them (`<code>-<name>`), in code order.
-/// 06 hugging is not in the available copy and not listed.
-pub const CLASSES: [(&str, &str); 7] = [
+/// Class folder codes and the labels used for them (`<code>-<name>`), in code order: the
+/// dataset's 8 classes. The copy on this project's machines has no 06 (hugging); a
+/// protocol's labels are the classes its folder holds ([`crate::datasets::labels_of`]), so
+/// models trained on that copy have 7 and a full download gives 8.
+pub const CLASSES: [(&str, &str); 8] = [
     ("01", "01-approaching"),
     ("02", "02-departing"),
     ("03", "03-kicking"),
     ("04", "04-pushing"),
     ("05", "05-shaking-hands"),
+    ("06", "06-hugging"),
     ("07", "07-exchanging"),
     ("08", "08-punching"),
 ];
