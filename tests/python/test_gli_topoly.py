@@ -183,7 +183,13 @@ def test_nearly_coplanar_chains_numeric_arbitrates(topoly, rust_gli):
     # Flattened chains: where topoly's approximation is weakest.
     pairs = random_pairs(seed=2, count=150, flatten=0.02)
     direct, arbitrated = _compare(pairs, topoly, rust_gli)
-    assert direct + len(arbitrated) == len(pairs)
+    # Every pair beyond topoly's tolerance was checked against the integral in _compare;
+    # the set must still be one where the comparison says something: mostly agreeing
+    # with topoly directly, and with GLIs far above the tolerances (flattened chains
+    # wind little about each other: the largest is about 0.07 here).
+    assert direct >= 0.5 * len(pairs), (direct, arbitrated[:5])
+    rust = rust_gli(pairs)
+    assert np.max(np.abs(rust["gli"])) > 0.02, "every GLI near zero: nothing compared"
     print(f"nearly coplanar: {direct} agree with topoly, {len(arbitrated)} arbitrated")
 
 

@@ -2849,6 +2849,13 @@ fn eval_loads_every_checkpoint_before_evaluating_any() {
     bytes[at..at + from.len()].copy_from_slice(to.as_bytes());
     let bad = dir.join("bad.safetensors");
     std::fs::write(&bad, &bytes).unwrap();
+    // `info` refuses it as `predict` would, rather than describe a network it is not.
+    let out = topoformer(&["info", bad.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("do not match"),
+        "{}",
+        stderr(&out)
+    );
     let json = dir.join("report.json");
     let out = topoformer(&[
         "eval",

@@ -7,9 +7,7 @@
 //! interpretation (docs/model.md).
 
 use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3};
-use topoformer_core::features::{
-    fit_normalisation, min_chain_distances, Normalisation, WindowTransform,
-};
+use topoformer_core::features::{fit_normalisation, min_chain_distances, WindowTransform};
 use topoformer_core::skeleton::{Layout, INTRA_PAIRS};
 
 use crate::config::{SrRpeParams, TopoFormerConfig};
@@ -39,8 +37,12 @@ pub fn srrpe_pair_buckets(distances: &Array2<f32>, params: &SrRpeParams) -> Arra
 pub struct Prepared {
     /// `[T, J·3 + 15]`: normalised leader pose, then its intra-person GLIs.
     pub features: Array2<f32>,
-    /// `[T, T]` srRPE buckets.
+    /// `[T, T]` srRPE buckets; empty (`[0, 0]`) for a sequence longer than the model's
+    /// `max_frames`, whose windows [`Prepared::crop`] gives their own (a whole long take's
+    /// would need `T²` of memory: 2.6 GB for ten minutes at 30 fps).
     pub buckets: Array2<i64>,
+    /// `[T, 15]` the leader's minimum chain distances (metres) the buckets are made of.
+    pub distances: Array2<f32>,
     /// Normalised follower `[T, J·3]` (empty at inference).
     pub follower: Option<Array2<f32>>,
     /// The transform that normalised it (maps predictions back with `to_world`).
@@ -70,7 +72,12 @@ pub fn prepare(
             .map_err(|e| ModelError::Input(e.to_string()))?,
     );
     features.slice_mut(s![.., j * 3..]).assign(&gli);
-    let buckets = srrpe_pair_buckets(&min_chain_distances(layout, lead.view())?, params);
+    let distances = min_chain_distances(layout, lead.view())?;
+    let buckets = if t <= config.max_frames {
+        srrpe_pair_buckets(&distances, params)
+    } else {
+        Array2::zeros((0, 0))
+    };
     let follower = match follower {
         Some(f) => {
             topoformer_core::interaction::check_motion(f, j, "follower")
@@ -93,6 +100,7 @@ pub fn prepare(
     Ok(Prepared {
         features,
         buckets,
+        distances,
         follower,
         transform,
     })
@@ -109,7 +117,7 @@ impl Prepared {
     pub fn crop(
         &self,
         layout: &Layout,
-        mode: Normalisation,
+        config: &TopoFormerConfig,
         frames: (usize, usize),
         reference: (usize, usize),
     ) -> Result<Prepared> {
@@ -122,11 +130,17 @@ impl Prepared {
             )));
         }
         let rows = s![start..end, ..];
-        let buckets = self.buckets.slice(s![start..end, start..end]).to_owned();
+        let distances = self.distances.slice(rows).to_owned();
+        let buckets = if self.buckets.nrows() == t {
+            self.buckets.slice(s![start..end, start..end]).to_owned()
+        } else {
+            srrpe_pair_buckets(&distances, &config.encoder.srrpe)
+        };
         if (ref_start, ref_end) == (0, t) {
             return Ok(Prepared {
                 features: self.features.slice(rows).to_owned(),
                 buckets,
+                distances,
                 follower: self.follower.as_ref().map(|f| f.slice(rows).to_owned()),
                 transform: self.transform.clone(),
             });
@@ -141,7 +155,7 @@ impl Prepared {
         let transform = fit_normalisation(
             layout,
             as_motion(self.features.slice(s![ref_start..ref_end, ..]))?.view(),
-            mode,
+            config.normalisation,
         )?;
         let renormalised = |rows: ArrayView2<f32>| -> Result<Array2<f32>> {
             let moved = transform.to_normalised(as_motion(rows)?.view())?;
@@ -160,6 +174,7 @@ impl Prepared {
         Ok(Prepared {
             features,
             buckets,
+            distances,
             follower,
             transform,
         })
@@ -169,6 +184,7 @@ impl Prepared {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use topoformer_core::features::Normalisation;
     use topoformer_core::skeleton::KINECT15;
 
     fn pose() -> Array3<f32> {
@@ -249,7 +265,7 @@ mod tests {
             config.normalisation = mode;
             let whole = prepare(&KINECT15, leader.view(), Some(follower.view()), &config).unwrap();
             // Frames 5..9 normalised on frames 4..10, and on the whole sequence.
-            let crop = whole.crop(&KINECT15, mode, (5, 9), (4, 10)).unwrap();
+            let crop = whole.crop(&KINECT15, &config, (5, 9), (4, 10)).unwrap();
             let reference = prepare(
                 &KINECT15,
                 leader.slice(ndarray::s![4..10, .., ..]),
@@ -273,15 +289,27 @@ mod tests {
             assert!(buckets_gap <= Some(1), "{mode}: {buckets_gap:?}");
             let sliced = whole.features.slice(ndarray::s![5..9, ..]).to_owned();
             assert!(gap(&sliced, &crop.features) > 0.1, "{mode}");
-            let same = whole.crop(&KINECT15, mode, (5, 9), (0, frames)).unwrap();
+            let same = whole.crop(&KINECT15, &config, (5, 9), (0, frames)).unwrap();
             assert_eq!(same.features, sliced, "{mode}");
             assert_eq!(same.buckets, whole.buckets.slice(ndarray::s![5..9, 5..9]));
         }
+        // Longer than the model's window: no [T, T] buckets kept, a crop makes its own.
+        let short = TopoFormerConfig {
+            max_frames: 8,
+            ..config.clone()
+        };
+        let long = prepare(&KINECT15, leader.view(), Some(follower.view()), &short).unwrap();
+        assert_eq!(long.buckets.dim(), (0, 0));
+        let crop = long.crop(&KINECT15, &short, (5, 9), (4, 10)).unwrap();
+        let kept = prepare(&KINECT15, leader.view(), Some(follower.view()), &config).unwrap();
+        let want = kept.crop(&KINECT15, &config, (5, 9), (4, 10)).unwrap();
+        assert_eq!(crop.buckets, want.buckets);
+        assert_eq!(crop.features, want.features);
         let whole = prepare(&KINECT15, leader.view(), None, &config).unwrap();
         for (frames, reference) in [((10, 13), (0, 12)), ((4, 8), (5, 8)), ((3, 3), (0, 12))] {
             assert!(
                 matches!(
-                    whole.crop(&KINECT15, config.normalisation, frames, reference),
+                    whole.crop(&KINECT15, &config, frames, reference),
                     Err(ModelError::Input(_))
                 ),
                 "{frames:?} in {reference:?}"

@@ -696,9 +696,7 @@ pub fn validate(
         let t = it.prepared.features.nrows();
         for start in (0..t).step_by(window) {
             let piece = (start, t.min(start + window));
-            let prepared = it
-                .prepared
-                .crop(layout, config.normalisation, piece, piece)?;
+            let prepared = it.prepared.crop(layout, config, piece, piece)?;
             pieces.push((prepared, it.class, piece.1 - piece.0));
         }
     }
@@ -1001,9 +999,7 @@ fn train_on_this_thread(
                     let frames = (start, start + len);
                     let t = item.prepared.features.nrows();
                     let reference = prediction_window_around(frames, t, config.max_frames);
-                    let crop = item
-                        .prepared
-                        .crop(layout, config.normalisation, frames, reference);
+                    let crop = item.prepared.crop(layout, config, frames, reference);
                     crop.map(|p| (p, item.class, len))
                 })
                 .collect::<Result<Vec<_>>>()?;

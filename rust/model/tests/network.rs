@@ -154,6 +154,46 @@ fn tiny_config_overfits_one_batch() {
         "loss should fall by more than 90 %: {first} -> {last}"
     );
     assert_eq!(report.history.len(), 150);
+    // The fall is the whole network's, not the output layer's alone (which could fit the
+    // first loss's noise away by itself): every part of the network moved from where the
+    // same seed starts it (a run at a learning rate too small to move anything).
+    let start = train(
+        &config,
+        &TrainOptions {
+            epochs: 1,
+            learning_rate: 1e-12,
+            ..options.clone()
+        },
+        &data,
+        &[],
+        &meta(&config),
+        &Outputs::beside(&tempdir("overfit-start").join("m.safetensors")),
+        &device(),
+        false,
+        |_| {},
+    )
+    .unwrap();
+    let weights = |m: &TopoFormer| -> std::collections::HashMap<String, Vec<f32>> {
+        checkpoint::weights(m)
+            .into_iter()
+            .map(|(name, _, values)| (name, values))
+            .collect()
+    };
+    let (trained, initial) = (weights(&report.model), weights(&start.model));
+    for part in [
+        "embedding.mlp.layers.0.weight",
+        "embedding.project.weight",
+        "blocks.0.attention.query.weight",
+        "blocks.0.attention.table_k",
+        "decoder.layers.0.self_attn.query.weight",
+        "query_mlp.layers.0.weight",
+    ] {
+        let (a, b) = (&trained[part], &initial[part]);
+        let norm = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        let moved: Vec<f32> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        let relative = norm(&moved) / norm(b).max(1e-12);
+        assert!(relative > 0.01, "{part} moved by {relative} of its norm");
+    }
 }
 
 /// `train` on `data` with no validation sequences, no resume and no event handler.
@@ -1238,6 +1278,54 @@ fn validation_scores_long_sequences_in_the_predictors_windows() {
     assert!(
         !close(long.ame_parallel, first.ame_parallel),
         "{long:?} vs {first:?}"
+    );
+}
+
+/// Sequences longer than the model's window train and validate: prepared without their
+/// `[T, T]` srRPE buckets, each window gets its own.
+#[test]
+fn sequences_longer_than_the_model_window_train_and_validate() {
+    let _serial = serial();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let prepared = |frames: usize, phase: f32| {
+        let (l, f) = synthetic(frames, phase);
+        prepare(&KINECT15, l.view(), Some(f.view()), &config).unwrap()
+    };
+    let long = |k: usize| Item {
+        id: format!("long{k}"),
+        prepared: prepared(150, 0.4 * k as f32),
+        class: k % 2,
+    };
+    let (train_items, validation) = ((0..3).map(long).collect::<Vec<_>>(), vec![long(3)]);
+    assert_eq!(train_items[0].prepared.buckets.dim(), (0, 0));
+    let options = TrainOptions {
+        epochs: 2,
+        batch_size: 2,
+        window: 16,
+        ..TrainOptions::default()
+    };
+    let dir = tempdir("long-sequences");
+    let mut validated = Vec::new();
+    train(
+        &config,
+        &options,
+        &train_items,
+        &validation,
+        &meta(&config),
+        &Outputs::beside(&dir.join("m.safetensors")),
+        &device(),
+        false,
+        |e| {
+            if let topoformer_model::train::Event::Epoch(r) = e {
+                validated.push(r.val_ame_parallel);
+            }
+        },
+    )
+    .unwrap();
+    assert_eq!(validated.len(), 2);
+    assert!(
+        validated.iter().all(|v| v.is_some_and(f32::is_finite)),
+        "{validated:?}"
     );
 }
 

@@ -139,10 +139,14 @@ fn checkpoint(args: &Args) -> Result<()> {
     )
 }
 
-/// The checkpoint's metadata: everything but the weights (`--json`: all of it).
+/// The checkpoint's metadata: everything but the weights (`--json`: all of it). The weights
+/// are loaded too, so that a file `predict` would refuse (weights that do not fit the
+/// stored config) is refused here rather than described as a model it is not.
 #[cfg(feature = "model")]
 fn checkpoint(args: &Args) -> Result<()> {
-    let (meta, networks) = topoformer_model::checkpoint::read_meta_and_networks(&args.path)?;
+    let device = topoformer_model::CpuBackend::default_backend()?.device()?;
+    let (loaded, meta) = topoformer_model::checkpoint::load_ensemble(&args.path, &device)?;
+    let networks = loaded.len();
     write_output(None, |out| {
         if args.json {
             let mut value = serde_json::to_value(&meta)?;
