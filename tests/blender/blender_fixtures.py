@@ -165,6 +165,14 @@ def write_interchange(path: Path, frames: int = 30, overlap: bool = False) -> Pa
     """
     names = [n for _, n in KINECT15]
     gap = 0.15 if overlap else 1.6
+    follower = motion(names, frames, 1, gap)
+    if overlap:
+        # Off the leader's exact mirror image: mirrored limbs crossed each other exactly,
+        # and GLI jumps within 1e-15 of AIF's threshold were decided by rounding (the
+        # add-on, reading Blender's f32 bones, and the file disagreed). Now the nearest
+        # jump is 0.09 from the threshold.
+        follower[..., 0] += 0.021
+        follower[..., 2] += 0.013
     data = {
         "format": "topoformer-interaction",
         "version": 1,
@@ -173,7 +181,7 @@ def write_interchange(path: Path, frames: int = 30, overlap: bool = False) -> Pa
         "action": "05-shaking-hands",
         "source": "test fixture",
         "leader": np.round(motion(names, frames, 0, gap), 5).tolist(),
-        "follower": np.round(motion(names, frames, 1, gap), 5).tolist(),
+        "follower": np.round(follower, 5).tolist(),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data), encoding="utf-8")
