@@ -230,11 +230,7 @@ fn unit_dir<F: Float, const FMA: bool>(p: [F; 3], q: [F; 3], k: &Consts<F>) -> [
 }
 
 /// `atan2` of the half solid angle of the quadrilateral `u1 u2 u3 u4` (unit or zero
-/// vectors): two triangles combined as complex arguments, split along the diagonal whose
-/// corners are further from antipodal (`u1 u3` or `u2 u4`). A diagonal with nearly
-/// antipodal corners (segments that nearly cross at the same fraction of their lengths)
-/// makes both `n` and `e` of its triangles vanish to second order, and rounding then
-/// decides the sign of the result (errors of 1 in f32 at 10–100 µm; `docs/gli.md`).
+/// vectors): the two triangles `u1 u2 u3` and `u1 u3 u4` combined as complex arguments.
 #[inline(always)]
 fn quad_angle<F: Float, const FMA: bool>(
     u1: [F; 3],
@@ -243,21 +239,8 @@ fn quad_angle<F: Float, const FMA: bool>(
     u4: [F; 3],
     k: &Consts<F>,
 ) -> F {
-    let d13 = dot::<F, FMA>(u1, u3);
-    let d24 = dot::<F, FMA>(u2, u4);
-    // Relabelling the corners cyclically (u2 u3 u4 u1) keeps the quadrilateral and its
-    // orientation and moves the split to the other diagonal.
-    let rot = d24 > d13;
-    let pick = |p: [F; 3], q: [F; 3]| {
-        [
-            select(rot, q[0], p[0]),
-            select(rot, q[1], p[1]),
-            select(rot, q[2], p[2]),
-        ]
-    };
-    let (u1, u2, u3, u4) = (pick(u1, u2), pick(u2, u3), pick(u3, u4), pick(u4, u1));
-    let d13 = select(rot, d24, d13);
     let d12 = dot::<F, FMA>(u1, u2);
+    let d13 = dot::<F, FMA>(u1, u3);
     let d23 = dot::<F, FMA>(u2, u3);
     let d14 = dot::<F, FMA>(u1, u4);
     let d34 = dot::<F, FMA>(u3, u4);
