@@ -1904,14 +1904,11 @@ fn sbu_folder_notes_the_takes_whose_leader_is_guessed() {
     let text: String = (0..3).map(take).collect();
     dir.write("s01s02/05/001/skeleton_pos.txt", &text);
     dir.write("s03s04/08/002/skeleton_pos.txt", &text);
-    let split = datasets::load_split(dir.path(), Protocol::SbuFold(1)).unwrap();
-    let notes = datasets::protocol::split_notes(
-        dir.path(),
-        Protocol::SbuFold(1),
-        &split.train,
-        &split.test,
-    )
-    .unwrap();
+    let notes_of = |protocol: Protocol| {
+        let split = datasets::load_split(dir.path(), protocol).unwrap();
+        datasets::protocol::split_notes(dir.path(), protocol, &split.train, &split.test).unwrap()
+    };
+    let notes = notes_of(Protocol::SbuFold(1));
     assert!(
         notes.len() == 1
             && notes[0].contains("no annotations.csv")
@@ -1930,26 +1927,12 @@ fn sbu_folder_notes_the_takes_whose_leader_is_guessed() {
         "annotations.csv",
         "sequence,actor,interformer_split\ns01s02/05/001,2,train\ns03s04/08/002,,test\n",
     );
-    let split = datasets::load_split(dir.path(), Protocol::SbuFold(1)).unwrap();
-    let notes = datasets::protocol::split_notes(
-        dir.path(),
-        Protocol::SbuFold(1),
-        &split.train,
-        &split.test,
-    )
-    .unwrap();
+    let notes = notes_of(Protocol::SbuFold(1));
     assert!(
         notes.len() == 1 && notes[0].contains("1 of 2 takes") && notes[0].contains("s03s04/08/002"),
         "{notes:?}"
     );
-    let split = datasets::load_split(dir.path(), Protocol::SbuInterformer).unwrap();
-    let notes = datasets::protocol::split_notes(
-        dir.path(),
-        Protocol::SbuInterformer,
-        &split.train,
-        &split.test,
-    )
-    .unwrap();
+    let notes = notes_of(Protocol::SbuInterformer);
     assert_eq!(notes.len(), 1, "{notes:?}");
     dir.write(
         "annotations.csv",
