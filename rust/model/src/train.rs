@@ -30,6 +30,7 @@ use crate::evaluate::ClassPose;
 use crate::network::{
     aligned_loss, mpjpe_loss, pose_loss, root_relative_loss, Decoding, TopoFormer,
 };
+use crate::predictor::window_starts;
 use crate::prep::Prepared;
 use crate::soup::WeightAverage;
 
@@ -641,8 +642,9 @@ fn windows(items: &[Item], window: usize, rng: &mut SplitMix) -> Vec<(usize, (us
 /// The frames a training window `frames` of a sequence of `frames_in_sequence` frames is
 /// normalised on: the whole sequence when the model predicts it in one window (`window`,
 /// its `max_frames`), else the `window` frames centred on it, within the sequence — a
-/// window the predictor normalises and predicts it in (a window of a longer sequence used
-/// to be a slice of the whole sequence's normalisation, a frame inference never gives).
+/// window of the length the predictor normalises and predicts in (a window of a longer
+/// sequence used to be a slice of the whole sequence's normalisation, a frame inference
+/// never gives).
 pub fn prediction_window_around(
     frames: (usize, usize),
     frames_in_sequence: usize,
@@ -675,8 +677,11 @@ pub struct Validation {
 
 /// Validation MPJPE (metres, normalised frame) with teacher forcing, parallel and
 /// autoregressive decoding, and the AME of both decodings, over every frame of the held-out
-/// sequences, in the windows the predictor would cut them into: consecutive windows of the
-/// model's `max_frames`, each normalised on its own — whatever the training window.
+/// sequences, in the windows the predictor predicts them in ([`window_starts`]: one when
+/// the sequence fits the model's `max_frames`, else full windows that overlap by half),
+/// each normalised on its own and scored whole — whatever the training window. (The
+/// predictor cross-fades overlapping windows in the world frame; validation, in the
+/// normalised frame, scores each window's frames as they come out of the network.)
 pub fn validate(
     model: &TopoFormer,
     items: &[Item],
@@ -694,7 +699,7 @@ pub fn validate(
     let mut pieces = Vec::new();
     for it in items {
         let t = it.prepared.features.nrows();
-        for start in (0..t).step_by(window) {
+        for start in window_starts(t, window) {
             let piece = (start, t.min(start + window));
             let prepared = it.prepared.crop(layout, config, piece, piece)?;
             pieces.push((prepared, it.class, piece.1 - piece.0));

@@ -1232,9 +1232,10 @@ fn validation_reports_the_ame_of_both_decodings() {
         .is_none());
 }
 
-/// Validation scores a held-out sequence longer than `max_frames` as the predictor predicts
-/// it: every frame, in consecutive windows of `max_frames`, each normalised on its own (it
-/// used to score the first training window only, normalised with the whole sequence).
+/// Validation scores a held-out sequence longer than `max_frames` in the windows the
+/// predictor predicts it in: full windows of `max_frames` every `max_frames / 2` frames,
+/// each normalised on its own (it used to score the first training window only,
+/// normalised with the whole sequence).
 #[test]
 fn validation_scores_long_sequences_in_the_predictors_windows() {
     let _serial = serial();
@@ -1249,7 +1250,7 @@ fn validation_scores_long_sequences_in_the_predictors_windows() {
         prepared: prepare(&KINECT15, leader.view(), Some(follower.view()), &config).unwrap(),
         class: 1,
     };
-    let pieces: Vec<Item> = [(0, 8), (8, 16), (16, 20)]
+    let pieces: Vec<Item> = [(0, 8), (4, 12), (8, 16), (12, 20)]
         .into_iter()
         .map(|(a, b)| Item {
             id: format!("long {a}..{b}"),
