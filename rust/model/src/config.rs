@@ -3,7 +3,7 @@
 //! [`TopoFormerConfig::paper`] is the configuration of the paper (section 4.2) and the default.
 
 use serde::{Deserialize, Serialize};
-use topoformer_core::features::Normalisation;
+use topoformer_core::features::{self, Normalisation};
 
 /// The srRPE piecewise index function parameters (eq. 2), with distances in millimetres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -34,18 +34,17 @@ impl SrRpeParams {
     }
 
     /// The piecewise index function g(x) of eq. (2) for a non-negative distance `x` (mm),
-    /// rounded to the nearest integer bucket in `0..=beta`.
+    /// rounded to the nearest integer bucket in `0..=beta`: the core's
+    /// [`features::piecewise_index`], so that the formula lives in one place.
     pub fn index(&self, x: f32) -> usize {
-        let x = x.abs();
-        let beta = self.beta as f32;
-        let v = if x <= self.alpha {
-            x
-        } else {
-            let r = (x / self.alpha).ln() / (self.gamma / self.alpha).ln();
-            (self.alpha + r * (beta - self.alpha)).min(beta)
+        let params = features::SrRpeParams {
+            alpha: f64::from(self.alpha),
+            beta: f64::from(self.beta),
+            gamma: f64::from(self.gamma),
         };
+        let v = features::piecewise_index(f64::from(x.abs()), &params);
         if v.is_finite() {
-            v.round().clamp(0.0, beta) as usize
+            v.round().clamp(0.0, params.beta) as usize
         } else {
             self.beta as usize
         }

@@ -588,13 +588,22 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                     continue;
                 }
                 for (name, seq_dir) in dir_entries(&dir)? {
-                    let Some((action, trial)) = expi::parse_folder_name(&name) else {
-                        continue;
-                    };
                     if !seq_dir.is_dir() {
                         continue;
                     }
                     let path = seq_dir.join(expi::FILE_NAME);
+                    let Some((action, trial)) = expi::parse_folder_name(&name) else {
+                        // A folder without capture data is not a take (notes, renders);
+                        // one with data but another name would silently drop a take.
+                        if path.is_file() {
+                            return Err(Error::InvalidInput(format!(
+                                "ExPI sequence folder {} is not named '<action><n>' \
+                                 (for example a-frame3), so its action and trial are unknown",
+                                seq_dir.display()
+                            )));
+                        }
+                        continue;
+                    };
                     if !path.is_file() {
                         return Err(Error::InvalidInput(format!(
                             "ExPI sequence folder {} has no {}",
