@@ -42,6 +42,8 @@ enum Command {
     Metrics(commands::metrics::Args),
     /// Write both people as animated armatures with limb meshes, one glTF binary (GLB).
     ExportGltf(commands::export_gltf::Args),
+    /// Write the leader and the follower as one BVH file each (motion capture for other tools).
+    ExportBvh(commands::export_bvh::Args),
     /// Train a TopoFormer model.
     #[cfg(feature = "model")]
     Train(Box<commands::train::Args>),
@@ -68,6 +70,7 @@ fn main() {
         Command::Gli(args) => commands::gli::run(args),
         Command::Metrics(args) => commands::metrics::run(args),
         Command::ExportGltf(args) => commands::export_gltf::run(args),
+        Command::ExportBvh(args) => commands::export_bvh::run(args),
         #[cfg(feature = "model")]
         Command::Train(args) => commands::train::run(*args),
         #[cfg(feature = "model")]

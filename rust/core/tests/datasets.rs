@@ -224,11 +224,19 @@ fn expi_cross_subject_is_the_common_action_split() {
     // A folder without capture data is not a take; one with data but no trial number in
     // its name is refused by name rather than dropped from the split.
     dir.write("acro1/renders/notes.txt", "not a take\n");
-    assert_eq!(datasets::enumerate(dir.path(), Dataset::Expi).unwrap().len(), 71);
+    assert_eq!(
+        datasets::enumerate(dir.path(), Dataset::Expi)
+            .unwrap()
+            .len(),
+        71
+    );
     dir.write("acro1/a-frame/mocap_cleaned.tsv", &expi_text(2));
     let err = datasets::enumerate(dir.path(), Dataset::Expi).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("acro1/a-frame") && msg.contains("<action><n>"), "{msg}");
+    assert!(
+        msg.contains("acro1/a-frame") && msg.contains("<action><n>"),
+        "{msg}"
+    );
 }
 
 #[test]

@@ -3,6 +3,7 @@ pub mod average;
 pub mod convert;
 #[cfg(feature = "model")]
 pub mod eval;
+pub mod export_bvh;
 pub mod export_gltf;
 pub mod gli;
 pub mod info;
@@ -252,6 +253,16 @@ pub enum UpAxis {
     Z,
 }
 
+impl From<UpAxis> for Axis {
+    fn from(up: UpAxis) -> Axis {
+        match up {
+            UpAxis::X => Axis::X,
+            UpAxis::Y => Axis::Y,
+            UpAxis::Z => Axis::Z,
+        }
+    }
+}
+
 impl BvhArgs {
     /// Whether any BVH option was given.
     pub fn given(&self) -> bool {
@@ -272,11 +283,7 @@ impl BvhArgs {
             bvh.unit_to_metres = unit;
         }
         if let Some(up) = self.up {
-            bvh.up = match up {
-                UpAxis::X => Axis::X,
-                UpAxis::Y => Axis::Y,
-                UpAxis::Z => Axis::Z,
-            };
+            bvh.up = up.into();
         }
         bvh.check_height = !self.any_height;
         Ok(ReadOptions { bvh })

@@ -9,11 +9,13 @@
 //! - [`chi3d`]: CHI3D `train/<sXX>/joints3d_25/<Action N>.json`.
 //! - [`sbu`]: SBU Kinect Interaction `sXXsYY/<class>/<take>/skeleton_pos.txt`.
 //! - [`bvh`]: BVH (one or two files of one capture), forward kinematics + name mapping.
+//! - [`bvh_writer`]: one person's motion as a BVH file (the rig's local TRS).
 //! - [`interchange`]: the project's own versioned JSON format (`docs/formats.md`).
 //! - [`synthetic`]: a small procedural approach-and-handshake sample.
 //! - [`protocol`]: dataset enumeration, train/test splits and [`describe`].
 
 pub mod bvh;
+pub mod bvh_writer;
 pub mod chi3d;
 pub mod expi;
 pub mod interchange;
