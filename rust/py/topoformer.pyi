@@ -23,7 +23,7 @@ shapes.
 """
 
 from os import PathLike
-from typing import Any, NotRequired, TypedDict, final
+from typing import Any, Literal, NotRequired, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
@@ -46,6 +46,7 @@ __all__ = [
     "read_bvh_pair",
     "match_joint_names",
     "write_interaction",
+    "write_bvh",
     "convert",
     "synthetic_sample",
     "gli",
@@ -236,6 +237,19 @@ def convert(
 def write_interaction(path: _Path, interaction: Interaction) -> None:
     """Write an interaction in the interchange format (atomic: temp file, then rename;
     missing parent folders are created)."""
+
+def write_bvh(
+    path: _Path,
+    interaction: Interaction,
+    person: Literal["leader", "follower"] = "follower",
+    unit_to_metres: float = 0.01,
+    up: str = "y",
+) -> None:
+    """Write one person of an interaction as a BVH file (atomic): the rig's skeleton under
+    the layout's joint names, position and rotation channels on every joint, so that this
+    module's ``read`` and Blender's BVH importer give the joints back exactly.
+    ``unit_to_metres``/``up``: the file's convention (defaults: centimetres, Y up; Blender's
+    own exporter writes ``1.0``, ``"z"``). docs/formats.md, "BVH output"."""
 
 def synthetic_sample() -> Interaction:
     """The built-in procedural approach-and-handshake sample (Kinect-15; synthetic, not real

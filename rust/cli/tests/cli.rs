@@ -94,7 +94,14 @@ fn every_command_has_help() {
     let out = topoformer(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    for command in ["info", "convert", "gli", "metrics", "export-gltf", "export-bvh"] {
+    for command in [
+        "info",
+        "convert",
+        "gli",
+        "metrics",
+        "export-gltf",
+        "export-bvh",
+    ] {
         assert!(text.contains(command), "top-level help lists {command}");
         let sub = topoformer(&[command, "--help"]);
         assert!(sub.status.success(), "{command} --help: {}", stderr(&sub));
@@ -807,7 +814,10 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
     let same = format!("{}/./sample.json", dir.display());
     fails_with(&["gli", s, "-o", &same], &["same file as the input"]);
     fails_with(&["export-gltf", s, "-o", s], &["same file as the input"]);
-    fails_with(&["export-bvh", s, "--follower", &same], &["same file as the input"]);
+    fails_with(
+        &["export-bvh", s, "--follower", &same],
+        &["same file as the input"],
+    );
     fails_with(
         &["export-gltf", s, "--ground-truth", s, "-o", s],
         &["same file"],

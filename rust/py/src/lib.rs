@@ -17,7 +17,7 @@ use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
-use topoformer_core::datasets::{self, bvh, Format};
+use topoformer_core::datasets::{self, bvh, bvh_writer, Format};
 use topoformer_core::skeleton::{Axis, Layout, CHAINS, CHAIN_NAMES, INTRA_PAIR_INDEX};
 use topoformer_core::{
     body, features, floor, gli as core_gli, metrics, retarget, rig, Error, Interaction, LayoutId,
@@ -420,6 +420,44 @@ fn write_interaction(
 ) -> PyResult<()> {
     let it = interaction_arg(interaction)?;
     heavy(py, move || Ok(datasets::interchange::write(&path, &it)?))
+}
+
+/// Writes one person of an interaction dict as a BVH file (atomic), with position channels on
+/// every joint so that readers get the joints back exactly (docs/formats.md, "BVH output").
+#[pyfunction]
+#[pyo3(signature = (path, interaction, person="follower", unit_to_metres=0.01, up="y"))]
+fn write_bvh(
+    py: Python<'_>,
+    path: PathBuf,
+    interaction: &Bound<'_, PyAny>,
+    person: &str,
+    unit_to_metres: f64,
+    up: &str,
+) -> PyResult<()> {
+    let it = interaction_arg(interaction)?;
+    let options = bvh_writer::BvhWriteOptions {
+        unit_to_metres,
+        up: up_arg(up)?,
+    };
+    let leader = match person {
+        "leader" => true,
+        "follower" => false,
+        other => {
+            return Err(TopoformerError::new_err(format!(
+                "person must be 'leader' or 'follower', got '{other}'"
+            )))
+        }
+    };
+    heavy(py, move || {
+        let motion = if leader { &it.leader } else { &it.follower };
+        Ok(bvh_writer::write(
+            &path,
+            it.layout,
+            motion.view(),
+            it.fps,
+            &options,
+        )?)
+    })
 }
 
 /// The built-in procedural (synthetic, not real data) approach-and-handshake sample.
@@ -985,6 +1023,7 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(match_joint_names, m)?)?;
     m.add_function(wrap_pyfunction!(write_interaction, m)?)?;
     m.add_function(wrap_pyfunction!(convert, m)?)?;
+    m.add_function(wrap_pyfunction!(write_bvh, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_sample, m)?)?;
     m.add_function(wrap_pyfunction!(gli, m)?)?;
     m.add_function(wrap_pyfunction!(intra_gli, m)?)?;
