@@ -2,12 +2,14 @@
 # The main job, from a fresh clone: set up (venv with bpy, the wheel, the Blender
 # extension), then predict the follower's reaction headlessly on the embedded synthetic
 # sample with the shipped checkpoint, export the GLB and render a contact sheet.
-#   ./scripts/demo.sh [OUTPUT_DIR]        (default: out/demo)
+#   ./scripts/demo.sh [OUTPUT_DIR]        (default: out/demo in the checkout; a relative
+#                                          OUTPUT_DIR is taken from where you run it)
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+OUT="${1:-$ROOT/out/demo}"
+case "$OUT" in /*) ;; *) OUT="$PWD/$OUT" ;; esac
 cd "$ROOT"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
-OUT="${1:-out/demo}"
 PY="$ROOT/.venv/bin/python"
 
 bash scripts/setup.sh

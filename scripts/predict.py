@@ -1,7 +1,7 @@
 """Predict the follower's reaction headlessly and save it (interaction JSON + .blend).
 
     blender -b -P scripts/predict.py -- --sample --action 05-shaking-hands --output out/
-    python scripts/predict.py --input take/skeleton_pos.txt --output out/
+    python scripts/predict.py --input take/skeleton_pos.txt --action 05-shaking-hands --output out/
 
 Imports the input as Leader/Follower armatures, runs the add-on's Predict Reaction operator
 (the same code as the sidebar button) and writes ``<output>/prediction.json`` (the

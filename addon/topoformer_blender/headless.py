@@ -262,6 +262,10 @@ def load_scene(args) -> dict:
         io_import.add_interaction(
             bpy.context, data, paths, args.format, converted=target, bvh=bvh
         )
+        # What the import operator reports as a warning (how the people were cast where
+        # the file does not say, a retargeting): said here as the CLI says it.
+        for note in data.get("notes", []):
+            print(f"note: {note}", file=sys.stderr)
     return data
 
 
@@ -420,15 +424,26 @@ def run_predict(args) -> dict:
     leader = bpy.context.scene.topoformer.leader
     if not kwargs["action"]:
         kwargs["action"] = leader.topoformer.action_label if leader is not None else ""
-    if not kwargs["action"]:
-        # The panel's class (the checkpoint's first) is a UI default, not the data's.
+    if not args.action:
+        # The panel's class (the checkpoint's first) is a UI default, not the data's; a
+        # class of the file's dataset the checkpoint lacks (ExPI's `a-frame`) needs the
+        # option too.
         try:
-            labels = ", ".join(bridge.load_model(checkpoint).labels)
+            # The checkpoint the operator will use: the panel's (a --blend's) unless given.
+            panel = bpy.context.scene.topoformer.checkpoint
+            labels = list(bridge.load_model(checkpoint or panel).labels)
         except Exception as exc:  # noqa: BLE001
             raise SystemExit(f"Predict Reaction: {exc}") from None
-        raise SystemExit(
-            f"the input has no interaction class: pass --action (one of: {labels})"
-        )
+        if not kwargs["action"]:
+            raise SystemExit(
+                "the input has no interaction class: pass --action (one of: "
+                f"{', '.join(labels)})"
+            )
+        if kwargs["action"] not in labels:
+            raise SystemExit(
+                f"the input's class '{kwargs['action']}' is not one of the checkpoint's: "
+                f"pass --action (one of: {', '.join(labels)})"
+            )
     try:
         result = bpy.ops.topoformer.predict_reaction(**kwargs)
     except RuntimeError as exc:

@@ -298,3 +298,31 @@ sys.exit(script.main([{script[0]!r}, *{args!r}]))
     proc = run_python(code)
     _fails(proc, "--checkpoint: checkpoint", "bad.safetensors")
     assert "scene was loaded" not in proc.stdout + proc.stderr
+
+
+def test_a_class_the_checkpoint_lacks_needs_action(
+    tf, checkpoint, fixture_dir, tmp_path
+):
+    """An ExPI take's own class (`a-frame`) is no label of the SBU checkpoint: the script
+    names the option, as it does for a take with no class."""
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["expi"]), "--for-checkpoint",
+        "--checkpoint", checkpoint, "--output", str(tmp_path / "out"), "--no-blend",
+    )  # fmt: skip
+    labels = list(tf.Model(checkpoint).labels)
+    _fails(
+        proc, "class 'a-frame' is not one of the checkpoint's: pass --action", labels[0]
+    )
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_readers_notes_reach_the_scripts_stderr(checkpoint, fixture_dir, tmp_path):
+    """An SBU take outside its dataset's annotations has a guessed leader: the scripts say
+    so on stderr as the CLI does (the import operator's warning is not printed here)."""
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["sbu"]), "--checkpoint", checkpoint,
+        "--output", str(tmp_path / "out"), "--no-blend",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "note: " in proc.stderr, proc.stderr[-2000:]
+    assert "the annotated actor" in proc.stderr, proc.stderr[-2000:]

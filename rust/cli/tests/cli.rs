@@ -683,6 +683,34 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
         stderr(&out)
     );
     assert!(!back.exists());
+
+    // The take's own class from another dataset is no label of the checkpoint: the error
+    // names the option (the walk above used an SBU label).
+    let a_frame = walk_take(
+        &dir.join("a-frame.json"),
+        LayoutId::Expi,
+        25.0,
+        "a-frame",
+        20,
+        3,
+    );
+    let refused = dir.join("refused.json");
+    let out = topoformer(&[
+        "predict",
+        "--checkpoint",
+        shipped.to_str().unwrap(),
+        "--input",
+        a_frame.to_str().unwrap(),
+        "-o",
+        refused.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("class \"a-frame\" is not one of the checkpoint's; pass --action"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!refused.exists());
 }
 
 // ---------------------------------------------------------------------------------------

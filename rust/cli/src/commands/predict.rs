@@ -103,7 +103,20 @@ pub fn run(args: Args) -> Result<()> {
     }
     let action = match &args.action {
         Some(a) => a.clone(),
-        None if !input.action.is_empty() => input.action.clone(),
+        None if !input.action.is_empty() => {
+            // The file's own class: one of another dataset (ExPI's `a-frame`) is no label
+            // of this checkpoint, and the fix is the option, not the file.
+            if !predictor.labels().contains(&input.action) {
+                bail!(
+                    "{}: its class {:?} is not one of the checkpoint's; pass --action (one of \
+                     {:?})",
+                    args.input.display(),
+                    input.action,
+                    predictor.labels()
+                );
+            }
+            input.action.clone()
+        }
         None => bail!(
             "{} names no action; pass --action (one of {:?})",
             args.input.display(),
