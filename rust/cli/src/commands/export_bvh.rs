@@ -2,11 +2,11 @@
 //! reaction from `predict`, a dataset take) as one BVH file each, for tools that take
 //! motion capture rather than glTF.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use topoformer_core::datasets::bvh_writer::{self, BvhWriteOptions};
-use topoformer_core::datasets::Format;
+use topoformer_core::datasets::{self, Format};
 
 use super::{refuse_overwriting_inputs, write_output, BvhArgs, UpAxis};
 
@@ -22,17 +22,17 @@ pub struct Args {
     #[arg(long)]
     pub follower: Option<PathBuf>,
     /// Metres per unit of the written files: 0.01 centimetres (default, the BVH
-    /// convention), 1 metres (what Blender's own BVH exporter writes).
+    /// convention), 1 metres (what Blender's own BVH exporter writes); 0.0001 to 10.
     #[arg(
-        long,
+        long = "unit",
         value_name = "METRES",
         default_value_t = 0.01,
         allow_negative_numbers = true
     )]
-    pub unit: f64,
+    pub out_unit: f64,
     /// Up axis of the written files: y (default, the BVH convention) or z (Blender's).
-    #[arg(long, value_name = "AXIS", value_enum, default_value_t = UpAxis::Y)]
-    pub up: UpAxis,
+    #[arg(long = "up", value_name = "AXIS", value_enum, default_value_t = UpAxis::Y)]
+    pub out_up: UpAxis,
     /// Input format (default: detected from the file).
     #[arg(long)]
     pub input_format: Option<String>,
@@ -50,14 +50,17 @@ pub fn run(args: Args) -> Result<()> {
         bail!("nothing to write: give --leader FILE.bvh, --follower FILE.bvh or both");
     }
     if let [(_, a), (_, b)] = outputs[..] {
-        if super::same_file(a, b) || a == b {
+        if same_target(a, b) {
             bail!("--leader and --follower name the same file {}", a.display());
         }
     }
-    if !(args.unit.is_finite() && args.unit > 0.0) {
+    // Six decimals are written: a unit of more than 10 m loses millimetres, and one below
+    // 0.1 mm is no unit anyone uses (and overflows the text at 1e-310).
+    if !(args.out_unit.is_finite() && (1e-4..=10.0).contains(&args.out_unit)) {
         bail!(
-            "--unit is the metres per unit of the written files and must be positive, got {}",
-            args.unit
+            "--unit is the metres per unit of the written files, from 0.0001 to 10 (0.01: \
+             centimetres, 1: metres), got {}",
+            args.out_unit
         );
     }
     for (option, path) in &outputs {
@@ -72,40 +75,61 @@ pub fn run(args: Args) -> Result<()> {
         .transpose()?;
     let read = args.bvh.options()?;
     args.bvh.check_applies(&[(args.input.as_path(), format)])?;
-    let interaction =
-        super::read_pair_of_people(&args.input, format, &read, super::Pairing::ConvertFirst)?;
+    // Each file needs only its own person: a one-person file (a BVH of the leader alone)
+    // gives the leader; only --follower needs a second person.
+    let people = datasets::read_people(&args.input, format, &read)?;
     super::note_reading(&args.input, format);
     let options = BvhWriteOptions {
-        unit_to_metres: args.unit,
-        up: args.up.into(),
+        unit_to_metres: args.out_unit,
+        up: args.out_up.into(),
     };
     // Both texts first: a refused motion leaves neither file behind.
     let mut texts = Vec::with_capacity(outputs.len());
     for (option, path) in &outputs {
-        let motion = if *option == "--leader" {
-            &interaction.leader
-        } else {
-            &interaction.follower
+        let person = usize::from(*option == "--follower");
+        let Some(motion) = people.people.get(person) else {
+            bail!(
+                "{}: holds one person, the leader; --follower needs a file of two (leave out \
+                 --follower, or pair the files first: topoformer convert {} --second \
+                 FOLLOWER.bvh -o pair.json)",
+                args.input.display(),
+                args.input.display()
+            );
         };
-        let text =
-            bvh_writer::to_text(interaction.layout, motion.view(), interaction.fps, &options)
-                .with_context(|| format!("{}: the {}", args.input.display(), &option[2..]))?;
-        texts.push((path, text));
+        let text = bvh_writer::to_text(people.layout, motion.view(), people.fps, &options)
+            .with_context(|| format!("{}: the {}", args.input.display(), &option[2..]))?;
+        texts.push((option, path, text));
     }
-    for (path, text) in &texts {
-        topoformer_core::files::write_atomic(path, text.as_bytes())?;
+    for (option, path, text) in &texts {
+        topoformer_core::files::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("{option} {}", path.display()))?;
     }
-    if interaction.layout != topoformer_core::LayoutId::Kinect15 {
+    if people.layout != topoformer_core::LayoutId::Kinect15 {
         eprintln!(
             "note: the joints keep the {} layout's names; topoformer reads BVH back onto \
              kinect15 names only (Blender and other tools read any)",
-            interaction.layout
+            people.layout
         );
     }
     write_output(None, |out| {
-        for (path, _) in &texts {
+        for (_, path, _) in &texts {
             writeln!(out, "{}", path.display())?;
         }
         Ok(())
     })
+}
+
+/// Whether two output paths name one file, also before it exists (`a.bvh` and `./a.bvh`,
+/// or an absolute spelling): the same folder and the same name.
+fn same_target(a: &Path, b: &Path) -> bool {
+    if super::same_file(a, b) {
+        return true;
+    }
+    let place = |p: &Path| {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty());
+        let dir = std::fs::canonicalize(dir.unwrap_or_else(|| Path::new("."))).ok();
+        (dir, p.file_name().map(|n| n.to_owned()))
+    };
+    let (dir_a, name_a) = place(a);
+    dir_a.is_some() && (dir_a, name_a) == place(b)
 }
