@@ -242,9 +242,21 @@ fn check_rest(layout: &Layout, rest: &RestPose) -> Result<()> {
     Ok(())
 }
 
-/// World rotations `w` `[J]` of frame `t`.
+/// How fast (radians per frame) a bone's twist, taken on where its minimal swing flipped,
+/// unwinds back to the minimal swing.
+const TWIST_UNWIND_PER_FRAME: f32 = 3.0 * std::f32::consts::PI / 180.0;
+
+/// World rotations `w` `[J]` of frame `t`, given frame `t - 1`'s (`None` at the first).
+///
+/// Each bone takes the minimal swing from its parent-carried rest direction to its current
+/// one, turned about the bone (which moves no joint) by the twist that keeps it nearest to
+/// its previous frame's rotation, less [`TWIST_UNWIND_PER_FRAME`]. Where the direction
+/// passes near the opposite of the carried one the minimal swing flips by up to half a turn
+/// about the bone within a frame (a shoulder that turned 167° while its arm moved 35°, on
+/// SBU); the kept twist makes the rotation follow the joints smoothly there, and it unwinds
+/// at 3° a frame, so that elsewhere the rotation is the minimal swing.
 #[inline]
-fn world_frame(rest: &RestPose, flat: &Flat, t: usize, w: &mut [Quat]) {
+fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>, w: &mut [Quat]) {
     for &j in &rest.order {
         let parent_rot = rest.parents[j].map(|p| w[p]).unwrap_or(Quat::IDENTITY);
         w[j] = match rest.first_child[j] {
@@ -252,8 +264,13 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, w: &mut [Quat]) {
                 let v = flat.at(t, c) - flat.at(t, j);
                 let len = v.length();
                 if len > DEGENERATE {
+                    let u = v / len;
                     let carried = (parent_rot * rest.directions[j]).normalize();
-                    (Quat::from_rotation_arc(carried, v / len) * parent_rot).normalize()
+                    let swing = (Quat::from_rotation_arc(carried, u) * parent_rot).normalize();
+                    match previous {
+                        Some(before) => keep_twist(swing, before[j], u),
+                        None => swing,
+                    }
                 } else {
                     parent_rot
                 }
@@ -261,6 +278,41 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, w: &mut [Quat]) {
             None => parent_rot,
         };
     }
+}
+
+/// `swing` turned about the unit bone direction `u` by the twist that brings it nearest to
+/// `previous`, unwound toward zero by [`TWIST_UNWIND_PER_FRAME`].
+fn keep_twist(swing: Quat, previous: Quat, u: Vec3) -> Quat {
+    // The rotation that takes `swing` to `previous`, and its twist about `u`.
+    let delta = previous * swing.conjugate();
+    let along = Vec3::new(delta.x, delta.y, delta.z).dot(u);
+    if along.abs() < 1e-9 && delta.w.abs() < 1e-9 {
+        return swing;
+    }
+    let mut angle = 2.0 * along.atan2(delta.w);
+    if angle > std::f32::consts::PI {
+        angle -= std::f32::consts::TAU;
+    } else if angle < -std::f32::consts::PI {
+        angle += std::f32::consts::TAU;
+    }
+    let unwound = angle - angle.signum() * angle.abs().min(TWIST_UNWIND_PER_FRAME);
+    if unwound == 0.0 {
+        return swing;
+    }
+    (Quat::from_axis_angle(u, unwound) * swing).normalize()
+}
+
+/// The world rotation of every bone in every frame, frame-major `[T · J]`: frame by frame,
+/// since each frame's twist depends on the one before ([`world_frame`]).
+fn world_rotations(rest: &RestPose, flat: &Flat, frames: usize) -> Vec<Quat> {
+    let n = rest.joint_count();
+    let mut world = vec![Quat::IDENTITY; frames * n];
+    for t in 0..frames {
+        let (before, now) = world.split_at_mut(t * n);
+        let previous = t.checked_sub(1).map(|p| &before[p * n..(p + 1) * n]);
+        world_frame(rest, flat, t, previous, &mut now[..n]);
+    }
+    world
 }
 
 fn check_inputs(layout: &Layout, rest: &RestPose, motion: &ArrayView3<f32>) -> Result<()> {
@@ -274,8 +326,7 @@ pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result
     let n = layout.joint_count();
     let frames = motion.shape()[0];
     let flat = Flat::new(&motion);
-    let mut world = vec![Quat::IDENTITY; frames * n];
-    par_frames(&mut world, n, |t, w| world_frame(rest, &flat, t, w));
+    let world = world_rotations(rest, &flat, frames);
     Ok(Pose { joints: n, world })
 }
 
@@ -321,9 +372,9 @@ pub fn local_trs(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> R
     let frames = motion.shape()[0];
     let flat = Flat::new(&motion);
     let mut local = vec![(Vec3::ZERO, Quat::IDENTITY); frames * n];
+    let world = world_rotations(rest, &flat, frames);
     par_frames(&mut local, n, |t, out| {
-        let mut w = vec![Quat::IDENTITY; n];
-        world_frame(rest, &flat, t, &mut w);
+        let w = &world[t * n..(t + 1) * n];
         for (j, slot) in out.iter_mut().enumerate() {
             *slot = match rest.parents[j] {
                 None => (flat.at(t, j), w[j]),
@@ -418,9 +469,9 @@ pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> 
         .collect();
     let flat = Flat::new(&motion);
     let mut basis = vec![Rigid::IDENTITY; frames * n];
+    let world = world_rotations(rest, &flat, frames);
     par_frames(&mut basis, n, |t, out| {
-        let mut w = vec![Quat::IDENTITY; n];
-        world_frame(rest, &flat, t, &mut w);
+        let w = &world[t * n..(t + 1) * n];
         let mut posed = vec![Rigid::IDENTITY; n];
         for &j in &rest.order {
             // Target armature-space pose: rotation W_j · rest rotation, head at p_j.
@@ -675,6 +726,53 @@ mod tests {
             let err = max_distance(fk.view(), motion.view());
             assert!(err < 1e-5, "{id}: Blender FK error {err} m");
         }
+    }
+
+    /// An arm swung round in a full vertical circle, 4° a frame, from hanging down (its
+    /// rest direction) through straight up: there the minimal swing from the rest direction
+    /// flips about the arm within a frame. The rig's rotations must follow the joints at
+    /// about their own pace instead, and still reproduce them exactly.
+    #[test]
+    fn an_arm_swung_overhead_turns_smoothly() {
+        let layout = crate::skeleton::KINECT15.clone();
+        let sample = crate::datasets::synthetic::handshake().unwrap();
+        let (shoulder, elbow, hand) = (
+            layout.joint_index("RIGHT_SHOULDER").unwrap(),
+            layout.joint_index("RIGHT_ELBOW").unwrap(),
+            layout.joint_index("RIGHT_HAND").unwrap(),
+        );
+        let frames = 90;
+        let mut m = Array3::<f32>::zeros((frames, layout.joint_count(), 3));
+        for t in 0..frames {
+            m.slice_mut(ndarray::s![t, .., ..])
+                .assign(&sample.leader.slice(ndarray::s![0, .., ..]));
+            // Slightly off the body's plane, as a real arm is: exactly in it, the swing's
+            // axis would be defined everywhere.
+            let a = (t as f32 * 4.0).to_radians();
+            let dir = Vec3::new(0.1, a.sin(), -a.cos()).normalize();
+            let s = joint(&m.view(), t, shoulder);
+            for (j, reach) in [(elbow, 0.28f32), (hand, 0.55)] {
+                let p = s + dir * reach;
+                m.slice_mut(ndarray::s![t, j, ..])
+                    .assign(&ndarray::arr1(&p.to_array()));
+            }
+        }
+        let rest = rest_pose(&layout, m.view()).unwrap();
+        let trs = local_trs(&layout, &rest, m.view()).unwrap();
+        let fk = forward_kinematics(&layout, &rest, &trs).unwrap();
+        assert!(max_distance(fk.view(), m.view()) < 1e-5);
+        let basis = pose_basis(&layout, &rest, m.view()).unwrap();
+        let blender = blender_forward_kinematics(&layout, &rest, &basis).unwrap();
+        assert!(max_distance(blender.view(), m.view()) < 1e-5);
+        let q = |t: usize| {
+            let r = trs.rotation.slice(ndarray::s![t, shoulder, ..]);
+            Quat::from_xyzw(r[0], r[1], r[2], r[3])
+        };
+        let worst = (1..frames)
+            .map(|t| q(t).angle_between(q(t - 1)).to_degrees())
+            .fold(0.0f32, f32::max);
+        // The arm moves 4° a frame; the kept twist unwinds at 3° a frame at most.
+        assert!(worst < 10.0, "the shoulder turns {worst}° in one frame");
     }
 
     #[test]
