@@ -10,8 +10,10 @@
 //!   *frame-0 direction*. Bone directions are the frame-0 directions (`j` → first child).
 //! - **Per frame** ([`pose`]): the world rotation `W_j` of a bone is the minimal (swing)
 //!   rotation that takes the parent-carried rest direction `W_parent · d_j` to the current
-//!   direction (the root: its rest direction to its current one); a leaf or a degenerate
-//!   (zero-length) bone inherits its parent's rotation. Local rotation
+//!   direction (the root: its rest direction to its current one), turned about the bone by
+//!   the twist that keeps it near its rotation of the frame before where that swing flips,
+//!   a twist that then unwinds by up to 3° a frame (so the frames are rigged in order); a
+//!   leaf inherits its parent's rotation, a degenerate (zero-length) bone keeps its last. Local rotation
 //!   `q_j = W_parent⁻¹ · W_j`, local translation `t_j = W_parent⁻¹ · (p_j − p_parent)`, root
 //!   translation `p_root`. Because the translation carries the actual offset, forward
 //!   kinematics reproduces every joint exactly even though bone lengths vary per frame.
@@ -268,11 +270,13 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>
                     let carried = (parent_rot * rest.directions[j]).normalize();
                     let swing = (Quat::from_rotation_arc(carried, u) * parent_rot).normalize();
                     match previous {
-                        Some(before) => keep_twist(swing, before[j], u),
+                        Some(before) => keep_twist(swing, before[j], carried, u),
                         None => swing,
                     }
                 } else {
-                    parent_rot
+                    // No direction this frame: hold the last rotation (the joints are exact
+                    // either way; the parent's would jump back when the bone reappears).
+                    previous.map_or(parent_rot, |before| before[j])
                 }
             }
             None => parent_rot,
@@ -281,12 +285,20 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>
 }
 
 /// `swing` turned about the unit bone direction `u` by the twist that brings it nearest to
-/// `previous`, unwound toward zero by [`TWIST_UNWIND_PER_FRAME`].
-fn keep_twist(swing: Quat, previous: Quat, u: Vec3) -> Quat {
+/// `previous`, unwound toward zero by up to [`TWIST_UNWIND_PER_FRAME`]: the full rate where
+/// the bone points along its carried rest direction, none where it points opposite. There
+/// the minimal swing itself turns fast about the bone as the direction wanders, and
+/// unwinding toward it would spin the bone for as long as it is held there (arms kept
+/// overhead from a rest pose hanging down).
+fn keep_twist(swing: Quat, previous: Quat, carried: Vec3, u: Vec3) -> Quat {
     // The rotation that takes `swing` to `previous`, and its twist about `u`.
     let delta = previous * swing.conjugate();
     let along = Vec3::new(delta.x, delta.y, delta.z).dot(u);
-    if along.abs() < 1e-9 && delta.w.abs() < 1e-9 {
+    let rate = TWIST_UNWIND_PER_FRAME * (1.0 + carried.dot(u)).clamp(0.0, 2.0) * 0.5;
+    // Most frames: a twist within the unwinding step, the minimal swing itself. The twist is
+    // 2·atan2(along, w) and tan(x) > x, so this test never takes a larger twist for one
+    // within the step, and spares the trigonometry of the rest of the function.
+    if along.abs() <= delta.w.abs() * (0.5 * rate) {
         return swing;
     }
     let mut angle = 2.0 * along.atan2(delta.w);
@@ -295,7 +307,7 @@ fn keep_twist(swing: Quat, previous: Quat, u: Vec3) -> Quat {
     } else if angle < -std::f32::consts::PI {
         angle += std::f32::consts::TAU;
     }
-    let unwound = angle - angle.signum() * angle.abs().min(TWIST_UNWIND_PER_FRAME);
+    let unwound = angle - angle.signum() * angle.abs().min(rate);
     if unwound == 0.0 {
         return swing;
     }
@@ -773,6 +785,57 @@ mod tests {
             .fold(0.0f32, f32::max);
         // The arm moves 4° a frame; the kept twist unwinds at 3° a frame at most.
         assert!(worst < 10.0, "the shoulder turns {worst}° in one frame");
+    }
+
+    /// An arm raised overhead from hanging down and held there, wandering 5° round the
+    /// vertical (0.8° a frame): near the opposite of its rest direction the minimal swing
+    /// turns fast about the arm, and the rotation must not spin with it.
+    #[test]
+    fn an_arm_held_overhead_does_not_spin() {
+        let layout = crate::skeleton::KINECT15.clone();
+        let sample = crate::datasets::synthetic::handshake().unwrap();
+        let (shoulder, elbow, hand) = (
+            layout.joint_index("RIGHT_SHOULDER").unwrap(),
+            layout.joint_index("RIGHT_ELBOW").unwrap(),
+            layout.joint_index("RIGHT_HAND").unwrap(),
+        );
+        let (raise, hold) = (45, 120);
+        let mut m = Array3::<f32>::zeros((raise + hold, layout.joint_count(), 3));
+        for t in 0..raise + hold {
+            m.slice_mut(ndarray::s![t, .., ..])
+                .assign(&sample.leader.slice(ndarray::s![0, .., ..]));
+            let dir = if t < raise {
+                let a = (t as f32 * 180.0 / raise as f32).to_radians();
+                Vec3::new(0.1, a.sin(), -a.cos())
+            } else {
+                let w = ((t - raise) as f32 * 9.0).to_radians();
+                let tilt = 5f32.to_radians().tan();
+                Vec3::new(tilt * w.cos(), tilt * w.sin(), 1.0)
+            }
+            .normalize();
+            let s = joint(&m.view(), t, shoulder);
+            for (j, reach) in [(elbow, 0.28f32), (hand, 0.55)] {
+                m.slice_mut(ndarray::s![t, j, ..])
+                    .assign(&ndarray::arr1(&(s + dir * reach).to_array()));
+            }
+        }
+        let rest = rest_pose(&layout, m.view()).unwrap();
+        let trs = local_trs(&layout, &rest, m.view()).unwrap();
+        let fk = forward_kinematics(&layout, &rest, &trs).unwrap();
+        assert!(max_distance(fk.view(), m.view()) < 1e-5);
+        let q = |t: usize| {
+            let r = trs.rotation.slice(ndarray::s![t, shoulder, ..]);
+            Quat::from_xyzw(r[0], r[1], r[2], r[3])
+        };
+        let held: Vec<f32> = (raise + 1..raise + hold)
+            .map(|t| q(t).angle_between(q(t - 1)).to_degrees())
+            .collect();
+        let mean = held.iter().sum::<f32>() / held.len() as f32;
+        let worst = held.iter().copied().fold(0.0f32, f32::max);
+        assert!(
+            mean < 1.5 && worst < 5.0,
+            "held overhead, the shoulder turns {mean}° a frame on average, {worst}° at most"
+        );
     }
 
     #[test]
