@@ -13,8 +13,8 @@
 //!   direction (the root: its rest direction to its current one), turned about the bone by
 //!   the twist that keeps it near its rotation of the frame before where that swing flips,
 //!   a twist that then unwinds by up to 3° a frame (so the frames are rigged in order); a
-//!   leaf inherits its parent's rotation, a degenerate (zero-length) bone keeps its last. Local rotation
-//!   `q_j = W_parent⁻¹ · W_j`, local translation `t_j = W_parent⁻¹ · (p_j − p_parent)`, root
+//!   leaf inherits its parent's rotation, a degenerate (zero-length) bone keeps its last.
+//!   Local rotation `q_j = W_parent⁻¹ · W_j`, local translation `t_j = W_parent⁻¹ · (p_j − p_parent)`, root
 //!   translation `p_root`. Because the translation carries the actual offset, forward
 //!   kinematics reproduces every joint exactly even though bone lengths vary per frame.
 //! - [`LocalTrs`] is glTF's node TRS (rest node rotations are identity, bind pose = the rest
@@ -252,11 +252,12 @@ const TWIST_UNWIND_PER_FRAME: f32 = 3.0 * std::f32::consts::PI / 180.0;
 ///
 /// Each bone takes the minimal swing from its parent-carried rest direction to its current
 /// one, turned about the bone (which moves no joint) by the twist that keeps it nearest to
-/// its previous frame's rotation, less [`TWIST_UNWIND_PER_FRAME`]. Where the direction
-/// passes near the opposite of the carried one the minimal swing flips by up to half a turn
-/// about the bone within a frame (a shoulder that turned 167° while its arm moved 35°, on
-/// SBU); the kept twist makes the rotation follow the joints smoothly there, and it unwinds
-/// at 3° a frame, so that elsewhere the rotation is the minimal swing.
+/// its previous frame's rotation, less an unwinding step ([`keep_twist`]). Where the
+/// direction passes near the opposite of the carried one the minimal swing flips by up to
+/// half a turn about the bone within a frame (a shoulder that turned 167° while its arm
+/// moved 35°, on SBU); the kept twist makes the rotation follow the joints smoothly there,
+/// and it unwinds by up to [`TWIST_UNWIND_PER_FRAME`], so that elsewhere the rotation is the
+/// minimal swing.
 #[inline]
 fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>, w: &mut [Quat]) {
     for &j in &rest.order {
