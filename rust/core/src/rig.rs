@@ -14,9 +14,10 @@
 //!   the twist that keeps it near its rotation of the frame before where that swing flips,
 //!   a twist that then unwinds by up to 3° a frame (so the frames are rigged in order); a
 //!   leaf inherits its parent's rotation, a degenerate (zero-length) bone keeps its last.
-//!   Local rotation `q_j = W_parent⁻¹ · W_j`, local translation `t_j = W_parent⁻¹ · (p_j − p_parent)`, root
-//!   translation `p_root`. Because the translation carries the actual offset, forward
-//!   kinematics reproduces every joint exactly even though bone lengths vary per frame.
+//!   Local rotation `q_j = W_parent⁻¹ · W_j`, local translation
+//!   `t_j = W_parent⁻¹ · (p_j − p_parent)`, root translation `p_root`. Because the
+//!   translation carries the actual offset, forward kinematics reproduces every joint
+//!   exactly even though bone lengths vary per frame.
 //! - [`LocalTrs`] is glTF's node TRS (rest node rotations are identity, bind pose = the rest
 //!   heads); [`PoseBasis`] is Blender's pose-bone basis (`location`, `rotation_quaternion`
 //!   in w, x, y, z) for edit bones built from [`RestPose::heads`], [`RestPose::tails`] and
