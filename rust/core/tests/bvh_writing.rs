@@ -183,6 +183,12 @@ fn bad_input_is_refused_and_leaves_no_file() {
     let err =
         bvh_writer::write(&path, sample.layout, sample.leader.view(), 15.0, &bad_unit).unwrap_err();
     assert!(err.to_string().contains("unit"), "{err}");
+    // A unit so small that the text would overflow to `inf`.
+    let tiny = BvhWriteOptions {
+        unit_to_metres: 1e-310,
+        ..BvhWriteOptions::default()
+    };
+    assert!(bvh_writer::to_text(sample.layout, sample.leader.view(), 15.0, &tiny).is_err());
     let err = bvh_writer::write(
         &path,
         sample.layout,

@@ -54,12 +54,13 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--leader and --follower name the same file {}", a.display());
         }
     }
-    // Six decimals are written: a unit of more than 10 m loses millimetres, and one below
-    // 0.1 mm is no unit anyone uses (and overflows the text at 1e-310).
-    if !(args.out_unit.is_finite() && (1e-4..=10.0).contains(&args.out_unit)) {
+    // Checked before any reading (the writer checks it too).
+    if !(args.out_unit.is_finite() && bvh_writer::UNIT_RANGE_M.contains(&args.out_unit)) {
         bail!(
-            "--unit is the metres per unit of the written files, from 0.0001 to 10 (0.01: \
+            "--unit is the metres per unit of the written files, from {} to {} (0.01: \
              centimetres, 1: metres), got {}",
+            bvh_writer::UNIT_RANGE_M.start(),
+            bvh_writer::UNIT_RANGE_M.end(),
             args.out_unit
         );
     }

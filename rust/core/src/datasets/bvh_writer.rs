@@ -49,6 +49,11 @@ impl Default for BvhWriteOptions {
     }
 }
 
+/// The file units the writer takes, metres per unit: six decimals are written, so a unit
+/// above 10 m loses millimetres, and one below 0.1 mm is no unit anyone uses (and at
+/// 1e-310 overflows the text to `inf`).
+pub const UNIT_RANGE_M: std::ops::RangeInclusive<f64> = 1e-4..=10.0;
+
 /// The channels every joint carries, in this order.
 const CHANNELS: &str = "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation";
 
@@ -67,9 +72,12 @@ pub fn to_text(
         )));
     }
     let unit = options.unit_to_metres;
-    if !(unit.is_finite() && unit > 0.0) {
+    if !(unit.is_finite() && UNIT_RANGE_M.contains(&unit)) {
         return Err(Error::InvalidInput(format!(
-            "BVH output needs a positive unit (metres per file unit), got {unit}"
+            "the BVH output unit is metres per file unit, from {} to {} (0.01: centimetres, \
+             1: metres), got {unit}",
+            UNIT_RANGE_M.start(),
+            UNIT_RANGE_M.end()
         )));
     }
     let rest = rig::rest_pose(skeleton, motion)?;
