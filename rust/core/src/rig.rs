@@ -742,35 +742,31 @@ mod tests {
         }
     }
 
-    /// An arm swung round in a full vertical circle, 4° a frame, from hanging down (its
-    /// rest direction) through straight up: there the minimal swing from the rest direction
-    /// flips about the arm within a frame. The rig's rotations must follow the joints at
-    /// about their own pace instead, and still reproduce them exactly.
-    #[test]
-    fn an_arm_swung_overhead_turns_smoothly() {
+    /// The synthetic leader's first pose held for `frames` frames, but for the right arm,
+    /// straight along `direction(t)` from the shoulder; and the right shoulder's index.
+    fn right_arm_motion(frames: usize, direction: impl Fn(usize) -> Vec3) -> (Array3<f32>, usize) {
         let layout = crate::skeleton::KINECT15.clone();
         let sample = crate::datasets::synthetic::handshake().unwrap();
-        let (shoulder, elbow, hand) = (
-            layout.joint_index("RIGHT_SHOULDER").unwrap(),
-            layout.joint_index("RIGHT_ELBOW").unwrap(),
-            layout.joint_index("RIGHT_HAND").unwrap(),
-        );
-        let frames = 90;
+        let [shoulder, elbow, hand] =
+            ["RIGHT_SHOULDER", "RIGHT_ELBOW", "RIGHT_HAND"].map(|n| layout.joint_index(n).unwrap());
         let mut m = Array3::<f32>::zeros((frames, layout.joint_count(), 3));
         for t in 0..frames {
             m.slice_mut(ndarray::s![t, .., ..])
                 .assign(&sample.leader.slice(ndarray::s![0, .., ..]));
-            // Slightly off the body's plane, as a real arm is: exactly in it, the swing's
-            // axis would be defined everywhere.
-            let a = (t as f32 * 4.0).to_radians();
-            let dir = Vec3::new(0.1, a.sin(), -a.cos()).normalize();
+            let dir = direction(t).normalize();
             let s = joint(&m.view(), t, shoulder);
             for (j, reach) in [(elbow, 0.28f32), (hand, 0.55)] {
-                let p = s + dir * reach;
                 m.slice_mut(ndarray::s![t, j, ..])
-                    .assign(&ndarray::arr1(&p.to_array()));
+                    .assign(&ndarray::arr1(&(s + dir * reach).to_array()));
             }
         }
+        (m, shoulder)
+    }
+
+    /// The glTF local TRS of a Kinect-15 motion (checked to reproduce the joints in both
+    /// forward kinematics), and the angle (degrees) joint `j`'s rotation turns at each step.
+    fn rotation_steps(m: &Array3<f32>, j: usize) -> Vec<f32> {
+        let layout = crate::skeleton::KINECT15.clone();
         let rest = rest_pose(&layout, m.view()).unwrap();
         let trs = local_trs(&layout, &rest, m.view()).unwrap();
         let fk = forward_kinematics(&layout, &rest, &trs).unwrap();
@@ -779,11 +775,28 @@ mod tests {
         let blender = blender_forward_kinematics(&layout, &rest, &basis).unwrap();
         assert!(max_distance(blender.view(), m.view()) < 1e-5);
         let q = |t: usize| {
-            let r = trs.rotation.slice(ndarray::s![t, shoulder, ..]);
+            let r = trs.rotation.slice(ndarray::s![t, j, ..]);
             Quat::from_xyzw(r[0], r[1], r[2], r[3])
         };
-        let worst = (1..frames)
+        (1..m.shape()[0])
             .map(|t| q(t).angle_between(q(t - 1)).to_degrees())
+            .collect()
+    }
+
+    /// An arm swung round in a full vertical circle, 4° a frame, from hanging down (its
+    /// rest direction) through straight up: there the minimal swing from the rest direction
+    /// flips about the arm within a frame. The rig's rotations must follow the joints at
+    /// about their own pace instead, and still reproduce them exactly.
+    #[test]
+    fn an_arm_swung_overhead_turns_smoothly() {
+        // Slightly off the body's plane, as a real arm is: exactly in it, the swing's axis
+        // would be defined everywhere.
+        let (m, shoulder) = right_arm_motion(90, |t| {
+            let a = (t as f32 * 4.0).to_radians();
+            Vec3::new(0.1, a.sin(), -a.cos())
+        });
+        let worst = rotation_steps(&m, shoulder)
+            .into_iter()
             .fold(0.0f32, f32::max);
         // The arm moves 4° a frame; the kept twist unwinds at 3° a frame at most.
         assert!(worst < 10.0, "the shoulder turns {worst}° in one frame");
@@ -794,19 +807,9 @@ mod tests {
     /// turns fast about the arm, and the rotation must not spin with it.
     #[test]
     fn an_arm_held_overhead_does_not_spin() {
-        let layout = crate::skeleton::KINECT15.clone();
-        let sample = crate::datasets::synthetic::handshake().unwrap();
-        let (shoulder, elbow, hand) = (
-            layout.joint_index("RIGHT_SHOULDER").unwrap(),
-            layout.joint_index("RIGHT_ELBOW").unwrap(),
-            layout.joint_index("RIGHT_HAND").unwrap(),
-        );
-        let (raise, hold) = (45, 120);
-        let mut m = Array3::<f32>::zeros((raise + hold, layout.joint_count(), 3));
-        for t in 0..raise + hold {
-            m.slice_mut(ndarray::s![t, .., ..])
-                .assign(&sample.leader.slice(ndarray::s![0, .., ..]));
-            let dir = if t < raise {
+        let raise = 45;
+        let (m, shoulder) = right_arm_motion(raise + 120, |t| {
+            if t < raise {
                 let a = (t as f32 * 180.0 / raise as f32).to_radians();
                 Vec3::new(0.1, a.sin(), -a.cos())
             } else {
@@ -814,24 +817,8 @@ mod tests {
                 let tilt = 5f32.to_radians().tan();
                 Vec3::new(tilt * w.cos(), tilt * w.sin(), 1.0)
             }
-            .normalize();
-            let s = joint(&m.view(), t, shoulder);
-            for (j, reach) in [(elbow, 0.28f32), (hand, 0.55)] {
-                m.slice_mut(ndarray::s![t, j, ..])
-                    .assign(&ndarray::arr1(&(s + dir * reach).to_array()));
-            }
-        }
-        let rest = rest_pose(&layout, m.view()).unwrap();
-        let trs = local_trs(&layout, &rest, m.view()).unwrap();
-        let fk = forward_kinematics(&layout, &rest, &trs).unwrap();
-        assert!(max_distance(fk.view(), m.view()) < 1e-5);
-        let q = |t: usize| {
-            let r = trs.rotation.slice(ndarray::s![t, shoulder, ..]);
-            Quat::from_xyzw(r[0], r[1], r[2], r[3])
-        };
-        let held: Vec<f32> = (raise + 1..raise + hold)
-            .map(|t| q(t).angle_between(q(t - 1)).to_degrees())
-            .collect();
+        });
+        let held = &rotation_steps(&m, shoulder)[raise..];
         let mean = held.iter().sum::<f32>() / held.len() as f32;
         let worst = held.iter().copied().fold(0.0f32, f32::max);
         assert!(
