@@ -150,6 +150,7 @@ def add_interaction(
     frames = leader_motion.shape[0]
     label = str(data.get("action", "") or "")
     paths = [os.path.abspath(p) for p in (paths or [])]
+    fps = float(data.get("fps", 30.0))
     # A deleted pair kept alive by its partner pointers would take the names.
     scene.purge_deleted_people()
     base = name or (label if label else "Interaction")
@@ -161,6 +162,7 @@ def add_interaction(
         "LEADER",
         layout_name,
         leader_motion,
+        fps,
         frame_start,
         collection,
         f"Leader {base}",
@@ -171,6 +173,7 @@ def add_interaction(
         "FOLLOWER",
         layout_name,
         follower_motion,
+        fps,
         frame_start,
         collection,
         f"Follower {base}",
@@ -188,7 +191,6 @@ def add_interaction(
     leader.topoformer.partner = follower
     follower.topoformer.partner = leader
     sc = context.scene
-    fps = float(data.get("fps", 30.0))
     sc.render.fps = max(1, round(fps))
     sc.render.fps_base = sc.render.fps / fps if fps > 0 else 1.0
     sc.frame_start = frame_start

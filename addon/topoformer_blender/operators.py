@@ -303,6 +303,8 @@ def _key_follower(context, leader, layout, pred, start, action):
     """
     name = f"Follower predicted {action}"
     note = ""
+    # The prediction is keyed one frame per scene frame.
+    fps = context.scene.render.fps / context.scene.render.fps_base
     deleted = scene.remove_deleted_partner(leader)
     if deleted:
         note = f"the deleted follower '{deleted}' was replaced by a new one"
@@ -317,7 +319,7 @@ def _key_follower(context, leader, layout, pred, start, action):
         collection = leader.users_collection[0] if leader.users_collection else None
         collection = collection or context.scene.collection
         follower = scene.build_person(
-            context, "Follower", "FOLLOWER", layout, pred, start, collection, name
+            context, "Follower", "FOLLOWER", layout, pred, fps, start, collection, name
         )
         follower.data[scene.PREDICTED_KEY] = True
         follower.topoformer.partner = leader
@@ -326,7 +328,7 @@ def _key_follower(context, leader, layout, pred, start, action):
         # `pred` is in world space; the follower's keys are in its own, which the
         # animator may have moved, rotated or parented with the leader.
         local = scene.world_to_object(follower, pred)
-        scene.update_person(context, follower, layout, local, start, name)
+        scene.update_person(context, follower, layout, local, fps, start, name)
     follower.topoformer.predicted = True
     follower.topoformer.action_label = action
     return follower, note

@@ -390,15 +390,17 @@ def build_person(
     role: str,
     layout_name: str,
     motion: np.ndarray,
+    fps: float,
     frame_start: int,
     collection,
     action_name: str,
 ) -> bpy.types.Object:
-    """A new armature + limbs + action for one person of an interaction."""
+    """A new armature + limbs + action for one person of an interaction (``motion`` at
+    ``fps`` frames per second, keyed one frame per scene frame)."""
     tf = module()
     layout = layout_info(layout_name)
     rest = tf.rest_armature(layout_name, motion)
-    basis = tf.pose_basis(layout_name, motion)
+    basis = tf.pose_basis(layout_name, motion, fps)
     obj = new_armature(context, name, collection)
     build_rest(context, obj, rest)
     frames = frame_start + np.arange(motion.shape[0])
@@ -413,7 +415,7 @@ def build_person(
 
 
 def update_person(
-    context, obj: bpy.types.Object, layout_name: str, motion, frame_start, name
+    context, obj: bpy.types.Object, layout_name: str, motion, fps, frame_start, name
 ):
     """Give an existing add-on armature a NEW action for ``motion``.
 
@@ -425,7 +427,7 @@ def update_person(
     """
     tf = module()
     rest = tf.rest_armature(layout_name, motion)
-    basis = tf.pose_basis(layout_name, motion)
+    basis = tf.pose_basis(layout_name, motion, fps)
     rebuild = not _same_rest(obj, rest)
     if rebuild:
         check_editable(context, obj)

@@ -325,18 +325,26 @@ def rest_armature(layout: str, motion: npt.ArrayLike) -> RestArmature:
     from heads, tails and rolls with ``use_connect = False``."""
 
 def pose_basis(
-    layout: str, motion: npt.ArrayLike, rest_motion: npt.ArrayLike | None = None
+    layout: str,
+    motion: npt.ArrayLike,
+    fps: float,
+    rest_motion: npt.ArrayLike | None = None,
 ) -> PoseBasis:
     """Blender pose-bone basis per frame for the armature of ``rest_armature(layout,
     rest_motion or motion)``: ``location [T, J, 3]`` and ``rotation [T, J, 4]`` (w, x, y, z),
     to key as ``pose.bones[name].location`` / ``.rotation_quaternion``. Bone heads then
-    reproduce the joints exactly."""
+    reproduce the joints exactly. ``fps`` is the motion's frame rate: a twist taken on where
+    a bone's swing flips unwinds in time (45° a second), not per frame."""
 
 def local_trs(
-    layout: str, motion: npt.ArrayLike, rest_motion: npt.ArrayLike | None = None
+    layout: str,
+    motion: npt.ArrayLike,
+    fps: float,
+    rest_motion: npt.ArrayLike | None = None,
 ) -> LocalTrs:
     """glTF-style local node TRS per frame (what :func:`export_gltf` writes):
-    ``translation [T, J, 3]``, ``rotation [T, J, 4]`` (x, y, z, w)."""
+    ``translation [T, J, 3]``, ``rotation [T, J, 4]`` (x, y, z, w); ``fps`` as for
+    :func:`pose_basis`."""
 
 def export_gltf(
     path: _Path,

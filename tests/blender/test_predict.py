@@ -211,7 +211,7 @@ def test_update_person_keeps_the_users_action_and_data(scene, tf, fixture_dir):
         1.1
     )  # other rest
     action = tscene.update_person(
-        bpy.context, follower, "kinect15", new_motion, 1, "New"
+        bpy.context, follower, "kinect15", new_motion, data["fps"], 1, "New"
     )
     assert follower.animation_data.action == action and action != old_action
     assert old_action.name in bpy.data.actions and old_action.use_fake_user
@@ -224,7 +224,7 @@ def test_update_person_keeps_the_users_action_and_data(scene, tf, fixture_dir):
     # Same rest again: the armature data is reused, only a new action is added.
     data_now = follower.data
     again = tscene.update_person(
-        bpy.context, follower, "kinect15", new_motion, 1, "Again"
+        bpy.context, follower, "kinect15", new_motion, data["fps"], 1, "Again"
     )
     assert follower.data == data_now and again != action and action.use_fake_user
     limbs = [c for c in follower.children if c.type == "MESH"]

@@ -102,7 +102,7 @@ def test_blender_imports_our_glb(tf, tmp_path, case):
 def test_armature_from_rest_and_pose_basis(tf):
     m = random_motion(tf, "kinect15", 12, seed=21)
     rest = tf.rest_armature("kinect15", m)
-    basis = tf.pose_basis("kinect15", m)
+    basis = tf.pose_basis("kinect15", m, 30.0)
     _fresh_scene(15)
     arm = bpy.data.armatures.new("rig")
     obj = bpy.data.objects.new("rig", arm)

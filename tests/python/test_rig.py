@@ -88,9 +88,9 @@ def fk_blender(rest, basis) -> np.ndarray:
 def test_fk_reproduces_random_motions(tf, layout):
     m = random_motion(tf, layout, 100, seed=len(layout))
     rest = tf.rest_armature(layout, m)
-    trs = tf.local_trs(layout, m)
+    trs = tf.local_trs(layout, m, 30.0)
     np.testing.assert_allclose(fk_local_trs(rest["parents"], trs), m, atol=1e-5)
-    basis = tf.pose_basis(layout, m)
+    basis = tf.pose_basis(layout, m, 30.0)
     assert basis["rotation"].shape == (100, m.shape[1], 4)
     np.testing.assert_allclose(
         np.linalg.norm(basis["rotation"], axis=-1), 1.0, atol=1e-5
@@ -135,7 +135,7 @@ def test_pose_basis_with_other_rest_motion(tf):
     a = random_motion(tf, "kinect15", 20, seed=1)
     b = random_motion(tf, "kinect15", 30, seed=2)
     rest = tf.rest_armature("kinect15", a)
-    basis = tf.pose_basis("kinect15", b, rest_motion=a)
+    basis = tf.pose_basis("kinect15", b, 30.0, rest_motion=a)
     np.testing.assert_allclose(fk_blender(rest, basis), b, atol=1e-5)
 
 
@@ -143,8 +143,13 @@ def test_rig_errors(tf):
     with pytest.raises(tf.TopoformerError, match="15, 3"):
         tf.rest_armature("kinect15", np.zeros((3, 14, 3)))
     with pytest.raises(tf.TopoformerError, match="unknown skeleton layout"):
-        tf.pose_basis("nope", np.zeros((3, 15, 3)))
+        tf.pose_basis("nope", np.zeros((3, 15, 3)), 30.0)
     bad = np.zeros((3, 15, 3))
     bad[1, 2, 0] = np.inf
     with pytest.raises(tf.TopoformerError, match="frame 1"):
-        tf.pose_basis("kinect15", bad)
+        tf.pose_basis("kinect15", bad, 30.0)
+    still = np.zeros((3, 15, 3))
+    for fn in (tf.pose_basis, tf.local_trs):
+        for fps in (0.0, -24.0, float("nan")):
+            with pytest.raises(tf.TopoformerError, match="frame rate"):
+                fn("kinect15", still, fps)

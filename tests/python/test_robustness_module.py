@@ -163,8 +163,8 @@ def test_typed_dicts_import_at_run_time_and_match_the_returned_dicts(tf):
         "Flags": flags,
         "LimbFlags": tf.limb_flags("kinect15", flags["flags"]),
         "RestArmature": tf.rest_armature("kinect15", leader),
-        "PoseBasis": tf.pose_basis("kinect15", leader),
-        "LocalTrs": tf.local_trs("kinect15", leader),
+        "PoseBasis": tf.pose_basis("kinect15", leader, 30.0),
+        "LocalTrs": tf.local_trs("kinect15", leader, 30.0),
     }
     stub = _stub_typed_dicts()
     assert set(stub) == set(returned), "a TypedDict of the stub without a returned dict"
@@ -276,6 +276,11 @@ def test_model_path_is_clean_whatever_was_given(tf, tmp_path, monkeypatch):
 # ------------------------------------------------------------------ finding 16: huge coordinates
 
 
+def _frame_rate(name: str) -> tuple:
+    """The extra argument of the functions that rig a motion: its frame rate."""
+    return (30.0,) if name in ("pose_basis", "local_trs") else ()
+
+
 @pytest.mark.parametrize(
     "name", ["bone_lengths", "rest_armature", "pose_basis", "local_trs", "srrpe"]
 )
@@ -283,7 +288,7 @@ def test_huge_coordinates_are_refused_naming_frame_and_joint(tf, name):
     leader = tf.synthetic_sample()["leader"].copy()
     leader[7, 3, 1] = 1e30
     with pytest.raises(tf.TopoformerError) as info:
-        getattr(tf, name)("kinect15", leader)
+        getattr(tf, name)("kinect15", leader, *_frame_rate(name))
     msg = str(info.value)
     assert "motion at frame 7, joint 3" in msg, msg
     assert "1e30" in msg and "1e6 m" in msg, msg
@@ -292,7 +297,7 @@ def test_huge_coordinates_are_refused_naming_frame_and_joint(tf, name):
 def test_huge_rest_motion_is_named(tf):
     leader = tf.synthetic_sample()["leader"]
     with pytest.raises(tf.TopoformerError, match="rest_motion at frame 0, joint 0"):
-        tf.pose_basis("kinect15", leader, leader * np.float32(1e30))
+        tf.pose_basis("kinect15", leader, 30.0, leader * np.float32(1e30))
 
 
 def test_export_gltf_refuses_huge_coordinates_and_writes_nothing(tf, tmp_path):
@@ -317,7 +322,7 @@ def test_ordinary_coordinates_still_work(tf):
     leader = tf.synthetic_sample()["leader"]
     far = leader + np.float32(1000.0)  # a kilometre away: fine
     for name in ["bone_lengths", "rest_armature", "pose_basis", "local_trs", "srrpe"]:
-        out = getattr(tf, name)("kinect15", far)
+        out = getattr(tf, name)("kinect15", far, *_frame_rate(name))
         values = out.values() if isinstance(out, dict) else [out]
         for v in values:
             if isinstance(v, np.ndarray) and v.dtype.kind == "f":

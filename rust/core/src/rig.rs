@@ -12,8 +12,9 @@
 //!   rotation that takes the parent-carried rest direction `W_parent · d_j` to the current
 //!   direction (the root: its rest direction to its current one), turned about the bone by
 //!   the twist that keeps it near its rotation of the frame before where that swing flips,
-//!   a twist that then unwinds by up to 3° a frame (so the frames are rigged in order); a
-//!   leaf inherits its parent's rotation, a degenerate (zero-length) bone keeps its last.
+//!   a twist that then unwinds by up to [`TWIST_UNWIND_DEG_PER_SECOND`] (so the frames are
+//!   rigged in order, at the motion's frame rate); a leaf inherits its parent's rotation, a
+//!   degenerate (zero-length) bone keeps its last.
 //!   Local rotation `q_j = W_parent⁻¹ · W_j`, local translation
 //!   `t_j = W_parent⁻¹ · (p_j − p_parent)`, root translation `p_root`. Because the
 //!   translation carries the actual offset, forward kinematics reproduces every joint
@@ -245,9 +246,21 @@ fn check_rest(layout: &Layout, rest: &RestPose) -> Result<()> {
     Ok(())
 }
 
-/// How fast (radians per frame) a bone's twist, taken on where its minimal swing flipped,
-/// unwinds back to the minimal swing.
-const TWIST_UNWIND_PER_FRAME: f32 = 3.0 * std::f32::consts::PI / 180.0;
+/// How fast (degrees per second of the motion) a bone's twist, taken on where its minimal
+/// swing flipped, unwinds back to the minimal swing: in time, not per frame, so that a
+/// motion rigs alike at any frame rate (3° a frame at SBU's 15 fps).
+pub const TWIST_UNWIND_DEG_PER_SECOND: f32 = 45.0;
+
+/// The unwinding step of one frame (radians) at `fps` frames per second, after checking it.
+fn unwind_per_frame(fps: f32) -> Result<f32> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(Error::InvalidInput(format!(
+            "the rig needs the motion's frame rate, a positive number of frames per second, \
+             got {fps}"
+        )));
+    }
+    Ok(TWIST_UNWIND_DEG_PER_SECOND.to_radians() / fps)
+}
 
 /// World rotations `w` `[J]` of frame `t`, given frame `t - 1`'s (`None` at the first).
 ///
@@ -257,10 +270,17 @@ const TWIST_UNWIND_PER_FRAME: f32 = 3.0 * std::f32::consts::PI / 180.0;
 /// direction passes near the opposite of the carried one the minimal swing flips by up to
 /// half a turn about the bone within a frame (a shoulder that turned 167° while its arm
 /// moved 35°, on SBU); the kept twist makes the rotation follow the joints smoothly there,
-/// and it unwinds by up to [`TWIST_UNWIND_PER_FRAME`], so that elsewhere the rotation is the
+/// and it unwinds by up to `step` radians a frame, so that elsewhere the rotation is the
 /// minimal swing.
 #[inline]
-fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>, w: &mut [Quat]) {
+fn world_frame(
+    rest: &RestPose,
+    flat: &Flat,
+    t: usize,
+    previous: Option<&[Quat]>,
+    step: f32,
+    w: &mut [Quat],
+) {
     for &j in &rest.order {
         let parent_rot = rest.parents[j].map(|p| w[p]).unwrap_or(Quat::IDENTITY);
         w[j] = match rest.first_child[j] {
@@ -272,7 +292,7 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>
                     let carried = (parent_rot * rest.directions[j]).normalize();
                     let swing = (Quat::from_rotation_arc(carried, u) * parent_rot).normalize();
                     match previous {
-                        Some(before) => keep_twist(swing, before[j], carried, u),
+                        Some(before) => keep_twist(swing, before[j], carried, u, step),
                         None => swing,
                     }
                 } else {
@@ -287,16 +307,16 @@ fn world_frame(rest: &RestPose, flat: &Flat, t: usize, previous: Option<&[Quat]>
 }
 
 /// `swing` turned about the unit bone direction `u` by the twist that brings it nearest to
-/// `previous`, unwound toward zero by up to [`TWIST_UNWIND_PER_FRAME`]: the full rate where
+/// `previous`, unwound toward zero by up to `step` radians: the full step where
 /// the bone points along its carried rest direction, none where it points opposite. There
 /// the minimal swing itself turns fast about the bone as the direction wanders, and
 /// unwinding toward it would spin the bone for as long as it is held there (arms kept
 /// overhead from a rest pose hanging down).
-fn keep_twist(swing: Quat, previous: Quat, carried: Vec3, u: Vec3) -> Quat {
+fn keep_twist(swing: Quat, previous: Quat, carried: Vec3, u: Vec3, step: f32) -> Quat {
     // The rotation that takes `swing` to `previous`, and its twist about `u`.
     let delta = previous * swing.conjugate();
     let along = Vec3::new(delta.x, delta.y, delta.z).dot(u);
-    let rate = TWIST_UNWIND_PER_FRAME * (1.0 + carried.dot(u)).clamp(0.0, 2.0) * 0.5;
+    let rate = step * (1.0 + carried.dot(u)).clamp(0.0, 2.0) * 0.5;
     // Most frames: a twist within the unwinding step, the minimal swing itself. The twist is
     // 2·atan2(along, w) and tan(x) > x, so this test never takes a larger twist for one
     // within the step, and spares the trigonometry of the rest of the function.
@@ -318,13 +338,13 @@ fn keep_twist(swing: Quat, previous: Quat, carried: Vec3, u: Vec3) -> Quat {
 
 /// The world rotation of every bone in every frame, frame-major `[T · J]`: frame by frame,
 /// since each frame's twist depends on the one before ([`world_frame`]).
-fn world_rotations(rest: &RestPose, flat: &Flat, frames: usize) -> Vec<Quat> {
+fn world_rotations(rest: &RestPose, flat: &Flat, frames: usize, step: f32) -> Vec<Quat> {
     let n = rest.joint_count();
     let mut world = vec![Quat::IDENTITY; frames * n];
     for t in 0..frames {
         let (before, now) = world.split_at_mut(t * n);
         let previous = t.checked_sub(1).map(|p| &before[p * n..(p + 1) * n]);
-        world_frame(rest, flat, t, previous, &mut now[..n]);
+        world_frame(rest, flat, t, previous, step, &mut now[..n]);
     }
     world
 }
@@ -334,13 +354,14 @@ fn check_inputs(layout: &Layout, rest: &RestPose, motion: &ArrayView3<f32>) -> R
     check_rest(layout, rest)
 }
 
-/// World rotation of every bone at every frame.
-pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<Pose> {
+/// World rotation of every bone at every frame of a motion at `fps` frames per second.
+pub fn pose(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>, fps: f32) -> Result<Pose> {
     check_inputs(layout, rest, &motion)?;
+    let step = unwind_per_frame(fps)?;
     let n = layout.joint_count();
     let frames = motion.shape()[0];
     let flat = Flat::new(&motion);
-    let world = world_rotations(rest, &flat, frames);
+    let world = world_rotations(rest, &flat, frames, step);
     Ok(Pose { joints: n, world })
 }
 
@@ -379,14 +400,20 @@ fn par_frames<T: Send>(out: &mut [T], width: usize, f: impl Fn(usize, &mut [T]) 
     });
 }
 
-/// glTF local TRS of each node per frame.
-pub fn local_trs(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<LocalTrs> {
+/// glTF local TRS of each node per frame of a motion at `fps` frames per second.
+pub fn local_trs(
+    layout: &Layout,
+    rest: &RestPose,
+    motion: ArrayView3<f32>,
+    fps: f32,
+) -> Result<LocalTrs> {
     check_inputs(layout, rest, &motion)?;
+    let step = unwind_per_frame(fps)?;
     let n = layout.joint_count();
     let frames = motion.shape()[0];
     let flat = Flat::new(&motion);
     let mut local = vec![(Vec3::ZERO, Quat::IDENTITY); frames * n];
-    let world = world_rotations(rest, &flat, frames);
+    let world = world_rotations(rest, &flat, frames, step);
     par_frames(&mut local, n, |t, out| {
         let w = &world[t * n..(t + 1) * n];
         for (j, slot) in out.iter_mut().enumerate() {
@@ -460,9 +487,16 @@ impl Rigid {
     }
 }
 
-/// Blender's pose-bone basis per frame for an armature built from `rest`.
-pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> Result<PoseBasis> {
+/// Blender's pose-bone basis per frame for an armature built from `rest`, of a motion at
+/// `fps` frames per second.
+pub fn pose_basis(
+    layout: &Layout,
+    rest: &RestPose,
+    motion: ArrayView3<f32>,
+    fps: f32,
+) -> Result<PoseBasis> {
     check_inputs(layout, rest, &motion)?;
+    let step = unwind_per_frame(fps)?;
     let n = layout.joint_count();
     let frames = motion.shape()[0];
     let rest_rigid: Vec<Rigid> = rest
@@ -483,7 +517,7 @@ pub fn pose_basis(layout: &Layout, rest: &RestPose, motion: ArrayView3<f32>) -> 
         .collect();
     let flat = Flat::new(&motion);
     let mut basis = vec![Rigid::IDENTITY; frames * n];
-    let world = world_rotations(rest, &flat, frames);
+    let world = world_rotations(rest, &flat, frames, step);
     par_frames(&mut basis, n, |t, out| {
         let w = &world[t * n..(t + 1) * n];
         let mut posed = vec![Rigid::IDENTITY; n];
@@ -668,6 +702,9 @@ mod tests {
     use super::*;
     use crate::skeleton::LayoutId;
 
+    /// SBU's frame rate, at which the twist unwinds 3° a frame.
+    const FPS: f32 = 15.0;
+
     fn joint(motion: &ArrayView3<f32>, t: usize, j: usize) -> Vec3 {
         Vec3::new(motion[[t, j, 0]], motion[[t, j, 1]], motion[[t, j, 2]])
     }
@@ -722,7 +759,7 @@ mod tests {
             let layout = id.layout();
             let motion = random_motion(layout, 200, 7 + k as u64);
             let rest = rest_pose(layout, motion.view()).unwrap();
-            let trs = local_trs(layout, &rest, motion.view()).unwrap();
+            let trs = local_trs(layout, &rest, motion.view(), FPS).unwrap();
             let fk = forward_kinematics(layout, &rest, &trs).unwrap();
             let err = max_distance(fk.view(), motion.view());
             assert!(err < 1e-5, "{id}: FK error {err} m");
@@ -735,7 +772,7 @@ mod tests {
             let layout = id.layout();
             let motion = random_motion(layout, 200, 99 + k as u64);
             let rest = rest_pose(layout, motion.view()).unwrap();
-            let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+            let basis = pose_basis(layout, &rest, motion.view(), FPS).unwrap();
             let fk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
             let err = max_distance(fk.view(), motion.view());
             assert!(err < 1e-5, "{id}: Blender FK error {err} m");
@@ -768,10 +805,10 @@ mod tests {
     fn rotation_steps(m: &Array3<f32>, j: usize) -> Vec<f32> {
         let layout = crate::skeleton::KINECT15.clone();
         let rest = rest_pose(&layout, m.view()).unwrap();
-        let trs = local_trs(&layout, &rest, m.view()).unwrap();
+        let trs = local_trs(&layout, &rest, m.view(), FPS).unwrap();
         let fk = forward_kinematics(&layout, &rest, &trs).unwrap();
         assert!(max_distance(fk.view(), m.view()) < 1e-5);
-        let basis = pose_basis(&layout, &rest, m.view()).unwrap();
+        let basis = pose_basis(&layout, &rest, m.view(), FPS).unwrap();
         let blender = blender_forward_kinematics(&layout, &rest, &basis).unwrap();
         assert!(max_distance(blender.view(), m.view()) < 1e-5);
         let q = |t: usize| {
@@ -827,16 +864,50 @@ mod tests {
         );
     }
 
+    /// The arm of [`an_arm_swung_overhead_turns_smoothly`] swung round once in 6 s and then
+    /// held hanging for 4 s, captured at 15 and at 60 fps: the twist the flip leaves must
+    /// unwind in the same time at both rates, so that both rig to the same rotations.
+    #[test]
+    fn a_motion_rigs_alike_at_any_frame_rate() {
+        let direction = |seconds: f32| {
+            let a = (seconds.min(6.0) * 60.0).to_radians();
+            Vec3::new(0.1, a.sin(), -a.cos())
+        };
+        let shoulder_rotations = |fps: f32| {
+            let frames = (10.0 * fps) as usize + 1;
+            let (m, shoulder) = right_arm_motion(frames, |t| direction(t as f32 / fps));
+            let layout = crate::skeleton::KINECT15.clone();
+            let rest = rest_pose(&layout, m.view()).unwrap();
+            let trs = local_trs(&layout, &rest, m.view(), fps).unwrap();
+            (0..frames)
+                .map(|t| {
+                    let r = trs.rotation.slice(ndarray::s![t, shoulder, ..]);
+                    Quat::from_xyzw(r[0], r[1], r[2], r[3])
+                })
+                .collect::<Vec<_>>()
+        };
+        let (slow, fast) = (shoulder_rotations(15.0), shoulder_rotations(60.0));
+        let worst = slow
+            .iter()
+            .enumerate()
+            .map(|(t, q)| q.angle_between(fast[4 * t]).to_degrees())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 5.0,
+            "15 and 60 fps rig {worst}° apart at the same time"
+        );
+    }
+
     #[test]
     fn long_motions_use_threads_and_stay_exact_and_continuous() {
         let layout = LayoutId::Kinect15.layout();
         let frames = 3 * FRAMES_PER_THREAD + 17;
         let motion = random_motion(layout, frames, 42);
         let rest = rest_pose(layout, motion.view()).unwrap();
-        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        let trs = local_trs(layout, &rest, motion.view(), FPS).unwrap();
         let fk = forward_kinematics(layout, &rest, &trs).unwrap();
         assert!(max_distance(fk.view(), motion.view()) < 1e-5);
-        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        let basis = pose_basis(layout, &rest, motion.view(), FPS).unwrap();
         let bfk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
         assert!(max_distance(bfk.view(), motion.view()) < 1e-5);
         for rot in [&trs.rotation, &basis.rotation] {
@@ -854,7 +925,7 @@ mod tests {
         let layout = LayoutId::Kinect15.layout();
         let motion = random_motion(layout, 50, 3);
         let rest = rest_pose(layout, motion.view()).unwrap();
-        let p = pose(layout, &rest, motion.view()).unwrap();
+        let p = pose(layout, &rest, motion.view(), FPS).unwrap();
         for t in 0..50 {
             for j in 0..layout.joint_count() {
                 let dir = p.world(t, j) * rest.directions[j];
@@ -884,7 +955,7 @@ mod tests {
         for j in 0..layout.joint_count() {
             assert!((rest.heads[j] - joint(&one.view(), 0, j)).length() < 1e-5);
         }
-        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        let trs = local_trs(layout, &rest, motion.view(), FPS).unwrap();
         for q in trs
             .rotation
             .outer_iter()
@@ -892,7 +963,7 @@ mod tests {
         {
             assert!((q.abs() - 1.0).abs() < 1e-5);
         }
-        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        let basis = pose_basis(layout, &rest, motion.view(), FPS).unwrap();
         assert!(basis.location.iter().all(|v| v.abs() < 1e-5));
     }
 
@@ -922,11 +993,11 @@ mod tests {
         }
         let rest = rest_pose(layout, motion.view()).unwrap();
         assert!(rest.lengths.iter().all(|&l| l >= MIN_BONE_LENGTH));
-        let trs = local_trs(layout, &rest, motion.view()).unwrap();
+        let trs = local_trs(layout, &rest, motion.view(), FPS).unwrap();
         assert!(trs.rotation.iter().all(|v| v.is_finite()));
         let fk = forward_kinematics(layout, &rest, &trs).unwrap();
         assert!(max_distance(fk.view(), motion.view()) < 1e-5);
-        let basis = pose_basis(layout, &rest, motion.view()).unwrap();
+        let basis = pose_basis(layout, &rest, motion.view(), FPS).unwrap();
         let bfk = blender_forward_kinematics(layout, &rest, &basis).unwrap();
         assert!(max_distance(bfk.view(), motion.view()) < 1e-5);
     }
@@ -940,5 +1011,15 @@ mod tests {
         nan[[2, 3, 1]] = f32::NAN;
         let err = rest_pose(layout, nan.view()).unwrap_err().to_string();
         assert!(err.contains("frame 2"), "{err}");
+        let motion = random_motion(layout, 4, 2);
+        let rest = rest_pose(layout, motion.view()).unwrap();
+        for fps in [0.0, -30.0, f32::NAN, f32::INFINITY] {
+            for err in [
+                local_trs(layout, &rest, motion.view(), fps).unwrap_err(),
+                pose_basis(layout, &rest, motion.view(), fps).unwrap_err(),
+            ] {
+                assert!(err.to_string().contains("frame rate"), "{err}");
+            }
+        }
     }
 }

@@ -29,7 +29,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             for m in [&it.leader, &it.follower] {
                 let rest = rig::rest_pose(layout, m.view()).expect("rest");
-                let trs = rig::local_trs(layout, &rest, m.view()).expect("trs");
+                let trs = rig::local_trs(layout, &rest, m.view(), it.fps).expect("trs");
                 std::hint::black_box(trs);
             }
         })
@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             for m in [&it.leader, &it.follower] {
                 let rest = rig::rest_pose(layout, m.view()).expect("rest");
-                let basis = rig::pose_basis(layout, &rest, m.view()).expect("basis");
+                let basis = rig::pose_basis(layout, &rest, m.view(), it.fps).expect("basis");
                 std::hint::black_box(basis);
             }
         })

@@ -38,13 +38,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let trs = best(30, || {
         for m in people {
             let rest = rig::rest_pose(layout, m.view()).expect("rest");
-            std::hint::black_box(rig::local_trs(layout, &rest, m.view()).expect("trs"));
+            std::hint::black_box(rig::local_trs(layout, &rest, m.view(), it.fps).expect("trs"));
         }
     });
     let basis = best(30, || {
         for m in people {
             let rest = rig::rest_pose(layout, m.view()).expect("rest");
-            std::hint::black_box(rig::pose_basis(layout, &rest, m.view()).expect("basis"));
+            std::hint::black_box(rig::pose_basis(layout, &rest, m.view(), it.fps).expect("basis"));
         }
     });
     let glb = best(10, || {

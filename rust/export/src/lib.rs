@@ -554,7 +554,7 @@ pub fn glb_bytes(
             &interaction.follower
         });
         let rest = rig::rest_pose(layout, motion.view())?;
-        let trs = rig::local_trs(layout, &rest, motion.view())?;
+        let trs = rig::local_trs(layout, &rest, motion.view(), interaction.fps)?;
 
         // Joint nodes, rest pose: identity rotations, offsets between rest heads.
         let first_node = b.root.nodes.len() as u32;

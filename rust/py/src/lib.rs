@@ -811,13 +811,15 @@ fn rig_args(
 }
 
 /// Blender pose-bone basis per frame for the armature of `rest_armature(layout,
-/// rest_motion or motion)`: `{location [T,J,3], rotation [T,J,4] (w, x, y, z)}`.
+/// rest_motion or motion)`: `{location [T,J,3], rotation [T,J,4] (w, x, y, z)}`. `fps` is
+/// the motion's frame rate (a twist taken on where a bone's swing flips unwinds in time).
 #[pyfunction]
-#[pyo3(signature = (layout, motion, rest_motion=None))]
+#[pyo3(signature = (layout, motion, fps, rest_motion=None))]
 fn pose_basis<'py>(
     py: Python<'py>,
     layout: &str,
     motion: &Bound<'py, PyAny>,
+    fps: f32,
     rest_motion: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
@@ -827,7 +829,7 @@ fn pose_basis<'py>(
             check_same_layout(l, r, "rest_motion")?;
         }
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
-        Ok(rig::pose_basis(l, &rest, m.view())?)
+        Ok(rig::pose_basis(l, &rest, m.view(), fps)?)
     })?;
     let d = PyDict::new(py);
     d.set_item("location", np(py, basis.location)?)?;
@@ -836,13 +838,14 @@ fn pose_basis<'py>(
 }
 
 /// glTF-style local node TRS per frame (the numbers the GLB export writes):
-/// `{translation [T,J,3], rotation [T,J,4] (x, y, z, w)}`.
+/// `{translation [T,J,3], rotation [T,J,4] (x, y, z, w)}`; `fps` as for `pose_basis`.
 #[pyfunction]
-#[pyo3(signature = (layout, motion, rest_motion=None))]
+#[pyo3(signature = (layout, motion, fps, rest_motion=None))]
 fn local_trs<'py>(
     py: Python<'py>,
     layout: &str,
     motion: &Bound<'py, PyAny>,
+    fps: f32,
     rest_motion: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
@@ -852,7 +855,7 @@ fn local_trs<'py>(
             check_same_layout(l, r, "rest_motion")?;
         }
         let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
-        Ok(rig::local_trs(l, &rest, m.view())?)
+        Ok(rig::local_trs(l, &rest, m.view(), fps)?)
     })?;
     let d = PyDict::new(py);
     d.set_item("translation", np(py, trs.translation)?)?;

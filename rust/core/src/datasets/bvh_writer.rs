@@ -81,7 +81,7 @@ pub fn to_text(
         )));
     }
     let rest = rig::rest_pose(skeleton, motion)?;
-    let trs = rig::local_trs(skeleton, &rest, motion)?;
+    let trs = rig::local_trs(skeleton, &rest, motion, fps)?;
     let axes = FileAxes::new(options.up, unit);
 
     let mut children = vec![Vec::new(); rest.joint_count()];
