@@ -1,0 +1,174 @@
+//! The standing-height check: does a person read stand like one in the declared unit and up
+//! axis, and which reading would fit.
+
+use std::path::Path;
+
+use crate::datasets::median;
+use crate::error::{Error, Result};
+use crate::skeleton::{Axis, LayoutId};
+
+use super::{Bvh, BvhOptions, BVH_UNITS, CMU_UNIT_M};
+
+/// The shortest standing height (median over frames of head minus lowest joint along the
+/// up axis) a person read from BVH may have: a small child, or an adult sitting or kneeling;
+/// less is a unit or axis mistake (an adult in inches read as centimetres is 0.6–0.75 m, one
+/// lying along the wrong up axis a few centimetres).
+pub const MIN_STANDING_HEIGHT_M: f64 = 0.8;
+
+/// The tallest standing height a person read from BVH may have.
+pub const MAX_STANDING_HEIGHT_M: f64 = 2.6;
+
+/// The index of an axis in a point (`Axis::Y` → 1).
+pub(super) fn axis_index(axis: Axis) -> usize {
+    match axis {
+        Axis::X => 0,
+        Axis::Y => 1,
+        Axis::Z => 2,
+    }
+}
+
+fn axis_name(axis: Axis) -> &'static str {
+    match axis {
+        Axis::X => "x",
+        Axis::Y => "y",
+        Axis::Z => "z",
+    }
+}
+
+/// A person's standing height: the median over frames of head minus lowest joint along Z,
+/// in metres (`motion` `[T, J, 3]` in `layout`, canonical Z up). `None` for a layout
+/// without a `HEAD` joint.
+pub fn standing_height(layout: LayoutId, motion: ndarray::ArrayView3<f32>) -> Option<f64> {
+    let head = layout.layout().joint_index("HEAD")?;
+    let heights = motion
+        .outer_iter()
+        .map(|frame| {
+            let lowest = frame
+                .outer_iter()
+                .map(|p| f64::from(p[2]))
+                .fold(f64::INFINITY, f64::min);
+            f64::from(frame[[head, 2]]) - lowest
+        })
+        .collect();
+    Some(median(heights))
+}
+
+/// A length in metres for a message: two decimals, more when it is small.
+fn metres(h: f64) -> String {
+    if h.abs() >= 0.1 {
+        format!("{h:.2}")
+    } else if h.abs() >= 0.001 || h == 0.0 {
+        format!("{h:.3}")
+    } else {
+        format!("{h:.1e}")
+    }
+}
+
+fn unit_words(unit: f64) -> String {
+    BVH_UNITS
+        .iter()
+        .find(|u| (u.metres - unit).abs() <= 1e-9 * u.metres)
+        .map_or_else(
+            || format!("units of {unit} m"),
+            // "CMU units" alone does not say how long one is.
+            |u| match u.metres == CMU_UNIT_M {
+                true => format!("{} ({} m)", u.name, u.metres),
+                false => u.name.to_string(),
+            },
+        )
+}
+
+/// Refuses a person who does not stand like one as read (a unit or up-axis mistake), naming
+/// the reading that would give a person-sized, upright body. `fk` is the file's forward
+/// kinematics (file units and axes), `map` the person's BVH joint of each layout joint.
+pub(super) fn check_height(
+    path: &Path,
+    bvh: &Bvh,
+    skeleton: usize,
+    options: &BvhOptions,
+    fk: &[Vec<[f64; 3]>],
+    map: &[usize],
+) -> Result<()> {
+    let Some(head) = options.layout.layout().joint_index("HEAD") else {
+        return Ok(());
+    };
+    if !options.check_height {
+        return Ok(());
+    }
+    // Head minus lowest joint along a file axis, median over frames, in file units.
+    let extent = |axis: usize| {
+        median(
+            fk.iter()
+                .map(|frame| {
+                    let lowest = map
+                        .iter()
+                        .map(|&k| frame[k][axis])
+                        .fold(f64::INFINITY, f64::min);
+                    frame[map[head]][axis] - lowest
+                })
+                .collect(),
+        )
+    };
+    let range = MIN_STANDING_HEIGHT_M..=MAX_STANDING_HEIGHT_M;
+    let height = options.unit_to_metres * extent(axis_index(options.up));
+    if range.contains(&height) {
+        return Ok(());
+    }
+    // An upright body is longest along its up axis: try that axis first, and the unit that
+    // gives the height nearest an adult's.
+    let mut axes = [(Axis::Y, extent(1)), (Axis::Z, extent(2))];
+    axes.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let suggestion = axes.iter().find_map(|&(axis, ext)| {
+        BVH_UNITS
+            .iter()
+            .map(|u| (axis, u.metres, u.metres * ext))
+            .filter(|(_, _, h)| range.contains(h))
+            .min_by(|a, b| (a.2 / 1.7).ln().abs().total_cmp(&(b.2 / 1.7).ln().abs()))
+    });
+    let root = bvh
+        .joints
+        .iter()
+        .find(|j| j.skeleton == skeleton)
+        .map_or("", |j| j.name.as_str());
+    let found = format!(
+        "the person (ROOT {root}) is {} m tall (median head to lowest joint) read as {} up \
+         in {}, outside a person's {MIN_STANDING_HEIGHT_M}–{MAX_STANDING_HEIGHT_M} m",
+        metres(height),
+        axis_name(options.up).to_uppercase(),
+        unit_words(options.unit_to_metres)
+    );
+    let escape = "if the take is right as read (a small child, lying down throughout), pass \
+                  --bvh-any-height (Python: check_height=False)";
+    let message = match suggestion {
+        Some((axis, unit, h)) => format!(
+            "{found}; read as {} up in {} it is {} m tall: pass --bvh-up {} --bvh-unit {unit} \
+             (Python: up='{}', unit_to_metres={unit:?}){}; {escape}",
+            axis_name(axis).to_uppercase(),
+            unit_words(unit),
+            metres(h),
+            axis_name(axis),
+            axis_name(axis),
+            if axis == Axis::Z && unit == 1.0 {
+                ", as Blender's own BVH exporter writes"
+            } else {
+                ""
+            }
+        ),
+        None => {
+            let (axis, ext) = axes[0];
+            format!(
+                "{found}, and no common unit (centimetres, metres, inches, CMU units, \
+                 millimetres) with Y or Z up gives a person's height; along {} it is {ext:.4} \
+                 file units tall: pass --bvh-up {} and --bvh-unit <metres per file unit> \
+                 (Python: up=, unit_to_metres=); {escape}",
+                axis_name(axis).to_uppercase(),
+                axis_name(axis)
+            )
+        }
+    };
+    Err(Error::format(
+        path,
+        format!("skeleton {}", skeleton + 1),
+        message,
+    ))
+}
