@@ -74,7 +74,7 @@ L = 7  # NeRF frequencies of TPE and FPE
 BUCKETS = 91  # srRPE beta + 1
 MAX_FRAMES = 128
 DROPOUT = 0.1
-ROOT, ROOT_WEIGHT = 0, 0.1  # the default training loss (train.rs)
+ROOT, ROOT_WEIGHT = 0, 0.1  # the default training loss (train/options.rs)
 LR, ADAM_EPS = 1e-4, 1e-5  # Burn's AdamConfig default epsilon
 BURN_PARAMS = 11_975_903
 
