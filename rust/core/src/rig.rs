@@ -12,9 +12,9 @@
 //!   rotation that takes the parent-carried rest direction `W_parent · d_j` to the current
 //!   direction (the root: its rest direction to its current one), turned about the bone by
 //!   the twist that keeps it near its rotation of the frame before where that swing flips,
-//!   a twist that then unwinds by up to [`TWIST_UNWIND_DEG_PER_SECOND`] (so the frames are
-//!   rigged in order, at the motion's frame rate); a leaf inherits its parent's rotation, a
-//!   degenerate (zero-length) bone keeps its last.
+//!   a twist that then unwinds at up to [`TWIST_UNWIND_DEG_PER_SECOND`] degrees a second
+//!   of the motion (so the frames are rigged in order, at the motion's frame rate); a leaf
+//!   inherits its parent's rotation, a degenerate (zero-length) bone keeps its last.
 //!   Local rotation `q_j = W_parent⁻¹ · W_j`, local translation
 //!   `t_j = W_parent⁻¹ · (p_j − p_parent)`, root translation `p_root`. Because the
 //!   translation carries the actual offset, forward kinematics reproduces every joint
