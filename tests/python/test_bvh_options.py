@@ -1,5 +1,5 @@
-"""BVH through the Python module: unit and up axis on ``read`` (review finding H1), the
-height check, snapped frame rates (M3) and the core's joint-name matcher (M2)."""
+"""BVH through the Python module: unit and up axis on ``read``, the height check, snapped
+frame rates and the core's joint-name matcher."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """``detect_format``: the core's format detection for the add-on, which must not guess BVH
-from the extension (code review H1), and the palette constants as the stub types them (M4)."""
+from the extension, and the palette constants as the stub types them."""
 
 from __future__ import annotations
 

@@ -106,7 +106,7 @@ def test_predict_at_another_frame_rate(tf):
     second frame, exactly), predicts there and resamples back, one pose per leader frame —
     so the even frames are the model-rate prediction itself and the odd ones lie between
     (compared at the network's height: the floor step is taken last, on the leader as
-    given, code review L2)."""
+    given)."""
     model = tf.Model(model_checkpoint(tf))
     sample = tf.synthetic_sample()
     label = next(iter(model.labels))
@@ -170,7 +170,7 @@ def test_predict_puts_the_follower_on_the_leaders_floor(tf):
     # The module function is the same step (for use after with_bone_lengths).
     np.testing.assert_allclose(tf.on_floor_of(own, raised), lifted, atol=1e-5)
     # At another rate: the step is taken last, against the leader as given, so the floors
-    # agree exactly there too (code review L2: taken at the model's rate, resampling back
+    # agree exactly there too (taken at the model's rate, resampling back
     # moved the floor by a fraction of a millimetre).
     for factor in (2.0, 1.6):
         frames = int((len(raised) - 1) * factor) + 1

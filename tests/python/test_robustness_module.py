@@ -62,7 +62,7 @@ def _expect_error_in_child(code: str, *expected: str) -> None:
         assert text in out, f"{text!r} missing from {out!r}"
 
 
-# ------------------------------------------------------------------ finding 1: resampling
+# ------------------------------------------------------------------ resampling
 
 
 def test_convert_to_an_absurd_rate_is_an_error_not_an_abort():
@@ -112,7 +112,7 @@ def test_frame_rates_beyond_the_supported_range_are_refused(tf, tmp_path):
     assert tf.convert(sample, fps=5.0)["leader"].shape[0] == 18
 
 
-# ------------------------------------------------------------------ finding 7: signatures, stub
+# ------------------------------------------------------------------ signatures, stub
 
 
 def _public_callables(tf):
@@ -273,7 +273,7 @@ def test_model_path_is_clean_whatever_was_given(tf, tmp_path, monkeypatch):
     assert _is_clean_absolute(m.path)
 
 
-# ------------------------------------------------------------------ finding 16: huge coordinates
+# ------------------------------------------------------------------ huge coordinates
 
 
 def _frame_rate(name: str) -> tuple:

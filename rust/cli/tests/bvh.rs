@@ -233,7 +233,7 @@ fn every_reading_command_takes_the_bvh_unit_and_up_axis() {
         "{}",
         stderr(&out)
     );
-    // Code review M3: only the flags given are named; a missing input is reported as
+    // Only the flags given are named; a missing input is reported as
     // missing, not as "not BVH"; a folder is not BVH.
     assert!(
         stderr(&out).contains("error: --bvh-unit applies to BVH input;"),

@@ -1,7 +1,8 @@
 //! The floor a person stands on, and a motion moved onto another person's floor.
 //!
-//! Every reader puts its people's floor at `z = 0` (docs/formats.md), but nothing makes a
-//! network's prediction stand there: the shipped model puts its follower's feet about 11 cm
+//! The SBU reader levels its takes to a floor at `z = 0` (docs/formats.md, "Levelling"; the
+//! other readers keep the source's heights), but nothing makes a network's prediction stand
+//! on the leader's floor: the shipped model puts its follower's feet about 11 cm
 //! under the leader's floor on SBU, and a leader standing on a raised floor keeps the
 //! follower at the model's absolute height. [`on_floor_of`] shifts a motion vertically, one
 //! shift for the whole motion, so that its floor is another's.

@@ -2,7 +2,7 @@
 //! source joints. What it is for: the shipped model is for the Kinect-15 layout, and an
 //! ExPI or CHI3D capture retargeted to Kinect-15 can be predicted on without training a
 //! model of its own (`topoformer convert --layout kinect15`, the Blender importer's
-//! *Match the checkpoint*).
+//! *For the checkpoint*, `match_checkpoint=` of its operator).
 //!
 //! The maps (docs/formats.md, "Retargeting"): Kinect's NECK is the midpoint of the two
 //! shoulders and its TORSO the mean of shoulders and hips — exactly, in every SBU frame

@@ -1,6 +1,6 @@
-//! BVH reading as users meet it (review of the BVH reader, /tmp/review-bvh/findings.md):
-//! unit and up axis everywhere and the height check (H1), rounded frame times (M3), one-person
-//! files (M1), the name matcher for the add-on (M2), and the messages (L1–L6).
+//! BVH reading as users meet it: unit and up axis everywhere and the height check, rounded
+//! frame times, one-person files, the name matcher for the add-on, the rates of a pair, and
+//! the messages.
 
 use std::path::PathBuf;
 
@@ -185,7 +185,7 @@ fn message(err: Error) -> String {
     err.to_string()
 }
 
-/// H1: Blender's exporter writes Z up in metres. Read as the default Y-up centimetres the
+/// Blender's exporter writes Z up in metres. Read as the default Y-up centimetres the
 /// person was 100× too small and lying down, and nothing said so.
 #[test]
 fn a_blender_exported_file_is_refused_with_the_reading_that_fits_and_reads_with_it() {
@@ -297,7 +297,7 @@ fn other_units_get_their_own_suggestion() {
     assert!(err.contains("--bvh-up y --bvh-unit 0.0254 "), "{err}");
 }
 
-/// M3: `Frame Time` rounded by the writer gives the rate it stands for.
+/// `Frame Time` rounded by the writer gives the rate it stands for.
 #[test]
 fn rounded_frame_times_snap_to_the_rate_they_stand_for() {
     let rate = |t: &str| bvh::frame_rate(t, t.parse().unwrap());
@@ -329,19 +329,19 @@ fn rounded_frame_times_snap_to_the_rate_they_stand_for() {
     assert_eq!(back.frames(), 20);
 }
 
-/// L2–L5: the small parsing gaps.
+/// The small parsing gaps.
 #[test]
 fn parsing_accepts_what_blender_does_and_says_what_is_wrong() {
     let dir = TempDir::new("parsing");
     let text = bvh_text(&Style::default(), 2);
-    // L2: case of `Frames:` / `Frame Time:`.
+    // Case of `Frames:` / `Frame Time:`.
     let lower = text
         .replace("Frames:", "FRAMES:")
         .replace("Frame Time:", "Frame time:");
     let p = dir.write("lower.bvh", &lower);
     assert_eq!(datasets::read(&p, None).unwrap().frames(), 4);
 
-    // L3: names with spaces are joined with '_'.
+    // Names with spaces are joined with '_'.
     let spaced = Style {
         rename: &[("LeftHand", "Left Hand"), ("RightUpLeg", "Right Up Leg")],
         ..Style::default()
@@ -354,14 +354,14 @@ fn parsing_accepts_what_blender_does_and_says_what_is_wrong() {
     let plain = datasets::read(dir.write("plain.bvh", &text), None).unwrap();
     assert_eq!(it.leader, plain.leader);
 
-    // L4: no frames.
+    // No frames.
     let head = text.split("Frames:").next().unwrap();
     let p = dir.write("zero.bvh", &format!("{head}Frames: 0\nFrame Time: 0.04\n"));
     let err = message(bvh::read_bvh(&p).unwrap_err());
     assert!(err.contains("the file has no frames"), "{err}");
     assert!(!err.contains("declares"), "{err}");
 
-    // L5: a missing '}' names the joint left open.
+    // A missing '}' names the joint left open.
     let lines: Vec<&str> = text.lines().collect();
     let motion = lines.iter().position(|l| *l == "MOTION").unwrap();
     // The last '}' before MOTION closes the second ROOT.
@@ -397,7 +397,7 @@ fn parsing_accepts_what_blender_does_and_says_what_is_wrong() {
     );
 }
 
-/// M1 and L1: a one-person file. `read` says where to go in every front end; `read_people`
+/// A one-person file. `read` says where to go in every front end; `read_people`
 /// gives its person (what `predict` and `info` use).
 #[test]
 fn a_one_person_file_is_a_leader_and_the_message_names_every_route() {
@@ -451,7 +451,7 @@ fn a_one_person_file_is_a_leader_and_the_message_names_every_route() {
     );
 }
 
-/// L6: frame counts that differ say which file is longer, by how much, and what to do.
+/// Frame counts that differ say which file is longer, by how much, and what to do.
 #[test]
 fn a_pair_of_different_lengths_says_which_is_longer() {
     let dir = TempDir::new("lengths");
@@ -484,7 +484,7 @@ fn a_pair_of_different_lengths_says_which_is_longer() {
     );
 }
 
-/// Code review H2: a pair is compared by the rates its frame times stand for, not by the
+/// A pair is compared by the rates its frame times stand for, not by the
 /// tokens: `0.033333` (Blender's `%.6f`) and `0.0333333` are both 30 fps; 30 against 24 fps
 /// is refused in fps.
 #[test]
@@ -522,7 +522,7 @@ fn a_pair_is_compared_by_its_snapped_frame_rates() {
     assert!(err.contains("30 fps vs 29.97 fps"), "{err}");
 }
 
-/// M2: the matcher the add-on's Auto-fill gets: CMU's `LeftShoulder` is the clavicle, and
+/// The matcher the add-on's Auto-fill gets: CMU's `LeftShoulder` is the clavicle, and
 /// `mixamorig:` prefixes go.
 fn matched(names: &[&str]) -> Vec<Option<String>> {
     bvh::match_names(LayoutId::Kinect15, names)

@@ -1706,7 +1706,7 @@ fn takes_frame_rates_within_a_tolerance_are_one_and_others_are_named_by_file() {
     );
 }
 
-/// Code review M2: NTSC 29.97 fps (30000/1001 = 29.97003, 0.0999 % below 30) is not the 30
+/// NTSC 29.97 fps (30000/1001 = 29.97003, 0.0999 % below 30) is not the 30
 /// fps of a folder, and is refused naming its file; 30.0003 fps still is 30.
 #[test]
 fn takes_at_ntsc_and_whole_rates_are_not_one_rate() {

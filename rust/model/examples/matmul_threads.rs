@@ -2,7 +2,7 @@
 //!
 //! `cargo build --release -p topoformer-model --example matmul_threads`, then run
 //! `target/release/examples/matmul_threads` once as is and once with `RAYON_NUM_THREADS=1`
-//! (docs/benchmarks.md, "What is left"). Shapes: `[T·B, N_d] · [N_d, d_ff]` and
+//! (docs/benchmarks.md, "Session 3 figures", "Why Burn alone stopped at 1.6×"). Shapes: `[T·B, N_d] · [N_d, d_ff]` and
 //! `[T·B, N_d] · [N_d, N_d]` for inference (100 rows) and a training batch (600 rows).
 
 use std::time::Instant;

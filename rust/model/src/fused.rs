@@ -3,12 +3,12 @@
 //!
 //! Burn's CPU backends run every element-wise operation as its own pass with its own
 //! allocation, too small to split over threads; on the parallel forward pass those passes
-//! cost more than the matrix products (docs/benchmarks.md, "What is left"). Here every
-//! product is one `gemm` call (the kernels `burn-flex` uses, on strided views, so heads are
-//! never copied out; split over the pool's threads when large), the heads of an attention
-//! run in parallel, and bias, activation, residual, layer norm, softmax and the srRPE
-//! lookups are plain loops over buffers that are allocated once per step. The weights are
-//! copied out of the Burn modules once, so checkpoints and training are unchanged;
+//! cost more than the matrix products (docs/benchmarks.md, "Session 3 figures", "Why Burn
+//! alone stopped at 1.6×"). Here every product is one `gemm` call (the kernels `burn-flex`
+//! uses, on strided views, so heads are never copied out; split over the pool's threads when
+//! large), the heads of an attention run in parallel, and bias, activation, residual, layer
+//! norm, softmax and the srRPE lookups are plain loops over buffers that are allocated once
+//! per step. The weights are copied out of the Burn modules once, so checkpoints and training are unchanged;
 //! `tests/fused.rs` checks the result against the Burn forward pass for every ablation and
 //! on the shipped checkpoint.
 //!

@@ -12,8 +12,9 @@
 //! - [`checkpoint`]: `.safetensors` checkpoints with metadata.
 //! - [`predictor`]: the public inference API ([`Predictor`]).
 //! - [`train`]: the training loop (Adam, JSONL log, atomic checkpoints, resume).
-//! - [`soup`]: means of weights: a weight soup of forks of one run, and the running sum
-//!   training keeps to average its epochs.
+//! - [`soup`]: several checkpoints made into one: a weight soup of forks of one run (and the
+//!   running sum training keeps to average its epochs), or an ensemble that averages the
+//!   networks' predictions.
 //! - [`evaluate`]: AME / JME / AIF tables for models and baselines.
 
 pub mod backend;

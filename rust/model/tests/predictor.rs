@@ -229,7 +229,7 @@ fn a_raised_leader_raises_the_followers_floor_with_it() {
             "{mode:?}: the network alone followed the lifted leader ({own_lifted} m)"
         );
     }
-    // At another frame rate too. Code review L2: the step is taken after resampling back,
+    // At another frame rate too: the step is taken after resampling back,
     // against the leader as given, so the floors agree exactly (taken at the model's rate,
     // resampling moved the floor by a fraction of a millimetre); and it only shifts what the
     // network predicts at that rate.

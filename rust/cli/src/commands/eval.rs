@@ -1,5 +1,5 @@
 //! `topoformer eval`: the paper's tables (AME at horizons with counts, whole-sequence AME,
-//! JME, AIF) for checkpoints, their decoding modes and two baselines, on a protocol's test
+//! JME, AIF) for checkpoints, their decoding modes and four baselines, on a protocol's test
 //! sequences; printed, and written as markdown and JSON.
 
 use std::collections::BTreeSet;
@@ -828,7 +828,7 @@ mod tests {
         leakage_note(&stored, &TRAIN, &TEST, &here, protocol).map(|l| l.note)
     }
 
-    /// Code review M1: the shipped model stores the folder relative to where it was trained
+    /// The shipped model stores the folder relative to where it was trained
     /// (`../shared/data/sbu-kinect`); evaluated from elsewhere on the same dataset and
     /// protocol, its validation ids and training count say it is the same split: no note.
     #[test]

@@ -1,3 +1,7 @@
+//! The subcommands of `topoformer`, one module each, and what they share: the command line
+//! recorded in checkpoints, reading a pair of people, protocol and BVH options, the default
+//! checkpoint, output checks and writes.
+
 #[cfg(feature = "model")]
 pub mod average;
 pub mod convert;

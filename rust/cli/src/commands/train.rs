@@ -1,4 +1,6 @@
-//! `topoformer train`: trains TopoFormer on a dataset protocol (paper section 4.2 defaults).
+//! `topoformer train`: trains TopoFormer on a dataset protocol (the optimisation of the
+//! paper's section 4.2; the loss, class prior and normalisation of the shipped recipe,
+//! docs/training.md).
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

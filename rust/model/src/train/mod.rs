@@ -1,6 +1,6 @@
 //! The training loop (section 4.2): Adam, learning rate 1e-4, batch 6, 50 epochs, windows of
-//! up to `window` frames, MPJPE loss, per-epoch validation, a JSONL log, atomic checkpoints
-//! and resumable state.
+//! up to `window` frames, the configured loss ([`Loss`]; the paper's MPJPE among them),
+//! per-epoch validation, a JSONL log, atomic checkpoints and resumable state.
 //!
 //! Reproducibility: the shuffling RNG (SplitMix64) and Burn's device RNG (initialisation;
 //! reseeded with `seed + epoch` at every epoch) are seeded from `seed`, and every step draws
