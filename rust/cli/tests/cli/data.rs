@@ -1,0 +1,675 @@
+//! `convert`, `info`, `gli` and `metrics` on takes and checkpoints, the BVH readers, and
+//! takes folders of your own: what `info`, `train` and `eval` make of them.
+
+use std::path::PathBuf;
+use std::process::Output;
+
+use topoformer_core::datasets::interchange;
+use topoformer_core::gli::cross_gli;
+use topoformer_core::Interaction;
+
+use crate::helpers::{
+    fails_with, sample_file, scratch, shipped_model, stderr, takes_folder, topoformer, train_tiny,
+    whole_sequence_ame, write_take,
+};
+
+// ---------------------------------------------------------------------------------------
+// convert, gli and metrics on takes.
+
+#[test]
+fn convert_then_info_round_trip() {
+    let dir = scratch("convert");
+    let input = sample_file(&dir);
+    let output = dir.join("converted.json");
+    let out = topoformer(&[
+        "convert",
+        input.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let original = interchange::read(&input).unwrap();
+    let converted = interchange::read(&output).unwrap();
+    assert_eq!(original.leader, converted.leader);
+    assert_eq!(original.follower, converted.follower);
+
+    let info = topoformer(&["info", output.to_str().unwrap(), "--json"]);
+    assert!(info.status.success(), "{}", stderr(&info));
+    let summary: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(summary["layout"], "kinect15");
+    assert_eq!(summary["frames"], original.frames());
+}
+
+/// A label with a comma could never be named in `train --swap-roles a,b`: refused where
+/// it is given, as an empty one is.
+#[test]
+fn a_class_label_with_a_comma_or_empty_is_refused() {
+    let dir = scratch("labels");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let out = dir.join("o.json");
+    let o = out.to_str().unwrap();
+    fails_with(
+        &["convert", s, "--action", "a,b", "-o", o],
+        &["--action \"a,b\"", "holds a comma"],
+    );
+    fails_with(
+        &["convert", s, "--action", "  ", "-o", o],
+        &["must not be empty"],
+    );
+    assert!(!out.exists());
+    fails_with(
+        &[
+            "train",
+            "--data",
+            s,
+            "--output",
+            dir.join("m.safetensors").to_str().unwrap(),
+            "--swap-roles",
+            "05,,07",
+        ],
+        &["--swap-roles 05,,07", "must not be empty"],
+    );
+}
+
+#[test]
+fn gli_json_matches_the_library() {
+    let dir = scratch("gli");
+    let input = sample_file(&dir);
+    let out = topoformer(&[
+        "gli",
+        input.to_str().unwrap(),
+        "--format",
+        "json",
+        "--pairs",
+        "cross",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let interaction = interchange::read(&input).unwrap();
+    let leader = interaction.leader.mapv(f64::from);
+    let follower = interaction.follower.mapv(f64::from);
+    let expected = cross_gli(interaction.layout(), leader.view(), follower.view()).unwrap();
+    // Nested lists [T][6][6], as json.load and numpy.asarray read them.
+    let frames = report["cross"].as_array().expect("nested lists");
+    assert_eq!(frames.len(), expected.shape()[0]);
+    for (t, frame) in frames.iter().enumerate() {
+        let rows = frame.as_array().unwrap();
+        assert_eq!(rows.len(), 6);
+        for (i, row) in rows.iter().enumerate() {
+            let row = row.as_array().unwrap();
+            assert_eq!(row.len(), 6);
+            for (j, got) in row.iter().enumerate() {
+                assert!((got.as_f64().unwrap() - expected[[t, i, j]]).abs() < 1e-12);
+            }
+        }
+    }
+    assert!(report.get("leader_intra").is_none());
+
+    let csv = topoformer(&["gli", input.to_str().unwrap(), "--pairs", "intra"]);
+    let text = String::from_utf8_lossy(&csv.stdout).into_owned();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), interaction.frames() + 1);
+    assert_eq!(lines[0].split(',').count(), 1 + 2 * 15);
+}
+
+#[test]
+fn metrics_of_ground_truth_against_itself_are_zero_and_of_a_shift_are_not() {
+    let dir = scratch("metrics");
+    let input = sample_file(&dir);
+    let mut shifted = interchange::read(&input).unwrap();
+    shifted.follower.mapv_inplace(|v| v + 0.01);
+    let shifted_path = dir.join("shifted.json");
+    interchange::write(&shifted_path, &shifted).unwrap();
+
+    let out = topoformer(&[
+        "metrics",
+        "--prediction",
+        shifted_path.to_str().unwrap(),
+        "--ground-truth",
+        input.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ame = report["errors"]["ame_mean"].as_f64().unwrap();
+    let jme = report["errors"]["jme_mean"].as_f64().unwrap();
+    // A pure translation of every joint by (1, 1, 1) cm: rigid alignment removes it.
+    assert!(ame < 1e-4, "AME {ame}");
+    assert!((jme - 0.01 * 3f64.sqrt()).abs() < 1e-5, "JME {jme}");
+
+    let table = topoformer(&[
+        "metrics",
+        "--prediction",
+        input.to_str().unwrap(),
+        "--ground-truth",
+        input.to_str().unwrap(),
+    ]);
+    assert!(table.status.success());
+    assert!(String::from_utf8_lossy(&table.stdout).contains("AME 0.0 mm"));
+}
+
+#[test]
+fn metrics_and_export_refuse_a_prediction_for_another_leader() {
+    let dir = scratch("other-leader");
+    let gt_path = sample_file(&dir);
+    let gt = interchange::read(&gt_path).unwrap();
+    let (p, g) = (dir.join("p.json"), gt_path.to_str().unwrap());
+    let glb = dir.join("x.glb");
+    let run_both = |pred: &Interaction| {
+        interchange::write(&p, pred).unwrap();
+        let ps = p.to_str().unwrap();
+        let metrics = topoformer(&["metrics", "--prediction", ps, "--ground-truth", g]);
+        let export = topoformer(&[
+            "export-gltf",
+            ps,
+            "--ground-truth",
+            g,
+            "-o",
+            glb.to_str().unwrap(),
+        ]);
+        (metrics, export)
+    };
+    // Roles swapped: the prediction's leader is the ground truth's follower.
+    let swapped = Interaction::new(
+        gt.layout,
+        gt.fps,
+        gt.action.clone(),
+        "swapped",
+        gt.follower.clone(),
+        gt.leader.clone(),
+    )
+    .unwrap();
+    for out in <[Output; 2]>::from(run_both(&swapped)) {
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(err.contains("roles swapped"), "{err}");
+        assert!(
+            err.contains(&p.display().to_string()) && err.contains(g),
+            "{err}"
+        );
+    }
+    // Another leader altogether (moved by 20 cm).
+    let mut moved = gt.clone();
+    moved.leader.mapv_inplace(|v| v + 0.2);
+    for out in <[Output; 2]>::from(run_both(&moved)) {
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(err.contains("is not the leader of"), "{err}");
+    }
+    assert!(!glb.exists());
+    // Rounding-sized differences of the leader (a rebake) are accepted.
+    let mut rebaked = gt.clone();
+    rebaked.leader.mapv_inplace(|v| v + 1e-4);
+    for out in <[Output; 2]>::from(run_both(&rebaked)) {
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// One-person BVH files, and how each command pairs them.
+
+/// `convert A --second B` with a file that is not BVH says what --second is for, not the
+/// BVH reader's "no MOTION section".
+#[test]
+fn convert_second_names_the_bvh_pairing() {
+    let dir = scratch("second");
+    let sample = sample_file(&dir);
+    let bvh = dir.join("b.bvh");
+    std::fs::write(&bvh, "HIERARCHY\n").unwrap();
+    let o = dir.join("o.json");
+    let err = fails_with(
+        &[
+            "convert",
+            sample.to_str().unwrap(),
+            "--second",
+            bvh.to_str().unwrap(),
+            "-o",
+            o.to_str().unwrap(),
+        ],
+        &[
+            "--second pairs two one-person BVH files",
+            "sample.json",
+            "not BVH",
+        ],
+    );
+    assert!(!err.contains("MOTION"), "{err}");
+}
+
+/// A one-person BVH where a pair is needed: the core's message is the same for every
+/// command (no `--second`, which only `convert` has); `convert` adds `--second`, the
+/// commands without it the `convert` command that pairs the files first.
+#[test]
+fn a_one_person_bvh_is_told_how_each_command_pairs_it() {
+    let dir = scratch("one-person");
+    let one = dir.join("leader.bvh");
+    std::fs::write(
+        &one,
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition \
+         Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\n\
+         Frames: 2\nFrame Time: 0.0333333\n0 1 0 0 0 0\n0.1 1 0 0 0 0\n",
+    )
+    .unwrap();
+    let b = one.to_str().unwrap();
+    let (glb, json) = (dir.join("o.glb"), dir.join("o.json"));
+    let convert_first = format!("topoformer convert {b} --second FOLLOWER.bvh -o pair.json");
+    for args in [
+        vec!["gli", b],
+        vec!["export-gltf", b, "-o", glb.to_str().unwrap()],
+        vec!["metrics", "--prediction", b, "--ground-truth", b],
+    ] {
+        let err = fails_with(&args, &["one person", &convert_first]);
+        assert_eq!(err.matches("--second").count(), 1, "{err}");
+    }
+    let err = fails_with(
+        &["convert", b, "-o", json.to_str().unwrap()],
+        &[
+            "one person",
+            "give the follower's file too: --second FOLLOWER.bvh",
+        ],
+    );
+    assert!(!err.contains("topoformer convert"), "{err}");
+}
+
+// ---------------------------------------------------------------------------------------
+// info on a checkpoint.
+
+#[cfg(feature = "model")]
+#[test]
+fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors");
+    let out = topoformer(&["info", shipped.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    for expected in [
+        "TopoFormer checkpoint",
+        "kinect15 (15 joints)",
+        "05-shaking-hands",
+        "AME",
+    ] {
+        assert!(text.contains(expected), "{expected:?} in {text}");
+    }
+    let out = topoformer(&["info", shipped.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["layout"], "kinect15");
+    assert_eq!(meta["labels"].as_array().map(Vec::len), Some(7));
+    // A download cut short: a one-line error naming the file, no panic.
+    let dir = scratch("truncated");
+    let cut = dir.join("cut.safetensors");
+    let bytes = std::fs::read(&shipped).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = topoformer(&["info", cut.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.starts_with("error: ")
+            && err.contains("cut.safetensors")
+            && err.trim_end().lines().count() == 1,
+        "{err}"
+    );
+}
+
+/// `info` on a checkpoint shows the data folder it was trained on and the per-epoch
+/// validation figures of its last epoch, besides the rest of its metadata.
+#[cfg(feature = "model")]
+#[test]
+fn info_shows_the_data_folder_and_the_last_validation() {
+    let dir = scratch("info-validation");
+    let takes = takes_folder(&dir);
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(
+        takes.to_str().unwrap(),
+        &checkpoint,
+        &["--epochs", "2", "--val-fraction", "0.3"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = topoformer(&["info", checkpoint.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let root = std::fs::canonicalize(&takes).unwrap();
+    let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+    let held_out = meta.data["validation_sequences"].as_array().unwrap().len();
+    let ame = meta.training["last_epoch"]["val_ame_parallel"]
+        .as_f64()
+        .unwrap();
+    for expected in [
+        format!(
+            "data          takes in {}, protocol takes-ct",
+            root.display()
+        ),
+        format!(
+            "validation    {held_out} held-out sequences; epoch 2: AME parallel {:.1} / \
+             autoregressive",
+            ame * 1e3
+        ),
+    ] {
+        assert!(text.contains(&expected), "{expected:?} in {text}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Takes folders of your own: what info, train and eval make of them.
+
+/// Your own data: takes converted with `convert --action` into a folder, then `train` and
+/// `eval` on it with the cross-trial protocol; the checkpoint's classes are the folder's.
+#[cfg(feature = "model")]
+#[test]
+fn train_and_eval_on_a_folder_of_your_own_takes() {
+    let dir = scratch("takes");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    let sample = sample_file(&dir);
+    for group in ["pairA", "pairB"] {
+        for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            // The group's folder does not exist yet: convert creates it.
+            let out_path = takes.join(format!("{group}/{class}-{n}.json"));
+            let out = topoformer(&[
+                "convert",
+                sample.to_str().unwrap(),
+                "--action",
+                class,
+                "-o",
+                out_path.to_str().unwrap(),
+            ]);
+            assert!(out.status.success(), "convert: {}", stderr(&out));
+        }
+    }
+    let out = topoformer(&["info", takes.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "info: {}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["dataset"], "takes");
+    assert_eq!(summary["actions"]["shove"], 4);
+
+    let checkpoint = dir.join("mine.safetensors");
+    let takes_arg = takes.to_str().unwrap();
+    let out = train_tiny(
+        takes_arg,
+        &checkpoint,
+        &["--max-steps", "2", "--val-fraction", "0"],
+    );
+    assert!(out.status.success(), "train: {}", stderr(&out));
+    let out = topoformer(&["info", checkpoint.to_str().unwrap(), "--json"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["labels"], serde_json::json!(["greet", "shove"]));
+    // No --protocol: the folder's own, the cross-trial rule (it has no split.csv).
+    assert_eq!(meta["data"]["protocol"], "takes_cross_trial");
+
+    let eval = |extra: &[&str]| {
+        let checkpoint = checkpoint.to_str().unwrap();
+        let mut args = vec!["eval", "--data", takes_arg, "--protocol", "takes-ct"];
+        args.extend_from_slice(&["-c", checkpoint]);
+        args.extend_from_slice(extra);
+        topoformer(&args)
+    };
+    let json = dir.join("eval.json");
+    let markdown = dir.join("eval.md");
+    let out = eval(&[
+        "--json",
+        json.to_str().unwrap(),
+        "--markdown",
+        markdown.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "eval: {}", stderr(&out));
+    // 4 takes per class → 3 train, 1 test (the later trial, pairB's 2 after pairA's).
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        report["test_sequences"],
+        serde_json::json!(["pairB/greet-2", "pairB/shove-2"])
+    );
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    assert!(
+        table.contains("takes folder, cross-trial (7:3) — 2 test sequences"),
+        "{table}"
+    );
+    // --follower-body: every method also scored on the test followers' own bodies.
+    let out = eval(&["--follower-body", "--json", json.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "eval --follower-body: {}",
+        stderr(&out)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ame = |name: &str| whole_sequence_ame(&report, name);
+    for method in [
+        "mine (parallel)",
+        "mine (autoregressive)",
+        "baseline: class mean pose",
+    ] {
+        let (own, given) = (
+            ame(method),
+            ame(&format!("{method} — follower's body given")),
+        );
+        assert!(given != own, "{method}: {own} both ways");
+    }
+
+    // Converting at another frame rate, into the same folder, is refused by name.
+    let fast = takes.join("pairA/fast.json");
+    let out = topoformer(&[
+        "convert",
+        sample.to_str().unwrap(),
+        "--action",
+        "greet",
+        "--fps",
+        "30",
+        "-o",
+        fast.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "convert --fps: {}", stderr(&out));
+    let out = eval(&[]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("pairA/fast.json is at 30 fps")
+            && stderr(&out).contains("topoformer convert FILE --fps 15 -o FILE"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// M4: one take trains (with a note) but evaluates nothing, which is an error; a protocol
+/// with no training sequence is refused by `train`. M5: 15.0001 fps is 15 fps. L5: `info`
+/// lists every bad take and fails.
+#[cfg(feature = "model")]
+#[test]
+fn a_folder_with_nothing_to_test_or_train_is_refused_clearly() {
+    let dir = scratch("nothing-to-test");
+    let takes = dir.join("one");
+    let _ = std::fs::remove_dir_all(&takes);
+    write_take(&takes, "pairA/greet-001", "greet", 15.0);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("one.safetensors");
+    let out = train_tiny(t, &checkpoint, &["--max-steps", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("class 'greet' has 1 take: takes-ct trains on it"),
+        "{}",
+        stderr(&out)
+    );
+    let c = checkpoint.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", t, "-c", c],
+        &["no test sequence in", "under takes-ct", "greet ×1"],
+    );
+
+    // A rate within 0.1 % is the folder's; a bad take is listed with the others summarised.
+    write_take(&takes, "pairB/greet-001", "greet", 15.0001);
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    write_take(&takes, "pairB/greet-002", "greet", 25.0);
+    std::fs::write(takes.join("pairB/broken.json"), "{").unwrap();
+    let out = topoformer(&["info", t]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        text.contains("sequences: 2")
+            && text.contains("bad takes: 2")
+            && text.contains("broken.json")
+            && text.contains("greet-002.json: is at 25 fps"),
+        "{text}"
+    );
+    assert!(
+        stderr(&out).contains("2 take(s) cannot be used"),
+        "{}",
+        stderr(&out)
+    );
+
+    // SBU fold 1 of a folder holding only fold 1's pairs: nothing to train on.
+    let sbu = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/sbu-kinect");
+    if sbu.join("s01s02").is_dir() {
+        let fold = dir.join("fold1");
+        let _ = std::fs::remove_dir_all(&fold);
+        std::fs::create_dir_all(&fold).unwrap();
+        std::os::unix::fs::symlink(sbu.join("s01s02"), fold.join("s01s02")).unwrap();
+        fails_with(
+            &[
+                "train",
+                "--data",
+                fold.to_str().unwrap(),
+                "--protocol",
+                "sbu-fold1",
+                "--output",
+                dir.join("f.safetensors").to_str().unwrap(),
+                "--quiet",
+            ],
+            &["no training sequence in", "under sbu-fold1"],
+        );
+    }
+}
+
+/// Takes a split.csv does not list are left out on purpose or by mistake: `info`, `train`
+/// and `eval` note how many and which (not an error). `info` gives the default protocol's
+/// notes for takes-split too: a class it tests but never trains.
+#[cfg(feature = "model")]
+#[test]
+fn takes_a_split_csv_does_not_list_are_noted() {
+    let dir = scratch("unlisted-takes");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    std::fs::write(
+        takes.join("split.csv"),
+        "take,split\npairA/greet-1,train\npairA/greet-2,train\npairB/greet-1,train\n\
+         pairB/greet-2,test\npairA/shove-1,test\npairB/shove-1,test\n",
+    )
+    .unwrap();
+    let unlisted = "split.csv does not list 2 of the 8 takes (pairA/shove-2, pairB/shove-2)";
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains(unlisted), "{err}");
+    assert!(
+        err.contains("class 'shove' has no training take under takes-split (2 test takes)"),
+        "{err}"
+    );
+    let out = topoformer(&["info", t, "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["notes"].to_string().contains(unlisted), "{summary}");
+    let out = train_tiny(
+        t,
+        &dir.join("m.safetensors"),
+        &["--max-steps", "1", "--val-fraction", "0"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains(unlisted), "{}", stderr(&out));
+    let out = topoformer(&["eval", "--data", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains(unlisted), "{}", stderr(&out));
+    // Every take listed: no note.
+    let mut csv = std::fs::read_to_string(takes.join("split.csv")).unwrap();
+    csv.push_str("pairA/shove-2,train\npairB/shove-2,train\n");
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    let out = topoformer(&["info", t]);
+    assert!(!stderr(&out).contains("does not list"), "{}", stderr(&out));
+}
+
+/// `info` exits non-zero when the folder's default protocol cannot split it (train and
+/// eval would refuse it), naming the line; with --json the error does not point "above".
+#[test]
+fn info_fails_when_the_default_protocol_cannot_split_the_folder() {
+    let dir = scratch("info-split-fails");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let mut csv = String::from("take,split\n");
+    for take in ["greet-1", "greet-2", "shove-1", "shove-2"] {
+        csv.push_str(&format!("pairA/{take},train\npairB/{take},test\n"));
+    }
+    std::fs::write(takes.join("split.csv"), &csv).unwrap();
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    csv.push_str("s09s09/ghost,test\n");
+    std::fs::write(takes.join("split.csv"), &csv).unwrap();
+    fails_with(
+        &["info", t],
+        &[
+            "default protocol takes-split cannot split it",
+            "split.csv:10: no take 's09s09/ghost'",
+        ],
+    );
+    let err = fails_with(&["info", t, "--json"], &["split.csv:10"]);
+    assert!(!err.contains("listed above"), "{err}");
+    let out = topoformer(&["info", t, "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["protocols"][0]["error"].is_string(), "{summary}");
+    // A bad take, with --json: the list is in the JSON, not above.
+    std::fs::remove_file(takes.join("split.csv")).unwrap();
+    std::fs::write(takes.join("pairA/broken.json"), "{").unwrap();
+    let err = fails_with(&["info", t, "--json"], &["listed in bad_takes of the JSON"]);
+    assert!(!err.contains("listed above"), "{err}");
+}
+
+/// A protocol of another dataset says what the folder is and which protocols fit it.
+#[cfg(feature = "model")]
+#[test]
+fn the_wrong_protocol_names_the_folder_and_its_protocols() {
+    let dir = scratch("wrong-protocol");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    fails_with(
+        &["eval", "--data", t, "--protocol", "sbu-fold1"],
+        &["holds no sbu sequences: it is a takes folder, whose protocols are takes-ct"],
+    );
+}
+
+/// A `predict` output written into a takes folder is read as a take like any other; its
+/// source marks it, and `train` notes that the folder holds a model's follower.
+#[cfg(feature = "model")]
+#[test]
+fn a_prediction_in_a_takes_folder_is_noted() {
+    let dir = scratch("prediction-in-takes");
+    let takes = takes_folder(&dir);
+    let predicted = takes.join("pairB/greet-3.json");
+    let out = topoformer(&[
+        "predict",
+        "--checkpoint",
+        shipped_model().to_str().unwrap(),
+        "--input",
+        takes.join("pairA/greet-1.json").to_str().unwrap(),
+        "--action",
+        "05-shaking-hands",
+        "-o",
+        predicted.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut take = interchange::read(&predicted).unwrap();
+    assert!(
+        topoformer_core::interaction::is_predicted_source(&take.source),
+        "{}",
+        take.source
+    );
+    take.action = "greet".into();
+    interchange::write(&predicted, &take).unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let _ = std::fs::remove_dir_all(dir.join("m.state"));
+    let out = train_tiny(takes.to_str().unwrap(), &checkpoint, &["--epochs", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains(
+            "note: takes with a follower predicted by TopoFormer, not captured (their source \
+             says so): 1 test (pairB/greet-3);"
+        ),
+        "{err}"
+    );
+}

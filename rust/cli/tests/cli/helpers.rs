@@ -1,0 +1,127 @@
+//! What the tests share: running the binary, scratch folders, sample takes and takes
+//! folders, a tiny `train`, and reading its results.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use topoformer_core::datasets::{interchange, synthetic};
+
+pub(crate) fn topoformer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_topoformer"))
+        .args(args)
+        .output()
+        .expect("the topoformer binary runs")
+}
+
+pub(crate) fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// `args` fails with one line on stderr containing every one of `expected`, and no panic.
+pub(crate) fn fails_with(args: &[&str], expected: &[&str]) -> String {
+    let out = topoformer(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    for e in expected {
+        assert!(err.contains(e), "{args:?}: {e:?} missing from {err}");
+    }
+    err
+}
+
+pub(crate) fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("topoformer-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub(crate) fn shipped_model() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/topoformer-sbu.safetensors")
+}
+
+pub(crate) fn sample_file(dir: &Path) -> PathBuf {
+    let path = dir.join("sample.json");
+    interchange::write(&path, &synthetic::handshake().unwrap()).unwrap();
+    path
+}
+
+/// A take of two random walks of `frames` frames in `layout` (seeded), written to `path`.
+pub(crate) fn walk_take(
+    path: &Path,
+    layout: topoformer_core::LayoutId,
+    fps: f32,
+    action: &str,
+    frames: usize,
+    seed: u64,
+) -> PathBuf {
+    let (a, b) =
+        topoformer_core::gli::synthetic::random_walk_pair(layout.layout(), frames, seed, 0.5);
+    let take = topoformer_core::Interaction::new(
+        layout,
+        fps,
+        action,
+        "random walks",
+        a.mapv(|v| v as f32),
+        b.mapv(|v| v as f32),
+    )
+    .unwrap();
+    interchange::write(path, &take).unwrap();
+    path.to_path_buf()
+}
+
+/// Writes the synthetic handshake as `<takes>/<id>.json` with class `action` at `fps`.
+pub(crate) fn write_take(takes: &Path, id: &str, action: &str, fps: f32) {
+    let mut take = synthetic::handshake().unwrap();
+    take.action = action.to_string();
+    take.fps = fps;
+    interchange::write(&takes.join(format!("{id}.json")), &take).unwrap();
+}
+
+/// A fresh takes folder: pairA and pairB, two takes each of greet and shove.
+pub(crate) fn takes_folder(dir: &Path) -> PathBuf {
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    let mut take = synthetic::handshake().unwrap();
+    for group in ["pairA", "pairB"] {
+        for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
+            take.action = class.to_string();
+            interchange::write(&takes.join(format!("{group}/{class}-{n}.json")), &take).unwrap();
+        }
+    }
+    takes
+}
+
+/// `train` on `data` with the default recipe cut to a tiny network, quietly.
+pub(crate) fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
+    let checkpoint = checkpoint.to_str().unwrap();
+    let mut args = vec![
+        "train",
+        "--data",
+        data,
+        "--output",
+        checkpoint,
+        "--d-model",
+        "32",
+        "--blocks",
+        "1",
+        "--decoder-layers",
+        "1",
+        "--d-ff",
+        "64",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    topoformer(&args)
+}
+
+/// The whole-sequence AME (metres) of the row `name` of an `eval --json` report.
+pub(crate) fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 {
+    report["results"]
+        .as_array()
+        .expect("a results list")
+        .iter()
+        .find(|r| r["name"] == name)
+        .unwrap_or_else(|| panic!("no row {name:?} in {report}"))["report"]["ame_mean"]
+        .as_f64()
+        .expect("a number")
+}
