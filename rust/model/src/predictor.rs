@@ -4,6 +4,7 @@ use std::path::Path;
 
 use burn::tensor::Device;
 use ndarray::{s, Array3, ArrayView3, Axis};
+use topoformer_core::datasets::protocol::same_frame_rate;
 use topoformer_core::features::resample;
 use topoformer_core::floor::on_floor_of;
 use topoformer_core::LayoutId;
@@ -140,6 +141,14 @@ impl Predictor {
         self.meta.fps
     }
 
+    /// Whether a leader at `fps` is resampled to the model's rate ([`Predictor::predict_at_rate`]):
+    /// when the two are not one rate by the core's rule ([`same_frame_rate`]: a rounded frame
+    /// time's 15.0001 fps is the model's 15; NTSC's 29.97 is not 30). The CLI's note and the
+    /// add-on's report ask this.
+    pub fn resamples(&self, fps: f32) -> bool {
+        !same_frame_rate(fps, self.fps())
+    }
+
     /// All checkpoint metadata.
     pub fn meta(&self) -> &CheckpointMeta {
         &self.meta
@@ -178,7 +187,7 @@ impl Predictor {
         mode: Decoding,
     ) -> Result<Array3<f32>> {
         let model_fps = self.fps();
-        if fps == model_fps {
+        if !self.resamples(fps) {
             return self.predict_with(leader, action, mode);
         }
         let frames = leader.shape()[0];

@@ -252,6 +252,31 @@ fn a_raised_leader_raises_the_followers_floor_with_it() {
     }
 }
 
+/// A rate that is the model's by the core's rule (`same_frame_rate`: a rounded BVH frame
+/// time's 15.0001 fps) is predicted as is; a real difference (15.1 here; NTSC's 29.97
+/// against 30 elsewhere) is resampled. The CLI's note and the add-on's report ask the same.
+#[test]
+fn only_a_rate_other_than_the_models_is_resampled() {
+    let p = Predictor::load(repo_root().join("models/topoformer-sbu.safetensors")).unwrap();
+    let sample = topoformer_core::datasets::synthetic::handshake().unwrap();
+    assert!(!p.resamples(15.0) && !p.resamples(15.0001));
+    assert!(p.resamples(15.1) && p.resamples(30.0));
+    let predict = |fps: f32| {
+        p.predict_at_rate(
+            sample.leader.view(),
+            fps,
+            &sample.action,
+            Decoding::Parallel,
+        )
+        .unwrap()
+    };
+    let as_is = p
+        .predict_with(sample.leader.view(), &sample.action, Decoding::Parallel)
+        .unwrap();
+    assert_eq!(predict(15.0001), as_is);
+    assert_ne!(predict(15.1), as_is);
+}
+
 /// An ensemble checkpoint predicts the mean of its networks' predictions, in both decodings;
 /// it loads whole only where predicting, and a checkpoint of ensembles flattens them.
 #[test]

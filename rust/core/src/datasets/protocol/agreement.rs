@@ -13,7 +13,8 @@ use super::{Dataset, Sequence, SequenceRef};
 /// BVH frame time of 0.033333 s read unsnapped, 15.0001 fps for 0.066666 s) is the 30 or 15
 /// fps of the other takes, while a real difference (25 against 30 fps, or even NTSC 29.97
 /// against 30, 1/1001 ≈ 0.0999 %) changes how many frames a window or a horizon holds and
-/// is refused. The add-on, which only compares rates to warn, allows 1 %.
+/// is refused. Prediction decides by the same rule whether a leader is resampled to the
+/// model's rate (`Predictor::resamples`, which the CLI and the add-on ask).
 pub const TAKES_FPS_TOLERANCE: f32 = 5e-4;
 
 /// Whether two frame rates count as one ([`TAKES_FPS_TOLERANCE`]).
