@@ -7,7 +7,8 @@ use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use topoformer_model::{Decoding, ModelError, Predictor};
 
-use crate::{array3, heavy, np, Fail, TopoformerError};
+use crate::convert::{array3, np};
+use crate::errors::{heavy, Fail, TopoformerError};
 
 /// Model errors as Python exceptions: file-system failures `OSError`, the rest
 /// `TopoformerError`, with the CLI's message.

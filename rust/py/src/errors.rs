@@ -1,0 +1,72 @@
+//! Errors: `TopoformerError`, the mapping of core and other failures to Python exceptions,
+//! and [`heavy`], which runs work without the GIL and turns a panic into an exception.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+
+use topoformer_core::Error;
+
+pyo3::create_exception!(
+    topoformer,
+    TopoformerError,
+    PyValueError,
+    "Invalid input or data for TopoFormer (bad file content, shapes, values or arguments)."
+);
+
+/// A failure inside a computation, converted to a Python exception after the GIL is back.
+#[cfg_attr(not(feature = "model"), allow(dead_code))]
+pub(crate) enum Fail {
+    Core(Error),
+    /// A file-system failure outside the core (raised as `OSError`).
+    Io(String),
+    Other(String),
+}
+
+impl From<Error> for Fail {
+    fn from(e: Error) -> Self {
+        Fail::Core(e)
+    }
+}
+
+pub(crate) fn core_err(e: Error) -> PyErr {
+    match e {
+        Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        other => TopoformerError::new_err(other.to_string()),
+    }
+}
+
+fn fail_err(f: Fail) -> PyErr {
+    match f {
+        Fail::Core(e) => core_err(e),
+        Fail::Io(msg) => PyOSError::new_err(msg),
+        Fail::Other(msg) => TopoformerError::new_err(msg),
+    }
+}
+
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".to_string()
+    }
+}
+
+/// Runs `f` without the GIL, catching panics.
+pub(crate) fn heavy<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    T: Send,
+    F: FnOnce() -> Result<T, Fail> + Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(|p| {
+            TopoformerError::new_err(format!(
+                "internal error in topoformer (please report): {}",
+                panic_message(p)
+            ))
+        })?
+        .map_err(fail_err)
+}
