@@ -402,9 +402,10 @@ def predict(
     sc = context.scene
     scene_fps = sc.render.fps / sc.render.fps_base
     model_fps = float(model.fps)
-    # Within 1 % (29.97 against 30) counts as the model's rate; otherwise the core
-    # resamples the leader to the model's rate and the prediction back to the scene's.
-    resample_fps = scene_fps if abs(scene_fps - model_fps) > 0.01 * model_fps else None
+    # The core decides whether the scene's rate is the model's (its rule: a rounded rate
+    # is, NTSC's 29.97 against 30 is not); if not, it resamples the leader to the model's
+    # rate and the prediction back to the scene's.
+    resampled = model.resamples(scene_fps)
     labels = list(model.labels)
     # By name, against the model actually loaded (the panel's enum is resolved against the
     # panel's checkpoint, which the operator's `checkpoint` may override); no choice made
@@ -436,7 +437,7 @@ def predict(
                 motion,
                 action,
                 decoding or None,
-                fps=resample_fps,
+                fps=scene_fps,
                 floor_contact=on_floor,
             ),
             dtype=np.float32,
@@ -513,7 +514,7 @@ def predict(
         "decoding": decoding or model.decoding,
         "label": action,
         "resampled": (
-            f"{scene_fps:g} → {model_fps:g} → {scene_fps:g} fps" if resample_fps else ""
+            f"{scene_fps:g} → {model_fps:g} → {scene_fps:g} fps" if resampled else ""
         ),
         "body": "the follower's" if body_motion else "the model's",
         "height": "the leader's floor" if on_floor else "the model's height",

@@ -8,7 +8,6 @@ and reads evaluated bone heads back.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import bmesh
@@ -46,29 +45,6 @@ PREDICTED_KEY = "topoformer_predicted"
 # --------------------------------------------------------------------------- layouts
 def layout_info(name: str) -> dict:
     return module().layout(name)
-
-
-def segment_chain(layout: dict) -> dict[tuple[int, int], int]:
-    """Chain index of every bone segment ``(parent, child)`` of a layout.
-
-    A segment belongs to the chain in which its two joints are consecutive; a segment in no
-    chain belongs to the chain that holds its child joint, else to chain 0 (torso).
-    """
-    out = {}
-    chains = [list(c) for c in layout["chains"]]
-    for p, c in layout["bones"]:
-        found = None
-        for k, chain in enumerate(chains):
-            for a, b in itertools.pairwise(chain):
-                if {a, b} == {p, c}:
-                    found = k
-                    break
-            if found is not None:
-                break
-        if found is None:
-            found = next((k for k, chain in enumerate(chains) if c in chain), 0)
-        out[(int(p), int(c))] = found
-    return out
 
 
 # --------------------------------------------------------------------------- materials
@@ -317,7 +293,11 @@ def build_limbs(
     ``meshes`` (chain → mesh) are this person's own limb meshes to reuse; chains without
     one get a NEW mesh (never one found by name, which may be another person's)."""
     prefix = obj.name
-    chain_of = segment_chain(layout)
+    # The chain each bone's limb is drawn with: the core's rule (the GLB writer's too).
+    chain_of = {
+        (int(p), int(c)): int(k)
+        for (p, c), k in zip(layout["bones"], layout["limb_chains"], strict=True)
+    }
     joints = list(layout["joints"])
     radius = limb_radius()
     meshes = dict(meshes or {})

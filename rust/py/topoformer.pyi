@@ -125,6 +125,7 @@ class LayoutInfo(TypedDict):
     title: str
     joints: list[str]
     bones: list[tuple[int, int]]
+    limb_chains: list[int]
     parents: list[int | None]
     chains: list[list[int]]
     chain_names: list[str]
@@ -416,3 +417,7 @@ class Model:
         follower is shifted vertically so that its floor (:func:`floor_height`, the median
         over the frames of its lowest joint's height) is the leader's; ``False`` keeps the
         network's own height."""
+    def resamples(self, fps: float) -> bool:
+        """Whether ``predict(..., fps=fps)`` resamples the leader to :attr:`fps`: when the two
+        are not one rate by the core's rule (a rounded frame time's 15.0001 is the model's
+        15; NTSC's 29.97 is not 30)."""

@@ -44,6 +44,17 @@ def test_import_format(scene, tf, fixture_dir, fmt):
         assert len(limbs) == len(layout["bones"])
         mats = {s.material.name for c in limbs for s in c.material_slots}
         assert len(mats) == 6
+        # Each limb in the material of the chain the core names for its bone.
+        chain_of = {
+            f"{layout['joints'][p]}-{layout['joints'][c]}": k
+            for (p, c), k in zip(layout["bones"], layout["limb_chains"], strict=True)
+        }
+        for limb in limbs:
+            want = chain_of[limb.name.split(".", 1)[1]]
+            assert limb["topoformer_chain"] == want, limb.name
+            assert limb.material_slots[0].material["topoformer_chain"] == want, (
+                limb.name
+            )
     _check_people(tf, data, leader, follower)
 
 

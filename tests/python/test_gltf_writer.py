@@ -119,6 +119,22 @@ def test_other_layouts_validate(tf, validator, tmp_path, layout):
     path = tmp_path / f"{layout}.glb"
     tf.export_gltf(path, it, flags=flags)
     validate(validator, path)
+    # Every limb in its chain's material, by the core's rule (as the add-on draws it):
+    # ExPI's head-marker bones, in no chain, in the torso's.
+    doc, _ = read_glb(path)
+    info = tf.layout(layout)
+    assert sorted(m["name"] for m in doc["materials"]) == sorted(
+        f"{person}_{chain}"
+        for person in ("leader", "follower")
+        for chain in tf.CHAIN_NAMES
+    )
+    meshes = {
+        n["name"]: doc["meshes"][n["mesh"]]["name"] for n in doc["nodes"] if "mesh" in n
+    }
+    for person in ("leader", "follower"):
+        for (p, c), k in zip(info["bones"], info["limb_chains"], strict=True):
+            node = f"{person}.{info['joints'][p]}-{info['joints'][c]}"
+            assert meshes[node] == f"{person}_{tf.CHAIN_NAMES[k]}_limb", node
     tf.export_gltf(tmp_path / "noflags.glb", it)
     validate(validator, tmp_path / "noflags.glb")
     doc, _ = read_glb(tmp_path / "noflags.glb")

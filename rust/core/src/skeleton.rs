@@ -162,6 +162,27 @@ impl Layout {
         parents
     }
 
+    /// The chain each bone's limb is drawn and coloured with, in [`Layout::bones`] order: the
+    /// chain in which its two joints are consecutive. A bone in no chain (ExPI's two
+    /// head-marker bones, docs/chains.md) is drawn with the first chain holding its parent
+    /// joint — it hangs off that joint — else with the torso. The one rule of the GLB
+    /// writer and the Blender add-on (through the Python module's `layout()`).
+    pub fn limb_chains(&self) -> Vec<usize> {
+        let holds_bone = |chain: &[usize], p: usize, c: usize| {
+            chain
+                .windows(2)
+                .any(|w| (w[0], w[1]) == (p, c) || (w[0], w[1]) == (c, p))
+        };
+        self.bones
+            .iter()
+            .map(|&(p, c)| {
+                (self.chains.iter().position(|chain| holds_bone(chain, p, c)))
+                    .or_else(|| self.chains.iter().position(|chain| chain.contains(&p)))
+                    .unwrap_or(0)
+            })
+            .collect()
+    }
+
     /// The chain pairs of the 15 intra-person pairs as joint polylines.
     pub fn intra_pairs(&self) -> impl Iterator<Item = (&'static [usize], &'static [usize])> + '_ {
         INTRA_PAIR_INDEX

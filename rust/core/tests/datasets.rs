@@ -12,7 +12,7 @@ use ndarray::Array3;
 use topoformer_core::datasets::{
     self, bvh, chi3d, expi, interchange, sbu, synthetic, Dataset, Format, LoadOptions, Protocol,
 };
-use topoformer_core::skeleton::{CHI3D, EXPI, KINECT15};
+use topoformer_core::skeleton::{CHAIN_NAMES, CHI3D, EXPI, KINECT15};
 use topoformer_core::{Error, Interaction, LayoutId};
 
 /// A fresh, empty temporary folder, removed when dropped.
@@ -1434,6 +1434,32 @@ fn chains_cover_every_bone_once() {
                 "{layout}: bone {}–{} is in {uses} chains",
                 l.joints[p], l.joints[c]
             );
+        }
+    }
+}
+
+#[test]
+fn every_limb_is_drawn_with_its_chain_and_the_head_markers_with_the_torso() {
+    for layout in LayoutId::ALL {
+        let l = layout.layout();
+        let limb_chains = l.limb_chains();
+        assert_eq!(limb_chains.len(), l.bones.len(), "{layout}");
+        for (&(p, c), &chain) in l.bones.iter().zip(&limb_chains) {
+            let in_chain = l.chains[chain]
+                .windows(2)
+                .any(|w| (w[0], w[1]) == (p, c) || (w[1], w[0]) == (p, c));
+            let marker = layout == LayoutId::Expi
+                && l.joints[p] == "fhead"
+                && (l.joints[c] == "lhead" || l.joints[c] == "rhead");
+            if marker {
+                assert_eq!(CHAIN_NAMES[chain], "torso", "{layout}: {}", l.joints[c]);
+            } else {
+                assert!(
+                    in_chain,
+                    "{layout}: bone {}–{} drawn with {}",
+                    l.joints[p], l.joints[c], CHAIN_NAMES[chain]
+                );
+            }
         }
     }
 }

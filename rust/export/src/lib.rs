@@ -28,7 +28,7 @@ use json::Index;
 use ndarray::{Array2, ArrayView3};
 use serde_json::{json as jv, Value};
 use topoformer_core::rig;
-use topoformer_core::skeleton::{Layout, CHAINS, CHAIN_NAMES};
+use topoformer_core::skeleton::{CHAINS, CHAIN_NAMES};
 use topoformer_core::{Error, Interaction, Result};
 
 /// Name of the extension that animates material colours.
@@ -61,8 +61,6 @@ pub const PALETTE: [[[f32; 4]; CHAINS]; 2] = [
         [0.95, 0.85, 0.45, 1.0],
     ],
 ];
-/// Colour of the bones in no chain (ExPI's head bones), per person: a grey of its hue.
-const OTHER_COLORS: [[f32; 4]; 2] = [[0.45, 0.50, 0.65, 1.0], [0.70, 0.62, 0.45, 1.0]];
 
 /// Radius of the limb cylinders (metres) unless told otherwise: the Blender add-on's limbs
 /// have the same, so a GLB looks as the scene did.
@@ -132,15 +130,6 @@ pub fn limb_flags(flags: ArrayView3<bool>, frames: usize) -> Result<(Array2<bool
         }
     }
     Ok((leader, follower))
-}
-
-/// The chain (0..6) a bone `(p, c)` belongs to, or `None` when it is in no chain.
-fn bone_chain(layout: &Layout, p: usize, c: usize) -> Option<usize> {
-    layout.chains.iter().position(|chain| {
-        chain
-            .windows(2)
-            .any(|w| (w[0], w[1]) == (p, c) || (w[0], w[1]) == (c, p))
-    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -508,6 +497,7 @@ pub fn glb_bytes(
     let layout = interaction.layout();
     let frames = interaction.frames();
     let n = layout.joint_count();
+    let limb_chains = layout.limb_chains();
     if n > 255 {
         return Err(Error::InvalidInput(format!(
             "{n} joints exceed the 255 of a GLB skin here"
@@ -595,19 +585,13 @@ pub fn glb_bytes(
         });
 
         // Materials and their limb meshes (the unit cylinder in the slot's material).
-        let mut slot_mesh: [Option<Index<json::Mesh>>; CHAINS + 1] = [None; CHAINS + 1];
+        let mut slot_mesh: [Option<Index<json::Mesh>>; CHAINS] = [None; CHAINS];
         for (slot, mesh_slot) in slot_mesh.iter_mut().enumerate() {
-            let used = layout
-                .bones
-                .iter()
-                .any(|&(p, c)| bone_chain(layout, p, c).unwrap_or(CHAINS) == slot);
-            if !used {
+            if !limb_chains.contains(&slot) {
                 continue;
             }
-            let (mat_name, color) = match CHAIN_NAMES.get(slot) {
-                Some(chain) => (format!("{name}_{chain}"), chain_color(person, slot)),
-                None => (format!("{name}_other"), OTHER_COLORS[person]),
-            };
+            let mat_name = format!("{name}_{}", CHAIN_NAMES[slot]);
+            let color = chain_color(person, slot);
             let material = b.root.push(json::Material {
                 name: Some(mat_name.clone()),
                 double_sided: true,
@@ -619,9 +603,7 @@ pub fn glb_bytes(
                 },
                 ..Default::default()
             });
-            if slot < CHAINS {
-                chain_materials.push((material.value(), person, slot));
-            }
+            chain_materials.push((material.value(), person, slot));
             let (pos, nor, idx) = cylinder;
             use json::mesh::Semantic;
             let mut attributes = std::collections::BTreeMap::new();
@@ -645,8 +627,7 @@ pub fn glb_bytes(
         }
         // The limbs: per bone a node under the parent joint's node.
         let mut limbs_of_person = Vec::new();
-        for &(p, c) in layout.bones {
-            let slot = bone_chain(layout, p, c).unwrap_or(CHAINS);
+        for (&(p, c), &slot) in layout.bones.iter().zip(&limb_chains) {
             let offsets: Vec<Vec3> = (0..frames)
                 .map(|t| {
                     Vec3::new(
@@ -852,6 +833,7 @@ pub use topoformer_core::files::write_atomic;
 mod tests {
     use super::*;
     use ndarray::Array3;
+    use topoformer_core::skeleton::Layout;
     use topoformer_core::LayoutId;
 
     fn wave(layout: &Layout, frames: usize, shift: f32) -> Array3<f32> {

@@ -35,6 +35,7 @@ pub(crate) fn layout<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, Py
     d.set_item("title", l.name)?;
     d.set_item("joints", l.joints.to_vec())?;
     d.set_item("bones", l.bones.to_vec())?;
+    d.set_item("limb_chains", l.limb_chains())?;
     d.set_item("parents", l.parents())?;
     d.set_item(
         "chains",

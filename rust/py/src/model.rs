@@ -147,6 +147,17 @@ impl Model {
         np(py, out)
     }
 
+    /// Whether `predict(..., fps=fps)` resamples the leader to the model's rate: when `fps`
+    /// and the model's `fps` are not one rate by the core's rule (a rounded frame time's
+    /// 15.0001 is the model's 15; NTSC's 29.97 is not 30).
+    fn resamples(&self, fps: f32) -> PyResult<bool> {
+        let guard = self
+            .inner
+            .lock()
+            .map_err(|_| TopoformerError::new_err("model is unusable after an earlier failure"))?;
+        Ok(guard.resamples(fps))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Model(path={:?}, layout={:?}, labels={}, fps={})",

@@ -29,6 +29,7 @@ class LayoutInfo(_TypedDict):
     title: str
     joints: list[str]
     bones: list[tuple[int, int]]
+    limb_chains: list[int]
     parents: list[int | None]
     chains: list[list[int]]
     chain_names: list[str]
