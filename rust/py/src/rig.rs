@@ -9,7 +9,7 @@ use topoformer_core::skeleton::Layout;
 use topoformer_core::{body, floor, rig};
 
 use crate::convert::{array3, check_same_layout, layout_arg, np};
-use crate::errors::{core_err, heavy, TopoformerError};
+use crate::errors::{core_err, heavy, Fail, TopoformerError};
 
 // ---------------------------------------------------------------------------------------
 // Body
@@ -124,6 +124,22 @@ fn rig_args(
     ))
 }
 
+/// The rest pose `pose_basis` and `local_trs` key against: `rest_motion`'s when given
+/// (checked first, so that a bad one is named as such, not as `motion`), else the motion's.
+fn rest_for(
+    layout: &'static Layout,
+    motion: &Array3<f32>,
+    rest_motion: Option<&Array3<f32>>,
+) -> Result<rig::RestPose, Fail> {
+    if let Some(r) = rest_motion {
+        check_same_layout(layout, r, "rest_motion")?;
+    }
+    Ok(rig::rest_pose(
+        layout,
+        rest_motion.unwrap_or(motion).view(),
+    )?)
+}
+
 /// Blender pose-bone basis per frame for the armature of `rest_armature(layout,
 /// rest_motion or motion)`: `{location [T,J,3], rotation [T,J,4] (w, x, y, z)}`. `fps` is
 /// the motion's frame rate (a twist taken on where a bone's swing flips unwinds in time).
@@ -138,11 +154,7 @@ pub(crate) fn pose_basis<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let basis = heavy(py, move || {
-        if let Some(r) = &r {
-            // Checked here so that a bad rest motion is named as such, not as `motion`.
-            check_same_layout(l, r, "rest_motion")?;
-        }
-        let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
+        let rest = rest_for(l, &m, r.as_ref())?;
         Ok(rig::pose_basis(l, &rest, m.view(), fps)?)
     })?;
     let d = PyDict::new(py);
@@ -164,11 +176,7 @@ pub(crate) fn local_trs<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (l, m, r) = rig_args(layout, motion, rest_motion)?;
     let trs = heavy(py, move || {
-        if let Some(r) = &r {
-            // Checked here so that a bad rest motion is named as such, not as `motion`.
-            check_same_layout(l, r, "rest_motion")?;
-        }
-        let rest = rig::rest_pose(l, r.as_ref().unwrap_or(&m).view())?;
+        let rest = rest_for(l, &m, r.as_ref())?;
         Ok(rig::local_trs(l, &rest, m.view(), fps)?)
     })?;
     let d = PyDict::new(py);
