@@ -60,7 +60,7 @@ pub struct CheckpointMeta {
     pub data: serde_json::Value,
     /// Training: command line, epochs, seed, time, final losses.
     pub training: serde_json::Value,
-    /// Evaluation figures (filled by `topoformer eval --write-checkpoint` or after training).
+    /// Evaluation figures (empty after training; `topoformer eval --export` fills them).
     pub eval: serde_json::Value,
 }
 
@@ -379,8 +379,8 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors, usize)> 
             ))
         }
     }
-    // Absent from checkpoints written before it was kept (the session-16 model under
-    // models/ among them): those are read as before, on the weights' checksum alone.
+    // Absent from checkpoints written before it was kept (session 20): those are read as
+    // before, on the weights' checksum alone.
     if let Some(stored) = md.get("meta_checksum") {
         let computed = metadata_checksum(&md);
         if *stored != computed {

@@ -110,6 +110,33 @@ fn default_checkpoint_loads_and_predicts() {
 }
 
 #[test]
+fn the_shipped_checkpoints_metadata_is_checked() {
+    // The labels, normalisation and config in the metadata change every prediction; the
+    // weights' checksum does not cover them. The shipped file carries the metadata checksum
+    // too (added in session 23, weights and metadata otherwise byte for byte session 16's),
+    // so one changed byte of a label is refused rather than mislabelling the classes.
+    let path = repo_root().join("models/topoformer-sbu.safetensors");
+    let mut bytes = std::fs::read(&path).unwrap();
+    let label = b"05-shaking-hands";
+    let at = bytes
+        .windows(label.len())
+        .position(|w| w == label)
+        .expect("the shaking-hands label in the metadata");
+    bytes[at] = b'6';
+    let edited = std::env::temp_dir().join(format!(
+        "topoformer-shipped-edited-{}.safetensors",
+        std::process::id()
+    ));
+    std::fs::write(&edited, &bytes).unwrap();
+    let e = Predictor::load(&edited)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    let _ = std::fs::remove_file(&edited);
+    assert!(e.contains("metadata checksum mismatch"), "{e}");
+}
+
+#[test]
 fn shipped_model_stands_the_follower_on_the_leaders_floor() {
     // The demo's leader stands on z = 0, as every reader's people do: the predicted follower
     // must stand there too, upright, not under the floor (the SBU captures' sensor frame
