@@ -10,7 +10,7 @@ use topoformer_model::config::{Ablation, TopoFormerConfig};
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::network::{aligned_loss, mpjpe_loss, Decoding, TopoFormer};
 use topoformer_model::prep::prepare;
-use topoformer_model::train::{train, validate, Item, Outputs, TrainOptions};
+use topoformer_model::train::{train, validate, Item, Outputs, TrainOptions, TrainRun};
 use topoformer_model::CpuBackend;
 
 /// Burn's device RNG is process-global: tests that seed it or train run one at a time.
@@ -132,14 +132,16 @@ fn tiny_config_overfits_one_batch() {
     };
     let mut losses = Vec::new();
     let report = train(
-        &config,
-        &options,
-        &data,
-        &[],
-        &meta(&config),
-        &Outputs::beside(&dir.join("m.safetensors")),
+        &TrainRun {
+            config: &config,
+            options: &options,
+            train_items: &data,
+            val_items: &[],
+            meta: &meta(&config),
+            outputs: &Outputs::beside(&dir.join("m.safetensors")),
+            resume: false,
+        },
         &device(),
-        false,
         |e| {
             if let topoformer_model::train::Event::Step { loss, .. } = e {
                 losses.push(*loss)
@@ -158,18 +160,20 @@ fn tiny_config_overfits_one_batch() {
     // first loss's noise away by itself): every part of the network moved from where the
     // same seed starts it (a run at a learning rate too small to move anything).
     let start = train(
-        &config,
-        &TrainOptions {
-            epochs: 1,
-            learning_rate: 1e-12,
-            ..options.clone()
+        &TrainRun {
+            config: &config,
+            options: &TrainOptions {
+                epochs: 1,
+                learning_rate: 1e-12,
+                ..options.clone()
+            },
+            train_items: &data,
+            val_items: &[],
+            meta: &meta(&config),
+            outputs: &Outputs::beside(&tempdir("overfit-start").join("m.safetensors")),
+            resume: false,
         },
-        &data,
-        &[],
-        &meta(&config),
-        &Outputs::beside(&tempdir("overfit-start").join("m.safetensors")),
         &device(),
-        false,
         |_| {},
     )
     .unwrap();
@@ -205,14 +209,16 @@ fn train_without_validation(
     dev: &Device,
 ) -> topoformer_model::train::TrainReport {
     train(
-        config,
-        options,
-        data,
-        &[],
-        &meta(config),
-        outputs,
+        &TrainRun {
+            config,
+            options,
+            train_items: data,
+            val_items: &[],
+            meta: &meta(config),
+            outputs,
+            resume: false,
+        },
         dev,
-        false,
         |_| {},
     )
     .unwrap()
@@ -467,14 +473,16 @@ fn resumed_run_matches_an_uninterrupted_one() {
             o.epochs = e;
         }
         train(
-            &config,
-            &o,
-            &data,
-            &data[..1],
-            &meta(&config),
-            &Outputs::beside(&dir.join("m.safetensors")),
+            &TrainRun {
+                config: &config,
+                options: &o,
+                train_items: &data,
+                val_items: &data[..1],
+                meta: &meta(&config),
+                outputs: &Outputs::beside(&dir.join("m.safetensors")),
+                resume,
+            },
             &dev,
-            resume,
             |_| {},
         )
         .unwrap()
@@ -545,14 +553,16 @@ fn a_run_stopped_inside_an_epoch_resumes_where_it_stopped() {
         };
         let mut stopped = None;
         let report = train(
-            &config,
-            &o,
-            &data,
-            &data[..1],
-            &meta(&config),
-            &Outputs::beside(&dir.join("m.safetensors")),
+            &TrainRun {
+                config: &config,
+                options: &o,
+                train_items: &data,
+                val_items: &data[..1],
+                meta: &meta(&config),
+                outputs: &Outputs::beside(&dir.join("m.safetensors")),
+                resume,
+            },
             &dev,
-            resume,
             |e| {
                 if let topoformer_model::train::Event::Stopped { steps, .. } = e {
                     stopped = Some(*steps);
@@ -693,18 +703,20 @@ fn weight_averaging_writes_the_mean_of_the_epochs() {
     let dev = device();
     let run = |dir: &std::path::Path, epochs: usize, average_from: Option<usize>, resume: bool| {
         train(
-            &config,
-            &TrainOptions {
-                epochs,
-                average_from,
-                ..options.clone()
+            &TrainRun {
+                config: &config,
+                options: &TrainOptions {
+                    epochs,
+                    average_from,
+                    ..options.clone()
+                },
+                train_items: &data,
+                val_items: &data[..1],
+                meta: &meta(&config),
+                outputs: &Outputs::beside(&dir.join("m.safetensors")),
+                resume,
             },
-            &data,
-            &data[..1],
-            &meta(&config),
-            &Outputs::beside(&dir.join("m.safetensors")),
             &dev,
-            resume,
             |_| {},
         )
     };
@@ -772,14 +784,16 @@ fn a_run_started_from_a_checkpoint_begins_with_its_weights() {
                meta: &CheckpointMeta,
                options: &TrainOptions| {
         train(
-            config,
-            options,
-            &data,
-            &data[..1],
-            meta,
-            &Outputs::beside(&dir.join("m.safetensors")),
+            &TrainRun {
+                config,
+                options,
+                train_items: &data,
+                val_items: &data[..1],
+                meta,
+                outputs: &Outputs::beside(&dir.join("m.safetensors")),
+                resume: false,
+            },
             &dev,
-            false,
             |_| {},
         )
     };
@@ -927,21 +941,23 @@ fn a_weight_soup_is_the_mean_of_its_checkpoints() {
             "validation_groups": ["g2", "g3"],
         });
         let report = train(
-            config,
-            &TrainOptions {
-                epochs: 1,
-                batch_size: 2,
-                learning_rate: 1e-3,
-                window: 8,
-                seed,
-                ..TrainOptions::default()
+            &TrainRun {
+                config,
+                options: &TrainOptions {
+                    epochs: 1,
+                    batch_size: 2,
+                    learning_rate: 1e-3,
+                    window: 8,
+                    seed,
+                    ..TrainOptions::default()
+                },
+                train_items: &data,
+                val_items: &[],
+                meta: &meta,
+                outputs: &Outputs::beside(&dir.join("m.safetensors")),
+                resume: false,
             },
-            &data,
-            &[],
-            &meta,
-            &Outputs::beside(&dir.join("m.safetensors")),
             &dev,
-            false,
             |_| {},
         )
         .unwrap();
@@ -1035,14 +1051,16 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
     let _ = std::fs::remove_dir_all(&outputs.state);
     let run = |options: &TrainOptions, meta: &CheckpointMeta, train_items: &[Item]| {
         train(
-            &config,
-            options,
-            train_items,
-            &data[3..],
-            meta,
-            &outputs,
+            &TrainRun {
+                config: &config,
+                options,
+                train_items,
+                val_items: &data[3..],
+                meta,
+                outputs: &outputs,
+                resume: true,
+            },
             &dev,
-            true,
             |_| {},
         )
     };
@@ -1308,14 +1326,16 @@ fn sequences_longer_than_the_model_window_train_and_validate() {
     let dir = tempdir("long-sequences");
     let mut validated = Vec::new();
     train(
-        &config,
-        &options,
-        &train_items,
-        &validation,
-        &meta(&config),
-        &Outputs::beside(&dir.join("m.safetensors")),
+        &TrainRun {
+            config: &config,
+            options: &options,
+            train_items: &train_items,
+            val_items: &validation,
+            meta: &meta(&config),
+            outputs: &Outputs::beside(&dir.join("m.safetensors")),
+            resume: false,
+        },
         &device(),
-        false,
         |e| {
             if let topoformer_model::train::Event::Epoch(r) = e {
                 validated.push(r.val_ame_parallel);
@@ -1449,14 +1469,16 @@ fn every_cpu_backend_predicts_the_same_and_trains() {
         };
         let mut losses = Vec::new();
         train(
-            &config,
-            &options,
-            &data,
-            &[],
-            &meta(&config),
-            &Outputs::beside(&dir.join(format!("{}.safetensors", backend.as_str()))),
+            &TrainRun {
+                config: &config,
+                options: &options,
+                train_items: &data,
+                val_items: &[],
+                meta: &meta(&config),
+                outputs: &Outputs::beside(&dir.join(format!("{}.safetensors", backend.as_str()))),
+                resume: false,
+            },
             &dev,
-            false,
             |e| {
                 if let topoformer_model::train::Event::Step { loss, .. } = e {
                     losses.push(*loss)

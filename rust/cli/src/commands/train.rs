@@ -22,7 +22,7 @@ use topoformer_model::data::{
     role_swapped_sequences, ProtocolData,
 };
 use topoformer_model::evaluate::ClassPose;
-use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions};
+use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions, TrainRun};
 use topoformer_model::CpuBackend;
 
 /// `--val-by`.
@@ -435,14 +435,16 @@ pub fn run(args: Args) -> Result<()> {
     );
     let mut epochs_total = args.epochs;
     let report = train(
-        &config,
-        &options,
-        &train_items,
-        &val_items,
-        &meta,
-        &outputs,
+        &TrainRun {
+            config: &config,
+            options: &options,
+            train_items: &train_items,
+            val_items: &val_items,
+            meta: &meta,
+            outputs: &outputs,
+            resume: args.resume,
+        },
         &device,
-        args.resume,
         |event| match event {
             Event::Start {
                 epoch,

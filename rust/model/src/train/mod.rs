@@ -17,7 +17,7 @@ pub use batches::{
     batch_gradients, jitter_leader, prediction_window_around, shard_batches, Item, Loss, SplitMix,
     BATCH_SHARDS,
 };
-pub use options::{EpochRecord, Event, Outputs, TrainOptions, TrainReport};
+pub use options::{EpochRecord, Event, Outputs, TrainOptions, TrainReport, TrainRun};
 pub use resume::{content_fingerprint, TrainedOn};
 pub use state::saved_options;
 pub use validation::{validate, Validation};
@@ -31,8 +31,7 @@ use burn::tensor::{Bytes, Device};
 use ndarray::Array2;
 
 use crate::backend::on_compute_thread;
-use crate::checkpoint::{self, CheckpointMeta};
-use crate::config::TopoFormerConfig;
+use crate::checkpoint;
 use crate::error::{ModelError, Result};
 use crate::evaluate::ClassPose;
 use crate::network::TopoFormer;
@@ -47,50 +46,33 @@ use state::{
     PartialEpoch, ResumeState,
 };
 
-/// Trains a network. `meta` is written into every checkpoint (its `training` field is
-/// completed with the options, epochs and time). With `resume`, continues from
-/// `outputs.state` when it exists, refusing a state written for another config, other
-/// options that change what is learnt, or other data ([`TrainedOn`]); the log is then cut
-/// back to the state's epochs.
-#[allow(clippy::too_many_arguments)]
+/// Trains a network on `device`, reporting progress to `on_event`. The run's `meta` is
+/// written into every checkpoint (its `training` field is completed with the options,
+/// epochs and time). With `resume`, continues from `outputs.state` when it exists, refusing
+/// a state written for another config, other options that change what is learnt, or other
+/// data ([`TrainedOn`]); the log is then cut back to the state's epochs.
 pub fn train(
-    config: &TopoFormerConfig,
-    options: &TrainOptions,
-    train_items: &[Item],
-    val_items: &[Item],
-    meta: &CheckpointMeta,
-    outputs: &Outputs,
+    run: &TrainRun<'_>,
     device: &Device,
-    resume: bool,
     on_event: impl FnMut(&Event) + Send,
 ) -> Result<TrainReport> {
-    on_compute_thread(|| {
-        train_on_this_thread(
-            config,
-            options,
-            train_items,
-            val_items,
-            meta,
-            outputs,
-            device,
-            resume,
-            on_event,
-        )
-    })
+    on_compute_thread(|| train_on_this_thread(run, device, on_event))
 }
 
-#[allow(clippy::too_many_arguments)]
 fn train_on_this_thread(
-    config: &TopoFormerConfig,
-    options: &TrainOptions,
-    train_items: &[Item],
-    val_items: &[Item],
-    meta: &CheckpointMeta,
-    outputs: &Outputs,
+    run: &TrainRun<'_>,
     device: &Device,
-    resume: bool,
     mut on_event: impl FnMut(&Event),
 ) -> Result<TrainReport> {
+    let TrainRun {
+        config,
+        options,
+        train_items,
+        val_items,
+        meta,
+        outputs,
+        resume,
+    } = *run;
     config.validate().map_err(ModelError::Config)?;
     if train_items.is_empty() {
         return Err(ModelError::Input("no training sequences".into()));

@@ -1,12 +1,13 @@
-//! What a run is given and what it gives back: the training options, the outputs it writes,
+//! What a run is given and what it gives back: the run, its training options, the outputs it writes,
 //! the events it reports, the log's records and the report of a finished run.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::batches::Loss;
-use crate::checkpoint::Precision;
+use super::batches::{Item, Loss};
+use crate::checkpoint::{CheckpointMeta, Precision};
+use crate::config::TopoFormerConfig;
 use crate::evaluate::ClassPose;
 use crate::network::TopoFormer;
 
@@ -157,6 +158,28 @@ pub struct EpochRecord {
     pub val_ame_parallel: Option<f32>,
     /// Wall-clock seconds of training so far.
     pub elapsed_s: f64,
+}
+
+/// One training run: the network, how it is trained, on what, what every checkpoint's
+/// metadata says, and where it writes. Named fields because two of them are sequence
+/// lists and three are flags or paths a positional call could swap unnoticed.
+#[derive(Clone, Copy)]
+pub struct TrainRun<'a> {
+    /// The network to train.
+    pub config: &'a TopoFormerConfig,
+    /// How it is trained.
+    pub options: &'a TrainOptions,
+    /// The training sequences.
+    pub train_items: &'a [Item],
+    /// The per-epoch validation sequences (may be empty).
+    pub val_items: &'a [Item],
+    /// Written into every checkpoint; its `training` field is completed with the options,
+    /// epochs and time.
+    pub meta: &'a CheckpointMeta,
+    /// The checkpoint, log and resume state.
+    pub outputs: &'a Outputs,
+    /// Continue from `outputs.state` when it exists (see [`train`](super::train)).
+    pub resume: bool,
 }
 
 /// Where training writes.
