@@ -145,18 +145,20 @@ class TOPOFORMER_OT_export_gltf(bpy.types.Operator, ExportHelper):
                 context, path, self.with_flags, self.leader, self.frame_range
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
+            context.scene.topoformer.status = f"glTF export failed: {exc}"
             self.report({"ERROR"}, f"TopoFormer glTF export failed: {exc}")
             return {"CANCELLED"}
         flags = f"{res['kind']} flags" if self.with_flags else "no flags"
         if self.with_flags and res["note"]:
             flags += f": {res['note']}"
         frames = res["frames"]
-        self.report(
-            {"INFO"},
+        msg = (
             f"Wrote {path}: '{res['leader_name']}' and '{res['follower_name']}', frames "
             f"{frames[0]}–{frames[-1]} ({len(frames)}), {flags}, in "
-            f"{time.perf_counter() - started:.2f} s",
+            f"{time.perf_counter() - started:.2f} s"
         )
+        context.scene.topoformer.status = msg
+        self.report({"INFO"}, msg)
         return {"FINISHED"}
 
 

@@ -206,6 +206,41 @@ def add_interaction(
     return leader, follower
 
 
+def class_note(context, label: str) -> str:
+    """Why Predict Reaction will not predict the take's own class, or "": the chooser
+    follows an imported take only to a class the checkpoint knows."""
+    props = context.scene.topoformer
+    labels = bridge.cached_labels(props.checkpoint)
+    if not labels or label in labels:
+        # A checkpoint that does not load is reported by Predict itself.
+        return ""
+    chosen = props.action_name if props.action_name in labels else labels[0]
+    what = (
+        f"the take's class '{label}' is not one of the checkpoint's"
+        if label
+        else "the take has no class"
+    )
+    return (
+        f"{what}: Predict Reaction will predict '{chosen}' unless another class is "
+        "chosen in the panel"
+    )
+
+
+def pair_by_role_names(names: list[str]) -> list[str]:
+    """Two selected one-person BVH files as (leader, follower): a file named for its role
+    ("...leader...", "...follower...", as ``topoformer export-bvh`` names them) takes it;
+    otherwise name order, the first the leader."""
+    ordered = sorted(names)
+    role = [("follower" in n.lower(), "leader" in n.lower()) for n in ordered]
+    followers = [n for n, (f, _) in zip(ordered, role, strict=True) if f]
+    leaders = [n for n, (f, lead) in zip(ordered, role, strict=True) if lead and not f]
+    if len(followers) == 1:
+        return [next(n for n in ordered if n != followers[0]), followers[0]]
+    if len(leaders) == 1:
+        return [leaders[0], next(n for n in ordered if n != leaders[0])]
+    return ordered
+
+
 class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
     """Import a two-person interaction as Leader and Follower armatures"""
 
@@ -290,8 +325,7 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                     "two files are selected and Follower BVH is set too: select the "
                     "two files, or one file and Follower BVH"
                 )
-            # Two selected BVH files: sorted by name, the first is the leader.
-            return [os.path.join(self.directory, n) for n in sorted(names)]
+            return [os.path.join(self.directory, n) for n in pair_by_role_names(names)]
         paths = [bpy.path.abspath(self.filepath)]
         if self.follower_filepath:
             paths.append(bpy.path.abspath(self.follower_filepath))
@@ -324,11 +358,18 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
             if "--bvh-unit" in msg or "--bvh-up" in msg:
                 # The core names its CLI flags; here they are this dialog's settings.
                 msg += " — in this dialog: BVH unit, BVH up axis and Check height"
+            sc.topoformer.status = f"Import failed: {msg}"
             self.report({"ERROR"}, f"TopoFormer import failed: {msg}")
             return {"CANCELLED"}
         frames = np.asarray(data["leader"]).shape[0]
+        what = os.path.basename(paths[0])
+        if len(paths) == 2:
+            # Which file became which person, where the selection does not show it.
+            what = (
+                f"{what} as the leader and {os.path.basename(paths[1])} as the follower"
+            )
         msg = (
-            f"Imported {os.path.basename(paths[0])}: {data['layout']}, {frames} frames at "
+            f"Imported {what}: {data['layout']}, {frames} frames at "
             f"{float(data['fps']):g} fps in {time.perf_counter() - started:.2f} s"
         )
         after = (_scene_fps(sc), sc.frame_start, sc.frame_end)
@@ -339,6 +380,9 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                 f"{before[0]:g} fps, frames {before[1]}–{before[2]})"
             )
         notes = list(data.get("notes", []))
+        unpredicted = class_note(context, str(data.get("action", "") or ""))
+        if unpredicted:
+            notes.append(unpredicted)
         if frames < 2:
             # Imported fine, but the first Predict would refuse it: say so now.
             notes.append(
@@ -348,6 +392,7 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
         if notes:
             # How the people were cast where the file does not say: worth a warning.
             msg += "; note: " + "; ".join(notes)
+        sc.topoformer.status = msg
         self.report({"WARNING"} if notes else {"INFO"}, msg)
         return {"FINISHED"}
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import time
@@ -18,14 +19,31 @@ def frame_range(
     context, which: str = "PANEL", one_frame: bool = False
 ) -> tuple[int, int]:
     """The scene's frames (``which="SCENE"``) or the panel's range, checked."""
-    sc = context.scene
-    props = sc.topoformer
-    if which == "SCENE" or props.use_scene_range:
-        start, end = sc.frame_start, sc.frame_end
-    else:
-        start, end = props.frame_start, props.frame_end
+    start, end = _unchecked_range(context, which)
     check_range(start, end, one_frame)
     return start, end
+
+
+def _unchecked_range(context, which: str = "PANEL") -> tuple[int, int]:
+    sc = context.scene
+    if which == "SCENE" or sc.topoformer.use_scene_range:
+        return sc.frame_start, sc.frame_end
+    return sc.topoformer.frame_start, sc.topoformer.frame_end
+
+
+def range_origin(context, start, end) -> str:
+    """Where a Predict's frame range comes from, for its report."""
+    if start is not None and end is not None:
+        return "the range given to Predict Reaction"
+    panel = (
+        "the scene's frame range"
+        if context.scene.topoformer.use_scene_range
+        else "the panel's frame range"
+    )
+    if start is None and end is None:
+        return panel
+    given = "start" if start is not None else "end"
+    return f"the {given} given to Predict Reaction, the other end from {panel}"
 
 
 def check_range(start: int, end: int, one_frame: bool = False) -> None:
@@ -49,6 +67,12 @@ def leader_object(context, name: str = "") -> bpy.types.Object:
         )
     if obj.type != "ARMATURE":
         raise ValueError(f"'{obj.name}' is a {obj.type.lower()}, not an armature")
+    if not obj.users_scene:
+        # X ▸ Delete unlinks it from every scene; the panel's pointer keeps it alive.
+        raise ValueError(
+            f"leader armature '{obj.name}' was deleted: choose another leader in the "
+            "TopoFormer panel"
+        )
     return obj
 
 
@@ -63,7 +87,10 @@ def person_flags(tf, layout: str, pair_flags) -> tuple[np.ndarray, np.ndarray]:
 
 def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     """Ground truth (leader, follower) for ``frames``, re-read from the leader's source with
-    the core's readers, or (None, reason) where there is none."""
+    the core's readers, or (None, reason) where there is none. ``leader`` is the armature
+    that drives the prediction: when that is the take's follower (the roles reversed in the
+    panel), the take's follower is the ground truth of the leader and the other way round,
+    since AIF is not symmetric in the two people."""
     from . import io_import
 
     props = leader.topoformer
@@ -102,13 +129,15 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
             f"which are at frames {first}–{first + total - 1}"
         )
         return None, why
-    return (
-        np.asarray(data["leader"])[offset],
-        np.asarray(data["follower"])[offset],
-    ), ""
+    people = (np.asarray(data["leader"])[offset], np.asarray(data["follower"])[offset])
+    if props.role == "FOLLOWER":
+        people = people[::-1]
+    return people, ""
 
 
-def keys_outside(leader: bpy.types.Object, start: int, end: int) -> tuple[str, bool]:
+def keys_outside(
+    leader: bpy.types.Object, start: int, end: int, origin: str
+) -> tuple[str, bool]:
     """A note when the frames predicted and the leader's keys differ, and whether it is
     a warning: beyond its keys the leader holds its first or last pose, which the model
     takes for a person standing still; keys beyond the range (another pair's scene range,
@@ -131,7 +160,7 @@ def keys_outside(leader: bpy.types.Object, start: int, end: int) -> tuple[str, b
     if first < start or last > end:
         notes.append(
             f"'{leader.name}' is keyed on frames {first}–{last}; only {start}–{end} were "
-            "predicted (the panel's frame range)"
+            f"predicted ({origin})"
         )
     return "; ".join(notes), bool(outside)
 
@@ -277,6 +306,9 @@ def show_interpenetrations(context) -> dict:
     for (_, flags), mats in zip(people, materials, strict=True):
         for k, mat in enumerate(mats):
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
+    from . import properties
+
+    properties.set_show_interpenetrations_quietly(props, True)
     n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
     props.status = (
         f"{res['kind']} flags: mean {res['mean']:.4f}, {n} flagged person-frames"
@@ -292,6 +324,9 @@ def clear_interpenetrations(context) -> None:
         if obj is not None:
             for mat in scene.person_materials(obj):
                 scene.clear_flag_colors(mat)
+    from . import properties
+
+    properties.set_show_interpenetrations_quietly(context.scene.topoformer, False)
     context.scene.topoformer.status = "Interpenetration colours cleared"
 
 
@@ -358,7 +393,23 @@ def body_source(context, leader, layout: str, keep_body: bool | None):
 DECODINGS = ("autoregressive", "parallel", "checkpoint")
 
 
-def predict(
+def predict(context, *args, **kwargs) -> dict:
+    """Predict the follower for the leader armature (``_predict``'s arguments), and give
+    back Pose Mode where it was started in: the add-on works in Object Mode (it reads
+    evaluated poses and rebuilds bones), but only Edit Mode has to be left for that.
+    Edit Mode is not re-entered (its edits were written back on leaving)."""
+    active = context.view_layer.objects.active
+    pose_mode = active is not None and active.mode == "POSE"
+    try:
+        return _predict(context, *args, **kwargs)
+    finally:
+        if pose_mode and active.mode != "POSE":
+            with contextlib.suppress(RuntimeError, ReferenceError):
+                context.view_layer.objects.active = active
+                bpy.ops.object.mode_set(mode="POSE")
+
+
+def _predict(
     context,
     leader_name="",
     checkpoint="",
@@ -415,11 +466,18 @@ def predict(
         raise ValueError(
             f"interaction class '{action}' is not in the checkpoint (labels: {', '.join(labels)})"
         )
+    origin = range_origin(context, start, end)
     if start is None or end is None:
-        start, end = frame_range(context)
+        # One end given (a script, or Adjust Last Operation): the other is the panel's.
+        panel_start, panel_end = _unchecked_range(context)
+        start = panel_start if start is None else start
+        end = panel_end if end is None else end
     check_range(start, end)
     frames = np.arange(start, end + 1)
     body_of = body_source(context, leader, layout, keep_body)
+    # Shown by the toggle or by the operators: the colours then belong to the pair as it
+    # was, and the follower's materials (reused by the rebuild) would keep them.
+    colours_shown = props.show_interpenetrations or scene.pair_shows_flag_colors(leader)
     scene.ensure_object_mode(context)
     wm = context.window_manager
     wm.progress_begin(0, 100)
@@ -455,6 +513,18 @@ def predict(
         follower, note = _key_follower(
             context, leader, layout, pred, int(start), action
         )
+        if (
+            leader.topoformer.role == "FOLLOWER"
+            and follower.topoformer.role == "LEADER"
+        ):
+            # The panel's leader is the take's follower: the prediction goes on its
+            # partner, the take's leader, whose imported action is kept.
+            swapped = (
+                f"'{leader.name}' is the take's follower, so the take's leader "
+                f"'{follower.name}' now plays the predicted reaction (its imported action "
+                "is kept)"
+            )
+            note = f"{note}; {swapped}" if note else swapped
         action_block = follower.animation_data.action
         action_block[scene.PREDICTED_KEY] = True
         action_block["topoformer_checkpoint"] = bridge.resolve_checkpoint(
@@ -467,7 +537,7 @@ def predict(
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
-    uncovered, beyond_keys = keys_outside(leader, int(start), int(end))
+    uncovered, beyond_keys = keys_outside(leader, int(start), int(end), origin)
     if uncovered:
         notes.append(uncovered)
         warn = warn or beyond_keys
@@ -485,7 +555,7 @@ def predict(
         metric = tf.interpenetration_flags(layout, motion, pred)
         kind = "ground-truth-free interpenetration"
         notes.append(f"no ground truth: {why}")
-    if props.show_interpenetrations:
+    if colours_shown:
         # The colours shown belonged to the previous follower: recompute them.
         try:
             show_interpenetrations(context)

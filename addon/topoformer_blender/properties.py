@@ -94,15 +94,36 @@ def _show_update(self, context):
             untick_show_interpenetrations(self)
 
 
-def untick_show_interpenetrations(props) -> None:
-    """Untick 'Show interpenetrations' without running its update: nothing is shown, and
-    the toggle says so rather than staying ticked."""
+def set_show_interpenetrations_quietly(props, shown: bool) -> None:
+    """Set 'Show interpenetrations' without running its update, to say what is shown:
+    the operators and Predict colour or clear the pair themselves, and the toggle must
+    then agree with them rather than keep an older state."""
     global _resetting_toggle
     _resetting_toggle = True
     try:
-        props.show_interpenetrations = False
+        props.show_interpenetrations = shown
     finally:
         _resetting_toggle = False
+
+
+def untick_show_interpenetrations(props) -> None:
+    """Untick 'Show interpenetrations' without running its update: nothing is shown, and
+    the toggle says so rather than staying ticked."""
+    set_show_interpenetrations_quietly(props, False)
+
+
+def _leader_update(self, context):
+    # The toggle is the scene's, the colours are a pair's: a newly chosen leader's toggle
+    # says whether its own pair is coloured (never raises into the UI).
+    from . import scene
+
+    leader = self.leader
+    try:
+        shown = leader is not None and scene.pair_shows_flag_colors(leader)
+    except Exception:  # noqa: BLE001 - a half-built object: nothing shown
+        shown = False
+    if shown != self.show_interpenetrations:
+        set_show_interpenetrations_quietly(self, shown)
 
 
 class TOPOFORMER_PG_bone_map(bpy.types.PropertyGroup):
@@ -212,6 +233,7 @@ class TOPOFORMER_PG_scene(bpy.types.PropertyGroup):
         type=bpy.types.Object,
         poll=_is_armature,
         description="Armature of the leader (built-in layout, or mapped by bone names)",
+        update=_leader_update,
     )
     checkpoint: StringProperty(
         name="Checkpoint",

@@ -8,6 +8,7 @@ and reads evaluated bone heads back.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import bmesh
@@ -104,16 +105,20 @@ def partner_of(obj: bpy.types.Object) -> bpy.types.Object | None:
 
 def remove_deleted_partner(obj: bpy.types.Object) -> str:
     """Let go of a partner the user deleted (kept alive only by ``obj``'s pointer), with
-    the limbs X ▸ Delete leaves behind. Returns its name, or "" when there was none."""
+    the limbs X ▸ Delete leaves behind and the data only it used. Returns its name, or ""
+    when there was none."""
     partner = obj.topoformer.partner
     if partner is None or partner.users_scene:
         return ""
     name = partner.name
     obj.topoformer.partner = None
-    for limb in limb_objects(partner):
-        bpy.data.objects.remove(limb)
     if partner.users == 0:
-        bpy.data.objects.remove(partner)
+        # Its data go too: left unused, they would push the new follower's names to
+        # "Follower.001" and stay in the saved file.
+        _remove_people([partner])
+    else:
+        for limb in limb_objects(partner):
+            bpy.data.objects.remove(limb)
     return name
 
 
@@ -148,9 +153,23 @@ def purge_deleted_people() -> list[str]:
             sc.topoformer.leader = None
     for obj in gone:
         obj.topoformer.partner = None
+    if gone:
+        _remove_people(gone)
+    return names
+
+
+def _remove_people(people) -> None:
+    """Remove armatures the add-on built, with their limbs and the data only they used
+    (limb meshes, armature data, chain materials and their flag keys, the action they
+    play). Data another person or the animator still uses, or kept with a fake user,
+    stays."""
     meshes, armatures, materials, actions = [], [], [], []
-    for obj in gone:
-        materials.extend(m for m in person_materials(obj) if m not in materials)
+    for obj in people:
+        for mat in person_materials(obj):
+            if mat in materials:
+                continue
+            materials.append(mat)
+            actions.extend(_flag_actions(mat))
         for limb in limb_objects(obj):
             if limb.data not in meshes:
                 meshes.append(limb.data)
@@ -168,21 +187,36 @@ def purge_deleted_people() -> list[str]:
         (materials, bpy.data.materials),
         (actions, bpy.data.actions),
     ):
-        for block in blocks:
+        # Each once: a block shared by two people is gone after its first removal.
+        for block in dict.fromkeys(blocks):
             if block is not None and block.users == 0 and not block.use_fake_user:
                 store.remove(block)
-    if gone:
-        # X ▸ Delete frees the limbs at once, so their meshes and materials were not
-        # reached through the people; unused, they would take the new pair's names.
-        for store in (bpy.data.meshes, bpy.data.materials):
-            for block in list(store):
-                if (
-                    "topoformer_chain" in block
-                    and block.users == 0
-                    and not block.use_fake_user
-                ):
-                    store.remove(block)
-    return names
+    # X ▸ Delete frees the limbs at once, so their meshes and materials were not reached
+    # through the people; unused, they would take the new people's names.
+    freed = []
+    for store in (bpy.data.meshes, bpy.data.materials):
+        for block in list(store):
+            if (
+                "topoformer_chain" in block
+                and block.users == 0
+                and not block.use_fake_user
+            ):
+                if store == bpy.data.materials:
+                    freed.extend(_flag_actions(block))
+                store.remove(block)
+    for action in freed:
+        if action.users == 0 and not action.use_fake_user:
+            bpy.data.actions.remove(action)
+
+
+def _flag_actions(mat: bpy.types.Material) -> list[bpy.types.Action]:
+    """The add-on's flag-colour actions a material plays (its own and its node tree's)."""
+    actions = []
+    for id_block, _ in _color_targets(mat):
+        target = compat.assigned_action(id_block)
+        if target is not None and target.action.name.startswith(FLAGS_ACTION_PREFIX):
+            actions.append(target.action)
+    return actions
 
 
 def world_to_object(obj: bpy.types.Object, points: np.ndarray) -> np.ndarray:
@@ -198,17 +232,63 @@ def world_to_object(obj: bpy.types.Object, points: np.ndarray) -> np.ndarray:
 
 def check_editable(context, obj: bpy.types.Object) -> None:
     """Raise before anything changes if ``obj``'s bones cannot be rebuilt (Blender enters
-    Edit Mode only on a visible object of the current view layer)."""
+    Edit Mode only on a visible object of the current view layer; ``revealed`` shows a
+    hidden one for the rebuild, an excluded collection is the animator's to include)."""
     if context.view_layer.objects.get(obj.name) is None:
         raise ValueError(
             f"'{obj.name}' is not in the view layer '{context.view_layer.name}' (its "
-            "collection is excluded): include it, or delete it to predict a new follower"
+            "collection is excluded), and Predict rebuilds its bones for the predicted "
+            "motion: include its collection, or delete it to predict a new follower"
         )
     if not obj.visible_get(view_layer=context.view_layer):
         raise ValueError(
-            f"'{obj.name}' is hidden, and its bones must be rebuilt for the new body: "
-            "unhide it (and its collection) first"
+            f"'{obj.name}' is not visible, and Predict rebuilds its bones for the "
+            "predicted motion: show it (and its collection) first"
         )
+
+
+def _layer_collections_holding(view_layer, obj) -> list:
+    """The layer collections (the outliner's eye icon) on the paths to ``obj``'s
+    collections."""
+    wanted = set(obj.users_collection)
+    found = []
+
+    def walk(layer, path):
+        here = [*path, layer]
+        if layer.collection in wanted:
+            found.extend(item for item in here if item not in found)
+        for child in layer.children:
+            walk(child, here)
+
+    walk(view_layer.layer_collection, [])
+    return found
+
+
+@contextlib.contextmanager
+def revealed(context, obj: bpy.types.Object):
+    """``obj`` shown for the duration (Blender edits bones only of a visible object):
+    hidden with H, disabled in viewports, or under a hidden collection; hidden again
+    afterwards, as the animator left it. An excluded collection stays excluded."""
+    view_layer = context.view_layer
+    restore = []
+    if view_layer.objects.get(obj.name) is not None and obj.hide_get():
+        obj.hide_set(False)
+        restore.append(lambda: obj.hide_set(True))
+    if obj.hide_viewport:
+        obj.hide_viewport = False
+        restore.append(lambda: setattr(obj, "hide_viewport", True))
+    for collection in _hidden_collections_above(context.scene, [obj]):
+        collection.hide_viewport = False
+        restore.append(lambda c=collection: setattr(c, "hide_viewport", True))
+    for layer in _layer_collections_holding(view_layer, obj):
+        if layer.hide_viewport:
+            layer.hide_viewport = False
+            restore.append(lambda item=layer: setattr(item, "hide_viewport", True))
+    try:
+        yield
+    finally:
+        for undo in reversed(restore):
+            undo()
 
 
 def build_rest(context, obj: bpy.types.Object, rest: dict) -> None:
@@ -409,18 +489,18 @@ def update_person(
     rest = tf.rest_armature(layout_name, motion)
     basis = tf.pose_basis(layout_name, motion, fps)
     rebuild = not _same_rest(obj, rest)
-    if rebuild:
-        check_editable(context, obj)
     ensure_object_mode(context)
     old_target = compat.assigned_action(obj)
     old_data = obj.data
     frames = frame_start + np.arange(motion.shape[0])
     try:
         if rebuild:
-            obj.data = old_data.copy()
-            obj.data.name = f"{obj.name}"
-            obj.data[PREDICTED_KEY] = True
-            build_rest(context, obj, rest)
+            with revealed(context, obj):
+                check_editable(context, obj)
+                obj.data = old_data.copy()
+                obj.data.name = f"{obj.name}"
+                obj.data[PREDICTED_KEY] = True
+                build_rest(context, obj, rest)
         action = key_pose(obj, list(rest["names"]), basis, frames, name)
     except Exception:
         if obj.data is not old_data:
@@ -484,7 +564,9 @@ def _same_rest(obj, rest, tol=1e-5) -> bool:
 
 # --------------------------------------------------------------------------- sampling
 def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
-    """The layout of an armature and, per layout joint, the bone (and head/tail) giving it.
+    """The layout of an armature (the core's name for it, whatever spelling the Layout
+    field holds: "Kinect15" and "kinect-15" are "kinect15") and, per layout joint, the bone
+    (and head/tail) giving it.
 
     Add-on armatures have a bone per joint named after it.  Any other armature (e.g. from
     Blender's BVH importer) uses the editable mapping table ``obj.topoformer.mapping``.
@@ -496,6 +578,7 @@ def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
             "panel and fill its bone mapping"
         )
     layout = layout_info(props.layout)
+    name = str(layout["name"])
     joints = list(layout["joints"])
     bones = obj.pose.bones
     if len(props.mapping) == 0:
@@ -506,7 +589,7 @@ def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
                 f"{' …' if len(missing) > 5 else ''}: fill its bone mapping "
                 "(TopoFormer panel ▸ Auto-fill mapping)"
             )
-        return props.layout, joints, [False] * len(joints)
+        return name, joints, [False] * len(joints)
     by_joint = {item.joint: item for item in props.mapping}
     names, tails = [], []
     for j in joints:
@@ -520,7 +603,7 @@ def joint_sources(obj: bpy.types.Object) -> tuple[str, list[str], list[bool]]:
             )
         names.append(item.bone)
         tails.append(bool(item.use_tail))
-    return props.layout, names, tails
+    return name, names, tails
 
 
 def _hidden_collections_above(scene, objects) -> list[bpy.types.Collection]:
@@ -684,6 +767,22 @@ def key_flag_colors(
             fc = target.new_fcurve(path, k)
             compat.set_keyframes(fc, frames, colors[:, k], "CONSTANT")
         compat.assign_action(id_block, target)
+
+
+def shows_flag_colors(mat: bpy.types.Material) -> bool:
+    """Whether the add-on's flag keys drive a material's colour."""
+    return bool(_flag_actions(mat))
+
+
+def pair_shows_flag_colors(obj: bpy.types.Object) -> bool:
+    """Whether ``obj`` or its partner shows interpenetration colours."""
+    people = [obj, partner_of(obj)]
+    return any(
+        shows_flag_colors(mat)
+        for person in people
+        if person is not None
+        for mat in person_materials(person)
+    )
 
 
 def flagged_frames(mat: bpy.types.Material) -> np.ndarray | None:

@@ -205,9 +205,20 @@ def test_keys_beyond_the_range_are_noted_the_right_way_round(scene, tf, checkpoi
     assert not res["warn"]
     assert (
         f"'Leader' is keyed on frames {first}–{last}; only {first + 5}–{last - 5} were "
-        "predicted (the panel's frame range)"
+        "predicted (the range given to Predict Reaction)"
     ) in res["note"]
     assert "outside" not in res["note"]
+    # The range's origin is the one it came from: the panel's (here the scene's) when
+    # none is given, and for the end not given.
+    sc.frame_end = last - 5
+    res = operators.predict(bpy.context, checkpoint=checkpoint)
+    assert "were predicted (the scene's frame range)" in res["note"], res["note"]
+    res = operators.predict(bpy.context, checkpoint=checkpoint, start=first + 5)
+    assert list(res["frames"]) == list(range(first + 5, last - 4))
+    assert (
+        "(the start given to Predict Reaction, the other end from the scene's frame "
+        "range)"
+    ) in res["note"], res["note"]
 
 
 def _delete_everything():

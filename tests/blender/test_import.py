@@ -71,16 +71,32 @@ def test_import_bvh_pair(scene, tf, fixture_dir):
     _check_people(tf, data, bpy.data.objects["Leader"], bpy.data.objects["Follower"])
 
 
-def test_import_bvh_pair_by_selecting_two_files(scene, tf, fixture_dir):
+def test_import_bvh_pair_by_selecting_two_files(scene, tf, fixture_dir, tmp_path):
     a, b = fixture_dir["bvh_leader"], fixture_dir["bvh_follower"]
-    # Selected files are taken in name order: follower.bvh < leader.bvh.
+    # Files named for their roles (as `topoformer export-bvh` names them) take them,
+    # though follower.bvh comes first in name order and in the selection.
     files = [{"name": b.name}, {"name": a.name}]
     res = bpy.ops.import_scene.topoformer_interaction(
-        filepath=str(a), directory=str(a.parent), files=files
+        filepath=str(b), directory=str(a.parent), files=files
     )
     assert res == {"FINISHED"}
-    data = tf.read_bvh_pair(str(b), str(a))
+    data = tf.read_bvh_pair(str(a), str(b))
     _check_people(tf, data, bpy.data.objects["Leader"], bpy.data.objects["Follower"])
+    status = bpy.context.scene.topoformer.status
+    assert "leader.bvh as the leader and follower.bvh as the follower" in status
+    # Other names: name order, the first the leader.
+    first, second = tmp_path / "take_1.bvh", tmp_path / "take_2.bvh"
+    first.write_bytes(b.read_bytes())
+    second.write_bytes(a.read_bytes())
+    files = [{"name": second.name}, {"name": first.name}]
+    res = bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(second), directory=str(tmp_path), files=files
+    )
+    assert res == {"FINISHED"}
+    leader = bpy.context.scene.topoformer.leader
+    data = tf.read_bvh_pair(str(first), str(second))
+    _check_people(tf, data, leader, leader.topoformer.partner)
+    assert "take_1.bvh as the leader" in bpy.context.scene.topoformer.status
 
 
 def test_import_sets_roles_and_partner(scene, fixture_dir):

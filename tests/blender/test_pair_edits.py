@@ -5,6 +5,7 @@ import math
 
 import bpy
 import numpy as np
+import pytest
 from conftest import world_heads
 from mathutils import Matrix
 from topoformer_blender import io_import
@@ -126,3 +127,174 @@ def test_report_names_the_pair_and_frames_left_out(scene, tf, checkpoint):
     follower = tscene.partner_of(leader)
     assert f"Predicted '{follower.name}' for 'Leader'" in status, status
     assert f"keyed on frames {first}–{last}; only {first}–{first + 20}" in status
+
+
+def _delete(obj):
+    bpy.ops.object.select_all(action="DESELECT")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.delete() == {"FINISHED"}
+
+
+def test_a_deleted_follower_leaves_no_data_to_push_the_names(scene, tf, checkpoint):
+    _, leader = _sample_pair(tf)
+    sc = bpy.context.scene.topoformer
+    for _ in range(3):
+        assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {
+            "FINISHED"
+        }
+        # With colours on, the deleted follower's flag keys must go with it too.
+        sc.show_interpenetrations = True
+        _delete(tscene.partner_of(leader))
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {"FINISHED"}
+    follower = tscene.partner_of(leader)
+    assert follower.name == "Follower", follower.name
+    names = sorted(m.name for m in tscene.person_materials(follower))
+    assert all("." not in n.split(".", 1)[1] for n in names), names
+    unused = [
+        block.name
+        for store in (bpy.data.materials, bpy.data.meshes, bpy.data.armatures)
+        for block in store
+        if block.users == 0 and not block.use_fake_user
+    ]
+    unused += [a.name for a in bpy.data.actions if a.users == 0 and not a.use_fake_user]
+    assert not unused, unused
+
+
+def test_the_toggle_says_what_the_operators_show(scene, tf, checkpoint, fixture_dir):
+    """The operators (F3, scripts) and the toggle colour the same pair: the toggle follows
+    them, and a prediction recomputes colours the operator showed instead of leaving the
+    previous follower's red keys on the rebuilt one."""
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixture_dir["overlap"])
+    ) == {"FINISHED"}
+    props = bpy.context.scene.topoformer
+    leader = props.leader
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    assert props.show_interpenetrations
+    follower = tscene.partner_of(leader)
+    assert any(
+        len(tscene.flagged_frames(m)) for m in tscene.person_materials(follower)
+    ), "the overlap fixture's ground truth has flagged frames"
+    label = next(iter(tf.Model(checkpoint).labels))
+    res = bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label)
+    assert res == {"FINISHED"}
+    from topoformer_blender import operators
+
+    now = operators.interaction_flags(bpy.context, leader, follower)
+    for obj, flags in ((leader, now["leader"]), (follower, now["follower"])):
+        for k, mat in enumerate(tscene.person_materials(obj)):
+            expected = now["frames"][flags[:, k]]
+            np.testing.assert_array_equal(tscene.flagged_frames(mat), expected)
+    assert bpy.ops.topoformer.clear_interpenetrations() == {"FINISHED"}
+    assert not props.show_interpenetrations
+
+
+def test_the_toggle_follows_the_chosen_pair(scene, tf):
+    _, first = _sample_pair(tf)
+    props = bpy.context.scene.topoformer
+    props.show_interpenetrations = True
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    second = props.leader
+    assert second != first
+    # The new pair is not coloured, and the toggle says so.
+    assert not props.show_interpenetrations
+    props.leader = first
+    assert props.show_interpenetrations
+    props.show_interpenetrations = False
+    assert not tscene.pair_shows_flag_colors(first)
+
+
+def test_the_takes_follower_as_leader_is_scored_against_its_own_ground_truth(
+    scene, tf, checkpoint, fixture_dir
+):
+    """AIF is not symmetric in the two people: with the roles reversed in the panel, the
+    take's follower is the ground truth of the person driving the prediction."""
+    from topoformer_blender import operators
+
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixture_dir["overlap"])
+    ) == {"FINISHED"}
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    data = tf.read(str(fixture_dir["overlap"]))
+    frames = np.arange(bpy.context.scene.frame_start, bpy.context.scene.frame_end + 1)
+    gt, _ = operators.ground_truth(follower, frames)
+    np.testing.assert_array_equal(gt[0], np.asarray(data["follower"]))
+    np.testing.assert_array_equal(gt[1], np.asarray(data["leader"]))
+    bpy.context.scene.topoformer.leader = follower
+    label = next(iter(tf.Model(checkpoint).labels))
+    res = operators.predict(bpy.context, checkpoint=checkpoint, action=label)
+    assert res["follower"] == leader
+    assert "'Follower' is the take's follower" in res["note"], res["note"]
+    expected = tf.aif(
+        "kinect15", res["leader_motion"], res["prediction"], gt[0], gt[1]
+    )["mean"]
+    assert res["kind"] == "AIF" and res["mean"] == pytest.approx(expected)
+
+
+def test_one_end_of_the_range_takes_the_other_from_the_panel(scene, tf, checkpoint):
+    _sample_pair(tf)
+    sc = bpy.context.scene
+    props = sc.topoformer
+    props.use_scene_range = False
+    props.frame_start, props.frame_end = 3, 30
+    res = bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, frame_end=12)
+    assert res == {"FINISHED"}
+    follower = tscene.partner_of(props.leader)
+    first, last = follower.animation_data.action.frame_range
+    assert (round(first), round(last)) == (3, 12)
+
+
+def test_predict_gives_back_pose_mode(scene, tf, checkpoint):
+    _, leader = _sample_pair(tf)
+    bpy.context.view_layer.objects.active = leader
+    bpy.ops.object.mode_set(mode="POSE")
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {"FINISHED"}
+    assert bpy.context.view_layer.objects.active == leader
+    assert leader.mode == "POSE"
+    bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def test_a_layout_typed_in_another_spelling_is_the_cores(scene, tf, checkpoint):
+    _, leader = _sample_pair(tf)
+    leader.topoformer.layout = "Kinect15"
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {"FINISHED"}
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+
+
+def test_a_deleted_leader_is_reported_as_deleted(scene, tf, checkpoint):
+    _, leader = _sample_pair(tf)
+    _delete(leader)
+    assert bpy.context.scene.topoformer.leader is not None  # kept by the pointer
+    with pytest.raises(RuntimeError, match="'Leader' was deleted: choose another"):
+        bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint)
+
+
+def test_import_says_when_the_takes_class_will_not_be_predicted(scene, tf, tmp_path):
+    data = tf.synthetic_sample()
+    props = bpy.context.scene.topoformer
+    labels = list(tf.Model(bridge_checkpoint()).labels)
+    props.action_name = labels[2]
+    for action, expected in (
+        ("juggling", "the take's class 'juggling' is not one of the checkpoint's"),
+        ("", "the take has no class"),
+    ):
+        path = tmp_path / f"take-{action or 'none'}.json"
+        tf.write_interaction(str(path), {**data, "action": action})
+        res = bpy.ops.import_scene.topoformer_interaction(filepath=str(path))
+        assert res == {"FINISHED"}
+        assert expected in props.status, props.status
+        assert f"Predict Reaction will predict '{labels[2]}'" in props.status
+    path = tmp_path / "take-known.json"
+    tf.write_interaction(str(path), {**data, "action": labels[4]})
+    assert bpy.ops.import_scene.topoformer_interaction(filepath=str(path)) == {
+        "FINISHED"
+    }
+    assert props.action_name == labels[4]
+    assert "will predict" not in props.status
+
+
+def bridge_checkpoint():
+    from topoformer_blender import bridge
+
+    return bridge.default_checkpoint()

@@ -126,25 +126,61 @@ def test_a_one_frame_range_is_refused_before_anything_changes(
     assert _follower_state(follower) == before
 
 
-def test_a_hidden_follower_that_needs_new_bones_is_refused_before_anything_changes(
+def test_a_hidden_follower_is_rebuilt_and_stays_hidden(
+    scene, tf, checkpoint, fixture_dir
+):
+    """Blender edits the bones only of a visible object: a follower hidden with H, in
+    viewports or under a hidden collection is shown for the rebuild and hidden again, as
+    the animator left it."""
+    _, follower = _import(fixture_dir)
+    layer = bpy.context.view_layer.layer_collection.children[
+        follower.users_collection[0].name
+    ]
+    hides = {
+        "H": (lambda: follower.hide_set(True), lambda: follower.hide_get()),
+        "viewport": (
+            lambda: setattr(follower, "hide_viewport", True),
+            lambda: follower.hide_viewport,
+        ),
+        "collection (eye)": (
+            lambda: setattr(layer, "hide_viewport", True),
+            lambda: layer.hide_viewport,
+        ),
+        "collection (viewports)": (
+            lambda: setattr(follower.users_collection[0], "hide_viewport", True),
+            lambda: follower.users_collection[0].hide_viewport,
+        ),
+    }
+    for k, (what, (hide, hidden)) in enumerate(hides.items()):
+        hide()
+        data = follower.data
+        # A new class each time: a new motion, so new bones.
+        label = list(tf.Model(checkpoint).labels)[k]
+        res = bpy.ops.topoformer.predict_reaction(
+            checkpoint=checkpoint, action=label, body="MODEL"
+        )
+        assert res == {"FINISHED"}, what
+        assert follower.data is not data, what
+        assert follower.animation_data.action.name.endswith(label), what
+        assert hidden(), f"{what}: shown again"
+        follower.hide_set(False)
+        follower.hide_viewport = False
+        layer.hide_viewport = False
+        follower.users_collection[0].hide_viewport = False
+
+
+def test_a_follower_in_an_excluded_collection_is_refused_before_anything_changes(
     scene, tf, checkpoint, fixture_dir
 ):
     _, follower = _import(fixture_dir)
     before = _follower_state(follower)
-    for hide in ("viewport", "collection"):
-        if hide == "viewport":
-            follower.hide_viewport = True
-            match = "is hidden"
-        else:
-            follower.hide_viewport = False
-            layer = bpy.context.view_layer.layer_collection.children[
-                follower.users_collection[0].name
-            ]
-            layer.exclude = True
-            match = "is not in the view layer"
-        with pytest.raises(RuntimeError, match=match):
-            _predict(checkpoint, tf, body="MODEL")
-        assert _follower_state(follower) == before, hide
+    layer = bpy.context.view_layer.layer_collection.children[
+        follower.users_collection[0].name
+    ]
+    layer.exclude = True
+    with pytest.raises(RuntimeError, match="is not in the view layer"):
+        _predict(checkpoint, tf, body="MODEL")
+    assert _follower_state(follower) == before
 
 
 def test_a_source_file_gone_bad_costs_the_aif_figure_not_the_prediction(
