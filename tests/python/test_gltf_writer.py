@@ -191,6 +191,15 @@ def test_export_errors(tf, cli, sample, tmp_path):
         )
     with pytest.raises(tf.TopoformerError, match="limb radius"):
         tf.export_gltf(tmp_path / "x.glb", sample, limb_radius=-1.0)
+    # The CLI's bound (one check in the writer): a metre-thick limb is a unit mistake.
+    with pytest.raises(tf.TopoformerError, match="limb_radius .*at most 1, got 5"):
+        tf.export_gltf(tmp_path / "x.glb", sample, limb_radius=5.0)
+    flags = np.zeros((sample["leader"].shape[0] - 1, 6, 6), dtype=bool)
+    for bad in (float("nan"), float("inf"), -3.0, 37.0):
+        with pytest.raises(tf.TopoformerError, match="aif must be .*0 to 36"):
+            tf.export_gltf(tmp_path / "x.glb", sample, flags=flags, aif=bad)
+    with pytest.raises(tf.TopoformerError, match="aif was given without flags"):
+        tf.export_gltf(tmp_path / "x.glb", sample, aif=0.5)
     assert not list(tmp_path.glob("*.glb")) and not list(tmp_path.glob(".*tmp*"))
     res = run_cli(
         cli, "export-gltf", tmp_path / "missing.json", "-o", tmp_path / "y.glb"

@@ -66,6 +66,22 @@ pub const PALETTE: [[[f32; 4]; CHAINS]; 2] = [
 /// have the same, so a GLB looks as the scene did.
 pub const LIMB_RADIUS: f32 = 0.045;
 
+/// The largest limb radius (metres): a limb a metre thick hides the skeleton, so a bigger
+/// value is a unit mistake (centimetres given as metres), not a style.
+pub const MAX_LIMB_RADIUS: f32 = 1.0;
+
+/// Checks a limb radius; `name` is how the caller's front end spells the argument
+/// (`--limb-radius`, `limb_radius`), so every front end refuses the same values.
+pub fn check_limb_radius(radius: f32, name: &str) -> Result<()> {
+    if !(radius > 0.0 && radius <= MAX_LIMB_RADIUS) {
+        return Err(Error::InvalidInput(format!(
+            "{name} is the limb radius in metres and must be above 0 and at most \
+             {MAX_LIMB_RADIUS}, got {radius}"
+        )));
+    }
+    Ok(())
+}
+
 /// Export options.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExportOptions {
@@ -89,6 +105,39 @@ impl Default for ExportOptions {
             aif: None,
             frame_start: None,
         }
+    }
+}
+
+impl ExportOptions {
+    /// Checks the options before anything is built, naming the field as the Python module
+    /// spells it. `has_flags`: whether flags are exported; the AIF is stored only with the
+    /// flags it counts, so a GLB never carries an AIF its colours do not show.
+    pub fn check(&self, has_flags: bool) -> Result<()> {
+        check_limb_radius(self.limb_radius, "limb_radius")?;
+        if self.sides < 3 {
+            return Err(Error::InvalidInput(format!(
+                "sides must be at least 3, got {}",
+                self.sides
+            )));
+        }
+        if let Some(aif) = self.aif {
+            // AIF is flagged chain pairs per frame transition: 0 to 6 × 6.
+            let max = (CHAINS * CHAINS) as f64;
+            if !(aif.is_finite() && (0.0..=max).contains(&aif)) {
+                return Err(Error::InvalidInput(format!(
+                    "aif must be a finite number from 0 to {max} (flagged chain pairs per \
+                     frame transition), got {aif}"
+                )));
+            }
+            if !has_flags {
+                return Err(Error::InvalidInput(
+                    "aif was given without flags: the AIF is stored with the flags it counts, \
+                     so pass both (e.g. the result of aif(...): its \"mean\" and its \"flags\")"
+                        .into(),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -488,12 +537,7 @@ pub fn glb_bytes(
     opts: &ExportOptions,
 ) -> Result<Vec<u8>> {
     interaction.validate()?;
-    if !(opts.limb_radius.is_finite() && opts.limb_radius > 0.0) || opts.sides < 3 {
-        return Err(Error::InvalidInput(format!(
-            "limb radius must be positive and sides >= 3, got {} and {}",
-            opts.limb_radius, opts.sides
-        )));
-    }
+    opts.check(flags.is_some())?;
     let layout = interaction.layout();
     let frames = interaction.frames();
     let n = layout.joint_count();
@@ -1094,5 +1138,34 @@ mod tests {
         let bad = ndarray::Array3::from_elem((2, 6, 6), false);
         assert!(glb_bytes(&it, Some(bad.view()), &ExportOptions::default()).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_aif_and_the_limb_radius_are_checked() {
+        let it = sample(LayoutId::Kinect15, 4);
+        let flags = ndarray::Array3::from_elem((3, 6, 6), false);
+        let with = |aif: Option<f64>, limb_radius: f32, flagged: bool| {
+            let opts = ExportOptions {
+                aif,
+                limb_radius,
+                ..ExportOptions::default()
+            };
+            let f = flagged.then(|| flags.view());
+            glb_bytes(&it, f, &opts).map(|_| ()).map_err(|e| e.to_string())
+        };
+        for bad in [f64::NAN, f64::INFINITY, -3.0, 37.0] {
+            let err = with(Some(bad), LIMB_RADIUS, true).unwrap_err();
+            assert!(err.contains("aif must be") && err.contains("0 to 36"), "{err}");
+        }
+        let err = with(Some(0.5), LIMB_RADIUS, false).unwrap_err();
+        assert!(err.contains("aif was given without flags"), "{err}");
+        for ok in [0.0, 0.0016, 36.0] {
+            with(Some(ok), LIMB_RADIUS, true).unwrap();
+        }
+        for bad in [0.0, -1.0, 5.0, f32::NAN, f32::INFINITY] {
+            let err = with(None, bad, false).unwrap_err();
+            assert!(err.contains("limb_radius is the limb radius"), "{err}");
+        }
+        with(None, MAX_LIMB_RADIUS, false).unwrap();
     }
 }

@@ -37,18 +37,8 @@ pub struct Args {
     pub bvh: BvhArgs,
 }
 
-/// The largest `--limb-radius`: a limb a metre thick hides the skeleton, so a bigger value
-/// is a unit mistake (centimetres given as metres), not a style.
-const MAX_LIMB_RADIUS_M: f32 = 1.0;
-
 pub fn run(args: Args) -> Result<()> {
-    if !(args.limb_radius > 0.0 && args.limb_radius <= MAX_LIMB_RADIUS_M) {
-        bail!(
-            "--limb-radius is the limb cylinders' radius in metres and must be above 0 and at \
-             most {MAX_LIMB_RADIUS_M}, got {}",
-            args.limb_radius
-        );
-    }
+    topoformer_gltf::check_limb_radius(args.limb_radius, "--limb-radius")?;
     let mut inputs = vec![("input", args.input.as_path())];
     if let Some(gt) = &args.ground_truth {
         inputs.push(("--ground-truth", gt.as_path()));
