@@ -1151,11 +1151,16 @@ mod tests {
                 ..ExportOptions::default()
             };
             let f = flagged.then(|| flags.view());
-            glb_bytes(&it, f, &opts).map(|_| ()).map_err(|e| e.to_string())
+            glb_bytes(&it, f, &opts)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
         };
         for bad in [f64::NAN, f64::INFINITY, -3.0, 37.0] {
             let err = with(Some(bad), LIMB_RADIUS, true).unwrap_err();
-            assert!(err.contains("aif must be") && err.contains("0 to 36"), "{err}");
+            assert!(
+                err.contains("aif must be") && err.contains("0 to 36"),
+                "{err}"
+            );
         }
         let err = with(Some(0.5), LIMB_RADIUS, false).unwrap_err();
         assert!(err.contains("aif was given without flags"), "{err}");

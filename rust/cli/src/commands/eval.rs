@@ -20,7 +20,7 @@ use topoformer_model::evaluate::{
 };
 use topoformer_model::{CpuBackend, Decoding, Predictor};
 
-use super::{parse_decoding, refuse_overwriting_inputs, same_file, write_output, ProtocolArg};
+use super::{refuse_overwriting_inputs, same_file, write_output, ProtocolArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -32,9 +32,10 @@ pub struct Args {
     /// A checkpoint to evaluate, optionally named: `NAME=PATH`. Repeatable.
     #[arg(long = "checkpoint", short = 'c')]
     pub checkpoints: Vec<String>,
-    /// Decoding modes: both, parallel or autoregressive.
-    #[arg(long, default_value = "both")]
-    pub decoding: String,
+    /// Decoding modes evaluated.
+    // The full path makes clap take one value (the list of modes it names), not many.
+    #[arg(long, default_value = "both", value_parser = super::values::decodings())]
+    pub decoding: ::std::vec::Vec<Decoding>,
     /// Skip the baselines (mean training pose, class mean and median pose, mirrored leader).
     #[arg(long)]
     pub no_baselines: bool,
@@ -54,11 +55,11 @@ pub struct Args {
     pub f16: bool,
     /// Default decoding of the exported checkpoint (default: the one with the lower
     /// whole-sequence AME).
-    #[arg(long)]
-    pub export_decoding: Option<String>,
-    /// CPU backend (flex or ndarray).
-    #[arg(long)]
-    pub backend: Option<String>,
+    #[arg(long, value_parser = super::values::decoding())]
+    pub export_decoding: Option<Decoding>,
+    /// CPU backend (default: this build's default).
+    #[arg(long, value_parser = super::values::backend())]
+    pub backend: Option<CpuBackend>,
     /// Also score every method with its prediction carried over to the test follower's own
     /// body (median bone lengths; bone directions kept): how much of the error is the body.
     /// This gives the methods ground-truth information, so those rows are marked.
@@ -391,17 +392,8 @@ fn leakage_note(
 pub fn run(args: Args) -> Result<()> {
     // Every argument is checked before the evaluation, which can take minutes.
     let checkpoints = checkpoint_specs(&args.checkpoints)?;
-    let modes: Vec<Decoding> = match args.decoding.as_str() {
-        "both" => vec![Decoding::Parallel, Decoding::Autoregressive],
-        other => vec![Decoding::parse(other).with_context(|| {
-            format!("unknown decoding {other:?} (expected both, parallel or autoregressive)")
-        })?],
-    };
-    let export_decoding = args
-        .export_decoding
-        .as_deref()
-        .map(parse_decoding)
-        .transpose()?;
+    let modes: Vec<Decoding> = args.decoding.clone();
+    let export_decoding = args.export_decoding;
     if args.export.is_some() && checkpoints.is_empty() {
         bail!("--export needs a --checkpoint (it writes the first one again)");
     }
@@ -468,8 +460,8 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    let backend = match &args.backend {
-        Some(b) => CpuBackend::parse(b)?,
+    let backend = match args.backend {
+        Some(b) => b,
         None => CpuBackend::default_backend()?,
     };
     let data = load_protocol(&args.data, protocol)

@@ -34,8 +34,8 @@ pub struct Args {
     #[arg(long = "up", value_name = "AXIS", value_enum, default_value_t = UpAxis::Y)]
     pub out_up: UpAxis,
     /// Input format (default: detected from the file).
-    #[arg(long)]
-    pub input_format: Option<String>,
+    #[arg(long, value_parser = super::values::format())]
+    pub input_format: Option<Format>,
     #[command(flatten)]
     pub bvh: BvhArgs,
 }
@@ -69,11 +69,7 @@ pub fn run(args: Args) -> Result<()> {
         topoformer_core::files::check_file_target(path)?;
         super::require_extension(option, path, "bvh", "a BVH file name", None)?;
     }
-    let format = args
-        .input_format
-        .as_deref()
-        .map(Format::parse)
-        .transpose()?;
+    let format = args.input_format;
     let read = args.bvh.options()?;
     args.bvh.check_applies(&[(args.input.as_path(), format)])?;
     // Each file needs only its own person: a one-person file (a BVH of the leader alone)

@@ -18,8 +18,8 @@ pub struct Args {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Input format (default: detected from the file).
-    #[arg(long)]
-    pub input_format: Option<String>,
+    #[arg(long, value_parser = super::values::format())]
+    pub input_format: Option<Format>,
     /// Ground-truth interaction (same layout and frames): colour the AIF flags of the input
     /// against it and store the AIF. Without it, the ground-truth-free flags are used.
     #[arg(long)]
@@ -54,11 +54,7 @@ pub fn run(args: Args) -> Result<()> {
         "a binary glTF file name",
         None,
     )?;
-    let format = args
-        .input_format
-        .as_deref()
-        .map(Format::parse)
-        .transpose()?;
+    let format = args.input_format;
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(gt) = &args.ground_truth {

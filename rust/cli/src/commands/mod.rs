@@ -16,12 +16,13 @@ pub mod metrics;
 pub mod predict;
 #[cfg(feature = "model")]
 pub mod train;
+pub mod values;
 
 use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use topoformer_core::datasets::bvh::{bvh_units_listed, BvhOptions};
 use topoformer_core::datasets::{self, Format, Protocol, ReadOptions};
 use topoformer_core::skeleton::Axis;
@@ -92,16 +93,16 @@ pub struct ProtocolArg {
     /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
     /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
     /// takes-split where a split.csv is, else takes-ct.
-    #[arg(long = "protocol", value_name = "PROTOCOL")]
-    pub name: Option<String>,
+    #[arg(long = "protocol", value_name = "PROTOCOL", value_parser = values::protocol())]
+    pub name: Option<Protocol>,
 }
 
 impl ProtocolArg {
     /// The named protocol, or the one of the dataset folder `data`.
     #[cfg_attr(not(feature = "model"), allow(dead_code))]
     pub fn resolve(&self, data: &Path) -> Result<Protocol> {
-        Ok(match &self.name {
-            Some(name) => Protocol::parse(name)?,
+        Ok(match self.name {
+            Some(protocol) => protocol,
             None => Protocol::default_for(data)?,
         })
     }
@@ -497,13 +498,6 @@ pub fn refuse_overwriting_inputs(
         }
     }
     Ok(())
-}
-
-/// `--decoding` (predict, train) and `--export-decoding` (eval): the message lists the values.
-#[cfg(feature = "model")]
-pub fn parse_decoding(name: &str) -> Result<topoformer_model::Decoding> {
-    topoformer_model::Decoding::parse(name)
-        .with_context(|| format!("unknown decoding {name:?} (expected parallel or autoregressive)"))
 }
 
 #[cfg(test)]

@@ -7,9 +7,9 @@ use topoformer_core::body::{bone_lengths, with_bone_lengths};
 use topoformer_core::datasets::{self, interchange, Format, People, ReadOptions};
 use topoformer_core::floor::on_floor_of;
 use topoformer_core::{retarget, Interaction};
-use topoformer_model::{CpuBackend, Predictor};
+use topoformer_model::{CpuBackend, Decoding, Predictor};
 
-use super::{parse_decoding, refuse_overwriting_inputs, BvhArgs};
+use super::{refuse_overwriting_inputs, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,8 +24,8 @@ pub struct Args {
     #[arg(long)]
     pub input: PathBuf,
     /// Input format (default: detected).
-    #[arg(long)]
-    pub format: Option<String>,
+    #[arg(long, value_parser = super::values::format())]
+    pub format: Option<Format>,
     /// Use the file's second person as the leader.
     #[arg(long)]
     pub second_person: bool,
@@ -36,12 +36,12 @@ pub struct Args {
     /// the input's frame rate (one follower pose per leader frame).
     #[arg(long, short)]
     pub output: PathBuf,
-    /// parallel or autoregressive (default: the checkpoint's).
-    #[arg(long)]
-    pub decoding: Option<String>,
-    /// CPU backend (flex or ndarray).
-    #[arg(long)]
-    pub backend: Option<String>,
+    /// Decoding (default: the checkpoint's).
+    #[arg(long, value_parser = super::values::decoding())]
+    pub decoding: Option<Decoding>,
+    /// CPU backend (default: this build's default).
+    #[arg(long, value_parser = super::values::backend())]
+    pub backend: Option<CpuBackend>,
     /// Put the predicted reaction on the body of the follower (second person) in this
     /// motion file, or of the one person of a one-person BVH file: each bone's median length
     /// over its frames, bone directions the model's. The input itself is fine: then the
@@ -73,16 +73,16 @@ pub fn run(args: Args) -> Result<()> {
     refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     topoformer_core::files::check_file_target(&args.output)?;
     super::require_interchange_output(&args.output)?;
-    let requested_mode = args.decoding.as_deref().map(parse_decoding).transpose()?;
-    let format = args.format.as_deref().map(Format::parse).transpose()?;
+    let requested_mode = args.decoding;
+    let format = args.format;
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(body) = &args.follower_body {
         read_inputs.push((body.as_path(), None));
     }
     args.bvh.check_applies(&read_inputs)?;
-    let backend = match &args.backend {
-        Some(b) => CpuBackend::parse(b)?,
+    let backend = match args.backend {
+        Some(b) => b,
         None => CpuBackend::default_backend()?,
     };
     // The floor step is taken here, after the body step (which moves the feet: it keeps

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use super::{parse_decoding, refuse_overwriting_inputs, ProtocolArg};
+use super::{refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::datasets::protocol::{
@@ -23,7 +23,7 @@ use topoformer_model::data::{
 };
 use topoformer_model::evaluate::ClassPose;
 use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions, TrainRun};
-use topoformer_model::CpuBackend;
+use topoformer_model::{CpuBackend, Decoding};
 
 /// `--val-by`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -53,9 +53,9 @@ pub struct Args {
     /// state to <stem>.state/.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Ablation: full, no-tst, no-srrpe, no-srrpe-query, no-srrpe-key, no-srrpe-value, mlp-pe.
-    #[arg(long, default_value = "full")]
-    pub ablation: String,
+    /// Ablation (the paper's Tables 4–6).
+    #[arg(long, default_value = "full", value_parser = super::values::ablation())]
+    pub ablation: Ablation,
     /// Model width N_d (paper: 256).
     #[arg(long)]
     pub d_model: Option<usize>,
@@ -115,15 +115,15 @@ pub struct Args {
     /// "Ensembles"). Give it again on --resume.
     #[arg(long, value_name = "SEED", conflicts_with = "init_from")]
     pub split_seed: Option<u64>,
-    /// Default decoding stored in the checkpoint: parallel or autoregressive.
-    #[arg(long, default_value = "parallel")]
-    pub decoding: String,
+    /// Default decoding stored in the checkpoint.
+    #[arg(long, default_value = "parallel", value_parser = super::values::decoding())]
+    pub decoding: Decoding,
     /// Store weights as f16 (half the file size).
     #[arg(long)]
     pub f16: bool,
-    /// CPU backend: flex or ndarray (default: this build's default).
-    #[arg(long)]
-    pub backend: Option<String>,
+    /// CPU backend (default: this build's default).
+    #[arg(long, value_parser = super::values::backend())]
+    pub backend: Option<CpuBackend>,
     /// Continue a killed run from <stem>.state/.
     #[arg(long)]
     pub resume: bool,
@@ -132,7 +132,7 @@ pub struct Args {
     pub warmup_steps: usize,
     /// Adam's ε (Burn's default; PyTorch's is 1e-8, which on SBU fitted the training takes
     /// faster and generalised worse: docs/model.md, "Initialisation").
-    #[arg(long, default_value_t = 1e-5)]
+    #[arg(long, default_value_t = 1e-5, allow_negative_numbers = true)]
     pub adam_epsilon: f32,
     /// Average the weights of every epoch from this one (1-based) to the last and write
     /// that average (stochastic weight averaging; docs/model.md, "Weight averaging").
@@ -156,8 +156,8 @@ pub struct Args {
     /// Training loss: aligned (rigidly aligned MPJPE, i.e. AME, + w × MPJPE; the shipped
     /// model's), root-relative (root-relative MPJPE + w × root error), distance
     /// (joint-distance matrices + w × MPJPE) or mpjpe (eq. 3 alone).
-    #[arg(long, default_value = "aligned")]
-    pub loss: String,
+    #[arg(long, default_value = "aligned", value_enum)]
+    pub loss: LossName,
     /// The weight w of the loss's second term.
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub loss_weight: f32,
@@ -167,13 +167,17 @@ pub struct Args {
     pub no_class_prior: bool,
     /// Where the class prior starts: each class's Procrustes `mean` or `median` follower
     /// pose (the median is the single pose of least AME).
-    #[arg(long, default_value = "mean")]
-    pub class_prior_start: String,
+    #[arg(long, default_value = "mean", value_parser = super::values::class_pose())]
+    pub class_prior_start: ClassPose,
     /// How each window is brought into the leader's frame: `leader-mean-facing` (the leader's
     /// mean over the window; places the follower better, docs/model.md, "Normalisation") or
     /// `first-person-facing` (its first frame, the paper's).
-    #[arg(long, default_value = "leader-mean-facing")]
-    pub normalisation: String,
+    #[arg(
+        long,
+        default_value = "leader-mean-facing",
+        value_parser = super::values::normalisation()
+    )]
+    pub normalisation: Normalisation,
     /// Add a left/right mirrored copy of every training sequence (not of the validation
     /// ones), role-swapped copies included.
     #[arg(long)]
@@ -204,26 +208,16 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("--swap-roles {}", args.swap_roles.join(",")))?;
     }
     let outputs = check_output(&args.output)?;
-    let ablation = Ablation::parse(&args.ablation).with_context(|| {
-        format!(
-            "unknown ablation {:?} (full, no-tst, no-srrpe, no-srrpe-query, no-srrpe-key, \
-             no-srrpe-value, mlp-pe)",
-            args.ablation
-        )
-    })?;
-    let decoding = parse_decoding(&args.decoding)?;
-    let loss_name = LossName::parse(&args.loss)?;
-    let prior_start = match args.class_prior_start.as_str() {
-        "mean" => ClassPose::Mean,
-        "median" => ClassPose::Median,
-        other => bail!("unknown --class-prior-start {other:?} (mean, median)"),
-    };
-    let normalisation = Normalisation::parse(&args.normalisation)?;
+    let ablation = args.ablation;
+    let decoding = args.decoding;
+    let loss_name = args.loss;
+    let prior_start = args.class_prior_start;
+    let normalisation = args.normalisation;
     // The network options, checked on a stand-in of the data's size (joints and classes
     // are known only once it is loaded; they do not enter these checks).
     model_config(&args, ablation, normalisation, 15, 1)?;
-    let backend = match &args.backend {
-        Some(b) => CpuBackend::parse(b)?,
+    let backend = match args.backend {
+        Some(b) => b,
         None => CpuBackend::default_backend()?,
     };
     let device = backend.device()?;
@@ -661,6 +655,14 @@ fn check_numbers(args: &Args) -> Result<()> {
     if !(args.lr.is_finite() && args.lr > 0.0) {
         problems.push(format!("--lr must be a positive number, got {}", args.lr));
     }
+    // Checked here, not left to the run: ε 0 or NaN diverges after an epoch of loading and
+    // training, with advice about --lr that does not apply.
+    if !(args.adam_epsilon.is_finite() && args.adam_epsilon > 0.0) {
+        problems.push(format!(
+            "--adam-epsilon must be a positive number, got {}",
+            args.adam_epsilon
+        ));
+    }
     if !(0.0..1.0).contains(&args.val_fraction) {
         problems.push(format!(
             "--val-fraction must be at least 0 and below 1, got {}",
@@ -772,9 +774,10 @@ fn check_output(output: &Path) -> Result<Outputs> {
     Ok(outputs)
 }
 
-/// `--loss`, parsed before the data is loaded (the root-relative loss needs the layout).
-#[derive(Clone, Copy)]
-enum LossName {
+/// `--loss`, parsed by clap (the root-relative loss needs the layout, known once the data
+/// is loaded).
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum LossName {
     RootRelative,
     Distance,
     Aligned,
@@ -782,16 +785,6 @@ enum LossName {
 }
 
 impl LossName {
-    fn parse(name: &str) -> Result<LossName> {
-        Ok(match name {
-            "root-relative" => LossName::RootRelative,
-            "distance" => LossName::Distance,
-            "aligned" => LossName::Aligned,
-            "mpjpe" => LossName::Mpjpe,
-            other => bail!("unknown loss {other:?} (root-relative, aligned, distance, mpjpe)"),
-        })
-    }
-
     fn loss(self, root: usize, weight: f32) -> Loss {
         match self {
             LossName::RootRelative => Loss::RootRelative {

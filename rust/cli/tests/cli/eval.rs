@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use crate::helpers::{
-    fails_with, scratch, shipped_model, stderr, takes_folder, topoformer, train_tiny, walk_take,
-    whole_sequence_ame, write_take,
+    fails_with, refused_value, scratch, shipped_model, stderr, takes_folder, topoformer,
+    train_tiny, walk_take, whole_sequence_ame, write_take,
 };
 
 #[cfg(feature = "model")]
@@ -21,7 +21,7 @@ fn eval_checks_its_arguments_before_evaluating() {
         &["eval", "--data", missing, "--export", x],
         &["--export needs a --checkpoint"],
     );
-    fails_with(
+    refused_value(
         &[
             "eval",
             "--data",
@@ -33,7 +33,26 @@ fn eval_checks_its_arguments_before_evaluating() {
             "--export",
             x,
         ],
-        &["unknown decoding \"foo\"", "parallel or autoregressive"],
+        "foo",
+        &["parallel", "autoregressive"],
+    );
+    refused_value(
+        &["eval", "--data", missing, "-c", m, "--decoding", "foo"],
+        "foo",
+        &["both", "parallel", "autoregressive"],
+    );
+    refused_value(
+        &[
+            "eval",
+            "--data",
+            missing,
+            "-c",
+            m,
+            "--protocol",
+            "sbu-fold6",
+        ],
+        "sbu-fold6",
+        &["sbu-fold1", "sbu-fold5"],
     );
     let d = dir.to_str().unwrap();
     fails_with(
@@ -57,9 +76,12 @@ fn eval_checks_its_arguments_before_evaluating() {
         &["eval", "--data", missing, "-c", "a="],
         &["no file after '='"],
     );
-    fails_with(
-        &["eval", "--data", missing, "--decoding", "foo"],
-        &["both, parallel or autoregressive"],
+    refused_value(
+        &["eval", "--data", missing, "--backend", "foo"],
+        "foo",
+        &[topoformer_model::CpuBackend::default_backend()
+            .unwrap()
+            .as_str()],
     );
     assert!(!Path::new(x).exists());
 }

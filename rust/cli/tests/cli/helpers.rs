@@ -29,6 +29,32 @@ pub(crate) fn fails_with(args: &[&str], expected: &[&str]) -> String {
     err
 }
 
+/// `args` gives an option a value outside its fixed set: clap refuses the command line, exit
+/// code 2 (docs/cli.md, "Exit codes"), naming the value and listing every one of `listed`
+/// among the possible values.
+pub(crate) fn refused_value(args: &[&str], bad: &str, listed: &[&str]) -> String {
+    let out = topoformer(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.contains(&format!("invalid value '{bad}'")),
+        "{args:?}: {err}"
+    );
+    let possible = err
+        .split("[possible values: ")
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .unwrap_or_else(|| panic!("{args:?}: no possible values in {err}"));
+    let possible: Vec<&str> = possible.split(", ").collect();
+    for value in listed {
+        assert!(
+            possible.contains(value),
+            "{args:?}: {value:?} missing from {err}"
+        );
+    }
+    err
+}
+
 pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("topoformer-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use topoformer_core::datasets::interchange;
 
-use crate::helpers::{fails_with, sample_file, scratch, shipped_model, stderr, topoformer};
+use crate::helpers::{
+    fails_with, refused_value, sample_file, scratch, shipped_model, stderr, topoformer,
+};
 
 #[test]
 fn every_command_has_help() {
@@ -202,8 +204,8 @@ fn predict_and_info_speak_the_cli_s_language() {
     let m = m.to_str().unwrap();
     let o = dir.join("o.json");
     let o = o.to_str().unwrap();
-    fails_with(
-        &[
+    let predict = |option: &'static str, value: &'static str| {
+        [
             "predict",
             "--checkpoint",
             m,
@@ -211,31 +213,35 @@ fn predict_and_info_speak_the_cli_s_language() {
             s,
             "-o",
             o,
-            "--decoding",
-            "foo",
-        ],
-        &["parallel or autoregressive"],
+            option,
+            value,
+        ]
+    };
+    refused_value(
+        &predict("--decoding", "foo"),
+        "foo",
+        &["parallel", "autoregressive"],
     );
-    let err = fails_with(
-        &[
-            "predict",
-            "--checkpoint",
-            m,
-            "--input",
-            s,
-            "-o",
-            o,
-            "--backend",
-            "foo",
-        ],
-        &["this build has"],
+    refused_value(
+        &predict("--format", "foo"),
+        "foo",
+        &["expi", "chi3d", "sbu", "bvh", "interchange"],
     );
+    let err = refused_value(&predict("--backend", "foo"), "foo", &[]);
     // Only the backends compiled in (wgpu is not, in the default build).
     let listed = format!(
-        "this build has {})",
+        "[possible values: {}]",
         topoformer_model::CpuBackend::available_names()
     );
     assert!(err.contains(&listed), "{err}");
+    for command in [
+        vec!["export-gltf", s, "-o", "x.glb"],
+        vec!["export-bvh", s, "--leader", "x.bvh"],
+    ] {
+        let mut args = command.clone();
+        args.extend(["--input-format", "foo"]);
+        refused_value(&args, "foo", &["expi", "bvh", "interchange"]);
+    }
     // A follower body that has collapsed to a point: the file is named.
     let mut take = interchange::read(&sample).unwrap();
     take.follower.fill(0.0);

@@ -9,8 +9,8 @@ use topoformer_core::datasets::{interchange, synthetic};
 
 use crate::common;
 use crate::helpers::{
-    fails_with, scratch, stderr, takes_folder, topoformer, train_tiny, whole_sequence_ame,
-    write_take,
+    fails_with, refused_value, scratch, stderr, takes_folder, topoformer, train_tiny,
+    whole_sequence_ame, write_take,
 };
 
 /// `train` checks its output and numbers before loading anything (the data folder here
@@ -39,9 +39,24 @@ fn train_refuses_bad_outputs_and_numbers_before_loading_data() {
             &[expected],
         );
     }
-    let options: [(&str, &str, &str); 17] = [
+    let options: [(&str, &str, &str); 16] = [
         ("--lr", "nan", "--lr must be a positive"),
         ("--lr", "-1", "--lr must be a positive"),
+        (
+            "--adam-epsilon",
+            "0",
+            "--adam-epsilon must be a positive number, got 0",
+        ),
+        (
+            "--adam-epsilon",
+            "nan",
+            "--adam-epsilon must be a positive number, got NaN",
+        ),
+        (
+            "--adam-epsilon",
+            "-1",
+            "--adam-epsilon must be a positive number, got -1",
+        ),
         ("--loss-weight", "-5", "--loss-weight"),
         ("--val-fraction", "1.5", "--val-fraction"),
         ("--parallel-prob", "7", "--parallel-prob"),
@@ -53,15 +68,46 @@ fn train_refuses_bad_outputs_and_numbers_before_loading_data() {
         ("--window", "1", "--window"),
         ("--dropout", "-0.1", "--dropout"),
         ("--dropout", "1", "--dropout"),
-        ("--loss", "foo", "unknown loss"),
-        ("--class-prior-start", "foo", "mean, median"),
-        ("--decoding", "foo", "parallel or autoregressive"),
-        ("--backend", "foo", "this build has"),
     ];
     for (option, value, expected) in options {
         fails_with(
             &["train", "--data", missing, "--output", ok, option, value],
             &[expected],
+        );
+    }
+    // Options with a fixed set of values: clap's refusal, exit code 2, listing them.
+    let backends: Vec<&str> = topoformer_model::CpuBackend::available()
+        .into_iter()
+        .map(topoformer_model::CpuBackend::as_str)
+        .collect();
+    let choices: [(&str, &[&str]); 7] = [
+        ("--loss", &["aligned", "root-relative", "distance", "mpjpe"]),
+        ("--class-prior-start", &["mean", "median"]),
+        ("--decoding", &["parallel", "autoregressive"]),
+        ("--backend", &backends),
+        ("--ablation", &["full", "no-tst", "mlp-pe"]),
+        (
+            "--normalisation",
+            &["leader-mean-facing", "first-person-facing"],
+        ),
+        ("--protocol", &["sbu-interformer", "sbu-fold5", "takes-ct"]),
+    ];
+    for (option, listed) in choices {
+        refused_value(
+            &["train", "--data", missing, "--output", ok, option, "foo"],
+            "foo",
+            listed,
+        );
+    }
+    // The libraries' aliases and spellings still parse (the run fails on the data).
+    for (option, value) in [
+        ("--protocol", "SBU_FOLD2"),
+        ("--normalisation", "leadermeanfacing"),
+        ("--decoding", "ar"),
+    ] {
+        fails_with(
+            &["train", "--data", missing, "--output", ok, option, value],
+            &[missing],
         );
     }
     assert!(!dir.join("m.safetensors").exists());
