@@ -183,8 +183,10 @@ def test_export_errors(tf, cli, sample, tmp_path):
     tf.export_gltf(nested, sample)
     assert nested.is_file()
     (tmp_path / "a_file").write_text("not a folder")
-    with pytest.raises(OSError, match="a_file"):
+    with pytest.raises(OSError, match="cannot create the folder of .*a_file is a file"):
         tf.export_gltf(tmp_path / "a_file" / "x.glb", sample)
+    with pytest.raises(OSError, match="cannot create the folder of .*a_file is a file"):
+        tf.write_interaction(tmp_path / "a_file" / "x.json", sample)
     with pytest.raises(tf.TopoformerError, match="flags must be"):
         tf.export_gltf(
             tmp_path / "x.glb", sample, flags=np.zeros((3, 6, 6), dtype=bool)

@@ -18,6 +18,18 @@ def test_default_checkpoint_env(tf, tmp_path, monkeypatch):
     monkeypatch.setenv("TOPOFORMER_CHECKPOINT", str(tmp_path / "missing.safetensors"))
     with pytest.raises(OSError, match="missing.safetensors"):
         tf.default_checkpoint()
+    # Empty counts as unset (how a script clears it): the search, not an error.
+    monkeypatch.delenv("TOPOFORMER_CHECKPOINT")
+    try:
+        unset = tf.default_checkpoint()
+    except OSError as e:
+        unset = e.args
+    monkeypatch.setenv("TOPOFORMER_CHECKPOINT", "")
+    try:
+        empty = tf.default_checkpoint()
+    except OSError as e:
+        empty = e.args
+    assert empty == unset
 
 
 def test_default_checkpoint_search(tf, monkeypatch):

@@ -20,6 +20,10 @@ pub enum Error {
         location: String,
         message: String,
     },
+    /// An output whose folder cannot be created because `file`, on its way, is a file (one
+    /// message for every writer and front end).
+    #[error("cannot create the folder of {}: {} is a file", path.display(), file.display())]
+    UnderFile { path: PathBuf, file: PathBuf },
     /// Arrays whose shapes do not fit together.
     #[error("shape mismatch: {0}")]
     Shape(String),
@@ -75,7 +79,10 @@ impl Error {
     /// This error with `path` named, unless it names a file already.
     pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
         match self {
-            Error::Io { .. } | Error::Format { .. } | Error::InFile { .. } => self,
+            Error::Io { .. }
+            | Error::Format { .. }
+            | Error::InFile { .. }
+            | Error::UnderFile { .. } => self,
             other => Error::InFile {
                 path: path.into(),
                 source: Box::new(other),

@@ -37,7 +37,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ));
     // Errors name the file asked for: the temporary one is an implementation detail.
     let result = (|| {
-        let mut file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+        // The folder is named too: `/proc/x.json: No such file or directory` does not say
+        // that it is `/proc` that takes no new file.
+        let mut file = std::fs::File::create(&tmp).map_err(|e| {
+            let why = format!("cannot write a file in {}: {e}", dir.display());
+            Error::io(path, std::io::Error::new(e.kind(), why))
+        })?;
         file.write_all(bytes).map_err(|e| Error::io(path, e))?;
         file.sync_all().map_err(|e| Error::io(path, e))?;
         drop(file);
@@ -181,7 +186,29 @@ pub fn check_file_target(path: &Path) -> Result<()> {
             path.display()
         )));
     }
-    Ok(())
+    check_parent_folders(path)
+}
+
+/// Refuses an output under a file: its missing folders can be created only when the nearest
+/// one that exists is a folder. Checked by [`check_file_target`], so every front end says it
+/// the same way, before any work ("File exists (os error 17)" from `create_dir_all` named
+/// the file but not the problem).
+pub fn check_parent_folders(path: &Path) -> Result<()> {
+    let here = Path::new(".");
+    let existing = path
+        .ancestors()
+        .skip(1)
+        .map(|a| if a.as_os_str().is_empty() { here } else { a })
+        .find(|a| a.exists())
+        .unwrap_or(here);
+    if existing.is_dir() {
+        Ok(())
+    } else {
+        Err(Error::UnderFile {
+            path: path.to_path_buf(),
+            file: existing.to_path_buf(),
+        })
+    }
 }
 
 /// Removes the temporary files that [`write_atomic`] left in `dir` when a process other
@@ -227,6 +254,27 @@ fn unique_counter() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     COUNTER.fetch_add(1, Ordering::Relaxed)
+}
+
+/// The environment variable naming the default checkpoint (CLI `predict`, Python
+/// `default_checkpoint()`).
+pub const CHECKPOINT_ENV: &str = "TOPOFORMER_CHECKPOINT";
+
+/// The checkpoint `$TOPOFORMER_CHECKPOINT` names: `None` when it is unset or empty (an empty
+/// value is how a script clears it, `TOPOFORMER_CHECKPOINT= cmd`), an error quoting the
+/// value when it names no file.
+pub fn checkpoint_from_env() -> Result<Option<PathBuf>> {
+    let Some(value) = std::env::var_os(CHECKPOINT_ENV).filter(|v| !v.is_empty()) else {
+        return Ok(None);
+    };
+    let path = PathBuf::from(value);
+    if !path.is_file() {
+        return Err(Error::InvalidInput(format!(
+            "{CHECKPOINT_ENV} is set to '{}', which is not a file",
+            path.display()
+        )));
+    }
+    Ok(Some(path))
 }
 
 #[cfg(test)]

@@ -32,7 +32,7 @@ impl From<Error> for Fail {
 
 pub(crate) fn core_err(e: Error) -> PyErr {
     match e {
-        Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        Error::Io { .. } | Error::UnderFile { .. } => PyOSError::new_err(e.to_string()),
         other => TopoformerError::new_err(other.to_string()),
     }
 }

@@ -58,14 +58,11 @@ fn clean_path(path: &std::path::Path) -> PyResult<String> {
 /// `OSError` naming the places searched otherwise.
 #[pyfunction]
 fn default_checkpoint(py: Python<'_>) -> PyResult<String> {
-    if let Ok(p) = std::env::var("TOPOFORMER_CHECKPOINT") {
-        let path = std::path::Path::new(&p);
-        if path.is_file() {
-            return clean_path(path);
-        }
-        return Err(PyOSError::new_err(format!(
-            "TOPOFORMER_CHECKPOINT is set to {p}, which is not a file"
-        )));
+    // A value naming no file is an OSError, as a missing file is everywhere in the module.
+    match topoformer_core::files::checkpoint_from_env() {
+        Ok(Some(path)) => return clean_path(&path),
+        Ok(None) => {}
+        Err(e) => return Err(PyOSError::new_err(e.to_string())),
     }
     let module = py.import("topoformer")?;
     let file: String = module.getattr("__file__")?.extract()?;

@@ -112,14 +112,7 @@ impl ProtocolArg {
 /// shipped model of the checkout this binary was built from (as the Python module's
 /// `default_checkpoint`, which also looks inside its installed package).
 pub fn default_checkpoint() -> Result<std::path::PathBuf> {
-    if let Some(path) = std::env::var_os("TOPOFORMER_CHECKPOINT") {
-        let path = std::path::PathBuf::from(path);
-        if !path.is_file() {
-            anyhow::bail!(
-                "TOPOFORMER_CHECKPOINT is set to {}, which is not a file",
-                path.display()
-            );
-        }
+    if let Some(path) = topoformer_core::files::checkpoint_from_env()? {
         return Ok(path);
     }
     // The checkout's root is two levels above this crate (rust/cli).
@@ -385,6 +378,7 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
     if topoformer_core::files::is_stream(path) {
         return Ok(());
     }
+    topoformer_core::files::check_parent_folders(path)?;
     // Through a symbolic link the file written is the one it names.
     let real = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     let here = Path::new(".");
@@ -394,13 +388,6 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
         .map(|a| if a.as_os_str().is_empty() { here } else { a })
         .find(|a| a.exists())
         .unwrap_or(here);
-    if !existing.is_dir() {
-        anyhow::bail!(
-            "{option} {}: cannot create its folder, {} is a file",
-            path.display(),
-            existing.display()
-        );
-    }
     let probe = existing.join(format!(".topoformer-write-check-{}", std::process::id()));
     match fs::OpenOptions::new()
         .write(true)

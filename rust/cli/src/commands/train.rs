@@ -741,20 +741,6 @@ fn check_output(output: &Path) -> Result<Outputs> {
              <stem>.state/",
         ),
     )?;
-    // The nearest existing ancestor must be a folder for the parents to be creatable.
-    if let Some(existing) = output
-        .ancestors()
-        .skip(1)
-        .find(|a| !a.as_os_str().is_empty() && a.exists())
-    {
-        if !existing.is_dir() {
-            bail!(
-                "--output {}: cannot create its folder, {} is a file",
-                output.display(),
-                existing.display()
-            );
-        }
-    }
     super::check_can_write("--output", output)?;
     let outputs = Outputs::beside(output);
     if outputs.log.is_dir() {

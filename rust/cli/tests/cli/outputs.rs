@@ -333,6 +333,45 @@ fn an_output_that_cannot_be_written_is_refused_before_the_work() {
     );
 }
 
+/// An output under an existing file: one message from every command, naming the output
+/// and the file in its way; an output in a folder that takes no file names that folder.
+#[cfg(feature = "model")]
+#[test]
+fn an_output_under_a_file_gets_one_message_from_every_command() {
+    let dir = scratch("under-file");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let m = shipped_model();
+    let m = m.to_str().unwrap();
+    let under = |name: &str| format!("{s}/{name}");
+    let (json, csv, glb, bvh, ckpt) = (
+        under("x.json"),
+        under("x.csv"),
+        under("x.glb"),
+        under("x.bvh"),
+        under("x.safetensors"),
+    );
+    let commands: [Vec<&str>; 6] = [
+        vec!["convert", s, "-o", &json],
+        vec!["gli", s, "-o", &csv],
+        vec!["export-gltf", s, "-o", &glb],
+        vec!["export-bvh", s, "--leader", &bvh],
+        vec!["predict", "--checkpoint", m, "--input", s, "-o", &json],
+        vec!["train", "--data", s, "--output", &ckpt],
+    ];
+    for args in commands {
+        let out = args.last().unwrap().to_string();
+        let expected = format!("cannot create the folder of {out}: {s} is a file");
+        let err = fails_with(&args, &[&expected]);
+        assert!(!err.contains("os error"), "{err}");
+    }
+    #[cfg(target_os = "linux")]
+    fails_with(
+        &["convert", s, "-o", "/proc/x.json"],
+        &["/proc/x.json: cannot write a file in /proc"],
+    );
+}
+
 #[test]
 fn a_closed_stdout_is_not_a_panic() {
     use std::process::Stdio;

@@ -14,7 +14,7 @@ fn predict_uses_the_shipped_model_unless_given_one() {
     let dir = scratch("default-checkpoint");
     let sample = sample_file(&dir);
     let out = dir.join("pred.json");
-    let run = |env: Option<&Path>| {
+    let run = |env: Option<&std::ffi::OsStr>| {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_topoformer"));
         cmd.args(["predict", "--input", sample.to_str().unwrap(), "-o"])
             .arg(&out)
@@ -24,21 +24,24 @@ fn predict_uses_the_shipped_model_unless_given_one() {
         }
         cmd.output().unwrap()
     };
-    let done = run(None);
-    assert!(done.status.success(), "{}", stderr(&done));
-    let take = interchange::read(&out).unwrap();
-    assert!(
-        take.source.contains("topoformer-sbu.safetensors"),
-        "{}",
-        take.source
-    );
+    // Unset, and set empty (how a script clears it): the shipped model.
+    for env in [None, Some(std::ffi::OsStr::new(""))] {
+        let done = run(env);
+        assert!(done.status.success(), "{env:?}: {}", stderr(&done));
+        let take = interchange::read(&out).unwrap();
+        assert!(
+            take.source.contains("topoformer-sbu.safetensors"),
+            "{}",
+            take.source
+        );
+    }
     // $TOPOFORMER_CHECKPOINT names another; one that is not a file is refused, by name.
     let missing = dir.join("nowhere.safetensors");
-    let refused = run(Some(&missing));
+    let refused = run(Some(missing.as_os_str()));
     assert!(!refused.status.success());
     assert!(
-        stderr(&refused).contains("TOPOFORMER_CHECKPOINT is set to")
-            && stderr(&refused).contains("nowhere.safetensors"),
+        stderr(&refused).contains("TOPOFORMER_CHECKPOINT is set to '")
+            && stderr(&refused).contains("nowhere.safetensors'"),
         "{}",
         stderr(&refused)
     );
