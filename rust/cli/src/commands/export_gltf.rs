@@ -27,8 +27,9 @@ pub struct Args {
     /// GLI jump above which a chain pair is flagged.
     #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
-    /// Write no flags (no colour animation, no flags in the extras).
-    #[arg(long)]
+    /// Write no flags (no colour animation, no flags in the extras). Refused with
+    /// --ground-truth or --threshold, which only make flags, rather than ignoring them.
+    #[arg(long, conflicts_with_all = ["ground_truth", "threshold"])]
     pub no_flags: bool,
     /// Radius of the limb cylinders in metres (above 0, at most 1).
     #[arg(long, default_value_t = topoformer_gltf::LIMB_RADIUS, allow_negative_numbers = true)]

@@ -106,3 +106,30 @@ fn export_bvh_keeps_input_and_output_conventions_apart() {
     assert!(!dir.join("x.bvh").exists() && !dir.join("f.bvh").exists());
     assert!(!dir.join("twice.bvh").exists() && !dir.join("u.bvh").exists());
 }
+
+/// `export-gltf --no-flags` with an option that only makes flags is a contradiction clap
+/// refuses (exit code 2), as `eval --f16` without `--export`, rather than ignoring it (even
+/// a ground truth that does not exist used to pass).
+#[test]
+fn export_gltf_no_flags_refuses_the_options_of_flags() {
+    let dir = scratch("no-flags");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let glb = dir.join("x.glb");
+    let g = glb.to_str().unwrap();
+    for extra in [
+        vec!["--ground-truth", "/does/not/exist.json"],
+        vec!["--threshold", "0.3"],
+    ] {
+        let mut args = vec!["export-gltf", s, "-o", g, "--no-flags"];
+        args.extend(&extra);
+        let out = topoformer(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("cannot be used with"), "{err}");
+        assert!(err.contains(extra[0]), "{err}");
+    }
+    assert!(!glb.exists());
+    let out = topoformer(&["export-gltf", s, "-o", g, "--no-flags"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
