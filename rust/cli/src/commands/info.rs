@@ -210,12 +210,12 @@ fn describe(
     line(
         "network",
         format!(
-            "N_d {}, TST {}, {} encoder blocks × {} heads with {relative}, {} decoder layers{}",
+            "N_d {}, TST {}, {} × {} heads with {relative}, {}{}",
             c.d_model,
             if c.tst.enabled { "on" } else { "off" },
-            c.encoder.blocks,
+            super::count(c.encoder.blocks, "encoder block"),
             c.encoder.heads,
-            c.decoder.layers,
+            super::count(c.decoder.layers, "decoder layer"),
             if c.class_prior { ", class prior" } else { "" }
         ),
     );

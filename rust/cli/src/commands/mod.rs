@@ -465,6 +465,11 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// `n` and `noun`, plural unless `n` is 1 ("1 frame", "54 frames").
+pub fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 /// Refuses an output that is one of the inputs: writing it would destroy the input (the
 /// atomic rename replaces it only once the output is complete, but replace it, it does).
 /// `inputs` pairs each file with the option that named it, for the message. An output that

@@ -90,8 +90,8 @@ pub fn run(args: Args) -> Result<()> {
     let predictor = Predictor::load_on(&checkpoint, backend)
         .with_context(|| format!("loading {}", checkpoint.display()))?
         .with_floor_contact(false);
-    let input = datasets::read_people(&args.input, format, &options)
-        .with_context(|| format!("reading {}", args.input.display()))?;
+    // No "reading FILE" context: the readers' errors name the file already.
+    let input = datasets::read_people(&args.input, format, &options)?;
     super::note_reading(&args.input, format);
     let input = in_models_layout(input, &args.input, &predictor)?;
     if args.second_person && input.people.len() < 2 {
@@ -175,7 +175,11 @@ pub fn run(args: Args) -> Result<()> {
     let out = Interaction::new(predictor.layout(), fps, action, source, leader, follower)?;
     interchange::write(&args.output, &out)
         .with_context(|| format!("writing {}", args.output.display()))?;
-    eprintln!("wrote {} ({} frames)", args.output.display(), out.frames());
+    eprintln!(
+        "wrote {} ({})",
+        args.output.display(),
+        super::count(out.frames(), "frame")
+    );
     Ok(())
 }
 
@@ -189,8 +193,7 @@ fn follower_body(
     options: &ReadOptions,
     predictor: &Predictor,
 ) -> Result<Vec<f32>> {
-    let take = datasets::read_people(path, format, options)
-        .with_context(|| format!("reading {}", path.display()))?;
+    let take = datasets::read_people(path, format, options)?;
     super::note_reading(path, format);
     let take = in_models_layout(take, path, predictor)?;
     let person = match (input_second_person, take.people.len()) {

@@ -342,3 +342,28 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
     );
     assert!(!refused.exists());
 }
+
+/// A bad input is named once (it was `reading F: F: line …`), and a one-frame prediction is
+/// "1 frame", not "1 frames".
+#[cfg(feature = "model")]
+#[test]
+fn predict_names_a_bad_file_once_and_counts_in_the_singular() {
+    use ndarray::s;
+
+    let dir = scratch("predict-once");
+    let bad = dir.join("skeleton_pos.txt");
+    std::fs::write(&bad, "1,0.5,0.5\n").unwrap();
+    let b = bad.to_str().unwrap();
+    let out = dir.join("o.json");
+    let o = out.to_str().unwrap();
+    let err = crate::helpers::fails_with(&["predict", "--input", b, "-o", o], &[b]);
+    assert_eq!(err.matches(b).count(), 1, "{err}");
+    let mut take = interchange::read(&sample_file(&dir)).unwrap();
+    take.leader = take.leader.slice(s![..1, .., ..]).to_owned();
+    take.follower = take.follower.slice(s![..1, .., ..]).to_owned();
+    let one = dir.join("one.json");
+    interchange::write(&one, &take).unwrap();
+    let done = crate::helpers::topoformer(&["predict", "--input", one.to_str().unwrap(), "-o", o]);
+    assert!(done.status.success(), "{}", stderr(&done));
+    assert!(stderr(&done).contains("(1 frame)"), "{}", stderr(&done));
+}
