@@ -327,3 +327,48 @@ def test_ordinary_coordinates_still_work(tf):
         for v in values:
             if isinstance(v, np.ndarray) and v.dtype.kind == "f":
                 assert np.isfinite(v).all(), name
+
+
+@pytest.mark.parametrize(
+    "dtype, name",
+    [(bool, "bool"), (str, "str"), (object, "object"), (complex, "complex128")],
+)
+def test_arrays_that_are_no_numbers_are_refused_naming_the_dtype(tf, model, dtype, name):
+    leader = tf.synthetic_sample()["leader"]
+    bad = leader.astype(dtype)
+    refused = f"not a numeric array \\(dtype {name}"
+    with pytest.raises(tf.TopoformerError, match=f"leader: {refused}"):
+        model.predict(bad, model.labels[0])
+    with pytest.raises(tf.TopoformerError, match=f"motion: {refused}"):
+        tf.bone_lengths("kinect15", bad)
+    # Float and integer arrays are coordinates.
+    assert model.predict(leader.astype(np.float64), model.labels[0]).shape == leader.shape
+    assert tf.bone_lengths("kinect15", (leader * 1000).astype(np.int64)).shape == (14,)
+
+
+def test_flags_must_be_bool_or_0_1_and_a_dict_names_its_flags(tf, tmp_path):
+    it = tf.synthetic_sample()
+    free = tf.interpenetration_flags(it["layout"], it["leader"], it["follower"])
+    flags = free["flags"]
+    for value in (0.3, -1.0, np.nan):
+        bad = np.full(flags.shape, value)
+        not_bool = "flags must be a bool array .*got dtype float64"
+        with pytest.raises(tf.TopoformerError, match=not_bool):
+            tf.limb_flags(it["layout"], bad)
+        with pytest.raises(tf.TopoformerError, match="flags must be a bool array"):
+            tf.export_gltf(tmp_path / "x.glb", it, flags=bad)
+    with pytest.raises(tf.TopoformerError, match="other than 0 and 1"):
+        tf.limb_flags(it["layout"], np.full(flags.shape, 2, dtype=np.int64))
+    ints = tf.limb_flags(it["layout"], flags.astype(np.uint8))
+    same = tf.limb_flags(it["layout"], flags)
+    assert all((ints[k] == same[k]).all() for k in ("leader", "follower"))
+    with pytest.raises(tf.TopoformerError, match=r'got a dict: pass its \["flags"\]'):
+        tf.export_gltf(tmp_path / "x.glb", it, flags=free)
+    assert not list(tmp_path.glob("*.glb"))
+
+
+def test_a_shape_error_after_resampling_reports_the_callers_shape(tf, model):
+    expi = np.zeros((54, 18, 3), dtype=np.float32)
+    for fps in (None, 25.0):
+        with pytest.raises(tf.TopoformerError, match=r"got \[54, 18, 3\].*expi layout"):
+            model.predict(expi, model.labels[0], fps=fps)

@@ -190,6 +190,9 @@ impl Predictor {
         if !self.resamples(fps) {
             return self.predict_with(leader, action, mode);
         }
+        // Checked as given: after resampling, a wrong shape would be reported with the
+        // resampled frame count, which is not the caller's.
+        self.check_leader(leader)?;
         let frames = leader.shape()[0];
         let at_model_rate = resample(leader, fps, model_fps)?;
         let predicted = self.predict_network(at_model_rate.view(), action, mode)?;
@@ -207,6 +210,26 @@ impl Predictor {
             Ok(on_floor_of(out.view(), leader)?)
         } else {
             Ok(out)
+        }
+    }
+
+    /// Checks a leader against the model's layout; a joint count of another layout says
+    /// which, and that the motion is to be retargeted to the model's first.
+    fn check_leader(&self, leader: ArrayView3<f32>) -> Result<()> {
+        let id = self.meta.layout;
+        let joints = id.layout().joint_count();
+        let check = topoformer_core::interaction::check_motion(leader, joints, "leader");
+        let shape = leader.shape();
+        let other = LayoutId::ALL
+            .into_iter()
+            .find(|o| *o != id && o.layout().joint_count() == shape[1]);
+        match (check, other) {
+            (Err(e), Some(other)) if shape[2] == 3 => Err(ModelError::Input(format!(
+                "{e}: {} joints is the {other} layout, the model's is {id}; retarget the \
+                 motion to {id} first",
+                shape[1]
+            ))),
+            (check, _) => Ok(check?),
         }
     }
 
@@ -241,7 +264,7 @@ impl Predictor {
         mode: Decoding,
     ) -> Result<Array3<f32>> {
         let layout = self.meta.layout.layout();
-        topoformer_core::interaction::check_motion(leader, layout.joint_count(), "leader")?;
+        self.check_leader(leader)?;
         let t = leader.shape()[0];
         if t == 0 {
             return Err(ModelError::Input("the leader motion has no frames".into()));

@@ -492,3 +492,23 @@ fn the_follower_does_not_jump_between_windows() {
         }
     }
 }
+
+/// A leader of another layout is refused with its own shape, also where it would be
+/// resampled first (the message used to give the resampled frame count), and the layout
+/// its joint count is named.
+#[test]
+fn a_leader_of_another_layout_is_refused_with_its_own_shape() {
+    let p = Predictor::load(repo_root().join("models/topoformer-sbu.safetensors")).unwrap();
+    let expi = Array3::<f32>::zeros((54, 18, 3));
+    for fps in [15.0, 25.0] {
+        let err = p
+            .predict_at_rate(expi.view(), fps, &p.labels()[0], Decoding::Parallel)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("got [54, 18, 3]"), "{fps}: {err}");
+        assert!(
+            err.contains("expi layout") && err.contains("kinect15"),
+            "{err}"
+        );
+    }
+}

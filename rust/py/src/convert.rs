@@ -17,7 +17,35 @@ pub(crate) fn layout_arg(name: &str) -> PyResult<&'static Layout> {
         .map_err(core_err)
 }
 
+/// numpy's kind letter of `obj` as an array (`f` float, `i`/`u` integer, `b` bool, `c`
+/// complex, `U`/`S` text, `O` object, …) and its dtype's name, for the checks below.
+fn dtype_of(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(String, String)> {
+    let np = obj.py().import("numpy")?;
+    let arr = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| TopoformerError::new_err(format!("{what}: not an array ({e})")))?;
+    let dtype = arr.getattr("dtype")?;
+    Ok((
+        dtype.getattr("kind")?.extract()?,
+        dtype.getattr("name")?.extract()?,
+    ))
+}
+
+/// Refuses what numpy would turn into numbers silently: bool (True as 1 m), text ("1.5"),
+/// object and complex arrays (the imaginary part dropped). Coordinates are float or
+/// integer.
+fn check_numeric(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<()> {
+    let (kind, name) = dtype_of(obj, what)?;
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
+        return Err(TopoformerError::new_err(format!(
+            "{what}: not a numeric array (dtype {name}; float or integer needed)"
+        )));
+    }
+    Ok(())
+}
+
 fn as_f32_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+    check_numeric(obj, what)?;
     let py = obj.py();
     let np = py.import("numpy")?;
     let kwargs = PyDict::new(py);
@@ -67,7 +95,42 @@ pub(crate) fn array2(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Array2<f32>
     Array2::from_shape_vec((shape[0], shape[1]), data).map_err(|_| shape_err(what, "2-D", &shape))
 }
 
+/// A `[T-1, 6, 6]` flag array: bool, or integers 0 and 1. A float array is refused, since
+/// numpy's truthiness would flag 0.3, -1 and NaN alike (GLI jumps passed for flags).
 pub(crate) fn bool3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Array3<bool>> {
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let hint = if d.contains("flags")? {
+            format!(": pass its [\"flags\"] ({what}=result[\"flags\"])")
+        } else {
+            String::new()
+        };
+        return Err(TopoformerError::new_err(format!(
+            "{what} must be a [T-1, 6, 6] bool array, got a dict{hint}"
+        )));
+    }
+    let (kind, name) = dtype_of(obj, what)?;
+    match kind.as_str() {
+        "b" => {}
+        "i" | "u" => {
+            let np = obj.py().import("numpy")?;
+            let arr = np.call_method1("asarray", (obj,))?;
+            let binary: bool = np
+                .call_method1("isin", (&arr, (0, 1)))?
+                .call_method0("all")?
+                .extract()?;
+            if !binary {
+                return Err(TopoformerError::new_err(format!(
+                    "{what} must be a bool array (or integers 0 and 1), got {name} values \
+                     other than 0 and 1"
+                )));
+            }
+        }
+        _ => {
+            return Err(TopoformerError::new_err(format!(
+                "{what} must be a bool array (or integers 0 and 1), got dtype {name}"
+            )))
+        }
+    }
     let py = obj.py();
     let np = py.import("numpy")?;
     let kwargs = PyDict::new(py);
