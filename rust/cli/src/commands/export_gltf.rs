@@ -18,8 +18,8 @@ pub struct Args {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Input format (default: detected from the file).
-    #[arg(long)]
-    pub input_format: Option<String>,
+    #[arg(long, value_parser = super::values::format())]
+    pub input_format: Option<Format>,
     /// Ground-truth interaction (same layout and frames): colour the AIF flags of the input
     /// against it and store the AIF. Without it, the ground-truth-free flags are used.
     #[arg(long)]
@@ -27,8 +27,9 @@ pub struct Args {
     /// GLI jump above which a chain pair is flagged.
     #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
-    /// Write no flags (no colour animation, no flags in the extras).
-    #[arg(long)]
+    /// Write no flags (no colour animation, no flags in the extras). Refused with
+    /// --ground-truth or --threshold, which only make flags, rather than ignoring them.
+    #[arg(long, conflicts_with_all = ["ground_truth", "threshold"])]
     pub no_flags: bool,
     /// Radius of the limb cylinders in metres (above 0, at most 1).
     #[arg(long, default_value_t = topoformer_gltf::LIMB_RADIUS, allow_negative_numbers = true)]
@@ -37,18 +38,8 @@ pub struct Args {
     pub bvh: BvhArgs,
 }
 
-/// The largest `--limb-radius`: a limb a metre thick hides the skeleton, so a bigger value
-/// is a unit mistake (centimetres given as metres), not a style.
-const MAX_LIMB_RADIUS_M: f32 = 1.0;
-
 pub fn run(args: Args) -> Result<()> {
-    if !(args.limb_radius > 0.0 && args.limb_radius <= MAX_LIMB_RADIUS_M) {
-        bail!(
-            "--limb-radius is the limb cylinders' radius in metres and must be above 0 and at \
-             most {MAX_LIMB_RADIUS_M}, got {}",
-            args.limb_radius
-        );
-    }
+    topoformer_gltf::check_limb_radius(args.limb_radius, "--limb-radius")?;
     let mut inputs = vec![("input", args.input.as_path())];
     if let Some(gt) = &args.ground_truth {
         inputs.push(("--ground-truth", gt.as_path()));
@@ -64,11 +55,7 @@ pub fn run(args: Args) -> Result<()> {
         "a binary glTF file name",
         None,
     )?;
-    let format = args
-        .input_format
-        .as_deref()
-        .map(Format::parse)
-        .transpose()?;
+    let format = args.input_format;
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(gt) = &args.ground_truth {

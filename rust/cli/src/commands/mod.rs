@@ -16,12 +16,13 @@ pub mod metrics;
 pub mod predict;
 #[cfg(feature = "model")]
 pub mod train;
+pub mod values;
 
 use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use topoformer_core::datasets::bvh::{bvh_units_listed, BvhOptions};
 use topoformer_core::datasets::{self, Format, Protocol, ReadOptions};
 use topoformer_core::skeleton::Axis;
@@ -92,16 +93,16 @@ pub struct ProtocolArg {
     /// folder of your own interchange takes, takes-ct (7:3 per class) or takes-split (its
     /// split.csv). Default: the folder's own — sbu-interformer, expi-ct, chi3d-ct, or
     /// takes-split where a split.csv is, else takes-ct.
-    #[arg(long = "protocol", value_name = "PROTOCOL")]
-    pub name: Option<String>,
+    #[arg(long = "protocol", value_name = "PROTOCOL", value_parser = values::protocol())]
+    pub name: Option<Protocol>,
 }
 
 impl ProtocolArg {
     /// The named protocol, or the one of the dataset folder `data`.
     #[cfg_attr(not(feature = "model"), allow(dead_code))]
     pub fn resolve(&self, data: &Path) -> Result<Protocol> {
-        Ok(match &self.name {
-            Some(name) => Protocol::parse(name)?,
+        Ok(match self.name {
+            Some(protocol) => protocol,
             None => Protocol::default_for(data)?,
         })
     }
@@ -111,14 +112,7 @@ impl ProtocolArg {
 /// shipped model of the checkout this binary was built from (as the Python module's
 /// `default_checkpoint`, which also looks inside its installed package).
 pub fn default_checkpoint() -> Result<std::path::PathBuf> {
-    if let Some(path) = std::env::var_os("TOPOFORMER_CHECKPOINT") {
-        let path = std::path::PathBuf::from(path);
-        if !path.is_file() {
-            anyhow::bail!(
-                "TOPOFORMER_CHECKPOINT is set to {}, which is not a file",
-                path.display()
-            );
-        }
+    if let Some(path) = topoformer_core::files::checkpoint_from_env()? {
         return Ok(path);
     }
     // The checkout's root is two levels above this crate (rust/cli).
@@ -384,6 +378,7 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
     if topoformer_core::files::is_stream(path) {
         return Ok(());
     }
+    topoformer_core::files::check_parent_folders(path)?;
     // Through a symbolic link the file written is the one it names.
     let real = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     let here = Path::new(".");
@@ -393,13 +388,6 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
         .map(|a| if a.as_os_str().is_empty() { here } else { a })
         .find(|a| a.exists())
         .unwrap_or(here);
-    if !existing.is_dir() {
-        anyhow::bail!(
-            "{option} {}: cannot create its folder, {} is a file",
-            path.display(),
-            existing.display()
-        );
-    }
     let probe = existing.join(format!(".topoformer-write-check-{}", std::process::id()));
     match fs::OpenOptions::new()
         .write(true)
@@ -477,6 +465,11 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// `n` and `noun`, plural unless `n` is 1 ("1 frame", "54 frames").
+pub fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 /// Refuses an output that is one of the inputs: writing it would destroy the input (the
 /// atomic rename replaces it only once the output is complete, but replace it, it does).
 /// `inputs` pairs each file with the option that named it, for the message. An output that
@@ -497,13 +490,6 @@ pub fn refuse_overwriting_inputs(
         }
     }
     Ok(())
-}
-
-/// `--decoding` (predict, train) and `--export-decoding` (eval): the message lists the values.
-#[cfg(feature = "model")]
-pub fn parse_decoding(name: &str) -> Result<topoformer_model::Decoding> {
-    topoformer_model::Decoding::parse(name)
-        .with_context(|| format!("unknown decoding {name:?} (expected parallel or autoregressive)"))
 }
 
 #[cfg(test)]

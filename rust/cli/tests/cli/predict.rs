@@ -14,7 +14,7 @@ fn predict_uses_the_shipped_model_unless_given_one() {
     let dir = scratch("default-checkpoint");
     let sample = sample_file(&dir);
     let out = dir.join("pred.json");
-    let run = |env: Option<&Path>| {
+    let run = |env: Option<&std::ffi::OsStr>| {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_topoformer"));
         cmd.args(["predict", "--input", sample.to_str().unwrap(), "-o"])
             .arg(&out)
@@ -24,21 +24,24 @@ fn predict_uses_the_shipped_model_unless_given_one() {
         }
         cmd.output().unwrap()
     };
-    let done = run(None);
-    assert!(done.status.success(), "{}", stderr(&done));
-    let take = interchange::read(&out).unwrap();
-    assert!(
-        take.source.contains("topoformer-sbu.safetensors"),
-        "{}",
-        take.source
-    );
+    // Unset, and set empty (how a script clears it): the shipped model.
+    for env in [None, Some(std::ffi::OsStr::new(""))] {
+        let done = run(env);
+        assert!(done.status.success(), "{env:?}: {}", stderr(&done));
+        let take = interchange::read(&out).unwrap();
+        assert!(
+            take.source.contains("topoformer-sbu.safetensors"),
+            "{}",
+            take.source
+        );
+    }
     // $TOPOFORMER_CHECKPOINT names another; one that is not a file is refused, by name.
     let missing = dir.join("nowhere.safetensors");
-    let refused = run(Some(&missing));
+    let refused = run(Some(missing.as_os_str()));
     assert!(!refused.status.success());
     assert!(
-        stderr(&refused).contains("TOPOFORMER_CHECKPOINT is set to")
-            && stderr(&refused).contains("nowhere.safetensors"),
+        stderr(&refused).contains("TOPOFORMER_CHECKPOINT is set to '")
+            && stderr(&refused).contains("nowhere.safetensors'"),
         "{}",
         stderr(&refused)
     );
@@ -338,4 +341,29 @@ fn an_expi_take_is_retargeted_for_the_kinect_model() {
         stderr(&out)
     );
     assert!(!refused.exists());
+}
+
+/// A bad input is named once (it was `reading F: F: line …`), and a one-frame prediction is
+/// "1 frame", not "1 frames".
+#[cfg(feature = "model")]
+#[test]
+fn predict_names_a_bad_file_once_and_counts_in_the_singular() {
+    use ndarray::s;
+
+    let dir = scratch("predict-once");
+    let bad = dir.join("skeleton_pos.txt");
+    std::fs::write(&bad, "1,0.5,0.5\n").unwrap();
+    let b = bad.to_str().unwrap();
+    let out = dir.join("o.json");
+    let o = out.to_str().unwrap();
+    let err = crate::helpers::fails_with(&["predict", "--input", b, "-o", o], &[b]);
+    assert_eq!(err.matches(b).count(), 1, "{err}");
+    let mut take = interchange::read(&sample_file(&dir)).unwrap();
+    take.leader = take.leader.slice(s![..1, .., ..]).to_owned();
+    take.follower = take.follower.slice(s![..1, .., ..]).to_owned();
+    let one = dir.join("one.json");
+    interchange::write(&one, &take).unwrap();
+    let done = crate::helpers::topoformer(&["predict", "--input", one.to_str().unwrap(), "-o", o]);
+    assert!(done.status.success(), "{}", stderr(&done));
+    assert!(stderr(&done).contains("(1 frame)"), "{}", stderr(&done));
 }
