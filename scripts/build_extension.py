@@ -200,7 +200,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="fail if there is no checkpoint",
     )
-    p.add_argument("--build-dir", default=str(ROOT / "target" / "blender-extension"))
+    p.add_argument(
+        "--build-dir",
+        default=str(ROOT / "target" / "blender-extension"),
+        help="scratch folder the extension is staged in (default: "
+        "target/blender-extension)",
+    )
     p.add_argument(
         "--blender", help="a Blender binary: use `blender --command extension`"
     )

@@ -48,7 +48,7 @@ def main(argv=None) -> int:
 
     try:
         # As the export operator names it (.glb added to a name without an extension).
-        path = io_export.glb_path(args.output)
+        path = io_export.glb_path(headless.output_path(args, args.output))
     except ValueError as exc:
         raise SystemExit(f"--output: {exc}") from None
     if path.endswith(("/", "\\")):
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
         headless.check_checkpoint(args)
     headless.load_scene(args)
     # One frame exports as a still pose (as the add-on's export); a prediction needs two.
-    headless.apply_frames(args, one_frame=not args.predict)
+    headless.apply_frames(args, one_frame=not args.predict, predicting=args.predict)
     if args.predict:
         headless.run_predict(args)
     # The core creates the GLB's folder when it writes: a failed export leaves nothing.

@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     import bpy
     from topoformer_blender import operators, scene
 
-    out = headless.check_output_folder(args.output)
+    out = headless.check_output_folder(headless.output_path(args, args.output))
     prediction = headless.check_output_file(out / "prediction.json")
     blend = headless.check_output_file(out / "prediction.blend")
     headless.check_checkpoint(args)

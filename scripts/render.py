@@ -185,6 +185,18 @@ def compose_sheet(bpy, pngs, columns, path):
     return path
 
 
+def render_frames(start: int, end: int, most: int) -> list[int]:
+    """The scene frames to render: every frame of ``start``–``end``, or with ``most`` > 0
+    at most that many, evenly spaced from the first frame to the last (the contact sheet
+    then can show the final pose)."""
+    total = end - start + 1
+    if most <= 0 or most >= total:
+        return list(range(start, end + 1))
+    if most == 1:
+        return [start]
+    return sorted({round(x) for x in np.linspace(start, end, most)})
+
+
 def encode_video(bpy, pngs, fps, path, compat):
     """MP4 from the PNG sequence with the sequencer of a scratch scene."""
     import os
@@ -262,11 +274,11 @@ def main(argv=None) -> int:
         most = cycles.fixed_type.properties["samples"].hard_max
         if args.samples > most:
             raise SystemExit(f"--samples must be at most {most}, got {args.samples}")
-    out = headless.check_output_folder(args.output)
+    out = headless.check_output_folder(headless.output_path(args, args.output))
     if args.predict:
         headless.check_checkpoint(args)
     headless.load_scene(args)
-    headless.apply_frames(args)
+    headless.apply_frames(args, predicting=args.predict)
     if args.predict:
         headless.run_predict(args)
     context = bpy.context
@@ -282,9 +294,7 @@ def main(argv=None) -> int:
         # Blender has printed the operator's report (the status) on stdout already.
         headless.check_reports(result, "Show interpenetrations")
     start, end = operators.frame_range(context)
-    total = end - start + 1
-    step = 1 if args.max_frames <= 0 else max(1, math.ceil(total / args.max_frames))
-    frames = list(range(start, end + 1, step))
+    frames = render_frames(start, end, args.max_frames)
     setup_stage(bpy, context, scene.sample_joints(context, people, frames))
     headless.make_output_folder(out / "frames")
     # An earlier run's outputs would mix with this run's (its frames beyond this run's, its
@@ -311,10 +321,13 @@ def main(argv=None) -> int:
     sc.render.resolution_x, sc.render.resolution_y = width, height
     sc.render.resolution_percentage = 100
     compat.png_output(sc)
-    sc.frame_start, sc.frame_end, sc.frame_step = start, end, step
-    sc.render.filepath = str(out / "frames" / "frame_")
-    bpy.ops.render.render(animation=True)
     pngs = [out / "frames" / f"frame_{f:04d}.png" for f in frames]
+    # Frame by frame: the frames chosen are evenly spaced over the whole range, its last
+    # frame included, which an animation render's one frame step cannot give.
+    for f, png in zip(frames, pngs, strict=True):
+        sc.frame_set(f)
+        sc.render.filepath = str(png)
+        bpy.ops.render.render(write_still=True)
     missing = [p for p in pngs if not p.is_file()]
     if missing:
         raise SystemExit(f"render wrote no {missing[0]}")
@@ -337,6 +350,8 @@ def main(argv=None) -> int:
     )
     print(f"contact sheet: {sheet}")
     if not args.no_video:
+        # The frames' mean spacing: the video lasts as long as the range it shows.
+        step = (end - start) / (len(frames) - 1) if len(frames) > 1 else 1.0
         fps = sc.render.fps / sc.render.fps_base / step
         video = encode_video(bpy, pngs, fps, video_path, compat)
         print(

@@ -52,9 +52,68 @@ import statistics
 import sys
 import time
 
-import torch
-import torch.nn.functional as F
-from torch import nn
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description="PyTorch reference of the TopoFormer network (rust/model) for the "
+        "Burn-vs-PyTorch speed comparison: one JSON object per measurement on stdout.",
+        epilog="Example: /work/torchenv/bin/python scripts/torch_reference.py 5",
+    )
+    parser.add_argument(
+        "iters",
+        nargs="?",
+        type=int,
+        default=3,
+        help="timed runs per figure after one "
+        "warm-up run; the median is reported (default 3)",
+    )
+    parser.add_argument(
+        "--threads", type=int, default=2, help="intra-op threads (default 2)"
+    )
+    parser.add_argument(
+        "--loss",
+        choices=["root-relative", "mpjpe"],
+        default="root-relative",
+        help="training loss (default root-relative, the Burn bench's: TrainOptions::default)",
+    )
+    parser.add_argument(
+        "--adam",
+        choices=["fused", "foreach", "for-loop"],
+        default="fused",
+        help="PyTorch's Adam implementation (default fused, its fast CPU kernel)",
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="run the self-test instead of the benchmark",
+    )
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="print a torch.profiler table of one training step (batch 6, T = 50)",
+    )
+    parser.add_argument(
+        "--flush-denormal",
+        action="store_true",
+        help="flush denormal floats to zero (default: PyTorch's default, kept; it made no "
+        "measurable difference)",
+    )
+    return parser
+
+
+if __name__ == "__main__" and {"-h", "--help"} & set(sys.argv[1:]):
+    make_parser().parse_args()  # prints the help and exits, with or without PyTorch
+
+try:
+    import torch
+    import torch.nn.functional as F
+    from torch import nn
+except ImportError as missing:
+    sys.exit(
+        f"torch_reference.py needs PyTorch's CPU build ({missing}): python3.11 -m venv "
+        "ENV && ENV/bin/pip install torch numpy, then ENV/bin/python "
+        "scripts/torch_reference.py (docs/benchmarks.md, 'Model')"
+    )
 
 # The paper configuration for Kinect-15 (TopoFormerConfig::paper(15, 7)).
 J = 15  # joints
@@ -552,50 +611,7 @@ def profile(args):
 
 
 def main():
-    parser = argparse.ArgumentParser(
-        description="PyTorch reference of the TopoFormer network (rust/model) for the "
-        "Burn-vs-PyTorch speed comparison: one JSON object per measurement on stdout.",
-        epilog="Example: /work/torchenv/bin/python scripts/torch_reference.py 5",
-    )
-    parser.add_argument(
-        "iters",
-        nargs="?",
-        type=int,
-        default=3,
-        help="timed runs per figure after one "
-        "warm-up run; the median is reported (default 3)",
-    )
-    parser.add_argument(
-        "--threads", type=int, default=2, help="intra-op threads (default 2)"
-    )
-    parser.add_argument(
-        "--loss",
-        choices=["root-relative", "mpjpe"],
-        default="root-relative",
-        help="training loss (default root-relative, the Burn bench's: TrainOptions::default)",
-    )
-    parser.add_argument(
-        "--adam",
-        choices=["fused", "foreach", "for-loop"],
-        default="fused",
-        help="PyTorch's Adam implementation (default fused, its fast CPU kernel)",
-    )
-    parser.add_argument(
-        "--check",
-        action="store_true",
-        help="run the self-test instead of the benchmark",
-    )
-    parser.add_argument(
-        "--profile",
-        action="store_true",
-        help="print a torch.profiler table of one training step (batch 6, T = 50)",
-    )
-    parser.add_argument(
-        "--flush-denormal",
-        action="store_true",
-        help="flush denormal floats to zero (default: PyTorch's default, kept; it made no "
-        "measurable difference)",
-    )
+    parser = make_parser()
     args = parser.parse_args()
     if args.iters < 1:
         parser.error("iters must be >= 1")

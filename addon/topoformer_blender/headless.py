@@ -50,7 +50,11 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
         "--follower-input",
         help="with --input: the follower's one-person BVH (a BVH pair)",
     )
-    src.add_argument("--format", default="AUTO", help="reader format (default: detect)")
+    src.add_argument(
+        "--format",
+        default="AUTO",
+        help="reader format: expi, chi3d, sbu, bvh or interchange (default: detect)",
+    )
     src.add_argument(
         "--bvh-unit",
         type=float,
@@ -94,7 +98,7 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames",
         default="",
         help="scene frames START:END to predict, render or export (default: all); the "
-        "take's first pose is frame 1",
+        "take's first pose is frame 1 (a negative START: --frames=-5:10)",
     )
     grp.add_argument(
         "--decoding",
@@ -165,10 +169,28 @@ def check_output_folder(path: str) -> Path:
     if not existing.is_dir():
         raise SystemExit(f"cannot create the output folder {out}: {existing} is a file")
     if not os.access(existing, os.W_OK | os.X_OK):
+        if existing == out:
+            raise SystemExit(
+                f"cannot write in the output folder {out}: it is read-only"
+            )
         raise SystemExit(
             f"cannot create the output folder {out}: {existing} is read-only"
         )
     return out
+
+
+def output_path(args, text: str, option: str = "--output") -> str:
+    """An output path as given: ``//`` is Blender's "next to the .blend file", which a
+    script has only with ``--blend`` (resolved next to it before the file is opened, so a
+    bad path still costs nothing)."""
+    if not text.startswith("//"):
+        return text
+    if not getattr(args, "blend", None):
+        raise SystemExit(
+            f"{option} {text} is relative to the .blend file (//), which only --blend "
+            "gives: use a path relative to the working folder, or an absolute one"
+        )
+    return os.path.join(os.path.dirname(os.path.abspath(args.blend)), text[2:])
 
 
 def make_output_folder(out: Path) -> Path:
@@ -221,6 +243,12 @@ def load_scene(args) -> dict:
                 f"cannot open {args.blend} as a .blend file: {report_text(exc)}"
             ) from None
         ensure_registered()
+        leader = bpy.context.scene.topoformer.leader
+        if leader is None or not leader.users_scene:
+            raise SystemExit(
+                f"{args.blend} has no TopoFormer pair: its TopoFormer panel names no "
+                "leader (save it from predict.py, or choose the leader in Blender)"
+            )
         return {}
     bpy.ops.wm.read_factory_settings(use_empty=True)
     ensure_registered()
@@ -283,7 +311,10 @@ def follower_hint(message: str, paths: list[str], fmt: str) -> str:
     if len(paths) == 1 and _ONE_PERSON.search(message):
         with contextlib.suppress(Exception):  # no hint rather than a second error
             if io_import.is_bvh(paths, fmt):
-                return f"{message} (in this script: --follower-input FILE)"
+                return (
+                    f"{message} (to give the follower's file in this script: "
+                    "--follower-input FILE)"
+                )
     return message
 
 
@@ -366,12 +397,14 @@ def report_text(exc: RuntimeError) -> str:
     return text.removeprefix("Error: ")
 
 
-def apply_frames(args, one_frame: bool = False) -> None:
+def apply_frames(args, one_frame: bool = False, predicting: bool = True) -> None:
     """Restrict the scene's range to ``--frames``: what the scripts predict, write, render
     and export is then exactly that range. The range must lie within the leader's keyed
     frames (the take as imported, or as saved in a .blend). One frame (``one_frame``) is
-    a range only for an export without prediction: a still pose, without flags."""
-    from . import compat, operators
+    a range only for an export without prediction: a still pose, without flags. Without
+    ``predicting`` (an export or render of the file as it is), frames beyond a predicted
+    follower's keys are a note."""
+    from . import compat, operators, scene
 
     frames = parse_frames(args.frames)
     if frames is None:
@@ -393,6 +426,19 @@ def apply_frames(args, one_frame: bool = False) -> None:
         raise SystemExit(f"--frames {start}:{end}: {exc}") from None
     sc.topoformer.use_scene_range = True
     sc.frame_start, sc.frame_end = start, end
+    follower = scene.partner_of(leader)
+    held = compat.assigned_action(follower) if follower is not None else None
+    if not predicting and held is not None and follower.topoformer.predicted:
+        # Exported or rendered as it is: a predicted follower beyond its keys holds its
+        # first or last pose beside a moving leader.
+        first, last = (round(f) for f in held.action.frame_range)
+        if start < first or end > last:
+            print(
+                f"note: --frames {start}:{end} reaches beyond the predicted follower's "
+                f"frames {first}–{last}: there it holds its first or last pose (add "
+                "--predict to predict these frames)",
+                file=sys.stderr,
+            )
 
 
 def ensure_registered() -> None:
@@ -421,9 +467,14 @@ def run_predict(args) -> dict:
         "body": "FOLLOWER" if args.follower_body else "MODEL",
         "floor": "MODEL" if args.keep_model_height else "LEADER",
     }
-    leader = bpy.context.scene.topoformer.leader
+    props = bpy.context.scene.topoformer
+    leader = props.leader
     if not kwargs["action"]:
-        kwargs["action"] = leader.topoformer.action_label if leader is not None else ""
+        # A class chosen in the file (Blender's panel, or --action of the predict.py run
+        # that saved it), else the take's own.
+        kwargs["action"] = props.action_name or (
+            leader.topoformer.action_label if leader is not None else ""
+        )
     if not args.action:
         # The panel's class (the checkpoint's first) is a UI default, not the data's; a
         # class of the file's dataset the checkpoint lacks (ExPI's `a-frame`) needs the
@@ -452,6 +503,8 @@ def run_predict(args) -> dict:
     # status is not printed again; an error is also raised as the SystemExit above (on
     # stderr, for callers that read only that stream).
     check_reports(result, "Predict Reaction")
+    # The panel shows the class predicted, and a .blend saved now remembers it.
+    props.action_name = kwargs["action"]
     return {"frames": operators.frame_range(bpy.context)}
 
 

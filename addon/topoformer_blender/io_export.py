@@ -38,8 +38,15 @@ def glb_path(path: str) -> str:
     path = bpy.path.abspath(path)
     if os.path.isdir(path) or path.endswith(("/", os.sep)):
         return path  # a folder stays as given, for the core to refuse by name
-    if not os.path.splitext(path)[1]:
+    extension = os.path.splitext(path)[1]
+    if not extension:
         path += ".glb"
+    elif extension.lower() != ".glb":
+        # A GLB named x.obj or x.gltf would be opened as something it is not.
+        raise ValueError(
+            f"{path}: the export writes binary glTF, so the file name must end in .glb "
+            f"(not {extension})"
+        )
     return os.path.abspath(path)
 
 

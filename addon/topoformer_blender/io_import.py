@@ -110,8 +110,18 @@ def read_interaction(
     else:
         raise ValueError(f"select one file, or two BVH files (got {len(paths)})")
     if to_layout or to_fps:
-        notes = data.get("notes", [])
+        notes = list(data.get("notes", []))
+        before = (str(data["layout"]), float(data["fps"]), len(data["leader"]))
         data = tf.convert(data, to_layout or None, to_fps or None)
+        after = (str(data["layout"]), float(data["fps"]), len(data["leader"]))
+        if after != before:
+            # Said as the CLI says it: the frames the scene then counts are the
+            # converted take's.
+            notes.append(
+                f"converted for the checkpoint from {before[0]} at {before[1]:g} fps "
+                f"({before[2]} frames) to {after[0]} at {after[1]:g} fps ({after[2]} "
+                "frames)"
+            )
         data["notes"] = notes
     return data
 

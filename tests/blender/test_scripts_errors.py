@@ -326,3 +326,99 @@ def test_the_readers_notes_reach_the_scripts_stderr(checkpoint, fixture_dir, tmp
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "note: " in proc.stderr, proc.stderr[-2000:]
     assert "the annotated actor" in proc.stderr, proc.stderr[-2000:]
+
+
+def _empty_blend(tmp_path):
+    """A saved .blend with no TopoFormer pair (the factory scene)."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    path = tmp_path / "empty.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.parametrize(
+    "script",
+    [["render.py"], ["render.py", "--predict"], ["predict.py"], ["export.py"]],
+)
+def test_a_blend_without_a_pair_is_one_line(tmp_path, script):
+    blend = _empty_blend(tmp_path)
+    out = tmp_path / ("x.glb" if script[0] == "export.py" else "out")
+    extra = ["--action", "05-shaking-hands"] if "--predict" in script else []
+    proc = run_script(*script, "--blend", str(blend), *extra, "--output", str(out))
+    _fails(proc, f"{blend} has no TopoFormer pair")
+    assert not out.exists()
+
+
+def test_a_blend_relative_output_is_next_to_the_blend(tf, checkpoint, tmp_path):
+    pred = tmp_path / "pred"
+    proc = run_script(
+        "predict.py", "--sample", "--action", "05-shaking-hands",
+        "--checkpoint", checkpoint, "--output", str(pred),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    blend = pred / "prediction.blend"
+    proc = run_script("export.py", "--blend", str(blend), "--output", "//next.glb")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (pred / "next.glb").read_bytes()[:4] == b"glTF"
+    # Without --blend there is no .blend to be next to.
+    proc = run_script("export.py", "--sample", "--output", "//next.glb")
+    _fails(proc, "is relative to the .blend file (//), which only --blend gives")
+    # The .blend remembers the class it was predicted with: no --action needed again.
+    proc = run_script(
+        "predict.py", "--blend", str(blend), "--output", str(tmp_path / "again")
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    again = tf.read(str(tmp_path / "again" / "prediction.json"))
+    assert again["action"] == "05-shaking-hands"
+
+
+def test_exporting_beyond_the_predicted_frames_is_noted(tf, checkpoint, tmp_path):
+    pred = tmp_path / "pred"
+    proc = run_script(
+        "predict.py", "--sample", "--action", "05-shaking-hands",
+        "--checkpoint", checkpoint, "--frames", "5:20", "--output", str(pred),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    blend = pred / "prediction.blend"
+    proc = run_script(
+        "export.py", "--blend", str(blend), "--frames", "15:40",
+        "--output", str(tmp_path / "a.glb"),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "beyond the predicted follower's frames 5–20" in proc.stderr, proc.stderr
+    proc = run_script(
+        "export.py", "--blend", str(blend), "--frames", "6:19",
+        "--output", str(tmp_path / "b.glb"),
+    )  # fmt: skip
+    assert proc.returncode == 0 and "beyond" not in proc.stderr, proc.stderr
+
+
+def test_only_a_glb_name_is_exported(tmp_path):
+    proc = run_script("export.py", "--sample", "--output", str(tmp_path / "x.obj"))
+    _fails(proc, "the file name must end in .glb (not .obj)")
+    assert not (tmp_path / "x.obj").exists()
+
+
+def test_a_take_converted_for_the_checkpoint_is_noted(tf, fixture_dir, tmp_path):
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["expi"]), "--for-checkpoint",
+        "--action", "05-shaking-hands", "--output", str(tmp_path / "out"), "--no-blend",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "converted for the checkpoint from expi at 25 fps" in proc.stderr
+    assert "to kinect15 at 15 fps" in proc.stderr, proc.stderr
+
+
+def test_rendered_frames_reach_the_end_of_the_range(tf, fixture_dir, tmp_path):
+    out = tmp_path / "render"
+    proc = run_script(
+        "render.py", "--input", str(fixture_dir["sbu"]), "--output", str(out),
+        "--resolution", "32x24", "--samples", "1", "--max-frames", "4",
+        "--sheet", "4", "--no-video",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    frames = sorted(int(p.stem.split("_")[1]) for p in (out / "frames").glob("*.png"))
+    last = len(tf.read(str(fixture_dir["sbu"]))["leader"])
+    assert frames[0] == 1 and frames[-1] == last and len(frames) == 4, frames

@@ -333,7 +333,9 @@ def test_ordinary_coordinates_still_work(tf):
     "dtype, name",
     [(bool, "bool"), (str, "str"), (object, "object"), (complex, "complex128")],
 )
-def test_arrays_that_are_no_numbers_are_refused_naming_the_dtype(tf, model, dtype, name):
+def test_arrays_that_are_no_numbers_are_refused_naming_the_dtype(
+    tf, model, dtype, name
+):
     leader = tf.synthetic_sample()["leader"]
     bad = leader.astype(dtype)
     refused = f"not a numeric array \\(dtype {name}"
@@ -342,7 +344,9 @@ def test_arrays_that_are_no_numbers_are_refused_naming_the_dtype(tf, model, dtyp
     with pytest.raises(tf.TopoformerError, match=f"motion: {refused}"):
         tf.bone_lengths("kinect15", bad)
     # Float and integer arrays are coordinates.
-    assert model.predict(leader.astype(np.float64), model.labels[0]).shape == leader.shape
+    assert (
+        model.predict(leader.astype(np.float64), model.labels[0]).shape == leader.shape
+    )
     assert tf.bone_lengths("kinect15", (leader * 1000).astype(np.int64)).shape == (14,)
 
 
