@@ -45,11 +45,16 @@ def test_a_blend_relative_path_needs_a_saved_blend(
     assert not list(tmp_path.iterdir())
 
 
-def test_a_gltf_name_is_refused(scene, tf, fixture_dir, tmp_path):
+@pytest.mark.parametrize("name", ["x.gltf", "x.obj", "x.GLTF"])
+def test_a_name_other_than_glb_is_refused(scene, tf, fixture_dir, tmp_path, name):
     _import(fixture_dir["interchange"])
-    with pytest.raises(RuntimeError, match=r"name the file \.glb"):
-        bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "x.gltf"))
-    assert not (tmp_path / "x.gltf").exists()
+    with pytest.raises(RuntimeError, match=r"the file name must end in \.glb"):
+        bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / name))
+    assert not (tmp_path / name).exists()
+    # The extension in any case: X.GLB is a GLB.
+    assert bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "X.GLB")) == {
+        "FINISHED"
+    }
 
 
 def test_an_excluded_collection_is_refused_not_frozen(scene, tf, fixture_dir, tmp_path):
