@@ -2019,3 +2019,96 @@ fn sbu_hugging_takes_load_and_join_the_labels_when_present() {
         ["05-shaking-hands", "08-punching"]
     );
 }
+
+/// QA F8: a dataset folder (ExPI, CHI3D, SBU) with several unreadable sequences is still
+/// summarised, as a takes folder is: every bad sequence listed, one line each naming its
+/// file and the place, the rest in the figures. Sequences the enumeration cannot place (an
+/// SBU take folder without its file, a CHI3D file not named `<Action> <N>.json`) are listed
+/// too.
+#[test]
+fn describe_of_a_dataset_folder_lists_every_bad_sequence() {
+    // SBU: two good takes, a short row, a bad number and a take folder without its file.
+    let dir = TempDir::new("describe-sbu-bad");
+    let take = |t: usize| sbu_line(t, &sbu_values(t, 0.01)) + "\n";
+    let good: String = (0..3).map(take).collect();
+    dir.write("s01s02/05/001/skeleton_pos.txt", &good);
+    dir.write("s03s04/05/001/skeleton_pos.txt", &good);
+    let short = dir.write(
+        "s01s02/05/002/skeleton_pos.txt",
+        &format!("{}1,2,3\n", take(0)),
+    );
+    let nan = dir.write(
+        "s03s04/08/002/skeleton_pos.txt",
+        &format!("{}{}", take(0), take(1).replacen(",0.", ",nan", 1)),
+    );
+    std::fs::create_dir_all(dir.path().join("s01s02/08/003")).unwrap();
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.sequences, 2, "{:?}", d.bad_takes);
+    assert_eq!(d.bad_takes.len(), 3, "{:?}", d.bad_takes);
+    let listed = d.bad_takes.join("\n");
+    assert!(
+        listed.contains(&format!("{}: line 2: expected 91", short.display()))
+            && listed.contains(&format!("{}: line 2, field ", nan.display()))
+            && listed.contains("s01s02/08/003 has no skeleton_pos.txt"),
+        "{listed}"
+    );
+    assert!(
+        d.to_string()
+            .contains("bad takes: 3, left out of the figures above"),
+        "{d}"
+    );
+
+    // CHI3D: one good file, three persons, 24 joints, a misnamed file.
+    let dir = TempDir::new("describe-chi3d-bad");
+    let good = chi3d_json(3, false, to_native_minus_y);
+    dir.write("train/s02/joints3d_25/Grab 1.json", &good);
+    let mut v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let person = v["joints3d_25"][0].clone();
+    v["joints3d_25"].as_array_mut().unwrap().push(person);
+    let three = dir.write("train/s02/joints3d_25/Grab 2.json", &v.to_string());
+    let mut v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    for p in v["joints3d_25"].as_array_mut().unwrap() {
+        for frame in p.as_array_mut().unwrap() {
+            frame.as_array_mut().unwrap().pop();
+        }
+    }
+    let joints = dir.write("train/s02/joints3d_25/Grab 3.json", &v.to_string());
+    dir.write("train/s02/joints3d_25/grab.json", &good);
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.sequences, 1, "{:?}", d.bad_takes);
+    assert_eq!(d.bad_takes.len(), 3, "{:?}", d.bad_takes);
+    let listed = d.bad_takes.join("\n");
+    assert!(
+        listed.contains(&format!("{}: key joints3d_25", three.display()))
+            && listed.contains(&format!("{}: key joints3d_25", joints.display()))
+            && listed.contains("grab.json is not named '<Action> <N>.json'"),
+        "{listed}"
+    );
+
+    // ExPI: one good take and one with a bad number.
+    let dir = TempDir::new("describe-expi-bad");
+    write_expi_sequence(&dir, "acro1", "a-frame", 1);
+    let bad = dir.write(
+        "acro1/a-frame2/mocap_cleaned.tsv",
+        &expi_text(2).replacen("\n-3.5,", "\nx,", 1),
+    );
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(
+        (d.sequences, d.bad_takes.len()),
+        (1, 1),
+        "{:?}",
+        d.bad_takes
+    );
+    assert!(
+        d.bad_takes[0].starts_with(&format!("{}: line 2, field 1", bad.display())),
+        "{:?}",
+        d.bad_takes
+    );
+    // Nothing usable at all: an error naming the bad ones, as for a takes folder.
+    std::fs::remove_dir_all(dir.path().join("acro1/a-frame1")).unwrap();
+    let err = datasets::describe(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("no usable take") && err.contains(&bad.display().to_string()),
+        "{err}"
+    );
+}

@@ -673,3 +673,87 @@ fn a_prediction_in_a_takes_folder_is_noted() {
         "{err}"
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// QA findings of the second round: dataset folders in `info`, and `metrics` on what it
+// cannot compare as such.
+
+/// An SBU `skeleton_pos.txt` line of frame `frame`: 1 + 2 × 15 × 3 normalised coordinates.
+fn sbu_line(frame: usize) -> String {
+    let mut fields = vec![frame.to_string()];
+    for person in 0..2 {
+        for j in 0..15 {
+            let (p, j) = (person as f64, j as f64);
+            fields.push(format!(
+                "{}",
+                0.2 + 0.5 * p + 0.01 * j + 0.01 * p * frame as f64
+            ));
+            fields.push(format!("{}", 0.3 + 0.05 * j));
+            fields.push(format!("{}", 1.5 + 0.02 * j));
+        }
+    }
+    fields.join(",")
+}
+
+/// QA F8: `info` on a dataset folder (here SBU) lists every unreadable sequence, one line
+/// each naming the file and the place, still prints the JSON, and exits 1, as for a takes
+/// folder (docs/cli.md, "JSON outputs"); it used to stop at the first bad file.
+#[test]
+fn info_on_a_dataset_folder_lists_every_bad_sequence_and_prints_the_json() {
+    let dir = scratch("info-dataset-bad");
+    let sbu = dir.join("sbu");
+    let _ = std::fs::remove_dir_all(&sbu);
+    let write = |id: &str, text: String| {
+        let path = sbu.join(id).join("skeleton_pos.txt");
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let good: String = (1..=3).map(|t| sbu_line(t) + "\n").collect();
+    write("s01s02/05/001", good.clone());
+    write("s03s04/05/001", good);
+    let short = write("s01s02/05/002", format!("{}\n1,2,3\n", sbu_line(1)));
+    let bad_number = write(
+        "s03s04/08/002",
+        format!(
+            "{}\n{}\n",
+            sbu_line(1),
+            sbu_line(2).replacen(",0.", ",x", 1)
+        ),
+    );
+    let s = sbu.to_str().unwrap();
+    let out = topoformer(&["info", s, "--json"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("no JSON ({e}): {}", stderr(&out)));
+    assert_eq!(summary["sequences"], 2);
+    let bad: Vec<&str> = summary["bad_takes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b.as_str().unwrap())
+        .collect();
+    assert_eq!(bad.len(), 2, "{bad:?}");
+    assert!(
+        bad[0].starts_with(&format!("{}: line 2: expected 91", short.display())),
+        "{bad:?}"
+    );
+    assert!(
+        bad[1].starts_with(&format!("{}: line 2, field 2", bad_number.display())),
+        "{bad:?}"
+    );
+    let err = stderr(&out);
+    assert!(
+        err.contains("2 take(s) cannot be used (listed in bad_takes of the JSON)"),
+        "{err}"
+    );
+    // The summary lists them too, one line each.
+    let out = topoformer(&["info", s]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("bad takes: 2, left out of the figures above"),
+        "{text}"
+    );
+    assert!(text.contains(&short.display().to_string()), "{text}");
+}

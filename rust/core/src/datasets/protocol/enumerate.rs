@@ -223,19 +223,10 @@ pub(super) fn take_id(root: &Path, path: &Path) -> String {
 
 /// The takes of a takes folder: id = the path under `root` without `.json`, group = its
 /// first folder (`.` at the top), class from the file (surrounding whitespace trimmed, as
-/// `convert --action` trims it), trial = its rank among the takes of its group and class (by
-/// id, from 1). Every file is read, so a bad one fails here.
-fn enumerate_takes(root: &Path) -> Result<Vec<SequenceRef>> {
-    let (refs, bad) = enumerate_takes_collecting(root)?;
-    match bad.into_iter().next() {
-        Some(first_error) => Err(first_error),
-        None => Ok(refs),
-    }
-}
-
-/// [`enumerate_takes`] that goes on past bad takes: the usable takes (numbered among
-/// themselves), and for each bad file why it cannot be used (the error names the file), for `topoformer info` to list
-/// them all. Only a folder that cannot be read is an error.
+/// `convert --action` trims it), trial = its rank among the usable takes of its group and
+/// class (by id, from 1). Every file is read; for each bad one, why it cannot be used (the
+/// error names the file), for `topoformer info` to list them all. Only a folder that cannot
+/// be read is an error.
 pub(super) fn enumerate_takes_collecting(root: &Path) -> Result<(Vec<SequenceRef>, Vec<Error>)> {
     let mut out = Vec::new();
     let mut bad = Vec::new();
@@ -337,9 +328,27 @@ pub fn files_read(root: &Path, protocol: Protocol) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Lists the sequences of a dataset folder, sorted by id.
+/// Lists the sequences of a dataset folder, sorted by id. A sequence that cannot be placed
+/// (a take folder without its file, a file not named as the dataset names them) or, in a
+/// takes folder, read is an error: the first of them ([`enumerate_collecting`] has all).
 pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
+    let (refs, bad) = enumerate_collecting(root, dataset)?;
+    match bad.into_iter().next() {
+        Some(first_error) => Err(first_error),
+        None => Ok(refs),
+    }
+}
+
+/// [`enumerate`] that goes on past the sequences it cannot place: the others, and one error
+/// for each (naming its file or folder), for `topoformer info` to list them all as it does a
+/// takes folder's bad takes. Only a folder that cannot be read, or that holds nothing of
+/// `dataset` at all, is an error.
+pub(super) fn enumerate_collecting(
+    root: &Path,
+    dataset: Dataset,
+) -> Result<(Vec<SequenceRef>, Vec<Error>)> {
     let mut out = Vec::new();
+    let mut bad = Vec::new();
     match dataset {
         Dataset::Expi => {
             for (couple, dir) in dir_entries(root)? {
@@ -355,7 +364,7 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                         // A folder without capture data is not a take (notes, renders);
                         // one with data but another name would silently drop a take.
                         if path.is_file() {
-                            return Err(Error::InvalidInput(format!(
+                            bad.push(Error::InvalidInput(format!(
                                 "ExPI sequence folder {} is not named '<action><n>' \
                                  (for example a-frame3), so its action and trial are unknown",
                                 seq_dir.display()
@@ -364,11 +373,12 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                         continue;
                     };
                     if !path.is_file() {
-                        return Err(Error::InvalidInput(format!(
+                        bad.push(Error::InvalidInput(format!(
                             "ExPI sequence folder {} has no {}",
                             seq_dir.display(),
                             expi::FILE_NAME
                         )));
+                        continue;
                     }
                     out.push(SequenceRef {
                         id: format!("{couple}/{name}"),
@@ -391,12 +401,13 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                     let Some(stem) = name.strip_suffix(".json") else {
                         continue;
                     };
-                    let (action, trial) = chi3d::parse_file_stem(stem).ok_or_else(|| {
-                        Error::InvalidInput(format!(
+                    let Some((action, trial)) = chi3d::parse_file_stem(stem) else {
+                        bad.push(Error::InvalidInput(format!(
                             "CHI3D file {} is not named '<Action> <N>.json'",
                             path.display()
-                        ))
-                    })?;
+                        )));
+                        continue;
+                    };
                     out.push(SequenceRef {
                         id: format!("{subject}/{stem}"),
                         path,
@@ -417,30 +428,33 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                     if !class_dir.is_dir() {
                         continue;
                     }
-                    let label = sbu::class_label(&class).ok_or_else(|| {
-                        Error::InvalidInput(format!(
+                    let Some(label) = sbu::class_label(&class) else {
+                        bad.push(Error::InvalidInput(format!(
                             "SBU class folder {} is not one of 01–08",
                             class_dir.display()
-                        ))
-                    })?;
+                        )));
+                        continue;
+                    };
                     for (take, take_dir) in dir_entries(&class_dir)? {
                         if !take_dir.is_dir() {
                             continue;
                         }
                         let path = take_dir.join(sbu::FILE_NAME);
                         if !path.is_file() {
-                            return Err(Error::InvalidInput(format!(
+                            bad.push(Error::InvalidInput(format!(
                                 "SBU take folder {} has no {}",
                                 take_dir.display(),
                                 sbu::FILE_NAME
                             )));
+                            continue;
                         }
-                        let trial = take.parse().map_err(|_| {
-                            Error::InvalidInput(format!(
+                        let Ok(trial) = take.parse() else {
+                            bad.push(Error::InvalidInput(format!(
                                 "SBU take folder {} is not a number",
                                 take_dir.display()
-                            ))
-                        })?;
+                            )));
+                            continue;
+                        };
                         out.push(SequenceRef {
                             id: format!("{pair}/{class}/{take}"),
                             path,
@@ -453,9 +467,9 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
                 }
             }
         }
-        Dataset::Takes => out = enumerate_takes(root)?,
+        Dataset::Takes => (out, bad) = enumerate_takes_collecting(root)?,
     }
-    if out.is_empty() {
+    if out.is_empty() && bad.is_empty() {
         // Mostly a protocol of another dataset (`--protocol sbu-fold1` on a takes folder):
         // say what the folder is and which protocols fit it.
         let what = match detect_dataset(root) {
@@ -480,7 +494,7 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
         )));
     }
     out.sort_by(|a, b| a.id.cmp(&b.id));
-    Ok(out)
+    Ok((out, bad))
 }
 
 /// Loads one enumerated sequence (SBU actors from `annotations`, where given).
@@ -503,7 +517,7 @@ pub(super) fn load(
             sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
         }
         Dataset::Takes => {
-            // Trimmed as in `enumerate_takes`: "handover " is the class "handover".
+            // Trimmed as in `enumerate_takes_collecting`: "handover " is the class "handover".
             let mut take = interchange::read(&r.path)?;
             take.action = take.action.trim().to_string();
             take

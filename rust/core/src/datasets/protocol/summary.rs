@@ -11,11 +11,11 @@ use crate::interaction::Interaction;
 use crate::skeleton::LayoutId;
 
 use super::agreement::usable_takes;
-use super::enumerate::{load_enumerated, not_a_dataset_folder};
+use super::enumerate::{enumerate_collecting, load, not_a_dataset_folder, sbu_annotations};
 use super::notes::{default_protocol_notes, sbu_guessed_leaders_note};
 use super::split::split_enumerated;
 use super::{
-    detect_dataset, enumerate, label_case_notes, single_take_notes, Dataset, Protocol, SequenceRef,
+    detect_dataset, label_case_notes, single_take_notes, Dataset, Protocol, Sequence, SequenceRef,
     TAKES_SPLIT_FILE,
 };
 
@@ -46,8 +46,8 @@ pub struct Description {
     /// differ only in case, classes with one take ([`label_case_notes`],
     /// [`single_take_notes`]). `topoformer info` prints them on stderr.
     pub notes: Vec<String>,
-    /// For a takes folder, every take that cannot be used, with why (the figures above
-    /// leave them out).
+    /// For a dataset folder, every take (sequence) that cannot be used, one line each naming
+    /// its file (or folder) and why (the figures above leave them out).
     pub bad_takes: Vec<String>,
 }
 
@@ -163,12 +163,51 @@ fn protocol_summaries(
         .collect())
 }
 
+/// The sequences of the ExPI, CHI3D or SBU folder `root` that can be placed and read
+/// (loaded), and one line for each of the others saying why, naming its file. Their ids and
+/// trial numbers come from their names, so the good ones split as they would with the bad
+/// ones fixed.
+fn usable_sequences(
+    root: &Path,
+    dataset: Dataset,
+) -> Result<(Vec<SequenceRef>, Vec<Sequence>, Vec<String>)> {
+    let (refs, bad) = enumerate_collecting(root, dataset)?;
+    let mut bad: Vec<String> = bad.into_iter().map(|e| e.to_string()).collect();
+    let annotations = if dataset == Dataset::Sbu {
+        sbu_annotations(root, false)?
+    } else {
+        None
+    };
+    let (mut good, mut loaded) = (Vec::new(), Vec::new());
+    for r in refs {
+        match load(&r, annotations.as_ref()) {
+            Ok(s) => {
+                loaded.push(s);
+                good.push(r);
+            }
+            // The readers' format errors name the file; what `Interaction` refuses (a
+            // coordinate out of range, …) is named here, once.
+            Err(e) => {
+                let shown = e.to_string();
+                let file = r.path.display().to_string();
+                bad.push(if shown.contains(&file) {
+                    shown
+                } else {
+                    e.in_file(&r.path).to_string()
+                });
+            }
+        }
+    }
+    Ok((good, loaded, bad))
+}
+
 /// Summarises a dataset folder (every sequence is loaded, so errors surface) or one file.
 ///
-/// A takes folder is summarised over its usable takes: a take that cannot be read, has no
-/// class or differs from the folder's layout or rate is listed in
-/// [`Description::bad_takes`] rather than stopping the summary, so that one look shows
-/// every file to fix.
+/// A folder is summarised over its usable sequences: one that cannot be placed or read (and
+/// in a takes folder, a take without a class or of another layout or rate than the folder's)
+/// is listed in [`Description::bad_takes`] rather than stopping the summary, so that one
+/// look shows every file to fix. A folder that cannot be read, or an SBU `annotations.csv`
+/// that does not parse, still stops it: they concern every sequence.
 pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let path = path.as_ref();
     let mut bad_takes = Vec::new();
@@ -177,14 +216,10 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
     let (dataset, format, interactions, protocols) = if path.is_dir() {
         let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
         let all;
-        (refs, all) = if dataset == Dataset::Takes {
-            let (refs, all, bad) = usable_takes(path)?;
-            bad_takes = bad;
-            (refs, all)
+        (refs, all, bad_takes) = if dataset == Dataset::Takes {
+            usable_takes(path)?
         } else {
-            let refs = enumerate(path, dataset)?;
-            let all = load_enumerated(path, dataset, &refs)?;
-            (refs, all)
+            usable_sequences(path, dataset)?
         };
         (
             Some(dataset),
