@@ -2112,3 +2112,26 @@ fn describe_of_a_dataset_folder_lists_every_bad_sequence() {
         "{err}"
     );
 }
+
+/// QA C3: a tab-separated SBU `skeleton_pos.txt` is named as such, as an ExPI one is
+/// (docs/formats.md), not counted as one comma-separated field.
+#[test]
+fn sbu_tab_separated_rows_are_named_as_such() {
+    let dir = TempDir::new("sbu-tabs");
+    let line = sbu_line(1, &sbu_values(0, 0.0)).replace(',', "\t");
+    let path = dir.write(
+        "s01s02/05/001/skeleton_pos.txt",
+        &format!("{line}\n{line}\n"),
+    );
+    let (p, loc, msg) = format_error(datasets::read(&path, None).unwrap_err());
+    assert_eq!((p, loc.as_str()), (path, "line 1"));
+    assert!(
+        msg.contains("tab-separated") && msg.contains("comma-separated"),
+        "{msg}"
+    );
+    assert!(msg.len() < 300, "the message echoes the whole line: {msg}");
+    // Under a name that is sniffed, the tabs are named too.
+    let sniffed = dir.write("take.txt", &format!("{line}\n"));
+    let (_, _, msg) = format_error(Format::detect(&sniffed).unwrap_err());
+    assert!(msg.contains("tab-separated"), "{msg}");
+}

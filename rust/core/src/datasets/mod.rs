@@ -129,14 +129,28 @@ impl Format {
             } else if fields == expi::COLUMNS {
                 Ok(Format::Expi)
             } else {
+                // Tabs where commas belong: say so, or the count (1) explains nothing.
+                let tabs = first.split('\t').count();
+                let found = if tabs > fields {
+                    format!(
+                        "{tabs} tab-separated values (SBU and ExPI files are comma-separated, \
+                         with {} and {} fields)",
+                        sbu::FIELDS,
+                        expi::COLUMNS
+                    )
+                } else {
+                    format!(
+                        "{fields} comma-separated fields (SBU has {}, ExPI {})",
+                        sbu::FIELDS,
+                        expi::COLUMNS
+                    )
+                };
                 Err(Error::format(
                     path,
                     "line 1",
                     format!(
-                        "cannot tell the format: not BVH, not JSON, and {fields} comma-separated \
-                         fields (SBU has {}, ExPI {}); pass the format explicitly",
-                        sbu::FIELDS,
-                        expi::COLUMNS
+                        "cannot tell the format: not BVH, not JSON, and {found}; pass the format \
+                         explicitly"
                     ),
                 ))
             }

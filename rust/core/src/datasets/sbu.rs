@@ -275,13 +275,23 @@ pub fn parse(
         let lineno = i + 1;
         let fields: Vec<&str> = line.trim().split(',').collect();
         if fields.len() != FIELDS {
+            // A file re-saved as real tab-separated values is named as such (as ExPI's are,
+            // docs/formats.md), rather than counted as one comma-separated field.
+            let tabs = line.trim().split('\t').count();
+            let got = if tabs > fields.len() {
+                format!(
+                    "got {tabs} tab-separated values: this format is comma-separated \
+                     (re-save it with commas)"
+                )
+            } else {
+                format!("got {}", fields.len())
+            };
             return Err(Error::format(
                 path,
                 format!("line {lineno}"),
                 format!(
                     "expected {FIELDS} comma-separated fields (frame number + 2 × 15 joints × \
-                     x, y, z), got {}",
-                    fields.len()
+                     x, y, z), {got}"
                 ),
             ));
         }
