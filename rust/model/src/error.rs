@@ -22,6 +22,15 @@ pub enum ModelError {
         /// What is wrong with it.
         message: String,
     },
+    /// A training run's resume state (`<stem>.state/`, what `--resume` continues from)
+    /// that cannot be used: no checkpoint, so not called one.
+    #[error("resume state {path}: {message}")]
+    ResumeState {
+        /// The file (`state.json`, or a weights file it names).
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// File-system failure.
     #[error("{path}: {source}")]
     Io {
@@ -44,6 +53,14 @@ impl ModelError {
     /// A checkpoint error.
     pub fn checkpoint(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         ModelError::Checkpoint {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// A resume-state error.
+    pub fn resume_state(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+        ModelError::ResumeState {
             path: path.into(),
             message: message.into(),
         }

@@ -1073,9 +1073,10 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
     renamed.labels = vec!["a".into(), "wave".into()];
     let e = refusal(&options, &renamed, &data[..3]);
     assert!(
-        e.contains(
-            "resume state was written for other training data (classes: [a, b] → [a, wave])"
-        ),
+        e.starts_with("resume state ")
+            && e.contains(
+                "state.json: was written for other training data (classes: [a, b] → [a, wave])"
+            ),
         "{e}"
     );
     let mut elsewhere = base.clone();
@@ -1143,7 +1144,10 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
         &base,
         &data[..3],
     );
-    assert!(e.contains("resume state predates the record"), "{e}");
+    assert!(
+        e.starts_with("resume state ") && e.contains("state.json: predates the record"),
+        "{e}"
+    );
 }
 
 /// `[1, T, 45]` follower frames: the synthetic leader's motion.

@@ -437,6 +437,16 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
         "{}",
         stderr(&out)
     );
+    // QA C6: the state file is called the resume state, not a checkpoint.
+    let state = dir.join("m.state/state.json");
+    assert!(
+        stderr(&out).contains(&format!(
+            "error: resume state {}: was written for other training data",
+            state.display()
+        )),
+        "{}",
+        stderr(&out)
+    );
     std::fs::remove_file(&split).unwrap();
     let renamed = dir.join("renamed");
     let _ = std::fs::remove_dir_all(&renamed);

@@ -128,9 +128,8 @@ fn train_on_this_thread(
     if resume && state_file.exists() {
         let text =
             std::fs::read_to_string(&state_file).map_err(|e| ModelError::io(&state_file, e))?;
-        let st: ResumeState = serde_json::from_str(&text).map_err(|e| {
-            ModelError::checkpoint(&state_file, format!("resume state does not parse: {e}"))
-        })?;
+        let st: ResumeState = serde_json::from_str(&text)
+            .map_err(|e| ModelError::resume_state(&state_file, format!("does not parse: {e}")))?;
         let mut refusals = Vec::new();
         if st.config != *config {
             refusals.push(format!(
@@ -165,19 +164,19 @@ fn train_on_this_thread(
                 }
             }
             None => {
-                return Err(ModelError::checkpoint(
+                return Err(ModelError::resume_state(
                     &state_file,
-                    "resume state predates the record of what a run trains on (classes, data \
+                    "predates the record of what a run trains on (classes, data \
                      folder, protocol, training sequences), so --resume cannot check that this \
                      run continues on the same: train afresh without --resume",
                 ))
             }
         }
         if !refusals.is_empty() {
-            return Err(ModelError::checkpoint(
+            return Err(ModelError::resume_state(
                 &state_file,
                 format!(
-                    "resume state was written {}; pass the options and data of the killed run, \
+                    "was written {}; pass the options and data of the killed run, \
                      or train afresh without --resume",
                     refusals.join("; ")
                 ),
@@ -189,28 +188,28 @@ fn train_on_this_thread(
             Ok(Bytes::from_bytes_vec(v))
         };
         let record = ModuleRecord::from_bytes(read(&st.model_file)?).map_err(|e| {
-            ModelError::checkpoint(outputs.state.join(&st.model_file), e.to_string())
+            ModelError::resume_state(outputs.state.join(&st.model_file), e.to_string())
         })?;
         model = model.try_load_record(record).map_err(|e| {
-            ModelError::checkpoint(outputs.state.join(&st.model_file), e.to_string())
+            ModelError::resume_state(outputs.state.join(&st.model_file), e.to_string())
         })?;
         optim = optim.from_bytes(read(&st.optim_file)?).map_err(|e| {
-            ModelError::checkpoint(outputs.state.join(&st.optim_file), e.to_string())
+            ModelError::resume_state(outputs.state.join(&st.optim_file), e.to_string())
         })?;
         if let Some(saved) = &st.average {
             let path = outputs.state.join(&saved.file);
             let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
             average = Some(
                 WeightAverage::from_bytes(&bytes, saved.epochs, &model.valid()).ok_or_else(
-                    || ModelError::checkpoint(&path, "the weight average does not fit the model"),
+                    || ModelError::resume_state(&path, "the weight average does not fit the model"),
                 )?,
             );
         }
         if let Some(p) = &st.partial {
             if p.epoch != st.epochs_done || p.order.iter().any(|&(i, _)| i >= train_items.len()) {
-                return Err(ModelError::checkpoint(
+                return Err(ModelError::resume_state(
                     &state_file,
-                    "the resume state's unfinished epoch does not follow its finished ones",
+                    "its unfinished epoch does not follow its finished ones",
                 ));
             }
         }

@@ -70,7 +70,7 @@ pub fn saved_options(state: &Path) -> Result<TrainOptions> {
     let file = state.join("state.json");
     let text = std::fs::read_to_string(&file).map_err(|e| ModelError::io(&file, e))?;
     let st: ResumeState = serde_json::from_str(&text)
-        .map_err(|e| ModelError::checkpoint(&file, format!("resume state does not parse: {e}")))?;
+        .map_err(|e| ModelError::resume_state(&file, format!("does not parse: {e}")))?;
     Ok(st.options)
 }
 
@@ -156,11 +156,11 @@ pub(super) fn save_state(
         .clone()
         .into_record()
         .into_bytes()
-        .map_err(|e| ModelError::checkpoint(dir, e.to_string()))?;
+        .map_err(|e| ModelError::resume_state(dir, e.to_string()))?;
     write_atomic(&dir.join(&state.model_file), &model_bytes)?;
     let optim_bytes = optim
         .into_bytes()
-        .map_err(|e| ModelError::checkpoint(dir, e.to_string()))?;
+        .map_err(|e| ModelError::resume_state(dir, e.to_string()))?;
     write_atomic(&dir.join(&state.optim_file), &optim_bytes)?;
     if let (Some(avg), Some(file)) = (average, &state.average) {
         write_atomic(&dir.join(&file.file), &avg.to_bytes())?;
