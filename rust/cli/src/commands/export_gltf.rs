@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use topoformer_core::datasets::Format;
 use topoformer_core::metrics::{self, DEFAULT_AIF_THRESHOLD};
 use topoformer_gltf::{write_glb, ExportOptions};
@@ -79,14 +79,7 @@ pub fn run(args: Args) -> Result<()> {
     } else if let Some(gt_path) = &args.ground_truth {
         let gt = super::read_pair_of_people(gt_path, None, &options, super::Pairing::ConvertFirst)?;
         super::note_reading(gt_path, None);
-        if gt.layout != interaction.layout {
-            bail!(
-                "{}: layout {} differs from the input's {}",
-                gt_path.display(),
-                gt.layout,
-                interaction.layout
-            );
-        }
+        super::check_comparable(&args.input, &interaction, gt_path, &gt)?;
         super::check_same_leader(&args.input, &interaction, gt_path, &gt)?;
         let aif = metrics::aif(
             layout,

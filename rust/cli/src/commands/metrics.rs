@@ -76,24 +76,7 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     super::note_reading(&args.prediction, None);
     super::note_reading(&args.ground_truth, None);
-    if pred.layout != gt.layout {
-        bail!(
-            "{} uses layout {} but {} uses {}",
-            args.prediction.display(),
-            pred.layout,
-            args.ground_truth.display(),
-            gt.layout
-        );
-    }
-    if pred.frames() != gt.frames() {
-        bail!(
-            "{} has {} frames but {} has {}",
-            args.prediction.display(),
-            pred.frames(),
-            args.ground_truth.display(),
-            gt.frames()
-        );
-    }
+    super::check_comparable(&args.prediction, &pred, &args.ground_truth, &gt)?;
     if (pred.fps - gt.fps).abs() > 1e-3 {
         bail!(
             "{} is at {} fps but {} at {} fps",

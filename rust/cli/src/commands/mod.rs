@@ -151,6 +151,59 @@ pub fn note_reading(path: &Path, format: Option<Format>) {
     }
 }
 
+/// Refuses a prediction and a ground truth that cannot be scored frame by frame against
+/// each other: another layout (with the `convert` that brings one to the other's, as `eval`
+/// gives: a prediction for an ExPI or CHI3D take is Kinect-15, `predict` retargets it for
+/// the shipped model) or another frame count. `metrics` and `export-gltf --ground-truth`
+/// refuse in the same words, rather than the library's shapes of GLI arrays.
+pub fn check_comparable(
+    prediction: &Path,
+    pred: &topoformer_core::Interaction,
+    ground_truth: &Path,
+    gt: &topoformer_core::Interaction,
+) -> Result<()> {
+    use topoformer_core::retarget::can_retarget;
+
+    if pred.layout != gt.layout {
+        // Converting the ground truth first: the prediction is what the model made.
+        let (file, to, what) = if can_retarget(gt.layout, pred.layout) {
+            (ground_truth, pred.layout, "the ground truth")
+        } else if can_retarget(pred.layout, gt.layout) {
+            (prediction, gt.layout, "the prediction")
+        } else {
+            anyhow::bail!(
+                "{} uses layout {} but {} uses {}",
+                prediction.display(),
+                pred.layout,
+                ground_truth.display(),
+                gt.layout
+            );
+        };
+        let stem = file.file_stem().unwrap_or_default().to_string_lossy();
+        let converted = file.with_file_name(format!("{stem}-{to}.json"));
+        anyhow::bail!(
+            "{} uses layout {} but {} uses {}: convert {what} to {to} first, `topoformer \
+             convert {} --layout {to} -o {}`, and compare with that",
+            prediction.display(),
+            pred.layout,
+            ground_truth.display(),
+            gt.layout,
+            shell_quoted(&file.display().to_string()),
+            shell_quoted(&converted.display().to_string())
+        );
+    }
+    if pred.frames() != gt.frames() {
+        anyhow::bail!(
+            "{} has {} but {} has {}",
+            prediction.display(),
+            count(pred.frames(), "frame"),
+            ground_truth.display(),
+            gt.frames()
+        );
+    }
+    Ok(())
+}
+
 /// The mean distance (metres, over frames and joints) above which a prediction's leader is
 /// not the ground truth's: 1 cm. A prediction writes its leader as given (`predict`, the
 /// add-on), so a real pair differs by float rounding or a rebake, far below this; another

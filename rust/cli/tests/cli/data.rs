@@ -757,3 +757,46 @@ fn info_on_a_dataset_folder_lists_every_bad_sequence_and_prints_the_json() {
     );
     assert!(text.contains(&short.display().to_string()), "{text}");
 }
+
+/// QA F5: `metrics` on a prediction made for an ExPI take (retargeted to Kinect-15 for the
+/// shipped model) against the ExPI take says how to compare them, as `eval` does: convert
+/// the ground truth to the prediction's layout first.
+#[test]
+fn metrics_of_another_layout_says_how_to_convert_the_ground_truth() {
+    use topoformer_core::LayoutId;
+
+    let dir = scratch("metrics-layout-hint");
+    let gt = crate::helpers::walk_take(&dir.join("gt.json"), LayoutId::Expi, 15.0, "greet", 20, 5);
+    let g = gt.to_str().unwrap();
+    let pred = dir.join("pred.json");
+    let p = pred.to_str().unwrap();
+    let out = topoformer(&["convert", g, "--layout", "kinect15", "-o", p]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for args in [
+        vec!["metrics", "--prediction", p, "--ground-truth", g],
+        vec![
+            "export-gltf",
+            p,
+            "--ground-truth",
+            g,
+            "-o",
+            "/nowhere/x.glb",
+        ],
+    ] {
+        fails_with(
+            &args,
+            &[
+                "uses layout kinect15 but",
+                "uses expi",
+                &format!("topoformer convert {g} --layout kinect15 -o"),
+            ],
+        );
+    }
+    // The hint works.
+    let converted = dir.join("gt-kinect15.json");
+    let c = converted.to_str().unwrap();
+    let out = topoformer(&["convert", g, "--layout", "kinect15", "-o", c]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = topoformer(&["metrics", "--prediction", p, "--ground-truth", c]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}

@@ -133,3 +133,46 @@ fn export_gltf_no_flags_refuses_the_options_of_flags() {
     let out = topoformer(&["export-gltf", s, "-o", g, "--no-flags"]);
     assert!(out.status.success(), "{}", stderr(&out));
 }
+
+/// QA C5: `export-gltf --ground-truth` of another frame count says so plainly, as
+/// `metrics` does, not the library's "shape mismatch: predicted GLI is [29, 6, 6] …".
+#[test]
+fn export_gltf_names_a_ground_truth_of_another_length() {
+    use ndarray::s;
+    use topoformer_core::datasets::interchange;
+
+    let dir = scratch("gltf-gt-length");
+    let gt = sample_file(&dir);
+    let take = interchange::read(&gt).unwrap();
+    let short = topoformer_core::Interaction::new(
+        take.layout,
+        take.fps,
+        take.action.clone(),
+        "first frames",
+        take.leader.slice(s![..29, .., ..]).to_owned(),
+        take.follower.slice(s![..29, .., ..]).to_owned(),
+    )
+    .unwrap();
+    let pred = dir.join("short.json");
+    interchange::write(&pred, &short).unwrap();
+    let glb = dir.join("x.glb");
+    let (p, g) = (pred.to_str().unwrap(), gt.to_str().unwrap());
+    for args in [
+        vec![
+            "export-gltf",
+            p,
+            "--ground-truth",
+            g,
+            "-o",
+            glb.to_str().unwrap(),
+        ],
+        vec!["metrics", "--prediction", p, "--ground-truth", g],
+    ] {
+        let err = fails_with(
+            &args,
+            &[&format!("{p} has 29 frames but {g} has {}", take.frames())],
+        );
+        assert!(!err.contains("shape mismatch"), "{err}");
+    }
+    assert!(!glb.exists());
+}
