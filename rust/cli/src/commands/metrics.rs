@@ -35,7 +35,9 @@ struct MetricsOutput {
     fps: f32,
     frames: usize,
     errors: ErrorReport,
-    aif: AifOutput,
+    /// `None` (JSON `null`) for a take of one frame: AIF counts GLI jumps between
+    /// consecutive frames, and one frame has none, while AME and JME are defined.
+    aif: Option<AifOutput>,
 }
 
 /// [`metrics::Aif`] with its arrays as nested lists (`counts [T−1]`, `flags [T−1][6][6]`).
@@ -87,36 +89,32 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     super::check_same_leader(&args.prediction, &pred, &args.ground_truth, &gt)?;
-    if gt.frames() < 2 {
-        bail!(
-            "{} has {} frame(s): AIF needs at least two frames (it counts GLI jumps between \
-             consecutive frames)",
-            args.ground_truth.display(),
-            gt.frames()
-        );
-    }
     let errors = SequenceErrors::new(pred.follower.view(), gt.follower.view(), gt.fps)?;
     let report = metrics::error_report(std::slice::from_ref(&errors), &HORIZONS_S)?;
-    let aif = metrics::aif(
-        gt.layout(),
-        pred.leader.view(),
-        pred.follower.view(),
-        gt.leader.view(),
-        gt.follower.view(),
-        args.threshold,
-    )?;
+    let aif = if gt.frames() < 2 {
+        None
+    } else {
+        Some(metrics::aif(
+            gt.layout(),
+            pred.leader.view(),
+            pred.follower.view(),
+            gt.leader.view(),
+            gt.follower.view(),
+            args.threshold,
+        )?)
+    };
     let out = MetricsOutput {
         layout: gt.layout.to_string(),
         fps: gt.fps,
         frames: gt.frames(),
         errors: report,
-        aif: AifOutput::from(&aif),
+        aif: aif.as_ref().map(AifOutput::from),
     };
     write_output(None, |w| {
         if args.json {
             writeln!(w, "{}", serde_json::to_string(&out)?)?;
         } else {
-            print_table(w, &out, aif.total())?;
+            print_table(w, &out, aif.as_ref().map(metrics::Aif::total))?;
         }
         Ok(())
     })
@@ -126,19 +124,28 @@ fn mm(v: Option<f32>) -> String {
     v.map_or_else(|| "-".to_string(), |v| format!("{:.1}", v * 1000.0))
 }
 
-fn print_table(w: &mut dyn Write, out: &MetricsOutput, flagged: u64) -> Result<()> {
+fn print_table(w: &mut dyn Write, out: &MetricsOutput, flagged: Option<u64>) -> Result<()> {
     writeln!(
         w,
-        "{} frames at {} fps, layout {}",
-        out.frames, out.fps, out.layout
+        "{} at {} fps, layout {}",
+        super::count(out.frames, "frame"),
+        out.fps,
+        out.layout
     )?;
+    let aif = match (&out.aif, flagged) {
+        (Some(aif), Some(flagged)) => {
+            format!("{:.5} ({flagged} flagged pair-transitions)", aif.mean)
+        }
+        _ => format!(
+            "n/a ({}: AIF counts GLI jumps between consecutive frames)",
+            super::count(out.frames, "frame")
+        ),
+    };
     writeln!(
         w,
-        "whole sequence: AME {} mm, JME {} mm, AIF {:.5} ({} flagged pair-transitions)",
+        "whole sequence: AME {} mm, JME {} mm, AIF {aif}",
         mm(out.errors.ame_mean),
         mm(out.errors.jme_mean),
-        out.aif.mean,
-        flagged
     )?;
     writeln!(w)?;
     writeln!(

@@ -758,6 +758,43 @@ fn info_on_a_dataset_folder_lists_every_bad_sequence_and_prints_the_json() {
     assert!(text.contains(&short.display().to_string()), "{text}");
 }
 
+/// QA F6: `metrics` on a 1-frame take reports AME and JME; AIF, which counts GLI jumps
+/// between frames, is not defined: `null` in the JSON, "n/a" with the reason in the table.
+#[test]
+fn metrics_of_one_frame_report_ame_and_jme_and_no_aif() {
+    use topoformer_core::LayoutId;
+
+    let dir = scratch("metrics-one-frame");
+    let gt = crate::helpers::walk_take(
+        &dir.join("gt.json"),
+        LayoutId::Kinect15,
+        15.0,
+        "greet",
+        1,
+        7,
+    );
+    let mut shifted = interchange::read(&gt).unwrap();
+    shifted.follower.mapv_inplace(|v| v + 0.01);
+    let pred = dir.join("pred.json");
+    interchange::write(&pred, &shifted).unwrap();
+    let (p, g) = (pred.to_str().unwrap(), gt.to_str().unwrap());
+    let out = topoformer(&["metrics", "--prediction", p, "--ground-truth", g, "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["frames"], 1);
+    assert!(report["aif"].is_null(), "{report}");
+    let jme = report["errors"]["jme_mean"].as_f64().unwrap();
+    assert!((jme - 0.01 * 3f64.sqrt()).abs() < 1e-5, "JME {jme}");
+    assert!(report["errors"]["ame_mean"].as_f64().is_some(), "{report}");
+    let out = topoformer(&["metrics", "--prediction", p, "--ground-truth", g]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("JME 17.3 mm") && table.contains("AIF n/a (1 frame"),
+        "{table}"
+    );
+}
+
 /// QA F5: `metrics` on a prediction made for an ExPI take (retargeted to Kinect-15 for the
 /// shipped model) against the ExPI take says how to compare them, as `eval` does: convert
 /// the ground truth to the prediction's layout first.

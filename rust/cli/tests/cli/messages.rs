@@ -174,7 +174,8 @@ fn messages_name_the_file_and_the_real_command() {
     // A folder where a file is expected points to the CLI's own command.
     let err = fails_with(&["gli", dir.to_str().unwrap()], &["topoformer info"]);
     assert!(!err.contains("`describe`"), "{err}");
-    // One frame: the metrics say which file and why.
+    // One frame: the metrics say why AIF is not given (QA F6: AME and JME are; it used to
+    // be refused whole).
     let take = interchange::read(&sample).unwrap();
     let one = Interaction::new(
         take.layout,
@@ -188,9 +189,12 @@ fn messages_name_the_file_and_the_real_command() {
     let one_path = dir.join("one-frame.json");
     interchange::write(&one_path, &one).unwrap();
     let p = one_path.to_str().unwrap();
-    fails_with(
-        &["metrics", "--prediction", p, "--ground-truth", p],
-        &["one-frame.json", "at least two frames"],
+    let out = topoformer(&["metrics", "--prediction", p, "--ground-truth", p]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("AIF n/a (1 frame: AIF counts GLI jumps between consecutive frames)"),
+        "{table}"
     );
 }
 
