@@ -16,6 +16,10 @@ pub struct Args {
     /// Input file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, interchange .json; a BVH
     /// pair with --second).
     pub input: PathBuf,
+    /// Input format (default: detected from the file; a file whose name and first bytes do
+    /// not tell is read as this).
+    #[arg(long, value_parser = super::values::format(), conflicts_with = "second")]
+    pub input_format: Option<Format>,
     /// Second BVH file of a two-person capture (the follower); the first is the leader.
     #[arg(long)]
     pub second: Option<PathBuf>,
@@ -63,15 +67,19 @@ pub fn run(mut args: Args) -> Result<()> {
     }
     // Rewriting an interchange take in place (e.g. to set its --action) is fine: the write
     // is atomic and the content is the take's. Any other input would be replaced by JSON.
-    let in_place_ok =
-        args.second.is_none() && matches!(Format::detect(&args.input), Ok(Format::Interchange));
+    let format = args.input_format;
+    let in_place_ok = args.second.is_none()
+        && match format {
+            Some(f) => f == Format::Interchange,
+            None => matches!(Format::detect(&args.input), Ok(Format::Interchange)),
+        };
     if !in_place_ok {
         refuse_overwriting_inputs("--output", &args.output, &inputs)?;
     }
     topoformer_core::files::check_file_target(&args.output)?;
     super::require_interchange_output(&args.output)?;
     let options = args.bvh.options()?;
-    args.bvh.check_applies(&[(&args.input, None)])?;
+    args.bvh.check_applies(&[(&args.input, format)])?;
     if let Some(second) = &args.second {
         // The BVH reader's own error for another format ("line 1: no MOTION section") does
         // not say that --second is what made it read the file as BVH.
@@ -90,9 +98,9 @@ pub fn run(mut args: Args) -> Result<()> {
     }
     let mut interaction = match &args.second {
         Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
-        None => super::read_pair_of_people(&args.input, None, &options, super::Pairing::Second)?,
+        None => super::read_pair_of_people(&args.input, format, &options, super::Pairing::Second)?,
     };
-    super::note_reading(&args.input, None);
+    super::note_reading(&args.input, format);
     if let Some(action) = &args.action {
         interaction.action = action.clone();
     }

@@ -15,6 +15,9 @@ use super::{refuse_overwriting_inputs, write_output, BvhArgs, FormatArg};
 pub struct Args {
     /// Motion file (ExPI .tsv, CHI3D .json, SBU skeleton_pos.txt, BVH, interchange .json).
     pub input: PathBuf,
+    /// Input format (default: detected from the file). `--format` is that of the output.
+    #[arg(long, value_parser = super::values::format())]
+    pub input_format: Option<topoformer_core::datasets::Format>,
     /// Which pairs: the 15 intra-person pairs of each person, the 6 × 6 cross-person matrix,
     /// or both.
     #[arg(long, value_enum, default_value_t = Pairs::Both)]
@@ -70,10 +73,15 @@ pub fn run(args: Args) -> Result<()> {
         refuse_overwriting_inputs("--output", output, &[("input", &args.input)])?;
     }
     let options = args.bvh.options()?;
-    args.bvh.check_applies(&[(&args.input, None)])?;
-    let interaction =
-        super::read_pair_of_people(&args.input, None, &options, super::Pairing::ConvertFirst)?;
-    super::note_reading(&args.input, None);
+    args.bvh
+        .check_applies(&[(&args.input, args.input_format)])?;
+    let interaction = super::read_pair_of_people(
+        &args.input,
+        args.input_format,
+        &options,
+        super::Pairing::ConvertFirst,
+    )?;
+    super::note_reading(&args.input, args.input_format);
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);

@@ -24,8 +24,10 @@ pub struct Args {
     #[arg(long)]
     pub input: PathBuf,
     /// Input format (default: detected).
-    #[arg(long, value_parser = super::values::format())]
-    pub format: Option<Format>,
+    // `--format` was its name before every command that reads a motion file took
+    // `--input-format`: kept, hidden, so that existing scripts run.
+    #[arg(long, alias = "format", value_parser = super::values::format())]
+    pub input_format: Option<Format>,
     /// Use the file's second person as the leader.
     #[arg(long)]
     pub second_person: bool,
@@ -74,7 +76,7 @@ pub fn run(args: Args) -> Result<()> {
     topoformer_core::files::check_file_target(&args.output)?;
     super::require_interchange_output(&args.output)?;
     let requested_mode = args.decoding;
-    let format = args.format;
+    let format = args.input_format;
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(body) = &args.follower_body {

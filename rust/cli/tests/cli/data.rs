@@ -837,3 +837,42 @@ fn metrics_of_another_layout_says_how_to_convert_the_ground_truth() {
     let out = topoformer(&["metrics", "--prediction", p, "--ground-truth", c]);
     assert!(out.status.success(), "{}", stderr(&out));
 }
+
+/// QA F7: `convert` and `gli` read a file the name misleads (an SBU take saved as `.tsv`,
+/// ExPI's extension) with `--input-format`, as `predict` and the exporters do; with
+/// `--second` (two BVH files) it is a contradiction clap refuses.
+#[test]
+fn convert_and_gli_take_an_input_format() {
+    let dir = scratch("input-format");
+    let take = dir.join("take.tsv");
+    let text: String = (1..=3).map(|t| sbu_line(t) + "\n").collect();
+    std::fs::write(&take, text).unwrap();
+    let (t, o) = (take.to_str().unwrap(), dir.join("take.json"));
+    let o = o.to_str().unwrap();
+    fails_with(&["convert", t, "-o", o], &["take.tsv"]);
+    let out = topoformer(&["convert", t, "--input-format", "sbu", "-o", o]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        interchange::read(std::path::Path::new(o)).unwrap().frames(),
+        3
+    );
+    let out = topoformer(&["gli", t, "--input-format", "sbu", "--pairs", "cross"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 4);
+    let out = topoformer(&[
+        "convert",
+        t,
+        "--input-format",
+        "sbu",
+        "--second",
+        t,
+        "-o",
+        o,
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("cannot be used with"),
+        "{}",
+        stderr(&out)
+    );
+}

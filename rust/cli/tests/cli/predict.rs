@@ -367,3 +367,30 @@ fn predict_names_a_bad_file_once_and_counts_in_the_singular() {
     assert!(done.status.success(), "{}", stderr(&done));
     assert!(stderr(&done).contains("(1 frame)"), "{}", stderr(&done));
 }
+
+/// QA F7: the input format is chosen with `--input-format`, as in `export-gltf` and
+/// `export-bvh`; `--format`, its old name, still works but is no longer in the help.
+#[cfg(feature = "model")]
+#[test]
+fn predict_takes_the_input_format_as_input_format() {
+    let dir = scratch("predict-input-format");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let out = dir.join("pred.json");
+    let o = out.to_str().unwrap();
+    for option in ["--input-format", "--format"] {
+        let _ = std::fs::remove_file(&out);
+        let done = topoformer(&["predict", "--input", s, option, "interchange", "-o", o]);
+        assert!(done.status.success(), "{option}: {}", stderr(&done));
+        assert!(out.is_file(), "{option}");
+    }
+    let help = topoformer(&["predict", "--help"]);
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(help.contains("--input-format <"), "{help}");
+    assert!(!help.contains("--format"), "{help}");
+    crate::helpers::refused_value(
+        &["predict", "--input", s, "--input-format", "xyz", "-o", o],
+        "xyz",
+        &["sbu", "interchange"],
+    );
+}
