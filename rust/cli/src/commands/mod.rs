@@ -179,8 +179,10 @@ pub fn check_comparable(
                 gt.layout
             );
         };
+        // Written to the working folder, not beside the file: beside a dataset's file (a
+        // CHI3D `joints3d_25/`) it would become a bad sequence of that dataset.
         let stem = file.file_stem().unwrap_or_default().to_string_lossy();
-        let converted = file.with_file_name(format!("{stem}-{to}.json"));
+        let converted = format!("{stem}-{to}.json");
         anyhow::bail!(
             "{} uses layout {} but {} uses {}: convert {what} to {to} first, `topoformer \
              convert {} --layout {to} -o {}`, and compare with that",
@@ -189,7 +191,7 @@ pub fn check_comparable(
             ground_truth.display(),
             gt.layout,
             shell_quoted(&file.display().to_string()),
-            shell_quoted(&converted.display().to_string())
+            shell_quoted(&converted)
         );
     }
     if pred.frames() != gt.frames() {

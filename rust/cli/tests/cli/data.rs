@@ -825,7 +825,7 @@ fn metrics_of_another_layout_says_how_to_convert_the_ground_truth() {
             &[
                 "uses layout kinect15 but",
                 "uses expi",
-                &format!("topoformer convert {g} --layout kinect15 -o"),
+                &format!("topoformer convert {g} --layout kinect15 -o gt-kinect15.json`"),
             ],
         );
     }
