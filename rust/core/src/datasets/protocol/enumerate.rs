@@ -330,7 +330,7 @@ pub fn files_read(root: &Path, protocol: Protocol) -> Result<Vec<PathBuf>> {
 
 /// Lists the sequences of a dataset folder, sorted by id. A sequence that cannot be placed
 /// (a take folder without its file, a file not named as the dataset names them) or, in a
-/// takes folder, read is an error: the first of them ([`enumerate_collecting`] has all).
+/// takes folder, read is an error: the first of them (`topoformer info` lists them all).
 pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
     let (refs, bad) = enumerate_collecting(root, dataset)?;
     match bad.into_iter().next() {
