@@ -241,13 +241,17 @@ def pair_by_role_names(names: list[str]) -> list[str]:
     ("...leader...", "...follower...", as ``topoformer export-bvh`` names them) takes it;
     otherwise name order, the first the leader."""
     ordered = sorted(names)
-    role = [("follower" in n.lower(), "leader" in n.lower()) for n in ordered]
-    followers = [n for n, (f, _) in zip(ordered, role, strict=True) if f]
-    leaders = [n for n, (f, lead) in zip(ordered, role, strict=True) if lead and not f]
-    if len(followers) == 1:
-        return [next(n for n in ordered if n != followers[0]), followers[0]]
-    if len(leaders) == 1:
-        return [leaders[0], next(n for n in ordered if n != leaders[0])]
+    if len(ordered) != 2:
+        return ordered  # not a pair: the reader refuses it, naming the count
+
+    def says(name: str, role: str) -> bool:
+        return role in name.lower()
+
+    first, second = ordered
+    if says(first, "follower") and not says(second, "follower"):
+        return [second, first]
+    if says(second, "leader") and not says(first, "leader"):
+        return [second, first]
     return ordered
 
 

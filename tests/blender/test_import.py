@@ -97,6 +97,14 @@ def test_import_bvh_pair_by_selecting_two_files(scene, tf, fixture_dir, tmp_path
     data = tf.read_bvh_pair(str(first), str(second))
     _check_people(tf, data, leader, leader.topoformer.partner)
     assert "take_1.bvh as the leader" in bpy.context.scene.topoformer.status
+    # Three files are no pair, whatever their names: refused, none dropped.
+    third = tmp_path / "follower_3.bvh"
+    third.write_bytes(b.read_bytes())
+    files = [{"name": n} for n in (first.name, second.name, third.name)]
+    with pytest.raises(RuntimeError, match=r"two BVH files \(got 3\)"):
+        bpy.ops.import_scene.topoformer_interaction(
+            filepath=str(first), directory=str(tmp_path), files=files
+        )
 
 
 def test_import_sets_roles_and_partner(scene, fixture_dir):
