@@ -11,7 +11,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
-from . import bridge, compat, scene
+from . import bridge, compat, properties, scene
 
 
 # --------------------------------------------------------------------------- helpers
@@ -306,8 +306,6 @@ def show_interpenetrations(context) -> dict:
     for (_, flags), mats in zip(people, materials, strict=True):
         for k, mat in enumerate(mats):
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
-    from . import properties
-
     properties.set_show_interpenetrations_quietly(props, True)
     n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
     props.status = (
@@ -324,8 +322,6 @@ def clear_interpenetrations(context) -> None:
         if obj is not None:
             for mat in scene.person_materials(obj):
                 scene.clear_flag_colors(mat)
-    from . import properties
-
     properties.set_show_interpenetrations_quietly(context.scene.topoformer, False)
     context.scene.topoformer.status = "Interpenetration colours cleared"
 
@@ -560,8 +556,6 @@ def _predict(
         try:
             show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
-            from . import properties
-
             clear_interpenetrations(context)
             properties.untick_show_interpenetrations(props)
             notes.append(f"interpenetration colours cleared ({exc})")

@@ -13,7 +13,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from . import bridge, compat
+from . import bridge, compat, scene
 
 # Blender needs the strings of dynamic enum items kept alive by Python.
 _ACTION_ITEMS: list[tuple[str, str, str, int]] = []
@@ -115,8 +115,6 @@ def untick_show_interpenetrations(props) -> None:
 def _leader_update(self, context):
     # The toggle is the scene's, the colours are a pair's: a newly chosen leader's toggle
     # says whether its own pair is coloured (never raises into the UI).
-    from . import scene
-
     leader = self.leader
     try:
         shown = leader is not None and scene.pair_shows_flag_colors(leader)
