@@ -87,8 +87,18 @@ class TOPOFORMER_PT_main(bpy.types.Panel):
         sub.enabled = not props.use_scene_range
         sub.prop(props, "frame_start")
         sub.prop(props, "frame_end")
-        layout.operator("topoformer.predict_reaction", icon="ARMATURE_DATA")
-        layout.prop(props, "show_interpenetrations")
+        # Greyed out where they cannot act, as Blender's own panels do; the operators
+        # keep no poll(), so a script calling them with no leader gets a report naming
+        # what is missing rather than Blender's "poll() failed".
+        has_leader = leader is not None and bool(leader.users_scene)
+        predict_row = layout.row()
+        predict_row.enabled = has_leader
+        predict_row.operator("topoformer.predict_reaction", icon="ARMATURE_DATA")
+        colours_row = layout.row()
+        colours_row.enabled = has_leader and scene.partner_of(leader) is not None
+        colours_row.prop(props, "show_interpenetrations")
+        if not has_leader:
+            layout.label(text="Choose the leader armature above", icon="INFO")
         if props.status:
             draw_wrapped(layout, context, props.status)
 

@@ -80,3 +80,47 @@ def test_action_enum_lists_checkpoint_labels(scene, checkpoint, tf):
 
     items = properties._action_items(props, bpy.context)
     assert [i[0] for i in items] == list(tf.Model(checkpoint).labels)
+
+
+class RowRecorder:
+    """Records, for each operator and property drawn, whether its row was enabled."""
+
+    def __init__(self, drawn, parent=None):
+        self.drawn, self.parent, self.enabled = drawn, parent, True
+
+    def is_enabled(self):
+        return self.enabled and (self.parent is None or self.parent.is_enabled())
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            if name in {"row", "column", "box", "split"}:
+                return RowRecorder(self.drawn, self)
+            if name == "operator":
+                self.drawn[args[0]] = self.is_enabled()
+            elif name == "prop" and len(args) > 1:
+                self.drawn[args[1]] = self.is_enabled()
+            elif name == "label":
+                self.drawn.setdefault("labels", []).append(kwargs.get("text"))
+            return None
+
+        return call
+
+
+def _enabled(cls):
+    panel = FakePanel()
+    drawn = {}
+    panel.layout = RowRecorder(drawn)
+    cls.draw(panel, bpy.context)
+    return drawn
+
+
+def test_buttons_that_cannot_act_are_greyed_out(scene, fixture_dir):
+    drawn = _enabled(bpy.types.TOPOFORMER_PT_main)
+    assert drawn["topoformer.predict_reaction"] is False
+    assert drawn["show_interpenetrations"] is False
+    assert "Choose the leader armature above" in drawn["labels"]
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    drawn = _enabled(bpy.types.TOPOFORMER_PT_main)
+    assert drawn["topoformer.predict_reaction"] is True
+    assert drawn["show_interpenetrations"] is True
+    assert "Choose the leader armature above" not in drawn.get("labels", [])
