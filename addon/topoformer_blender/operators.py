@@ -556,8 +556,8 @@ def _predict(
         try:
             show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
+            # Unticks the toggle too: nothing is shown.
             clear_interpenetrations(context)
-            properties.untick_show_interpenetrations(props)
             notes.append(f"interpenetration colours cleared ({exc})")
             warn = True
     return {

@@ -91,7 +91,8 @@ def _show_update(self, context):
     except Exception as exc:  # noqa: BLE001 - shown in the panel's status line
         self.status = f"Error: {exc}"
         if self.show_interpenetrations:
-            untick_show_interpenetrations(self)
+            # Nothing is shown, and the toggle says so rather than staying ticked.
+            set_show_interpenetrations_quietly(self, False)
 
 
 def set_show_interpenetrations_quietly(props, shown: bool) -> None:
@@ -104,12 +105,6 @@ def set_show_interpenetrations_quietly(props, shown: bool) -> None:
         props.show_interpenetrations = shown
     finally:
         _resetting_toggle = False
-
-
-def untick_show_interpenetrations(props) -> None:
-    """Untick 'Show interpenetrations' without running its update: nothing is shown, and
-    the toggle says so rather than staying ticked."""
-    set_show_interpenetrations_quietly(props, False)
 
 
 def _leader_update(self, context):

@@ -194,13 +194,7 @@ pub fn check_file_target(path: &Path) -> Result<()> {
 /// the same way, before any work ("File exists (os error 17)" from `create_dir_all` named
 /// the file but not the problem).
 pub fn check_parent_folders(path: &Path) -> Result<()> {
-    let here = Path::new(".");
-    let existing = path
-        .ancestors()
-        .skip(1)
-        .map(|a| if a.as_os_str().is_empty() { here } else { a })
-        .find(|a| a.exists())
-        .unwrap_or(here);
+    let existing = nearest_existing_parent(path);
     if existing.is_dir() {
         Ok(())
     } else {
@@ -209,6 +203,17 @@ pub fn check_parent_folders(path: &Path) -> Result<()> {
             file: existing.to_path_buf(),
         })
     }
+}
+
+/// The nearest of `path`'s parents that exists (`.` for a bare relative name): where the
+/// folders an output needs would be created.
+pub fn nearest_existing_parent(path: &Path) -> &Path {
+    let here = Path::new(".");
+    path.ancestors()
+        .skip(1)
+        .map(|a| if a.as_os_str().is_empty() { here } else { a })
+        .find(|a| a.exists())
+        .unwrap_or(here)
 }
 
 /// Removes the temporary files that [`write_atomic`] left in `dir` when a process other

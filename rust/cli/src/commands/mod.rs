@@ -436,13 +436,7 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
     topoformer_core::files::check_parent_folders(path)?;
     // Through a symbolic link the file written is the one it names.
     let real = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let here = Path::new(".");
-    let existing = real
-        .ancestors()
-        .skip(1)
-        .map(|a| if a.as_os_str().is_empty() { here } else { a })
-        .find(|a| a.exists())
-        .unwrap_or(here);
+    let existing = topoformer_core::files::nearest_existing_parent(&real);
     let probe = existing.join(format!(".topoformer-write-check-{}", std::process::id()));
     match fs::OpenOptions::new()
         .write(true)
