@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -324,10 +325,30 @@ def main(argv=None) -> int:
     pngs = [out / "frames" / f"frame_{f:04d}.png" for f in frames]
     # Frame by frame: the frames chosen are evenly spaced over the whole range, its last
     # frame included, which an animation render's one frame step cannot give.
-    for f, png in zip(frames, pngs, strict=True):
+    started = time.monotonic()
+    for k, (f, png) in enumerate(zip(frames, pngs, strict=True), start=1):
         sc.frame_set(f)
         sc.render.filepath = str(png)
         bpy.ops.render.render(write_still=True)
+        elapsed = time.monotonic() - started
+        left = elapsed / k * (len(pngs) - k)
+        print(
+            f"rendered frame {f} ({k}/{len(pngs)}, {elapsed:.1f} s, about {left:.0f} s "
+            "left)",
+            flush=True,
+        )
+        if k == 1 and args.engine == "EEVEE":
+            # Known only once EEVEE has drawn: background mode has no GPU module before.
+            # On a software rasteriser EEVEE takes tens of seconds a frame (Workbench,
+            # also OpenGL, stays well under a second; docs/addon.md, "Headless scripts").
+            software = compat.software_gl_renderer()
+            if software:
+                print(
+                    f"note: EEVEE draws with OpenGL, here the software renderer "
+                    f"{software} (no GPU): slow; Cycles on the CPU (the default) and "
+                    "Workbench are much faster on such a machine",
+                    flush=True,
+                )
     missing = [p for p in pngs if not p.is_file()]
     if missing:
         raise SystemExit(f"render wrote no {missing[0]}")

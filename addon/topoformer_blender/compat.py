@@ -194,6 +194,23 @@ def cycles_cpu(scene: bpy.types.Scene, samples: int) -> None:
         scene.cycles.use_denoising = False
 
 
+#: OpenGL renderers that draw on the CPU (Mesa's), as ``gpu.platform.renderer_get``
+#: names them.
+SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+
+
+def software_gl_renderer() -> str | None:
+    """The OpenGL renderer's name when it is a software one (no GPU), else None — also
+    when the GPU module is not up yet (background mode before the first draw)."""
+    try:
+        import gpu
+
+        name = gpu.platform.renderer_get()
+    except (ImportError, SystemError, AttributeError):
+        return None
+    return name if any(s in name.lower() for s in SOFTWARE_GL) else None
+
+
 def ffmpeg_mp4(scene: bpy.types.Scene) -> bool:
     """Configure MP4/H.264 output. Returns False if this build has no FFmpeg writer."""
     settings = scene.render.image_settings

@@ -41,3 +41,23 @@ def test_unknown_interpolation_is_an_error():
 
     with pytest.raises(ValueError, match="unknown keyframe interpolation"):
         compat.interpolation_value("WIGGLY")
+
+
+def test_software_gl_renderer_names_only_a_cpu_rasteriser(monkeypatch):
+    import gpu
+
+    for name, want in [
+        ("llvmpipe (LLVM 15.0.6, 256 bits)", "llvmpipe (LLVM 15.0.6, 256 bits)"),
+        ("NVIDIA GeForce RTX 4070/PCIe/SSE2", None),
+        ("AMD Radeon Pro", None),
+    ]:
+        monkeypatch.setattr(gpu.platform, "renderer_get", lambda name=name: name)
+        assert compat.software_gl_renderer() == want
+
+    def not_up_yet():
+        raise SystemError(
+            "GPU functions for drawing are not available in background mode"
+        )
+
+    monkeypatch.setattr(gpu.platform, "renderer_get", not_up_yet)
+    assert compat.software_gl_renderer() is None

@@ -63,6 +63,12 @@ def test_render_writes_a_non_blank_image_and_video(tf, tmp_path, fixture_dir):
     # Limbs are drawn: some pixels are strongly coloured (not grey floor/background).
     sat = rgb.max(axis=-1) - rgb.min(axis=-1)
     assert (sat > 0.25).mean() > 0.001
+    # Progress, frame by frame, with what is left.
+    progress = [
+        ln for ln in proc.stdout.splitlines() if ln.startswith("rendered frame")
+    ]
+    assert len(progress) == 4, proc.stdout[-2000:]
+    assert "(4/4, " in progress[-1] and "about 0 s left" in progress[-1]
     assert "video:" in proc.stdout
     if "skipped" not in proc.stdout:
         assert (out / "interaction.mp4").stat().st_size > 1000

@@ -2135,3 +2135,39 @@ fn sbu_tab_separated_rows_are_named_as_such() {
     let (_, _, msg) = format_error(Format::detect(&sniffed).unwrap_err());
     assert!(msg.contains("tab-separated"), "{msg}");
 }
+
+/// A file of the other comma-separated dataset under this one's name (the name decides
+/// before the contents are sniffed): the error says which it looks like and how to read it.
+#[test]
+fn a_row_of_the_other_dataset_is_named_with_its_format() {
+    let dir = TempDir::new("other-dataset-rows");
+    let sbu = sbu_line(1, &sbu_values(0, 0.0));
+    let path = dir.write(
+        "acro1/a-frame1/mocap_cleaned.tsv",
+        &format!("{sbu}\n{sbu}\n"),
+    );
+    let (p, loc, msg) = format_error(datasets::read(&path, None).unwrap_err());
+    assert_eq!((p, loc.as_str()), (path.clone(), "line 2"));
+    assert!(
+        msg.contains("SBU Kinect row") && msg.contains("`sbu`"),
+        "{msg}"
+    );
+    assert_eq!(
+        datasets::read(&path, Some(Format::Sbu)).unwrap().frames(),
+        2
+    );
+
+    let expi = expi_text(2);
+    let expi_rows: Vec<&str> = expi.lines().skip(1).map(str::trim).collect();
+    let path = dir.write(
+        "s01s02/05/001/skeleton_pos.txt",
+        &format!("{}\n", expi_rows.join("\n")),
+    );
+    let (_, loc, msg) = format_error(datasets::read(&path, None).unwrap_err());
+    assert_eq!(loc, "line 1");
+    assert!(msg.contains("ExPI row") && msg.contains("`expi`"), "{msg}");
+    // A row of neither width gets no guess.
+    let path = dir.write("acro1/a-frame2/mocap_cleaned.tsv", "h\n1,2,3\n");
+    let (_, _, msg) = format_error(datasets::read(&path, None).unwrap_err());
+    assert!(!msg.contains("row;"), "{msg}");
+}

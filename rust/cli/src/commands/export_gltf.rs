@@ -24,6 +24,9 @@ pub struct Args {
     /// against it and store the AIF. Without it, the ground-truth-free flags are used.
     #[arg(long)]
     pub ground_truth: Option<PathBuf>,
+    /// Format of the ground truth (default: detected from the file).
+    #[arg(long, value_parser = super::values::format(), requires = "ground_truth")]
+    pub ground_truth_format: Option<Format>,
     /// GLI jump above which a chain pair is flagged.
     #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
@@ -59,7 +62,7 @@ pub fn run(args: Args) -> Result<()> {
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(gt) = &args.ground_truth {
-        read_inputs.push((gt.as_path(), None));
+        read_inputs.push((gt.as_path(), args.ground_truth_format));
     }
     args.bvh.check_applies(&read_inputs)?;
     let interaction =
@@ -77,8 +80,10 @@ pub fn run(args: Args) -> Result<()> {
         }
         None
     } else if let Some(gt_path) = &args.ground_truth {
-        let gt = super::read_pair_of_people(gt_path, None, &options, super::Pairing::ConvertFirst)?;
-        super::note_reading(gt_path, None);
+        let gt_format = args.ground_truth_format;
+        let gt =
+            super::read_pair_of_people(gt_path, gt_format, &options, super::Pairing::ConvertFirst)?;
+        super::note_reading(gt_path, gt_format);
         super::check_comparable(&args.input, &interaction, gt_path, &gt)?;
         super::check_same_leader(&args.input, &interaction, gt_path, &gt)?;
         let aif = metrics::aif(

@@ -12,6 +12,10 @@ pub struct Args {
     /// A motion file, a dataset folder (ExPI, CHI3D, SBU Kinect, a folder of your own takes;
     /// with how each protocol splits it) or a checkpoint (.safetensors).
     pub path: PathBuf,
+    /// Format of a motion file (default: detected from the file); not for a folder or a
+    /// checkpoint.
+    #[arg(long, value_parser = super::values::format())]
+    pub input_format: Option<Format>,
     /// Print JSON instead of the human-readable summary.
     #[arg(long)]
     pub json: bool,
@@ -21,13 +25,26 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     if is_checkpoint(&args.path) {
+        if let Some(format) = args.input_format {
+            anyhow::bail!(
+                "{}: --input-format {format} names how a motion file is read; a checkpoint \
+                 is described without it",
+                args.path.display()
+            );
+        }
         return checkpoint(&args);
     }
-    if args.path.is_file() && matches!(Format::detect(&args.path), Ok(Format::Bvh)) {
+    let format = args.input_format;
+    let bvh = match format {
+        // A folder goes on to `describe_as`, which refuses a format for it.
+        Some(format) => format == Format::Bvh && !args.path.is_dir(),
+        None => args.path.is_file() && matches!(Format::detect(&args.path), Ok(Format::Bvh)),
+    };
+    if bvh {
         return bvh_file(&args);
     }
-    args.bvh.check_applies(&[(&args.path, None)])?;
-    let summary = datasets::describe(&args.path)?;
+    args.bvh.check_applies(&[(&args.path, format)])?;
+    let summary = datasets::describe_as(&args.path, format)?;
     for note in &summary.notes {
         eprintln!("note: {note}");
     }

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use serde::Serialize;
+use topoformer_core::datasets::Format;
 use topoformer_core::metrics::{
     self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
 };
@@ -19,6 +20,12 @@ pub struct Args {
     /// The ground truth (same layout, frame count and frame rate).
     #[arg(long)]
     pub ground_truth: PathBuf,
+    /// Format of the prediction (default: detected from the file).
+    #[arg(long, value_parser = super::values::format())]
+    pub prediction_format: Option<Format>,
+    /// Format of the ground truth (default: detected from the file).
+    #[arg(long, value_parser = super::values::format())]
+    pub ground_truth_format: Option<Format>,
     /// GLI jump above which a chain pair counts as interpenetrating (AIF).
     #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
@@ -62,22 +69,25 @@ impl From<&metrics::Aif> for AifOutput {
 
 pub fn run(args: Args) -> Result<()> {
     let options = args.bvh.options()?;
-    args.bvh
-        .check_applies(&[(&args.prediction, None), (&args.ground_truth, None)])?;
+    let (pred_format, gt_format) = (args.prediction_format, args.ground_truth_format);
+    args.bvh.check_applies(&[
+        (&args.prediction, pred_format),
+        (&args.ground_truth, gt_format),
+    ])?;
     let pred = super::read_pair_of_people(
         &args.prediction,
-        None,
+        pred_format,
         &options,
         super::Pairing::ConvertFirst,
     )?;
     let gt = super::read_pair_of_people(
         &args.ground_truth,
-        None,
+        gt_format,
         &options,
         super::Pairing::ConvertFirst,
     )?;
-    super::note_reading(&args.prediction, None);
-    super::note_reading(&args.ground_truth, None);
+    super::note_reading(&args.prediction, pred_format);
+    super::note_reading(&args.ground_truth, gt_format);
     super::check_comparable(&args.prediction, &pred, &args.ground_truth, &gt)?;
     if (pred.fps - gt.fps).abs() > 1e-3 {
         bail!(

@@ -50,6 +50,10 @@ pub struct Args {
     /// person who is not the leader.
     #[arg(long, value_name = "FILE")]
     pub follower_body: Option<PathBuf>,
+    /// Format of the --follower-body file (default: detected from it; the input's own
+    /// format when it is the input).
+    #[arg(long, value_parser = super::values::format(), requires = "follower_body")]
+    pub follower_body_format: Option<Format>,
     #[command(flatten)]
     pub bvh: BvhArgs,
     /// Keep the network's own height for the follower. By default it is shifted vertically
@@ -80,7 +84,7 @@ pub fn run(args: Args) -> Result<()> {
     let options = args.bvh.options()?;
     let mut read_inputs = vec![(args.input.as_path(), format)];
     if let Some(body) = &args.follower_body {
-        read_inputs.push((body.as_path(), None));
+        read_inputs.push((body.as_path(), args.follower_body_format));
     }
     args.bvh.check_applies(&read_inputs)?;
     let backend = match args.backend {
@@ -148,9 +152,13 @@ pub fn run(args: Args) -> Result<()> {
     );
     if let Some(path) = &args.follower_body {
         // Reading the input again: its format and its non-leading person; another file: its
-        // own detected format and its follower.
+        // own format (named or detected) and its follower.
         let is_input = path == &args.input;
-        let format = if is_input { format } else { None };
+        let format = if is_input {
+            args.follower_body_format.or(format)
+        } else {
+            args.follower_body_format
+        };
         let lengths = follower_body(
             path,
             format,

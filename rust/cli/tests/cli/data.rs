@@ -876,3 +876,76 @@ fn convert_and_gli_take_an_input_format() {
         stderr(&out)
     );
 }
+
+/// `info`, `metrics` and `export-gltf --ground-truth` read a file the name misleads with a
+/// format option, as `convert` and `gli` do (the detection error asks for one); a format
+/// for a folder or a checkpoint, which it would not change, is refused.
+#[test]
+fn info_metrics_and_export_take_each_files_format() {
+    let dir = scratch("formats-of-files");
+    let take = dir.join("take.tsv");
+    let text: String = (1..=3).map(|t| sbu_line(t) + "\n").collect();
+    std::fs::write(&take, text).unwrap();
+    let t = take.to_str().unwrap();
+    fails_with(
+        &["info", t],
+        &["take.tsv", "SBU Kinect row", "format `sbu`"],
+    );
+    let out = topoformer(&["info", t, "--input-format", "sbu", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["frames"], 3, "{summary}");
+    assert_eq!(summary["format"], "sbu", "{summary}");
+    let d = dir.to_str().unwrap();
+    fails_with(&["info", d, "--input-format", "sbu"], &["is a folder"]);
+    fails_with(
+        &["info", "model.safetensors", "--input-format", "sbu"],
+        &["model.safetensors", "checkpoint"],
+    );
+
+    fails_with(
+        &["metrics", "--prediction", t, "--ground-truth", t],
+        &["take.tsv"],
+    );
+    let metrics = |extra: &[&str]| {
+        let mut args = vec!["metrics", "--prediction", t, "--ground-truth", t, "--json"];
+        args.extend(extra);
+        topoformer(&args)
+    };
+    // Only one of the two named: the other is still detected, and refused.
+    let out = metrics(&["--prediction-format", "sbu"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("take.tsv"), "{}", stderr(&out));
+    let out = metrics(&["--prediction-format", "sbu", "--ground-truth-format", "sbu"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["frames"], 3, "{report}");
+    assert_eq!(report["errors"]["jme_mean"], 0.0, "{report}");
+
+    let converted = dir.join("take.json");
+    let c = converted.to_str().unwrap();
+    let out = topoformer(&["convert", t, "--input-format", "sbu", "-o", c]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let glb = dir.join("take.glb");
+    let g = glb.to_str().unwrap();
+    fails_with(
+        &["export-gltf", c, "-o", g, "--ground-truth", t],
+        &["take.tsv"],
+    );
+    assert!(!glb.exists());
+    let out = topoformer(&[
+        "export-gltf",
+        c,
+        "-o",
+        g,
+        "--ground-truth",
+        t,
+        "--ground-truth-format",
+        "sbu",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(glb.exists());
+    // A ground truth's format without a ground truth: clap's contradiction, exit 2.
+    let out = topoformer(&["export-gltf", c, "-o", g, "--ground-truth-format", "sbu"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}

@@ -113,6 +113,29 @@ fn predict_puts_the_reaction_on_the_followers_body() {
         "{}",
         stderr(&out)
     );
+
+    // A body file its name misleads (read as ExPI by its extension) is named; with its
+    // format it gives the same body.
+    let misnamed = dir.join("body.tsv");
+    std::fs::copy(&sample, &misnamed).unwrap();
+    let m = misnamed.to_str().unwrap();
+    let out = predict(&dir.join("x.json"), &["--follower-body", m]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("body.tsv"), "{}", stderr(&out));
+    let named = dir.join("named.json");
+    let with_format = [
+        "--follower-body",
+        m,
+        "--follower-body-format",
+        "interchange",
+    ];
+    let out = predict(&named, &with_format);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let named = interchange::read(&named).unwrap();
+    let got = bone_lengths(&KINECT15, named.follower.view()).unwrap();
+    for (b, (g, w)) in got.iter().zip(&wanted).enumerate() {
+        assert!((g - w).abs() < 1e-4, "bone {b}: {g} against {w}");
+    }
 }
 
 /// `predict` stands the follower on the leader's floor (after `--follower-body`, which

@@ -143,7 +143,9 @@ pub fn parse(path: &Path, text: &str, action: &str, source: &str) -> Result<Inte
                 path,
                 format!("line {lineno}"),
                 format!(
-                    "expected {COLUMNS} comma-separated numbers (36 joints × x, y, z), got {count}"
+                    "expected {COLUMNS} comma-separated numbers (36 joints × x, y, z), got \
+                     {count}{}",
+                    other_format_hint(count)
                 ),
             ));
         }
@@ -197,6 +199,17 @@ pub fn to_text(interaction: &Interaction) -> Result<String> {
         out.push('\n');
     }
     Ok(out)
+}
+
+/// A row of another dataset's width under an ExPI name (detection goes by the name first):
+/// what to ask for instead.
+fn other_format_hint(count: usize) -> &'static str {
+    if count == super::sbu::FIELDS {
+        ": that is an SBU Kinect row; if the file is an SBU take under another name, read it \
+         as format `sbu`"
+    } else {
+        ""
+    }
 }
 
 #[cfg(test)]

@@ -31,9 +31,9 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 
 pub use protocol::{
-    check_label, describe, detect_dataset, enumerate, group_of, labels, labels_of, load_all,
-    load_split, load_split_with, Dataset, Description, LoadOptions, Protocol, ProtocolSummary,
-    Sequence, SequenceRef, Split,
+    check_label, describe, describe_as, detect_dataset, enumerate, group_of, labels, labels_of,
+    load_all, load_split, load_split_with, Dataset, Description, LoadOptions, Protocol,
+    ProtocolSummary, Sequence, SequenceRef, Split,
 };
 
 /// A file format the readers understand.
@@ -149,8 +149,9 @@ impl Format {
                     path,
                     "line 1",
                     format!(
-                        "cannot tell the format: not BVH, not JSON, and {found}; pass the format \
-                         explicitly"
+                        "cannot tell the format: not BVH, not JSON, and {found}; name the format \
+                         (the CLI's --input-format, --ground-truth-format, …; `format=` in \
+                         Python)"
                     ),
                 ))
             }

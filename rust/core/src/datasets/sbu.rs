@@ -283,6 +283,13 @@ pub fn parse(
                     "got {tabs} tab-separated values: this format is comma-separated \
                      (re-save it with commas)"
                 )
+            } else if fields.len() == super::expi::COLUMNS {
+                // Detection goes by the name first: an ExPI file named skeleton_pos.txt.
+                format!(
+                    "got {}: that is an ExPI row; if the file is an ExPI take under another \
+                     name, read it as format `expi`",
+                    fields.len()
+                )
             } else {
                 format!("got {}", fields.len())
             };

@@ -37,7 +37,7 @@ pub use split::{
     cross_trial, load_split, load_split_with, split_refs, LoadOptions, Protocol, Split,
     EXPI_CROSS_SUBJECT_TEST, EXPI_CROSS_SUBJECT_TRAIN, TAKES_SPLIT_FILE,
 };
-pub use summary::{describe, Description, ProtocolSummary};
+pub use summary::{describe, describe_as, Description, ProtocolSummary};
 
 #[cfg(test)]
 mod tests {

@@ -209,7 +209,21 @@ fn usable_sequences(
 /// look shows every file to fix. A folder that cannot be read, or an SBU `annotations.csv`
 /// that does not parse, still stops it: they concern every sequence.
 pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
+    describe_as(path, None)
+}
+
+/// [`describe`] with the format of a file named rather than detected (for a file its name
+/// misleads, e.g. an SBU take saved as `.tsv`). A format given for a folder is refused: a
+/// dataset folder's files are read by the dataset's own reader.
+pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Description> {
     let path = path.as_ref();
+    if let (true, Some(format)) = (path.is_dir(), format) {
+        return Err(Error::InvalidInput(format!(
+            "{} is a folder: a format ({format}) names how one file is read, and a dataset \
+             folder's files are read by its own reader",
+            path.display()
+        )));
+    }
     let mut bad_takes = Vec::new();
     // A folder is enumerated once: its loads and its protocols' splits share the list.
     let mut refs = Vec::new();
@@ -228,7 +242,10 @@ pub fn describe(path: impl AsRef<Path>) -> Result<Description> {
             protocol_summaries(path, dataset, &refs)?,
         )
     } else {
-        let format = Format::detect(path)?;
+        let format = match format {
+            Some(format) => format,
+            None => Format::detect(path)?,
+        };
         (
             None,
             Some(format),
