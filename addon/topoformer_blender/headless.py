@@ -281,9 +281,7 @@ def load_scene(args) -> dict:
         except Exception as exc:  # noqa: BLE001 - a clear message, no traceback
             what = " + ".join(paths)
             if len(paths) == 2:
-                what = (
-                    f"the BVH pair {what} (--follower-input takes one-person BVH files)"
-                )
+                what = f"the BVH pair {what}"
             raise SystemExit(
                 f"cannot read {what}: {follower_hint(str(exc), paths, args.format)}"
             ) from None
@@ -300,12 +298,15 @@ def load_scene(args) -> dict:
 #: The stable part of the core's message for a BVH file of the wrong number of people
 #: read alone (its routes name the CLI's and Python's ways to give the follower's file).
 _ONE_PERSON = re.compile(r"\bone[- ]person\b|\b1 skeleton\b", re.IGNORECASE)
+#: ... and of a two-person file given as one of a pair.
+_PAIR_OF_ONE_PERSON = re.compile(r"one person per file", re.IGNORECASE)
 
 
 def follower_hint(message: str, paths: list[str], fmt: str) -> str:
     """The core's error for one BVH file read alone, with this script's option for the
-    follower's file added: the core names the CLI's (``--second``), which the scripts do
-    not have. Appended, not substituted, so it stays right whatever wording the core uses."""
+    follower's file added (the core names the CLI's, ``--second``, which the scripts do
+    not have), and for a two-person file given as one of a pair, how to give it here.
+    Appended, not substituted, so it stays right whatever wording the core uses."""
     from . import io_import
 
     if len(paths) == 1 and _ONE_PERSON.search(message):
@@ -315,6 +316,11 @@ def follower_hint(message: str, paths: list[str], fmt: str) -> str:
                     f"{message} (to give the follower's file in this script: "
                     "--follower-input FILE)"
                 )
+    if len(paths) == 2 and _PAIR_OF_ONE_PERSON.search(message):
+        return (
+            f"{message} (in this script: a two-person BVH file is --input alone, "
+            "without --follower-input)"
+        )
     return message
 
 
@@ -519,8 +525,14 @@ def scene_interaction(context, leader, follower) -> dict:
     source = leader.topoformer.source or leader.topoformer.source_format or "blender"
     if follower.topoformer.predicted:
         # Marked as the CLI's predictions are: copied into a takes folder, `train` and
-        # `eval` say it holds a model's follower, not a capture.
-        checkpoint = os.path.basename(sc.topoformer.checkpoint) or "the shipped model"
+        # `eval` say it holds a model's follower, not a capture. The checkpoint is the one
+        # Predict Reaction used (recorded on its action; the panel's may be another, or
+        # empty when a script or Adjust Last Operation overrode it), by file name only.
+        anim = follower.animation_data
+        used = (
+            anim.action.get("topoformer_checkpoint") if anim and anim.action else None
+        )
+        checkpoint = os.path.basename(used) if used else "an unrecorded checkpoint"
         source = f"{bridge.module().PREDICTED_SOURCE}: {checkpoint} from {source}"
     return {
         "layout": layout,

@@ -1,6 +1,8 @@
 """The headless scripts on bad arguments: one clear line and a non-zero exit, before any
 work where the problem is in the arguments; and outputs that cover exactly `--frames`."""
 
+import shutil
+
 import pytest
 from conftest import ROOT, run_python, run_script
 
@@ -50,15 +52,21 @@ def test_outputs_cover_exactly_the_frames_asked_for(
     tf, checkpoint, fixture_dir, tmp_path
 ):
     out = tmp_path / "out"
+    # A checkpoint of the user's own name: the prediction names it, not the shipped one.
+    mine = tmp_path / "mine.safetensors"
+    shutil.copyfile(checkpoint, mine)
     proc = run_script(
-        "predict.py", "--input", str(fixture_dir["sbu"]), "--checkpoint", checkpoint,
+        "predict.py", "--input", str(fixture_dir["sbu"]), "--checkpoint", str(mine),
         "--frames", "5:20", "--output", str(out), "--no-blend",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     written = tf.read(str(out / "prediction.json"))
     assert len(written["leader"]) == len(written["follower"]) == 16
     # Marked as a prediction: copied into a takes folder, train and eval note it.
-    assert written["source"].startswith(tf.PREDICTED_SOURCE + ": ")
+    assert written["source"].startswith(
+        tf.PREDICTED_SOURCE + ": mine.safetensors from "
+    )
+    assert str(tmp_path) not in written["source"]
     source = tf.read(str(fixture_dir["sbu"]))
     # Scene frame 5 is the take's fifth pose.
     diff = abs(written["leader"][0] - source["leader"][4]).max()
@@ -274,6 +282,49 @@ def test_a_one_person_bvh_names_the_scripts_follower_option(
         script, "--input", str(fixture_dir["bvh_leader"]), "--output", str(out)
     )
     _fails(proc, "in this script: --follower-input FILE")
+
+
+def test_a_bvh_pair_error_gets_the_scripts_hint_only_where_it_helps(
+    tf, fixture_dir, tmp_path
+):
+    """Two one-person files of other lengths: the core's message alone (it says what to
+    do); a two-person file as one of the pair: how this script takes it."""
+    import blender_fixtures as fixtures
+
+    short = fixtures.write_bvh(tmp_path / "short.bvh", 1, frames=20)
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["bvh_leader"]),
+        "--follower-input", str(short), "--output", str(tmp_path / "a"), "--no-blend",
+    )  # fmt: skip
+    _fails(proc, "frames")
+    assert "follower-input" not in proc.stderr, proc.stderr
+    both = tmp_path / "both.bvh"
+    both.write_text(
+        _two_person_bvh(fixture_dir["bvh_leader"], fixture_dir["bvh_follower"])
+    )
+    proc = run_script(
+        "predict.py", "--input", str(both), "--follower-input",
+        str(fixture_dir["bvh_follower"]), "--output", str(tmp_path / "b"), "--no-blend",
+    )  # fmt: skip
+    _fails(proc, "without --follower-input")
+
+
+def _two_person_bvh(leader, follower) -> str:
+    """One BVH file holding both one-person fixtures (the second's joints prefixed B:)."""
+    parts = []
+    for k, path in enumerate((leader, follower)):
+        lines = path.read_text().splitlines()
+        motion = lines.index("MOTION")
+        hierarchy = lines[1:motion]
+        if k:
+            hierarchy = [
+                ln.replace("ROOT ", "ROOT B:").replace("JOINT ", "JOINT B:")
+                for ln in hierarchy
+            ]
+        parts.append((hierarchy, lines[motion + 1 : motion + 3], lines[motion + 3 :]))
+    (h1, header, rows1), (h2, _, rows2) = parts
+    rows = [f"{a} {b}" for a, b in zip(rows1, rows2, strict=True) if a.strip()]
+    return "\n".join(["HIERARCHY", *h1, *h2, "MOTION", *header, *rows]) + "\n"
 
 
 @pytest.mark.parametrize(

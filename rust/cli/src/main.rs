@@ -64,6 +64,7 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    remove_temporaries_on_termination();
     let result = match cli.command {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
@@ -123,3 +124,27 @@ fn is_broken_pipe(err: &anyhow::Error) -> bool {
                 == broken
     })
 }
+
+/// Ctrl-C, a job's time limit (SIGTERM) or a closed terminal (SIGHUP) during a write would
+/// otherwise leave its hidden temporary file (`.NAME.tmp-PID-N`, as large as the GLB or
+/// checkpoint it was to become) beside the untouched output. A thread waits for them,
+/// removes the temporary files of the writes under way, and ends the process as the
+/// signal would have (so a shell still sees it killed by the signal).
+#[cfg(unix)]
+fn remove_temporaries_on_termination() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        // The signals' default: the process ends at once, as without this handler.
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            topoformer_core::files::remove_in_flight_temporaries();
+            let _ = signal_hook::low_level::emulate_default_handler(signal);
+            std::process::exit(128 + signal);
+        }
+    });
+}
+
+#[cfg(not(unix))]
+fn remove_temporaries_on_termination() {}

@@ -35,6 +35,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         std::process::id(),
         unique_counter()
     ));
+    // A process stopped by a signal while writing removes it first (the CLI's handler,
+    // [`remove_in_flight_temporaries`]); one killed outright leaves it to the next write of
+    // this file, which removes it once its writer is known to be gone.
+    remove_dead_writers_temporaries(&dir, &name.to_string_lossy());
+    let _in_flight = InFlight::register(&tmp);
     // Errors name the file asked for: the temporary one is an implementation detail.
     let result = (|| {
         // The folder is named too: `/proc/x.json: No such file or directory` does not say
@@ -253,6 +258,85 @@ pub fn remove_stale_temporaries(dir: &Path, name: Option<&str>) -> usize {
     removed
 }
 
+/// The temporary files of the writes under way in this process.
+static IN_FLIGHT: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// A temporary file listed in [`IN_FLIGHT`] while its write is under way.
+struct InFlight(PathBuf);
+
+impl InFlight {
+    fn register(tmp: &Path) -> InFlight {
+        in_flight().push(tmp.to_path_buf());
+        InFlight(tmp.to_path_buf())
+    }
+}
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        let mut list = in_flight();
+        if let Some(i) = list.iter().position(|p| p == &self.0) {
+            list.swap_remove(i);
+        }
+    }
+}
+
+/// The list, also when a thread panicked holding it (a list of paths cannot be left
+/// inconsistent by a push or a removal).
+fn in_flight() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    IN_FLIGHT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Removes the temporary files of the [`write_atomic`] calls under way in this process,
+/// for a handler of a terminating signal (SIGINT, SIGTERM, SIGHUP: Ctrl-C, a job's time
+/// limit, a closed terminal) that ends the process next: the targets stay as they were,
+/// and no hidden half-written file is left beside them. Returns how many it removed.
+pub fn remove_in_flight_temporaries() -> usize {
+    let list = in_flight();
+    list.iter()
+        .filter(|tmp| std::fs::remove_file(tmp).is_ok())
+        .count()
+}
+
+/// Removes the temporary files of `name` in `dir` whose writer process no longer exists
+/// (killed outright, SIGKILL or a power cut, while writing). Only where the process table
+/// can be read (`/proc`, Linux): elsewhere a live writer cannot be told from a dead one,
+/// and its file is left.
+fn remove_dead_writers_temporaries(dir: &Path, name: &str) {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(pid) = file.to_str().and_then(|f| temporary_writer(f, name)) else {
+            continue;
+        };
+        if !proc.join(pid.to_string()).exists() && entry.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+/// The writer's process id when `file` is a temporary file of [`write_atomic`] for the
+/// file `name` (`.NAME.tmp-PID-N`).
+fn temporary_writer(file: &str, name: &str) -> Option<u32> {
+    let suffix = file
+        .strip_prefix('.')?
+        .strip_prefix(name)?
+        .strip_prefix(".tmp-")?;
+    let (pid, n) = suffix.split_once('-')?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !(digits(pid) && digits(n)) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
 /// A process-wide counter, so that two writers of one file in one process (threads) never
 /// share a temporary name.
 fn unique_counter() -> u64 {
@@ -325,6 +409,50 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         dir
+    }
+
+    /// A killed writer's temporary file of the same output goes at the next write, once
+    /// its process is gone; a live writer's (this process, pid 1), another output's and a
+    /// file that only looks alike stay.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_dead_writers_temporary_file_goes_at_the_next_write() {
+        let dir = scratch("dead-writer");
+        // A pid above the kernel's maximum (4 194 304) belongs to no process.
+        let dead = dir.join(".out.glb.tmp-9999999-0");
+        let kept = [
+            format!(".out.glb.tmp-{}-7", std::process::id()),
+            ".out.glb.tmp-1-0".to_string(),
+            ".other.glb.tmp-9999999-0".to_string(),
+            ".out.glb.tmp-x-0".to_string(),
+        ];
+        std::fs::write(&dead, b"half").unwrap();
+        for name in &kept {
+            std::fs::write(dir.join(name), b"half").unwrap();
+        }
+        write_atomic(&dir.join("out.glb"), b"whole").unwrap();
+        assert!(!dead.exists());
+        for name in &kept {
+            assert!(dir.join(name).exists(), "{name} was removed");
+        }
+        assert_eq!(std::fs::read(dir.join("out.glb")).unwrap(), b"whole");
+        assert_eq!(temporary_writer(".out.glb.tmp-12-3", "out.glb"), Some(12));
+        assert_eq!(temporary_writer(".out.glb.tmp-+12-3", "out.glb"), None);
+        assert_eq!(temporary_writer(".out.glb.tmp-12-", "out.glb"), None);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// What a signal handler removes: the temporary files of the writes under way, listed
+    /// only while they are. (Removing them is the CLI's test, in a process of its own: here
+    /// it would remove the other tests' files too.)
+    #[test]
+    fn the_writes_under_way_are_listed_for_a_signal_handler() {
+        let tmp = PathBuf::from("/nowhere/.x.tmp-1-0");
+        {
+            let _writing = InFlight::register(&tmp);
+            assert!(in_flight().contains(&tmp));
+        }
+        assert!(!in_flight().contains(&tmp));
     }
 
     #[cfg(unix)]

@@ -493,6 +493,16 @@ fn a_folder_with_nothing_to_test_or_train_is_refused_clearly() {
         &["eval", "--data", t, "-c", c],
         &["no test sequence in", "under takes-ct", "greet ×1"],
     );
+    // `info` says both before: the class of one take, and that eval has nothing to score.
+    let out = topoformer(&["info", t]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for note in [
+        "note: class 'greet' has 1 take",
+        "note: no test sequence under takes-ct, the default protocol: `eval` will have \
+         nothing to score",
+    ] {
+        assert!(stderr(&out).contains(note), "{}", stderr(&out));
+    }
 
     // A rate within 0.1 % is the folder's; a bad take is listed with the others summarised.
     write_take(&takes, "pairB/greet-001", "greet", 15.0001);
@@ -672,6 +682,21 @@ fn a_prediction_in_a_takes_folder_is_noted() {
         ),
         "{err}"
     );
+    // `info`, what a user runs on a folder before a long run, says it too (the folder as a
+    // whole: no split yet), on stderr and in the JSON's notes.
+    let out = topoformer(&["info", takes.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let wanted = "takes with a follower predicted by TopoFormer, not captured (their source \
+                  says so): 1 (pairB/greet-3);";
+    let notes = summary["notes"].as_array().unwrap();
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.as_str().unwrap().starts_with(wanted)),
+        "{summary}"
+    );
+    assert!(stderr(&out).contains(wanted), "{}", stderr(&out));
 }
 
 // ---------------------------------------------------------------------------------------

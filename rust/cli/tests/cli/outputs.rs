@@ -482,3 +482,80 @@ fn a_closed_stderr_does_not_stop_a_run() {
         .unwrap()
         .contains("| m (parallel) |"));
 }
+
+/// SIGINT, SIGTERM and SIGHUP during a write: the process ends as killed by the signal,
+/// the output is untouched and no hidden temporary file is left beside it. (The write of a
+/// 100-MB GLB takes a few hundred milliseconds; the signal is sent once its temporary file
+/// exists, and a run that finishes before it is seen is tried again.)
+#[cfg(unix)]
+#[test]
+fn a_terminating_signal_during_a_write_leaves_no_temporary_file() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+
+    let dir = scratch("signals");
+    let mut take = topoformer_core::datasets::synthetic::handshake().unwrap();
+    let tile = |a: &ndarray::Array3<f32>| {
+        let views: Vec<_> = (0..1100).map(|_| a.view()).collect();
+        ndarray::concatenate(ndarray::Axis(0), &views).unwrap()
+    };
+    (take.leader, take.follower) = (tile(&take.leader), tile(&take.follower));
+    let input = dir.join("long.json");
+    interchange::write(&input, &take).unwrap();
+    let output = dir.join("long.glb");
+    std::fs::write(&output, b"the earlier export").unwrap();
+    let temporaries = || {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| {
+                e.file_name()
+                    .to_string_lossy()
+                    .starts_with(".long.glb.tmp-")
+            })
+            .count()
+    };
+    for (signal, name) in [(2, "SIGINT"), (15, "SIGTERM"), (1, "SIGHUP")] {
+        let mut caught = false;
+        for _attempt in 0..5 {
+            let mut child = Command::new(env!("CARGO_BIN_EXE_topoformer"))
+                .args(["export-gltf", input.to_str().unwrap(), "-o"])
+                .arg(&output)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap();
+            let started = Instant::now();
+            while temporaries() == 0 && started.elapsed() < Duration::from_secs(60) {
+                if child.try_wait().unwrap().is_some() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            if child.try_wait().unwrap().is_some() {
+                // Done before the temporary file was seen: restore the output, try again.
+                std::fs::write(&output, b"the earlier export").unwrap();
+                continue;
+            }
+            let pid = child.id() as i32;
+            assert_eq!(unsafe { libc::kill(pid, signal) }, 0);
+            let status = child.wait().unwrap();
+            caught = true;
+            assert_eq!(status.signal(), Some(signal), "{name}: {status:?}");
+            assert_eq!(temporaries(), 0, "{name} left a temporary file");
+            // The rename may have come first; otherwise the earlier file is intact.
+            let now = std::fs::read(&output).unwrap();
+            assert!(
+                now == b"the earlier export" || now.starts_with(b"glTF"),
+                "{name}: the output is neither the earlier one nor a whole GLB"
+            );
+            std::fs::write(&output, b"the earlier export").unwrap();
+            break;
+        }
+        assert!(
+            caught,
+            "{name}: the write was never seen under way in 5 runs"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -30,8 +30,8 @@ pub use enumerate::{
     SequenceRef,
 };
 pub use notes::{
-    action_counts, label_case_notes, predicted_takes_note, single_take_notes, some_ids,
-    split_notes, untrained_class_notes,
+    action_counts, label_case_notes, predicted_folder_note, predicted_takes_note,
+    single_take_notes, some_ids, split_notes, untrained_class_notes,
 };
 pub use split::{
     cross_trial, load_split, load_split_with, split_refs, LoadOptions, Protocol, Split,

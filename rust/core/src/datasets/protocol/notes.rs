@@ -206,27 +206,35 @@ pub(super) fn sbu_guessed_leaders_note(root: &Path, ids: &[&str]) -> Result<Opti
 /// takes folder is read as a capture, and would teach a network a model's reactions, or
 /// score one against them. A note, not an error: training on predictions can be meant.
 pub fn predicted_takes_note(train: &[Sequence], test: &[Sequence]) -> Option<String> {
-    fn predicted(part: &[Sequence]) -> Vec<&str> {
-        part.iter()
-            .filter(|s| crate::interaction::is_predicted_source(&s.interaction.source))
-            .map(|s| s.id.as_str())
-            .collect()
-    }
-    let (in_train, in_test) = (predicted(train), predicted(test));
-    if in_train.is_empty() && in_test.is_empty() {
+    predicted_note(&[(train, "training "), (test, "test ")])
+}
+
+/// [`predicted_takes_note`] for a whole folder, before any split (`info`).
+pub fn predicted_folder_note(takes: &[Sequence]) -> Option<String> {
+    predicted_note(&[(takes, "")])
+}
+
+/// The predicted-takes note over the parts of a folder, each with the word that names it.
+fn predicted_note(parts: &[(&[Sequence], &str)]) -> Option<String> {
+    let listed: Vec<String> = parts
+        .iter()
+        .filter_map(|(part, word)| {
+            let ids: Vec<&str> = part
+                .iter()
+                .filter(|s| crate::interaction::is_predicted_source(&s.interaction.source))
+                .map(|s| s.id.as_str())
+                .collect();
+            (!ids.is_empty()).then(|| format!("{} {word}({})", ids.len(), some_ids(&ids)))
+        })
+        .collect();
+    if listed.is_empty() {
         return None;
-    }
-    let mut parts = Vec::new();
-    for (ids, part) in [(&in_train, "training"), (&in_test, "test")] {
-        if !ids.is_empty() {
-            parts.push(format!("{} {part} ({})", ids.len(), some_ids(ids)));
-        }
     }
     Some(format!(
         "takes with a follower predicted by TopoFormer, not captured (their source says so): \
          {}; a network trained on them learns a model's reactions, and a test on them scores \
          against one: move them out of the folder unless that is meant",
-        parts.join(" and ")
+        listed.join(" and ")
     ))
 }
 

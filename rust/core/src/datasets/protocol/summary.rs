@@ -12,7 +12,7 @@ use crate::skeleton::LayoutId;
 
 use super::agreement::usable_takes;
 use super::enumerate::{enumerate_collecting, load, not_a_dataset_folder, sbu_annotations};
-use super::notes::{default_protocol_notes, sbu_guessed_leaders_note};
+use super::notes::{default_protocol_notes, predicted_folder_note, sbu_guessed_leaders_note};
 use super::split::split_enumerated;
 use super::{
     detect_dataset, label_case_notes, single_take_notes, Dataset, Protocol, Sequence, SequenceRef,
@@ -227,6 +227,7 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
     let mut bad_takes = Vec::new();
     // A folder is enumerated once: its loads and its protocols' splits share the list.
     let mut refs = Vec::new();
+    let mut predicted = None;
     let (dataset, format, interactions, protocols) = if path.is_dir() {
         let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
         let all;
@@ -235,6 +236,9 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
         } else {
             usable_sequences(path, dataset)?
         };
+        if dataset == Dataset::Takes {
+            predicted = predicted_folder_note(&all);
+        }
         (
             Some(dataset),
             None,
@@ -271,8 +275,19 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
     if dataset == Some(Dataset::Takes) {
         notes.extend(label_case_notes(&actions));
         notes.extend(single_take_notes(&actions));
+        notes.extend(predicted);
     }
     notes.extend(default_protocol_notes(path, &refs));
+    // What `train` notes of such a split (it trains; `eval` then refuses the folder).
+    if let Some(default) = protocols.first() {
+        if default.error.is_none() && default.test == 0 {
+            notes.push(format!(
+                "no test sequence under {}, the default protocol: `eval` will have nothing \
+                 to score",
+                default.protocol
+            ));
+        }
+    }
     if dataset == Some(Dataset::Sbu) {
         let ids: Vec<&str> = refs.iter().map(|r| r.id.as_str()).collect();
         notes.extend(sbu_guessed_leaders_note(path, &ids)?);
