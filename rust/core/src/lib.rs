@@ -10,6 +10,10 @@
 //! - [`floor`]: the floor a person stands on, and motion moved onto another's floor.
 //! - [`retarget`]: ExPI and CHI3D motion in the Kinect-15 layout (for the shipped model).
 //! - [`rig`]: bone rotations and root translation from joint positions.
+//! - [`files`]: writing product files atomically, checking an output path before any work,
+//!   the checkpoint `$TOPOFORMER_CHECKPOINT` names.
+//! - [`error`]: the core's typed [`Error`] and [`Result`]; each message names the file and
+//!   the place where it can.
 
 pub mod body;
 pub mod datasets;

@@ -1,9 +1,14 @@
 //! The TopoFormer network in Burn: model, training, evaluation, checkpoints.
 //!
-//! - [`config`]: hyper-parameters as data ([`TopoFormerConfig::paper`] is the default) and
-//!   the paper's ablations.
+//! - [`config`]: hyper-parameters as data ([`TopoFormerConfig::paper`] is the library's
+//!   default; `topoformer train` departs from it and from [`train::TrainOptions`]'s defaults
+//!   in class prior, normalisation, loss and weight averaging: docs/training.md, "The CLI's
+//!   recipe and the library's defaults") and the paper's ablations.
 //! - [`network`]: TST block, SR-MSA blocks, Transformer decoder; [`Decoding`] modes.
 //! - [`prep`]: normalisation into the leader's body frame, GLI features, srRPE buckets.
+//! - [`data`]: a dataset protocol loaded into prepared items; validation hold-outs,
+//!   mirrored and role-swapped copies.
+//! - [`batch`]: prepared items collated into padded tensor batches.
 //! - [`decoder`]: the decoder's full-sequence pass over Burn's decoder weights.
 //! - [`dropout`]: inverted dropout with a cheap counter-based mask.
 //! - [`incremental`]: autoregressive decoding with a key/value cache.
@@ -16,6 +21,9 @@
 //!   running sum training keeps to average its epochs), or an ensemble that averages the
 //!   networks' predictions.
 //! - [`evaluate`]: AME / JME / AIF tables for models and baselines.
+//! - [`backend`]: the Burn backends a build offers ([`CpuBackend`]) and
+//!   [`on_compute_thread`], which runs work on the backends' thread pool.
+//! - [`error`]: the crate's [`ModelError`] and [`Result`].
 
 pub mod backend;
 pub mod batch;

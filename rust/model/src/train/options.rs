@@ -11,7 +11,9 @@ use crate::config::TopoFormerConfig;
 use crate::evaluate::ClassPose;
 use crate::network::TopoFormer;
 
-/// Training hyper-parameters (not part of the network).
+/// Training hyper-parameters (not part of the network). The defaults are the library's,
+/// not the recipe `topoformer train` runs (its loss and weight averaging differ:
+/// docs/training.md, "The CLI's recipe and the library's defaults").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
     /// Epochs (50).
