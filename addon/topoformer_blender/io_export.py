@@ -51,12 +51,18 @@ def glb_path(path: str) -> str:
 
 
 def take_source(leader) -> str:
-    """Where the take came from, for the GLB's extras: its file's name, the built-in
-    sample, or (a take made in Blender) the .blend's name."""
+    """Where the take came from, for the GLB's extras, without a path of this machine: its
+    dataset id where its file sits in its dataset's folders (every SBU file is called
+    skeleton_pos.txt), else its file's name; the built-in sample; or (a take made in
+    Blender) the .blend's name."""
     props = leader.topoformer
     if props.source_format == "synthetic":
         return "synthetic sample"
-    return os.path.basename(props.source) or os.path.basename(bpy.data.filepath)
+    if props.source:
+        return bridge.module().dataset_take_id(props.source) or os.path.basename(
+            props.source
+        )
+    return os.path.basename(bpy.data.filepath)
 
 
 def export_glb(

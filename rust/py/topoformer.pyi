@@ -43,6 +43,7 @@ __all__ = [
     "layout",
     "read",
     "detect_format",
+    "dataset_take_id",
     "read_bvh_pair",
     "match_joint_names",
     "write_interaction",
@@ -202,6 +203,12 @@ def detect_format(path: _Path) -> str:
     ``HIERARCHY`` header is BVH whatever the file is called). Raises :class:`OSError` for a
     missing or unreadable file and :class:`TopoformerError` for a folder or a file of no
     known format, naming the file."""
+
+def dataset_take_id(path: _Path) -> str | None:
+    """The id ``"<dataset>/<sequence id>"`` of a dataset file from its path alone (no file
+    is read): ``"sbu/s01s02/05/001"`` for ``…/s01s02/05/001/skeleton_pos.txt``,
+    ``"expi/acro1/a-frame1"``, ``"chi3d/s02/Hug 1"``; ``None`` for a path without its
+    dataset's folder structure."""
 
 def read_bvh_pair(
     leader: _Path,

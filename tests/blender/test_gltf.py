@@ -77,3 +77,35 @@ def test_export_without_follower_is_a_report(scene, tf, fixture_dir, tmp_path):
     with pytest.raises(RuntimeError, match="has no follower"):
         bpy.ops.export_scene.topoformer_gltf(filepath=str(tmp_path / "x.glb"))
     assert not (tmp_path / "x.glb").exists()
+
+
+def _glb_extras(path):
+    import json
+    import struct
+
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20 : 20 + length])["extras"]["topoformer"]
+
+
+def test_the_glb_names_its_take_without_a_path_of_this_machine(
+    scene, tf, fixture_dir, tmp_path
+):
+    """A dataset file by its dataset id (every SBU file is skeleton_pos.txt), any other by
+    its file name; never the folders above it."""
+    for fixture, want in [
+        ("sbu", "sbu/s01s02/05/001"),
+        ("overlap", fixture_dir["overlap"].name),
+    ]:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        assert bpy.ops.import_scene.topoformer_interaction(
+            filepath=str(fixture_dir[fixture])
+        ) == {"FINISHED"}
+        out = tmp_path / f"{fixture}.glb"
+        assert bpy.ops.export_scene.topoformer_gltf(filepath=str(out)) == {"FINISHED"}
+        source = _glb_extras(out)["source"]
+        assert source == want
+        assert (
+            str(tmp_path) not in source
+            and str(fixture_dir[fixture].parent) not in source
+        )

@@ -553,3 +553,31 @@ fn joint_names_match_as_the_reader_maps_them() {
     assert_eq!(got.iter().filter(|g| g.is_some()).count(), 1);
     assert!(bvh::match_names(LayoutId::Expi, &["Head"]).is_err());
 }
+
+/// The second character of a two-person file told apart by a suffix on every joint
+/// (`Hips_B`, as DCC tools number duplicates) reads as one with a namespace (`B:Hips`) does:
+/// the same motion.
+#[test]
+fn a_second_skeleton_named_with_a_suffix_reads_as_with_a_namespace() {
+    let dir = TempDir::new("suffix");
+    let style = Style::default();
+    let namespaced = bvh_text(&style, 2);
+    let suffixed: String = namespaced
+        .lines()
+        .map(|line| {
+            let trimmed = line.trim_start();
+            for kw in ["ROOT B:", "JOINT B:"] {
+                if let Some(name) = trimmed.strip_prefix(kw) {
+                    let pad = &line[..line.len() - trimmed.len()];
+                    return format!("{pad}{} {name}_B\n", &kw[..kw.len() - 3]);
+                }
+            }
+            format!("{line}\n")
+        })
+        .collect();
+    assert!(suffixed.contains("JOINT Spine_B") && !suffixed.contains("B:"));
+    let a = datasets::read(dir.write("ns.bvh", &namespaced), None).unwrap();
+    let b = datasets::read(dir.write("suffix.bvh", &suffixed), None).unwrap();
+    assert_eq!(a.leader, b.leader);
+    assert_eq!(a.follower, b.follower);
+}

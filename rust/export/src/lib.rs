@@ -540,6 +540,16 @@ pub fn glb_bytes(
     opts.check(flags.is_some())?;
     let layout = interaction.layout();
     let frames = interaction.frames();
+    // One frame has no transition to flag: a still pose, without colour channels or flags
+    // in the extras, as the CLI and the add-on export it; its empty `[0, 6, 6]` flags (and
+    // an AIF of them) are accepted and dropped.
+    let (flags, aif) = match flags {
+        Some(f) if frames < 2 => {
+            check_flags(f, frames)?;
+            (None, None)
+        }
+        other => (other, opts.aif),
+    };
     let n = layout.joint_count();
     let limb_chains = layout.limb_chains();
     if n > 255 {
@@ -822,7 +832,7 @@ pub fn glb_bytes(
             "flags[t] lists the [leader chain, follower chain] pairs flagged on the transition from frame t to t+1"
         );
     }
-    if let Some(aif) = opts.aif {
+    if let Some(aif) = aif {
         extras["aif"] = jv!(aif);
     }
     if let Some(frame_start) = opts.frame_start {
@@ -1106,6 +1116,27 @@ mod tests {
         let doc = parse(&glb_bytes(&it, None, &ExportOptions::default()).unwrap());
         assert!(doc.get("extensionsUsed").is_none());
         assert!(doc["extras"]["topoformer"].get("flags").is_none());
+    }
+
+    /// One frame: its empty flags (and their AIF) give the still pose the CLI writes, the
+    /// same bytes as without flags; flags of another shape are still refused.
+    #[test]
+    fn a_one_frame_take_is_a_still_pose_whatever_its_empty_flags() {
+        let it = sample(LayoutId::Kinect15, 1);
+        let plain = glb_bytes(&it, None, &ExportOptions::default()).unwrap();
+        let empty = ndarray::Array3::from_elem((0, 6, 6), false);
+        let with_aif = ExportOptions {
+            aif: Some(0.0),
+            ..ExportOptions::default()
+        };
+        assert_eq!(
+            glb_bytes(&it, Some(empty.view()), &with_aif).unwrap(),
+            plain
+        );
+        let doc = parse(&plain);
+        assert!(doc.get("extensionsUsed").is_none());
+        let wrong = ndarray::Array3::from_elem((1, 6, 6), false);
+        assert!(glb_bytes(&it, Some(wrong.view()), &ExportOptions::default()).is_err());
     }
 
     #[test]

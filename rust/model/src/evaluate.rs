@@ -339,16 +339,7 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
         s.push_str("---:|");
     }
     s.push_str("---:|---:|---:|\n");
-    s.push_str("| *sequences* |");
-    for h in hs {
-        s.push_str(&format!(" *{}* |", h.sequences));
-    }
-    s.push_str(&format!(" *{}* | | |\n", first.report.sequences));
-    let counts = |r: &MethodResult| -> Vec<usize> {
-        let mut c: Vec<usize> = r.report.horizons.iter().map(|h| h.sequences).collect();
-        c.push(r.report.sequences);
-        c
-    };
+    s.push_str(&count_row("*sequences*", first, " *{}* | | |"));
     for r in results {
         s.push_str(&format!("| {} |", r.name));
         for h in &r.report.horizons {
@@ -360,16 +351,11 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
             mm(r.report.jme_mean),
             r.aif.map_or("–".into(), |a| format!("{a:.5}"))
         ));
-        // A row scored on other sequences (a class-pose baseline without the test takes of
-        // a class it has no pose for) gets its own counts: the header's are not its.
-        if counts(r) != counts(first) {
-            s.push_str("| *sequences of the row above* |");
-            for h in &r.report.horizons {
-                s.push_str(&format!(" *{}* |", h.sequences));
-            }
-            s.push_str(&format!(" *{}* | | |\n", r.report.sequences));
-        }
+        s.push_str(&own_count_row(r, first, " *{}* | | |"));
     }
+    // The same sequences reach each horizon here (a sequence's first h seconds are there
+    // when its frame at h is): the same count rows, so that this table, read alone, says
+    // that a later horizon may average fewer, other sequences than an earlier one.
     s.push_str("\nAME (mm) averaged over the first h seconds:\n\n| method |");
     for h in hs {
         s.push_str(&format!(" {:.1} s |", h.horizon_s));
@@ -379,12 +365,41 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
         s.push_str("---:|");
     }
     s.push('\n');
+    s.push_str(&count_row("*sequences*", first, ""));
     for r in results {
         s.push_str(&format!("| {} |", r.name));
         for h in &r.report.horizons {
             s.push_str(&format!(" {} |", mm(h.ame_upto)));
         }
         s.push('\n');
+        s.push_str(&own_count_row(r, first, ""));
     }
     s
+}
+
+/// A row of the number of sequences each horizon averages over, labelled `label`, then
+/// `tail` (with `{}` the whole-sequence count) for the table's other columns.
+fn count_row(label: &str, r: &MethodResult, tail: &str) -> String {
+    let mut s = format!("| {label} |");
+    for h in &r.report.horizons {
+        s.push_str(&format!(" *{}* |", h.sequences));
+    }
+    s.push_str(&tail.replace("{}", &r.report.sequences.to_string()));
+    s.push('\n');
+    s
+}
+
+/// The counts of a row scored on other sequences than the first row (a class-pose
+/// baseline without the test takes of a class it has no pose for), under it: the header's
+/// are not its. Empty when they are the same.
+fn own_count_row(r: &MethodResult, first: &MethodResult, tail: &str) -> String {
+    let counts = |r: &MethodResult| -> Vec<usize> {
+        let mut c: Vec<usize> = r.report.horizons.iter().map(|h| h.sequences).collect();
+        c.push(r.report.sequences);
+        c
+    };
+    if counts(r) == counts(first) {
+        return String::new();
+    }
+    count_row("*sequences of the row above*", r, tail)
 }

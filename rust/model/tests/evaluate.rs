@@ -128,4 +128,26 @@ fn a_row_scored_on_other_sequences_shows_its_own_counts() {
         "{md}"
     );
     assert!(!lines[at("| same |") + 1].contains("sequences"), "{md}");
+    // The second table, read alone, has the same counts: its own header row, and the row
+    // under the one scored on other sequences.
+    let second = at("AME (mm) averaged over the first h seconds:");
+    let below = |name: &str| {
+        second
+            + lines[second..]
+                .iter()
+                .position(|l| l.starts_with(name))
+                .unwrap()
+    };
+    assert!(
+        lines[below("| *sequences* |")]
+            .starts_with("| *sequences* | *3* | *3* | *2* | *1* | *1* |"),
+        "{md}"
+    );
+    assert!(
+        lines[below("| part |") + 1]
+            .starts_with("| *sequences of the row above* | *2* | *2* | *1* | *0* | *0* |"),
+        "{md}"
+    );
+    let after_same = lines.get(below("| same |") + 1).copied().unwrap_or("");
+    assert!(!after_same.contains("sequences"), "{md}");
 }

@@ -122,6 +122,15 @@ pub(crate) fn detect_format(py: Python<'_>, path: PathBuf) -> PyResult<&'static 
     })
 }
 
+/// The id `"<dataset>/<sequence id>"` of a dataset file, from its path alone (no file is
+/// read): `"sbu/s01s02/05/001"` for `…/s01s02/05/001/skeleton_pos.txt`, `"expi/acro1/a-frame1"`,
+/// `"chi3d/s02/Hug 1"`; `None` for a path without its dataset's folder structure. What
+/// names a take without a path of this machine (the add-on's GLB extras).
+#[pyfunction]
+pub(crate) fn dataset_take_id(path: PathBuf) -> Option<String> {
+    topoformer_core::datasets::dataset_take_id(&path)
+}
+
 /// Reads two one-person BVH files of one capture (leader, follower).
 #[pyfunction]
 #[pyo3(signature = (leader, follower, layout="kinect15", unit_to_metres=0.01, up="y", *, check_height=true))]

@@ -139,6 +139,7 @@ fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io::layout, m)?)?;
     m.add_function(wrap_pyfunction!(io::read, m)?)?;
     m.add_function(wrap_pyfunction!(io::detect_format, m)?)?;
+    m.add_function(wrap_pyfunction!(io::dataset_take_id, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_bvh_pair, m)?)?;
     m.add_function(wrap_pyfunction!(io::match_joint_names, m)?)?;
     m.add_function(wrap_pyfunction!(io::write_interaction, m)?)?;

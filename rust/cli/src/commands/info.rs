@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use topoformer_core::datasets::{self, bvh, Format};
+use topoformer_core::datasets::protocol::{split_refs, takes_split_csv, TAKES_SPLIT_FILE};
+use topoformer_core::datasets::{self, bvh, Dataset, Format, Protocol};
 
 use super::{write_output, BvhArgs};
 
@@ -19,11 +20,19 @@ pub struct Args {
     /// Print JSON instead of the human-readable summary.
     #[arg(long)]
     pub json: bool,
+    /// For a takes folder: write its default protocol's split, as it is now, as a
+    /// split.csv (`take,split` lines) to this file — the folder's own split.csv pins it,
+    /// so that takes added later no longer move takes between train and test.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["json", "input_format"])]
+    pub write_split: Option<PathBuf>,
     #[command(flatten)]
     pub bvh: BvhArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(out) = &args.write_split {
+        return write_split(&args.path, out);
+    }
     if is_checkpoint(&args.path) {
         if let Some(format) = args.input_format {
             anyhow::bail!(
@@ -83,6 +92,37 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// `--write-split`: the default protocol's parts of the takes folder `folder`, written as a
+/// split.csv that the `takes-split` protocol reads back as the same parts.
+fn write_split(folder: &Path, out: &Path) -> Result<()> {
+    let is_takes = folder.is_dir() && datasets::detect_dataset(folder) == Some(Dataset::Takes);
+    if !is_takes {
+        anyhow::bail!(
+            "--write-split: {} is not a folder of your own takes (only such a folder is split \
+             by a split.csv)",
+            folder.display()
+        );
+    }
+    let existing = folder.join(TAKES_SPLIT_FILE);
+    let mut inputs = vec![("folder", folder)];
+    if existing.is_file() {
+        inputs.push(("folder's own split.csv", existing.as_path()));
+    }
+    super::refuse_overwriting_inputs("--write-split", out, &inputs)?;
+    let protocol = Protocol::default_for(folder)?;
+    let (train, test) = split_refs(folder, protocol)?;
+    topoformer_core::files::write_atomic(out, takes_split_csv(&train, &test)?.as_bytes())?;
+    eprintln!(
+        "wrote {}: {} train and {} test takes, {protocol}'s split of {} (read back as it by \
+         takes-split when it is the folder's {TAKES_SPLIT_FILE})",
+        out.display(),
+        train.len(),
+        test.len(),
+        folder.display()
+    );
     Ok(())
 }
 

@@ -974,3 +974,58 @@ fn info_metrics_and_export_take_each_files_format() {
     let out = topoformer(&["export-gltf", c, "-o", g, "--ground-truth-format", "sbu"]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
+
+/// `info --write-split` pins a takes folder's split: written as the folder's `split.csv`,
+/// `takes-split` gives the parts `takes-ct` gave, and a take added later moves none.
+#[test]
+fn a_folder_split_is_pinned_with_write_split() {
+    let dir = scratch("pin-split");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let parts = |protocol: &str| {
+        let out = topoformer(&["info", t, "--json"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let row = summary["protocols"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["protocol"] == protocol)
+            .cloned()
+            .unwrap_or_else(|| panic!("no {protocol} in {summary}"));
+        (
+            row["train"].as_u64().unwrap(),
+            row["test"].as_u64().unwrap(),
+        )
+    };
+    let before = parts("takes_cross_trial");
+    let split = takes.join("split.csv");
+    let s = split.to_str().unwrap();
+    let out = topoformer(&["info", t, "--write-split", s]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("takes-ct's split"),
+        "{}",
+        stderr(&out)
+    );
+    let text = std::fs::read_to_string(&split).unwrap();
+    assert!(text.starts_with("take,split\n"), "{text}");
+    assert_eq!(parts("takes_split"), before);
+    // A new take (a group of its own): takes-ct would split anew, the pinned split does not.
+    let mut take = interchange::read(&takes.join("pairA/greet-1.json")).unwrap();
+    take.action = "greet".into();
+    interchange::write(&takes.join("pairC/greet-1.json"), &take).unwrap();
+    assert_eq!(parts("takes_split"), before);
+    // Onto the folder's own split.csv (its input), or for what is not a takes folder: refused.
+    fails_with(
+        &["info", t, "--write-split", s],
+        &["same file as the folder's own split.csv"],
+    );
+    let sample = sample_file(&dir);
+    fails_with(
+        &["info", sample.to_str().unwrap(), "--write-split", "x.csv"],
+        &["is not a folder of your own takes"],
+    );
+    let out = topoformer(&["info", t, "--write-split", "y.csv", "--json"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}

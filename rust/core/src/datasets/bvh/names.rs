@@ -152,7 +152,22 @@ pub fn map_joints(path: &Path, bvh: &Bvh, skeleton: usize, layout: LayoutId) -> 
         .map(|(k, j)| (k, j.name.as_str()))
         .collect();
     let names: Vec<&str> = own.iter().map(|(_, n)| *n).collect();
-    let found = match_names(layout, &names)?;
+    let mut found = match_names(layout, &names)?;
+    // Two characters in one file are told apart by a namespace (`P2:Hips`, dropped by
+    // `normalise_name`) or by a suffix every joint of one carries (`Hips_B`, `Hips.001`,
+    // as DCC tools number duplicates): without the suffix, if that maps every joint.
+    if found.contains(&None) {
+        if let Some(suffix) = shared_suffix(&names) {
+            let stripped: Vec<&str> = names
+                .iter()
+                .map(|n| n.strip_suffix(suffix).unwrap_or(n))
+                .collect();
+            let retry = match_names(layout, &stripped)?;
+            if !retry.contains(&None) {
+                found = retry;
+            }
+        }
+    }
     let table = name_table(layout).unwrap_or_default();
     let mut out = Vec::with_capacity(found.len());
     let mut missing = Vec::new();
@@ -176,10 +191,50 @@ pub fn map_joints(path: &Path, bvh: &Bvh, skeleton: usize, layout: LayoutId) -> 
     Ok(out)
 }
 
+/// The suffix every name of `names` ends with, from a separator (`_`, `.`, `-`, a space)
+/// on, leaving every name something before it: `_B` of `Hips_B`, `Spine_B`, …; `None` when
+/// they share none.
+fn shared_suffix<'a>(names: &[&'a str]) -> Option<&'a str> {
+    let (first, rest) = names.split_first()?;
+    let mut common = first.len();
+    for name in rest {
+        let shared = first
+            .bytes()
+            .rev()
+            .zip(name.bytes().rev())
+            .take_while(|(a, b)| a == b)
+            .count();
+        common = common.min(shared);
+    }
+    // Counted in bytes: back to a character boundary (`Hüfte_B`'s ü is two bytes).
+    while !first.is_char_boundary(first.len() - common) {
+        common -= 1;
+    }
+    let tail = &first[first.len() - common..];
+    // The shortest stretch that starts at a separator: `x_B` and `y_B` share `_B`.
+    let start = tail.find(['_', '.', '-', ' '])?;
+    let suffix = &tail[start..];
+    let leaves_a_name = names.iter().all(|n| n.len() > suffix.len());
+    (suffix.len() > 1 && leaves_a_name).then_some(suffix)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::datasets::bvh::BvhJoint;
+
+    #[test]
+    fn a_suffix_shared_by_every_joint_is_found() {
+        assert_eq!(shared_suffix(&["Hips_B", "Spine_B", "Head_B"]), Some("_B"));
+        assert_eq!(shared_suffix(&["Hips.001", "Spine.001"]), Some(".001"));
+        assert_eq!(shared_suffix(&["Hips", "Spine", "Head"]), None);
+        // No separator: `Hips2`, `Spine2` could be joint names of their own.
+        assert_eq!(shared_suffix(&["Hips2", "Spine2"]), None);
+        assert_eq!(shared_suffix(&["_B", "Spine_B"]), None);
+        assert_eq!(shared_suffix(&[]), None);
+        assert_eq!(shared_suffix(&["Hüfte_B", "Hüfte2_B"]), Some("_B"));
+        assert_eq!(shared_suffix(&["aü", "bü"]), None);
+    }
 
     #[test]
     fn names_normalise() {

@@ -339,6 +339,31 @@ pub fn enumerate(root: &Path, dataset: Dataset) -> Result<Vec<SequenceRef>> {
     }
 }
 
+/// The id `<dataset>/<sequence id>` that a dataset folder's load gives the sequence of
+/// `path` as its source (`sbu/s01s02/05/001`, `expi/acro1/a-frame1`, `chi3d/s02/Hug 1`),
+/// when the path has that dataset's folder structure; `None` otherwise. What names a take
+/// without a path of this machine (a GLB's extras): every SBU file is `skeleton_pos.txt`,
+/// every ExPI one `mocap_cleaned.tsv`.
+pub fn dataset_take_id(path: &Path) -> Option<String> {
+    let name = |p: &Path| p.file_name()?.to_str().map(str::to_string);
+    let file = name(path)?;
+    let parent = path.parent()?;
+    if file == sbu::FILE_NAME {
+        return sbu::sequence_id(path).map(|(id, _)| format!("{}/{id}", Dataset::Sbu));
+    }
+    if file == expi::FILE_NAME {
+        let (folder, couple) = (name(parent)?, name(parent.parent()?)?);
+        return (is_couple(&couple) && expi::parse_folder_name(&folder).is_some())
+            .then(|| format!("{}/{couple}/{folder}", Dataset::Expi));
+    }
+    let stem = file.strip_suffix(".json")?;
+    let subject = name(parent.parent()?)?;
+    (name(parent)? == "joints3d_25"
+        && is_subject(&subject)
+        && chi3d::parse_file_stem(stem).is_some())
+    .then(|| format!("{}/{subject}/{stem}", Dataset::Chi3d))
+}
+
 /// [`enumerate`] that goes on past the sequences it cannot place: the others, and one error
 /// for each (naming its file or folder), for `topoformer info` to list them all as it does a
 /// takes folder's bad takes. Only a folder that cannot be read, or that holds nothing of
@@ -574,6 +599,37 @@ pub(super) fn load_enumerated(
 mod tests {
     use super::*;
     use crate::datasets::protocol::split_refs;
+
+    /// A file in its dataset's folders is named as a folder load names it; any other path,
+    /// and a dataset's file name in other folders, is not.
+    #[test]
+    fn a_dataset_file_is_named_by_its_sequence_id() {
+        let id = |p: &str| dataset_take_id(Path::new(p));
+        assert_eq!(
+            id("/data/sbu/s01s02/05/001/skeleton_pos.txt").as_deref(),
+            Some("sbu/s01s02/05/001")
+        );
+        assert_eq!(
+            id("/data/ExPI/acro1/a-frame1/mocap_cleaned.tsv").as_deref(),
+            Some("expi/acro1/a-frame1")
+        );
+        assert_eq!(
+            id("/data/chi3d/train/s02/joints3d_25/Hug 1.json").as_deref(),
+            Some("chi3d/s02/Hug 1")
+        );
+        for other in [
+            "/tmp/skeleton_pos.txt",
+            "/data/x/05/001/skeleton_pos.txt",
+            "/data/ExPI/couple1/a-frame1/mocap_cleaned.tsv",
+            "/data/ExPI/acro1/notes/mocap_cleaned.tsv",
+            "/data/chi3d/s02/joints3d_25/notes.json",
+            "/data/takes/pairA/greet-1.json",
+            "take.bvh",
+            "",
+        ] {
+            assert_eq!(id(other), None, "{other}");
+        }
+    }
 
     /// A protocol of another dataset names what the folder is and its protocols.
     #[test]

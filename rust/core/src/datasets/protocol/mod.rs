@@ -26,16 +26,16 @@ mod summary;
 pub use agreement::{same_frame_rate, TAKES_FPS_TOLERANCE};
 pub use dataset::{check_label, labels, labels_of, Dataset};
 pub use enumerate::{
-    detect_dataset, enumerate, files_read, group_of, is_read_as_take, load_all, Sequence,
-    SequenceRef,
+    dataset_take_id, detect_dataset, enumerate, files_read, group_of, is_read_as_take, load_all,
+    Sequence, SequenceRef,
 };
 pub use notes::{
     action_counts, label_case_notes, predicted_folder_note, predicted_takes_note,
     single_take_notes, some_ids, split_notes, untrained_class_notes,
 };
 pub use split::{
-    cross_trial, load_split, load_split_with, split_refs, LoadOptions, Protocol, Split,
-    EXPI_CROSS_SUBJECT_TEST, EXPI_CROSS_SUBJECT_TRAIN, TAKES_SPLIT_FILE,
+    cross_trial, load_split, load_split_with, split_refs, takes_split_csv, LoadOptions, Protocol,
+    Split, EXPI_CROSS_SUBJECT_TEST, EXPI_CROSS_SUBJECT_TRAIN, TAKES_SPLIT_FILE,
 };
 pub use summary::{describe, describe_as, Description, ProtocolSummary};
 

@@ -310,6 +310,28 @@ pub(super) fn split_enumerated(
     }
 }
 
+/// The `split.csv` text that the `takes-split` protocol reads back as the parts `train`
+/// and `test` (`topoformer info --write-split`: a folder's split as it is now, pinned so
+/// that takes added later no longer move it). An id that the file cannot hold (a comma or
+/// a line break in it) is an error naming it.
+pub fn takes_split_csv(train: &[SequenceRef], test: &[SequenceRef]) -> Result<String> {
+    let mut text = String::from("take,split\n");
+    for (part, refs) in [("train", train), ("test", test)] {
+        for r in refs {
+            if r.id.contains([',', '\n', '\r']) {
+                return Err(Error::InvalidInput(format!(
+                    "take '{}' ({}): {TAKES_SPLIT_FILE} cannot list an id with a comma or a \
+                     line break; rename the file",
+                    r.id,
+                    r.path.display()
+                )));
+            }
+            text.push_str(&format!("{},{part}\n", r.id));
+        }
+    }
+    Ok(text)
+}
+
 /// The train and test takes of a takes folder as its `split.csv` assigns them: a header
 /// `take,split`, then one line per take: its id (the path under the folder, without
 /// `.json`) and `train` or `test`. Takes it does not list are left out; listing a take the
