@@ -591,6 +591,18 @@ def _predict(
 _SKIP_SAVE = {"SKIP_SAVE"}
 
 
+def _action_search(self, context, edit_text):
+    """The labels of the checkpoint the operator would use (its own, else the panel's), as
+    suggestions in Adjust Last Operation; any text is still accepted (and checked)."""
+    checkpoint = self.checkpoint or context.scene.topoformer.checkpoint
+    labels = bridge.cached_labels(checkpoint) or []
+    return [label for label in labels if edit_text.lower() in label.lower()]
+
+
+def _decoding_search(self, context, edit_text):
+    return [d for d in DECODINGS if edit_text.lower() in d]
+
+
 class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
     """Predict the follower's reaction to the leader armature with the TopoFormer model"""
 
@@ -613,6 +625,8 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
         name="Interaction",
         description="Class label (empty = panel's)",
         options=_SKIP_SAVE,
+        search=_action_search,
+        search_options={"SUGGESTION"},
     )
     frame_start: IntProperty(
         name="Start", default=-1, description="-1 = panel's range", options=_SKIP_SAVE
@@ -626,6 +640,8 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
             "autoregressive, parallel or checkpoint, in any case (empty = panel's)"
         ),
         options=_SKIP_SAVE,
+        search=_decoding_search,
+        search_options={"SUGGESTION"},
     )
     body: EnumProperty(
         name="Body",

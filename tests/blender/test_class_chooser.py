@@ -127,3 +127,30 @@ def test_the_class_is_resolved_against_the_checkpoint_used(
     props.action_name = "wave"
     names = [item[1] for item in properties._action_items(props, bpy.context)]
     assert names == ["wave (the checkpoint did not load)"]
+
+
+def test_adjust_last_operation_suggests_the_checkpoints_labels(
+    scene, tf, checkpoint, own_checkpoint
+):
+    """The redo panel's Interaction and Decoding are text fields (scripts pass any case)
+    with the checkpoint's labels and the decodings as suggestions: the operator's own
+    checkpoint first, else the panel's."""
+    from types import SimpleNamespace
+
+    from topoformer_blender import operators
+
+    props = bpy.context.scene.topoformer
+    props.checkpoint = checkpoint
+    shipped = list(tf.Model(checkpoint).labels)
+    op = SimpleNamespace(checkpoint="")
+    assert operators._action_search(op, bpy.context, "") == shipped
+    assert operators._action_search(op, bpy.context, "SHAK") == [
+        label for label in shipped if "shak" in label
+    ]
+    op = SimpleNamespace(checkpoint=own_checkpoint["path"])
+    assert operators._action_search(op, bpy.context, "") == ["greet", "wave"]
+    op = SimpleNamespace(checkpoint="/nowhere.safetensors")
+    assert operators._action_search(op, bpy.context, "") == []
+    assert operators._decoding_search(op, bpy.context, "par") == ["parallel"]
+    rna = bpy.ops.topoformer.predict_reaction.get_rna_type()
+    assert rna.properties["action"].type == "STRING"
