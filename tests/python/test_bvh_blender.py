@@ -107,3 +107,8 @@ def test_the_module_writes_what_it_reads_back(tf, tmp_path):
     with pytest.raises(tf.TopoformerError, match="unit"):
         tf.write_bvh(tmp_path / "x.bvh", take, "leader", unit_to_metres=-1.0)
     assert not (tmp_path / "x.bvh").exists()
+    # Another extension: refused, as the CLI's export-bvh refuses it, and nothing written.
+    with pytest.raises(tf.TopoformerError, match="name the file .bvh"):
+        tf.write_bvh(tmp_path / "x.txt", take, "leader")
+    assert not (tmp_path / "x.txt").exists()
+    tf.write_bvh(tmp_path / "X.BVH", take, "leader")

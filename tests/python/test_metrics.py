@@ -239,3 +239,35 @@ def test_layouts(tf):
         assert len(lay["intra_pairs"]) == 15
     assert tf.layout("sbu")["name"] == "kinect15"
     assert tf.layout("kinect15")["fps"] == pytest.approx(15.0)
+
+
+def test_errors_name_which_motion_is_wrong(tf):
+    """aif's four motions, and on_floor_of's two, are named in their errors (with the
+    frame and joint of a bad value), and the floor functions keep the ±1e6 m bound."""
+    sample = tf.synthetic_sample()
+    leader = np.asarray(sample["leader"], np.float32)
+    follower = np.asarray(sample["follower"], np.float32)
+    for k, name in enumerate(
+        [
+            "predicted leader",
+            "predicted follower",
+            "ground-truth leader",
+            "ground-truth follower",
+        ]
+    ):
+        motions = [leader.copy(), follower.copy(), leader.copy(), follower.copy()]
+        motions[k][2, 3, 0] = np.nan
+        with pytest.raises(tf.TopoformerError, match=f"{name} at frame 2, joint 3"):
+            tf.aif("kinect15", *motions)
+    with pytest.raises(
+        tf.TopoformerError, match="the prediction has 53 frames, the ground truth 54"
+    ):
+        tf.aif("kinect15", leader[:53], follower[:53], leader, follower)
+    bad = leader.copy()
+    bad[4, 1, 2] = np.inf
+    with pytest.raises(tf.TopoformerError, match="the reference .*frame 4, joint 1"):
+        tf.on_floor_of(follower, bad)
+    with pytest.raises(tf.TopoformerError, match="the motion .*frame 4, joint 1"):
+        tf.on_floor_of(bad, follower)
+    with pytest.raises(tf.TopoformerError, match="1e6|±"):
+        tf.floor_height(np.full((3, 15, 3), 1e30, np.float32))

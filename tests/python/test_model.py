@@ -193,3 +193,59 @@ def test_predict_puts_the_follower_on_the_leaders_floor(tf):
         at_rate = ((1 - w) * raised[lo] + w * raised[hi]).astype(np.float32)
         out = np.asarray(model.predict(at_rate, action, fps=factor * model.fps))
         assert floor(out) == pytest.approx(floor(at_rate), abs=1e-5)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork here")
+def test_a_process_forked_after_a_prediction_predicts(tf):
+    """A multiprocessing worker under the default `fork` start method, after its parent
+    predicted: it predicts the same follower (it used to wait for ever on the parent's
+    compute threads, which do not survive a fork)."""
+    import os
+    import pickle
+    import signal
+    import time
+
+    model = tf.Model(model_checkpoint(tf))
+    leader = np.asarray(tf.synthetic_sample()["leader"])
+    label = list(model.labels)[0]
+    want = np.asarray(model.predict(leader, label))
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: predict with the parent's model and a new one
+        try:
+            got = [
+                np.asarray(m.predict(leader, label))
+                for m in (model, tf.Model(model_checkpoint(tf)))
+            ]
+            os.write(write_end, pickle.dumps(got))
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        pytest.fail("the forked process's predict did not return in 120 s")
+    with os.fdopen(read_end, "rb") as pipe:
+        got = pickle.loads(pipe.read())
+    for g in got:
+        np.testing.assert_array_equal(g, want)
+
+
+def test_a_frame_rate_that_is_none_is_refused(tf):
+    """inf and NaN are not rates: refused by predict and resamples as 0 and 1e6 are (inf
+    was taken for the model's own rate and predicted unresampled)."""
+    model = tf.Model(model_checkpoint(tf))
+    leader = np.asarray(tf.synthetic_sample()["leader"])
+    label = list(model.labels)[0]
+    for bad in (float("inf"), float("nan"), 1e39, 0.0, -15.0, 1e6):
+        with pytest.raises(tf.TopoformerError, match="frame rate must be positive"):
+            model.predict(leader, label, fps=bad)
+        with pytest.raises(tf.TopoformerError, match="frame rate must be positive"):
+            model.resamples(bad)
+    assert model.resamples(30.0) and not model.resamples(15.0001)

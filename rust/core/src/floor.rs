@@ -17,6 +17,9 @@ use ndarray::{Array3, ArrayView3, Axis};
 
 use crate::error::{Error, Result};
 
+/// `[T, J, 3]` with `T, J ≥ 1`, and coordinates as every motion's (finite, within
+/// ±`MAX_COORDINATE_M`; a bad one named by frame and joint): any joint count, since the
+/// floor needs no layout.
 fn check(motion: &ArrayView3<f32>, name: &str) -> Result<()> {
     let shape = motion.shape();
     if shape[0] == 0 || shape[1] == 0 || shape[2] != 3 {
@@ -24,18 +27,17 @@ fn check(motion: &ArrayView3<f32>, name: &str) -> Result<()> {
             "{name} must be [T, J, 3] with T, J ≥ 1, got {shape:?}"
         )));
     }
-    if motion.iter().any(|v| !v.is_finite()) {
-        return Err(Error::InvalidInput(format!(
-            "{name} has non-finite coordinates"
-        )));
-    }
-    Ok(())
+    crate::interaction::check_motion(motion.view(), shape[1], name)
 }
 
 /// The floor under a motion `[T, J, 3]` (metres, Z up): the median over the frames of the
 /// lowest joint's height (the mean of the two middle frames for an even count).
 pub fn floor_height(motion: ArrayView3<f32>) -> Result<f32> {
-    check(&motion, "the motion")?;
+    floor_of(motion, "the motion")
+}
+
+fn floor_of(motion: ArrayView3<f32>, name: &str) -> Result<f32> {
+    check(&motion, name)?;
     let mut lowest: Vec<f32> = motion
         .axis_iter(Axis(0))
         .map(|frame| {
@@ -59,7 +61,7 @@ pub fn floor_height(motion: ArrayView3<f32>) -> Result<f32> {
 /// [`floor_height`] is `reference`'s: a predicted follower put on its leader's floor. The
 /// two may differ in frame count and layout; only heights are compared.
 pub fn on_floor_of(motion: ArrayView3<f32>, reference: ArrayView3<f32>) -> Result<Array3<f32>> {
-    let shift = floor_height(reference)? - floor_height(motion)?;
+    let shift = floor_of(reference, "the reference")? - floor_of(motion, "the motion")?;
     let mut out = motion.to_owned();
     out.index_axis_mut(Axis(2), 2).mapv_inplace(|z| z + shift);
     Ok(out)

@@ -138,6 +138,15 @@ pub fn check_fps(fps: f32, what: &str) -> Result<()> {
     }
 }
 
+/// Whether motion at `fps` must be resampled to be at `rate` (a model's): `fps` checked
+/// as a frame rate ([`check_fps`], `what` saying whose), then compared by the takes' rule
+/// ([`crate::datasets::protocol::same_frame_rate`]: a rounded frame time's 15.0001 fps is
+/// 15; NTSC's 29.97 is not 30). An infinite or NaN rate is an error here, not "the same".
+pub fn needs_resampling(fps: f32, rate: f32, what: &str) -> Result<bool> {
+    check_fps(fps, what)?;
+    Ok(!crate::datasets::protocol::same_frame_rate(fps, rate))
+}
+
 /// Checks that `motion` is `[T, joints, 3]` with `T >= 1` and only finite values within
 /// ±[`MAX_COORDINATE_M`].
 pub fn check_motion(motion: ArrayView3<f32>, joints: usize, what: &str) -> Result<()> {

@@ -604,9 +604,25 @@ pub fn aif_from_gli<F: Float>(
     }))
 }
 
-fn cross_gli_f64(layout: &Layout, a: ArrayView3<f32>, b: ArrayView3<f32>) -> Result<Array3<f64>> {
-    check_motion(a, layout.joint_count(), "first person")?;
-    check_motion(b, layout.joint_count(), "second person")?;
+/// The cross GLI of two people checked first under the names `[a, b]` (so that an error
+/// says which of a prediction's and a ground truth's people is wrong).
+fn cross_gli_f64(
+    layout: &Layout,
+    a: ArrayView3<f32>,
+    b: ArrayView3<f32>,
+    names: [&str; 2],
+) -> Result<Array3<f64>> {
+    check_motion(a, layout.joint_count(), names[0])?;
+    check_motion(b, layout.joint_count(), names[1])?;
+    if a.shape()[0] != b.shape()[0] {
+        return Err(Error::Shape(format!(
+            "{} has {} frames, {} {}",
+            names[0],
+            a.shape()[0],
+            names[1],
+            b.shape()[0]
+        )));
+    }
     let a64 = a.mapv(|v| v as f64);
     let b64 = b.mapv(|v| v as f64);
     cross_gli(layout, a64.view(), b64.view())
@@ -624,8 +640,25 @@ pub fn aif(
     threshold: f32,
 ) -> Result<Aif> {
     check_threshold(threshold)?;
-    let p = cross_gli_f64(layout, pred_a, pred_b)?;
-    let g = cross_gli_f64(layout, gt_a, gt_b)?;
+    let p = cross_gli_f64(
+        layout,
+        pred_a,
+        pred_b,
+        ["predicted leader", "predicted follower"],
+    )?;
+    let g = cross_gli_f64(
+        layout,
+        gt_a,
+        gt_b,
+        ["ground-truth leader", "ground-truth follower"],
+    )?;
+    if pred_a.shape()[0] != gt_a.shape()[0] {
+        return Err(Error::Shape(format!(
+            "the prediction has {} frames, the ground truth {}",
+            pred_a.shape()[0],
+            gt_a.shape()[0]
+        )));
+    }
     aif_from_gli(p.view(), g.view(), threshold)
 }
 
@@ -652,6 +685,6 @@ pub fn interpenetration_flags(
     threshold: f32,
 ) -> Result<Aif> {
     check_threshold(threshold)?;
-    let g = cross_gli_f64(layout, a, b)?;
+    let g = cross_gli_f64(layout, a, b, ["first person", "second person"])?;
     interpenetration_flags_from_gli(g.view(), threshold)
 }

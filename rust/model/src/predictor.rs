@@ -4,9 +4,9 @@ use std::path::Path;
 
 use burn::tensor::Device;
 use ndarray::{s, Array3, ArrayView3, Axis};
-use topoformer_core::datasets::protocol::same_frame_rate;
 use topoformer_core::features::resample;
 use topoformer_core::floor::on_floor_of;
+use topoformer_core::interaction::needs_resampling;
 use topoformer_core::LayoutId;
 
 use crate::backend::{on_compute_thread, CpuBackend};
@@ -142,11 +142,12 @@ impl Predictor {
     }
 
     /// Whether a leader at `fps` is resampled to the model's rate ([`Predictor::predict_at_rate`]):
-    /// when the two are not one rate by the core's rule ([`same_frame_rate`]: a rounded frame
+    /// when the two are not one rate by the core's rule ([`needs_resampling`]: a rounded frame
     /// time's 15.0001 fps is the model's 15; NTSC's 29.97 is not 30). The CLI's note and the
-    /// add-on's report ask this.
-    pub fn resamples(&self, fps: f32) -> bool {
-        !same_frame_rate(fps, self.fps())
+    /// add-on's report ask this. A rate that is not one (not finite, not positive, above
+    /// `MAX_FPS`) is an error.
+    pub fn resamples(&self, fps: f32) -> Result<bool> {
+        Ok(needs_resampling(fps, self.fps(), "the leader's")?)
     }
 
     /// All checkpoint metadata.
@@ -187,7 +188,7 @@ impl Predictor {
         mode: Decoding,
     ) -> Result<Array3<f32>> {
         let model_fps = self.fps();
-        if !self.resamples(fps) {
+        if !self.resamples(fps)? {
             return self.predict_with(leader, action, mode);
         }
         // Checked as given: after resampling, a wrong shape would be reported with the

@@ -286,8 +286,18 @@ fn a_raised_leader_raises_the_followers_floor_with_it() {
 fn only_a_rate_other_than_the_models_is_resampled() {
     let p = Predictor::load(repo_root().join("models/topoformer-sbu.safetensors")).unwrap();
     let sample = topoformer_core::datasets::synthetic::handshake().unwrap();
-    assert!(!p.resamples(15.0) && !p.resamples(15.0001));
-    assert!(p.resamples(15.1) && p.resamples(30.0));
+    assert!(!p.resamples(15.0).unwrap() && !p.resamples(15.0001).unwrap());
+    assert!(p.resamples(15.1).unwrap() && p.resamples(30.0).unwrap());
+    // Not a rate: refused, also where the tolerance rule would call it the model's (inf).
+    for bad in [f32::INFINITY, f32::NAN, 0.0, -15.0, 1e6] {
+        assert!(p.resamples(bad).is_err(), "{bad}");
+        let leader = ndarray::Array3::<f32>::zeros((4, 15, 3));
+        assert!(
+            p.predict_at_rate(leader.view(), bad, "05-shaking-hands", Decoding::Parallel)
+                .is_err(),
+            "{bad}"
+        );
+    }
     let predict = |fps: f32| {
         p.predict_at_rate(
             sample.leader.view(),

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use topoformer_model::{Decoding, ModelError, Predictor};
 
 use crate::convert::{array3, np};
-use crate::errors::{heavy, Fail, TopoformerError};
+use crate::errors::{core_err, heavy, Fail, TopoformerError};
 
 /// Model errors as Python exceptions: file-system failures `OSError`, the rest
 /// `TopoformerError`, with the CLI's message.
@@ -75,7 +75,8 @@ impl Model {
         self.labels.clone()
     }
 
-    /// Frame rate the model works at (inputs must be sampled at it).
+    /// Frame rate the model works at: a leader at another rate is given with `predict`'s
+    /// `fps`, and resampled to it.
     #[getter]
     fn fps(&self) -> f32 {
         self.fps
@@ -150,12 +151,12 @@ impl Model {
     /// Whether `predict(..., fps=fps)` resamples the leader to the model's rate: when `fps`
     /// and the model's `fps` are not one rate by the core's rule (a rounded frame time's
     /// 15.0001 is the model's 15; NTSC's 29.97 is not 30).
+    ///
+    /// Asked of the model's rate, without its lock: a query while another thread predicts
+    /// (a UI callback in Blender) neither waits for the prediction nor holds the GIL meanwhile.
     fn resamples(&self, fps: f32) -> PyResult<bool> {
-        let guard = self
-            .inner
-            .lock()
-            .map_err(|_| TopoformerError::new_err("model is unusable after an earlier failure"))?;
-        Ok(guard.resamples(fps))
+        topoformer_core::interaction::needs_resampling(fps, self.fps, "the leader's")
+            .map_err(core_err)
     }
 
     fn __repr__(&self) -> String {

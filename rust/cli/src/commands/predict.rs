@@ -131,7 +131,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let leader = input.people[usize::from(args.second_person)].clone();
     let fps = input.fps;
-    if predictor.resamples(fps) {
+    if predictor.resamples(fps)? {
         eprintln!(
             "note: predicting at the model's {} fps and resampling the follower back to the \
              input's {fps} fps",

@@ -135,7 +135,9 @@ pub fn to_text(
     Ok(text)
 }
 
-/// Writes [`to_text`] to `path` atomically (a temporary file, then a rename).
+/// Writes [`to_text`] to `path` atomically (a temporary file, then a rename). A name not
+/// ending in `.bvh` is refused (BVH readers, this project's too, go by the extension), a
+/// pipe or device excepted.
 pub fn write(
     path: &Path,
     layout: LayoutId,
@@ -143,6 +145,16 @@ pub fn write(
     fps: f32,
     options: &BvhWriteOptions,
 ) -> Result<()> {
+    let is_bvh = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
+    if !is_bvh && !crate::files::is_stream(path) {
+        return Err(Error::InvalidInput(format!(
+            "{}: a BVH file's name ends in .bvh (readers, this project's among them, go by \
+             the extension): name the file .bvh",
+            path.display()
+        )));
+    }
     let text = to_text(layout, motion, fps, options)?;
     crate::files::write_atomic(path, text.as_bytes())
 }
