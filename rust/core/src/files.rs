@@ -210,6 +210,32 @@ pub fn check_parent_folders(path: &Path) -> Result<()> {
     }
 }
 
+/// Where `path` lies under `folder` (or is `folder` itself: an empty path), relative to
+/// it; `None` when it lies elsewhere or `folder` does not exist. Both are resolved as the
+/// file system sees them (links followed, `.` and `..` resolved) as far as they exist, so
+/// `./x` from inside the folder, a link into it and a path whose last folders do not exist
+/// yet (an output about to be written there) all count.
+pub fn relative_inside(folder: &Path, path: &Path) -> Option<PathBuf> {
+    let folder = folder.canonicalize().ok()?;
+    let mut missing = Vec::new();
+    let mut at = path;
+    let resolved = loop {
+        let here = if at.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            at
+        };
+        if let Ok(real) = here.canonicalize() {
+            break real;
+        }
+        // A missing `..` cannot be resolved without its folder: not known to be inside.
+        missing.push(at.file_name()?);
+        at = at.parent()?;
+    };
+    let whole = missing.iter().rev().fold(resolved, |p, name| p.join(name));
+    whole.strip_prefix(&folder).ok().map(Path::to_path_buf)
+}
+
 /// The nearest of `path`'s parents that exists (`.` for a bare relative name): where the
 /// folders an output needs would be created.
 pub fn nearest_existing_parent(path: &Path) -> &Path {
@@ -566,5 +592,31 @@ mod tests {
         write_atomic(null, b"discarded").unwrap();
         let after = std::fs::symlink_metadata(null).unwrap();
         assert!(after.file_type().is_char_device(), "/dev/null was replaced");
+    }
+
+    /// A path is inside a folder however it is spelled, and whether or not its last
+    /// folders exist yet; a sibling whose name begins like the folder's is not.
+    #[cfg(unix)]
+    #[test]
+    fn a_path_inside_a_folder_is_found_however_it_is_spelled() {
+        let dir = scratch("inside");
+        let data = dir.join("data");
+        std::fs::create_dir_all(data.join("s01")).unwrap();
+        std::fs::create_dir_all(dir.join("data-2")).unwrap();
+        std::os::unix::fs::symlink(&data, dir.join("link")).unwrap();
+        let inside = |p: PathBuf| relative_inside(&data, &p);
+        assert_eq!(inside(data.clone()), Some(PathBuf::new()));
+        assert_eq!(
+            inside(data.join("s01/new/deeper")),
+            Some(PathBuf::from("s01/new/deeper"))
+        );
+        assert_eq!(
+            inside(dir.join("data-2/../data/x")),
+            Some(PathBuf::from("x"))
+        );
+        assert_eq!(inside(dir.join("link/s01")), Some(PathBuf::from("s01")));
+        assert_eq!(inside(dir.join("data-2/x")), None);
+        assert_eq!(inside(dir.clone()), None);
+        assert_eq!(relative_inside(&dir.join("missing"), &data), None);
     }
 }

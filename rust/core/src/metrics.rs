@@ -5,6 +5,8 @@
 //! variant. Errors are in the unit of the input (metres throughout the project). The
 //! decisions (horizon frame, denominators, pooling) are in `docs/metrics.md`.
 
+use std::collections::BTreeMap;
+
 use ndarray::{Array1, Array2, Array3, ArrayView2, ArrayView3};
 use num_traits::Float;
 use serde::{Deserialize, Serialize};
@@ -363,6 +365,55 @@ impl SequenceErrors {
     pub fn frames(&self) -> usize {
         self.ame.len()
     }
+
+    /// The mean AME over all frames: this sequence's whole-sequence AME (`None` for no
+    /// frames).
+    pub fn ame_mean(&self) -> Option<f32> {
+        whole_mean(&self.ame)
+    }
+
+    /// The mean JME over all frames (`None` for no frames).
+    pub fn jme_mean(&self) -> Option<f32> {
+        whole_mean(&self.jme)
+    }
+}
+
+fn whole_mean(v: &Array1<f32>) -> Option<f32> {
+    (!v.is_empty()).then(|| mean_prefix(v, v.len()) as f32)
+}
+
+/// A horizon in seconds as the tables show it: one decimal, as the paper's horizons have
+/// (`0.2`, `1.0`), more where one decimal would show another horizon (`0.25`).
+pub fn horizon_label(horizon_s: f32) -> String {
+    let short = format!("{horizon_s:.1}");
+    if short.parse::<f32>() == Ok(horizon_s) {
+        short
+    } else {
+        horizon_s.to_string()
+    }
+}
+
+/// Refuses a list of horizons that is empty, holds a value that is not a positive, finite
+/// number of seconds, or does not increase strictly (the tables' columns are read left to
+/// right as ever longer predictions; a repeated column would be one figure shown twice).
+/// Whether each horizon is at least one frame long depends on the frame rate:
+/// [`horizon_frames`] checks that.
+pub fn check_horizons(horizons_s: &[f32]) -> Result<()> {
+    if horizons_s.is_empty() {
+        return Err(Error::InvalidInput("no horizon given".into()));
+    }
+    if let Some(h) = horizons_s.iter().find(|h| !(h.is_finite() && **h > 0.0)) {
+        return Err(Error::InvalidInput(format!(
+            "horizon {h} is not a positive, finite number of seconds"
+        )));
+    }
+    if let Some(w) = horizons_s.windows(2).find(|w| w[1] <= w[0]) {
+        return Err(Error::InvalidInput(format!(
+            "horizons must increase, but {} s is followed by {} s",
+            w[0], w[1]
+        )));
+    }
+    Ok(())
 }
 
 /// Number of frames `n = round(h · fps)` that make up the first `horizon_s` seconds of a
@@ -473,6 +524,158 @@ pub fn error_report(sequences: &[SequenceErrors], horizons_s: &[f32]) -> Result<
         frames: sequences.iter().map(SequenceErrors::frames).sum(),
         ame_mean: mean_of(&ame),
         jme_mean: mean_of(&jme),
+        horizons: rows,
+    })
+}
+
+/// How far the whole-sequence errors of single sequences are from their mean: the sample
+/// standard deviation (divisor `n − 1`) across sequences of each sequence's mean AME and
+/// JME, the spread behind [`ErrorReport::ame_mean`] and [`ErrorReport::jme_mean`]. `None`
+/// for fewer than two sequences, where no spread can be estimated.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SequenceSpread {
+    /// How many sequences (each counted once, whatever its length).
+    pub sequences: usize,
+    pub ame_std: Option<f32>,
+    pub jme_std: Option<f32>,
+}
+
+/// The [`SequenceSpread`] of `sequences`.
+pub fn sequence_spread(sequences: &[SequenceErrors]) -> SequenceSpread {
+    let means = |pick: fn(&SequenceErrors) -> &Array1<f32>| -> Vec<f64> {
+        sequences
+            .iter()
+            .filter(|s| !pick(s).is_empty())
+            .map(|s| mean_prefix(pick(s), pick(s).len()))
+            .collect()
+    };
+    SequenceSpread {
+        sequences: sequences.len(),
+        ame_std: sample_std(&means(|s| &s.ame)),
+        jme_std: sample_std(&means(|s| &s.jme)),
+    }
+}
+
+/// The sample standard deviation (divisor `n − 1`); `None` below two values.
+fn sample_std(values: &[f64]) -> Option<f32> {
+    if values.len() < 2 {
+        return None;
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let squares: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
+    Some((squares / (n - 1.0)).sqrt() as f32)
+}
+
+/// One [`ErrorReport`] per class: `classes[k]` is the class of `sequences[k]`. The reports
+/// are those [`error_report`] gives each class's sequences alone, keyed (and ordered) by
+/// class.
+pub fn error_reports_by_class(
+    sequences: &[SequenceErrors],
+    classes: &[&str],
+    horizons_s: &[f32],
+) -> Result<BTreeMap<String, ErrorReport>> {
+    if sequences.len() != classes.len() {
+        return Err(Error::Shape(format!(
+            "{} sequences but {} classes",
+            sequences.len(),
+            classes.len()
+        )));
+    }
+    let mut grouped: BTreeMap<&str, Vec<SequenceErrors>> = BTreeMap::new();
+    for (s, class) in sequences.iter().zip(classes) {
+        grouped.entry(class).or_default().push(s.clone());
+    }
+    grouped
+        .into_iter()
+        .map(|(class, seqs)| Ok((class.to_string(), error_report(&seqs, horizons_s)?)))
+        .collect()
+}
+
+/// One row of a [`ClassMean`]: the errors at one horizon, averaged over the classes that
+/// have a sequence reaching it (each class's own figure, [`HorizonRow`], counting once).
+/// `None` when no class does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassMeanRow {
+    pub horizon_s: f32,
+    /// How many classes have a sequence reaching this horizon (and are averaged).
+    pub classes: usize,
+    pub ame_at: Option<f32>,
+    pub jme_at: Option<f32>,
+    pub ame_upto: Option<f32>,
+    pub jme_upto: Option<f32>,
+}
+
+/// Errors averaged across classes, as the paper's tables ("AME (averaged across actions)"):
+/// first each class's mean over its sequences ([`error_reports_by_class`]), then the plain
+/// mean of those, so that every class weighs the same however many test sequences it has.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ClassMean {
+    /// How many classes the whole-sequence means average (those with a sequence).
+    pub classes: usize,
+    /// Mean over classes of each class's whole-sequence mean ([`ErrorReport::ame_mean`]).
+    pub ame_mean: Option<f32>,
+    pub jme_mean: Option<f32>,
+    pub horizons: Vec<ClassMeanRow>,
+}
+
+/// The [`ClassMean`] of per-class reports (all at the same horizons, as
+/// [`error_reports_by_class`] gives them). A class without sequences (possible only in
+/// hand-built reports) counts nowhere; none at all gives `classes: 0`, no means and no
+/// horizon rows.
+pub fn class_mean(per_class: &BTreeMap<String, ErrorReport>) -> Result<ClassMean> {
+    let Some(first) = per_class.values().next() else {
+        return Ok(ClassMean::default());
+    };
+    let horizons: Vec<f32> = first.horizons.iter().map(|h| h.horizon_s).collect();
+    for (class, report) in per_class {
+        let own: Vec<f32> = report.horizons.iter().map(|h| h.horizon_s).collect();
+        if own != horizons {
+            return Err(Error::Shape(format!(
+                "class {class:?} is reported at the horizons {own:?}, another class at \
+                 {horizons:?}: class means need one set of horizons"
+            )));
+        }
+    }
+    let over_classes = |pick: &dyn Fn(&ErrorReport) -> Option<f32>| -> (usize, Option<f32>) {
+        let values: Vec<f64> = per_class
+            .values()
+            .filter_map(|r| pick(r).map(f64::from))
+            .collect();
+        (values.len(), mean_of(&values))
+    };
+    let (classes, ame_mean) = over_classes(&|r| r.ame_mean);
+    let (_, jme_mean) = over_classes(&|r| r.jme_mean);
+    let rows = horizons
+        .iter()
+        .enumerate()
+        .map(|(k, &horizon_s)| {
+            // A class whose sequences all end before the horizon has `None` figures there.
+            let at = |pick: fn(&HorizonRow) -> Option<f32>| {
+                over_classes(&|r| {
+                    let row = &r.horizons[k];
+                    if row.sequences > 0 {
+                        pick(row)
+                    } else {
+                        None
+                    }
+                })
+            };
+            let (classes, ame_at) = at(|h| h.ame_at);
+            ClassMeanRow {
+                horizon_s,
+                classes,
+                ame_at,
+                jme_at: at(|h| h.jme_at).1,
+                ame_upto: at(|h| h.ame_upto).1,
+                jme_upto: at(|h| h.jme_upto).1,
+            }
+        })
+        .collect();
+    Ok(ClassMean {
+        classes,
+        ame_mean,
+        jme_mean,
         horizons: rows,
     })
 }

@@ -241,6 +241,116 @@ fn horizons_average_only_the_sequences_that_reach_them() {
     assert_eq!(r.ame_mean, None);
 }
 
+/// Sequence errors with the given per-frame AME (JME ten times it), at 5 fps.
+fn errors(ame: &[f32]) -> SequenceErrors {
+    SequenceErrors {
+        fps: 5.0,
+        ame: Array1::from(ame.to_vec()),
+        jme: Array1::from(ame.iter().map(|v| 10.0 * v).collect::<Vec<_>>()),
+    }
+}
+
+/// The class mean averages each class's own mean, so a class with many sequences weighs
+/// as much as one with few; per horizon, only the classes with a sequence reaching it.
+#[test]
+fn the_class_mean_weighs_every_class_the_same() {
+    // At 5 fps, 0.2 s is frame 1 (index 0) and 0.6 s frames 1–3 (index 2).
+    let seqs = [
+        errors(&[1.0, 1.0, 1.0]), // a: whole 1, at 0.6 s 1
+        errors(&[2.0, 4.0, 3.0]), // a: whole 3, at 0.6 s 3, up to 0.6 s 3
+        errors(&[5.0, 5.0, 8.0]), // a: whole 6, at 0.6 s 8, up to 0.6 s 6
+        errors(&[10.0]),          // b: whole 10, ends before 0.6 s
+    ];
+    let classes = ["a", "a", "a", "b"];
+    let horizons = [0.2, 0.6];
+    let per_class = error_reports_by_class(&seqs, &classes, &horizons).unwrap();
+    assert_eq!(per_class.keys().collect::<Vec<_>>(), ["a", "b"]);
+    let a = &per_class["a"];
+    assert_eq!((a.sequences, a.frames), (3, 9));
+    // (1 + 3 + 6) / 3
+    assert!((a.ame_mean.unwrap() - 10.0 / 3.0).abs() < 1e-6);
+    assert_eq!(a.horizons[1].ame_at, Some(4.0)); // (1 + 3 + 8) / 3
+    assert_eq!(per_class["b"].horizons[1].sequences, 0);
+    // Over sequences: (1 + 3 + 6 + 10) / 4 = 5; over classes: (10/3 + 10) / 2 = 20/3.
+    let all = error_report(&seqs, &horizons).unwrap();
+    assert!((all.ame_mean.unwrap() - 5.0).abs() < 1e-6);
+    let mean = class_mean(&per_class).unwrap();
+    assert_eq!(mean.classes, 2);
+    assert!((mean.ame_mean.unwrap() - 20.0 / 3.0).abs() < 1e-5);
+    assert!((mean.jme_mean.unwrap() - 200.0 / 3.0).abs() < 1e-4);
+    // 0.2 s: a's (1 + 2 + 5) / 3 = 8/3 and b's 10: (8/3 + 10) / 2 = 19/3.
+    let h = &mean.horizons[0];
+    assert_eq!((h.horizon_s, h.classes), (0.2, 2));
+    assert!((h.ame_at.unwrap() - 19.0 / 3.0).abs() < 1e-5);
+    assert!((h.ame_upto.unwrap() - 19.0 / 3.0).abs() < 1e-5);
+    // 0.6 s: only a reaches it: its 4 at the frame, (1 + 3 + 6) / 3 up to it.
+    let h = &mean.horizons[1];
+    assert_eq!(h.classes, 1);
+    assert_eq!(h.ame_at, Some(4.0));
+    assert_eq!(h.jme_at, Some(40.0));
+    assert!((h.ame_upto.unwrap() - 10.0 / 3.0).abs() < 1e-6);
+    // A horizon no class reaches: counted 0, no figure.
+    let far = class_mean(&error_reports_by_class(&seqs, &classes, &[9.0]).unwrap()).unwrap();
+    assert_eq!((far.horizons[0].classes, far.horizons[0].ame_at), (0, None));
+
+    // One class: the class mean is that class's report.
+    let only_a = error_reports_by_class(&seqs[..3], &classes[..3], &horizons).unwrap();
+    let m = class_mean(&only_a).unwrap();
+    assert_eq!((m.classes, m.ame_mean), (1, only_a["a"].ame_mean));
+    // Nothing to average, and mismatched inputs.
+    assert_eq!(class_mean(&Default::default()).unwrap().classes, 0);
+    assert!(matches!(
+        error_reports_by_class(&seqs, &classes[..2], &horizons),
+        Err(Error::Shape(_))
+    ));
+    let mut mixed = per_class.clone();
+    mixed.insert("c".into(), error_report(&seqs[..1], &[0.2, 1.0]).unwrap());
+    assert!(matches!(class_mean(&mixed), Err(Error::Shape(_))));
+}
+
+/// The spread is the sample standard deviation (n − 1) of the sequences' whole-sequence
+/// means, undefined for one sequence.
+#[test]
+fn the_spread_across_sequences_is_the_sample_standard_deviation() {
+    // Whole-sequence AME 1, 3, 6, 10: mean 5, squares 16 + 4 + 1 + 25 = 46, / 3.
+    let seqs = [
+        errors(&[1.0, 1.0, 1.0]),
+        errors(&[2.0, 4.0, 3.0]),
+        errors(&[5.0, 5.0, 8.0]),
+        errors(&[10.0]),
+    ];
+    let spread = sequence_spread(&seqs);
+    assert_eq!(spread.sequences, 4);
+    assert!((spread.ame_std.unwrap() - (46.0f32 / 3.0).sqrt()).abs() < 1e-5);
+    assert!((spread.jme_std.unwrap() - 10.0 * (46.0f32 / 3.0).sqrt()).abs() < 1e-4);
+    assert_eq!(seqs[1].ame_mean(), Some(3.0));
+    assert_eq!(seqs[1].jme_mean(), Some(30.0));
+    let one = sequence_spread(&seqs[..1]);
+    assert_eq!((one.sequences, one.ame_std, one.jme_std), (1, None, None));
+}
+
+#[test]
+fn horizons_must_be_positive_finite_and_increasing() {
+    assert!(check_horizons(&HORIZONS_S).is_ok());
+    assert!(check_horizons(&[0.2, 0.6, 1.0, 1.4, 2.0, 2.4, 2.8, 3.0]).is_ok());
+    let refused = |h: &[f32]| match check_horizons(h) {
+        Err(Error::InvalidInput(m)) => m,
+        other => panic!("{h:?}: {other:?}"),
+    };
+    assert!(refused(&[]).contains("no horizon"));
+    assert!(refused(&[0.2, 0.0]).contains("horizon 0 is not a positive"));
+    assert!(refused(&[-1.0]).contains("positive, finite"));
+    assert!(refused(&[f32::NAN]).contains("positive, finite"));
+    assert!(refused(&[f32::INFINITY]).contains("positive, finite"));
+    assert!(refused(&[0.6, 0.2]).contains("0.6 s is followed by 0.2 s"));
+    assert!(refused(&[0.6, 0.6]).contains("must increase"));
+    // Column headings: the default horizons as before, others as given.
+    assert_eq!(horizon_label(0.2), "0.2");
+    assert_eq!(horizon_label(1.0), "1.0");
+    assert_eq!(horizon_label(3.0), "3.0");
+    assert_eq!(horizon_label(0.25), "0.25");
+}
+
 #[test]
 fn sequence_errors_from_motions() {
     let g = stack(&[chiral(), chiral(), chiral()]);

@@ -8,33 +8,73 @@ use serde::{Deserialize, Serialize};
 use topoformer_core::datasets::Sequence;
 use topoformer_core::features::{fit_normalisation, Normalisation};
 use topoformer_core::metrics::{
-    aif, error_report, pooled_aif, procrustes_mean, procrustes_median, ErrorReport, SequenceErrors,
-    DEFAULT_AIF_THRESHOLD, HORIZONS_S,
+    aif, class_mean, error_report, error_reports_by_class, horizon_label, pooled_aif,
+    procrustes_mean, procrustes_median, sequence_spread, Aif, ClassMean, ErrorReport,
+    SequenceErrors, SequenceSpread, DEFAULT_AIF_THRESHOLD,
 };
 use topoformer_core::skeleton::Layout;
 
 use crate::error::{ModelError, Result};
 
 /// The figures of one method on one test set.
+///
+/// The fields after `predict_s` came later than the others: they read as empty from a
+/// report that lacks them (`serde(default)`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MethodResult {
     /// Method name (checkpoint + decoding, or baseline).
     pub name: String,
-    /// AME / JME report (metres) with per-horizon sequence counts.
+    /// AME / JME report (metres) with per-horizon sequence counts: every sequence weighs
+    /// the same.
     pub report: ErrorReport,
-    /// Pooled AIF (flagged cross-pair GLI jumps per frame transition).
+    /// Pooled AIF (flagged cross-pair GLI jumps per frame transition): `aif_flagged /
+    /// aif_transitions`.
     pub aif: Option<f32>,
+    /// Flagged (transition, chain pair) events over all test sequences.
+    #[serde(default)]
+    pub aif_flagged: u64,
+    /// Frame transitions the AIF pools over (`T − 1` per sequence).
+    #[serde(default)]
+    pub aif_transitions: usize,
     /// Seconds spent predicting the whole test set.
     pub predict_s: f64,
+    /// Standard deviation across sequences of their whole-sequence AME and JME.
+    #[serde(default)]
+    pub spread: SequenceSpread,
+    /// The paper's average "across actions": the mean over classes of `per_class`.
+    #[serde(default)]
+    pub class_mean: ClassMean,
+    /// The report of each class's sequences alone, by class label.
+    #[serde(default)]
+    pub per_class: BTreeMap<String, ErrorReport>,
+    /// Every scored sequence's own whole-sequence figures, in test order.
+    #[serde(default)]
+    pub per_sequence: Vec<SequenceResult>,
 }
 
-/// Scores predictions `preds[k]` (world frame) against `test[k]`'s follower.
+/// The whole-sequence figures of one test sequence under one method.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceResult {
+    /// The sequence's id in its dataset (`s02s06/01/001`).
+    pub id: String,
+    /// Its class label.
+    pub class: String,
+    pub frames: usize,
+    /// Mean AME over its frames (metres).
+    pub ame_mean: Option<f32>,
+    /// Mean JME over its frames (metres).
+    pub jme_mean: Option<f32>,
+}
+
+/// Scores predictions `preds[k]` (world frame) against `test[k]`'s follower, at the
+/// horizons `horizons_s` (usually `metrics::HORIZONS_S`).
 pub fn score(
     name: &str,
     layout: &Layout,
     test: &[Sequence],
     preds: &[Array3<f32>],
     predict_s: f64,
+    horizons_s: &[f32],
 ) -> Result<MethodResult> {
     if test.len() != preds.len() {
         return Err(ModelError::Input(format!(
@@ -44,7 +84,7 @@ pub fn score(
         )));
     }
     let mut errors = Vec::with_capacity(test.len());
-    let mut aifs = Vec::with_capacity(test.len());
+    let mut aifs: Vec<Aif> = Vec::with_capacity(test.len());
     for (seq, pred) in test.iter().zip(preds) {
         let it = &seq.interaction;
         errors.push(
@@ -65,11 +105,30 @@ pub fn score(
             );
         }
     }
+    let classes: Vec<&str> = test.iter().map(|s| s.interaction.action.as_str()).collect();
+    let per_class = error_reports_by_class(&errors, &classes, horizons_s)?;
+    let per_sequence = test
+        .iter()
+        .zip(&errors)
+        .map(|(seq, e)| SequenceResult {
+            id: seq.id.clone(),
+            class: seq.interaction.action.clone(),
+            frames: e.frames(),
+            ame_mean: e.ame_mean(),
+            jme_mean: e.jme_mean(),
+        })
+        .collect();
     Ok(MethodResult {
         name: name.to_string(),
-        report: error_report(&errors, &HORIZONS_S)?,
+        report: error_report(&errors, horizons_s)?,
         aif: pooled_aif(&aifs),
+        aif_flagged: aifs.iter().map(Aif::total).sum(),
+        aif_transitions: aifs.iter().map(Aif::transitions).sum(),
         predict_s,
+        spread: sequence_spread(&errors),
+        class_mean: class_mean(&per_class)?,
+        per_class,
+        per_sequence,
     })
 }
 
@@ -321,24 +380,33 @@ fn mm(v: Option<f32>) -> String {
     v.map_or("–".to_string(), |v| format!("{:.1}", v * 1000.0))
 }
 
+/// The heading and alignment rows of a table with a column per horizon of `first`, then
+/// the columns `tail` (`" whole seq. AME |"`, with `tail_columns` of them).
+fn table_head(first: &MethodResult, tail: &str, tail_columns: usize) -> String {
+    let mut s = String::from("| method |");
+    for h in &first.report.horizons {
+        s.push_str(&format!(" {} s |", horizon_label(h.horizon_s)));
+    }
+    s.push_str(tail);
+    s.push_str("\n|---|");
+    for _ in 0..first.report.horizons.len() + tail_columns {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+    s
+}
+
 /// The paper's tables as markdown: AME at each horizon (with the number of sequences that
-/// reach it), whole-sequence AME and JME, AIF.
+/// reach it), whole-sequence AME and JME, AIF; AME over the first h seconds; JME at each
+/// horizon; and AME averaged across classes (with the number of classes averaged), the
+/// paper's own average.
 pub fn markdown(title: &str, results: &[MethodResult]) -> String {
     let mut s = format!("### {title}\n\n");
     let Some(first) = results.first() else {
         return s + "(no results)\n";
     };
-    let hs = &first.report.horizons;
     s.push_str("AME (mm) at the prediction horizon (error of the frame at h, Kabsch-aligned):\n\n");
-    s.push_str("| method |");
-    for h in hs {
-        s.push_str(&format!(" {:.1} s |", h.horizon_s));
-    }
-    s.push_str(" whole seq. AME | JME | AIF |\n|---|");
-    for _ in hs {
-        s.push_str("---:|");
-    }
-    s.push_str("---:|---:|---:|\n");
+    s.push_str(&table_head(first, " whole seq. AME | JME | AIF |", 3));
     s.push_str(&count_row("*sequences*", first, " *{}* | | |"));
     for r in results {
         s.push_str(&format!("| {} |", r.name));
@@ -356,15 +424,8 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
     // The same sequences reach each horizon here (a sequence's first h seconds are there
     // when its frame at h is): the same count rows, so that this table, read alone, says
     // that a later horizon may average fewer, other sequences than an earlier one.
-    s.push_str("\nAME (mm) averaged over the first h seconds:\n\n| method |");
-    for h in hs {
-        s.push_str(&format!(" {:.1} s |", h.horizon_s));
-    }
-    s.push_str("\n|---|");
-    for _ in hs {
-        s.push_str("---:|");
-    }
-    s.push('\n');
+    s.push_str("\nAME (mm) averaged over the first h seconds:\n\n");
+    s.push_str(&table_head(first, "", 0));
     s.push_str(&count_row("*sequences*", first, ""));
     for r in results {
         s.push_str(&format!("| {} |", r.name));
@@ -373,6 +434,35 @@ pub fn markdown(title: &str, results: &[MethodResult]) -> String {
         }
         s.push('\n');
         s.push_str(&own_count_row(r, first, ""));
+    }
+    s.push_str("\nJME (mm) at the prediction horizon (error of the frame at h, not aligned):\n\n");
+    s.push_str(&table_head(first, " whole seq. JME |", 1));
+    s.push_str(&count_row("*sequences*", first, " *{}* |"));
+    for r in results {
+        s.push_str(&format!("| {} |", r.name));
+        for h in &r.report.horizons {
+            s.push_str(&format!(" {} |", mm(h.jme_at)));
+        }
+        s.push_str(&format!(" {} |\n", mm(r.report.jme_mean)));
+        s.push_str(&own_count_row(r, first, " *{}* |"));
+    }
+    // The tables above give every sequence one weight, this one every class: they differ
+    // where the classes have unequal numbers of test sequences (SBU, CHI3D).
+    s.push_str(
+        "\nAME (mm) averaged across actions (the paper's tables): each class's mean over its \
+         sequences, then the mean over the classes:\n\n",
+    );
+    s.push_str(&table_head(first, " whole seq. AME |", 1));
+    s.push_str(&class_count_row("*classes*", first));
+    for r in results {
+        s.push_str(&format!("| {} |", r.name));
+        for h in &r.class_mean.horizons {
+            s.push_str(&format!(" {} |", mm(h.ame_at)));
+        }
+        s.push_str(&format!(" {} |\n", mm(r.class_mean.ame_mean)));
+        if class_counts(r) != class_counts(first) {
+            s.push_str(&class_count_row("*classes of the row above*", r));
+        }
     }
     s
 }
@@ -402,4 +492,22 @@ fn own_count_row(r: &MethodResult, first: &MethodResult, tail: &str) -> String {
         return String::new();
     }
     count_row("*sequences of the row above*", r, tail)
+}
+
+/// How many classes each horizon of `r`'s class mean averages, then its whole-sequence
+/// count.
+fn class_counts(r: &MethodResult) -> Vec<usize> {
+    let mut c: Vec<usize> = r.class_mean.horizons.iter().map(|h| h.classes).collect();
+    c.push(r.class_mean.classes);
+    c
+}
+
+/// A row of [`class_counts`], labelled `label`.
+fn class_count_row(label: &str, r: &MethodResult) -> String {
+    let mut s = format!("| {label} |");
+    for n in class_counts(r) {
+        s.push_str(&format!(" *{n}* |"));
+    }
+    s.push('\n');
+    s
 }

@@ -9,11 +9,13 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use ndarray::Array3;
 use topoformer_core::body::{bone_lengths, with_bone_lengths};
+use topoformer_core::datasets::interchange;
 use topoformer_core::datasets::protocol::{action_counts, some_ids};
 use topoformer_core::datasets::{Protocol, Sequence};
 use topoformer_core::floor::on_floor_of;
-use topoformer_core::Layout;
-use topoformer_model::checkpoint::{self, Precision};
+use topoformer_core::interaction::PREDICTED_SOURCE;
+use topoformer_core::{Interaction, Layout};
+use topoformer_model::checkpoint::{self, CheckpointMeta, Precision};
 use topoformer_model::data::{load_protocol, ProtocolData};
 use topoformer_model::evaluate::{
     markdown, score, ClassPose, ClassPoseBaseline, MeanPoseBaseline, MethodResult, MirrorBaseline,
@@ -65,6 +67,17 @@ pub struct Args {
     /// This gives the methods ground-truth information, so those rows are marked.
     #[arg(long)]
     pub follower_body: bool,
+    /// Horizons in seconds, comma-separated and increasing (default: the paper's
+    /// 0.2,0.6,1.0,1.4,2.0,2.4,2.8,3.2,3.6,4.0); e.g. 0.2,0.6,1.0,1.4,2.0,2.4,2.8,3.0 for
+    /// CHI3D's Table 2.
+    #[arg(long, value_name = "S,S,…", allow_negative_numbers = true)]
+    pub horizons: Option<String>,
+    /// Write every row's predictions here, one interchange take per test sequence:
+    /// DIR/<row's folder>/<sequence id>.json (the leader as evaluated, the predicted
+    /// follower, marked as predicted), and the test sequences as scored under
+    /// DIR/ground-truth/. Refused inside --data.
+    #[arg(long, value_name = "DIR")]
+    pub export_predictions: Option<PathBuf>,
     /// Also score every checkpoint with its follower put on the leader's floor, as
     /// `topoformer predict`, Python and the add-on do by default (one vertical shift per
     /// sequence; with --follower-body, after the body). Without it the network is measured
@@ -217,7 +230,7 @@ fn check_checkpoint_fits(
     data: &ProtocolData,
     data_root: &Path,
     protocol: Protocol,
-) -> Result<Option<Leakage>> {
+) -> Result<(Option<Leakage>, CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)
         .with_context(|| format!("-c {name}={}: reading the checkpoint", path.display()))?;
     if meta.layout != data.layout {
@@ -263,7 +276,7 @@ fn check_checkpoint_fits(
     if let Some(l) = &leakage {
         eprintln!("note: -c {name} {}", l.note);
     }
-    Ok(leakage)
+    Ok((leakage, meta))
 }
 
 /// Why some test sequences (`test_ids`, of `data_root` under `protocol`, whose training part
@@ -389,9 +402,276 @@ fn leakage_note(
     })
 }
 
+/// Where a row of the tables came from: the JSON report says it, and `--export-predictions`
+/// writes the row's predictions under its folder.
+struct RowSource {
+    /// The checkpoint as given to `-c` and [`checkpoint_summary`] of its metadata; `None`
+    /// for a baseline.
+    checkpoint: Option<(PathBuf, serde_json::Value)>,
+    /// The row's folder under `--export-predictions` ([`folder_name_problem`] holds for it).
+    folder: String,
+    /// How the predictions were made, for the `source` of each exported take.
+    how: String,
+}
+
+/// The folder under `--export-predictions` of the test sequences as scored.
+const GROUND_TRUTH_FOLDER: &str = "ground-truth";
+
+/// The rows of the tables with where each came from, and where to export their
+/// predictions.
+struct Rows<'a> {
+    results: Vec<MethodResult>,
+    sources: Vec<RowSource>,
+    /// `--export-predictions`, and the data and protocol the takes are of (for their
+    /// `source`).
+    export: Option<(&'a Path, &'a Path, Protocol)>,
+}
+
+impl Rows<'_> {
+    /// Adds the row `result`, scored on `tests` from `predictions`, exporting them when
+    /// asked.
+    fn add(
+        &mut self,
+        result: MethodResult,
+        source: RowSource,
+        tests: &[Sequence],
+        predictions: &[Array3<f32>],
+    ) -> Result<()> {
+        if let Some((dir, data, protocol)) = self.export {
+            let folder = dir.join(&source.folder);
+            for (s, prediction) in tests.iter().zip(predictions) {
+                let it = &s.interaction;
+                let take = Interaction::new(
+                    it.layout,
+                    it.fps,
+                    it.action.clone(),
+                    format!(
+                        "{PREDICTED_SOURCE}: topoformer eval {}, test sequence {} of {} under \
+                         {protocol}",
+                        source.how,
+                        s.id,
+                        data.display()
+                    ),
+                    it.leader.clone(),
+                    prediction.clone(),
+                )
+                .with_context(|| format!("{}: the prediction of {}", result.name, s.id))?;
+                write_take(&folder, &s.id, &take, data)?;
+            }
+        }
+        self.results.push(result);
+        self.sources.push(source);
+        Ok(())
+    }
+}
+
+/// Writes `take` as `<folder>/<id>.json`; an id is a relative path of plain names (as
+/// every dataset's are), never one that climbs out of `folder`. A file that would land in
+/// `data` is refused: [`check_prediction_export`] rules that out by the names, this by
+/// where the file really is (a folder on the way that is a link into the data).
+fn write_take(folder: &Path, id: &str, take: &Interaction, data: &Path) -> Result<()> {
+    let plain = !id.is_empty()
+        && Path::new(id)
+            .components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)));
+    if !plain {
+        bail!("--export-predictions: the test sequence id {id:?} is not a relative path");
+    }
+    let path = folder.join(format!("{id}.json"));
+    if topoformer_core::files::relative_inside(data, &path).is_some() {
+        bail!(
+            "--export-predictions: {} would be written inside --data {}; write the \
+             predictions outside it",
+            path.display(),
+            data.display()
+        );
+    }
+    interchange::write(&path, take).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Why `folder` cannot be the name of a folder that reports are shared in (Linux, macOS and
+/// Windows alike), or `None` when it can: the names of `--export-predictions`' folders are
+/// the rows', which users choose (`-c NAME=PATH`).
+fn folder_name_problem(folder: &str) -> Option<&'static str> {
+    const WINDOWS_RESERVED: [&str; 4] = ["con", "prn", "aux", "nul"];
+    let stem = folder.split('.').next().unwrap_or_default().to_lowercase();
+    let numbered_device = (stem.starts_with("com") || stem.starts_with("lpt"))
+        && stem.len() == 4
+        && stem[3..].chars().all(|c| c.is_ascii_digit());
+    if folder.is_empty() {
+        Some("it is empty")
+    } else if folder.contains(['/', '\\']) {
+        Some("it holds a path separator, / or \\")
+    } else if folder.starts_with('.') {
+        Some("a name beginning with '.' is hidden, or climbs out of the folder")
+    } else if folder.chars().any(char::is_control) {
+        Some("it holds a control character")
+    } else if folder.contains(['<', '>', ':', '"', '|', '?', '*']) {
+        Some("Windows refuses the characters < > : \" | ? * in names")
+    } else if folder.ends_with([' ', '.']) {
+        Some("Windows drops a trailing space or dot")
+    } else if WINDOWS_RESERVED.contains(&stem.as_str()) || numbered_device {
+        Some("Windows reserves it for a device")
+    } else {
+        None
+    }
+}
+
+/// The `--export-predictions` folder of the rows of checkpoint `name` in decoding `mode`,
+/// with `variant` (`""`, `-follower-body`, …).
+fn checkpoint_folder(name: &str, mode: Decoding, variant: &str) -> String {
+    format!("{name}-{}{variant}", mode.as_str())
+}
+
+/// The folder suffixes of the rows with the follower's body given and on the leader's
+/// floor.
+const BODY_FOLDER: &str = "-follower-body";
+const FLOOR_FOLDER: &str = "-on-leaders-floor";
+
+/// Refuses, before any work, a `--export-predictions` that cannot hold the predictions: a
+/// file, a folder inside `--data` (its takes would be mixed with the dataset's, and in a
+/// takes folder read as takes), one that takes no new file, or checkpoint names that
+/// cannot name the folders (or name one folder on a file system that ignores case).
+fn check_prediction_export(
+    dir: &Path,
+    data: &Path,
+    checkpoints: &[(String, PathBuf)],
+) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "--export-predictions {}: is a file; give a folder (it is created when missing)",
+            dir.display()
+        );
+    }
+    if topoformer_core::files::relative_inside(data, dir).is_some() {
+        bail!(
+            "--export-predictions {}: the folder is inside --data {}, where the predictions \
+             would be mixed with the dataset's sequences (and in a takes folder read as \
+             takes); write them outside it",
+            dir.display(),
+            data.display()
+        );
+    }
+    // The data inside one of the folders written (`--export-predictions .` from where the
+    // data folder is named `ground-truth`, or after a row) would take the takes written.
+    // (The data being the folder itself was refused above.)
+    let first_folder = topoformer_core::files::relative_inside(dir, data).and_then(|within| {
+        within
+            .components()
+            .next()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+    });
+    if let Some(first) = first_folder {
+        let written = first == GROUND_TRUTH_FOLDER
+            || first.starts_with("baseline-")
+            || checkpoints
+                .iter()
+                .any(|(name, _)| first.starts_with(&format!("{name}-")));
+        if written {
+            bail!(
+                "--export-predictions {}: --data {} is inside {first}, one of the folders it \
+                 writes; give a folder that does not hold the data there",
+                dir.display(),
+                data.display()
+            );
+        }
+    }
+    super::check_can_write_folder("--export-predictions", dir)?;
+    let mut folders: Vec<(String, &str)> = Vec::new();
+    for (name, _) in checkpoints {
+        let folder = checkpoint_folder(name, Decoding::Parallel, "");
+        if let Some(why) = folder_name_problem(&folder) {
+            bail!(
+                "--checkpoint {name}=…: with --export-predictions the name is that of a \
+                 folder ({folder}, …), and it cannot be: {why}; give -c another NAME=PATH"
+            );
+        }
+        if let Some((_, other)) = folders
+            .iter()
+            .find(|(f, _)| f.eq_ignore_ascii_case(&folder))
+        {
+            bail!(
+                "--checkpoint {name}=…: its --export-predictions folders would be those of \
+                 -c {other} on a file system that ignores case (macOS, Windows); name them \
+                 apart by more than case"
+            );
+        }
+        folders.push((folder, name));
+    }
+    Ok(())
+}
+
+/// What a JSON row records of its checkpoint's metadata: the ablation (for a soup or an
+/// ensemble, its members' — one name when they agree, else the list), the network's
+/// configuration, the default decoding, the data it was trained on (without the ids) and
+/// the training command.
+fn checkpoint_summary(meta: &CheckpointMeta) -> serde_json::Value {
+    fn ablations(training: &serde_json::Value, out: &mut BTreeSet<String>) {
+        if let Some(a) = training["ablation"].as_str() {
+            out.insert(a.to_string());
+        }
+        for key in ["soup_of", "ensemble_of"] {
+            for member in training[key].as_array().into_iter().flatten() {
+                ablations(&member["training"], out);
+            }
+        }
+    }
+    let mut found = BTreeSet::new();
+    ablations(&meta.training, &mut found);
+    let ablation = match found.len() {
+        0 => serde_json::Value::Null,
+        1 => found.into_iter().next().into(),
+        _ => found.into_iter().collect::<Vec<_>>().into(),
+    };
+    let data = &meta.data;
+    serde_json::json!({
+        "ablation": ablation,
+        "config": meta.config,
+        "decoding": meta.decoding.as_str(),
+        "labels": meta.labels,
+        "fps": meta.fps,
+        "data": {
+            "dataset": data["dataset"],
+            "protocol": data["protocol"],
+            "train_sequences": data["train_sequences"],
+            "mirrored": data["mirrored"],
+            "role_swapped_classes": data["role_swapped_classes"],
+        },
+        "command": meta.training["command"],
+    })
+}
+
+/// Adds to each JSON row where it came from: `checkpoint` (the file as given to `-c`, null
+/// for a baseline) with `checkpoint_summary`, and `predictions` (its folder under
+/// `--export-predictions`, when given).
+fn add_sources(rows: &mut serde_json::Value, sources: &[RowSource], export: Option<&Path>) {
+    let Some(rows) = rows.as_array_mut() else {
+        return;
+    };
+    for (row, source) in rows.iter_mut().zip(sources) {
+        let Some(fields) = row.as_object_mut() else {
+            continue;
+        };
+        let (path, summary) = match &source.checkpoint {
+            Some((path, summary)) => (path.display().to_string().into(), summary.clone()),
+            None => (serde_json::Value::Null, serde_json::Value::Null),
+        };
+        fields.insert("checkpoint".into(), path);
+        fields.insert("checkpoint_summary".into(), summary);
+        if let Some(dir) = export {
+            let folder = dir.join(&source.folder).display().to_string();
+            fields.insert("predictions".into(), folder.into());
+        }
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
     // Every argument is checked before the evaluation, which can take minutes.
     let checkpoints = checkpoint_specs(&args.checkpoints)?;
+    if checkpoints.is_empty() && args.no_baselines {
+        bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
+    }
+    let horizons = super::horizons(args.horizons.as_deref())?;
     let modes: Vec<Decoding> = args.decoding.clone();
     let export_decoding = args.export_decoding;
     if args.export.is_some() && checkpoints.is_empty() {
@@ -433,6 +713,9 @@ pub fn run(args: Args) -> Result<()> {
                 );
             }
         }
+    }
+    if let Some(dir) = &args.export_predictions {
+        check_prediction_export(dir, &args.data, &checkpoints)?;
     }
     let protocol = args.protocol.resolve(&args.data)?;
     // The data's files too: `--json data/s01s02/01/001/skeleton_pos.txt` (or a take of a
@@ -483,15 +766,17 @@ pub fn run(args: Args) -> Result<()> {
             why_no_test(&data, protocol)
         );
     }
+    super::check_horizons_at(&horizons, data.test.iter().map(|s| s.interaction.fps))?;
     // Every checkpoint is checked against the data, and loaded whole (a header that reads
     // but broken weights), before any of them is evaluated: a mismatch found after minutes
     // of predicting would waste them.
     let mut leakages = Vec::new();
+    let mut summaries = Vec::new();
     let mut predictors = Vec::new();
     for (name, path) in &checkpoints {
-        leakages.push(check_checkpoint_fits(
-            name, path, &data, &args.data, protocol,
-        )?);
+        let (leakage, meta) = check_checkpoint_fits(name, path, &data, &args.data, protocol)?;
+        leakages.push(leakage);
+        summaries.push(checkpoint_summary(&meta));
         // The network at its own height; --floor-contact adds the rows with the floor step.
         predictors.push(
             Predictor::load_on(path, backend)
@@ -504,16 +789,40 @@ pub fn run(args: Args) -> Result<()> {
         .follower_body
         .then(|| followers_bodies(layout, &data.test))
         .transpose()?;
-    let mut results: Vec<MethodResult> = Vec::new();
+    let export = args
+        .export_predictions
+        .as_deref()
+        .map(|dir| (dir, args.data.as_path(), protocol));
+    if let Some((dir, ..)) = export {
+        // The test sequences as scored (after the protocol's resampling and scaling), so
+        // that `topoformer metrics` compares each exported prediction with its truth.
+        let truth = dir.join(GROUND_TRUTH_FOLDER);
+        for s in &data.test {
+            write_take(&truth, &s.id, &s.interaction, &args.data)?;
+        }
+    }
+    let mut rows = Rows {
+        results: Vec::new(),
+        sources: Vec::new(),
+        export,
+    };
     let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
     // The rows of each checkpoint that trained on test sequences (every row of it: each
     // mode, body and floor variant), its name and why.
     let mut leaked_rows: Vec<(std::ops::Range<usize>, String, Leakage)> = Vec::new();
 
-    for (((name, path), leakage), predictor) in
-        checkpoints.into_iter().zip(leakages).zip(predictors)
+    for ((((name, path), leakage), predictor), summary) in checkpoints
+        .into_iter()
+        .zip(leakages)
+        .zip(predictors)
+        .zip(summaries)
     {
-        let first_row = results.len();
+        let first_row = rows.results.len();
+        let source = |folder: String, how: String| RowSource {
+            checkpoint: Some((path.clone(), summary.clone())),
+            folder,
+            how: format!("-c {name}={} {how}", path.display()),
+        };
         // Its layout was checked against the data by `check_checkpoint_fits` (the same
         // metadata, parsed the same way).
         let rates: BTreeSet<String> = data
@@ -552,12 +861,14 @@ pub fn run(args: Args) -> Result<()> {
                 })
                 .collect::<Result<Vec<_>>>()?;
             let secs = started.elapsed().as_secs_f64();
+            let m = mode.as_str();
             let r = score(
-                &format!("{name} ({})", mode.as_str()),
+                &format!("{name} ({m})"),
                 layout,
                 &data.test,
                 &preds,
                 secs,
+                &horizons,
             )?;
             eprintln!(
                 "{}: whole-sequence AME {} mm, AIF {} ({:.1} s)",
@@ -568,29 +879,61 @@ pub fn run(args: Args) -> Result<()> {
                 r.aif.map_or("n/a".to_string(), |a| format!("{a:.4}")),
                 secs
             );
-            results.push(r.clone());
-            mine.push((mode, r));
+            mine.push((mode, r.clone()));
+            let own_height = "at the network's own height";
+            rows.add(
+                r,
+                source(
+                    checkpoint_folder(&name, mode, ""),
+                    format!("({m}), {own_height}"),
+                ),
+                &data.test,
+                &preds,
+            )?;
+            let body = ", on the test follower's own body (median bone lengths)";
             if let Some(bodies) = &bodies {
                 let given = on_bodies(layout, bodies, &preds)?;
-                let name = format!("{name} ({}){BODY_GIVEN}", mode.as_str());
-                results.push(score(&name, layout, &data.test, &given, secs)?);
+                let row = format!("{name} ({m}){BODY_GIVEN}");
+                rows.add(
+                    score(&row, layout, &data.test, &given, secs, &horizons)?,
+                    source(
+                        checkpoint_folder(&name, mode, BODY_FOLDER),
+                        format!("({m}){body}"),
+                    ),
+                    &data.test,
+                    &given,
+                )?;
             }
             if args.floor_contact {
                 let floored = on_leaders_floors(&data.test, &preds)?;
-                let row = format!("{name} ({}){ON_FLOOR}", mode.as_str());
-                results.push(score(&row, layout, &data.test, &floored, secs)?);
+                let row = format!("{name} ({m}){ON_FLOOR}");
+                let floor = ", on the leader's floor";
+                rows.add(
+                    score(&row, layout, &data.test, &floored, secs, &horizons)?,
+                    source(
+                        checkpoint_folder(&name, mode, FLOOR_FOLDER),
+                        format!("({m}){floor}"),
+                    ),
+                    &data.test,
+                    &floored,
+                )?;
                 if let Some(bodies) = &bodies {
                     let given = on_leaders_floors(&data.test, &on_bodies(layout, bodies, &preds)?)?;
-                    let row = format!(
-                        "{name} ({}){BODY_GIVEN}, on the leader's floor",
-                        mode.as_str()
-                    );
-                    results.push(score(&row, layout, &data.test, &given, secs)?);
+                    let row = format!("{name} ({m}){BODY_GIVEN}, on the leader's floor");
+                    rows.add(
+                        score(&row, layout, &data.test, &given, secs, &horizons)?,
+                        source(
+                            checkpoint_folder(&name, mode, &format!("{BODY_FOLDER}{FLOOR_FOLDER}")),
+                            format!("({m}){body}{floor}"),
+                        ),
+                        &data.test,
+                        &given,
+                    )?;
                 }
             }
         }
         if let Some(l) = leakage {
-            leaked_rows.push((first_row..results.len(), name.clone(), l));
+            leaked_rows.push((first_row..rows.results.len(), name.clone(), l));
         }
         per_checkpoint.push((name, path, mine));
     }
@@ -598,8 +941,11 @@ pub fn run(args: Args) -> Result<()> {
     if !args.no_baselines {
         // Fits one baseline on the training split and scores it on `tests` (the test split,
         // or the part of it the baseline can predict), with `tests_bodies` their followers'.
+        // `folder` is its folder under --export-predictions, `what` what it predicts.
         let mut baseline =
             |name: &str,
+             folder: &str,
+             what: &str,
              tests: &[Sequence],
              tests_bodies: Option<&Vec<Vec<f32>>>,
              predict: &dyn Fn(&Sequence) -> topoformer_model::Result<Array3<f32>>|
@@ -610,17 +956,40 @@ pub fn run(args: Args) -> Result<()> {
                     .map(predict)
                     .collect::<std::result::Result<Vec<_>, _>>()?;
                 let secs = started.elapsed().as_secs_f64();
-                results.push(score(name, layout, tests, &preds, secs)?);
+                let source = |folder: String, how: String| RowSource {
+                    checkpoint: None,
+                    folder,
+                    how,
+                };
+                rows.add(
+                    score(name, layout, tests, &preds, secs, &horizons)?,
+                    source(folder.to_string(), format!("baseline: {what}")),
+                    tests,
+                    &preds,
+                )?;
                 if let Some(tests_bodies) = tests_bodies {
                     let given = on_bodies(layout, tests_bodies, &preds)?;
                     let name = format!("{name}{BODY_GIVEN}");
-                    results.push(score(&name, layout, tests, &given, secs)?);
+                    rows.add(
+                        score(&name, layout, tests, &given, secs, &horizons)?,
+                        source(
+                            format!("{folder}{BODY_FOLDER}"),
+                            format!(
+                                "baseline: {what}, on the test follower's own body (median \
+                                 bone lengths)"
+                            ),
+                        ),
+                        tests,
+                        &given,
+                    )?;
                 }
                 Ok(())
             };
         let mean = MeanPoseBaseline::fit(layout, &data.train)?;
         baseline(
             "baseline: mean training pose",
+            "baseline-mean-training-pose",
+            "mean training pose",
             &data.test,
             bodies.as_ref(),
             &|s| mean.predict(layout, s.interaction.leader.view()),
@@ -669,6 +1038,8 @@ pub fn run(args: Args) -> Result<()> {
             for (kind, fitted) in [("mean", &class_mean), ("median", &class_median)] {
                 baseline(
                     &format!("baseline: class {kind} pose{suffix}"),
+                    &format!("baseline-class-{kind}-pose"),
+                    &format!("class {kind} pose"),
                     &posed,
                     posed_bodies.as_ref(),
                     &|s| fitted.predict(layout, s.interaction.leader.view(), &s.interaction.action),
@@ -678,11 +1049,16 @@ pub fn run(args: Args) -> Result<()> {
         let mirror = MirrorBaseline::fit(layout, &data.train)?;
         baseline(
             "baseline: mirrored leader",
+            "baseline-mirrored-leader",
+            "mirrored leader",
             &data.test,
             bodies.as_ref(),
             &|s| mirror.predict(layout, s.interaction.leader.view()),
         )?;
     }
+    let Rows {
+        results, sources, ..
+    } = rows;
     if results.is_empty() {
         bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
     }
@@ -698,14 +1074,19 @@ pub fn run(args: Args) -> Result<()> {
     write_output(None, |out| Ok(writeln!(out, "{md}")?))?;
     let mut rows = serde_json::to_value(&results)?;
     mark_json_rows(&mut rows, &leaked_rows, tests);
-    let json = serde_json::json!({
+    add_sources(&mut rows, &sources, args.export_predictions.as_deref());
+    let mut json = serde_json::json!({
         "protocol": protocol,
         "data": args.data.display().to_string(),
         "test_sequences": data.test.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
         "fps": data.fps,
+        "horizons_s": horizons,
         "command": super::command_line(),
         "results": rows,
     });
+    if let Some(dir) = &args.export_predictions {
+        json["ground_truth"] = dir.join(GROUND_TRUTH_FOLDER).display().to_string().into();
+    }
     if let Some(p) = &args.markdown {
         write_output(Some(p), |w| Ok(w.write_all(md.as_bytes())?))?;
     }

@@ -6,9 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use serde::Serialize;
 use topoformer_core::datasets::Format;
-use topoformer_core::metrics::{
-    self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD, HORIZONS_S,
-};
+use topoformer_core::metrics::{self, ErrorReport, SequenceErrors, DEFAULT_AIF_THRESHOLD};
 
 use super::{write_output, BvhArgs};
 
@@ -29,6 +27,11 @@ pub struct Args {
     /// GLI jump above which a chain pair counts as interpenetrating (AIF).
     #[arg(long, default_value_t = DEFAULT_AIF_THRESHOLD, allow_negative_numbers = true)]
     pub threshold: f32,
+    /// Horizons in seconds, comma-separated and increasing (default: the paper's
+    /// 0.2,0.6,1.0,1.4,2.0,2.4,2.8,3.2,3.6,4.0); e.g. 0.2,0.6,1.0,1.4,2.0,2.4,2.8,3.0 for
+    /// CHI3D's Table 2.
+    #[arg(long, value_name = "S,S,…", allow_negative_numbers = true)]
+    pub horizons: Option<String>,
     /// Print JSON (with the per-frame, per-pair AIF flags) instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -68,6 +71,7 @@ impl From<&metrics::Aif> for AifOutput {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let horizons = super::horizons(args.horizons.as_deref())?;
     let options = args.bvh.options()?;
     let (pred_format, gt_format) = (args.prediction_format, args.ground_truth_format);
     args.bvh.check_applies(&[
@@ -100,7 +104,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     super::check_same_leader(&args.prediction, &pred, &args.ground_truth, &gt)?;
     let errors = SequenceErrors::new(pred.follower.view(), gt.follower.view(), gt.fps)?;
-    let report = metrics::error_report(std::slice::from_ref(&errors), &HORIZONS_S)?;
+    super::check_horizons_at(&horizons, [gt.fps])?;
+    let report = metrics::error_report(std::slice::from_ref(&errors), &horizons)?;
     let aif = if gt.frames() < 2 {
         None
     } else {
@@ -160,20 +165,21 @@ fn print_table(w: &mut dyn Write, out: &MetricsOutput, flagged: Option<u64>) -> 
     writeln!(w)?;
     writeln!(
         w,
-        "| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) |"
+        "| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) | JME up to (mm) |"
     )?;
-    writeln!(w, "| --- | --- | --- | --- |")?;
+    writeln!(w, "| --- | --- | --- | --- | --- |")?;
     for row in &out.errors.horizons {
         if row.sequences == 0 {
             continue;
         }
+        let horizon = metrics::horizon_label(row.horizon_s);
         writeln!(
             w,
-            "| {:.1} | {} | {} | {} |",
-            row.horizon_s,
+            "| {horizon} | {} | {} | {} | {} |",
             mm(row.ame_at),
             mm(row.ame_upto),
-            mm(row.jme_at)
+            mm(row.jme_at),
+            mm(row.jme_upto)
         )?;
     }
     Ok(())

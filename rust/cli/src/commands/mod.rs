@@ -436,7 +436,29 @@ pub fn check_can_write(option: &str, path: &Path) -> Result<()> {
     topoformer_core::files::check_parent_folders(path)?;
     // Through a symbolic link the file written is the one it names.
     let real = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let existing = topoformer_core::files::nearest_existing_parent(&real);
+    probe_folder(
+        option,
+        path,
+        topoformer_core::files::nearest_existing_parent(&real),
+    )
+}
+
+/// [`check_can_write`] for an output folder `dir` (`eval --export-predictions`): files can
+/// be created in it, or in the nearest folder on its way when it does not exist yet.
+pub fn check_can_write_folder(option: &str, dir: &Path) -> Result<()> {
+    topoformer_core::files::check_parent_folders(dir)?;
+    let real = fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let existing = if real.is_dir() {
+        real.as_path()
+    } else {
+        topoformer_core::files::nearest_existing_parent(&real)
+    };
+    probe_folder(option, dir, existing)
+}
+
+/// Refuses `option path` when no new file can be created in `existing` (the folder it would
+/// be written in, or the nearest one on its way that exists).
+fn probe_folder(option: &str, path: &Path, existing: &Path) -> Result<()> {
     let probe = existing.join(format!(".topoformer-write-check-{}", std::process::id()));
     match fs::OpenOptions::new()
         .write(true)
@@ -512,6 +534,52 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
             _ => false,
         }
     }
+}
+
+/// The horizons of `--horizons S,S,…` (seconds, comma-separated) of `eval` and `metrics`,
+/// or the paper's `HORIZONS_S` when it is not given. Refused, naming the option, unless
+/// every item is a number and the list is one the core accepts
+/// (`metrics::check_horizons`: at least one, positive, finite, increasing). Checked here
+/// and not by clap, as every number out of range is (exit code 1, the option and the value
+/// named): whether a horizon is at least one frame also depends on the data's frame rate,
+/// which the command checks once it knows it ([`check_horizons_at`]).
+pub fn horizons(given: Option<&str>) -> Result<Vec<f32>> {
+    let Some(text) = given else {
+        return Ok(topoformer_core::metrics::HORIZONS_S.to_vec());
+    };
+    let shown = if text.is_empty() {
+        "--horizons".to_string()
+    } else {
+        format!("--horizons {text}")
+    };
+    let mut horizons = Vec::new();
+    if !text.trim().is_empty() {
+        for item in text.split(',') {
+            let item = item.trim();
+            match item.parse::<f32>() {
+                Ok(h) => horizons.push(h),
+                Err(_) => anyhow::bail!(
+                    "{shown}: {item:?} is not a number of seconds (give them \
+                     comma-separated, e.g. --horizons 0.2,0.6,1.0)"
+                ),
+            }
+        }
+    }
+    topoformer_core::metrics::check_horizons(&horizons)
+        .map_err(|e| anyhow::anyhow!("{shown}: {e}"))?;
+    Ok(horizons)
+}
+
+/// Refuses a horizon shorter than one frame at one of the frame rates `fps` (a column that
+/// no frame can fill), naming `--horizons`.
+pub fn check_horizons_at(horizons: &[f32], fps: impl IntoIterator<Item = f32>) -> Result<()> {
+    for fps in fps {
+        for &h in horizons {
+            topoformer_core::metrics::horizon_frames(h, fps)
+                .map_err(|e| anyhow::anyhow!("--horizons: {e}"))?;
+        }
+    }
+    Ok(())
 }
 
 /// `n` and `noun`, plural unless `n` is 1 ("1 frame", "54 frames").

@@ -149,6 +149,72 @@ fn metrics_of_ground_truth_against_itself_are_zero_and_of_a_shift_are_not() {
     assert!(String::from_utf8_lossy(&table.stdout).contains("AME 0.0 mm"));
 }
 
+/// `metrics --horizons` gives the horizons asked for, in its JSON and its table, whose
+/// columns are AME and JME each at and up to the horizon (JME up to was missing); a list
+/// that is not positive, finite and increasing is refused, naming the option.
+#[test]
+fn metrics_takes_the_horizons_asked_for_and_tables_jme_up_to_them() {
+    let dir = scratch("metrics-horizons");
+    let input = sample_file(&dir);
+    let mut shifted = interchange::read(&input).unwrap();
+    shifted.follower.mapv_inplace(|v| v + 0.01);
+    let shifted_path = dir.join("shifted.json");
+    interchange::write(&shifted_path, &shifted).unwrap();
+    let (p, g) = (shifted_path.to_str().unwrap(), input.to_str().unwrap());
+    let args = |extra: &[&'static str]| {
+        let mut a = vec!["metrics", "--prediction", p, "--ground-truth", g];
+        a.extend_from_slice(extra);
+        a
+    };
+    let out = topoformer(&args(&["--horizons", "0.2,0.5", "--json"]));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let horizons = report["errors"]["horizons"].as_array().unwrap();
+    let seconds: Vec<f64> = horizons
+        .iter()
+        .map(|h| h["horizon_s"].as_f64().unwrap())
+        .collect();
+    assert_eq!(seconds.len(), 2, "{report}");
+    assert!((seconds[0] - 0.2).abs() < 1e-6 && (seconds[1] - 0.5).abs() < 1e-6);
+
+    let out = topoformer(&args(&["--horizons", "0.2,0.5"]));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        table.contains(
+            "| horizon (s) | AME at (mm) | AME up to (mm) | JME at (mm) | JME up to (mm) |"
+        ),
+        "{table}"
+    );
+    // Every joint moved by (1, 1, 1) cm: JME 17.3 mm at every frame, AME 0.
+    assert!(
+        table.contains("| 0.2 | 0.0 | 0.0 | 17.3 | 17.3 |"),
+        "{table}"
+    );
+    assert!(
+        table.contains("| 0.5 | 0.0 | 0.0 | 17.3 | 17.3 |"),
+        "{table}"
+    );
+    assert!(!table.contains("| 0.6 |"), "{table}");
+
+    fails_with(
+        &args(&["--horizons", "0.5,0.2"]),
+        &["--horizons 0.5,0.2", "must increase"],
+    );
+    fails_with(
+        &args(&["--horizons", "0.2,-1"]),
+        &["--horizons 0.2,-1", "positive, finite"],
+    );
+    fails_with(
+        &args(&["--horizons", "0.2,x"]),
+        &["--horizons", "\"x\" is not a number"],
+    );
+    fails_with(
+        &args(&["--horizons", "0.001"]),
+        &["--horizons", "shorter than one frame"],
+    );
+}
+
 #[test]
 fn metrics_and_export_refuse_a_prediction_for_another_leader() {
     let dir = scratch("other-leader");

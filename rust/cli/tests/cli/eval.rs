@@ -411,3 +411,494 @@ fn eval_of_a_model_for_another_layout_says_how_to_retarget() {
         ],
     );
 }
+
+/// A takes folder of random walks at 15 fps in two of the shipped model's classes, with
+/// unequal test counts (3 approaching, 1 shaking hands) and lengths, so that the mean over
+/// classes is not the mean over sequences; pairA trains, pairB tests (`split.csv`).
+#[cfg(feature = "model")]
+fn two_class_takes(dir: &Path) -> std::path::PathBuf {
+    use topoformer_core::LayoutId;
+
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    let mut csv = String::from("take,split\n");
+    let mut seed = 10;
+    for (group, split) in [("pairA", "train"), ("pairB", "test")] {
+        for (class, n, frames) in [
+            ("01-approaching", 1, 40),
+            ("01-approaching", 2, 18),
+            ("01-approaching", 3, 25),
+            ("05-shaking-hands", 1, 33),
+        ] {
+            let id = format!("{group}/{class}-{n}");
+            seed += 1;
+            walk_take(
+                &takes.join(format!("{id}.json")),
+                LayoutId::Kinect15,
+                15.0,
+                class,
+                frames,
+                seed,
+            );
+            csv.push_str(&format!("{id},{split}\n"));
+        }
+    }
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    takes
+}
+
+/// `--horizons` sets the columns of every table and of the JSON (`horizons_s`, each row's
+/// and class mean's horizons); a list that is not positive, finite and increasing, or a
+/// horizon shorter than one frame of the data, is refused before anything is evaluated.
+#[cfg(feature = "model")]
+#[test]
+fn eval_takes_the_horizons_asked_for() {
+    let dir = scratch("eval-horizons");
+    let takes = two_class_takes(&dir);
+    let t = takes.to_str().unwrap();
+    let (markdown, json) = (dir.join("h.md"), dir.join("h.json"));
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "--horizons",
+        "0.2, 0.6,1.0,3.0",
+        "--markdown",
+        markdown.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    let heading = "| method | 0.2 s | 0.6 s | 1.0 s | 3.0 s |";
+    assert_eq!(table.matches(heading).count(), 4, "{table}");
+    assert!(!table.contains("| 1.4 s |"), "{table}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let seconds = |v: &serde_json::Value| -> Vec<String> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|h| {
+                format!(
+                    "{:.1}",
+                    h.as_f64()
+                        .unwrap_or_else(|| h["horizon_s"].as_f64().unwrap())
+                )
+            })
+            .collect()
+    };
+    assert_eq!(seconds(&report["horizons_s"]), ["0.2", "0.6", "1.0", "3.0"]);
+    for row in report["results"].as_array().unwrap() {
+        assert_eq!(
+            seconds(&row["report"]["horizons"]),
+            ["0.2", "0.6", "1.0", "3.0"]
+        );
+        assert_eq!(
+            seconds(&row["class_mean"]["horizons"]),
+            ["0.2", "0.6", "1.0", "3.0"]
+        );
+    }
+
+    let missing = "/definitely/not/a/dataset";
+    for (horizons, expected) in [
+        ("0.6,0.2", "0.6 s is followed by 0.2 s"),
+        ("0.2,0.2", "must increase"),
+        ("0,1", "horizon 0 is not a positive, finite number"),
+        ("-0.2", "horizon -0.2 is not a positive, finite number"),
+        ("0.2,inf", "horizon inf is not a positive, finite number"),
+        ("", "no horizon given"),
+        ("0.2;0.6", "\"0.2;0.6\" is not a number of seconds"),
+    ] {
+        // Checked first, before the data is looked at.
+        fails_with(
+            &["eval", "--data", missing, "--horizons", horizons],
+            &["--horizons", expected],
+        );
+    }
+    // 0.03 s is no frame at 15 fps: refused once the data's rate is known, before scoring.
+    let err = fails_with(
+        &[
+            "eval",
+            "--data",
+            t,
+            "--horizons",
+            "0.03,1",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        &["--horizons", "shorter than one frame at 15 fps"],
+    );
+    assert!(!err.contains("whole-sequence AME"), "{err}");
+}
+
+/// Every JSON row has, beside the figures over sequences, each class's report and their
+/// mean, the spread and each sequence's figures, the AIF's counts and the checkpoint it
+/// came from — consistent with one another; the markdown adds the JME table and the table
+/// averaged across classes, with its class counts.
+#[cfg(feature = "model")]
+#[test]
+fn eval_reports_classes_sequences_spread_and_sources() {
+    let dir = scratch("eval-classes");
+    let takes = two_class_takes(&dir);
+    let t = takes.to_str().unwrap();
+    let (markdown, json) = (dir.join("c.md"), dir.join("c.json"));
+    let shipped = shipped_model();
+    let given = format!("sbu={}", shipped.display());
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        &given,
+        "--decoding",
+        "parallel",
+        "--markdown",
+        markdown.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = report["results"].as_array().unwrap();
+    assert_eq!(rows.len(), 5, "the model and four baselines");
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    for row in rows {
+        let name = row["name"].as_str().unwrap();
+        let per_sequence = row["per_sequence"].as_array().unwrap();
+        let ids: Vec<&str> = per_sequence
+            .iter()
+            .map(|s| s["id"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            ids,
+            [
+                "pairB/01-approaching-1",
+                "pairB/01-approaching-2",
+                "pairB/01-approaching-3",
+                "pairB/05-shaking-hands-1"
+            ],
+            "{name}"
+        );
+        assert_eq!(per_sequence[3]["class"], "05-shaking-hands");
+        assert_eq!(per_sequence[1]["frames"], 18);
+        // The whole-sequence means are the means of the sequences' own.
+        let ame: Vec<f64> = per_sequence.iter().map(|s| f(&s["ame_mean"])).collect();
+        let jme: Vec<f64> = per_sequence.iter().map(|s| f(&s["jme_mean"])).collect();
+        assert!(
+            (mean(&ame) - f(&row["report"]["ame_mean"])).abs() < 1e-6,
+            "{name}"
+        );
+        assert!(
+            (mean(&jme) - f(&row["report"]["jme_mean"])).abs() < 1e-6,
+            "{name}"
+        );
+        // Their sample standard deviation.
+        let std = |v: &[f64]| {
+            let m = mean(v);
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        };
+        assert_eq!(row["spread"]["sequences"], 4);
+        assert!(
+            (std(&ame) - f(&row["spread"]["ame_std"])).abs() < 1e-6,
+            "{name}"
+        );
+        assert!(
+            (std(&jme) - f(&row["spread"]["jme_std"])).abs() < 1e-6,
+            "{name}"
+        );
+        // The class mean is the mean of the classes' reports, which are their sequences'.
+        let per_class = row["per_class"].as_object().unwrap();
+        assert_eq!(
+            per_class.keys().collect::<Vec<_>>(),
+            ["01-approaching", "05-shaking-hands"]
+        );
+        assert_eq!(per_class["01-approaching"]["sequences"], 3);
+        assert!((f(&per_class["01-approaching"]["ame_mean"]) - mean(&ame[..3])).abs() < 1e-6);
+        let classes: Vec<f64> = per_class.values().map(|c| f(&c["ame_mean"])).collect();
+        let class_mean = &row["class_mean"];
+        assert_eq!(class_mean["classes"], 2);
+        assert!(
+            (mean(&classes) - f(&class_mean["ame_mean"])).abs() < 1e-6,
+            "{name}"
+        );
+        assert!(
+            (f(&class_mean["ame_mean"]) - mean(&ame)).abs() > 1e-6,
+            "{name}: no weighting"
+        );
+        for (k, h) in class_mean["horizons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .enumerate()
+        {
+            let reaching: Vec<f64> = per_class
+                .values()
+                .filter(|c| c["horizons"][k]["sequences"].as_u64().unwrap() > 0)
+                .map(|c| f(&c["horizons"][k]["ame_at"]))
+                .collect();
+            assert_eq!(
+                h["classes"].as_u64().unwrap() as usize,
+                reaching.len(),
+                "{name}"
+            );
+            if reaching.is_empty() {
+                assert!(h["ame_at"].is_null());
+            } else {
+                assert!((mean(&reaching) - f(&h["ame_at"])).abs() < 1e-6, "{name}");
+            }
+        }
+        // The AIF's counts: events over the 39 + 17 + 24 + 32 transitions.
+        assert_eq!(row["aif_transitions"], 112, "{name}");
+        let rate = row["aif_flagged"].as_u64().unwrap() as f64 / 112.0;
+        assert!((rate - f(&row["aif"])).abs() < 1e-6, "{name}");
+        assert!(
+            row["predictions"].is_null(),
+            "no --export-predictions: {name}"
+        );
+    }
+    let model = &rows[0];
+    assert_eq!(model["checkpoint"], shipped.display().to_string());
+    assert_eq!(model["checkpoint_summary"]["ablation"], "full");
+    assert_eq!(model["checkpoint_summary"]["config"]["d_model"], 256);
+    assert!(rows[1]["checkpoint"].is_null() && rows[1]["checkpoint_summary"].is_null());
+
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    let lines: Vec<&str> = table.lines().collect();
+    let under = |heading: &str, row: &str| -> String {
+        let from = lines
+            .iter()
+            .position(|l| l.starts_with(heading))
+            .unwrap_or_else(|| panic!("no {heading:?} in {table}"));
+        lines[from..]
+            .iter()
+            .find(|l| l.starts_with(row))
+            .unwrap_or_else(|| panic!("no {row:?} under {heading:?} in {table}"))
+            .to_string()
+    };
+    let mm = |v: &serde_json::Value| format!("{:.1}", f(v) * 1000.0);
+    // The cells of a row (its name marked † here: the shipped model trained on SBU).
+    let cells =
+        |line: String| -> Vec<String> { line.split('|').map(|c| c.trim().to_string()).collect() };
+    let model_row = "| sbu (parallel)";
+    let jme = cells(under("JME (mm) at the prediction horizon", model_row));
+    assert_eq!(
+        jme[2],
+        mm(&model["report"]["horizons"][0]["jme_at"]),
+        "{table}"
+    );
+    assert_eq!(jme[12], mm(&model["report"]["jme_mean"]), "{table}");
+    // 0.2 s to 1.0 s: both classes; 1.4 s (21 frames): the 40- and 25-frame approaches and
+    // the 33-frame handshake; 2.4 s (36 frames): the 40-frame approach alone.
+    let across = "AME (mm) averaged across actions (the paper's tables)";
+    assert_eq!(
+        under(across, "| *classes* |"),
+        "| *classes* | *2* | *2* | *2* | *2* | *2* | *1* | *0* | *0* | *0* | *0* | *2* |"
+    );
+    let by_class = cells(under(across, model_row));
+    assert_eq!(
+        by_class[2],
+        mm(&model["class_mean"]["horizons"][0]["ame_at"]),
+        "{table}"
+    );
+    assert_eq!(
+        by_class[12],
+        mm(&model["class_mean"]["ame_mean"]),
+        "{table}"
+    );
+}
+
+/// `--export-predictions DIR` writes every row's prediction of every test sequence as an
+/// interchange take marked as predicted, with the leader as evaluated, and the test
+/// sequences as scored under DIR/ground-truth: `metrics` on the two gives the row's figure
+/// of the sequence. A DIR inside --data, and a checkpoint name that cannot name a folder,
+/// are refused before anything is evaluated.
+#[cfg(feature = "model")]
+#[test]
+fn eval_exports_every_rows_predictions() {
+    use topoformer_core::datasets::interchange;
+    use topoformer_core::interaction::is_predicted_source;
+
+    let dir = scratch("eval-export-predictions");
+    let takes = two_class_takes(&dir);
+    let t = takes.to_str().unwrap();
+    let predictions = dir.join("predictions");
+    let _ = std::fs::remove_dir_all(&predictions);
+    let json = dir.join("e.json");
+    let shipped = format!("sbu={}", shipped_model().display());
+    let out = topoformer(&[
+        "eval",
+        "--data",
+        t,
+        "-c",
+        &shipped,
+        "--export-predictions",
+        predictions.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let truth = predictions.join("ground-truth");
+    assert_eq!(report["ground_truth"], truth.display().to_string());
+    let rows = report["results"].as_array().unwrap();
+    let folders: Vec<&str> = rows
+        .iter()
+        .map(|r| r["predictions"].as_str().unwrap())
+        .collect();
+    let under = |name: &str| predictions.join(name).display().to_string();
+    assert_eq!(
+        folders,
+        [
+            under("sbu-parallel"),
+            under("sbu-autoregressive"),
+            under("baseline-mean-training-pose"),
+            under("baseline-class-mean-pose"),
+            under("baseline-class-median-pose"),
+            under("baseline-mirrored-leader"),
+        ]
+    );
+    for row in rows {
+        for sequence in row["per_sequence"].as_array().unwrap() {
+            let id = sequence["id"].as_str().unwrap();
+            let predicted =
+                Path::new(row["predictions"].as_str().unwrap()).join(format!("{id}.json"));
+            let truth_file = truth.join(format!("{id}.json"));
+            let take = interchange::read(&predicted).unwrap();
+            let original = interchange::read(&takes.join(format!("{id}.json"))).unwrap();
+            assert!(is_predicted_source(&take.source), "{}", take.source);
+            assert!(take.source.contains(id), "{}", take.source);
+            assert_eq!(take.leader, original.leader, "{id}: the leader as given");
+            assert_eq!(take.action, original.action);
+            assert_eq!(take.fps, 15.0);
+            assert_ne!(
+                take.follower, original.follower,
+                "{id}: the follower predicted"
+            );
+            let scored = interchange::read(&truth_file).unwrap();
+            assert!(!is_predicted_source(&scored.source), "{}", scored.source);
+            let out = topoformer(&[
+                "metrics",
+                "--prediction",
+                predicted.to_str().unwrap(),
+                "--ground-truth",
+                truth_file.to_str().unwrap(),
+                "--json",
+            ]);
+            assert!(out.status.success(), "{}", stderr(&out));
+            let metrics: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            let (a, b) = (
+                metrics["errors"]["ame_mean"].as_f64().unwrap(),
+                sequence["ame_mean"].as_f64().unwrap(),
+            );
+            assert!(
+                (a - b).abs() < 1e-6,
+                "{id} of {}: {a} against {b}",
+                row["name"]
+            );
+        }
+    }
+    let model_row = rows[0]["predictions"].as_str().unwrap();
+    assert!(
+        interchange::read(&Path::new(model_row).join("pairB/05-shaking-hands-1.json"))
+            .unwrap()
+            .source
+            .contains("-c sbu="),
+    );
+
+    // Refused before any work: inside the data (also where its folders do not exist yet),
+    // and names that are no folder names.
+    let inside = takes.join("pairB/new");
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            t,
+            "-c",
+            &shipped,
+            "--export-predictions",
+            inside.to_str().unwrap(),
+        ],
+        &["--export-predictions", "is inside --data"],
+    );
+    assert!(!inside.exists());
+    let elsewhere = dir.join("refused");
+    for name in ["a/b", "..", ".hidden", "a:b"] {
+        let c = format!("{name}={}", shipped_model().display());
+        let err = fails_with(
+            &[
+                "eval",
+                "--data",
+                t,
+                "-c",
+                &c,
+                "--export-predictions",
+                elsewhere.to_str().unwrap(),
+            ],
+            &["--checkpoint", "cannot be"],
+        );
+        assert!(!err.contains("whole-sequence AME"), "{err}");
+    }
+    let (upper, lower) = (
+        format!("A={}", shipped_model().display()),
+        format!("a={}", shipped_model().display()),
+    );
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            t,
+            "-c",
+            &upper,
+            "-c",
+            &lower,
+            "--export-predictions",
+            elsewhere.to_str().unwrap(),
+        ],
+        &["ignores case"],
+    );
+    assert!(!elsewhere.exists());
+    let file = dir.join("e.json");
+    fails_with(
+        &[
+            "eval",
+            "--data",
+            t,
+            "--export-predictions",
+            file.to_str().unwrap(),
+        ],
+        &["--export-predictions", "is a file"],
+    );
+    // Data in a folder that would be written: by its name, or through a link.
+    let holder = dir.join("holder");
+    let _ = std::fs::remove_dir_all(&holder);
+    std::fs::create_dir_all(&holder).unwrap();
+    let named = holder.join("ground-truth");
+    std::fs::rename(two_class_takes(&holder), &named).unwrap();
+    let (n, h) = (named.to_str().unwrap(), holder.to_str().unwrap());
+    fails_with(
+        &["eval", "--data", n, "--export-predictions", h],
+        &["is inside ground-truth, one of the folders it writes"],
+    );
+    #[cfg(unix)]
+    {
+        let linked = dir.join("linked");
+        let _ = std::fs::remove_dir_all(&linked);
+        std::fs::create_dir_all(&linked).unwrap();
+        std::os::unix::fs::symlink(&takes, linked.join("ground-truth")).unwrap();
+        let err = fails_with(
+            &[
+                "eval",
+                "--data",
+                t,
+                "--export-predictions",
+                linked.to_str().unwrap(),
+            ],
+            &["would be written inside --data"],
+        );
+        assert!(!err.contains("whole-sequence AME"), "{err}");
+    }
+}

@@ -156,6 +156,14 @@ fn a_report_in_a_takes_folder_is_named_and_eval_will_not_write_one_there() {
         ],
     );
     assert!(!inside.exists());
+    // Also into a folder of it that is yet to be made (it used to pass, the folder's path
+    // resolving to nothing, and the report was written among the takes).
+    let deeper = takes.join("reports/new/results.json");
+    fails_with(
+        &["eval", "--data", t, "--json", deeper.to_str().unwrap()],
+        &["--json", "inside the takes folder"],
+    );
+    assert!(!takes.join("reports").exists());
     // Markdown is no take, and a `.state` folder is skipped: both fine.
     let md = takes.join("results.md");
     let out = topoformer(&["eval", "--data", t, "--markdown", md.to_str().unwrap()]);

@@ -182,23 +182,19 @@ pub(super) fn take_files(root: &Path) -> Result<Vec<PathBuf>> {
 
 /// Whether a file written at `path` would be read as a take of the takes folder `root`
 /// next time (a `.json` file under it, outside the folders `take_files` skips). `path`
-/// need not exist; its folder is resolved where it exists, so `./x.json` from inside the
-/// folder counts.
+/// need not exist, nor its folder (it would be created); the folder is resolved as far as it
+/// exists ([`files::relative_inside`](crate::files::relative_inside)), so `./x.json` from
+/// inside the folder counts. The folder, not the file: a link among the takes is read as a
+/// take wherever it points.
 pub fn is_read_as_take(root: &Path, path: &Path) -> bool {
     if path.extension().is_none_or(|e| e != "json") {
         return false;
     }
-    let Ok(root) = root.canonicalize() else {
-        return false;
-    };
     let parent = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let Ok(parent) = parent.canonicalize() else {
-        return false;
-    };
-    let Ok(inside) = parent.strip_prefix(&root) else {
+    let Some(inside) = crate::files::relative_inside(root, parent) else {
         return false;
     };
     !inside.components().any(|c| {
