@@ -207,7 +207,7 @@ def test_a_process_forked_after_a_prediction_predicts(tf):
 
     model = tf.Model(model_checkpoint(tf))
     leader = np.asarray(tf.synthetic_sample()["leader"])
-    label = list(model.labels)[0]
+    label = next(iter(model.labels))
     want = np.asarray(model.predict(leader, label))
     read_end, write_end = os.pipe()
     pid = os.fork()
@@ -242,7 +242,7 @@ def test_a_frame_rate_that_is_none_is_refused(tf):
     was taken for the model's own rate and predicted unresampled)."""
     model = tf.Model(model_checkpoint(tf))
     leader = np.asarray(tf.synthetic_sample()["leader"])
-    label = list(model.labels)[0]
+    label = next(iter(model.labels))
     for bad in (float("inf"), float("nan"), 1e39, 0.0, -15.0, 1e6):
         with pytest.raises(tf.TopoformerError, match="frame rate must be positive"):
             model.predict(leader, label, fps=bad)
