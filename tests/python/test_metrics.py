@@ -271,3 +271,26 @@ def test_errors_name_which_motion_is_wrong(tf):
         tf.on_floor_of(bad, follower)
     with pytest.raises(tf.TopoformerError, match="1e6|±"):
         tf.floor_height(np.full((3, 15, 3), 1e30, np.float32))
+
+
+def test_gli_refuses_what_is_no_polyline_and_rates_read_back_as_written(tf, tmp_path):
+    """gli of a point (no segment) or of coordinates beyond ±1e6 m is an error, not 0.0;
+    a frame rate and a threshold come back as the decimals given, not their float32."""
+    line = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    for bad, why in [
+        (np.zeros((1, 3)), "at least 2 points"),
+        (np.zeros((0, 3)), "at least 2 points"),
+        (np.array([[0.0, 0.0, 0.0], [1e7, 0.0, 0.0]]), "beyond"),
+    ]:
+        with pytest.raises(tf.TopoformerError, match=why):
+            tf.gli(bad, line)
+    take = tf.synthetic_sample()
+    take["fps"] = 29.97
+    path = tmp_path / "ntsc.json"
+    tf.write_interaction(str(path), take)
+    assert tf.read(str(path))["fps"] == 29.97
+    leader = np.asarray(take["leader"], np.float32)
+    follower = np.asarray(take["follower"], np.float32)
+    assert (
+        tf.aif("kinect15", leader, follower, leader, follower, 0.3)["threshold"] == 0.3
+    )

@@ -205,13 +205,20 @@ pub(crate) fn interaction_arg(obj: &Bound<'_, PyAny>) -> PyResult<Interaction> {
     .map_err(core_err)
 }
 
+/// An `f32` setting (a frame rate, a threshold) as the Python float of its shortest
+/// decimal: 29.97 rather than 29.969999313354492, the same number to f32 precision, so that
+/// a rate read back compares equal to the one written.
+pub(crate) fn decimal(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
+}
+
 pub(crate) fn interaction_dict<'py>(
     py: Python<'py>,
     it: Interaction,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("layout", it.layout.as_str())?;
-    d.set_item("fps", it.fps)?;
+    d.set_item("fps", decimal(it.fps))?;
     d.set_item("action", it.action)?;
     d.set_item("source", it.source)?;
     d.set_item("leader", np(py, it.leader)?)?;

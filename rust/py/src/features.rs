@@ -16,9 +16,21 @@ fn points(a: &Array2<f32>, what: &str) -> PyResult<Vec<[f64; 3]>> {
             a.shape()
         )));
     }
+    if a.shape()[0] < 2 {
+        return Err(TopoformerError::new_err(format!(
+            "{what} must have at least 2 points (one segment), got {}",
+            a.shape()[0]
+        )));
+    }
     if a.iter().any(|v| !v.is_finite()) {
         return Err(TopoformerError::new_err(format!(
             "non-finite value in {what}"
+        )));
+    }
+    let limit = topoformer_core::interaction::MAX_COORDINATE_M;
+    if let Some(v) = a.iter().find(|v| v.abs() > limit) {
+        return Err(TopoformerError::new_err(format!(
+            "{what}: coordinate {v:e} m is beyond ±{limit:e} m"
         )));
     }
     Ok(a.outer_iter()
@@ -28,10 +40,15 @@ fn points(a: &Array2<f32>, what: &str) -> PyResult<Vec<[f64; 3]>> {
 
 /// Gauss linking integral of two polylines `[N, 3]`, `[M, 3]` (f64 arithmetic).
 #[pyfunction]
-pub(crate) fn gli(chain1: &Bound<'_, PyAny>, chain2: &Bound<'_, PyAny>) -> PyResult<f64> {
+pub(crate) fn gli(
+    py: Python<'_>,
+    chain1: &Bound<'_, PyAny>,
+    chain2: &Bound<'_, PyAny>,
+) -> PyResult<f64> {
     let p = points(&array2(chain1, "chain1")?, "chain1")?;
     let q = points(&array2(chain2, "chain2")?, "chain2")?;
-    Ok(core_gli::gli_polylines(&p, &q))
+    // O(N·M) segment pairs: long polylines take seconds, which other threads must not wait.
+    heavy(py, move || Ok(core_gli::gli_polylines(&p, &q)))
 }
 
 /// The 15 intra-person chain-pair GLIs per frame, `[T, 15]` float64.

@@ -44,7 +44,7 @@ pub(crate) fn layout<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, Py
     d.set_item("chain_names", CHAIN_NAMES.to_vec())?;
     d.set_item("mirror", l.mirror.to_vec())?;
     d.set_item("root", l.root)?;
-    d.set_item("fps", l.native_fps)?;
+    d.set_item("fps", crate::convert::decimal(l.native_fps))?;
     d.set_item("intra_pairs", INTRA_PAIR_INDEX.to_vec())?;
     Ok(d)
 }

@@ -55,7 +55,7 @@ pub(crate) fn jme<'py>(
 fn aif_dict<'py>(py: Python<'py>, a: metrics::Aif) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("mean", a.mean)?;
-    d.set_item("threshold", a.threshold)?;
+    d.set_item("threshold", crate::convert::decimal(a.threshold))?;
     d.set_item("per_frame", np(py, a.counts)?)?;
     d.set_item("flags", np(py, a.flags)?)?;
     Ok(d)

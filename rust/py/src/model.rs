@@ -78,8 +78,8 @@ impl Model {
     /// Frame rate the model works at: a leader at another rate is given with `predict`'s
     /// `fps`, and resampled to it.
     #[getter]
-    fn fps(&self) -> f32 {
-        self.fps
+    fn fps(&self) -> f64 {
+        crate::convert::decimal(self.fps)
     }
 
     /// The checkpoint's default decoding mode: `autoregressive` or `parallel`.
