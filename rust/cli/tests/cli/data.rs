@@ -9,8 +9,8 @@ use topoformer_core::gli::cross_gli;
 use topoformer_core::Interaction;
 
 use crate::helpers::{
-    fails_with, sample_file, scratch, shipped_model, stderr, takes_folder, topoformer, train_tiny,
-    whole_sequence_ame, write_take,
+    fails_with, metrics_json, sample_file, scratch, shipped_model, stderr, takes_folder,
+    topoformer, train_tiny, whole_sequence_ame, write_take,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -122,16 +122,7 @@ fn metrics_of_ground_truth_against_itself_are_zero_and_of_a_shift_are_not() {
     let shifted_path = dir.join("shifted.json");
     interchange::write(&shifted_path, &shifted).unwrap();
 
-    let out = topoformer(&[
-        "metrics",
-        "--prediction",
-        shifted_path.to_str().unwrap(),
-        "--ground-truth",
-        input.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let report = metrics_json(&shifted_path, &input);
     let ame = report["errors"]["ame_mean"].as_f64().unwrap();
     let jme = report["errors"]["jme_mean"].as_f64().unwrap();
     // A pure translation of every joint by (1, 1, 1) cm: rigid alignment removes it.

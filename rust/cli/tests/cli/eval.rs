@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use crate::helpers::{
-    fails_with, refused_value, scratch, shipped_model, stderr, takes_folder, topoformer,
-    train_tiny, walk_take, whole_sequence_ame, write_take,
+    fails_with, metrics_json, refused_value, scratch, shipped_model, stderr, takes_folder,
+    topoformer, train_tiny, walk_take, whole_sequence_ame, write_take,
 };
 
 #[cfg(feature = "model")]
@@ -352,16 +352,7 @@ fn eval_predicts_at_the_rate_the_checkpoint_learnt() {
             prediction.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{}", stderr(&out));
-        let out = topoformer(&[
-            "metrics",
-            "--prediction",
-            prediction.to_str().unwrap(),
-            "--ground-truth",
-            take.to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(out.status.success(), "{}", stderr(&out));
-        let metrics: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let metrics = metrics_json(&prediction, &take);
         sum += metrics["errors"]["ame_mean"].as_f64().unwrap();
     }
     let by_predict = sum / ids.len() as f64;
@@ -780,16 +771,7 @@ fn eval_exports_every_rows_predictions() {
             );
             let scored = interchange::read(&truth_file).unwrap();
             assert!(!is_predicted_source(&scored.source), "{}", scored.source);
-            let out = topoformer(&[
-                "metrics",
-                "--prediction",
-                predicted.to_str().unwrap(),
-                "--ground-truth",
-                truth_file.to_str().unwrap(),
-                "--json",
-            ]);
-            assert!(out.status.success(), "{}", stderr(&out));
-            let metrics: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            let metrics = metrics_json(&predicted, &truth_file);
             let (a, b) = (
                 metrics["errors"]["ame_mean"].as_f64().unwrap(),
                 sequence["ame_mean"].as_f64().unwrap(),

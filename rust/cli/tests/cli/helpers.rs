@@ -141,6 +141,20 @@ pub(crate) fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Outpu
 }
 
 /// The whole-sequence AME (metres) of the row `name` of an `eval --json` report.
+/// `metrics --json` of `prediction` against `ground_truth`, which must succeed.
+pub(crate) fn metrics_json(prediction: &Path, ground_truth: &Path) -> serde_json::Value {
+    let out = topoformer(&[
+        "metrics",
+        "--prediction",
+        prediction.to_str().unwrap(),
+        "--ground-truth",
+        ground_truth.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 pub(crate) fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 {
     report["results"]
         .as_array()
