@@ -187,6 +187,11 @@ def test_export_errors(tf, cli, sample, tmp_path):
         tf.export_gltf(tmp_path / "a_file" / "x.glb", sample)
     with pytest.raises(OSError, match="cannot create the folder of .*a_file is a file"):
         tf.write_interaction(tmp_path / "a_file" / "x.json", sample)
+    # A GLB under another name is opened by no viewer: refused as the CLI refuses it.
+    for name in ("x.gltf", "x", "x.obj"):
+        with pytest.raises(tf.TopoformerError, match="name the file .glb"):
+            tf.export_gltf(tmp_path / name, sample)
+        assert not (tmp_path / name).exists()
     with pytest.raises(tf.TopoformerError, match="flags must be"):
         tf.export_gltf(
             tmp_path / "x.glb", sample, flags=np.zeros((3, 6, 6), dtype=bool)

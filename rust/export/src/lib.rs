@@ -863,20 +863,23 @@ pub fn write_glb(
     write_atomic(path, &bytes)
 }
 
-/// Refuses a `.gltf` name: viewers choose the parser by the extension, and a `.gltf` file
-/// holding binary GLB fails to load in them.
+/// Refuses a name that does not end in `.glb` (a pipe or device excepted): viewers choose
+/// the parser by the extension, so a `.gltf` file holding binary GLB fails to load in them,
+/// and a GLB under another name is opened by none (the CLI and the add-on agree).
 pub fn check_glb_path(path: &Path) -> Result<()> {
-    let is_gltf = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
-    if is_gltf {
-        return Err(Error::InvalidInput(format!(
-            "{}: the export writes binary glTF, whose extension is .glb (a .gltf name \
-             makes viewers read it as JSON and fail): name the file .glb",
-            path.display()
-        )));
+    let extension = path.extension().map(|e| e.to_string_lossy().to_lowercase());
+    if extension.as_deref() == Some("glb") || topoformer_core::files::is_stream(path) {
+        return Ok(());
     }
-    Ok(())
+    let why = if extension.as_deref() == Some("gltf") {
+        " (a .gltf name makes viewers read it as JSON and fail)"
+    } else {
+        " (viewers and importers choose the reader by it)"
+    };
+    Err(Error::InvalidInput(format!(
+        "{}: the export writes binary glTF, whose extension is .glb{why}: name the file .glb",
+        path.display()
+    )))
 }
 
 /// Writes `bytes` to `path` through a temporary sibling file and a rename (the core's one
@@ -1087,7 +1090,7 @@ mod tests {
     fn a_gltf_name_is_refused_before_writing() {
         let dir = std::env::temp_dir().join(format!("tf-gltf-ext-{}", std::process::id()));
         let it = sample(LayoutId::Kinect15, 3);
-        for name in ["x.gltf", "x.GLTF"] {
+        for name in ["x.gltf", "x.GLTF", "x", "x.obj"] {
             let path = dir.join(name);
             let err = write_glb(&path, &it, None, &ExportOptions::default())
                 .unwrap_err()
@@ -1096,6 +1099,7 @@ mod tests {
             assert!(!path.exists());
         }
         write_glb(&dir.join("x.glb"), &it, None, &ExportOptions::default()).unwrap();
+        write_glb(&dir.join("X.GLB"), &it, None, &ExportOptions::default()).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -143,10 +143,18 @@ pub fn run(args: Args) -> Result<()> {
     // add-on use: the leader is written as given and the follower has one pose per leader
     // frame. (The floor step is off on `predictor`; it is taken below, after the body.)
     let mut follower = predictor.predict_at_rate(leader.view(), fps, &action, mode)?;
+    // The command as typed: a default checkpoint by its file name only (its absolute path
+    // is this machine's, and the file, a GLB made from it, gets shared).
+    let model = match &args.checkpoint {
+        Some(path) => format!("--checkpoint {}", path.display()),
+        None => format!(
+            "with the default checkpoint {}",
+            checkpoint.file_name().unwrap_or_default().to_string_lossy()
+        ),
+    };
     let mut source = format!(
-        "{}: topoformer predict --checkpoint {} ({}) from {}",
+        "{}: topoformer predict {model} ({}) from {}",
         topoformer_core::interaction::PREDICTED_SOURCE,
-        checkpoint.display(),
         mode.as_str(),
         args.input.display()
     );

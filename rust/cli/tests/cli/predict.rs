@@ -30,7 +30,9 @@ fn predict_uses_the_shipped_model_unless_given_one() {
         assert!(done.status.success(), "{env:?}: {}", stderr(&done));
         let take = interchange::read(&out).unwrap();
         assert!(
-            take.source.contains("topoformer-sbu.safetensors"),
+            take.source
+                .contains("with the default checkpoint topoformer-sbu.safetensors (")
+                && !take.source.contains(env!("CARGO_MANIFEST_DIR")),
             "{}",
             take.source
         );
