@@ -257,22 +257,14 @@ pub fn remove_stale_temporaries(dir: &Path, name: Option<&str>) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
-    let own = std::process::id().to_string();
+    let own = u64::from(std::process::id());
     let mut removed = 0;
     for entry in entries.flatten() {
         let file = entry.file_name();
-        let Some(file) = file.to_str() else { continue };
-        let Some((target, suffix)) = file
-            .strip_prefix('.')
-            .and_then(|rest| rest.rsplit_once(".tmp-"))
-        else {
+        let Some((target, pid)) = file.to_str().and_then(temporary_file) else {
             continue;
         };
-        let Some((pid, n)) = suffix.split_once('-') else {
-            continue;
-        };
-        let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-        if !(digits(pid) && digits(n)) || pid == own || name.is_some_and(|w| w != target) {
+        if pid == own || name.is_some_and(|w| w != target) {
             continue;
         }
         if entry.file_type().is_ok_and(|t| t.is_file())
@@ -339,28 +331,28 @@ fn remove_dead_writers_temporaries(dir: &Path, name: &str) {
     };
     for entry in entries.flatten() {
         let file = entry.file_name();
-        let Some(pid) = file.to_str().and_then(|f| temporary_writer(f, name)) else {
+        let Some((target, pid)) = file.to_str().and_then(temporary_file) else {
             continue;
         };
+        if target != name {
+            continue;
+        }
         if !proc.join(pid.to_string()).exists() && entry.file_type().is_ok_and(|t| t.is_file()) {
             let _ = std::fs::remove_file(entry.path());
         }
     }
 }
 
-/// The writer's process id when `file` is a temporary file of [`write_atomic`] for the
-/// file `name` (`.NAME.tmp-PID-N`).
-fn temporary_writer(file: &str, name: &str) -> Option<u32> {
-    let suffix = file
-        .strip_prefix('.')?
-        .strip_prefix(name)?
-        .strip_prefix(".tmp-")?;
+/// The target's name and the writer's process id when `file` is a temporary file of
+/// [`write_atomic`] (`.NAME.tmp-PID-N`).
+fn temporary_file(file: &str) -> Option<(&str, u64)> {
+    let (target, suffix) = file.strip_prefix('.')?.rsplit_once(".tmp-")?;
     let (pid, n) = suffix.split_once('-')?;
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
     if !(digits(pid) && digits(n)) {
         return None;
     }
-    pid.parse().ok()
+    Some((target, pid.parse().ok()?))
 }
 
 /// A process-wide counter, so that two writers of one file in one process (threads) never
@@ -462,9 +454,9 @@ mod tests {
             assert!(dir.join(name).exists(), "{name} was removed");
         }
         assert_eq!(std::fs::read(dir.join("out.glb")).unwrap(), b"whole");
-        assert_eq!(temporary_writer(".out.glb.tmp-12-3", "out.glb"), Some(12));
-        assert_eq!(temporary_writer(".out.glb.tmp-+12-3", "out.glb"), None);
-        assert_eq!(temporary_writer(".out.glb.tmp-12-", "out.glb"), None);
+        assert_eq!(temporary_file(".out.glb.tmp-12-3"), Some(("out.glb", 12)));
+        assert_eq!(temporary_file(".out.glb.tmp-+12-3"), None);
+        assert_eq!(temporary_file(".out.glb.tmp-12-"), None);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
