@@ -283,7 +283,8 @@ def load_scene(args) -> dict:
             if len(paths) == 2:
                 what = f"the BVH pair {what}"
             raise SystemExit(
-                f"cannot read {what}: {follower_hint(str(exc), paths, args.format)}"
+                f"cannot read {what}: "
+                f"{follower_hint(in_script_terms(exc), paths, args.format)}"
             ) from None
         io_import.add_interaction(
             bpy.context, data, paths, args.format, converted=target, bvh=bvh
@@ -293,6 +294,24 @@ def load_scene(args) -> dict:
         for note in data.get("notes", []):
             print(f"note: {note}", file=sys.stderr)
     return data
+
+
+def in_script_terms(exc: Exception) -> str:
+    """A read error as a script's user reads it: a BVH height refusal names this script's
+    flags (the module's message names its keywords)."""
+    from . import bridge
+
+    if not isinstance(exc, bridge.module().BvhHeightError):
+        return str(exc)
+    unit = (
+        "<metres per file unit>"
+        if exc.unit_to_metres is None
+        else f"{exc.unit_to_metres:g}"
+    )
+    return (
+        f"{exc.reason} (here: --bvh-up {exc.up} --bvh-unit {unit} reads it so; "
+        "--bvh-any-height turns the check off)"
+    )
 
 
 #: The stable part of the core's message for a BVH file of the wrong number of people

@@ -53,6 +53,27 @@ def bvh_unit_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
     return _bvh_unit_items
 
 
+def in_dialog_terms(exc: Exception) -> str:
+    """An import error as this dialog's user reads it: a BVH height refusal names the
+    dialog's settings (the module's message names its keywords)."""
+    if isinstance(exc, bridge.TopoformerUnavailable) or not isinstance(
+        exc, bridge.module().BvhHeightError
+    ):
+        return str(exc)
+    setting = f"BVH up axis to {exc.up.upper()} up"
+    unit = next(
+        (
+            name
+            for value, name, _ in bvh_unit_items()
+            if float(value) == exc.unit_to_metres
+        ),
+        None,
+    )
+    if unit is not None:
+        setting += f" and BVH unit to {unit}"
+    return f"{exc.reason} — in this dialog: set {setting}, or untick Check height"
+
+
 BVH_UPS = [
     ("y", "Y up", "Most BVH files"),
     ("z", "Z up", "Blender's own BVH exporter"),
@@ -368,10 +389,7 @@ class TOPOFORMER_OT_import_interaction(bpy.types.Operator, ImportHelper):
                 bvh=bvh,
             )
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
-            msg = str(exc)
-            if "--bvh-unit" in msg or "--bvh-up" in msg:
-                # The core names its CLI flags; here they are this dialog's settings.
-                msg += " — in this dialog: BVH unit, BVH up axis and Check height"
+            msg = in_dialog_terms(exc)
             sc.topoformer.status = f"Import failed: {msg}"
             self.report({"ERROR"}, f"TopoFormer import failed: {msg}")
             return {"CANCELLED"}

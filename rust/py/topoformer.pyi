@@ -110,6 +110,17 @@ _Bool = npt.NDArray[np.bool_]
 class TopoformerError(ValueError):
     """Invalid input or data (bad file content, shapes, values or arguments)."""
 
+class BvhHeightError(TopoformerError):
+    """A BVH person whose standing height, as read, is not a person's: a unit or up-axis
+    mistake (``read``, ``read_bvh_pair``, ``read_people`` with ``check_height`` on)."""
+
+    #: The up axis that gives a person's height: ``"x"``, ``"y"`` or ``"z"``.
+    up: str
+    #: The metres per file unit that does, or None when no common unit does.
+    unit_to_metres: float | None
+    #: The message without this module's keywords (for a front end naming its settings).
+    reason: str
+
 class Interaction(TypedDict):
     layout: str
     fps: float

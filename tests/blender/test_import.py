@@ -218,7 +218,13 @@ def test_a_bvh_pair_from_blenders_exporter_reads_with_its_unit_and_axis(
         bpy.ops.import_scene.topoformer_interaction(
             filepath=str(a), follower_filepath=str(b)
         )
-    assert "in this dialog: BVH unit, BVH up axis" in str(err.value)
+    # The dialog's settings, not the CLI's flags or the module's keywords.
+    report = str(err.value)
+    assert (
+        "in this dialog: set BVH up axis to Z up and BVH unit to Metres, or untick "
+        "Check height" in report
+    ), report
+    assert "--bvh" not in report and "unit_to_metres" not in report, report
     assert not bpy.data.objects
     assert bpy.ops.import_scene.topoformer_interaction(
         filepath=str(a), follower_filepath=str(b), bvh_unit="1.0", bvh_up="z"

@@ -309,6 +309,22 @@ def test_a_bvh_pair_error_gets_the_scripts_hint_only_where_it_helps(
     _fails(proc, "without --follower-input")
 
 
+def test_a_bvh_read_in_the_wrong_unit_names_the_scripts_flags(fixture_dir, tmp_path):
+    """The module's height refusal names its keywords; a script's user gets its flags."""
+    proc = run_script(
+        "predict.py", "--input", str(fixture_dir["bvh_leader"]),
+        "--follower-input", str(fixture_dir["bvh_follower"]), "--bvh-unit", "1",
+        "--output", str(tmp_path / "a"), "--no-blend",
+    )  # fmt: skip
+    _fails(
+        proc,
+        "read as Y up in centimetres it is",
+        "(here: --bvh-up y --bvh-unit 0.01 reads it so; --bvh-any-height turns the "
+        "check off)",
+    )
+    assert "unit_to_metres" not in proc.stderr, proc.stderr
+
+
 def _two_person_bvh(leader, follower) -> str:
     """One BVH file holding both one-person fixtures (the second's joints prefixed B:)."""
     parts = []

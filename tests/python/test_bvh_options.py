@@ -66,12 +66,17 @@ def _blender_bvh(path: Path, people: int = 2, frames: int = 20) -> Path:
 
 def test_read_takes_the_bvh_unit_and_up_axis(tf, cli, tmp_path):
     path = _blender_bvh(tmp_path / "duo.bvh")
-    with pytest.raises(tf.TopoformerError) as info:
+    with pytest.raises(tf.BvhHeightError) as info:
         tf.read(path)
+    assert isinstance(info.value, tf.TopoformerError)
     msg = str(info.value)
     assert str(path) in msg
     assert "read as Z up in metres it is 1.54 m tall" in msg
-    assert "up='z', unit_to_metres=1.0" in msg and "--bvh-up z --bvh-unit 1 " in msg
+    # This module's keywords, not the CLI's flags; the reading as values for front ends.
+    assert "up='z', unit_to_metres=1.0, or check_height=False" in msg
+    assert "--bvh" not in msg
+    assert (info.value.up, info.value.unit_to_metres) == ("z", 1.0)
+    assert info.value.reason in msg and "unit_to_metres" not in info.value.reason
 
     got = tf.read(path, up="z", unit_to_metres=1.0)
     assert tf.read(path, "bvh", up="Z", unit_to_metres=1.0)["leader"].shape == (

@@ -92,9 +92,28 @@ fn main() {
             // The reader of our output went away (e.g. `| head`): not an error of ours.
             return;
         }
-        eprintln!("error: {}", one_line(&err));
+        eprintln!("error: {}{}", one_line(&err), bvh_reading_flags(&err));
         std::process::exit(1);
     }
+}
+
+/// The flags that set the reading a BVH height refusal names (the core says it in words, and
+/// each front end in its own terms).
+fn bvh_reading_flags(err: &anyhow::Error) -> String {
+    let Some(fit) = err
+        .chain()
+        .find_map(|c| c.downcast_ref::<topoformer_core::Error>()?.bvh_fit())
+    else {
+        return String::new();
+    };
+    let unit = fit
+        .unit_to_metres
+        .map_or("<metres per file unit>".to_string(), |u| u.to_string());
+    format!(
+        " (here: --bvh-up {} --bvh-unit {unit} reads it so; --bvh-any-height turns the \
+         check off)",
+        fit.up.name()
+    )
 }
 
 /// The chain of causes on one line, skipping causes whose text the message already ends

@@ -157,9 +157,13 @@ fn every_reading_command_takes_the_bvh_unit_and_up_axis() {
     assert!(!out.status.success());
     let err = stderr(&out);
     assert!(
-        err.contains("--bvh-up z --bvh-unit 1 ") && err.contains(s(&duo)),
+        err.contains("--bvh-up z --bvh-unit 1 ")
+            && err.contains("--bvh-any-height")
+            && err.contains(s(&duo)),
         "{err}"
     );
+    // The CLI's flags only: Python's keywords are the module's to add.
+    assert!(!err.contains("unit_to_metres"), "{err}");
     assert!(!out_json.exists());
 
     let mut args = vec!["convert", s(&duo), "-o", s(&out_json), "--fps", "30"];

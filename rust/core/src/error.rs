@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::skeleton::Axis;
+
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +26,18 @@ pub enum Error {
     /// message for every writer and front end).
     #[error("cannot create the folder of {}: {} is a file", path.display(), file.display())]
     UnderFile { path: PathBuf, file: PathBuf },
+    /// A BVH person whose standing height, as read, is not a person's: a unit or up-axis
+    /// mistake (`datasets::bvh`). `message` says what was found and which reading fits, in
+    /// words; `fits` is that reading as values, so that each front end can add how to set
+    /// it in its own terms (CLI flags, Python keywords, the import dialog's settings).
+    #[error("{}: skeleton {}: {message}", path.display(), skeleton + 1)]
+    BvhHeight {
+        path: PathBuf,
+        /// 0-based, in the file's order of ROOTs.
+        skeleton: usize,
+        message: String,
+        fits: BvhFit,
+    },
     /// Arrays whose shapes do not fit together.
     #[error("shape mismatch: {0}")]
     Shape(String),
@@ -58,6 +72,16 @@ pub enum Error {
     },
 }
 
+/// A BVH reading under which a person read with the wrong one would have a person's
+/// height ([`Error::BvhHeight`]): the up axis, and the unit (metres per file unit) when one
+/// of the common units fits (`None`: none does; the axis is then the one the body is
+/// longest along).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BvhFit {
+    pub up: Axis,
+    pub unit_to_metres: Option<f64>,
+}
+
 /// A frame count for a message: exact while it reads easily, then in scientific notation
 /// (`8.1e9`) so an absurd count stays short.
 pub(crate) fn frame_count(n: f64) -> String {
@@ -76,12 +100,22 @@ impl Error {
         }
     }
 
+    /// The reading that fits, if this is (or wraps) a BVH height error.
+    pub fn bvh_fit(&self) -> Option<BvhFit> {
+        match self {
+            Error::BvhHeight { fits, .. } => Some(*fits),
+            Error::InFile { source, .. } => source.bvh_fit(),
+            _ => None,
+        }
+    }
+
     /// This error with `path` named, unless it names a file already.
     pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
         match self {
             Error::Io { .. }
             | Error::Format { .. }
             | Error::InFile { .. }
+            | Error::BvhHeight { .. }
             | Error::UnderFile { .. } => self,
             other => Error::InFile {
                 path: path.into(),

@@ -28,6 +28,6 @@ pub mod retarget;
 pub mod rig;
 pub mod skeleton;
 
-pub use error::{Error, Result};
+pub use error::{BvhFit, Error, Result};
 pub use interaction::Interaction;
 pub use skeleton::{Layout, LayoutId};

@@ -101,6 +101,17 @@ pub enum Axis {
     Z,
 }
 
+impl Axis {
+    /// Its lowercase name, as the CLI and the Python module spell it (`"z"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::X => "x",
+            Axis::Y => "y",
+            Axis::Z => "z",
+        }
+    }
+}
+
 /// Length unit of a source's files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -185,6 +185,15 @@ fn message(err: Error) -> String {
     err.to_string()
 }
 
+/// The message of a height refusal and the reading it names as values (what the front ends
+/// turn into their own flags, keywords or dialog settings).
+fn refusal(err: Error) -> (String, Axis, Option<f64>) {
+    let fit = err
+        .bvh_fit()
+        .unwrap_or_else(|| panic!("not a height refusal: {err}"));
+    (err.to_string(), fit.up, fit.unit_to_metres)
+}
+
 /// Blender's exporter writes Z up in metres. Read as the default Y-up centimetres the
 /// person was 100× too small and lying down, and nothing said so.
 #[test]
@@ -197,21 +206,26 @@ fn a_blender_exported_file_is_refused_with_the_reading_that_fits_and_reads_with_
         ..Style::default()
     };
     let two = dir.write("duo.bvh", &bvh_text(&style, 2));
-    let err = message(datasets::read(&two, None).unwrap_err());
+    let (err, up, unit) = refusal(datasets::read(&two, None).unwrap_err());
     assert!(
         err.starts_with(&format!("{}: skeleton 1: ", two.display())),
         "{err}"
     );
+    assert_eq!((up, unit), (Axis::Z, Some(1.0)));
     for part in [
         "read as Y up in centimetres",
         "read as Z up in metres it is 1.54 m tall",
-        "--bvh-up z --bvh-unit 1 ",
-        "up='z', unit_to_metres=1.0",
+        "set the up axis to Z and the unit to metres",
         "Blender's own BVH exporter",
-        "--bvh-any-height",
+        "turn the height check off",
     ] {
         assert!(err.contains(part), "{part:?} in {err}");
     }
+    // The words are the core's; the flags and keywords are each front end's.
+    assert!(
+        !err.contains("--bvh") && !err.contains("unit_to_metres"),
+        "{err}"
+    );
     // With the reading it names: an upright 1.54 m person, and the rate 30 fps exactly.
     let it = datasets::read_with(&two, None, &options(1.0, Axis::Z)).unwrap();
     // (The knees bend a little: the median frame is 1.536 m.)
@@ -230,8 +244,8 @@ fn a_blender_exported_file_is_refused_with_the_reading_that_fits_and_reads_with_
     assert_eq!(again, it);
     let a = dir.write("a.bvh", &bvh_text(&style, 1));
     let b = dir.write("b.bvh", &bvh_text(&style, 1));
-    let err = message(datasets::read_bvh_pair(&a, &b).unwrap_err());
-    assert!(err.contains("--bvh-up z --bvh-unit 1 "), "{err}");
+    let (_, up, unit) = refusal(datasets::read_bvh_pair(&a, &b).unwrap_err());
+    assert_eq!((up, unit), (Axis::Z, Some(1.0)));
     let pair = bvh::read_pair(&a, &b, &options(1.0, Axis::Z).bvh).unwrap();
     assert_eq!(pair.leader, it.leader);
     // The check can be turned off for a take that is right as read.
@@ -254,13 +268,12 @@ fn other_units_get_their_own_suggestion() {
         ..Style::default()
     };
     let p = dir.write("cmu.bvh", &bvh_text(&cmu, 2));
-    let err = message(datasets::read(&p, None).unwrap_err());
+    let (err, up, unit) = refusal(datasets::read(&p, None).unwrap_err());
     assert!(
-        err.contains("read as Y up in CMU units (0.056444 m) it is 1.54 m tall")
-            && err.contains("--bvh-up y --bvh-unit 0.056444 ")
-            && err.contains("unit_to_metres=0.056444"),
+        err.contains("read as Y up in CMU units (0.056444 m) it is 1.54 m tall"),
         "{err}"
     );
+    assert_eq!((up, unit), (Axis::Y, Some(bvh::CMU_UNIT_M)));
     let it = datasets::read_with(&p, None, &options(bvh::CMU_UNIT_M, Axis::Y)).unwrap();
     assert!((height(&it.leader) - 1.54).abs() < 0.01);
     // Metres read as centimetres (Y up): 0.0154 m.
@@ -269,23 +282,22 @@ fn other_units_get_their_own_suggestion() {
         ..Style::default()
     };
     let p = dir.write("metres.bvh", &bvh_text(&m, 2));
-    let err = message(datasets::read(&p, None).unwrap_err());
-    assert!(err.contains("--bvh-up y --bvh-unit 1 "), "{err}");
+    let (_, up, unit) = refusal(datasets::read(&p, None).unwrap_err());
+    assert_eq!((up, unit), (Axis::Y, Some(1.0)));
     // Z-up centimetres (what Blender's importer + exporter make of a Mixamo file).
     let zcm = Style {
         up: Axis::Z,
         ..Style::default()
     };
     let p = dir.write("zcm.bvh", &bvh_text(&zcm, 2));
-    let err = message(datasets::read(&p, None).unwrap_err());
-    assert!(err.contains("--bvh-up z --bvh-unit 0.01 "), "{err}");
+    let (_, up, unit) = refusal(datasets::read(&p, None).unwrap_err());
+    assert_eq!((up, unit), (Axis::Z, Some(0.01)));
     // Centimetres read as metres: 154 m tall, and so on.
     let cm = dir.write("cm.bvh", &bvh_text(&Style::default(), 2));
-    let err = message(datasets::read_with(&cm, None, &options(1.0, Axis::Y)).unwrap_err());
-    assert!(
-        err.contains("153.60 m tall") && err.contains("--bvh-up y --bvh-unit 0.01 "),
-        "{err}"
-    );
+    let (err, up, unit) =
+        refusal(datasets::read_with(&cm, None, &options(1.0, Axis::Y)).unwrap_err());
+    assert!(err.contains("153.60 m tall"), "{err}");
+    assert_eq!((up, unit), (Axis::Y, Some(0.01)));
     assert!(datasets::read(&cm, None).is_ok());
     // Inches read as centimetres: 0.61 m, which a 0.5 m floor would let through.
     let inches = Style {
@@ -293,8 +305,8 @@ fn other_units_get_their_own_suggestion() {
         ..Style::default()
     };
     let p = dir.write("inches.bvh", &bvh_text(&inches, 2));
-    let err = message(datasets::read(&p, None).unwrap_err());
-    assert!(err.contains("--bvh-up y --bvh-unit 0.0254 "), "{err}");
+    let (_, up, unit) = refusal(datasets::read(&p, None).unwrap_err());
+    assert_eq!((up, unit), (Axis::Y, Some(0.0254)));
 }
 
 /// `Frame Time` rounded by the writer gives the rate it stands for.
@@ -441,8 +453,9 @@ fn a_one_person_file_is_a_leader_and_the_message_names_every_route() {
         ..Style::default()
     };
     let z = dir.write("z.bvh", &bvh_text(&style, 1));
-    let err = message(datasets::read_people(&z, None, &ReadOptions::default()).unwrap_err());
-    assert!(err.contains("--bvh-up z --bvh-unit 1 "), "{err}");
+    let (_, up, unit) =
+        refusal(datasets::read_people(&z, None, &ReadOptions::default()).unwrap_err());
+    assert_eq!((up, unit), (Axis::Z, Some(1.0)));
     // A pair given a two-person file says how to read that.
     let err = message(datasets::read_bvh_pair(&two, &one).unwrap_err());
     assert!(

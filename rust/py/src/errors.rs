@@ -6,13 +6,23 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 
-use topoformer_core::Error;
+use topoformer_core::{BvhFit, Error};
 
 pyo3::create_exception!(
     topoformer,
     TopoformerError,
     PyValueError,
     "Invalid input or data for TopoFormer (bad file content, shapes, values or arguments)."
+);
+
+pyo3::create_exception!(
+    topoformer,
+    BvhHeightError,
+    TopoformerError,
+    "A BVH person whose standing height, as read, is not a person's: a unit or up-axis \
+     mistake. `up` (\"x\", \"y\", \"z\") and `unit_to_metres` (float, or None when no common \
+     unit fits) are the reading that gives a person's height; `reason` is the message \
+     without this module's keywords, for a front end that names its own settings."
 );
 
 /// A failure inside a computation, converted to a Python exception after the GIL is back.
@@ -31,10 +41,32 @@ impl From<Error> for Fail {
 }
 
 pub(crate) fn core_err(e: Error) -> PyErr {
+    if let Some(fit) = e.bvh_fit() {
+        return bvh_height_err(e.to_string(), fit);
+    }
     match e {
         Error::Io { .. } | Error::UnderFile { .. } => PyOSError::new_err(e.to_string()),
         other => TopoformerError::new_err(other.to_string()),
     }
+}
+
+/// The core says the reading that fits in words; this adds the keywords that set it here.
+fn bvh_height_err(reason: String, fit: BvhFit) -> PyErr {
+    let unit = fit
+        .unit_to_metres
+        .map_or("<metres per file unit>".to_string(), |u| format!("{u:?}"));
+    let err = BvhHeightError::new_err(format!(
+        "{reason} (Python: up='{}', unit_to_metres={unit}, or check_height=False)",
+        fit.up.name()
+    ));
+    Python::attach(|py| {
+        let value = err.value(py);
+        // Setting attributes on a fresh exception instance cannot fail short of memory.
+        let _ = value.setattr("up", fit.up.name());
+        let _ = value.setattr("unit_to_metres", fit.unit_to_metres);
+        let _ = value.setattr("reason", reason);
+    });
+    err
 }
 
 fn fail_err(f: Fail) -> PyErr {

@@ -5,7 +5,9 @@
 //! interactions are dicts `{layout, fps, action, source, leader, follower}`. The GIL is
 //! released during heavy work. Errors: `OSError` for files that cannot be read or written,
 //! `topoformer.TopoformerError` (a `ValueError`) for everything else, with the CLI's
-//! message; a Rust panic is caught and raised as `TopoformerError`, never an abort.
+//! message (its subclass `BvhHeightError` for a BVH read in the wrong unit or up axis, with
+//! the reading that fits as attributes); a Rust panic is caught and raised as
+//! `TopoformerError`, never an abort.
 //! The API is documented in `topoformer.pyi` and `docs/python.md`.
 
 mod convert;
@@ -26,7 +28,7 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use topoformer_core::datasets::bvh;
 use topoformer_core::skeleton::{CHAINS, CHAIN_NAMES};
 
-use crate::errors::TopoformerError;
+use crate::errors::{BvhHeightError, TopoformerError};
 
 // ---------------------------------------------------------------------------------------
 // Model
@@ -104,6 +106,7 @@ fn has_model() -> bool {
 fn topoformer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("TopoformerError", m.py().get_type::<TopoformerError>())?;
+    m.add("BvhHeightError", m.py().get_type::<BvhHeightError>())?;
     m.add("CHAINS", CHAINS)?;
     m.add("CHAIN_NAMES", PyList::new(m.py(), CHAIN_NAMES)?)?;
     m.add(

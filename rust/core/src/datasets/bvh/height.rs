@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use crate::datasets::median;
-use crate::error::{Error, Result};
+use crate::error::{BvhFit, Error, Result};
 use crate::skeleton::{Axis, LayoutId};
 
 use super::{Bvh, BvhOptions, BVH_UNITS, CMU_UNIT_M};
@@ -24,14 +24,6 @@ pub(super) fn axis_index(axis: Axis) -> usize {
         Axis::X => 0,
         Axis::Y => 1,
         Axis::Z => 2,
-    }
-}
-
-fn axis_name(axis: Axis) -> &'static str {
-    match axis {
-        Axis::X => "x",
-        Axis::Y => "y",
-        Axis::Z => "z",
     }
 }
 
@@ -134,41 +126,55 @@ pub(super) fn check_height(
         "the person (ROOT {root}) is {} m tall (median head to lowest joint) read as {} up \
          in {}, outside a person's {MIN_STANDING_HEIGHT_M}–{MAX_STANDING_HEIGHT_M} m",
         metres(height),
-        axis_name(options.up).to_uppercase(),
+        options.up.name().to_uppercase(),
         unit_words(options.unit_to_metres)
     );
-    let escape = "if the take is right as read (a small child, lying down throughout), pass \
-                  --bvh-any-height (Python: check_height=False)";
-    let message = match suggestion {
-        Some((axis, unit, h)) => format!(
-            "{found}; read as {} up in {} it is {} m tall: pass --bvh-up {} --bvh-unit {unit} \
-             (Python: up='{}', unit_to_metres={unit:?}){}; {escape}",
-            axis_name(axis).to_uppercase(),
-            unit_words(unit),
-            metres(h),
-            axis_name(axis),
-            axis_name(axis),
-            if axis == Axis::Z && unit == 1.0 {
-                ", as Blender's own BVH exporter writes"
-            } else {
-                ""
-            }
+    // In words only: each front end adds how to set the reading (`Error::BvhHeight`).
+    let escape = "if the take is right as read (a small child, lying down throughout), turn \
+                  the height check off";
+    let (message, fits) = match suggestion {
+        Some((axis, unit, h)) => (
+            format!(
+                "{found}; read as {} up in {} it is {} m tall{}: set the up axis to {} and the \
+                 unit to {}; {escape}",
+                axis.name().to_uppercase(),
+                unit_words(unit),
+                metres(h),
+                if axis == Axis::Z && unit == 1.0 {
+                    ", as Blender's own BVH exporter writes"
+                } else {
+                    ""
+                },
+                axis.name().to_uppercase(),
+                unit_words(unit),
+            ),
+            BvhFit {
+                up: axis,
+                unit_to_metres: Some(unit),
+            },
         ),
         None => {
             let (axis, ext) = axes[0];
-            format!(
-                "{found}, and no common unit (centimetres, metres, inches, CMU units, \
-                 millimetres) with Y or Z up gives a person's height; along {} it is {ext:.4} \
-                 file units tall: pass --bvh-up {} and --bvh-unit <metres per file unit> \
-                 (Python: up=, unit_to_metres=); {escape}",
-                axis_name(axis).to_uppercase(),
-                axis_name(axis)
+            (
+                format!(
+                    "{found}, and no common unit (centimetres, metres, inches, CMU units, \
+                     millimetres) with Y or Z up gives a person's height; along {} it is \
+                     {ext:.4} file units tall: set the up axis to {} and the unit to the \
+                     file's metres per unit; {escape}",
+                    axis.name().to_uppercase(),
+                    axis.name().to_uppercase()
+                ),
+                BvhFit {
+                    up: axis,
+                    unit_to_metres: None,
+                },
             )
         }
     };
-    Err(Error::format(
-        path,
-        format!("skeleton {}", skeleton + 1),
+    Err(Error::BvhHeight {
+        path: path.to_path_buf(),
+        skeleton,
         message,
-    ))
+        fits,
+    })
 }
