@@ -31,6 +31,7 @@ import numpy.typing as npt
 __all__ = [
     "__version__",
     "TopoformerError",
+    "BvhHeightError",
     "CHAINS",
     "CHAIN_NAMES",
     "DEFAULT_AIF_THRESHOLD",
