@@ -22,6 +22,7 @@ The TypedDicts below (``Interaction``, ``LayoutInfo``, ...) exist at run time to
 shapes.
 """
 
+from collections.abc import Callable
 from os import PathLike
 from typing import Any, Literal, NotRequired, TypedDict, final
 
@@ -425,6 +426,7 @@ class Model:
         decoding: str | None = None,
         fps: float | None = None,
         floor_contact: bool = True,
+        progress: Callable[[int, int], object] | None = None,
     ) -> _F32:
         """Predict the follower ``[T, J, 3]`` for a leader motion ``[T, J, 3]`` at
         :attr:`fps` and an action from :attr:`labels`; ``decoding`` is
@@ -435,7 +437,10 @@ class Model:
         end, hold the last predicted pose). With ``floor_contact`` (the default) the
         follower is shifted vertically so that its floor (:func:`floor_height`, the median
         over the frames of its lowest joint's height) is the leader's; ``False`` keeps the
-        network's own height."""
+        network's own height. ``progress(done, total)``, when given, is called after each
+        predicted window (long takes are predicted in overlapping windows; an ensemble's
+        networks count one each), without the GIL held between calls; an exception it
+        raises stops the prediction and is raised by ``predict``."""
     def resamples(self, fps: float) -> bool:
         """Whether ``predict(..., fps=fps)`` resamples the leader to :attr:`fps`: when the two
         are not one rate by the core's rule (a rounded frame time's 15.0001 is the model's

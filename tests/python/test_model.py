@@ -249,3 +249,33 @@ def test_a_frame_rate_that_is_none_is_refused(tf):
         with pytest.raises(tf.TopoformerError, match="frame rate must be positive"):
             model.resamples(bad)
     assert model.resamples(30.0) and not model.resamples(15.0001)
+
+
+def test_predict_reports_progress_and_stops_on_the_callbacks_exception(tf):
+    """A long take is predicted window by window: ``progress`` hears each, in order, while
+    the prediction runs without the GIL; an exception it raises stops the prediction and
+    reaches the caller as it was raised (how a front end cancels)."""
+    model = tf.Model(model_checkpoint(tf))
+    label = next(iter(model.labels))
+    leader = np.asarray(tf.synthetic_sample()["leader"], np.float32)
+    # Ten times the sample, end to end: longer than one window.
+    long = np.concatenate([leader] * 10)
+    told = []
+    out = model.predict(
+        long, label, progress=lambda done, total: told.append((done, total))
+    )
+    total = told[-1][1]
+    assert total > 1 and told == [(k, total) for k in range(1, total + 1)]
+    np.testing.assert_array_equal(out, model.predict(long, label))
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_two(done, total):
+        if done == 2:
+            raise Stop(f"{done} of {total}")
+
+    with pytest.raises(Stop, match=f"2 of {total}"):
+        model.predict(long, label, progress=stop_at_two)
+    # The model is usable afterwards.
+    np.testing.assert_array_equal(model.predict(long, label), out)

@@ -39,6 +39,14 @@ pub enum ModelError {
         /// The cause.
         source: std::io::Error,
     },
+    /// A prediction stopped by its progress callback ([`crate::predictor::Progress`]).
+    #[error("prediction stopped after {done} of {total} windows")]
+    Stopped {
+        /// Windows predicted before the stop.
+        done: usize,
+        /// Windows in all.
+        total: usize,
+    },
     /// A class label the model does not know.
     #[error("unknown action {action:?}; the model knows {known:?}")]
     UnknownAction {

@@ -18,6 +18,11 @@ use crate::fused::FusedParallel;
 use crate::network::{Decoding, TopoFormer};
 use crate::prep::{prepare, Prepared};
 
+/// Told after each window of a prediction (`done` of `total`, every network of an ensemble
+/// counted: long takes and autoregressive decoding take seconds to minutes, which a user
+/// should see move); returning `false` stops the prediction with [`ModelError::Stopped`].
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize) -> bool;
+
 /// A loaded model, ready to predict: one network, or an ensemble whose prediction is the
 /// mean of its networks' (docs/model.md, "Ensemble").
 ///
@@ -187,16 +192,30 @@ impl Predictor {
         action: &str,
         mode: Decoding,
     ) -> Result<Array3<f32>> {
+        self.predict_at_rate_reporting(leader, fps, action, mode, &mut |_, _| true)
+    }
+
+    /// [`Predictor::predict_at_rate`], telling `progress` after each window.
+    pub fn predict_at_rate_reporting(
+        &self,
+        leader: ArrayView3<f32>,
+        fps: f32,
+        action: &str,
+        mode: Decoding,
+        progress: Progress,
+    ) -> Result<Array3<f32>> {
         let model_fps = self.fps();
         if !self.resamples(fps)? {
-            return self.predict_with(leader, action, mode);
+            let network = self.predict_network_reporting(leader, action, mode, progress)?;
+            return self.on_floor_if_asked(network, leader);
         }
         // Checked as given: after resampling, a wrong shape would be reported with the
         // resampled frame count, which is not the caller's.
         self.check_leader(leader)?;
         let frames = leader.shape()[0];
         let at_model_rate = resample(leader, fps, model_fps)?;
-        let predicted = self.predict_network(at_model_rate.view(), action, mode)?;
+        let predicted =
+            self.predict_network_reporting(at_model_rate.view(), action, mode, progress)?;
         let back = resample(predicted.view(), model_fps, fps)?;
         // `back` covers the model frames' span, so it never has more frames than the leader.
         let kept = back.shape()[0].min(frames);
@@ -207,11 +226,7 @@ impl Predictor {
             out.slice_mut(s![t, .., ..])
                 .assign(&back.slice(s![kept - 1, .., ..]));
         }
-        if self.floor_contact {
-            Ok(on_floor_of(out.view(), leader)?)
-        } else {
-            Ok(out)
-        }
+        self.on_floor_if_asked(out, leader)
     }
 
     /// Checks a leader against the model's layout; a joint count of another layout says
@@ -249,10 +264,18 @@ impl Predictor {
         mode: Decoding,
     ) -> Result<Array3<f32>> {
         let network = self.predict_network(leader, action, mode)?;
+        self.on_floor_if_asked(network, leader)
+    }
+
+    fn on_floor_if_asked(
+        &self,
+        follower: Array3<f32>,
+        leader: ArrayView3<f32>,
+    ) -> Result<Array3<f32>> {
         if self.floor_contact {
-            Ok(on_floor_of(network.view(), leader)?)
+            Ok(on_floor_of(follower.view(), leader)?)
         } else {
-            Ok(network)
+            Ok(follower)
         }
     }
 
@@ -263,6 +286,16 @@ impl Predictor {
         leader: ArrayView3<f32>,
         action: &str,
         mode: Decoding,
+    ) -> Result<Array3<f32>> {
+        self.predict_network_reporting(leader, action, mode, &mut |_, _| true)
+    }
+
+    fn predict_network_reporting(
+        &self,
+        leader: ArrayView3<f32>,
+        action: &str,
+        mode: Decoding,
+        progress: Progress,
     ) -> Result<Array3<f32>> {
         let layout = self.meta.layout.layout();
         self.check_leader(leader)?;
@@ -275,16 +308,27 @@ impl Predictor {
         let j = layout.joint_count();
         let mut out = Array3::<f32>::zeros((t, j, 3));
         let mut weights = vec![0f32; t];
-        for start in window_starts(t, window) {
+        let starts = window_starts(t, window);
+        let total = starts.len() * self.networks.len();
+        let mut done = 0;
+        let mut tell = |done: usize| match progress(done, total) {
+            true => Ok(()),
+            false => Err(ModelError::Stopped { done, total }),
+        };
+        for start in starts {
             let len = window.min(t - start);
             let part = leader.slice(s![start..start + len, .., ..]);
             let prepared = prepare(layout, part, None, &self.meta.config)?;
             let mut values = self.predict_window(&self.networks[0], &prepared, len, class, mode)?;
+            done += 1;
+            tell(done)?;
             for network in &self.networks[1..] {
                 let more = self.predict_window(network, &prepared, len, class, mode)?;
                 for (v, m) in values.iter_mut().zip(more) {
                     *v += m;
                 }
+                done += 1;
+                tell(done)?;
             }
             if self.networks.len() > 1 {
                 let n = self.networks.len() as f32;

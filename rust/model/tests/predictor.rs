@@ -522,3 +522,56 @@ fn a_leader_of_another_layout_is_refused_with_its_own_shape() {
         );
     }
 }
+
+#[test]
+fn a_prediction_reports_each_window_and_stops_when_told() {
+    let device = CpuBackend::default_backend().unwrap().device().unwrap();
+    device.seed(5);
+    let config = TopoFormerConfig::tiny(15, 2);
+    let meta = tiny_meta(&config, Decoding::Parallel);
+    let dir = std::env::temp_dir().join(format!("topoformer-progress-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("tiny.safetensors");
+    checkpoint::save(
+        &path,
+        &TopoFormer::new(&config, &device),
+        &meta,
+        Precision::F32,
+    )
+    .unwrap();
+    let p = Predictor::load(&path).unwrap();
+    // 160 frames in windows of 64 every 32: starts 0, 32, 64, 96.
+    let l = leader(160);
+    let windows = topoformer_model::predictor::window_starts(160, config.max_frames).len();
+    assert_eq!(windows, 4);
+    for (fps, mode) in [(15.0, Decoding::Parallel), (30.0, Decoding::Autoregressive)] {
+        let mut told = Vec::new();
+        let reported = p
+            .predict_at_rate_reporting(l.view(), fps, "push", mode, &mut |done, total| {
+                told.push((done, total));
+                true
+            })
+            .unwrap();
+        let plain = p.predict_at_rate(l.view(), fps, "push", mode).unwrap();
+        assert_eq!(reported, plain, "{mode:?} at {fps} fps");
+        // At 30 fps the leader is resampled to the model's 15 first: half the windows.
+        let total = if fps == 15.0 { windows } else { 2 };
+        let want: Vec<_> = (1..=total).map(|d| (d, total)).collect();
+        assert_eq!(told, want, "{mode:?} at {fps} fps");
+    }
+    // Told to stop after the second window: no prediction, and the error says where.
+    let err = p
+        .predict_at_rate_reporting(
+            l.view(),
+            15.0,
+            "push",
+            Decoding::Parallel,
+            &mut |done, _| done < 2,
+        )
+        .unwrap_err();
+    assert!(
+        matches!(err, ModelError::Stopped { done: 2, total: 4 }),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -32,6 +32,10 @@ pub(crate) enum Fail {
     /// A file-system failure outside the core (raised as `OSError`).
     Io(String),
     Other(String),
+    /// An exception raised by Python code the computation called back (a progress
+    /// callback), raised again as it was.
+    #[cfg_attr(not(feature = "model"), allow(dead_code))]
+    Python(PyErr),
 }
 
 impl From<Error> for Fail {
@@ -74,6 +78,7 @@ fn fail_err(f: Fail) -> PyErr {
         Fail::Core(e) => core_err(e),
         Fail::Io(msg) => PyOSError::new_err(msg),
         Fail::Other(msg) => TopoformerError::new_err(msg),
+        Fail::Python(err) => err,
     }
 }
 

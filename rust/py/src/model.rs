@@ -109,7 +109,10 @@ impl Model {
     /// frame of the end, hold the last predicted pose). With `floor_contact` (the default)
     /// the follower is shifted vertically so that its floor (the median over the frames of
     /// its lowest joint's height) is the leader's; `False` keeps the network's own height.
-    #[pyo3(signature = (leader, action, decoding=None, fps=None, floor_contact=true))]
+    /// `progress(done, total)`, when given, is called after each predicted window (a long
+    /// take is predicted in overlapping windows; an ensemble's networks count one each);
+    /// an exception it raises stops the prediction and is raised by `predict`.
+    #[pyo3(signature = (leader, action, decoding=None, fps=None, floor_contact=true, progress=None))]
     fn predict<'py>(
         &self,
         py: Python<'py>,
@@ -118,6 +121,7 @@ impl Model {
         decoding: Option<&str>,
         fps: Option<f32>,
         floor_contact: bool,
+        progress: Option<Py<PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let leader = array3(leader, "leader")?;
         let action = action.to_string();
@@ -133,17 +137,29 @@ impl Model {
             })?,
         };
         let inner = &self.inner;
+        let fps = fps.unwrap_or(self.fps);
         let out = heavy(py, move || {
             let mut guard = inner
                 .lock()
                 .map_err(|_| Fail::Other("model is unusable after an earlier failure".into()))?;
             // Set per call, under the lock: the setting belongs to this call only.
             guard.set_floor_contact(floor_contact);
-            match fps {
-                Some(fps) => guard.predict_at_rate(leader.view(), fps, &action, mode),
-                None => guard.predict_with(leader.view(), &action, mode),
+            let mut raised = None;
+            let mut tell = |done: usize, total: usize| {
+                let Some(callback) = &progress else {
+                    return true;
+                };
+                // The GIL only for the call: the prediction itself runs without it.
+                Python::attach(|py| callback.call1(py, (done, total)))
+                    .map_err(|e| raised = Some(e))
+                    .is_ok()
+            };
+            let predicted =
+                guard.predict_at_rate_reporting(leader.view(), fps, &action, mode, &mut tell);
+            match (predicted, raised) {
+                (_, Some(err)) => Err(Fail::Python(err)),
+                (predicted, None) => predicted.map_err(model_fail),
             }
-            .map_err(model_fail)
         })?;
         np(py, out)
     }
