@@ -113,6 +113,8 @@ impl Model {
     /// take is predicted in overlapping windows; an ensemble's networks count one each);
     /// an exception it raises stops the prediction and is raised by `predict`.
     #[pyo3(signature = (leader, action, decoding=None, fps=None, floor_contact=true, progress=None))]
+    // Python's keyword arguments, one per option of the call.
+    #[allow(clippy::too_many_arguments)]
     fn predict<'py>(
         &self,
         py: Python<'py>,
