@@ -2171,3 +2171,45 @@ fn a_row_of_the_other_dataset_is_named_with_its_format() {
     let (_, _, msg) = format_error(datasets::read(&path, None).unwrap_err());
     assert!(!msg.contains("row;"), "{msg}");
 }
+
+/// Detection reads only a JSON file's top-level keys (the reading builds the tree), with the
+/// reader's messages for what is not an object of a known format.
+#[test]
+fn json_detection_names_what_it_found() {
+    let dir = TempDir::new("detect-json");
+    let take = dir.write("take.json", "{\"values\": [1, 2], \"format\": \"x\"}");
+    assert_eq!(Format::detect(&take).unwrap(), Format::Interchange);
+    let chi3d = dir.write("c.json", "{\"joints3d_25\": [[[[1, 2, 3]]]]}");
+    assert_eq!(Format::detect(&chi3d).unwrap(), Format::Chi3d);
+    for (name, text, location, words) in [
+        (
+            "array.json",
+            "[1, 2]",
+            "top level",
+            "expected a JSON object",
+        ),
+        (
+            "other.json",
+            "{\"joints\": {\"a\": 1}}",
+            "top level",
+            "neither \"format\"",
+        ),
+        (
+            "nan.json",
+            "{\"format\": [NaN]}",
+            "line 1, column 13",
+            "NaN",
+        ),
+        (
+            "cut.json",
+            "{\"format\": [1, ",
+            "line 1, column 15",
+            "invalid JSON",
+        ),
+    ] {
+        let path = dir.write(name, text);
+        let (_, loc, msg) = format_error(Format::detect(&path).unwrap_err());
+        assert_eq!(loc, location, "{name}: {msg}");
+        assert!(msg.contains(words), "{name}: {msg}");
+    }
+}

@@ -107,11 +107,7 @@ impl Format {
             "tsv" => return Ok(Format::Expi),
             "bvh" => return Ok(Format::Bvh),
             "txt" if name == "skeleton_pos.txt" => return Ok(Format::Sbu),
-            "json" => {
-                let text = read_text(path)?;
-                let value = parse_json(path, &text)?;
-                return json_format(path, &value);
-            }
+            "json" => return json_format_of_text(path, &read_text(path)?),
             _ => {}
         }
         // Unknown extension: sniff the first bytes.
@@ -120,8 +116,7 @@ impl Format {
         if trimmed.starts_with("HIERARCHY") {
             Ok(Format::Bvh)
         } else if trimmed.starts_with('{') {
-            let value = parse_json(path, &text)?;
-            json_format(path, &value)
+            json_format_of_text(path, &text)
         } else if let Some(first) = trimmed.lines().next() {
             let fields = first.split(',').count();
             if fields == sbu::FIELDS {
@@ -167,13 +162,35 @@ impl std::fmt::Display for Format {
     }
 }
 
+/// [`json_format`] of a file's text without building its JSON tree: detection comes before
+/// the reading, which builds it, and a tree of a long take costs seconds and many times the
+/// file's size (the values are skipped unparsed into numbers, but the syntax is checked all
+/// the same, with the reader's message).
+fn json_format_of_text(path: &Path, text: &str) -> Result<Format> {
+    use serde::de::IgnoredAny;
+    if !text.trim_start().starts_with('{') {
+        // The reader's message for a JSON array or scalar, or its syntax error.
+        return json_format(path, &parse_json(path, text)?);
+    }
+    let keys: std::collections::HashMap<String, IgnoredAny> =
+        serde_json::from_str(text).map_err(|_| match parse_json(path, text) {
+            Err(e) => e,
+            Ok(_) => Error::format(path, "top level", "expected a JSON object"),
+        })?;
+    format_of_keys(path, |k| keys.contains_key(k))
+}
+
 fn json_format(path: &Path, value: &serde_json::Value) -> Result<Format> {
     let obj = value
         .as_object()
         .ok_or_else(|| Error::format(path, "top level", "expected a JSON object"))?;
-    if obj.contains_key("format") {
+    format_of_keys(path, |k| obj.contains_key(k))
+}
+
+fn format_of_keys(path: &Path, has: impl Fn(&str) -> bool) -> Result<Format> {
+    if has("format") {
         Ok(Format::Interchange)
-    } else if obj.contains_key(chi3d::KEY) {
+    } else if has(chi3d::KEY) {
         Ok(Format::Chi3d)
     } else {
         Err(Error::format(
