@@ -2213,3 +2213,38 @@ fn json_detection_names_what_it_found() {
         assert!(msg.contains(words), "{name}: {msg}");
     }
 }
+
+/// A file read as a format it is not: the message names the format its content is.
+#[test]
+fn a_file_read_as_another_format_is_told_what_it_is() {
+    let dir = TempDir::new("other-format");
+    let sbu_text: String = (1..=3)
+        .map(|t| sbu_line(t, &sbu_values(t, 1.0)) + "\n")
+        .collect();
+    let sbu = dir.write("take.txt", &sbu_text);
+    let chi3d = dir.write("c.json", &chi3d_json(2, false, |p| p));
+    for (path, format, found) in [
+        (&sbu, Format::Chi3d, "sbu"),
+        (&sbu, Format::Interchange, "sbu"),
+        (&sbu, Format::Bvh, "sbu"),
+        (&chi3d, Format::Interchange, "chi3d"),
+        (&chi3d, Format::Sbu, "chi3d"),
+    ] {
+        let err = datasets::read(path, Some(format)).unwrap_err().to_string();
+        let hint = format!("the file's content is {found}: read it as format `{found}`");
+        assert!(err.contains(&hint), "{format} of {}: {err}", path.display());
+        let people = datasets::read_people(path, Some(format), &Default::default());
+        assert!(people.unwrap_err().to_string().contains(&hint), "{format}");
+    }
+    // An SBU file with another name read as ExPI keeps the reader's own hint, once.
+    let err = datasets::read(&sbu, Some(Format::Expi))
+        .unwrap_err()
+        .to_string();
+    assert_eq!(err.matches("read it as format").count(), 1, "{err}");
+    // Content of no known format: no hint.
+    let junk = dir.write("junk.txt", "hello\n");
+    let err = datasets::read(&junk, Some(Format::Sbu))
+        .unwrap_err()
+        .to_string();
+    assert!(!err.contains("content is"), "{err}");
+}

@@ -156,6 +156,48 @@ impl Format {
     }
 }
 
+/// The format a file's content has, whatever its name says (`None`: none recognised), for a
+/// hint where the format given to read it does not fit.
+fn content_format(path: &Path) -> Option<Format> {
+    let text = read_text(path).ok()?;
+    let trimmed = text.trim_start();
+    if trimmed.starts_with("HIERARCHY") {
+        return Some(Format::Bvh);
+    }
+    if trimmed.starts_with('{') {
+        return json_format_of_text(path, &text).ok();
+    }
+    match trimmed.lines().next()?.split(',').count() {
+        sbu::FIELDS => Some(Format::Sbu),
+        expi::COLUMNS => Some(Format::Expi),
+        _ => None,
+    }
+}
+
+/// A file read as one of `tried` that does not parse as it: where its content is another
+/// format, the message says which (an SBU file read as CHI3D was only "invalid JSON").
+fn hint_other_format<T>(result: Result<T>, path: &Path, tried: &[Format]) -> Result<T> {
+    result.map_err(|e| match e {
+        Error::Format {
+            path: p,
+            location,
+            mut message,
+        } if !message.contains("read it as format") => {
+            if let Some(found) = content_format(path).filter(|f| !tried.contains(f)) {
+                message.push_str(&format!(
+                    " (the file's content is {found}: read it as format `{found}`)"
+                ));
+            }
+            Error::Format {
+                path: p,
+                location,
+                message,
+            }
+        }
+        other => other,
+    })
+}
+
 impl std::fmt::Display for Format {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())
@@ -233,12 +275,13 @@ pub fn read_with(
     if is_json && matches!(format, None | Some(Format::Chi3d | Format::Interchange)) {
         // Parse JSON once for detection and reading.
         let text = read_text(path)?;
-        let value = parse_json(path, &text)?;
+        let tried = format.map_or(vec![Format::Chi3d, Format::Interchange], |f| vec![f]);
+        let value = hint_other_format(parse_json(path, &text), path, &tried)?;
         let format = match format {
             Some(f) => f,
             None => json_format(path, &value)?,
         };
-        return match format {
+        let read = match format {
             Format::Chi3d => chi3d::from_value(
                 path,
                 &value,
@@ -247,22 +290,23 @@ pub fn read_with(
             )
             .map(|(i, _)| i),
             _ => interchange::from_value(path, &value),
-        }
-        .map_err(|e| e.in_file(path));
+        };
+        return hint_other_format(read, path, &[format]).map_err(|e| e.in_file(path));
     }
     let format = match format {
         Some(f) => f,
         None => Format::detect(path)?,
     };
-    match format {
+    let read = match format {
         Format::Expi => expi::read(path),
         Format::Chi3d => chi3d::read(path),
         Format::Sbu => sbu::read(path),
         Format::Bvh => bvh::read(path, &options.bvh),
         Format::Interchange => interchange::read(path),
-    }
-    // What `Interaction::validate` finds (a coordinate out of range, …) names the file too.
-    .map_err(|e| e.in_file(path))
+    };
+    hint_other_format(read, path, &[format])
+        // What `Interaction::validate` finds (a coordinate out of range, …) names the file too.
+        .map_err(|e| e.in_file(path))
 }
 
 /// What a user should know about how [`read`] casts the people of `path` where the file
@@ -368,7 +412,8 @@ pub fn read_people(
         None => Format::detect(path)?,
     };
     match format {
-        Format::Bvh => bvh::read_people(path, &options.bvh).map_err(|e| e.in_file(path)),
+        Format::Bvh => hint_other_format(bvh::read_people(path, &options.bvh), path, &[format])
+            .map_err(|e| e.in_file(path)),
         other => read_with(path, Some(other), options).map(People::from),
     }
 }
