@@ -154,6 +154,20 @@ def set_keyframes(
     fcurve.update()
 
 
+def action_fcurves(action: bpy.types.Action) -> list:
+    """Every F-curve of an action, whatever slot or layer it is in (4.4+: all channel
+    bags of all keyframe strips; 4.2: ``action.fcurves``)."""
+    if not HAS_SLOTS:
+        return list(action.fcurves)
+    return [
+        fcurve
+        for layer in action.layers
+        for strip in layer.strips
+        for bag in getattr(strip, "channelbags", ())
+        for fcurve in bag.fcurves
+    ]
+
+
 def fcurve_values(fcurve) -> tuple[np.ndarray, np.ndarray]:
     """Frames and values of an F-curve's keys (bulk ``foreach_get``)."""
     n = len(fcurve.keyframe_points)

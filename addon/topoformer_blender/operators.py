@@ -326,11 +326,12 @@ def clear_interpenetrations(context) -> None:
     context.scene.topoformer.status = "Interpenetration colours cleared"
 
 
-def _key_follower(context, leader, layout, pred, start, action):
+def _key_follower(context, leader, layout, pred, start, action, kept=None):
     """Create the follower, or give the existing one a NEW action, for ``pred``.
 
     Only a follower the add-on built is re-keyed; any other partner (an animator's own rig)
-    is left as it is and the prediction gets a new armature. Returns (follower, note).
+    is left as it is and the prediction gets a new armature. Returns (follower, note);
+    ``kept`` gets the earlier predictions kept because the animator changed them.
     """
     name = f"Follower predicted {action}"
     note = ""
@@ -359,7 +360,9 @@ def _key_follower(context, leader, layout, pred, start, action):
         # `pred` is in world space; the follower's keys are in its own, which the
         # animator may have moved, rotated or parented with the leader.
         local = scene.world_to_object(follower, pred)
-        scene.update_person(context, follower, layout, local, fps, start, name)
+        scene.update_person(
+            context, follower, layout, local, fps, start, name, kept=kept
+        )
     follower.topoformer.predicted = True
     follower.topoformer.action_label = action
     return follower, note
@@ -506,8 +509,9 @@ def _predict(
             pred = np.ascontiguousarray(pred, dtype=np.float32)
         t2 = time.perf_counter()
         wm.progress_update(80)
+        kept = []
         follower, note = _key_follower(
-            context, leader, layout, pred, int(start), action
+            context, leader, layout, pred, int(start), action, kept
         )
         if (
             leader.topoformer.role == "FOLLOWER"
@@ -522,17 +526,26 @@ def _predict(
             )
             note = f"{note}; {swapped}" if note else swapped
         action_block = follower.animation_data.action
-        action_block[scene.PREDICTED_KEY] = True
         action_block["topoformer_checkpoint"] = bridge.resolve_checkpoint(
             checkpoint or props.checkpoint
         )
         action_block["topoformer_action"] = action
+        # Last: its name and keys as keyed, to tell an animator's edits from them later.
+        scene.mark_prediction(action_block)
         wm.progress_update(100)
     finally:
         wm.progress_end()
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
+    # Not a warning: keeping the animator's work is what was wanted.
+    notes.extend(
+        f"kept the earlier prediction '{name}' (fake user): it was keyed before the "
+        "add-on tracked edits, so whether you edited it is not known"
+        if how == "untracked"
+        else f"kept your {how} '{name}' (fake user)"
+        for name, how in kept
+    )
     uncovered, beyond_keys = keys_outside(leader, int(start), int(end), origin)
     if uncovered:
         notes.append(uncovered)

@@ -9,6 +9,7 @@ and reads evaluated bone heads back.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 
 import bmesh
@@ -41,6 +42,57 @@ def limb_radius() -> float:
 FLAGS_ACTION_PREFIX = "TopoFormer flags"
 #: Custom property marking the actions and armature data of a prediction.
 PREDICTED_KEY = "topoformer_predicted"
+#: Custom properties of a prediction's action, stored when it was keyed: its name then and
+#: the fingerprint of its keys (``keys_fingerprint``). Predicting again replaces it only
+#: while both still match; an edited or renamed one is the animator's work and is kept.
+PREDICTED_NAME_KEY = "topoformer_predicted_name"
+PREDICTED_KEYS_KEY = "topoformer_predicted_keys"
+
+
+def keys_fingerprint(action: bpy.types.Action) -> str:
+    """A digest of what an action plays: every F-curve's path and index, its keys'
+    frames, values and interpolations, its modifiers' count and its mute switch.
+
+    Exact float32 bytes: nothing but an edit changes a stored key (save and reload keep
+    them bit for bit). Bezier handles are left out: the add-on keys LINEAR, where they
+    do nothing and Blender may recompute them; an edit that makes them matter (another
+    interpolation) changes the interpolations, which are in."""
+    digest = hashlib.sha256()
+    curves = sorted(
+        compat.action_fcurves(action), key=lambda fc: (fc.data_path, fc.array_index)
+    )
+    for fcurve in curves:
+        frames, values = compat.fcurve_values(fcurve)
+        digest.update(f"{fcurve.data_path}[{fcurve.array_index}]".encode())
+        digest.update(f"{len(frames)} {len(fcurve.modifiers)} {fcurve.mute}".encode())
+        digest.update(frames.tobytes())
+        digest.update(values.tobytes())
+        digest.update(compat.keyframe_interpolations(fcurve).tobytes())
+    return digest.hexdigest()
+
+
+def mark_prediction(action: bpy.types.Action) -> None:
+    """Remember a prediction's action as keyed (its name and keys' fingerprint)."""
+    action[PREDICTED_KEY] = True
+    action[PREDICTED_NAME_KEY] = action.name
+    action[PREDICTED_KEYS_KEY] = keys_fingerprint(action)
+
+
+def prediction_changes(action: bpy.types.Action) -> str:
+    """How the animator changed an earlier prediction's action since it was keyed
+    ("renamed", "edited", "renamed and edited"), or "" when it is untouched. One keyed
+    before the add-on stored fingerprints ("untracked") cannot be told apart from an
+    edited one: it is kept rather than lost."""
+    stored_name = action.get(PREDICTED_NAME_KEY)
+    stored_keys = action.get(PREDICTED_KEYS_KEY)
+    if stored_name is None or stored_keys is None:
+        return "untracked"
+    changes = []
+    if action.name != stored_name:
+        changes.append("renamed")
+    if keys_fingerprint(action) != stored_keys:
+        changes.append("edited")
+    return " and ".join(changes)
 
 
 # --------------------------------------------------------------------------- layouts
@@ -475,15 +527,24 @@ def build_person(
 
 
 def update_person(
-    context, obj: bpy.types.Object, layout_name: str, motion, fps, frame_start, name
+    context,
+    obj: bpy.types.Object,
+    layout_name: str,
+    motion,
+    fps,
+    frame_start,
+    name,
+    kept: list | None = None,
 ):
     """Give an existing add-on armature a NEW action for ``motion``.
 
     If the new motion's rest pose differs from the armature's, the armature gets new
     armature data and new limbs. The armature's original (imported) action and data are
-    kept with a fake user; those of an earlier prediction are not, so re-predicting does
-    not pile them up in the file (undo brings them back). Everything is checked, and the
-    new data built, before the old is let go: a failure leaves the armature as it was.
+    kept with a fake user; so is an earlier prediction the animator edited or renamed
+    (``prediction_changes``; ``kept`` gets ``(name, how it changed)`` for the report).
+    An untouched earlier prediction is removed, so re-predicting does not pile them up in
+    the file. Everything is checked, and the new data built, before the old is let go: a
+    failure leaves the armature as it was.
     """
     tf = module()
     rest = tf.rest_armature(layout_name, motion)
@@ -514,6 +575,12 @@ def update_person(
         old_action = old_target.action
         if PREDICTED_KEY not in old_action:
             old_action.use_fake_user = True
+        elif changes := prediction_changes(old_action):
+            # A prediction polished by hand is the animator's work: it must survive a
+            # save and reopen, where undo can no longer bring it back.
+            old_action.use_fake_user = True
+            if kept is not None:
+                kept.append((old_action.name, changes))
         elif old_action.users == 0:
             # An earlier prediction nobody else uses: gone now rather than at the next
             # save, so the new one takes its name instead of "<name>.001".
