@@ -303,6 +303,10 @@ def show_interpenetrations(context) -> dict:
                 f"'{obj.name}' has {len(mats)} chain materials, expected {flags.shape[1]} "
                 "(only armatures built by TopoFormer can be coloured)"
             )
+    for obj, _ in people:
+        # A pair duplicated with Shift+D shares the chain materials with its original.
+        scene.own_materials(obj)
+    materials = [scene.person_materials(obj) for obj, _ in people]
     for (_, flags), mats in zip(people, materials, strict=True):
         for k, mat in enumerate(mats):
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
@@ -320,6 +324,8 @@ def clear_interpenetrations(context) -> None:
     leader = leader_object(context)
     for obj in (leader, scene.partner_of(leader)):
         if obj is not None:
+            # Clearing a material another pair shares would clear that pair too.
+            scene.own_materials(obj)
             for mat in scene.person_materials(obj):
                 scene.clear_flag_colors(mat)
     properties.set_show_interpenetrations_quietly(context.scene.topoformer, False)

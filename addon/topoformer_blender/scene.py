@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
+import re
 
 import bmesh
 import bpy
@@ -88,7 +89,8 @@ def prediction_changes(action: bpy.types.Action) -> str:
     if stored_name is None or stored_keys is None:
         return "untracked"
     changes = []
-    if action.name != stored_name:
+    # Blender's own numbering (".001": a Shift+D copy, an append) is not a rename.
+    if not re.fullmatch(re.escape(stored_name) + r"(\.\d{3,})?", action.name):
         changes.append("renamed")
     if keys_fingerprint(action) != stored_keys:
         changes.append("edited")
@@ -494,6 +496,54 @@ def person_materials(obj: bpy.types.Object) -> list[bpy.types.Material]:
             if slot.material is not None and "topoformer_chain" in slot.material:
                 mats[int(slot.material["topoformer_chain"])] = slot.material
     return [mats[k] for k in sorted(mats)]
+
+
+def own_materials(obj: bpy.types.Object) -> list[str]:
+    """Give ``obj``'s limbs their own copy of every chain material that objects other than
+    its limbs also use, before its colours are keyed or cleared: a pair duplicated with
+    Shift+D shares its materials (Blender copies the meshes, not the materials), so keying
+    one pair's flags would recolour the other. A limb mesh shared with such objects (Alt+D)
+    is copied too, since a mesh's material slot is the mesh's. Returns the names of the
+    materials copied."""
+    limbs = limb_objects(obj)
+    mine = set(limbs)
+    chain_names = []
+    with contextlib.suppress(Exception):
+        chain_names = list(layout_info(obj.topoformer.layout)["chain_names"])
+
+    def used_elsewhere(block, attribute):
+        return any(
+            other not in mine
+            and (
+                other.data == block
+                if attribute == "data"
+                else any(slot.material == block for slot in other.material_slots)
+            )
+            for other in bpy.data.objects
+        )
+
+    copied: list[str] = []
+    mesh_copies: dict = {}
+    for mat in person_materials(obj):
+        if not used_elsewhere(mat, "material"):
+            continue
+        own = mat.copy()
+        chain = int(mat["topoformer_chain"])
+        own.name = (
+            f"{obj.name}.{chain_names[chain]}" if chain < len(chain_names) else mat.name
+        )
+        # The copy plays the original's flag keys until they are keyed or cleared anew.
+        copied.append(mat.name)
+        for limb in limbs:
+            for index, slot in enumerate(limb.material_slots):
+                if slot.material != mat:
+                    continue
+                if slot.link == "DATA" and used_elsewhere(limb.data, "data"):
+                    if limb.data not in mesh_copies:
+                        mesh_copies[limb.data] = limb.data.copy()
+                    limb.data = mesh_copies[limb.data]
+                limb.material_slots[index].material = own
+    return copied
 
 
 def build_person(

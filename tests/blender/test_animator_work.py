@@ -69,5 +69,69 @@ def test_the_fingerprint_sees_an_inserted_key(scene, tf, fixture_dir):
     action = bpy.data.objects["Follower"].animation_data.action
     tscene.mark_prediction(action)
     assert tscene.prediction_changes(action) == ""
+    # Blender numbers a Shift+D copy's action: not the animator's rename.
+    action.name += ".001"
+    assert tscene.prediction_changes(action) == ""
+    action.name = "polished"
+    assert tscene.prediction_changes(action) == "renamed"
     _edit_a_key(bpy.data.objects["Follower"])
-    assert tscene.prediction_changes(action) == "edited"
+    assert tscene.prediction_changes(action) == "renamed and edited"
+
+
+def _duplicate_pair(leader, follower):
+    """Shift+D of both people and their limbs (Blender's defaults: meshes copied,
+    materials shared)."""
+    bpy.ops.object.select_all(action="DESELECT")
+    for obj in bpy.data.objects:
+        if obj in (leader, follower) or obj.parent in (leader, follower):
+            obj.select_set(True)
+    bpy.context.view_layer.objects.active = leader
+    bpy.ops.object.duplicate_move(TRANSFORM_OT_translate={"value": (3, 0, 0)})
+    return bpy.data.objects["Leader.001"], bpy.data.objects["Follower.001"]
+
+
+def _shown(obj):
+    return [tscene.flagged_frames(m) is not None for m in tscene.person_materials(obj)]
+
+
+def test_a_duplicated_pair_has_its_own_colours(scene, tf):
+    """Shift+D shares the chain materials: showing the copy's interpenetrations keyed the
+    original's materials, and clearing one pair cleared the other."""
+    from topoformer_blender import io_import
+
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    leader2, follower2 = _duplicate_pair(leader, follower)
+    assert set(tscene.person_materials(follower)) == set(
+        tscene.person_materials(follower2)
+    )
+    props = bpy.context.scene.topoformer
+    props.leader = leader2
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    for one, two in ((leader, leader2), (follower, follower2)):
+        assert not set(tscene.person_materials(one)) & set(tscene.person_materials(two))
+        assert len(tscene.person_materials(two)) == tf.CHAINS
+        assert not any(_shown(one)) and all(_shown(two))
+    props.leader = leader
+    assert not props.show_interpenetrations
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    props.leader = leader2
+    assert bpy.ops.topoformer.clear_interpenetrations() == {"FINISHED"}
+    assert all(_shown(leader)) and all(_shown(follower))
+    assert not any(_shown(leader2)) and not any(_shown(follower2))
+
+
+def test_clearing_a_pair_that_shares_colours_with_its_copy_keeps_the_copys(scene, tf):
+    """Shift+D of a pair whose colours are shown: clearing the copy cleared both."""
+    from topoformer_blender import io_import
+
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    props = bpy.context.scene.topoformer
+    props.leader = leader
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    leader2, follower2 = _duplicate_pair(leader, follower)
+    props.leader = leader2
+    assert bpy.ops.topoformer.clear_interpenetrations() == {"FINISHED"}
+    assert all(_shown(leader)) and all(_shown(follower))
+    assert not any(_shown(leader2)) and not any(_shown(follower2))
