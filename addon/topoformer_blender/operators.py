@@ -544,6 +544,13 @@ def _predict(
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
+    take_label = leader.topoformer.action_label
+    if take_label and action != take_label:
+        # The class is the scene's: it may still be another pair's take's.
+        notes.append(
+            f"'{action}' is not the class of '{leader.name}''s take ('{take_label}')"
+        )
+        warn = True
     # Not a warning: keeping the animator's work is what was wanted.
     notes.extend(
         f"kept the earlier prediction '{name}' (fake user): it was keyed before the "

@@ -117,6 +117,12 @@ def _leader_update(self, context):
         shown = False
     if shown != self.show_interpenetrations:
         set_show_interpenetrations_quietly(self, shown)
+    # The class is the scene's, the take a pair's: the chooser follows the newly chosen
+    # leader's take to its own class, as an import does, when the checkpoint knows it.
+    label = leader.topoformer.action_label if leader is not None else ""
+    known = bridge.cached_labels(self.checkpoint) or [] if label else []
+    if label != self.action_name and label in known:
+        self.action_name = label
 
 
 class TOPOFORMER_PG_bone_map(bpy.types.PropertyGroup):

@@ -135,3 +135,34 @@ def test_clearing_a_pair_that_shares_colours_with_its_copy_keeps_the_copys(scene
     assert bpy.ops.topoformer.clear_interpenetrations() == {"FINISHED"}
     assert all(_shown(leader)) and all(_shown(follower))
     assert not any(_shown(leader2)) and not any(_shown(follower2))
+
+
+def test_choosing_a_leader_chooses_its_takes_class(
+    scene, tf, checkpoint, fixture_dir, tmp_path
+):
+    """The class stayed the last import's: choosing the first pair's leader and clicking
+    Predict predicted the other take's class, with no warning."""
+    import blender_fixtures
+
+    punching = blender_fixtures.write_sbu(
+        tmp_path / "s01s02" / "08" / "001" / "skeleton_pos.txt"
+    )
+    _import(fixture_dir["sbu"], checkpoint)
+    first = bpy.data.objects["Leader"]
+    _import(punching, checkpoint)
+    second = bpy.data.objects["Leader.001"]
+    labels = list(tf.Model(checkpoint).labels)
+    one, two = first.topoformer.action_label, second.topoformer.action_label
+    assert one in labels and two in labels and one != two
+    props = bpy.context.scene.topoformer
+    assert props.action_name == two
+    props.leader = first
+    assert props.action_name == one
+    status = _predict(checkpoint)
+    assert f"of '{one}'" in status and "is not the class" not in status, status
+    # Chosen by hand (or given to the operator): predicted, with a note.
+    props.action_name = two
+    status = _predict(checkpoint)
+    assert f"'{two}' is not the class of 'Leader''s take ('{one}')" in status, status
+    props.leader = second
+    assert props.action_name == two
