@@ -135,6 +135,27 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     return people, ""
 
 
+#: Largest coordinate difference (metres) between the sampled leader and its source's
+#: poses before it counts as edited. The unedited round trip (read, key, evaluate) is off by
+#: about 1e-6 m (measured on SBU takes); an animator's edit is centimetres or more.
+LEADER_EDIT_TOLERANCE = 0.01
+
+
+def edited_leader_note(leader: bpy.types.Object, motion, source_motion) -> str:
+    """Why the file's pair is not the ground truth of the sampled ``motion`` (world space)
+    when the leader no longer plays its source's poses (its keys edited), else "". Compared
+    in the leader's own space: moving, turning or parenting the pair is not an edit."""
+    local = np.asarray(scene.world_to_object(leader, motion), dtype=np.float64)
+    off = float(np.abs(local - np.asarray(source_motion, dtype=np.float64)).max())
+    if off <= LEADER_EDIT_TOLERANCE:
+        return ""
+    return (
+        f"'{leader.name}' was edited: its motion differs from its source file by up to "
+        f"{off:.3f} m (largest coordinate difference), so the file's pair is not its "
+        "ground truth"
+    )
+
+
 def keys_outside(
     leader: bpy.types.Object, start: int, end: int, origin: str
 ) -> tuple[str, bool]:
@@ -257,6 +278,9 @@ def interaction_flags(
     gt = None
     if follower.topoformer.predicted:
         gt, note = ground_truth(leader, frames)
+    if gt is not None:
+        note = edited_leader_note(leader, a, gt[0])
+        gt = None if note else gt
     if gt is not None:
         res = tf.aif(layout, a, b, gt[0], gt[1])
         kind = "aif"
@@ -570,6 +594,9 @@ def _predict(
     except Exception as exc:  # noqa: BLE001 - any reader error becomes the note
         gt, why = None, f"its source file could not be read again ({exc})"
         warn = True
+    if gt is not None:
+        why = edited_leader_note(leader, motion, gt[0])
+        gt = None if why else gt
     if gt is not None:
         metric = tf.aif(layout, motion, pred, gt[0], gt[1])
         kind = "AIF"

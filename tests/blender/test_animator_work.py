@@ -166,3 +166,33 @@ def test_choosing_a_leader_chooses_its_takes_class(
     assert f"'{two}' is not the class of 'Leader''s take ('{one}')" in status, status
     props.leader = second
     assert props.action_name == two
+
+
+def test_an_edited_leader_is_not_compared_with_the_files_ground_truth(
+    scene, tf, checkpoint, fixture_dir
+):
+    """After the leader's keys were edited, Predict and Show still reported "AIF" against
+    the file's pair, which no longer is the scene leader's ground truth."""
+    from topoformer_blender import compat
+
+    _import(fixture_dir["sbu"], checkpoint)
+    leader = bpy.data.objects["Leader"]
+    status = _predict(checkpoint)
+    assert "AIF" in status and "no ground truth" not in status, status
+    # Moving the whole pair is no edit: the ground truth still holds.
+    for obj in (leader, bpy.data.objects["Follower"]):
+        obj.location.x += 2.0
+    status = _predict(checkpoint)
+    assert "AIF" in status and "was edited" not in status, status
+    for fcurve in compat.assigned_action(leader).fcurves():
+        if fcurve.data_path.endswith("location") and "HAND" in fcurve.data_path:
+            for key in fcurve.keyframe_points:
+                key.co[1] += 0.5
+            fcurve.update()
+    status = _predict(checkpoint)
+    assert "ground-truth-free" in status and "AIF" not in status, status
+    assert "'Leader' was edited: its motion differs from its source file" in status
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    status = bpy.context.scene.topoformer.status
+    assert status.startswith("ground-truth-free flags"), status
+    assert "'Leader' was edited" in status, status
