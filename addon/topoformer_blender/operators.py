@@ -309,6 +309,30 @@ def interaction_flags(
     }
 
 
+def _chain_materials(obj: bpy.types.Object, chains: int) -> tuple[dict, str]:
+    """``obj``'s chain materials by chain number, and why some or all of its limbs cannot
+    be coloured ("" when every chain can)."""
+    mats = {int(m["topoformer_chain"]): m for m in scene.person_materials(obj)}
+    mats = {k: m for k, m in mats.items() if 0 <= k < chains}
+    if len(mats) == chains:
+        return mats, ""
+    if mats:
+        return mats, (
+            f"'{obj.name}' has limbs for {len(mats)} of its {chains} chains (the others "
+            "were deleted), so only those are coloured"
+        )
+    if not scene.is_built_person(obj):
+        return mats, (
+            f"'{obj.name}' is not an armature built by TopoFormer (your own rig, with a "
+            "bone mapping), so it has no limb meshes to colour"
+        )
+    if obj.topoformer.role == "FOLLOWER" and obj.topoformer.predicted:
+        how = "delete it and Predict Reaction builds a new follower with limbs"
+    else:
+        how = "import the take again to get them back"
+    return mats, f"'{obj.name}' has no limb meshes (they were deleted): {how}"
+
+
 def show_interpenetrations(context) -> dict:
     props = context.scene.topoformer
     leader = leader_object(context)
@@ -319,20 +343,18 @@ def show_interpenetrations(context) -> dict:
         )
     res = interaction_flags(context, leader, follower)
     people = ((leader, res["leader"]), (follower, res["follower"]))
-    # Both people are checked before either is coloured.
-    materials = [scene.person_materials(obj) for obj, _ in people]
-    for (obj, flags), mats in zip(people, materials, strict=True):
-        if len(mats) != flags.shape[1]:
-            raise ValueError(
-                f"'{obj.name}' has {len(mats)} chain materials, expected {flags.shape[1]} "
-                "(only armatures built by TopoFormer can be coloured)"
-            )
+    # Both people are checked before either is coloured: whoever has limbs is coloured,
+    # the other is named with the reason (a custom rig, deleted limbs).
+    found = [_chain_materials(obj, flags.shape[1]) for obj, flags in people]
+    skipped = [why for _, why in found if why]
+    if not any(mats for mats, _ in found):
+        raise ValueError(f"nothing to colour: {'; '.join(skipped)}")
     for obj, _ in people:
         # A pair duplicated with Shift+D shares the chain materials with its original.
         scene.own_materials(obj)
-    materials = [scene.person_materials(obj) for obj, _ in people]
-    for (_, flags), mats in zip(people, materials, strict=True):
-        for k, mat in enumerate(mats):
+    for obj, flags in people:
+        mats, _ = _chain_materials(obj, flags.shape[1])
+        for k, mat in mats.items():
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
     properties.set_show_interpenetrations_quietly(props, True)
     n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
@@ -341,6 +363,9 @@ def show_interpenetrations(context) -> dict:
     )
     if res["note"]:
         props.status += f" (no ground truth: {res['note']})"
+    if skipped:
+        props.status += f"; not all coloured: {'; '.join(skipped)}"
+    res["skipped"] = skipped
     return res
 
 
@@ -607,7 +632,8 @@ def _predict(
     if colours_shown:
         # The colours shown belonged to the previous follower: recompute them.
         try:
-            show_interpenetrations(context)
+            shown = show_interpenetrations(context)
+            notes.extend(f"not coloured: {why}" for why in shown["skipped"])
         except Exception as exc:  # noqa: BLE001
             # Unticks the toggle too: nothing is shown.
             clear_interpenetrations(context)
@@ -765,12 +791,13 @@ class TOPOFORMER_OT_show_interpenetrations(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            show_interpenetrations(context)
+            res = show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
             context.scene.topoformer.status = f"Show interpenetrations failed: {exc}"
             self.report({"ERROR"}, f"Show interpenetrations failed: {exc}")
             return {"CANCELLED"}
-        self.report({"INFO"}, context.scene.topoformer.status)
+        level = {"WARNING"} if res["skipped"] else {"INFO"}
+        self.report(level, context.scene.topoformer.status)
         return {"FINISHED"}
 
 

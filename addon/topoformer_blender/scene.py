@@ -489,7 +489,8 @@ def limb_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
 
 
 def person_materials(obj: bpy.types.Object) -> list[bpy.types.Material]:
-    """The six chain materials of an armature built by the add-on, in chain order."""
+    """The chain materials of an armature built by the add-on, in chain order: six, or
+    fewer where the animator deleted limbs (each has its chain in ``topoformer_chain``)."""
     mats: dict[int, bpy.types.Material] = {}
     for limb in limb_objects(obj):
         for slot in limb.material_slots:

@@ -196,3 +196,45 @@ def test_an_edited_leader_is_not_compared_with_the_files_ground_truth(
     status = bpy.context.scene.topoformer.status
     assert status.startswith("ground-truth-free flags"), status
     assert "'Leader' was edited" in status, status
+
+
+def _delete_limbs(obj):
+    for limb in tscene.limb_objects(obj):
+        bpy.data.objects.remove(limb)
+
+
+def test_show_colours_whoever_has_limbs_and_names_who_has_none(
+    scene, tf, checkpoint, fixture_dir
+):
+    """A follower without limb meshes (or a custom-rig leader) made Show fail for both,
+    blaming "only armatures built by TopoFormer can be coloured"."""
+    _import(fixture_dir["sbu"], checkpoint)
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    _predict(checkpoint)
+    # The animator wants the bare rig.
+    _delete_limbs(follower)
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    status = bpy.context.scene.topoformer.status
+    assert "'Follower' has no limb meshes (they were deleted): delete it and " in status
+    assert "only armatures built by TopoFormer" not in status
+    assert all(_shown(leader))
+    assert bpy.context.scene.topoformer.show_interpenetrations
+
+
+def test_show_with_no_limbs_at_all_says_what_is_missing(scene, tf, fixture_dir):
+    bpy.ops.import_scene.topoformer_interaction(filepath=str(fixture_dir["sbu"]))
+    leader, follower = bpy.data.objects["Leader"], bpy.data.objects["Follower"]
+    # The leader as a custom rig: a bone mapping (its bones happen to be the joints).
+    bpy.context.scene.topoformer.leader = leader
+    assert bpy.ops.topoformer.mapping_autofill() == {"FINISHED"}
+    for obj in (leader, follower):
+        _delete_limbs(obj)
+    with pytest.raises(RuntimeError) as err:
+        bpy.ops.topoformer.show_interpenetrations()
+    message = str(err.value)
+    assert "nothing to colour" in message, message
+    assert "'Leader' is not an armature built by TopoFormer (your own rig" in message
+    assert (
+        "'Follower' has no limb meshes (they were deleted): import the take" in message
+    )
+    assert not bpy.context.scene.topoformer.show_interpenetrations

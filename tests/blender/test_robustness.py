@@ -223,24 +223,31 @@ def test_colours_shown_before_a_prediction_are_recomputed_for_it(
             )
 
 
-def test_show_interpenetrations_colours_nobody_when_one_cannot_be_coloured(
+def test_show_interpenetrations_colours_the_one_with_limbs_and_names_the_other(
     scene, tf, fixture_dir
 ):
     leader, follower = _import(fixture_dir, "overlap")
     for limb in tscene.limb_objects(follower):
         bpy.data.objects.remove(limb)
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    props = bpy.context.scene.topoformer
+    assert "'Follower' has no limb meshes" in props.status, props.status
+    assert all(
+        tscene.flagged_frames(m) is not None for m in tscene.person_materials(leader)
+    )
+    assert props.show_interpenetrations
+    # Nobody to colour: nothing is keyed, and the panel's toggle does not stay ticked
+    # over colours it could not show.
+    bpy.ops.topoformer.clear_interpenetrations()
+    for limb in tscene.limb_objects(leader):
+        bpy.data.objects.remove(limb)
     actions = sorted(a.name for a in bpy.data.actions)
-    with pytest.raises(RuntimeError, match="has 0 chain materials"):
+    with pytest.raises(RuntimeError, match="nothing to colour: 'Leader' has no limb"):
         bpy.ops.topoformer.show_interpenetrations()
     assert sorted(a.name for a in bpy.data.actions) == actions
-    assert all(
-        tscene.flagged_frames(m) is None for m in tscene.person_materials(leader)
-    )
-    # The panel's toggle does not stay ticked over colours it could not show.
-    props = bpy.context.scene.topoformer
     props.show_interpenetrations = True
     assert not props.show_interpenetrations
-    assert props.status.startswith("Error:") and "chain materials" in props.status
+    assert props.status.startswith("Error:") and "nothing to colour" in props.status
 
 
 def test_repeated_predictions_keep_only_the_original_action(
