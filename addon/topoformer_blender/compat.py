@@ -101,7 +101,8 @@ def new_action(name: str, id_type: str, slot_name: str) -> ActionTarget:
     slot = None
     if HAS_SLOTS:
         slot = action.slots.new(id_type=id_type, name=slot_name)
-    elif hasattr(action, "id_root"):
+    elif "id_root" in action.bl_rna.properties:
+        # Not hasattr: reading the unset enum prints a WARN (bpy.rna) line on 4.2.
         action.id_root = id_type
     return ActionTarget(action, slot)
 

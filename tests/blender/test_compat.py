@@ -1,5 +1,9 @@
 """compat.py: actions, slots/channel bags, bulk keyframes on this Blender version."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import bpy
 import numpy as np
 from topoformer_blender import compat
@@ -61,3 +65,67 @@ def test_software_gl_renderer_names_only_a_cpu_rasteriser(monkeypatch):
 
     monkeypatch.setattr(gpu.platform, "renderer_get", not_up_yet)
     assert compat.software_gl_renderer() is None
+
+
+class _ReadRecordingAction:
+    """An action whose attribute reads are recorded (writes pass through)."""
+
+    def __init__(self, action):
+        object.__setattr__(self, "_action", action)
+        object.__setattr__(self, "read", [])
+
+    def __getattr__(self, name):
+        self.read.append(name)
+        return getattr(self._action, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._action, name, value)
+
+
+def test_an_unslotted_action_gets_its_id_root_without_reading_it(monkeypatch):
+    """On 4.2 (no slots) `hasattr(action, "id_root")` read the unset enum, and Blender
+    printed a WARN (bpy.rna) line for every action the add-on created."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    made = []
+    new = bpy.data.actions.new
+
+    class Actions:
+        @staticmethod
+        def new(name):
+            made.append(_ReadRecordingAction(new(name)))
+            return made[-1]
+
+    class Data:
+        actions = Actions()
+
+    monkeypatch.setattr(compat, "HAS_SLOTS", False)
+    monkeypatch.setattr(compat.bpy, "data", Data())
+    try:
+        compat.new_action("A", "OBJECT", "E")
+    except AttributeError:
+        # 5.0 has no id_root at all: a write is then an error, but it is never read.
+        pass
+    assert made and "id_root" not in made[0].read
+
+
+def test_creating_an_action_prints_no_warning():
+    """Run on 4.2 (tests/blender/run_versions.py): the WARN line itself."""
+    code = (
+        "import sys; sys.path.insert(0, 'addon'); import bpy\n"
+        "from topoformer_blender import compat\n"
+        "target = compat.new_action('A', 'OBJECT', 'E')\n"
+        "if 'id_root' in target.action.bl_rna.properties:\n"
+        "    assert target.action.id_root == 'OBJECT', target.action.id_root\n"
+        "print('made', target.action.name)\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=str(Path(__file__).resolve().parents[2]),
+    )
+    assert res.returncode == 0, res.stderr
+    assert "made A" in res.stdout
+    assert "WARN" not in res.stdout + res.stderr, res.stdout + res.stderr
