@@ -24,9 +24,12 @@ RANGES = (
 )
 
 
-def glb_path(path: str) -> str:
+def glb_path(path: str, existing_folder: bool = False) -> str:
     """The file the export writes: ``//`` resolved next to the .blend, and ``.glb`` added
-    when the name has no extension (as Blender's own exporters do)."""
+    when the name has no extension (as Blender's own exporters do). ``existing_folder``
+    (the export operator) refuses a file in a folder that does not exist, as Blender's
+    exporters do: the core would create it, and a mistyped path in the file browser would
+    scatter folders. The headless scripts create their output folders, as the CLI does."""
     if not path:
         raise ValueError("no output file given")
     if path.startswith("//") and not bpy.data.filepath:
@@ -36,6 +39,14 @@ def glb_path(path: str) -> str:
             "first, or give an absolute path"
         )
     path = bpy.path.abspath(path)
+    # A name ending in a separator is a folder itself (refused by name below, if it exists).
+    folder = os.path.abspath(path)
+    folder = folder if path.endswith(("/", os.sep)) else os.path.dirname(folder)
+    if existing_folder and not os.path.isdir(folder):
+        raise ValueError(
+            f"{path}: the folder {folder} does not exist (the export does not create "
+            "folders): choose an existing folder, or create it first"
+        )
     if os.path.isdir(path) or path.endswith(("/", os.sep)):
         return path  # a folder stays as given, for the core to refuse by name
     extension = os.path.splitext(path)[1]
@@ -153,7 +164,7 @@ class TOPOFORMER_OT_export_gltf(bpy.types.Operator, ExportHelper):
     def execute(self, context):
         started = time.perf_counter()
         try:
-            path = glb_path(self.filepath)
+            path = glb_path(self.filepath, existing_folder=True)
             res = export_glb(
                 context, path, self.with_flags, self.leader, self.frame_range
             )

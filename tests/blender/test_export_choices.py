@@ -28,11 +28,31 @@ def test_a_blend_relative_path_is_written_next_to_the_blend(
     blend_dir = tmp_path / "shot"
     blend_dir.mkdir()
     bpy.ops.wm.save_as_mainfile(filepath=str(blend_dir / "shot.blend"))
+    (blend_dir / "exports").mkdir()
     assert bpy.ops.export_scene.topoformer_gltf(filepath="//exports/take") == {
         "FINISHED"
     }
     # Next to the .blend, with the extension added as Blender's exporters do.
     assert (blend_dir / "exports" / "take.glb").is_file()
+
+
+@pytest.mark.parametrize("name", ["missing/x.glb", "missing/deeper/x", "missing/"])
+def test_a_folder_that_does_not_exist_is_refused_not_created(
+    scene, tf, fixture_dir, tmp_path, name
+):
+    """The export created the folders of a mistyped path (/nonexistent_dir/x.glb) and
+    reported success; Blender's own exporters refuse it."""
+    _import(fixture_dir["interchange"])
+    path = str(tmp_path / "shot") + "/" + name
+    (tmp_path / "shot").mkdir()
+    with pytest.raises(RuntimeError, match=r"the folder .*missing.* does not exist"):
+        bpy.ops.export_scene.topoformer_gltf(filepath=path)
+    assert not (tmp_path / "shot" / "missing").exists()
+    assert "does not exist" in bpy.context.scene.topoformer.status
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "shot" / "shot.blend"))
+    with pytest.raises(RuntimeError, match="does not exist"):
+        bpy.ops.export_scene.topoformer_gltf(filepath="//" + name)
+    assert not (tmp_path / "shot" / "missing").exists()
 
 
 def test_a_blend_relative_path_needs_a_saved_blend(
