@@ -101,7 +101,8 @@ def new_action(name: str, id_type: str, slot_name: str) -> ActionTarget:
     slot = None
     if HAS_SLOTS:
         slot = action.slots.new(id_type=id_type, name=slot_name)
-    elif hasattr(action, "id_root"):
+    elif "id_root" in action.bl_rna.properties:
+        # Not hasattr: reading the unset enum prints a WARN (bpy.rna) line on 4.2.
         action.id_root = id_type
     return ActionTarget(action, slot)
 
@@ -152,6 +153,20 @@ def set_keyframes(
         "interpolation", np.full(n, interpolation_value(interpolation), np.int32)
     )
     fcurve.update()
+
+
+def action_fcurves(action: bpy.types.Action) -> list:
+    """Every F-curve of an action, whatever slot or layer it is in (4.4+: all channel
+    bags of all keyframe strips; 4.2: ``action.fcurves``)."""
+    if not HAS_SLOTS:
+        return list(action.fcurves)
+    return [
+        fcurve
+        for layer in action.layers
+        for strip in layer.strips
+        for bag in getattr(strip, "channelbags", ())
+        for fcurve in bag.fcurves
+    ]
 
 
 def fcurve_values(fcurve) -> tuple[np.ndarray, np.ndarray]:

@@ -135,6 +135,27 @@ def ground_truth(leader: bpy.types.Object, frames: np.ndarray):
     return people, ""
 
 
+#: Largest coordinate difference (metres) between the sampled leader and its source's
+#: poses before it counts as edited. The unedited round trip (read, key, evaluate) is off by
+#: about 1e-6 m (measured on SBU takes); an animator's edit is centimetres or more.
+LEADER_EDIT_TOLERANCE = 0.01
+
+
+def edited_leader_note(leader: bpy.types.Object, motion, source_motion) -> str:
+    """Why the file's pair is not the ground truth of the sampled ``motion`` (world space)
+    when the leader no longer plays its source's poses (its keys edited), else "". Compared
+    in the leader's own space: moving, turning or parenting the pair is not an edit."""
+    local = np.asarray(scene.world_to_object(leader, motion), dtype=np.float64)
+    off = float(np.abs(local - np.asarray(source_motion, dtype=np.float64)).max())
+    if off <= LEADER_EDIT_TOLERANCE:
+        return ""
+    return (
+        f"'{leader.name}' was edited: its motion differs from its source file by up to "
+        f"{off:.3f} m (largest coordinate difference), so the file's pair is not its "
+        "ground truth"
+    )
+
+
 def keys_outside(
     leader: bpy.types.Object, start: int, end: int, origin: str
 ) -> tuple[str, bool]:
@@ -258,6 +279,9 @@ def interaction_flags(
     if follower.topoformer.predicted:
         gt, note = ground_truth(leader, frames)
     if gt is not None:
+        note = edited_leader_note(leader, a, gt[0])
+        gt = None if note else gt
+    if gt is not None:
         res = tf.aif(layout, a, b, gt[0], gt[1])
         kind = "aif"
     else:
@@ -285,6 +309,30 @@ def interaction_flags(
     }
 
 
+def _chain_materials(obj: bpy.types.Object, chains: int) -> tuple[dict, str]:
+    """``obj``'s chain materials by chain number, and why some or all of its limbs cannot
+    be coloured ("" when every chain can)."""
+    mats = {int(m["topoformer_chain"]): m for m in scene.person_materials(obj)}
+    mats = {k: m for k, m in mats.items() if 0 <= k < chains}
+    if len(mats) == chains:
+        return mats, ""
+    if mats:
+        return mats, (
+            f"'{obj.name}' has limbs for {len(mats)} of its {chains} chains (the others "
+            "were deleted), so only those are coloured"
+        )
+    if not scene.is_built_person(obj):
+        return mats, (
+            f"'{obj.name}' is not an armature built by TopoFormer (your own rig, with a "
+            "bone mapping), so it has no limb meshes to colour"
+        )
+    if obj.topoformer.role == "FOLLOWER" and obj.topoformer.predicted:
+        how = "delete it and Predict Reaction builds a new follower with limbs"
+    else:
+        how = "import the take again to get them back"
+    return mats, f"'{obj.name}' has no limb meshes (they were deleted): {how}"
+
+
 def show_interpenetrations(context) -> dict:
     props = context.scene.topoformer
     leader = leader_object(context)
@@ -295,16 +343,18 @@ def show_interpenetrations(context) -> dict:
         )
     res = interaction_flags(context, leader, follower)
     people = ((leader, res["leader"]), (follower, res["follower"]))
-    # Both people are checked before either is coloured.
-    materials = [scene.person_materials(obj) for obj, _ in people]
-    for (obj, flags), mats in zip(people, materials, strict=True):
-        if len(mats) != flags.shape[1]:
-            raise ValueError(
-                f"'{obj.name}' has {len(mats)} chain materials, expected {flags.shape[1]} "
-                "(only armatures built by TopoFormer can be coloured)"
-            )
-    for (_, flags), mats in zip(people, materials, strict=True):
-        for k, mat in enumerate(mats):
+    # Both people are checked before either is coloured: whoever has limbs is coloured,
+    # the other is named with the reason (a custom rig, deleted limbs).
+    found = [_chain_materials(obj, flags.shape[1]) for obj, flags in people]
+    skipped = [why for _, why in found if why]
+    if not any(mats for mats, _ in found):
+        raise ValueError(f"nothing to colour: {'; '.join(skipped)}")
+    for obj, _ in people:
+        # A pair duplicated with Shift+D shares the chain materials with its original.
+        scene.own_materials(obj)
+    for obj, flags in people:
+        mats, _ = _chain_materials(obj, flags.shape[1])
+        for k, mat in mats.items():
             scene.key_flag_colors(mat, res["frames"], flags[:, k])
     properties.set_show_interpenetrations_quietly(props, True)
     n = int(res["leader"].any(axis=1).sum() + res["follower"].any(axis=1).sum())
@@ -313,6 +363,9 @@ def show_interpenetrations(context) -> dict:
     )
     if res["note"]:
         props.status += f" (no ground truth: {res['note']})"
+    if skipped:
+        props.status += f"; not all coloured: {'; '.join(skipped)}"
+    res["skipped"] = skipped
     return res
 
 
@@ -320,17 +373,20 @@ def clear_interpenetrations(context) -> None:
     leader = leader_object(context)
     for obj in (leader, scene.partner_of(leader)):
         if obj is not None:
+            # Clearing a material another pair shares would clear that pair too.
+            scene.own_materials(obj)
             for mat in scene.person_materials(obj):
                 scene.clear_flag_colors(mat)
     properties.set_show_interpenetrations_quietly(context.scene.topoformer, False)
     context.scene.topoformer.status = "Interpenetration colours cleared"
 
 
-def _key_follower(context, leader, layout, pred, start, action):
+def _key_follower(context, leader, layout, pred, start, action, kept=None):
     """Create the follower, or give the existing one a NEW action, for ``pred``.
 
     Only a follower the add-on built is re-keyed; any other partner (an animator's own rig)
-    is left as it is and the prediction gets a new armature. Returns (follower, note).
+    is left as it is and the prediction gets a new armature. Returns (follower, note);
+    ``kept`` gets the earlier predictions kept because the animator changed them.
     """
     name = f"Follower predicted {action}"
     note = ""
@@ -359,7 +415,9 @@ def _key_follower(context, leader, layout, pred, start, action):
         # `pred` is in world space; the follower's keys are in its own, which the
         # animator may have moved, rotated or parented with the leader.
         local = scene.world_to_object(follower, pred)
-        scene.update_person(context, follower, layout, local, fps, start, name)
+        scene.update_person(
+            context, follower, layout, local, fps, start, name, kept=kept
+        )
     follower.topoformer.predicted = True
     follower.topoformer.action_label = action
     return follower, note
@@ -506,8 +564,9 @@ def _predict(
             pred = np.ascontiguousarray(pred, dtype=np.float32)
         t2 = time.perf_counter()
         wm.progress_update(80)
+        kept = []
         follower, note = _key_follower(
-            context, leader, layout, pred, int(start), action
+            context, leader, layout, pred, int(start), action, kept
         )
         if (
             leader.topoformer.role == "FOLLOWER"
@@ -522,17 +581,33 @@ def _predict(
             )
             note = f"{note}; {swapped}" if note else swapped
         action_block = follower.animation_data.action
-        action_block[scene.PREDICTED_KEY] = True
         action_block["topoformer_checkpoint"] = bridge.resolve_checkpoint(
             checkpoint or props.checkpoint
         )
         action_block["topoformer_action"] = action
+        # Last: its name and keys as keyed, to tell an animator's edits from them later.
+        scene.mark_prediction(action_block)
         wm.progress_update(100)
     finally:
         wm.progress_end()
     t3 = time.perf_counter()
     notes = [note] if note else []
     warn = bool(note)
+    take_label = leader.topoformer.action_label
+    if take_label and action != take_label:
+        # The class is the scene's: it may still be another pair's take's.
+        notes.append(
+            f"'{action}' is not the class of '{leader.name}''s take ('{take_label}')"
+        )
+        warn = True
+    # Not a warning: keeping the animator's work is what was wanted.
+    notes.extend(
+        f"kept the earlier prediction '{name}' (fake user): it was keyed before the "
+        "add-on tracked edits, so whether you edited it is not known"
+        if how == "untracked"
+        else f"kept your {how} '{name}' (fake user)"
+        for name, how in kept
+    )
     uncovered, beyond_keys = keys_outside(leader, int(start), int(end), origin)
     if uncovered:
         notes.append(uncovered)
@@ -545,6 +620,9 @@ def _predict(
         gt, why = None, f"its source file could not be read again ({exc})"
         warn = True
     if gt is not None:
+        why = edited_leader_note(leader, motion, gt[0])
+        gt = None if why else gt
+    if gt is not None:
         metric = tf.aif(layout, motion, pred, gt[0], gt[1])
         kind = "AIF"
     else:
@@ -554,7 +632,8 @@ def _predict(
     if colours_shown:
         # The colours shown belonged to the previous follower: recompute them.
         try:
-            show_interpenetrations(context)
+            shown = show_interpenetrations(context)
+            notes.extend(f"not coloured: {why}" for why in shown["skipped"])
         except Exception as exc:  # noqa: BLE001
             # Unticks the toggle too: nothing is shown.
             clear_interpenetrations(context)
@@ -712,12 +791,13 @@ class TOPOFORMER_OT_show_interpenetrations(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            show_interpenetrations(context)
+            res = show_interpenetrations(context)
         except Exception as exc:  # noqa: BLE001
             context.scene.topoformer.status = f"Show interpenetrations failed: {exc}"
             self.report({"ERROR"}, f"Show interpenetrations failed: {exc}")
             return {"CANCELLED"}
-        self.report({"INFO"}, context.scene.topoformer.status)
+        level = {"WARNING"} if res["skipped"] else {"INFO"}
+        self.report(level, context.scene.topoformer.status)
         return {"FINISHED"}
 
 

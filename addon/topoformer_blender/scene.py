@@ -9,7 +9,9 @@ and reads evaluated bone heads back.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
+import re
 
 import bmesh
 import bpy
@@ -41,6 +43,58 @@ def limb_radius() -> float:
 FLAGS_ACTION_PREFIX = "TopoFormer flags"
 #: Custom property marking the actions and armature data of a prediction.
 PREDICTED_KEY = "topoformer_predicted"
+#: Custom properties of a prediction's action, stored when it was keyed: its name then and
+#: the fingerprint of its keys (``keys_fingerprint``). Predicting again replaces it only
+#: while both still match; an edited or renamed one is the animator's work and is kept.
+PREDICTED_NAME_KEY = "topoformer_predicted_name"
+PREDICTED_KEYS_KEY = "topoformer_predicted_keys"
+
+
+def keys_fingerprint(action: bpy.types.Action) -> str:
+    """A digest of what an action plays: every F-curve's path and index, its keys'
+    frames, values and interpolations, its modifiers' count and its mute switch.
+
+    Exact float32 bytes: nothing but an edit changes a stored key (save and reload keep
+    them bit for bit). Bezier handles are left out: the add-on keys LINEAR, where they
+    do nothing and Blender may recompute them; an edit that makes them matter (another
+    interpolation) changes the interpolations, which are in."""
+    digest = hashlib.sha256()
+    curves = sorted(
+        compat.action_fcurves(action), key=lambda fc: (fc.data_path, fc.array_index)
+    )
+    for fcurve in curves:
+        frames, values = compat.fcurve_values(fcurve)
+        digest.update(f"{fcurve.data_path}[{fcurve.array_index}]".encode())
+        digest.update(f"{len(frames)} {len(fcurve.modifiers)} {fcurve.mute}".encode())
+        digest.update(frames.tobytes())
+        digest.update(values.tobytes())
+        digest.update(compat.keyframe_interpolations(fcurve).tobytes())
+    return digest.hexdigest()
+
+
+def mark_prediction(action: bpy.types.Action) -> None:
+    """Remember a prediction's action as keyed (its name and keys' fingerprint)."""
+    action[PREDICTED_KEY] = True
+    action[PREDICTED_NAME_KEY] = action.name
+    action[PREDICTED_KEYS_KEY] = keys_fingerprint(action)
+
+
+def prediction_changes(action: bpy.types.Action) -> str:
+    """How the animator changed an earlier prediction's action since it was keyed
+    ("renamed", "edited", "renamed and edited"), or "" when it is untouched. One keyed
+    before the add-on stored fingerprints ("untracked") cannot be told apart from an
+    edited one: it is kept rather than lost."""
+    stored_name = action.get(PREDICTED_NAME_KEY)
+    stored_keys = action.get(PREDICTED_KEYS_KEY)
+    if stored_name is None or stored_keys is None:
+        return "untracked"
+    changes = []
+    # Blender's own numbering (".001": a Shift+D copy, an append) is not a rename.
+    if not re.fullmatch(re.escape(stored_name) + r"(\.\d{3,})?", action.name):
+        changes.append("renamed")
+    if keys_fingerprint(action) != stored_keys:
+        changes.append("edited")
+    return " and ".join(changes)
 
 
 # --------------------------------------------------------------------------- layouts
@@ -435,13 +489,62 @@ def limb_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
 
 
 def person_materials(obj: bpy.types.Object) -> list[bpy.types.Material]:
-    """The six chain materials of an armature built by the add-on, in chain order."""
+    """The chain materials of an armature built by the add-on, in chain order: six, or
+    fewer where the animator deleted limbs (each has its chain in ``topoformer_chain``)."""
     mats: dict[int, bpy.types.Material] = {}
     for limb in limb_objects(obj):
         for slot in limb.material_slots:
             if slot.material is not None and "topoformer_chain" in slot.material:
                 mats[int(slot.material["topoformer_chain"])] = slot.material
     return [mats[k] for k in sorted(mats)]
+
+
+def own_materials(obj: bpy.types.Object) -> list[str]:
+    """Give ``obj``'s limbs their own copy of every chain material that objects other than
+    its limbs also use, before its colours are keyed or cleared: a pair duplicated with
+    Shift+D shares its materials (Blender copies the meshes, not the materials), so keying
+    one pair's flags would recolour the other. A limb mesh shared with such objects (Alt+D)
+    is copied too, since a mesh's material slot is the mesh's. Returns the names of the
+    materials copied."""
+    limbs = limb_objects(obj)
+    mine = set(limbs)
+    chain_names = []
+    with contextlib.suppress(Exception):
+        chain_names = list(layout_info(obj.topoformer.layout)["chain_names"])
+
+    def used_elsewhere(block, attribute):
+        return any(
+            other not in mine
+            and (
+                other.data == block
+                if attribute == "data"
+                else any(slot.material == block for slot in other.material_slots)
+            )
+            for other in bpy.data.objects
+        )
+
+    copied: list[str] = []
+    mesh_copies: dict = {}
+    for mat in person_materials(obj):
+        if not used_elsewhere(mat, "material"):
+            continue
+        own = mat.copy()
+        chain = int(mat["topoformer_chain"])
+        own.name = (
+            f"{obj.name}.{chain_names[chain]}" if chain < len(chain_names) else mat.name
+        )
+        # The copy plays the original's flag keys until they are keyed or cleared anew.
+        copied.append(mat.name)
+        for limb in limbs:
+            for index, slot in enumerate(limb.material_slots):
+                if slot.material != mat:
+                    continue
+                if slot.link == "DATA" and used_elsewhere(limb.data, "data"):
+                    if limb.data not in mesh_copies:
+                        mesh_copies[limb.data] = limb.data.copy()
+                    limb.data = mesh_copies[limb.data]
+                limb.material_slots[index].material = own
+    return copied
 
 
 def build_person(
@@ -475,15 +578,24 @@ def build_person(
 
 
 def update_person(
-    context, obj: bpy.types.Object, layout_name: str, motion, fps, frame_start, name
+    context,
+    obj: bpy.types.Object,
+    layout_name: str,
+    motion,
+    fps,
+    frame_start,
+    name,
+    kept: list | None = None,
 ):
     """Give an existing add-on armature a NEW action for ``motion``.
 
     If the new motion's rest pose differs from the armature's, the armature gets new
     armature data and new limbs. The armature's original (imported) action and data are
-    kept with a fake user; those of an earlier prediction are not, so re-predicting does
-    not pile them up in the file (undo brings them back). Everything is checked, and the
-    new data built, before the old is let go: a failure leaves the armature as it was.
+    kept with a fake user; so is an earlier prediction the animator edited or renamed
+    (``prediction_changes``; ``kept`` gets ``(name, how it changed)`` for the report).
+    An untouched earlier prediction is removed, so re-predicting does not pile them up in
+    the file. Everything is checked, and the new data built, before the old is let go: a
+    failure leaves the armature as it was.
     """
     tf = module()
     rest = tf.rest_armature(layout_name, motion)
@@ -514,6 +626,12 @@ def update_person(
         old_action = old_target.action
         if PREDICTED_KEY not in old_action:
             old_action.use_fake_user = True
+        elif changes := prediction_changes(old_action):
+            # A prediction polished by hand is the animator's work: it must survive a
+            # save and reopen, where undo can no longer bring it back.
+            old_action.use_fake_user = True
+            if kept is not None:
+                kept.append((old_action.name, changes))
         elif old_action.users == 0:
             # An earlier prediction nobody else uses: gone now rather than at the next
             # save, so the new one takes its name instead of "<name>.001".
