@@ -551,6 +551,9 @@ def _predict(
                 decoding or None,
                 fps=scene_fps,
                 floor_contact=on_floor,
+                # A long take or autoregressive decoding takes seconds to a minute:
+                # the window by window count moves the bar through that.
+                progress=lambda done, total: wm.progress_update(50 + 30 * done / total),
             ),
             dtype=np.float32,
         )

@@ -247,6 +247,36 @@ def test_panel_decoding_choice_is_used(scene, tf, checkpoint):
     _assert_follower_follows(tf, data["layout"], parallel)
 
 
+def test_predict_moves_the_progress_bar_window_by_window(
+    scene, tf, checkpoint, monkeypatch
+):
+    """The model's window count reaches the progress bar (a long take, or autoregressive
+    decoding, is seconds to a minute inside the model)."""
+    from topoformer_blender import bridge
+
+    _sample_scene(tf)
+    label = _label(tf, checkpoint)
+    model = bridge.load_model(checkpoint)
+    heard = []
+
+    class Watched:
+        def __getattr__(self, name):
+            return getattr(model, name)
+
+        def predict(self, *args, progress=None, **kwargs):
+            def tell(done, total):
+                heard.append((done, total))
+                return progress(done, total)
+
+            return model.predict(*args, progress=tell, **kwargs)
+
+    monkeypatch.setattr(bridge, "load_model", lambda path: Watched())
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    assert heard and heard[-1][0] == heard[-1][1], heard
+
+
 def test_keep_follower_body_puts_the_reaction_on_the_followers_bones(
     scene, tf, checkpoint
 ):
