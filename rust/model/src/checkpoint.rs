@@ -353,6 +353,168 @@ pub fn read_meta_and_networks(path: &Path) -> Result<(CheckpointMeta, usize)> {
 
 type Tensors = HashMap<String, (Vec<usize>, Vec<f32>)>;
 
+/// The name and shape of every tensor a network of `config` stores, in the order
+/// [`weights`] visits them, worked out from the config alone: a checkpoint's shapes are
+/// checked against these before a network is built, because building one allocates the
+/// buffers and the parameters that start from values (srRPE tables, start token, class
+/// prior, zero biases) at the config's sizes, which a forged config can make absurd. `config`
+/// must have passed [`TopoFormerConfig::validate`].
+///
+/// This repeats the module layout of `network.rs` (and of Burn's `TransformerDecoder`); the
+/// test `stored_shapes_are_the_networks` keeps the two equal.
+pub fn stored_shapes(config: &TopoFormerConfig) -> Vec<(String, Vec<usize>)> {
+    use crate::config::RelativeEncoding;
+    let mut out: Vec<(String, Vec<usize>)> = Vec::new();
+    let linear = |out: &mut Vec<(String, Vec<usize>)>, name: &str, from: usize, to: usize| {
+        out.push((format!("{name}.weight"), vec![from, to]));
+        out.push((format!("{name}.bias"), vec![to]));
+    };
+    let norm = |out: &mut Vec<(String, Vec<usize>)>, name: &str, width: usize| {
+        out.push((format!("{name}.gamma"), vec![width]));
+        out.push((format!("{name}.beta"), vec![width]));
+    };
+    let d = config.d_model;
+    let pose = config.joints * 3;
+    // The embedding: the TST's MLP (or the "no TST" linear layer), then the projection.
+    let tst = &config.tst;
+    let mlp_widths = if tst.enabled {
+        let l = tst.pe_frequencies;
+        let mut widths = vec![(1 + 2 * l) + config.frame_features() * (1 + 2 * l)];
+        widths.extend(std::iter::repeat_n(tst.hidden, tst.hidden_layers));
+        widths.push(tst.output);
+        widths
+    } else {
+        vec![pose, tst.output]
+    };
+    for (i, w) in mlp_widths.windows(2).enumerate() {
+        linear(&mut out, &format!("embedding.mlp.layers.{i}"), w[0], w[1]);
+    }
+    linear(
+        &mut out,
+        "embedding.project",
+        tst.output + config.classes + d,
+        d,
+    );
+    let encoder = &config.encoder;
+    let head_width = d / encoder.heads;
+    for b in 0..encoder.blocks {
+        let block = format!("blocks.{b}");
+        for part in ["query", "key", "value", "output"] {
+            linear(&mut out, &format!("{block}.attention.{part}"), d, d);
+        }
+        match encoder.relative {
+            RelativeEncoding::SrRpe { query, key, value } => {
+                for (on, table) in [(query, "table_q"), (key, "table_k"), (value, "table_v")] {
+                    if on {
+                        out.push((
+                            format!("{block}.attention.{table}"),
+                            vec![encoder.srrpe.buckets(), head_width],
+                        ));
+                    }
+                }
+            }
+            RelativeEncoding::MlpPe => {
+                let widths = [pose, encoder.mlp_pe_hidden, head_width];
+                for (i, w) in widths.windows(2).enumerate() {
+                    linear(
+                        &mut out,
+                        &format!("{block}.attention.mlp_pe.layers.{i}"),
+                        w[0],
+                        w[1],
+                    );
+                }
+            }
+            RelativeEncoding::None => {}
+        }
+        norm(&mut out, &format!("{block}.norm_attention"), d);
+        linear(&mut out, &format!("{block}.ff_in"), d, encoder.d_ff);
+        linear(&mut out, &format!("{block}.ff_out"), encoder.d_ff, d);
+        norm(&mut out, &format!("{block}.norm_ff"), d);
+    }
+    let decoder = &config.decoder;
+    for (i, w) in [pose, decoder.query_hidden, d].windows(2).enumerate() {
+        linear(&mut out, &format!("query_mlp.layers.{i}"), w[0], w[1]);
+    }
+    out.push(("start".to_string(), vec![d]));
+    // Burn's TransformerDecoder layers.
+    for l in 0..decoder.layers {
+        let layer = format!("decoder.layers.{l}");
+        for attention in ["cross_attn", "self_attn"] {
+            for part in ["query", "key", "value", "output"] {
+                linear(&mut out, &format!("{layer}.{attention}.{part}"), d, d);
+            }
+        }
+        linear(
+            &mut out,
+            &format!("{layer}.pwff.linear_inner"),
+            d,
+            decoder.d_ff,
+        );
+        linear(
+            &mut out,
+            &format!("{layer}.pwff.linear_outer"),
+            decoder.d_ff,
+            d,
+        );
+        for n in ["norm_1", "norm_2", "norm_3"] {
+            norm(&mut out, &format!("{layer}.{n}"), d);
+        }
+    }
+    linear(&mut out, "head", d, pose);
+    if config.class_prior {
+        out.push(("class_prior".to_string(), vec![config.classes, pose]));
+    }
+    out
+}
+
+/// Checks that `tensors` are exactly what `count` networks of `config` store, by name and
+/// shape, without building one: the problem as a message otherwise.
+fn check_shapes(
+    config: &TopoFormerConfig,
+    tensors: &Tensors,
+    count: usize,
+) -> std::result::Result<(), String> {
+    let expected = stored_shapes(config);
+    let mut known = std::collections::HashSet::with_capacity(expected.len() * count);
+    for k in 0..count {
+        let prefix = prefix(k, count);
+        let mut errors = Vec::new();
+        for (name, shape) in &expected {
+            let stored_name = format!("{prefix}{name}");
+            match tensors.get(&stored_name) {
+                Some((stored, _)) if stored == shape => {}
+                Some((stored, _)) => errors.push(format!(
+                    "{name}: stored shape {stored:?}, the config needs {shape:?}"
+                )),
+                None => errors.push(format!("{name}: missing")),
+            }
+            known.insert(stored_name);
+        }
+        if !errors.is_empty() {
+            let which = if count == 1 {
+                String::new()
+            } else {
+                format!("network {k} of {count}: ")
+            };
+            return Err(format!(
+                "{which}weights do not match the stored config: {}",
+                first_of(&errors, SHOWN_MISMATCHES)
+            ));
+        }
+    }
+    let mut unused: Vec<&String> = tensors.keys().filter(|n| !known.contains(*n)).collect();
+    unused.sort();
+    match unused.first() {
+        None => Ok(()),
+        Some(first) => Err(format!(
+            "{} stored tensors, the config uses {}: weights and config disagree (first \
+             unused: {first})",
+            tensors.len(),
+            known.len()
+        )),
+    }
+}
+
 /// The metadata, the tensors (by stored name) and the number of networks.
 fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors, usize)> {
     let bad = |m: String| ModelError::checkpoint(path, m);
@@ -462,6 +624,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(CheckpointMeta, Tensors, usize)> 
             }
         },
     };
+    check_shapes(&meta.config, &tensors, networks).map_err(bad)?;
     Ok((meta, tensors, networks))
 }
 
@@ -528,6 +691,9 @@ pub fn ensemble_from_bytes(
         } else {
             format!("network {k} of {count}: ")
         };
+        // `parse` has checked every tensor's shape against the config, so this build
+        // allocates no more than the file holds; the loader's own checks below catch only a
+        // `stored_shapes` that has drifted from the network.
         let model = TopoFormer::new(&meta.config, device);
         let mut loader = Load {
             path: Vec::new(),
@@ -585,4 +751,51 @@ pub fn load(path: &Path, device: &Device) -> Result<(TopoFormer, CheckpointMeta)
 pub fn load_ensemble(path: &Path, device: &Device) -> Result<(Vec<TopoFormer>, CheckpointMeta)> {
     let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
     ensemble_from_bytes(path, &bytes, device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Ablation, MlpInit};
+
+    /// [`stored_shapes`] repeats the network's module layout: for the paper's and the tiny
+    /// configuration, every ablation, the class prior and either initialisation, it must
+    /// list what a built network holds, in the same order.
+    #[test]
+    fn stored_shapes_are_the_networks() {
+        let device = crate::CpuBackend::default_backend()
+            .and_then(|b| b.device())
+            .expect("a CPU device");
+        let mut configs = Vec::new();
+        for base in [
+            TopoFormerConfig::paper(15, 7),
+            TopoFormerConfig::tiny(18, 3),
+        ] {
+            for ablation in Ablation::ALL {
+                for (class_prior, mlp_init) in [(false, MlpInit::He), (true, MlpInit::Uniform)] {
+                    let mut config = ablation.apply(base.clone());
+                    config.class_prior = class_prior;
+                    config.mlp_init = mlp_init;
+                    configs.push(config);
+                }
+            }
+        }
+        for config in configs {
+            let built: Vec<(String, Vec<usize>)> = weights(&TopoFormer::new(&config, &device))
+                .into_iter()
+                .map(|(name, shape, _)| (name, shape))
+                .collect();
+            let listed = stored_shapes(&config);
+            // The first difference, not two lists of hundreds of tensors.
+            let first = listed.iter().zip(&built).position(|(a, b)| a != b);
+            assert!(
+                first.is_none() && listed.len() == built.len(),
+                "{config:?}: at {first:?} listed {:?}, built {:?} ({} listed, {} built)",
+                first.map(|i| &listed[i]),
+                first.map(|i| &built[i]),
+                listed.len(),
+                built.len()
+            );
+        }
+    }
 }

@@ -5,6 +5,26 @@
 use serde::{Deserialize, Serialize};
 use topoformer_core::features::{self, Normalisation};
 
+/// Largest model width N_d [`TopoFormerConfig::validate`] accepts (the paper's: 256).
+pub const MAX_D_MODEL: usize = 4096;
+/// Most encoder blocks, decoder layers or TST hidden layers (the paper's: 6, 6 and 7).
+pub const MAX_LAYERS: usize = 64;
+/// Widest feed-forward or MLP layer (the paper's: 1024).
+pub const MAX_WIDTH: usize = 65_536;
+/// Longest `max_frames` (the paper's: 128). A take up to this long is predicted as one
+/// window, whose attention holds `max_frames²` scores per head: at 10 000 frames (11 minutes
+/// at 15 fps) one map of 4 heads is already 1.6 GB.
+pub const MAX_FRAMES: usize = 10_000;
+/// Most joints per person (the layouts have 15 and 18).
+pub const MAX_JOINTS: usize = 1024;
+/// Most interaction classes (the shipped model has 7).
+pub const MAX_CLASSES: usize = 10_000;
+/// Most NeRF frequencies L (the paper's: 7); `2^L π` must stay far below f32's 2^24
+/// integer range for the sines to mean anything.
+pub const MAX_PE_FREQUENCIES: usize = 16;
+/// Largest srRPE bucket range β (the paper's: 90).
+pub const MAX_SRRPE_BETA: u32 = 10_000;
+
 /// The srRPE piecewise index function parameters (eq. 2), with distances in millimetres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SrRpeParams {
@@ -271,38 +291,45 @@ impl TopoFormerConfig {
         self.joints * 3 + topoformer_core::skeleton::INTRA_PAIRS
     }
 
-    /// Checks the internal consistency of the configuration.
+    /// Checks the internal consistency of the configuration, and that every size is within
+    /// the `MAX_*` bounds: a checkpoint's config is read from a file, and a network is built
+    /// from it before its weights are read, so an absurd size must be refused here rather
+    /// than fail a memory allocation (which aborts the process: the CLI, Python, Blender).
+    ///
+    /// The messages name the option of `topoformer train` that sets a field where there is
+    /// one, since a run's config is made from those options.
     pub fn validate(&self) -> Result<(), String> {
         let mut problems = Vec::new();
-        if self.joints == 0 {
-            problems.push("joints must be > 0".to_string());
-        }
-        if self.classes == 0 {
-            problems.push("classes must be > 0".to_string());
-        }
-        if self.d_model == 0 || self.d_model % 2 != 0 {
+        if !(1..=MAX_JOINTS).contains(&self.joints) {
             problems.push(format!(
-                "d_model must be even and > 0, got {}",
+                "joints must be from 1 to {MAX_JOINTS}, got {}",
+                self.joints
+            ));
+        }
+        if !(1..=MAX_CLASSES).contains(&self.classes) {
+            problems.push(format!(
+                "classes must be from 1 to {MAX_CLASSES}, got {}",
+                self.classes
+            ));
+        }
+        if !(2..=MAX_D_MODEL).contains(&self.d_model) || self.d_model % 2 != 0 {
+            problems.push(format!(
+                "d_model (train --d-model) must be even, from 2 to {MAX_D_MODEL}, got {}",
                 self.d_model
             ));
         }
-        if self.encoder.heads == 0 || self.d_model % self.encoder.heads != 0 {
+        problems.extend(self.heads_problem());
+        if !(2..=MAX_FRAMES).contains(&self.max_frames) {
             problems.push(format!(
-                "d_model {} must be a multiple of encoder.heads {}",
-                self.d_model, self.encoder.heads
+                "max_frames must be from 2 to {MAX_FRAMES}, got {}",
+                self.max_frames
             ));
-        }
-        if self.decoder.heads == 0 || self.d_model % self.decoder.heads != 0 {
-            problems.push(format!(
-                "d_model {} must be a multiple of decoder.heads {}",
-                self.d_model, self.decoder.heads
-            ));
-        }
-        if self.max_frames < 2 {
-            problems.push("max_frames must be >= 2".to_string());
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            problems.push(format!("dropout must be in [0, 1), got {}", self.dropout));
+            problems.push(format!(
+                "dropout (train --dropout) must be in [0, 1), got {}",
+                self.dropout
+            ));
         }
         if self.tst.enabled && (self.tst.hidden_layers == 0 || self.tst.hidden == 0) {
             problems.push("tst.hidden_layers and tst.hidden must be > 0".to_string());
@@ -310,14 +337,97 @@ impl TopoFormerConfig {
         if self.tst.output == 0 {
             problems.push("tst.output must be > 0".to_string());
         }
-        if self.encoder.srrpe.alpha <= 0.0 || self.encoder.srrpe.gamma <= self.encoder.srrpe.alpha {
-            problems.push("srrpe needs 0 < alpha < gamma".to_string());
+        if self.tst.pe_frequencies > MAX_PE_FREQUENCIES {
+            problems.push(format!(
+                "tst.pe_frequencies must be at most {MAX_PE_FREQUENCIES}, got {}",
+                self.tst.pe_frequencies
+            ));
+        }
+        for (what, value, most) in [
+            (
+                "encoder.blocks (train --blocks)",
+                self.encoder.blocks,
+                MAX_LAYERS,
+            ),
+            (
+                "decoder.layers (train --decoder-layers)",
+                self.decoder.layers,
+                MAX_LAYERS,
+            ),
+            ("tst.hidden_layers", self.tst.hidden_layers, MAX_LAYERS),
+            ("encoder.d_ff (train --d-ff)", self.encoder.d_ff, MAX_WIDTH),
+            ("decoder.d_ff (train --d-ff)", self.decoder.d_ff, MAX_WIDTH),
+            ("tst.hidden", self.tst.hidden, MAX_WIDTH),
+            ("tst.output", self.tst.output, MAX_WIDTH),
+            (
+                "encoder.mlp_pe_hidden",
+                self.encoder.mlp_pe_hidden,
+                MAX_WIDTH,
+            ),
+            ("decoder.query_hidden", self.decoder.query_hidden, MAX_WIDTH),
+        ] {
+            if value > most {
+                problems.push(format!("{what} must be at most {most}, got {value}"));
+            }
+        }
+        let srrpe = &self.encoder.srrpe;
+        // Written so that NaN fails too.
+        if !(srrpe.alpha > 0.0 && srrpe.gamma > srrpe.alpha && srrpe.gamma.is_finite()) {
+            problems.push(format!(
+                "srrpe needs 0 < alpha < gamma, finite, got alpha {} and gamma {}",
+                srrpe.alpha, srrpe.gamma
+            ));
+        }
+        if srrpe.beta > MAX_SRRPE_BETA {
+            problems.push(format!(
+                "srrpe.beta must be at most {MAX_SRRPE_BETA}, got {}",
+                srrpe.beta
+            ));
         }
         if problems.is_empty() {
             Ok(())
         } else {
             Err(problems.join("; "))
         }
+    }
+
+    /// The problem with the attention heads, if d_model is not a multiple of them: one
+    /// message for both parts when they have the same count (as in the paper), naming
+    /// `--d-model` as what to change when the heads are the paper's, which `train` has no
+    /// option for.
+    fn heads_problem(&self) -> Option<String> {
+        let fits = |heads: usize| heads > 0 && self.d_model % heads == 0;
+        let (encoder, decoder) = (self.encoder.heads, self.decoder.heads);
+        let parts = match (fits(encoder), fits(decoder)) {
+            (true, true) => return None,
+            (false, false) if encoder == decoder => "encoder.heads and decoder.heads",
+            (false, true) => "encoder.heads",
+            (true, false) => "decoder.heads",
+            (false, false) => {
+                return Some(format!(
+                    "d_model {} must be a multiple of encoder.heads {encoder} and of \
+                     decoder.heads {decoder}",
+                    self.d_model
+                ))
+            }
+        };
+        let heads = if fits(encoder) { decoder } else { encoder };
+        if heads == 0 {
+            return Some(format!("{parts} must be > 0"));
+        }
+        let paper = EncoderConfig::default().heads;
+        let why = if heads == paper {
+            format!(
+                ": train keeps the paper's {paper} attention heads (no option sets them), so \
+                 --d-model must be a multiple of {paper}"
+            )
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "d_model {} must be a multiple of {parts} {heads}{why}",
+            self.d_model
+        ))
     }
 }
 
@@ -424,6 +534,65 @@ mod tests {
         old.as_object_mut().unwrap().remove("normalisation");
         let back: TopoFormerConfig = serde_json::from_value(old).unwrap();
         assert_eq!(back.normalisation, Normalisation::FirstPersonFacing);
+    }
+
+    /// Sizes a forged or corrupt checkpoint could hold: each is refused by name instead of
+    /// being built (an allocation failure aborts the process).
+    #[test]
+    fn sizes_beyond_the_bounds_are_refused_by_name() {
+        let paper = TopoFormerConfig::paper(15, 7);
+        assert_eq!(paper.validate(), Ok(()));
+        let edits: [(&str, fn(&mut TopoFormerConfig)); 9] = [
+            ("d_model (train --d-model)", |c| c.d_model = 1 << 31),
+            ("encoder.blocks (train --blocks)", |c| {
+                c.encoder.blocks = 1_000_000_000_000
+            }),
+            ("decoder.layers (train --decoder-layers)", |c| {
+                c.decoder.layers = 65
+            }),
+            ("max_frames", |c| c.max_frames = 1 << 62),
+            ("encoder.d_ff (train --d-ff)", |c| c.encoder.d_ff = 1 << 40),
+            ("classes", |c| c.classes = usize::MAX),
+            ("tst.pe_frequencies", |c| c.tst.pe_frequencies = 40),
+            ("srrpe.beta", |c| c.encoder.srrpe.beta = u32::MAX),
+            ("srrpe needs", |c| c.encoder.srrpe.gamma = f32::NAN),
+        ];
+        for (field, edit) in edits {
+            let mut config = paper.clone();
+            edit(&mut config);
+            let e = config.validate().expect_err(field);
+            assert!(e.contains(field), "{field}: {e}");
+        }
+        // The largest sizes themselves are accepted.
+        let mut largest = paper.clone();
+        largest.d_model = MAX_D_MODEL;
+        largest.encoder.blocks = MAX_LAYERS;
+        largest.decoder.layers = MAX_LAYERS;
+        largest.max_frames = MAX_FRAMES;
+        largest.encoder.d_ff = MAX_WIDTH;
+        assert_eq!(largest.validate(), Ok(()));
+    }
+
+    /// `train --d-model 15`: the heads are not a train option, so the message says that the
+    /// paper's 4 heads are fixed and what --d-model must be, once for both parts.
+    #[test]
+    fn a_width_the_heads_do_not_divide_names_the_option_to_change() {
+        let mut config = TopoFormerConfig::paper(15, 7);
+        config.d_model = 18;
+        let e = config.validate().unwrap_err();
+        assert!(e.contains("--d-model must be a multiple of 4"), "{e}");
+        assert!(e.contains("paper's 4 attention heads"), "{e}");
+        assert_eq!(e.matches("multiple of").count(), 2, "{e}");
+        assert!(e.contains("encoder.heads and decoder.heads 4"), "{e}");
+        // Heads that are not the paper's (a config not made by train) are named as they are.
+        let mut config = TopoFormerConfig::tiny(15, 2);
+        config.d_model = 30;
+        config.decoder.heads = 4;
+        let e = config.validate().unwrap_err();
+        assert!(
+            e.contains("d_model 30 must be a multiple of decoder.heads 4"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -441,6 +441,89 @@ fn save_load_gives_identical_outputs_and_bad_files_are_refused() {
     let _ = TensorData::new(vec![0f32], [1]);
 }
 
+/// `bytes` of a checkpoint with its stored config edited by `edit`, and without the
+/// metadata checksum (optional: files written before session 20 lack it), as a forger or a
+/// hand edit would leave it; the weights and their checksum stay.
+fn with_config_edited(bytes: &[u8], edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let metadata = header["__metadata__"].as_object_mut().unwrap();
+    let mut meta: serde_json::Value =
+        serde_json::from_str(metadata["meta"].as_str().unwrap()).unwrap();
+    edit(&mut meta["config"]);
+    metadata.insert("meta".into(), meta.to_string().into());
+    metadata.remove("meta_checksum");
+    let mut text = header.to_string().into_bytes();
+    // safetensors aligns the tensor data to 8 bytes by padding the header with spaces.
+    text.resize(text.len().div_ceil(8) * 8, b' ');
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    out
+}
+
+/// A stored config out of range (review QA s25, finding 2) used to abort the process in a
+/// memory allocation while the network was built, before its weights were compared: it is
+/// refused as invalid instead, naming the field, and so is a config within range whose
+/// tensors do not fit it, before anything of its size is built.
+#[test]
+fn a_checkpoint_with_an_absurd_config_is_refused_not_built() {
+    let dev = device();
+    let config = TopoFormerConfig::tiny(15, 2);
+    let model = TopoFormer::new(&config, &dev);
+    let dir = tempdir("absurd-config");
+    let bytes = checkpoint::to_bytes(&model, &meta(&config), Precision::F32).unwrap();
+    let cases: [(&str, fn(&mut serde_json::Value), &str); 5] = [
+        ("d_model", |c| c["d_model"] = (1u64 << 31).into(), "d_model"),
+        (
+            "blocks",
+            |c| c["encoder"]["blocks"] = 1_000_000_000_000u64.into(),
+            "encoder.blocks",
+        ),
+        (
+            "max_frames",
+            |c| c["max_frames"] = (1u64 << 62).into(),
+            "max_frames",
+        ),
+        (
+            "srrpe",
+            |c| c["encoder"]["srrpe"]["beta"] = u32::MAX.into(),
+            "srrpe.beta",
+        ),
+        // In range, but 64 blocks of width 4096 with srRPE tables of 10 000 rows: building
+        // it first would fill 8 GB of tables that the file does not hold.
+        (
+            "large",
+            |c| {
+                c["d_model"] = 4096.into();
+                c["encoder"]["blocks"] = 64.into();
+                c["encoder"]["srrpe"]["beta"] = 10_000.into();
+            },
+            "weights do not match the stored config",
+        ),
+    ];
+    for (name, edit, expected) in cases {
+        let path = dir.join(format!("{name}.safetensors"));
+        std::fs::write(&path, with_config_edited(&bytes, edit)).unwrap();
+        for e in [
+            checkpoint::load_ensemble(&path, &dev)
+                .unwrap_err()
+                .to_string(),
+            checkpoint::read_meta(&path).unwrap_err().to_string(),
+        ] {
+            assert!(e.contains(&path.display().to_string()), "{name}: {e}");
+            assert!(e.contains(expected), "{name}: {e}");
+            if name != "large" {
+                assert!(e.contains("stored model config is invalid"), "{name}: {e}");
+            }
+        }
+    }
+    // The unedited bytes through the same rewriting load: the edit is what is refused.
+    let same = dir.join("same.safetensors");
+    std::fs::write(&same, with_config_edited(&bytes, |_| {})).unwrap();
+    assert_eq!(checkpoint::load(&same, &dev).unwrap().1.config, config);
+}
+
 #[test]
 fn resumed_run_matches_an_uninterrupted_one() {
     let _serial = serial();

@@ -10,7 +10,7 @@ use topoformer_core::Interaction;
 
 use crate::helpers::{
     fails_with, metrics_json, sample_file, scratch, shipped_model, stderr, takes_folder,
-    topoformer, train_tiny, whole_sequence_ame, write_take,
+    topoformer, train_tiny, whole_sequence_ame, with_config_edited, write_take,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -365,6 +365,69 @@ fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
             && err.trim_end().lines().count() == 1,
         "{err}"
     );
+}
+
+/// A checkpoint whose stored config is out of range (review QA s25, finding 2: forged, the
+/// metadata checksum dropped as older files lack it) aborted `info` and `predict` in a
+/// memory allocation; both refuse it, naming the file and the field. So does `train` asked
+/// for such a width, which used to abort after loading the data.
+#[cfg(feature = "model")]
+#[test]
+fn a_checkpoint_with_an_out_of_range_config_is_refused_not_an_abort() {
+    let dir = scratch("absurd-config");
+    let bytes = std::fs::read(shipped_model()).unwrap();
+    let take = sample_file(&dir);
+    let cases: [(&str, fn(&mut serde_json::Value), &str); 3] = [
+        ("d_model", |c| c["d_model"] = (1u64 << 31).into(), "d_model"),
+        (
+            "blocks",
+            |c| c["encoder"]["blocks"] = 1_000_000_000_000u64.into(),
+            "encoder.blocks",
+        ),
+        (
+            "max_frames",
+            |c| c["max_frames"] = (1u64 << 62).into(),
+            "max_frames",
+        ),
+    ];
+    for (name, edit, field) in cases {
+        let forged = dir.join(format!("{name}.safetensors"));
+        std::fs::write(&forged, with_config_edited(&bytes, edit)).unwrap();
+        let f = forged.to_str().unwrap();
+        let expected = [f, "stored model config is invalid", field];
+        fails_with(&["info", f], &expected);
+        let output = dir.join(format!("{name}.json"));
+        fails_with(
+            &[
+                "predict",
+                "--checkpoint",
+                f,
+                "--input",
+                take.to_str().unwrap(),
+                "-o",
+                output.to_str().unwrap(),
+            ],
+            &expected,
+        );
+        assert!(!output.exists());
+    }
+    let takes = takes_folder(&dir);
+    let wide = dir.join("wide.safetensors");
+    let out = topoformer(&[
+        "train",
+        "--data",
+        takes.to_str().unwrap(),
+        "--output",
+        wide.to_str().unwrap(),
+        "--d-model",
+        "1000000000",
+        "--epochs",
+        "1",
+        "--quiet",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("--d-model") && err.contains("4096"), "{err}");
 }
 
 /// `info` on a checkpoint shows the data folder it was trained on and the per-epoch

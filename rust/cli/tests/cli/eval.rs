@@ -136,7 +136,9 @@ fn eval_loads_every_checkpoint_before_evaluating_any() {
     assert!(!out.status.success());
     let err = stderr(&out);
     assert!(
-        err.contains("-c bad=") && err.contains("loading the checkpoint"),
+        // Refused when its metadata is read, where the weights' shapes are checked against
+        // the config, before any network is built.
+        err.contains("-c bad=") && err.contains("weights do not match the stored config"),
         "{err}"
     );
     assert!(

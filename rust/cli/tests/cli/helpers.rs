@@ -165,3 +165,24 @@ pub(crate) fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 
         .as_f64()
         .expect("a number")
 }
+
+/// `bytes` of a checkpoint with its stored config (the `meta` JSON's `config`) edited by
+/// `edit`, and without the metadata checksum, which files written before session 20 lack,
+/// so that the edit is read as such a file's: the weights and their checksum stay.
+pub(crate) fn with_config_edited(bytes: &[u8], edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let metadata = header["__metadata__"].as_object_mut().unwrap();
+    let mut meta: serde_json::Value =
+        serde_json::from_str(metadata["meta"].as_str().unwrap()).unwrap();
+    edit(&mut meta["config"]);
+    metadata.insert("meta".into(), meta.to_string().into());
+    metadata.remove("meta_checksum");
+    let mut text = header.to_string().into_bytes();
+    // safetensors aligns the tensor data to 8 bytes by padding the header with spaces.
+    text.resize(text.len().div_ceil(8) * 8, b' ');
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    out
+}
