@@ -767,6 +767,25 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     super::check_horizons_at(&horizons, data.test.iter().map(|s| s.interaction.fps))?;
+    // A horizon past every test sequence gets a column of dashes and a count of 0: said
+    // once here, with the longest sequence, rather than left to be read off the tables.
+    let lengths: Vec<(usize, f32)> = data
+        .test
+        .iter()
+        .map(|s| (s.interaction.frames(), s.interaction.fps))
+        .collect();
+    let unreached = super::metrics::unreached_horizons(&horizons, &lengths);
+    if let Some(&(frames, fps)) = lengths
+        .iter()
+        .max_by(|a, b| (a.0 as f32 / a.1).total_cmp(&(b.0 as f32 / b.1)))
+        .filter(|_| !unreached.is_empty())
+    {
+        eprintln!(
+            "note: no test sequence reaches {}: the longest is {}; those columns are empty",
+            super::metrics::horizons_named(&unreached),
+            super::metrics::clip_length(frames, fps)
+        );
+    }
     // Every checkpoint is checked against the data, and loaded whole (a header that reads
     // but broken weights), before any of them is evaluated: a mismatch found after minutes
     // of predicting would waste them.

@@ -132,7 +132,55 @@ pub fn run(args: Args) -> Result<()> {
             print_table(w, &out, aif.as_ref().map(metrics::Aif::total))?;
         }
         Ok(())
-    })
+    })?;
+    // The table has no row for a horizon the clip does not reach (the JSON has one, with
+    // `sequences` 0 and nulls): said, or a horizon asked for would vanish without a word.
+    let unreached = unreached_horizons(&horizons, &[(gt.frames(), gt.fps)]);
+    if !args.json && !unreached.is_empty() {
+        eprintln!(
+            "note: the table has no row for {}: the clip is {}",
+            horizons_named(&unreached),
+            clip_length(gt.frames(), gt.fps)
+        );
+    }
+    Ok(())
+}
+
+/// The horizons of `horizons` (seconds) that none of `clips` (frames, fps) is long enough
+/// to reach ([`metrics::horizon_frames`]): no figure can be given at them.
+pub(super) fn unreached_horizons(horizons: &[f32], clips: &[(usize, f32)]) -> Vec<f32> {
+    horizons
+        .iter()
+        .copied()
+        .filter(|&h| {
+            !clips
+                .iter()
+                .any(|&(frames, fps)| metrics::horizon_frames(h, fps).is_ok_and(|n| frames >= n))
+        })
+        .collect()
+}
+
+/// "horizon 5 s" or "horizons 5, 10 s", as the tables label them.
+pub(super) fn horizons_named(horizons: &[f32]) -> String {
+    let labels: Vec<String> = horizons
+        .iter()
+        .map(|&h| metrics::horizon_label(h))
+        .collect();
+    let noun = if labels.len() == 1 {
+        "horizon"
+    } else {
+        "horizons"
+    };
+    format!("{noun} {} s", labels.join(", "))
+}
+
+/// "29 frames (1.93 s at 15 fps)": how far a clip reaches.
+pub(super) fn clip_length(frames: usize, fps: f32) -> String {
+    format!(
+        "{} ({:.2} s at {fps} fps)",
+        super::count(frames, "frame"),
+        frames as f32 / fps
+    )
 }
 
 fn mm(v: Option<f32>) -> String {

@@ -187,6 +187,35 @@ fn metrics_takes_the_horizons_asked_for_and_tables_jme_up_to_them() {
         "{table}"
     );
     assert!(!table.contains("| 0.6 |"), "{table}");
+    assert!(!stderr(&out).contains("note:"), "{}", stderr(&out));
+    // A horizon past the clip has no row (the JSON's has `sequences` 0): a note names it
+    // and the clip's length (review QA s25, finding 6), even when no row is left.
+    let clip = interchange::read(&input).unwrap();
+    let length = format!(
+        "the clip is {} frames ({:.2} s at {} fps)",
+        clip.frames(),
+        clip.frames() as f32 / clip.fps,
+        clip.fps
+    );
+    for (horizons, named) in [
+        ("0.2,1000", "no row for horizon 1000.0 s"),
+        ("1000,2000", "no row for horizons 1000.0, 2000.0 s"),
+    ] {
+        let out = topoformer(&args(&["--horizons", horizons]));
+        assert!(out.status.success(), "{}", stderr(&out));
+        let err = stderr(&out);
+        assert!(
+            err.contains(&format!("note: the table has {named}: {length}")),
+            "{err}"
+        );
+        let table = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert_eq!(
+            table.contains("| 0.2 |"),
+            horizons.starts_with("0.2"),
+            "{table}"
+        );
+        assert!(!table.contains("| 1000"), "{table}");
+    }
 
     fails_with(
         &args(&["--horizons", "0.5,0.2"]),

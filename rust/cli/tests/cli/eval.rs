@@ -493,6 +493,17 @@ fn eval_takes_the_horizons_asked_for() {
         );
     }
 
+    // 3.0 s is past every test sequence (pairB's longest is 40 frames): its columns are
+    // dashes, which a note explains (review QA s25 train, finding 8).
+    let err = stderr(&out);
+    assert!(
+        err.contains(
+            "note: no test sequence reaches horizon 3.0 s: the longest is 40 frames (2.67 s at \
+             15 fps); those columns are empty"
+        ),
+        "{err}"
+    );
+
     let missing = "/definitely/not/a/dataset";
     for (horizons, expected) in [
         ("0.6,0.2", "0.6 s is followed by 0.2 s"),
