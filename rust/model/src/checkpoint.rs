@@ -351,6 +351,30 @@ pub fn read_meta_and_networks(path: &Path) -> Result<(CheckpointMeta, usize)> {
     Ok((meta, networks))
 }
 
+/// The precision the weights of a checkpoint file are stored in ([`Precision::F32`] or
+/// [`Precision::F16`]: what `--f16` chose; the metadata does not record it, the tensors'
+/// dtype does), `None` for a file whose tensors mix both, which this crate never writes.
+/// Reads only the safetensors framing; [`load`] and [`read_meta`] validate the rest.
+pub fn stored_precision(path: &Path) -> Result<Option<Precision>> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| {
+        ModelError::checkpoint(
+            path,
+            format!("not a valid safetensors file (truncated or corrupt?): {e}"),
+        )
+    })?;
+    let mut precisions = st
+        .tensors()
+        .into_iter()
+        .map(|(_, view)| match view.dtype() {
+            Dtype::F16 => Some(Precision::F16),
+            Dtype::F32 => Some(Precision::F32),
+            _ => None,
+        });
+    let first = precisions.next().flatten();
+    Ok(precisions.all(|p| p == first).then_some(first).flatten())
+}
+
 type Tensors = HashMap<String, (Vec<usize>, Vec<f32>)>;
 
 /// The name and shape of every tensor a network of `config` stores, in the order

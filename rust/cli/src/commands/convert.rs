@@ -118,9 +118,9 @@ pub fn run(mut args: Args) -> Result<()> {
     }
     datasets::interchange::write(&args.output, &interaction)?;
     eprintln!(
-        "wrote {} ({} frames, {} at {} fps{})",
+        "wrote {} ({}, {} at {} fps{})",
         args.output.display(),
-        interaction.frames(),
+        super::count(interaction.frames(), "frame"),
         interaction.layout,
         interaction.fps,
         if interaction.action.is_empty() {

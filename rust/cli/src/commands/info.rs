@@ -204,15 +204,17 @@ fn checkpoint(args: &Args) -> Result<()> {
     let device = topoformer_model::CpuBackend::default_backend()?.device()?;
     let (loaded, meta) = topoformer_model::checkpoint::load_ensemble(&args.path, &device)?;
     let networks = loaded.len();
+    let precision = topoformer_model::checkpoint::stored_precision(&args.path)?;
     write_output(None, |out| {
         if args.json {
             let mut value = serde_json::to_value(&meta)?;
             if let Some(fields) = value.as_object_mut() {
                 fields.insert("networks".into(), networks.into());
+                fields.insert("precision".into(), serde_json::to_value(precision)?);
             }
             writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
         } else {
-            write!(out, "{}", describe(&args.path, &meta, networks))?;
+            write!(out, "{}", describe(&args.path, &meta, networks, precision))?;
         }
         Ok(())
     })
@@ -223,10 +225,12 @@ fn describe(
     path: &Path,
     meta: &topoformer_model::checkpoint::CheckpointMeta,
     networks: usize,
+    precision: Option<topoformer_model::checkpoint::Precision>,
 ) -> String {
     use std::fmt::Write;
 
     use serde_json::Value;
+    use topoformer_model::checkpoint::Precision;
     use topoformer_model::config::RelativeEncoding;
 
     let c = &meta.config;
@@ -276,6 +280,15 @@ fn describe(
             if c.class_prior { ", class prior" } else { "" }
         ),
     );
+    // An `--f16` checkpoint reads as the f32 one it was made from; only its weights differ.
+    line(
+        "weights",
+        match precision {
+            Some(Precision::F16) => "f16 (widened to f32 when loaded)".into(),
+            Some(Precision::F32) => "f32".into(),
+            None => "f16 and f32 mixed".into(),
+        },
+    );
     line(
         "normalisation",
         normalisation_option(c.normalisation).into(),
@@ -317,10 +330,15 @@ fn describe(
     );
     // One run: its epochs, steps, time, seed and the checkpoint it started from.
     let run = |training: &Value| {
+        // "1 epoch", not "1 epochs"; "– epochs" where the run did not record it.
+        let counted = |v: &Value, noun: &str| match v.as_u64() {
+            Some(n) => super::count(n as usize, noun),
+            None => format!("{} {noun}s", text(v)),
+        };
         let mut s = format!(
-            "{} epochs, {} steps, {} s, seed {}",
-            text(&training["epochs_done"]),
-            text(&training["steps"]),
+            "{}, {}, {} s, seed {}",
+            counted(&training["epochs_done"], "epoch"),
+            counted(&training["steps"], "step"),
             training["elapsed_s"]
                 .as_f64()
                 .map_or("–".into(), |t| format!("{t:.0}")),

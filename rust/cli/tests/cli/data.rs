@@ -40,6 +40,30 @@ fn convert_then_info_round_trip() {
     assert_eq!(summary["frames"], original.frames());
 }
 
+/// `convert` counts in the singular too: "1 frame", not "1 frames" (review QA s25,
+/// finding 10).
+#[test]
+fn convert_of_one_frame_says_1_frame() {
+    use ndarray::s;
+
+    let dir = scratch("convert-one-frame");
+    let mut take = interchange::read(&sample_file(&dir)).unwrap();
+    take.leader = take.leader.slice(s![..1, .., ..]).to_owned();
+    take.follower = take.follower.slice(s![..1, .., ..]).to_owned();
+    let one = dir.join("one.json");
+    interchange::write(&one, &take).unwrap();
+    let output = dir.join("converted.json");
+    let out = topoformer(&[
+        "convert",
+        one.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("(1 frame, kinect15 at"), "{err}");
+}
+
 /// A label with a comma could never be named in `train --swap-roles a,b`: refused where
 /// it is given, as an empty one is.
 #[test]
@@ -376,8 +400,14 @@ fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
     ] {
         assert!(text.contains(expected), "{expected:?} in {text}");
     }
+    // The shipped model is stored in f16, which nothing else in the metadata says.
+    assert!(
+        text.contains("  weights       f16 (widened to f32 when loaded)"),
+        "{text}"
+    );
     let out = topoformer(&["info", shipped.to_str().unwrap(), "--json"]);
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["precision"], "f16");
     assert_eq!(meta["layout"], "kinect15");
     assert_eq!(meta["labels"].as_array().map(Vec::len), Some(7));
     // A download cut short: a one-line error naming the file, no panic.
@@ -493,6 +523,9 @@ fn info_shows_the_data_folder_and_the_last_validation() {
              autoregressive",
             ame * 1e3
         ),
+        // train's default precision.
+        "weights       f32\n".to_string(),
+        "2 epochs, ".to_string(),
     ] {
         assert!(text.contains(&expected), "{expected:?} in {text}");
     }

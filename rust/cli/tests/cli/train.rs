@@ -530,7 +530,7 @@ fn a_run_stopped_by_max_steps_resumes_inside_its_epoch() {
     let out = topoformer(&["info", stopped_checkpoint.to_str().unwrap()]);
     let described = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
-        described.contains("1 epochs, 4 steps")
+        described.contains("1 epoch, 4 steps")
             && described.contains("stopped by --max-steps after 1 of the 3 steps of epoch 2")
             && described.contains("validation    none (no sequence held out)"),
         "{described}"
@@ -768,7 +768,7 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(
         text.contains("the mean of the weights of 2 runs:")
-            && text.contains("1 epochs")
+            && text.contains("1 epoch,")
             && text.contains("seed 2, started from")
             && !text.contains("NaN"),
         "{text}"
@@ -829,7 +829,7 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(
         text.contains("an ensemble of 2 networks (the mean of their predictions) from 2")
-            && text.contains("fork2.safetensors: 1 epochs")
+            && text.contains("fork2.safetensors: 1 epoch, 1 step,")
             && !text.contains("NaN"),
         "{text}"
     );
