@@ -489,6 +489,35 @@ fn a_checkpoint_with_an_out_of_range_config_is_refused_not_an_abort() {
     assert!(err.contains("--d-model") && err.contains("4096"), "{err}");
 }
 
+/// `train --d-model 15` named `encoder.heads 4`, which no train option sets (review QA s25
+/// train, finding 8): the message says that the paper's 4 heads are kept and what
+/// `--d-model` must be.
+#[cfg(feature = "model")]
+#[test]
+fn a_width_the_heads_do_not_divide_says_what_d_model_must_be() {
+    let dir = scratch("d-model-heads");
+    let takes = takes_folder(&dir);
+    let output = dir.join("m.safetensors");
+    let err = fails_with(
+        &[
+            "train",
+            "--data",
+            takes.to_str().unwrap(),
+            "--output",
+            output.to_str().unwrap(),
+            "--d-model",
+            "18",
+        ],
+        &[
+            "invalid model configuration",
+            "train keeps the paper's 4 attention heads (no option sets them), so --d-model \
+             must be a multiple of 4",
+        ],
+    );
+    assert_eq!(err.matches("multiple of").count(), 2, "{err}");
+    assert!(!output.exists());
+}
+
 /// `info` on a checkpoint shows the data folder it was trained on and the per-epoch
 /// validation figures of its last epoch, besides the rest of its metadata.
 #[cfg(feature = "model")]
