@@ -542,7 +542,8 @@ mod tests {
     fn sizes_beyond_the_bounds_are_refused_by_name() {
         let paper = TopoFormerConfig::paper(15, 7);
         assert_eq!(paper.validate(), Ok(()));
-        let edits: [(&str, fn(&mut TopoFormerConfig)); 9] = [
+        type Edit = fn(&mut TopoFormerConfig);
+        let edits: [(&str, Edit); 9] = [
             ("d_model (train --d-model)", |c| c.d_model = 1 << 31),
             ("encoder.blocks (train --blocks)", |c| {
                 c.encoder.blocks = 1_000_000_000_000

@@ -473,7 +473,8 @@ fn a_checkpoint_with_an_absurd_config_is_refused_not_built() {
     let model = TopoFormer::new(&config, &dev);
     let dir = tempdir("absurd-config");
     let bytes = checkpoint::to_bytes(&model, &meta(&config), Precision::F32).unwrap();
-    let cases: [(&str, fn(&mut serde_json::Value), &str); 5] = [
+    type Edit = fn(&mut serde_json::Value);
+    let cases: [(&str, Edit, &str); 5] = [
         ("d_model", |c| c["d_model"] = (1u64 << 31).into(), "d_model"),
         (
             "blocks",

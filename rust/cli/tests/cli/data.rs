@@ -436,7 +436,8 @@ fn a_checkpoint_with_an_out_of_range_config_is_refused_not_an_abort() {
     let dir = scratch("absurd-config");
     let bytes = std::fs::read(shipped_model()).unwrap();
     let take = sample_file(&dir);
-    let cases: [(&str, fn(&mut serde_json::Value), &str); 3] = [
+    type Edit = fn(&mut serde_json::Value);
+    let cases: [(&str, Edit, &str); 3] = [
         ("d_model", |c| c["d_model"] = (1u64 << 31).into(), "d_model"),
         (
             "blocks",
