@@ -10,7 +10,7 @@ use topoformer_core::Interaction;
 
 use crate::helpers::{
     fails_with, metrics_json, sample_file, scratch, shipped_model, stderr, takes_folder,
-    topoformer, train_tiny, whole_sequence_ame, write_take,
+    topoformer, train_tiny, whole_sequence_ame, with_config_edited, write_take,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -38,6 +38,30 @@ fn convert_then_info_round_trip() {
     let summary: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(summary["layout"], "kinect15");
     assert_eq!(summary["frames"], original.frames());
+}
+
+/// `convert` counts in the singular too: "1 frame", not "1 frames" (review QA s25,
+/// finding 10).
+#[test]
+fn convert_of_one_frame_says_1_frame() {
+    use ndarray::s;
+
+    let dir = scratch("convert-one-frame");
+    let mut take = interchange::read(&sample_file(&dir)).unwrap();
+    take.leader = take.leader.slice(s![..1, .., ..]).to_owned();
+    take.follower = take.follower.slice(s![..1, .., ..]).to_owned();
+    let one = dir.join("one.json");
+    interchange::write(&one, &take).unwrap();
+    let output = dir.join("converted.json");
+    let out = topoformer(&[
+        "convert",
+        one.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("(1 frame, kinect15 at"), "{err}");
 }
 
 /// A label with a comma could never be named in `train --swap-roles a,b`: refused where
@@ -187,6 +211,35 @@ fn metrics_takes_the_horizons_asked_for_and_tables_jme_up_to_them() {
         "{table}"
     );
     assert!(!table.contains("| 0.6 |"), "{table}");
+    assert!(!stderr(&out).contains("note:"), "{}", stderr(&out));
+    // A horizon past the clip has no row (the JSON's has `sequences` 0): a note names it
+    // and the clip's length (review QA s25, finding 6), even when no row is left.
+    let clip = interchange::read(&input).unwrap();
+    let length = format!(
+        "the clip is {} frames ({:.2} s at {} fps)",
+        clip.frames(),
+        clip.frames() as f32 / clip.fps,
+        clip.fps
+    );
+    for (horizons, named) in [
+        ("0.2,1000", "no row for horizon 1000.0 s"),
+        ("1000,2000", "no row for horizons 1000.0, 2000.0 s"),
+    ] {
+        let out = topoformer(&args(&["--horizons", horizons]));
+        assert!(out.status.success(), "{}", stderr(&out));
+        let err = stderr(&out);
+        assert!(
+            err.contains(&format!("note: the table has {named}: {length}")),
+            "{err}"
+        );
+        let table = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert_eq!(
+            table.contains("| 0.2 |"),
+            horizons.starts_with("0.2"),
+            "{table}"
+        );
+        assert!(!table.contains("| 1000"), "{table}");
+    }
 
     fails_with(
         &args(&["--horizons", "0.5,0.2"]),
@@ -347,8 +400,14 @@ fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
     ] {
         assert!(text.contains(expected), "{expected:?} in {text}");
     }
+    // The shipped model is stored in f16, which nothing else in the metadata says.
+    assert!(
+        text.contains("  weights       f16 (widened to f32 when loaded)"),
+        "{text}"
+    );
     let out = topoformer(&["info", shipped.to_str().unwrap(), "--json"]);
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(meta["precision"], "f16");
     assert_eq!(meta["layout"], "kinect15");
     assert_eq!(meta["labels"].as_array().map(Vec::len), Some(7));
     // A download cut short: a one-line error naming the file, no panic.
@@ -365,6 +424,99 @@ fn info_describes_a_checkpoint_and_refuses_a_truncated_one() {
             && err.trim_end().lines().count() == 1,
         "{err}"
     );
+}
+
+/// A checkpoint whose stored config is out of range (review QA s25, finding 2: forged, the
+/// metadata checksum dropped as older files lack it) aborted `info` and `predict` in a
+/// memory allocation; both refuse it, naming the file and the field. So does `train` asked
+/// for such a width, which used to abort after loading the data.
+#[cfg(feature = "model")]
+#[test]
+fn a_checkpoint_with_an_out_of_range_config_is_refused_not_an_abort() {
+    let dir = scratch("absurd-config");
+    let bytes = std::fs::read(shipped_model()).unwrap();
+    let take = sample_file(&dir);
+    type Edit = fn(&mut serde_json::Value);
+    let cases: [(&str, Edit, &str); 3] = [
+        ("d_model", |c| c["d_model"] = (1u64 << 31).into(), "d_model"),
+        (
+            "blocks",
+            |c| c["encoder"]["blocks"] = 1_000_000_000_000u64.into(),
+            "encoder.blocks",
+        ),
+        (
+            "max_frames",
+            |c| c["max_frames"] = (1u64 << 62).into(),
+            "max_frames",
+        ),
+    ];
+    for (name, edit, field) in cases {
+        let forged = dir.join(format!("{name}.safetensors"));
+        std::fs::write(&forged, with_config_edited(&bytes, edit)).unwrap();
+        let f = forged.to_str().unwrap();
+        let expected = [f, "stored model config is invalid", field];
+        fails_with(&["info", f], &expected);
+        let output = dir.join(format!("{name}.json"));
+        fails_with(
+            &[
+                "predict",
+                "--checkpoint",
+                f,
+                "--input",
+                take.to_str().unwrap(),
+                "-o",
+                output.to_str().unwrap(),
+            ],
+            &expected,
+        );
+        assert!(!output.exists());
+    }
+    let takes = takes_folder(&dir);
+    let wide = dir.join("wide.safetensors");
+    let out = topoformer(&[
+        "train",
+        "--data",
+        takes.to_str().unwrap(),
+        "--output",
+        wide.to_str().unwrap(),
+        "--d-model",
+        "1000000000",
+        "--epochs",
+        "1",
+        "--quiet",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("--d-model") && err.contains("4096"), "{err}");
+}
+
+/// `train --d-model 15` named `encoder.heads 4`, which no train option sets (review QA s25
+/// train, finding 8): the message says that the paper's 4 heads are kept and what
+/// `--d-model` must be.
+#[cfg(feature = "model")]
+#[test]
+fn a_width_the_heads_do_not_divide_says_what_d_model_must_be() {
+    let dir = scratch("d-model-heads");
+    let takes = takes_folder(&dir);
+    let output = dir.join("m.safetensors");
+    let err = fails_with(
+        &[
+            "train",
+            "--data",
+            takes.to_str().unwrap(),
+            "--output",
+            output.to_str().unwrap(),
+            "--d-model",
+            "18",
+        ],
+        &[
+            "invalid model configuration",
+            "train keeps the paper's 4 attention heads (no option sets them), so --d-model \
+             must be a multiple of 4",
+        ],
+    );
+    assert_eq!(err.matches("multiple of").count(), 2, "{err}");
+    assert!(!output.exists());
 }
 
 /// `info` on a checkpoint shows the data folder it was trained on and the per-epoch
@@ -401,6 +553,9 @@ fn info_shows_the_data_folder_and_the_last_validation() {
              autoregressive",
             ame * 1e3
         ),
+        // train's default precision.
+        "weights       f32\n".to_string(),
+        "2 epochs, ".to_string(),
     ] {
         assert!(text.contains(&expected), "{expected:?} in {text}");
     }

@@ -136,7 +136,9 @@ fn eval_loads_every_checkpoint_before_evaluating_any() {
     assert!(!out.status.success());
     let err = stderr(&out);
     assert!(
-        err.contains("-c bad=") && err.contains("loading the checkpoint"),
+        // Refused when its metadata is read, where the weights' shapes are checked against
+        // the config, before any network is built.
+        err.contains("-c bad=") && err.contains("weights do not match the stored config"),
         "{err}"
     );
     assert!(
@@ -490,6 +492,17 @@ fn eval_takes_the_horizons_asked_for() {
             ["0.2", "0.6", "1.0", "3.0"]
         );
     }
+
+    // 3.0 s is past every test sequence (pairB's longest is 40 frames): its columns are
+    // dashes, which a note explains (review QA s25 train, finding 8).
+    let err = stderr(&out);
+    assert!(
+        err.contains(
+            "note: no test sequence reaches horizon 3.0 s: the longest is 40 frames (2.67 s at \
+             15 fps); those columns are empty"
+        ),
+        "{err}"
+    );
 
     let missing = "/definitely/not/a/dataset";
     for (horizons, expected) in [
