@@ -147,8 +147,9 @@ fn is_broken_pipe(err: &anyhow::Error) -> bool {
 /// Ctrl-C, a job's time limit (SIGTERM) or a closed terminal (SIGHUP) during a write would
 /// otherwise leave its hidden temporary file (`.NAME.tmp-PID-N`, as large as the GLB or
 /// checkpoint it was to become) beside the untouched output. A thread waits for them,
-/// removes the temporary files of the writes under way, and ends the process as the
-/// signal would have (so a shell still sees it killed by the signal).
+/// says where an interrupted `train` can be resumed, removes the temporary files of the
+/// writes under way, and ends the process as the signal would have (so a shell still sees
+/// it killed by the signal).
 #[cfg(unix)]
 fn remove_temporaries_on_termination() {
     use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
@@ -158,6 +159,11 @@ fn remove_temporaries_on_termination() {
     };
     std::thread::spawn(move || {
         if let Some(signal) = signals.forever().next() {
+            // A batch log's last line: that a training run was cut off, and how it goes on.
+            #[cfg(feature = "model")]
+            if let Some(note) = commands::train::interruption_note() {
+                eprintln!("{note}");
+            }
             topoformer_core::files::remove_in_flight_temporaries();
             let _ = signal_hook::low_level::emulate_default_handler(signal);
             std::process::exit(128 + signal);

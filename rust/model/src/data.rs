@@ -134,12 +134,29 @@ pub fn role_swapped_sequences(
 }
 
 /// Splits `items` into (train, validation) with `fraction` of them (at least one when
-/// `fraction > 0` and there are two or more) held out, chosen by `seed`.
+/// `fraction > 0` and there are two or more) held out, chosen by `seed`. A class whose
+/// every item the draw held out keeps its first-drawn one for training when it has two or
+/// more (the model would learn nothing of it otherwise); a class of one item can still lose
+/// it. Where no class lost all its items, the split is the draw's exactly (that of runs
+/// before this rule, the shipped model's among them: docs/training.md, "Validation").
 pub fn hold_out(mut items: Vec<Item>, fraction: f64, seed: u64) -> (Vec<Item>, Vec<Item>) {
     if fraction <= 0.0 || items.len() < 2 {
         return (items, Vec::new());
     }
-    let val = draw_share(&mut items, fraction, seed);
+    let mut val = draw_share(&mut items, fraction, seed);
+    let mut emptied: Vec<usize> = val
+        .iter()
+        .map(|v| v.class)
+        .filter(|&class| !items.iter().any(|i| i.class == class))
+        .collect();
+    emptied.sort_unstable();
+    emptied.dedup();
+    for class in emptied {
+        let held: Vec<usize> = (0..val.len()).filter(|&k| val[k].class == class).collect();
+        if held.len() >= 2 {
+            items.push(val.remove(held[0]));
+        }
+    }
     items.sort_by(|a, b| a.id.cmp(&b.id));
     (items, val)
 }
@@ -219,6 +236,63 @@ pub fn hold_out_ids(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Items `t00`, `t01`, … of the classes `classes`, all of one prepared take (the
+    /// hold-out looks at ids and classes only).
+    fn items_of_classes(classes: &[usize]) -> Vec<Item> {
+        let take = topoformer_core::datasets::synthetic::handshake().unwrap();
+        let labels = vec![take.action.clone()];
+        let config = TopoFormerConfig::paper(take.layout.layout().joint_count(), 1);
+        let prepared = item("take", &take, &labels, &config).unwrap();
+        classes
+            .iter()
+            .enumerate()
+            .map(|(k, &class)| Item {
+                id: format!("t{k:02}"),
+                class,
+                ..prepared.clone()
+            })
+            .collect()
+    }
+
+    /// QA s25 finding 5: the draw may hold out every take of a class; one of a class of two
+    /// or more goes back to training, and a split that emptied no class is left as drawn.
+    #[test]
+    fn the_hold_out_keeps_a_training_take_of_every_class_of_two_or_more() {
+        // Two of class 0, two of class 1, one of class 2, five of class 3.
+        let classes = [0, 0, 1, 1, 2, 3, 3, 3, 3, 3];
+        let all = items_of_classes(&classes);
+        let mut emptied_some = false;
+        for seed in 0..200 {
+            for fraction in [0.3, 0.6, 0.9] {
+                let ids = |v: &[Item]| v.iter().map(|i| i.id.clone()).collect::<Vec<_>>();
+                let mut drawn = all.clone();
+                let drawn_val = draw_share(&mut drawn, fraction, seed);
+                let (train, val) = hold_out(all.clone(), fraction, seed);
+                assert_eq!(train.len() + val.len(), classes.len());
+                for class in [0, 1, 3] {
+                    assert!(
+                        train.iter().any(|i| i.class == class),
+                        "seed {seed}, {fraction}: class {class} lost: {:?}",
+                        ids(&val)
+                    );
+                }
+                let no_class_emptied = [0, 1, 2, 3]
+                    .iter()
+                    .all(|&c| drawn.iter().any(|i| i.class == c));
+                if no_class_emptied {
+                    assert_eq!(ids(&val), ids(&drawn_val), "seed {seed}: left as drawn");
+                } else {
+                    emptied_some = true;
+                    assert!(!val.is_empty());
+                }
+            }
+        }
+        assert!(
+            emptied_some,
+            "the draws tried include ones that empty a class"
+        );
+    }
 
     #[test]
     fn validation_by_groups_holds_out_a_share_of_the_groups_never_all() {

@@ -1085,7 +1085,7 @@ fn resume_refuses_other_data_or_options_and_cuts_the_log_back() {
     let e = refusal(&options, &elsewhere, &data[..3]);
     assert!(
         e.contains(r#"data folder: "/data/mine" → "/data/other""#)
-            && e.contains(r#"protocol: "takes_cross_trial" → "takes_split""#),
+            && e.contains("protocol: takes-ct → takes-split"),
         "{e}"
     );
     let e = refusal(&options, &base, &data[..2]);

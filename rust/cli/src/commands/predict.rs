@@ -108,7 +108,10 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let action = match &args.action {
-        Some(a) => a.clone(),
+        // Trimmed as `convert --action` and the takes folders trim a label (`" kick "`).
+        Some(a) => datasets::check_label(a)
+            .with_context(|| format!("--action {a:?}"))?
+            .to_string(),
         None if !input.action.is_empty() => {
             // The file's own class: one of another dataset (ExPI's `a-frame`) is no label
             // of this checkpoint, and the fix is the option, not the file.

@@ -3,7 +3,8 @@
 //! docs/training.md).
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use super::{refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
@@ -22,7 +23,10 @@ use topoformer_model::data::{
     role_swapped_sequences, ProtocolData,
 };
 use topoformer_model::evaluate::ClassPose;
-use topoformer_model::train::{saved_options, train, Event, Loss, Outputs, TrainOptions, TrainRun};
+use topoformer_model::train::{
+    saved_options, saved_progress, train, Event, Item, Loss, Outputs, SavedProgress, TrainOptions,
+    TrainRun,
+};
 use topoformer_model::{CpuBackend, Decoding};
 
 /// `--val-by`.
@@ -127,6 +131,10 @@ pub struct Args {
     /// Continue a killed run from <stem>.state/.
     #[arg(long)]
     pub resume: bool,
+    /// Start over although <stem>.state/ holds a resumable run: its state and log are
+    /// replaced when this run's first epoch is saved (without it, such a run is refused).
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Linear learning-rate warm-up steps (0: constant, the paper's).
     #[arg(long, default_value_t = 0)]
     pub warmup_steps: usize,
@@ -208,6 +216,49 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("--swap-roles {}", args.swap_roles.join(",")))?;
     }
     let outputs = check_output(&args.output)?;
+    if let Some(path) = &args.init_from {
+        refuse_overwriting_inputs("--output", &args.output, &[("--init-from", path)])?;
+    }
+    // Held until the process ends: a second run on these outputs would interleave its log
+    // lines and states with this one's.
+    let _lock = lock_outputs(&args.output, &outputs)?;
+    let state_file = outputs.state.join("state.json");
+    if !args.resume && state_file.is_file() {
+        let progress = saved_progress(&outputs.state).map(|p| describe_progress(&p));
+        if args.overwrite {
+            eprintln!(
+                "note: --overwrite: the run in {} ({}) and its log are replaced when this \
+                 run's first epoch is saved",
+                outputs.state.display(),
+                progress.unwrap_or_else(|e| format!("unreadable: {e}"))
+            );
+        } else {
+            let progress = progress.map_err(anyhow::Error::from).with_context(|| {
+                format!(
+                    "--output {}: its resume state cannot be read; pass --overwrite to start \
+                     over",
+                    args.output.display()
+                )
+            })?;
+            bail!(
+                "--output {}: {} holds a resumable run ({progress}): pass --resume to \
+                 continue it, or --overwrite to start over (its state and log {} are then \
+                 replaced)",
+                args.output.display(),
+                outputs.state.display(),
+                outputs.log.display()
+            );
+        }
+    }
+    set_progress(|p| {
+        *p = Some(RunProgress {
+            state: outputs.state.clone(),
+            epochs: args.epochs,
+            running_epoch: None,
+            resumed: args.resume && state_file.is_file(),
+            saved: false,
+        })
+    });
     let ablation = args.ablation;
     let decoding = args.decoding;
     let loss_name = args.loss;
@@ -221,7 +272,7 @@ pub fn run(args: Args) -> Result<()> {
         None => CpuBackend::default_backend()?,
     };
     let device = backend.device()?;
-    let resuming = args.resume && outputs.state.join("state.json").is_file();
+    let resuming = args.resume && state_file.is_file();
     if args.resume && !resuming {
         eprintln!(
             "note: --resume: no saved state in {}; starting a fresh run",
@@ -236,13 +287,9 @@ pub fn run(args: Args) -> Result<()> {
     // The start's path as the run records it: absolute, so that a resume from another
     // folder, or `./base` for `base`, names the same start.
     let init_from = match &args.init_from {
-        Some(path) => {
-            refuse_overwriting_inputs("--output", &args.output, &[("--init-from", path)])?;
-            Some(
-                std::path::absolute(path)
-                    .with_context(|| format!("--init-from {}", path.display()))?,
-            )
-        }
+        Some(path) => Some(
+            std::path::absolute(path).with_context(|| format!("--init-from {}", path.display()))?,
+        ),
         None => None,
     };
     // Where a fork's validation sequences come from: its start's checkpoint on a fresh run;
@@ -292,6 +339,11 @@ pub fn run(args: Args) -> Result<()> {
     let start_split = start.as_ref().and_then(|(path, meta)| {
         validation_of_same_data(meta, &root, protocol).map(|ids| (path, meta, ids))
     });
+    let held_out_by = match (&start_split, args.val_by) {
+        (Some(_), _) => "the --init-from checkpoint's validation sequences".to_string(),
+        (None, ValBy::Takes) => format!("--val-fraction {}", args.val_fraction),
+        (None, ValBy::Groups) => format!("--val-by groups --val-fraction {}", args.val_fraction),
+    };
     let (mut train_items, val_items, val_groups) = match start_split {
         Some((path, meta, ids)) => {
             if !resuming {
@@ -324,6 +376,9 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     };
+    for note in held_out_class_notes(&train_items, &val_items, &data.labels, &held_out_by) {
+        eprintln!("note: {note}");
+    }
     // The sequences trained on (augmented copies aside), for `eval` to tell test sequences
     // that were trained on.
     let train_ids: Vec<String> = train_items.iter().map(|i| i.id.clone()).collect();
@@ -428,6 +483,7 @@ pub fn run(args: Args) -> Result<()> {
         .progress_chars("=> "),
     );
     let mut epochs_total = args.epochs;
+    let mut eta = Eta::default();
     let report = train(
         &TrainRun {
             config: &config,
@@ -447,6 +503,12 @@ pub fn run(args: Args) -> Result<()> {
                 steps_done,
             } => {
                 epochs_total = *epochs;
+                set_progress(|p| {
+                    if let Some(p) = p {
+                        p.epochs = *epochs;
+                        p.running_epoch = Some(epoch + 1);
+                    }
+                });
                 // Steps of epoch `epoch + 1` a stopped run did (`--max-steps`).
                 let into_epoch = steps_done.saturating_sub(epoch * steps_per_epoch);
                 if *epoch >= *epochs {
@@ -481,6 +543,11 @@ pub fn run(args: Args) -> Result<()> {
                 }
                 let total = (epochs * steps_per_epoch) as u64;
                 let total = args.max_steps.map_or(total, |m| total.min(m as u64));
+                eta = Eta {
+                    started: Some(Instant::now()),
+                    steps: 0,
+                    steps_left: total.saturating_sub(*steps_done as u64),
+                };
                 bar.set_length(total);
                 bar.set_position(*steps_done as u64);
                 bar.reset_eta();
@@ -489,6 +556,13 @@ pub fn run(args: Args) -> Result<()> {
                 bar.enable_steady_tick(Duration::from_millis(500));
             }
             Event::Step { epoch, loss, .. } => {
+                eta.steps += 1;
+                eta.steps_left = eta.steps_left.saturating_sub(1);
+                set_progress(|p| {
+                    if let Some(p) = p {
+                        p.running_epoch = Some(epoch + 1);
+                    }
+                });
                 bar.inc(1);
                 bar.set_message(format!(
                     "epoch {}/{epochs_total}  loss {:.1} mm",
@@ -497,7 +571,17 @@ pub fn run(args: Args) -> Result<()> {
                 ));
             }
             Event::Epoch(r) => {
-                let line = format!("epoch {:>3}: {}", r.epoch, figures(r));
+                // The epoch's position and the time left, as the bar shows them: where
+                // stderr is a batch job's log, these lines are all there is.
+                let left = match eta.left() {
+                    Some(left) if r.epoch < epochs_total => format!(", ETA {}", duration(left)),
+                    _ => String::new(),
+                };
+                let line = format!(
+                    "epoch {:>3}/{epochs_total}: {} elapsed{left}",
+                    r.epoch,
+                    figures(r)
+                );
                 if args.quiet {
                     eprintln!("{line}");
                 } else {
@@ -518,17 +602,216 @@ pub fn run(args: Args) -> Result<()> {
                 );
                 say(&bar, line);
             }
+            Event::Saved { .. } => set_progress(|p| {
+                if let Some(p) = p {
+                    p.saved = true;
+                }
+            }),
         },
     )?;
     bar.finish_and_clear();
+    // Finished: a signal now interrupts nothing worth a line.
+    set_progress(|p| *p = None);
+    let log = if report.history.is_empty() {
+        "no log yet (no epoch finished)".to_string()
+    } else {
+        format!("log {}", outputs.log.display())
+    };
     eprintln!(
-        "trained {} steps in {:.0} s; checkpoint {}; log {}",
+        "trained {} steps in {:.0} s; checkpoint {}; {log}",
         report.steps,
         report.elapsed_s,
         outputs.checkpoint.display(),
-        outputs.log.display()
     );
     Ok(())
+}
+
+/// What the time left is estimated from: the steps this process has trained since its
+/// start, and the steps it has still to train (`--max-steps` counted).
+#[derive(Default)]
+struct Eta {
+    started: Option<Instant>,
+    steps: u64,
+    steps_left: u64,
+}
+
+impl Eta {
+    /// The time the steps left take at this process's pace so far (validation included).
+    fn left(&self) -> Option<Duration> {
+        let started = self.started?;
+        if self.steps == 0 {
+            return None;
+        }
+        let per_step = started.elapsed().as_secs_f64() / self.steps as f64;
+        Some(Duration::from_secs_f64(per_step * self.steps_left as f64))
+    }
+}
+
+/// `45 s`, `12 min 5 s`, `1 h 12 min`.
+fn duration(d: Duration) -> String {
+    let s = d.as_secs_f64().round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {} s", s / 60, s % 60),
+        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
+    }
+}
+
+/// Where the run of this process is, for the line a termination signal prints
+/// ([`interruption_note`]).
+struct RunProgress {
+    state: PathBuf,
+    epochs: usize,
+    /// The epoch being trained (1-based); `None` before training began (data loading).
+    running_epoch: Option<usize>,
+    /// Continuing a saved state (so the state in `state` is this run's from the start).
+    resumed: bool,
+    /// This run has saved a state.
+    saved: bool,
+}
+
+static PROGRESS: Mutex<Option<RunProgress>> = Mutex::new(None);
+
+fn set_progress(update: impl FnOnce(&mut Option<RunProgress>)) {
+    update(&mut PROGRESS.lock().unwrap_or_else(|e| e.into_inner()));
+}
+
+/// The line a `train` ended by SIGINT, SIGTERM or SIGHUP prints (main's handler): where it
+/// was and where `--resume` continues, read from the resume state as saved now. `None` when
+/// no run is under way.
+pub fn interruption_note() -> Option<String> {
+    let guard = PROGRESS.lock().unwrap_or_else(|e| e.into_inner());
+    let run = guard.as_ref()?;
+    let during = match run.running_epoch {
+        Some(epoch) => format!("during epoch {epoch} of {}", run.epochs),
+        None => "before training began".to_string(),
+    };
+    if !(run.resumed || run.saved) {
+        // A state there now is an earlier run's (`--overwrite`), or none.
+        return Some(format!(
+            "interrupted {during}, before this run saved any epoch: run the same command \
+             again to start over"
+        ));
+    }
+    Some(match saved_progress(&run.state) {
+        Ok(saved) if saved.epochs_done >= run.epochs => format!(
+            "interrupted after the last epoch was saved: {} holds all {} epochs",
+            run.state.display(),
+            saved.epochs_done
+        ),
+        Ok(saved) => {
+            let next = saved.epochs_done + 1;
+            let at = saved
+                .steps_into_epoch
+                .map_or(String::new(), |s| format!(", at step {}", s + 1));
+            let during = match run.running_epoch {
+                Some(epoch) if epoch < next => format!("after epoch {} of {}", epoch, run.epochs),
+                _ => during,
+            };
+            format!("interrupted {during}; --resume continues from epoch {next}{at}")
+        }
+        Err(e) => format!("interrupted {during}; the resume state cannot be read: {e}"),
+    })
+}
+
+/// How far a saved run got, for messages: `12 of 12 epochs done`, `3 of 12 epochs done
+/// and 5 steps of epoch 4`.
+fn describe_progress(p: &SavedProgress) -> String {
+    let mut text = format!("{} of {} epochs done", p.epochs_done, p.epochs);
+    if let Some(steps) = p.steps_into_epoch {
+        text.push_str(&format!(
+            " and {steps} steps of epoch {}",
+            p.epochs_done + 1
+        ));
+    }
+    text
+}
+
+/// An exclusive advisory lock (`flock`) on `<stem>.state/lock`, which holds the pid of the
+/// run holding it. The kernel releases it when the process ends, however it ends, so the
+/// lock of a killed run does not stand in the way of the next.
+#[cfg(unix)]
+fn lock_outputs(output: &Path, outputs: &Outputs) -> Result<std::fs::File> {
+    use std::io::{Read, Seek, Write};
+    use std::os::fd::AsRawFd;
+    std::fs::create_dir_all(&outputs.state).with_context(|| {
+        format!(
+            "--output {}: creating {}",
+            output.display(),
+            outputs.state.display()
+        )
+    })?;
+    let path = outputs.state.join("lock");
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .with_context(|| format!("--output {}: {}", output.display(), path.display()))?;
+    // SAFETY: `flock` on a descriptor `file` owns and keeps open.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let error = std::io::Error::last_os_error();
+        if error.kind() != std::io::ErrorKind::WouldBlock {
+            // A file system without locks (some network mounts): train, unguarded.
+            eprintln!(
+                "note: --output {}: cannot lock {} ({error}): a second run on this output \
+                 would not be stopped",
+                output.display(),
+                path.display()
+            );
+            return Ok(file);
+        }
+        let mut holder = String::new();
+        let _ = file.read_to_string(&mut holder);
+        let holder = match holder.trim().parse::<u32>() {
+            Ok(pid) => format!(" (pid {pid})"),
+            Err(_) => String::new(),
+        };
+        bail!(
+            "--output {}: another `topoformer train`{holder} is writing it, its log and its \
+             resume state; wait for it to end, or give another --output",
+            output.display()
+        );
+    }
+    let written = file
+        .set_len(0)
+        .and_then(|()| file.rewind())
+        .and_then(|()| writeln!(file, "{}", std::process::id()));
+    written.with_context(|| format!("--output {}: {}", output.display(), path.display()))?;
+    Ok(file)
+}
+
+/// Without `flock`, no lock: two runs on one output are not stopped.
+#[cfg(not(unix))]
+fn lock_outputs(_output: &Path, _outputs: &Outputs) -> Result<()> {
+    Ok(())
+}
+
+/// A note for every class whose every training take the validation hold-out (`how`) took:
+/// the model learns nothing of it (a class of one take; `hold_out` keeps one of larger
+/// classes, and whole groups or a start's sequences can take any).
+fn held_out_class_notes(train: &[Item], val: &[Item], labels: &[String], how: &str) -> Vec<String> {
+    labels
+        .iter()
+        .enumerate()
+        .filter(|(class, _)| !train.iter().any(|i| i.class == *class))
+        .filter_map(|(class, label)| {
+            let held: Vec<&str> = val
+                .iter()
+                .filter(|i| i.class == class)
+                .map(|i| i.id.as_str())
+                .collect();
+            (!held.is_empty()).then(|| {
+                format!(
+                    "{how} held out every training take of '{label}' ({}): the model learns \
+                     nothing of it (lower --val-fraction, choose another --split-seed, or add \
+                     takes of it)",
+                    held.join(", ")
+                )
+            })
+        })
+        .collect()
 }
 
 /// An epoch's figures as the progress lines show them.

@@ -419,3 +419,40 @@ fn predict_takes_the_input_format_as_input_format() {
         &["sbu", "interchange"],
     );
 }
+
+/// QA s25 finding 8: `--action " 03-kicking "` is the label with its spaces trimmed, as
+/// `convert --action` and the takes folders read one (it was refused as an unknown action);
+/// a blank one is refused by name.
+#[cfg(feature = "model")]
+#[test]
+fn predict_trims_the_action_label() {
+    let dir = scratch("predict-action-trim");
+    let sample = sample_file(&dir);
+    let s = sample.to_str().unwrap();
+    let shipped = crate::helpers::shipped_model();
+    let (trimmed, plain) = (dir.join("trimmed.json"), dir.join("plain.json"));
+    for (action, out) in [(" 03-kicking ", &trimmed), ("03-kicking", &plain)] {
+        let done = topoformer(&[
+            "predict",
+            "--checkpoint",
+            shipped.to_str().unwrap(),
+            "--input",
+            s,
+            "--action",
+            action,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(done.status.success(), "{action:?}: {}", stderr(&done));
+    }
+    let (trimmed, plain) = (
+        interchange::read(&trimmed).unwrap(),
+        interchange::read(&plain).unwrap(),
+    );
+    assert_eq!(trimmed.action, "03-kicking");
+    assert_eq!(trimmed.follower, plain.follower);
+    crate::helpers::fails_with(
+        &["predict", "--input", s, "--action", "  ", "-o", "x.json"],
+        &["--action \"  \"", "must not be empty"],
+    );
+}

@@ -3,7 +3,8 @@
 //! `average` or kept whole with `ensemble`.
 
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use topoformer_core::datasets::{interchange, synthetic};
 
@@ -433,7 +434,7 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     let out = resume(t, &["--protocol", "takes-split"]);
     assert!(!out.status.success());
     assert!(
-        stderr(&out).contains(r#"protocol: "takes_cross_trial" → "takes_split""#),
+        stderr(&out).contains("protocol: takes-ct → takes-split"),
         "{}",
         stderr(&out)
     );
@@ -651,7 +652,9 @@ fn the_recorded_training_command_runs_again_in_a_shell() {
     let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
     let command = meta.training["command"].as_str().unwrap().to_string();
     assert!(command.contains("--swap-roles 'High Five'"), "{command}");
+    // Run again from scratch: the state left would be refused (`--resume` or `--overwrite`).
     std::fs::remove_file(&checkpoint).unwrap();
+    std::fs::remove_dir_all(dir.join("m.state")).unwrap();
     let out = Command::new("sh").args(["-c", &command]).output().unwrap();
     assert!(out.status.success(), "{command}: {}", stderr(&out));
     let again = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
@@ -873,4 +876,299 @@ fn forks_of_a_run_average_into_one_checkpoint() {
         ],
         &["ensemble.safetensors", "an ensemble of 2 networks"],
     );
+}
+
+/// The options of a tiny, quiet run on `data` into `output`, then `extra`.
+fn tiny_run(data: &str, output: &Path, extra: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_topoformer"));
+    command
+        .args(["train", "--data", data, "--output"])
+        .arg(output)
+        .args([
+            "--d-model",
+            "16",
+            "--blocks",
+            "1",
+            "--decoder-layers",
+            "1",
+            "--d-ff",
+            "32",
+            "--quiet",
+        ])
+        .args(extra);
+    command
+}
+
+/// Waits (up to a minute) until `done` holds, polling.
+fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !done() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The epochs of a run's JSONL log, in order.
+fn logged_epochs(log: &Path) -> Vec<u64> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["epoch"].as_u64().unwrap()
+        })
+        .collect()
+}
+
+/// QA s25 finding 1: a second `train` on an output a live run is writing is refused at once,
+/// naming the output and the run's pid (fresh or `--resume`: both used to run alongside,
+/// each epoch logged twice); once that run is killed, its lock stands in no one's way.
+#[cfg(all(unix, feature = "model"))]
+#[test]
+fn a_second_train_on_an_output_being_written_is_refused() {
+    let dir = scratch("train-lock");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let mut first = tiny_run(t, &checkpoint, &["--epochs", "100000"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = first.id();
+    let lock = dir.join("m.state/lock");
+    wait_for("the first run's lock", || {
+        std::fs::read_to_string(&lock).is_ok_and(|s| s.trim() == pid.to_string())
+    });
+    // Its first epoch saved, so that a fresh second run would have had something to spoil.
+    wait_for("the first run's first epoch", || {
+        dir.join("m.state/state.json").is_file()
+    });
+    for extra in [&["--epochs", "3"][..], &["--epochs", "100000", "--resume"]] {
+        let out = tiny_run(t, &checkpoint, extra).output().unwrap();
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{extra:?}: {err}");
+        assert!(
+            err.contains(&format!(
+                "error: --output {}: another `topoformer train` (pid {pid}) is writing it",
+                checkpoint.display()
+            )),
+            "{extra:?}: {err}"
+        );
+        // Refused before loading the data.
+        assert!(!err.contains("loading"), "{err}");
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    // The killed run's lock file is left, its lock gone with the process.
+    let out = tiny_run(t, &checkpoint, &["--epochs", "1", "--resume"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let epochs = logged_epochs(&dir.join("m.log.jsonl"));
+    assert!(
+        !epochs.is_empty() && epochs.iter().zip(1..).all(|(&e, n)| e == n),
+        "each epoch once, in order: {epochs:?}"
+    );
+}
+
+/// QA s25 findings 2 and 6: a run without `--resume` on an output whose state holds a
+/// resumable run is refused, saying how far that run got and the two ways on, and leaves its
+/// state and log as they were (they used to go at once); `--overwrite` starts over, replacing
+/// them at its first save; a run stopped inside its first epoch says there is no log yet (it
+/// named a log that did not exist).
+#[cfg(feature = "model")]
+#[test]
+fn a_fresh_run_over_a_resumable_state_is_refused_without_overwrite() {
+    let dir = scratch("train-overwrite");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    // 5 training takes in batches of 2: 3 steps an epoch, so 1 step stops inside the first.
+    let inside_the_first_epoch = ["--batch-size", "2", "--max-steps", "1"];
+    let first = dir.join("first.safetensors");
+    let out = tiny_run(t, &first, &inside_the_first_epoch)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("no log yet (no epoch finished)"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!dir.join("first.log.jsonl").exists());
+
+    let checkpoint = dir.join("m.safetensors");
+    let (state, log) = (dir.join("m.state/state.json"), dir.join("m.log.jsonl"));
+    let out = tiny_run(t, &checkpoint, &["--epochs", "2", "--batch-size", "2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (state_before, log_before) = (std::fs::read(&state).unwrap(), std::fs::read(&log).unwrap());
+    let out = tiny_run(t, &checkpoint, &["--epochs", "2", "--batch-size", "2"])
+        .output()
+        .unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "error: --output {}: {} holds a resumable run (2 of 2 epochs done): pass --resume \
+             to continue it, or --overwrite to start over",
+            checkpoint.display(),
+            dir.join("m.state").display()
+        )),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&state).unwrap(), state_before);
+    assert_eq!(std::fs::read(&log).unwrap(), log_before);
+
+    let mut args = vec!["--overwrite"];
+    args.extend_from_slice(&inside_the_first_epoch);
+    let out = tiny_run(t, &checkpoint, &args).output().unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("note: --overwrite: the run in")
+            && err.contains("(2 of 2 epochs done) and its log are replaced")
+            && err.contains("no log yet (no epoch finished)"),
+        "{err}"
+    );
+    assert!(!log.exists(), "the old run's log went with its state");
+    assert_ne!(std::fs::read(&state).unwrap(), state_before);
+    // Now the state is of 0 epochs and 1 step: said so.
+    let out = tiny_run(t, &checkpoint, &[]).output().unwrap();
+    assert!(
+        stderr(&out).contains("(0 of 50 epochs done and 1 steps of epoch 1)"),
+        "{}",
+        stderr(&out)
+    );
+    let both = tiny_run(t, &checkpoint, &["--overwrite", "--resume"])
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
+}
+
+/// QA s25 finding 7: where stderr is not a terminal (a batch job's log), each epoch line
+/// says which epoch of how many and the time left; a run ended by SIGTERM says so in one
+/// last line, with the epoch `--resume` continues from, which it then does.
+#[cfg(all(unix, feature = "model"))]
+#[test]
+fn epoch_lines_give_position_and_eta_and_an_interrupted_run_says_how_to_go_on() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = scratch("train-progress");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let checkpoint = dir.join("m.safetensors");
+    let out = tiny_run(t, &dir.join("three.safetensors"), &["--epochs", "3"])
+        .output()
+        .unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("epoch")).collect();
+    assert_eq!(lines.len(), 3, "{err}");
+    for (n, line) in lines.iter().enumerate() {
+        assert!(
+            line.starts_with(&format!("epoch   {}/3: ", n + 1)),
+            "{line}"
+        );
+        assert!(line.contains(" s elapsed"), "{line}");
+        assert_eq!(
+            line.contains(", ETA "),
+            n < 2,
+            "no time left after the last: {line}"
+        );
+    }
+
+    let child = tiny_run(t, &checkpoint, &["--epochs", "100000"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let state = dir.join("m.state/state.json");
+    wait_for("the run's first epoch", || state.is_file());
+    // SAFETY: a signal to the child this test started and has not waited for.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.signal(), Some(libc::SIGTERM));
+    let err = stderr(&out);
+    let last = err.lines().last().unwrap_or_default();
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state).unwrap()).unwrap();
+    let next = saved["epochs_done"].as_u64().unwrap() + 1;
+    assert!(
+        last.starts_with("interrupted ")
+            && last.ends_with(&format!("of 100000; --resume continues from epoch {next}")),
+        "{err}"
+    );
+    let next = next.to_string();
+    let out = tiny_run(t, &checkpoint, &["--epochs", &next, "--resume"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(&format!("resuming at epoch {next} of {next}")),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// QA s25 finding 5: the validation hold-out keeps a training take of every class of two
+/// or more (it could take all of them), and a class whose only training take it holds out
+/// gets a note naming the take (it went silently).
+#[cfg(feature = "model")]
+#[test]
+fn the_validation_hold_out_leaves_every_class_a_training_take_or_says_so() {
+    let dir = scratch("train-hold-out");
+    let takes = dir.join("takes");
+    let _ = std::fs::remove_dir_all(&takes);
+    for (id, class) in [
+        ("g/solo-1", "solo"),
+        ("g/pair-1", "pair"),
+        ("g/pair-2", "pair"),
+        ("g/pair-3", "pair"),
+    ] {
+        write_take(&takes, id, class, 15.0);
+    }
+    std::fs::write(
+        takes.join("split.csv"),
+        "take,split\ng/solo-1,train\ng/pair-1,train\ng/pair-2,train\ng/pair-3,test\n",
+    )
+    .unwrap();
+    let t = takes.to_str().unwrap();
+    // 90 % of 3 takes: 2 held out, the pair's both in a third of the draws.
+    let (mut solo_held, mut pair_kept) = (false, false);
+    for seed in 1..=6 {
+        let checkpoint = dir.join(format!("s{seed}.safetensors"));
+        let seed = seed.to_string();
+        let out = tiny_run(
+            t,
+            &checkpoint,
+            &[
+                "--max-steps",
+                "1",
+                "--val-fraction",
+                "0.9",
+                "--split-seed",
+                &seed,
+            ],
+        )
+        .output()
+        .unwrap();
+        let err = stderr(&out);
+        assert!(out.status.success(), "{err}");
+        let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
+        let ids = |field: &str| -> Vec<String> {
+            serde_json::from_value(meta.data[field].clone()).unwrap()
+        };
+        let (trained, validation) = (ids("train_ids"), ids("validation_sequences"));
+        assert!(
+            trained.iter().any(|id| id.starts_with("g/pair")),
+            "seed {seed}: {trained:?}"
+        );
+        let note = "note: --val-fraction 0.9 held out every training take of 'solo' (g/solo-1)";
+        let solo = validation.contains(&"g/solo-1".to_string());
+        assert_eq!(err.contains(note), solo, "seed {seed}: {err}");
+        solo_held |= solo;
+        pair_kept |= validation.len() == 1;
+    }
+    assert!(solo_held && pair_kept, "the seeds tried cover both cases");
 }

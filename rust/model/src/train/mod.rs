@@ -19,7 +19,7 @@ pub use batches::{
 };
 pub use options::{EpochRecord, Event, Outputs, TrainOptions, TrainReport, TrainRun};
 pub use resume::{content_fingerprint, TrainedOn};
-pub use state::saved_options;
+pub use state::{saved_options, saved_progress, SavedProgress};
 pub use validation::{validate, Validation};
 
 use std::time::Instant;
@@ -50,7 +50,10 @@ use state::{
 /// written into every checkpoint (its `training` field is completed with the options,
 /// epochs and time). With `resume`, continues from `outputs.state` when it exists, refusing
 /// a state written for another config, other options that change what is learnt, or other
-/// data ([`TrainedOn`]); the log is then cut back to the state's epochs.
+/// data ([`TrainedOn`]); the log is then cut back to the state's epochs. A fresh run
+/// replaces the log and the state of an earlier run of `outputs` at its first commit (the
+/// end of its first epoch, or its stop by `max_steps`); refusing to start over a resumable
+/// run is the caller's choice (`topoformer train` refuses without `--overwrite`).
 pub fn train(
     run: &TrainRun<'_>,
     device: &Device,
@@ -125,7 +128,8 @@ fn train_on_this_thread(
 
     let trained_on = TrainedOn::of(meta, train_items, val_items);
     let state_file = outputs.state.join("state.json");
-    if resume && state_file.exists() {
+    let resumed = resume && state_file.exists();
+    if resumed {
         let text =
             std::fs::read_to_string(&state_file).map_err(|e| ModelError::io(&state_file, e))?;
         let st: ResumeState = serde_json::from_str(&text)
@@ -227,11 +231,12 @@ fn train_on_this_thread(
         if let Some(start) = &options.init_from {
             model = started_from(model, start, config, &meta.labels, &ad)?;
         }
-        // A fresh run (also `resume` with nothing to resume) starts a fresh log.
-        if outputs.log.exists() {
-            std::fs::remove_file(&outputs.log).map_err(|e| ModelError::io(&outputs.log, e))?;
-        }
     }
+    // A fresh run (also `resume` with nothing to resume) starts a fresh log, but only at
+    // its first commit: until then the state of an earlier run of these outputs is still
+    // there, and its log with it (a run killed while loading or in its first epoch used to
+    // leave that state without its log).
+    let mut log_replaced = resumed;
 
     let steps_per_epoch = train_items.len().div_ceil(options.batch_size);
     on_event(&Event::Start {
@@ -392,9 +397,22 @@ fn train_on_this_thread(
             }),
             None => {
                 history.push(record.clone());
-                append_jsonl(&outputs.log, &record)?;
+                if log_replaced {
+                    append_jsonl(&outputs.log, &record)?;
+                } else {
+                    write_jsonl(&outputs.log, &history)?;
+                    log_replaced = true;
+                }
                 on_event(&Event::Epoch(record.clone()));
             }
+        }
+        if !log_replaced {
+            // Stopped inside the first epoch of a fresh run: no line yet, and an earlier
+            // run's log must not pass for this one's once its state is replaced below.
+            if outputs.log.exists() {
+                std::fs::remove_file(&outputs.log).map_err(|e| ModelError::io(&outputs.log, e))?;
+            }
+            log_replaced = true;
         }
 
         // Checkpoint (weights + metadata), then the resume state; the state file is the
@@ -445,6 +463,7 @@ fn train_on_this_thread(
             },
             average.as_ref(),
         )?;
+        on_event(&Event::Saved { epochs_done: done });
         if stopped.is_some() {
             break;
         }

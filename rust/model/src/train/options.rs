@@ -122,8 +122,14 @@ pub enum Event {
         /// Loss of this batch (metres).
         loss: f32,
     },
-    /// End of an epoch.
+    /// End of an epoch (its log line written, its checkpoint and state not yet).
     Epoch(EpochRecord),
+    /// The checkpoint and the resume state are written: from now on `--resume` continues
+    /// after `epochs_done` epochs (inside the next one after a `Stopped`).
+    Saved {
+        /// Epochs finished in the state written.
+        epochs_done: usize,
+    },
     /// The run stopped inside an epoch (`max_steps` reached): `record` holds the figures of
     /// the network written (its `train_loss` over the epoch's steps so far). No log line is
     /// written for it, and the resume state continues the epoch where it stopped.

@@ -104,7 +104,7 @@ pub(super) fn trained_on_differences(was: &TrainedOn, now: &TrainedOn) -> Vec<St
         ("protocol", &was.protocol, &now.protocol),
     ] {
         if a != b {
-            out.push(format!("{name}: {a} → {b}"));
+            out.push(format!("{name}: {} → {}", cli_name(a), cli_name(b)));
         }
     }
     for (name, a, b) in [
@@ -143,6 +143,19 @@ pub(super) fn trained_on_differences(was: &TrainedOn, now: &TrainedOn) -> Vec<St
         }
     }
     out
+}
+
+/// A recorded dataset or protocol as `--protocol` names it (`sbu-fold1`, not serde's
+/// `{"sbu_fold":1}`), the dataset by its name, anything else as its JSON.
+fn cli_name(value: &serde_json::Value) -> String {
+    use topoformer_core::datasets::{Dataset, Protocol};
+    if let Ok(protocol) = serde_json::from_value::<Protocol>(value.clone()) {
+        return protocol.to_string();
+    }
+    if let Ok(dataset) = serde_json::from_value::<Dataset>(value.clone()) {
+        return dataset.as_str().to_string();
+    }
+    value.to_string()
 }
 
 /// `20 → 14 (only before: a, b, c and 3 more; only now: d)`, or `the same ids in another
@@ -381,6 +394,35 @@ mod tests {
                  64, --ablation (tst.enabled: true → false)",
                 was.class_prior, other.class_prior, was.encoder.d_ff, was.max_frames
             )
+        );
+    }
+
+    /// QA s25 finding 8: a refused resume names the protocols as `--protocol` does, not by
+    /// their serde forms (`{"sbu_fold":1}`).
+    #[test]
+    fn a_refused_resume_names_protocols_by_their_cli_names() {
+        use topoformer_core::datasets::Protocol;
+        let trained_on = |protocol: Protocol| TrainedOn {
+            labels: vec!["a".into()],
+            dataset: serde_json::json!("sbu"),
+            root: serde_json::json!("/data/sbu"),
+            protocol: serde_json::to_value(protocol).unwrap(),
+            train_ids: vec!["x".into()],
+            validation_ids: Vec::new(),
+            train_content: None,
+            validation_content: None,
+        };
+        let was = trained_on(Protocol::SbuInterformer);
+        let now = trained_on(Protocol::SbuFold(1));
+        assert_eq!(
+            trained_on_differences(&was, &now),
+            ["protocol: sbu-interformer → sbu-fold1"]
+        );
+        let mut elsewhere = trained_on(Protocol::SbuInterformer);
+        elsewhere.root = serde_json::json!("/data/other");
+        assert_eq!(
+            trained_on_differences(&was, &elsewhere),
+            [r#"data folder: "/data/sbu" → "/data/other""#]
         );
     }
 

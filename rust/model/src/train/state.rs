@@ -74,6 +74,30 @@ pub fn saved_options(state: &Path) -> Result<TrainOptions> {
     Ok(st.options)
 }
 
+/// How far the run whose resume state is in `state` got: what `--resume` continues from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SavedProgress {
+    /// Epochs finished.
+    pub epochs_done: usize,
+    /// Epochs the run was started for (`--epochs`).
+    pub epochs: usize,
+    /// Steps done of epoch `epochs_done + 1`, when the run stopped inside it (`max_steps`).
+    pub steps_into_epoch: Option<usize>,
+}
+
+/// The progress recorded in the resume state in `state` (a run's `<stem>.state/` folder).
+pub fn saved_progress(state: &Path) -> Result<SavedProgress> {
+    let file = state.join("state.json");
+    let text = std::fs::read_to_string(&file).map_err(|e| ModelError::io(&file, e))?;
+    let st: ResumeState = serde_json::from_str(&text)
+        .map_err(|e| ModelError::resume_state(&file, format!("does not parse: {e}")))?;
+    Ok(SavedProgress {
+        epochs_done: st.epochs_done,
+        epochs: st.options.epochs,
+        steps_into_epoch: st.partial.map(|p| p.steps),
+    })
+}
+
 pub(super) fn training_meta(
     base: &serde_json::Value,
     options: &TrainOptions,
