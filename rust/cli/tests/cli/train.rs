@@ -899,6 +899,34 @@ fn tiny_run(data: &str, output: &Path, extra: &[&str]) -> Command {
     command
 }
 
+/// A run this test started, killed when the test ends however it ends (a failed assertion
+/// would otherwise leave a run of 100000 epochs behind).
+struct Running(Option<std::process::Child>);
+
+impl Running {
+    fn start(command: &mut Command) -> Self {
+        Running(Some(command.spawn().unwrap()))
+    }
+
+    fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, std::process::Child::id)
+    }
+
+    /// Waits for its end, with what it wrote.
+    fn output(mut self) -> std::process::Output {
+        self.0.take().unwrap().wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(child) = &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 /// Waits (up to a minute) until `done` holds, polling.
 fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -930,11 +958,11 @@ fn a_second_train_on_an_output_being_written_is_refused() {
     let takes = takes_folder(&dir);
     let t = takes.to_str().unwrap();
     let checkpoint = dir.join("m.safetensors");
-    let mut first = tiny_run(t, &checkpoint, &["--epochs", "100000"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let first = Running::start(
+        tiny_run(t, &checkpoint, &["--epochs", "100000"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
     let pid = first.id();
     let lock = dir.join("m.state/lock");
     wait_for("the first run's lock", || {
@@ -958,8 +986,7 @@ fn a_second_train_on_an_output_being_written_is_refused() {
         // Refused before loading the data.
         assert!(!err.contains("loading"), "{err}");
     }
-    first.kill().unwrap();
-    first.wait().unwrap();
+    drop(first);
     // The killed run's lock file is left, its lock gone with the process.
     let out = tiny_run(t, &checkpoint, &["--epochs", "1", "--resume"])
         .output()
@@ -1078,16 +1105,16 @@ fn epoch_lines_give_position_and_eta_and_an_interrupted_run_says_how_to_go_on() 
         );
     }
 
-    let child = tiny_run(t, &checkpoint, &["--epochs", "100000"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = Running::start(
+        tiny_run(t, &checkpoint, &["--epochs", "100000"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+    );
     let state = dir.join("m.state/state.json");
     wait_for("the run's first epoch", || state.is_file());
     // SAFETY: a signal to the child this test started and has not waited for.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
-    let out = child.wait_with_output().unwrap();
+    let out = child.output();
     assert_eq!(out.status.signal(), Some(libc::SIGTERM));
     let err = stderr(&out);
     let last = err.lines().last().unwrap_or_default();

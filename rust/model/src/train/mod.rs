@@ -172,7 +172,7 @@ fn train_on_this_thread(
                     &state_file,
                     "predates the record of what a run trains on (classes, data \
                      folder, protocol, training sequences), so --resume cannot check that this \
-                     run continues on the same: train afresh without --resume",
+                     run continues on the same: start over with --overwrite instead of --resume",
                 ))
             }
         }
@@ -181,7 +181,7 @@ fn train_on_this_thread(
                 &state_file,
                 format!(
                     "was written {}; pass the options and data of the killed run, \
-                     or train afresh without --resume",
+                     or start over with --overwrite instead of --resume",
                     refusals.join("; ")
                 ),
             ));
