@@ -238,9 +238,12 @@ def interaction_flags(
     leader: bpy.types.Object,
     follower: bpy.types.Object,
     frames_range: tuple[int, int] | None = None,
+    sampled: tuple | None = None,
 ):
     """Evaluate both people over ``frames_range`` (default: the panel's range) and ask the
-    core for flags.
+    core for flags. ``sampled`` is ``(frames, leader, follower)`` the caller has just
+    evaluated (Predict: the leader it sampled and the follower it keyed), used where its
+    frames are these: sampling a long take costs seconds.
 
     AIF definition (prediction vs ground truth) where the follower holds a prediction and
     the leader's source file gives ground truth; the ground-truth-free variant otherwise.
@@ -260,7 +263,10 @@ def interaction_flags(
     flayout, _, _ = scene.joint_sources(follower)
     if layout != flayout:
         raise ValueError(f"leader layout {layout} and follower layout {flayout} differ")
-    a, b = scene.sample_joints(context, [leader, follower], frames)
+    if sampled is not None and np.array_equal(sampled[0], frames):
+        a, b = sampled[1], sampled[2]
+    else:
+        a, b = scene.sample_joints(context, [leader, follower], frames)
     if len(frames) == 1:
         none = np.zeros((1, tf.CHAINS), dtype=bool)
         return {
@@ -333,7 +339,9 @@ def _chain_materials(obj: bpy.types.Object, chains: int) -> tuple[dict, str]:
     return mats, f"'{obj.name}' has no limb meshes (they were deleted): {how}"
 
 
-def show_interpenetrations(context) -> dict:
+def show_interpenetrations(context, sampled: tuple | None = None) -> dict:
+    """Key the limbs' flag colours of the panel's pair (``sampled``: as in
+    :func:`interaction_flags`)."""
     props = context.scene.topoformer
     leader = leader_object(context)
     follower = scene.partner_of(leader)
@@ -341,7 +349,7 @@ def show_interpenetrations(context) -> dict:
         raise ValueError(
             f"'{leader.name}' has no follower yet: import or predict one first"
         )
-    res = interaction_flags(context, leader, follower)
+    res = interaction_flags(context, leader, follower, sampled=sampled)
     people = ((leader, res["leader"]), (follower, res["follower"]))
     # Both people are checked before either is coloured: whoever has limbs is coloured,
     # the other is named with the reason (a custom rig, deleted limbs).
@@ -635,7 +643,8 @@ def _predict(
     if colours_shown:
         # The colours shown belonged to the previous follower: recompute them.
         try:
-            shown = show_interpenetrations(context)
+            # The follower was keyed from `pred` a moment ago: no second sampling.
+            shown = show_interpenetrations(context, sampled=(frames, motion, pred))
             notes.extend(f"not coloured: {why}" for why in shown["skipped"])
         except Exception as exc:  # noqa: BLE001
             # Unticks the toggle too: nothing is shown.

@@ -766,7 +766,14 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
         _, names, tails = joint_sources(obj)
         idx = np.array([obj.pose.bones.find(n) for n in names], dtype=np.int64)
         plans.append((obj, idx, np.array(tails, dtype=bool), len(obj.pose.bones)))
-    out = [np.empty((len(frames), len(p[1]), 3), dtype=np.float32) for p in plans]
+    # Read into buffers for all frames and transformed once after the loop: per-frame
+    # numpy work was a sixth of the sampling of a long take.
+    heads = [np.empty((len(frames), p[3] * 3), dtype=np.float32) for p in plans]
+    tails = [
+        np.empty((len(frames), p[3] * 3), dtype=np.float32) if p[2].any() else None
+        for p in plans
+    ]
+    worlds = [np.empty((len(frames), 4, 4), dtype=np.float32) for _ in plans]
     current = scene.frame_current
     wm = context.window_manager
     long = progress is None and len(frames) > 200
@@ -797,18 +804,12 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
         for t, f in enumerate(frames):
             scene.frame_set(f)
             depsgraph = context.evaluated_depsgraph_get()
-            for k, (obj, idx, use_tail, nb) in enumerate(plans):
+            for k, (obj, _, _, _) in enumerate(plans):
                 ev = obj.evaluated_get(depsgraph)
-                heads = np.empty(nb * 3, dtype=np.float32)
-                ev.pose.bones.foreach_get("head", heads)
-                pts = heads.reshape(nb, 3)[idx]
-                if use_tail.any():
-                    tl = np.empty(nb * 3, dtype=np.float32)
-                    ev.pose.bones.foreach_get("tail", tl)
-                    pts = np.where(use_tail[:, None], tl.reshape(nb, 3)[idx], pts)
-                # Armature space to world space (the object's own transform).
-                m = np.array(ev.matrix_world, dtype=np.float32)
-                out[k][t] = pts @ m[:3, :3].T + m[:3, 3]
+                ev.pose.bones.foreach_get("head", heads[k][t])
+                if tails[k] is not None:
+                    ev.pose.bones.foreach_get("tail", tails[k][t])
+                worlds[k][t] = ev.matrix_world
             if t % 25 == 0:
                 if long:
                     wm.progress_update(t)
@@ -822,6 +823,22 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
         if long:
             wm.progress_end()
         scene.frame_set(current)
+    out = []
+    for (_, idx, use_tail, nb), head, tail, world in zip(
+        plans, heads, tails, worlds, strict=True
+    ):
+        pts = head.reshape(len(frames), nb, 3)[:, idx]
+        if tail is not None:
+            ends = tail.reshape(len(frames), nb, 3)[:, idx]
+            pts = np.where(use_tail[None, :, None], ends, pts)
+        # Armature space to world space (the object's own transform, per frame).
+        out.append(
+            np.ascontiguousarray(
+                np.einsum("tij,tkj->tki", world[:, :3, :3], pts)
+                + world[:, None, :3, 3],
+                dtype=np.float32,
+            )
+        )
     return out
 
 

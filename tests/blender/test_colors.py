@@ -127,3 +127,28 @@ def test_ground_truth_is_reread_for_every_source(scene, tf, fixture_dir):
         np.testing.assert_array_equal(gt[1], np.asarray(data["follower"])[1:])
         gt, note = operators.ground_truth(leader, np.arange(1, total + 2))
         assert gt is None and "outside" in note
+
+
+def test_predicts_colours_equal_a_fresh_show(scene, tf, fixture_dir, checkpoint):
+    """With the colours shown, Predict colours the new follower from the leader it sampled
+    and the motion it keyed (no second pass over the frames): what Show, sampling the
+    scene, finds."""
+    leader, _ = _setup(fixture_dir)
+    bpy.context.scene.topoformer.show_interpenetrations = True
+    label = str(tf.Model(checkpoint).labels[0])
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint, action=label) == {
+        "FINISHED"
+    }
+    follower = tscene.partner_of(leader)
+
+    def flagged():
+        return {
+            m.name: list(tscene.flagged_frames(m))
+            for obj in (leader, follower)
+            for m in tscene.person_materials(obj)
+        }
+
+    after_predict = flagged()
+    assert len(after_predict) == 12
+    assert bpy.ops.topoformer.show_interpenetrations() == {"FINISHED"}
+    assert flagged() == after_predict

@@ -92,7 +92,7 @@ def test_failed_colouring_unticks_the_toggle(scene, tf, checkpoint, monkeypatch)
     props = bpy.context.scene.topoformer
     props.show_interpenetrations = True
 
-    def broken(context):
+    def broken(context, **_):
         raise RuntimeError("colouring broke")
 
     monkeypatch.setattr(operators, "show_interpenetrations", broken)
