@@ -94,6 +94,27 @@ fn target_of(path: &Path) -> Result<Target> {
     })
 }
 
+/// Whether `a` and `b` are one existing file: the same device and inode on Unix, so that
+/// symbolic and hard links and `./x` against `x` all count; canonical paths elsewhere.
+/// `false` when either cannot be read (the reading that follows names that error).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
 /// Whether `path` is a stream to write into rather than a file to replace: an existing
 /// pipe, socket or device (links followed), or an open file descriptor named through
 /// `/dev/stdout`, `/dev/fd/N` or `/proc/<pid>/fd/N`, whatever it is open on (`-o

@@ -594,3 +594,110 @@ fn a_second_skeleton_named_with_a_suffix_reads_as_with_a_namespace() {
     assert_eq!(a.leader, b.leader);
     assert_eq!(a.follower, b.follower);
 }
+
+/// A one-person BVH whose joints nest `depth` levels (the ROOT is level 1), each one unit
+/// above its parent, as the QA's generator wrote it: `JOINT j0` on line 6, the next every
+/// 4 lines.
+fn nested_bvh(depth: usize) -> String {
+    let mut text = String::from(
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition \
+         Zrotation Xrotation Yrotation\n",
+    );
+    for i in 0..depth - 1 {
+        text.push_str(&format!("JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n"));
+    }
+    text.push_str(&"}\n".repeat(depth));
+    text.push_str("MOTION\nFrames: 1\nFrame Time: 0.0333333\n0 0 0 0 0 0\n");
+    text
+}
+
+/// QA s25 review #1: joints nested 20,000 deep (an 830 KB file) overflowed the parser's
+/// stack, which aborted the CLI and killed Python and Blender. Nesting beyond
+/// `MAX_JOINT_DEPTH` is refused, naming the file and the line of the first JOINT too deep.
+#[test]
+fn joints_nested_deeper_than_any_skeleton_are_refused_not_a_crash() {
+    let dir = TempDir::new("deep");
+    let deep = dir.write("deep.bvh", &nested_bvh(20_000));
+    let err = message(datasets::read(&deep, None).unwrap_err());
+    // Level MAX + 1 is joint j(MAX - 1), on line 6 + 4 (MAX - 1), inside j(MAX - 2).
+    let depth = bvh::MAX_JOINT_DEPTH;
+    let line = 6 + 4 * (depth - 1);
+    assert!(
+        err.starts_with(&format!(
+            "{}: line {line}: joints nested more than {depth} levels deep (this JOINT is \
+             inside joint 'j{}' of line {})",
+            deep.display(),
+            depth - 2,
+            line - 4
+        )),
+        "{err}"
+    );
+    // The people reader (`info`, `predict`, the add-on's one-person import) too.
+    let err = message(datasets::read_people(&deep, None, &ReadOptions::default()).unwrap_err());
+    assert!(err.contains("joints nested more than"), "{err}");
+    // The deepest nesting allowed is parsed.
+    let deepest = dir.write("deepest.bvh", &nested_bvh(depth));
+    let parsed = bvh::read_bvh(&deepest).unwrap();
+    assert_eq!(parsed.joints.len(), depth);
+    assert_eq!(parsed.joints[depth - 1].parent, Some(depth - 2));
+}
+
+/// QA s25 review #4: one file as both people of a pair was refused by `convert --second`
+/// only; Python's `read_bvh_pair` and the scripts made a "pair" of one person standing
+/// inside itself. The core's pair reader refuses it, also under another spelling or a link.
+#[test]
+fn one_file_as_both_people_of_a_pair_is_refused() {
+    let dir = TempDir::new("same-pair");
+    let a = dir.write("a.bvh", &bvh_text(&Style::default(), 1));
+    let expected = format!(
+        "the follower's file {} is the same file as the leader's, {}: a pair needs the two \
+         people's files",
+        a.display(),
+        a.display()
+    );
+    assert_eq!(
+        message(datasets::read_bvh_pair(&a, &a).unwrap_err()),
+        expected
+    );
+    let options = BvhOptions::default();
+    let dotted = dir.0.join(".").join("a.bvh");
+    let err = message(bvh::read_pair(&a, &dotted, &options).unwrap_err());
+    assert!(err.contains("is the same file as the leader's"), "{err}");
+    #[cfg(unix)]
+    {
+        let link = dir.0.join("link.bvh");
+        std::os::unix::fs::symlink(&a, &link).unwrap();
+        let err = message(bvh::read_pair(&link, &a, &options).unwrap_err());
+        assert!(err.contains("is the same file as the leader's"), "{err}");
+    }
+    // Two files with the same content are two people (a copy is a user's own choice).
+    let b = dir.write("b.bvh", &bvh_text(&Style::default(), 1));
+    assert!(bvh::read_pair(&a, &b, &options).is_ok());
+}
+
+/// QA s25 review #5: "no joint for …" listed every joint of the file (70 KB for 10,000
+/// joints, in one line and in Blender's report popup). It lists the first 30 and counts the
+/// rest.
+#[test]
+fn a_file_without_the_layouts_joints_lists_only_the_first_of_its_own() {
+    let dir = TempDir::new("many-joints");
+    let mut text = String::from(
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n",
+    );
+    for i in 0..9_999 {
+        text.push_str(&format!("JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n}}\n"));
+    }
+    text.push_str("}\nMOTION\nFrames: 1\nFrame Time: 0.0333333\n0 0 0\n");
+    let path = dir.write("many.bvh", &text);
+    let err = message(datasets::read_people(&path, None, &ReadOptions::default()).unwrap_err());
+    assert!(err.contains("no joint for HEAD"), "{err}");
+    assert!(
+        err.ends_with(
+            "; the file has Hips, j0, j1, j2, j3, j4, j5, j6, j7, j8, j9, j10, j11, \
+             j12, j13, j14, j15, j16, j17, j18, j19, j20, j21, j22, j23, j24, j25, j26, j27, \
+             j28, … and 9970 more"
+        ),
+        "{err}"
+    );
+    assert!(err.len() < 2_000, "{} bytes", err.len());
+}

@@ -9,7 +9,7 @@ use topoformer_core::datasets::{self, bvh, Format};
 use topoformer_core::interaction::MAX_FPS;
 use topoformer_core::{features, retarget, LayoutId};
 
-use super::{refuse_overwriting_inputs, same_file, BvhArgs};
+use super::{refuse_overwriting_inputs, BvhArgs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,14 +51,6 @@ pub fn run(mut args: Args) -> Result<()> {
         // Checked before any reading so a typo costs nothing; the same range as the core's.
         if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
             bail!("--fps must be a positive frame rate of at most {MAX_FPS}, got {fps}");
-        }
-    }
-    if let Some(second) = &args.second {
-        if same_file(&args.input, second) {
-            bail!(
-                "--second {} is the same file as the input: a pair needs the two people's files",
-                second.display()
-            );
         }
     }
     let mut inputs = vec![("input", args.input.as_path())];

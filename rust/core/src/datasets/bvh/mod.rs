@@ -37,7 +37,7 @@ use height::{axis_index, check_height};
 pub use height::{standing_height, MAX_STANDING_HEIGHT_M, MIN_STANDING_HEIGHT_M};
 pub use names::{map_joints, match_names, name_table, normalise_name};
 pub use options::{bvh_units_listed, BvhOptions, BvhUnit, BVH_UNITS, CMU_UNIT_M};
-pub use parse::{frame_rate, parse, read_bvh, Bvh, BvhJoint, Channel};
+pub use parse::{frame_rate, parse, read_bvh, Bvh, BvhJoint, Channel, MAX_JOINT_DEPTH};
 
 /// Positions of skeleton `skeleton` on the target layout, metres, canonical Z-up frame.
 /// `fk` is [`Bvh::forward_kinematics`] of `bvh`.
@@ -198,7 +198,18 @@ fn rate_texts(a: f64, b: f64) -> (String, String) {
 /// Reads two one-person BVH files of one capture: `leader` and `follower`. Both must have
 /// the same frame count and frame rate ([`Bvh::fps`], the `Frame Time` snapped by
 /// [`frame_rate`], equal within [`crate::features::RATE_TOLERANCE`]).
+///
+/// One file given as both is refused before anything is read: the "pair" would be one
+/// person standing inside itself, which no front end should turn into a take or a GLB.
 pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result<Interaction> {
+    if crate::files::same_file(leader, follower) {
+        return Err(Error::InvalidInput(format!(
+            "the follower's file {} is the same file as the leader's, {}: a pair needs the \
+             two people's files",
+            follower.display(),
+            leader.display()
+        )));
+    }
     let a = read_bvh(leader)?;
     let b = read_bvh(follower)?;
     for (path, bvh) in [(leader, &a), (follower, &b)] {

@@ -184,11 +184,28 @@ pub fn map_joints(path: &Path, bvh: &Bvh, skeleton: usize, layout: LayoutId) -> 
             format!(
                 "no joint for {}; the file has {}",
                 missing.join(", "),
-                names.join(", ")
+                first_names(&names)
             ),
         ));
     }
     Ok(out)
+}
+
+/// How many of a file's joint names a "no joint for" message lists: enough to see how the
+/// file names its joints, while a file of thousands of joints still gets a message that
+/// fits on a screen (and in Blender's report popup).
+const NAMES_SHOWN: usize = 30;
+
+/// `names` joined by commas, the first [`NAMES_SHOWN`] of them and then how many more.
+fn first_names(names: &[&str]) -> String {
+    if names.len() <= NAMES_SHOWN {
+        return names.join(", ");
+    }
+    format!(
+        "{}, … and {} more",
+        names[..NAMES_SHOWN].join(", "),
+        names.len() - NAMES_SHOWN
+    )
 }
 
 /// The suffix every name of `names` ends with, from a separator (`_`, `.`, `-`, a space)

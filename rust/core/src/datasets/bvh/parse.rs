@@ -216,7 +216,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                 format!("expected 'ROOT' or 'MOTION', got '{t}'"),
             ));
         }
-        parse_joint(&mut tok, &mut joints, &mut channels, None, skeletons)?;
+        parse_joint(&mut tok, &mut joints, &mut channels, None, skeletons, 1)?;
         skeletons += 1;
     }
     if skeletons == 0 {
@@ -377,12 +377,21 @@ pub fn frame_rate(token: &str, seconds: f64) -> f64 {
     }
 }
 
+/// Deepest nesting of joints (the ROOT is level 1) that a BVH file may have. Real skeletons
+/// are a few dozen levels deep at most (a finger tip is about 15 below the hips); the limit
+/// exists because [`parse_joint`] recurses once per level, and a file nested thousands deep
+/// would overflow the stack, which aborts the CLI and kills Python or Blender outright.
+pub const MAX_JOINT_DEPTH: usize = 256;
+
+/// Parses the joint whose `ROOT` / `JOINT` keyword was just read, `depth` levels deep
+/// (the ROOT is 1), and its descendants.
 fn parse_joint(
     tok: &mut Tokens,
     joints: &mut Vec<BvhJoint>,
     channels: &mut usize,
     parent: Option<usize>,
     skeleton: usize,
+    depth: usize,
 ) -> Result<()> {
     let (name_line, first) = tok.next("a joint name")?;
     if first == "{" {
@@ -476,7 +485,17 @@ fn parse_joint(
         if t == "}" {
             return Ok(());
         } else if t.eq_ignore_ascii_case("JOINT") {
-            parse_joint(tok, joints, channels, Some(index), skeleton)?;
+            if depth >= MAX_JOINT_DEPTH {
+                return Err(Error::format(
+                    tok.path,
+                    format!("line {line}"),
+                    format!(
+                        "joints nested more than {MAX_JOINT_DEPTH} levels deep (this JOINT is \
+                         inside joint '{name}' of line {name_line}); no skeleton is that deep"
+                    ),
+                ));
+            }
+            parse_joint(tok, joints, channels, Some(index), skeleton, depth + 1)?;
         } else if t.eq_ignore_ascii_case("End") {
             tok.expect("Site")?;
             tok.expect("{")?;
