@@ -2171,3 +2171,81 @@ fn a_row_of_the_other_dataset_is_named_with_its_format() {
     let (_, _, msg) = format_error(datasets::read(&path, None).unwrap_err());
     assert!(!msg.contains("row;"), "{msg}");
 }
+
+/// QA s25 train #3: a take of a takes folder with a coordinate beyond ±1e6 m was listed
+/// (`info`), and refused (`train`, `eval`), without its file: `Interaction`'s own error
+/// names the array, frame and joint only. Every error of reading a take names the file.
+#[test]
+fn a_take_with_a_far_coordinate_is_named_by_its_file_in_a_folder() {
+    let dir = takes_folder();
+    let text = std::fs::read_to_string(dir.path().join("pairB/push 2.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["leader"][2][1][0] = serde_json::json!(1e30);
+    let bad = dir.write("pairB/push 2.json", &v.to_string());
+    let expected = format!(
+        "{}: leader at frame 2, joint 1: coordinate 1e30 m is beyond ±1e6 m",
+        bad.display()
+    );
+
+    let err = interchange::read(&bad).unwrap_err();
+    assert!(matches!(err, Error::InFile { .. }), "{err:?}");
+    assert!(err.to_string().starts_with(&expected), "{err}");
+    // Listing the folder (`eval`'s "listing"), loading it (`train`'s "loading") and its
+    // description (`info`'s bad takes).
+    let err = datasets::enumerate(dir.path(), Dataset::Takes).unwrap_err();
+    assert!(err.to_string().starts_with(&expected), "{err}");
+    let err = datasets::load_all(dir.path(), Dataset::Takes).unwrap_err();
+    assert!(err.to_string().starts_with(&expected), "{err}");
+    let d = datasets::describe(dir.path()).unwrap();
+    assert_eq!(d.bad_takes.len(), 1, "{:?}", d.bad_takes);
+    assert!(d.bad_takes[0].starts_with(&expected), "{:?}", d.bad_takes);
+}
+
+/// QA s25 review #3: the class-label rule (no comma, no control character) was the CLI's
+/// alone, so Python wrote takes labelled `greet,wave` or `push\nhard`, a folder of them
+/// trained, and the model had classes its own CLI could not name. The interchange reader
+/// and writer apply it; an empty label stays allowed (a single take may have no class).
+#[test]
+fn interchange_takes_refuse_class_labels_that_lists_cannot_hold() {
+    let dir = TempDir::new("labels");
+    let sample = synthetic::handshake().unwrap();
+    let text = interchange::to_string(&sample).unwrap();
+    for (label, why) in [
+        ("greet,wave", "holds a comma"),
+        ("push\nhard", "holds the control character '\\n'"),
+        ("tab\there", "holds the control character '\\t'"),
+    ] {
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["action"] = serde_json::json!(label);
+        let p = dir.write("take.json", &v.to_string());
+        let (path, loc, msg) = format_error(interchange::read(&p).unwrap_err());
+        assert_eq!((path, loc.as_str()), (p.clone(), "key action"));
+        assert!(msg.contains(why), "{msg}");
+
+        let mut take = sample.clone();
+        take.action = label.to_string();
+        let out = dir.path().join("written.json");
+        let err = interchange::write(&out, &take).unwrap_err().to_string();
+        assert!(err.contains(why), "{err}");
+        assert!(!out.exists());
+    }
+    let mut unlabelled = sample.clone();
+    unlabelled.action = String::new();
+    let p = dir.path().join("unlabelled.json");
+    interchange::write(&p, &unlabelled).unwrap();
+    assert_eq!(interchange::read(&p).unwrap().action, "");
+
+    // In a takes folder the take is listed as bad, by its file, and the rest is read.
+    let folder = takes_folder();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["action"] = serde_json::json!("push\nhard");
+    let bad = folder.write("pairA/odd.json", &v.to_string());
+    let d = datasets::describe(folder.path()).unwrap();
+    assert_eq!(d.sequences, 13);
+    assert_eq!(d.bad_takes.len(), 1, "{:?}", d.bad_takes);
+    assert!(
+        d.bad_takes[0].starts_with(&format!("{}: key action: class label", bad.display())),
+        "{:?}",
+        d.bad_takes
+    );
+}

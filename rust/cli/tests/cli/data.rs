@@ -41,7 +41,7 @@ fn convert_then_info_round_trip() {
 }
 
 /// A label with a comma could never be named in `train --swap-roles a,b`: refused where
-/// it is given, as an empty one is.
+/// it is given, as an empty one and one with a control character are.
 #[test]
 fn a_class_label_with_a_comma_or_empty_is_refused() {
     let dir = scratch("labels");
@@ -52,6 +52,11 @@ fn a_class_label_with_a_comma_or_empty_is_refused() {
     fails_with(
         &["convert", s, "--action", "a,b", "-o", o],
         &["--action \"a,b\"", "holds a comma"],
+    );
+    // A newline or tab would print the class over two lines or break a table.
+    fails_with(
+        &["convert", s, "--action", "push\nhard", "-o", o],
+        &["--action \"push\\nhard\"", "holds the control character"],
     );
     fails_with(
         &["convert", s, "--action", "  ", "-o", o],

@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 use crate::skeleton::LayoutId;
 
-use super::{fps_f32, parse_json, read_text, to_f32};
+use super::{check_label_characters, fps_f32, parse_json, read_text, to_f32};
 use crate::files::write_atomic;
 
 /// The value of the `format` key.
@@ -119,6 +119,8 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
         }
     };
     let action = string("action")?;
+    check_label_characters(&action)
+        .map_err(|e| Error::format(path, "key action", e.to_string()))?;
     let source = string("source")?;
     let joints = layout.layout().joint_count();
     let leader = motion(path, "leader", get("leader")?, joints)?;
@@ -134,7 +136,9 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
             ),
         ));
     }
-    Interaction::new(layout, fps, action, source, leader, follower)
+    // What `Interaction` itself refuses (a coordinate beyond ±1e6 m, …) names the array,
+    // frame and joint but no file: a takes folder lists such a take among hundreds.
+    Interaction::new(layout, fps, action, source, leader, follower).map_err(|e| e.in_file(path))
 }
 
 fn motion(path: &Path, key: &str, value: &serde_json::Value, joints: usize) -> Result<Array3<f32>> {
@@ -202,6 +206,9 @@ fn nested(a: &Array3<f32>) -> Vec<Vec<[f32; 3]>> {
 /// Serialises an interaction as interchange JSON text (compact, one line).
 pub fn to_string(interaction: &Interaction) -> Result<String> {
     interaction.validate()?;
+    // Refused on the way out as on the way in: a take written with such a label could not
+    // be read back.
+    check_label_characters(&interaction.action)?;
     let doc = Document {
         format: FORMAT_NAME,
         version: VERSION,

@@ -31,9 +31,9 @@ use crate::error::{Error, Result};
 use crate::interaction::Interaction;
 
 pub use protocol::{
-    check_label, dataset_take_id, describe, describe_as, detect_dataset, enumerate, group_of,
-    labels, labels_of, load_all, load_split, load_split_with, Dataset, Description, LoadOptions,
-    Protocol, ProtocolSummary, Sequence, SequenceRef, Split,
+    check_label, check_label_characters, dataset_take_id, describe, describe_as, detect_dataset,
+    enumerate, group_of, labels, labels_of, load_all, load_split, load_split_with, Dataset,
+    Description, LoadOptions, Protocol, ProtocolSummary, Sequence, SequenceRef, Split,
 };
 
 /// A file format the readers understand.

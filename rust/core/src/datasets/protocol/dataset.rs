@@ -63,8 +63,7 @@ pub fn labels(dataset: Dataset) -> Vec<String> {
 
 /// Checks a class label the user gives (`convert --action`, a `--swap-roles` entry) and
 /// returns it trimmed: it must not be empty (a takes folder needs a class on every take) and
-/// must not hold a comma, because lists of labels are written comma-separated
-/// (`train --swap-roles 05,07`) and such a label could never be named in one.
+/// must follow [`check_label_characters`].
 pub fn check_label(label: &str) -> Result<&str> {
     let trimmed = label.trim();
     if trimmed.is_empty() {
@@ -72,13 +71,30 @@ pub fn check_label(label: &str) -> Result<&str> {
             "a class label must not be empty".into(),
         ));
     }
-    if trimmed.contains(',') {
+    check_label_characters(trimmed)?;
+    Ok(trimmed)
+}
+
+/// The characters a class label may hold, checked wherever a label enters or leaves the
+/// core (a take's `action` as the interchange reader and writer meet it; [`check_label`]):
+/// no comma, because lists of labels are written comma-separated (`train --swap-roles
+/// 05,07`) and such a label could never be named in one; no control character (newline,
+/// tab, …), because labels are printed one to a line, in tables and in `info`'s lists,
+/// which such a character breaks. An empty label passes: a single take may have no class.
+pub fn check_label_characters(label: &str) -> Result<()> {
+    if label.contains(',') {
         return Err(Error::InvalidInput(format!(
-            "class label {trimmed:?} holds a comma, which separates labels in lists \
+            "class label {label:?} holds a comma, which separates labels in lists \
              (train --swap-roles a,b): use another character, such as '-'"
         )));
     }
-    Ok(trimmed)
+    if let Some(c) = label.chars().find(|c| c.is_control()) {
+        return Err(Error::InvalidInput(format!(
+            "class label {label:?} holds the control character {c:?}, which breaks the \
+             lines and tables labels are printed in: use printable characters only"
+        )));
+    }
+    Ok(())
 }
 
 /// The class labels of a protocol's sequences: the dataset's fixed ones (for SBU those of
@@ -116,5 +132,27 @@ mod tests {
         assert!(check_label(" ").unwrap_err().to_string().contains("empty"));
         let err = check_label("a,b").unwrap_err().to_string();
         assert!(err.contains("\"a,b\" holds a comma"), "{err}");
+    }
+
+    /// QA s25 review #3: `convert --action $'a\nb'` was accepted and printed a class
+    /// broken over two lines; a tab or any other control character is refused the same way.
+    #[test]
+    fn a_class_label_holds_no_control_character() {
+        let err = check_label("push\nhard").unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "class label \"push\\nhard\" holds the control character '\\n', which breaks \
+             the lines and tables labels are printed in: use printable characters only"
+        );
+        for label in ["a\tb", "a\rb", "bell\u{7}", "del\u{7f}x", "next\u{85}line"] {
+            assert!(check_label(label).is_err(), "{label:?}");
+            assert!(check_label_characters(label).is_err(), "{label:?}");
+        }
+        // Surrounding whitespace of a label given by hand is trimmed, not refused.
+        assert_eq!(check_label(" greet\n").unwrap(), "greet");
+        // A stored label may be empty, and any printable text without a comma.
+        for label in ["", "05-shaking-hands", "Hände schütteln", "a b"] {
+            assert!(check_label_characters(label).is_ok(), "{label:?}");
+        }
     }
 }

@@ -524,26 +524,30 @@ pub(super) fn load(
     annotations: Option<&BTreeMap<String, sbu::Annotation>>,
 ) -> Result<Sequence> {
     let source = format!("{}/{}", r.dataset, r.id);
-    let interaction = match r.dataset {
-        Dataset::Expi => {
-            let text = read_text(&r.path)?;
-            expi::parse(&r.path, &text, &r.action, &source)?
-        }
-        Dataset::Chi3d => {
-            let text = read_text(&r.path)?;
-            chi3d::parse(&r.path, &text, &r.action, &source)?.0
-        }
-        Dataset::Sbu => {
-            let actor = annotations.and_then(|a| a.get(&r.id)).and_then(|a| a.actor);
-            sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
-        }
-        Dataset::Takes => {
-            // Trimmed as in `enumerate_takes_collecting`: "handover " is the class "handover".
-            let mut take = interchange::read(&r.path)?;
-            take.action = take.action.trim().to_string();
-            take
-        }
+    let read = || -> Result<Interaction> {
+        Ok(match r.dataset {
+            Dataset::Expi => {
+                let text = read_text(&r.path)?;
+                expi::parse(&r.path, &text, &r.action, &source)?
+            }
+            Dataset::Chi3d => {
+                let text = read_text(&r.path)?;
+                chi3d::parse(&r.path, &text, &r.action, &source)?.0
+            }
+            Dataset::Sbu => {
+                let actor = annotations.and_then(|a| a.get(&r.id)).and_then(|a| a.actor);
+                sbu::read_with_actor(&r.path, actor, &r.action, &source)?.0
+            }
+            Dataset::Takes => {
+                // Trimmed as in `enumerate_takes_collecting`: "handover " is the class "handover".
+                let mut take = interchange::read(&r.path)?;
+                take.action = take.action.trim().to_string();
+                take
+            }
+        })
     };
+    // Every error of a folder's load names its file, whichever reader found it.
+    let interaction = read().map_err(|e| e.in_file(&r.path))?;
     Ok(Sequence {
         id: r.id.clone(),
         interaction,

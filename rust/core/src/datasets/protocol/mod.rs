@@ -24,7 +24,7 @@ mod split;
 mod summary;
 
 pub use agreement::{same_frame_rate, TAKES_FPS_TOLERANCE};
-pub use dataset::{check_label, labels, labels_of, Dataset};
+pub use dataset::{check_label, check_label_characters, labels, labels_of, Dataset};
 pub use enumerate::{
     dataset_take_id, detect_dataset, enumerate, files_read, group_of, is_read_as_take, load_all,
     Sequence, SequenceRef,
