@@ -112,24 +112,6 @@ impl Axis {
     }
 }
 
-/// Length unit of a source's files.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Units {
-    Millimetres,
-    Metres,
-}
-
-impl Units {
-    /// Factor that converts a value in this unit to metres.
-    pub fn to_metres(self) -> f64 {
-        match self {
-            Units::Millimetres => 1e-3,
-            Units::Metres => 1.0,
-        }
-    }
-}
-
 /// A skeleton layout. All fields are static data; nothing downstream special-cases a layout.
 #[derive(Debug, Clone, Serialize)]
 pub struct Layout {
@@ -146,10 +128,6 @@ pub struct Layout {
     pub chains: [&'static [usize]; CHAINS],
     /// `mirror[j]` is the joint that `j` becomes under a left/right mirror.
     pub mirror: &'static [usize],
-    /// Up axis of the native files (before conversion to the canonical Z-up frame).
-    pub native_up: Axis,
-    /// Length unit of the native files.
-    pub native_units: Units,
     /// Native frame rate in frames per second.
     pub native_fps: f32,
 }
@@ -256,8 +234,6 @@ pub static EXPI: Layout = Layout {
         &[11, 13, 15, 17], // right leg
     ],
     mirror: &[0, 2, 1, 3, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14, 17, 16],
-    native_up: Axis::Z,
-    native_units: Units::Millimetres,
     native_fps: 25.0,
 };
 
@@ -322,8 +298,6 @@ pub static CHI3D: Layout = Layout {
     mirror: &[
         0, 4, 5, 6, 1, 2, 3, 7, 8, 9, 10, 14, 15, 16, 11, 12, 13, 18, 17,
     ],
-    native_up: Axis::Z,
-    native_units: Units::Metres,
     native_fps: 50.0,
 };
 
@@ -374,8 +348,6 @@ pub static KINECT15: Layout = Layout {
         &[12, 13, 14], // right leg
     ],
     mirror: &[0, 1, 2, 6, 7, 8, 3, 4, 5, 12, 13, 14, 9, 10, 11],
-    native_up: Axis::Y,
-    native_units: Units::Millimetres,
     native_fps: 15.0,
 };
 

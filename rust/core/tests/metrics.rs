@@ -2,7 +2,7 @@
 
 use ndarray::{arr1, Array1, Array2, Array3, Axis};
 use topoformer_core::metrics::*;
-use topoformer_core::skeleton::{Axis as UpAxis, Layout, LayoutId, Units};
+use topoformer_core::skeleton::{Layout, LayoutId};
 use topoformer_core::Error;
 
 /// A chiral (non-planar, no mirror symmetry) set of 5 points.
@@ -429,8 +429,6 @@ static SEGMENTS: Layout = Layout {
     root: 0,
     chains: [&[0, 1], &[2, 3], &[4, 5], &[6, 7], &[8, 9], &[10, 11]],
     mirror: &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11],
-    native_up: UpAxis::Z,
-    native_units: Units::Metres,
     native_fps: 25.0,
 };
 

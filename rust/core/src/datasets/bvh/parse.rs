@@ -58,10 +58,6 @@ pub struct Bvh {
 }
 
 impl Bvh {
-    pub fn channel_count(&self) -> usize {
-        self.joints.iter().map(|j| j.channels.len()).sum()
-    }
-
     pub fn frames(&self) -> usize {
         self.motion.len()
     }
