@@ -87,19 +87,37 @@ def test_convert_to_an_absurd_rate_is_an_error_not_an_abort():
     )
 
 
-def test_a_file_at_a_tiny_rate_cannot_abort_a_resampling(tmp_path):
-    path = tmp_path / "tinyfps.json"
+def test_a_file_at_the_lowest_rate_cannot_abort_a_resampling(tmp_path):
+    path = tmp_path / "slowfps.json"
     _expect_error_in_child(
         f"""
         s = tf.synthetic_sample()
-        s["fps"] = 1e-7
+        s["fps"] = 0.01
         tf.write_interaction({str(path)!r}, s)
         back = tf.read({str(path)!r})
-        assert abs(back["fps"] - 1e-7) < 1e-12, back["fps"]
+        assert abs(back["fps"] - 0.01) < 1e-9, back["fps"]
         tf.convert(back, fps=15.0)
         """,
-        "resampling 54 frames from 0.0000001 to 15 fps would give 7.95e9 frames",
+        "resampling 54 frames from 0.01 to 15 fps would give 79501 frames",
     )
+
+
+def test_frame_rates_below_the_minimum_are_refused(tf, tmp_path):
+    """QA s25 review #11: 1e-9 fps was written (a BVH Frame Time of 1e9 s) and read back,
+    and a GLB exported at 1e-30 fps had animation times near 1e31 s."""
+    sample = tf.synthetic_sample()
+    writers = (
+        (tf.write_interaction, "slow.json"),
+        (tf.write_bvh, "slow.bvh"),
+        (tf.export_gltf, "slow.glb"),
+    )
+    for fps in (1e-30, 1e-9, 0.0099):
+        for write, name in writers:
+            with pytest.raises(
+                tf.TopoformerError, match="at least 0.01 and at most 10000 fps"
+            ):
+                write(tmp_path / name, dict(sample, fps=fps))
+    assert not list(tmp_path.iterdir())
 
 
 def test_frame_rates_beyond_the_supported_range_are_refused(tf, tmp_path):

@@ -12,6 +12,12 @@ use crate::skeleton::{Layout, LayoutId};
 /// glTF timeline and resampling meaningless, so it is refused where rates enter.
 pub const MAX_FPS: f32 = 10_000.0;
 
+/// Lowest frame rate an interaction may have: one frame every 100 s. Even a time-lapse
+/// capture is far faster; a lower value is a mistake (a frame time of milliseconds read as
+/// seconds, a rate of 1e-9), and it gives a glTF timeline of centuries and resamplings of
+/// billions of frames, so it is refused where rates enter, as [`MAX_FPS`] is.
+pub const MIN_FPS: f32 = 0.01;
+
 /// Largest coordinate magnitude (metres) a motion may have. Any capture volume is far
 /// smaller; beyond it the squares in bone lengths, rotations and distances overflow `f32`
 /// (1e30 m gives inf and NaN), so such input is refused up front, naming frame and joint,
@@ -126,14 +132,21 @@ impl Interaction {
     }
 }
 
-/// Checks that `fps` is a usable frame rate: finite, positive and at most [`MAX_FPS`].
-/// `what` says whose rate it is (`"source"`, `"the interaction's"`).
+/// Whether `fps` is a usable frame rate: within [`MIN_FPS`]–[`MAX_FPS`] (so finite and
+/// positive).
+pub fn is_usable_fps(fps: f32) -> bool {
+    (MIN_FPS..=MAX_FPS).contains(&fps)
+}
+
+/// Checks that `fps` is a usable frame rate ([`is_usable_fps`]). `what` says whose rate it
+/// is (`"source"`, `"the interaction's"`).
 pub fn check_fps(fps: f32, what: &str) -> Result<()> {
-    if fps.is_finite() && fps > 0.0 && fps <= MAX_FPS {
+    if is_usable_fps(fps) {
         Ok(())
     } else {
         Err(Error::InvalidInput(format!(
-            "{what} frame rate must be positive and at most {MAX_FPS} fps, got {fps}"
+            "{what} frame rate must be positive, at least {MIN_FPS} and at most {MAX_FPS} \
+             fps, got {fps}"
         )))
     }
 }
@@ -244,13 +257,27 @@ mod tests {
 
     #[test]
     fn frame_rates_must_lie_in_the_supported_range() {
-        for fps in [1e-7, 15.0, MAX_FPS] {
+        for fps in [MIN_FPS, 0.5, 15.0, MAX_FPS] {
             assert!(check_fps(fps, "the").is_ok(), "{fps}");
         }
-        for fps in [0.0, -1.0, f32::NAN, f32::INFINITY, 10_000.5, 1e9] {
+        // QA s25 review #11: 1e-9 fps was accepted (a BVH Frame Time of 1e9 s, a glTF of
+        // animation times near 1e31 s); one frame in more than 100 s is refused.
+        for fps in [
+            0.0,
+            -1.0,
+            f32::NAN,
+            f32::INFINITY,
+            10_000.5,
+            1e9,
+            1e-9,
+            1e-7,
+            0.0099,
+        ] {
             let err = check_fps(fps, "target").unwrap_err().to_string();
             assert!(
-                err.starts_with("target frame rate must be positive and at most 10000 fps"),
+                err.starts_with(
+                    "target frame rate must be positive, at least 0.01 and at most 10000 fps"
+                ),
                 "{err}"
             );
         }

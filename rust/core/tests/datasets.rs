@@ -1249,9 +1249,9 @@ fn interchange_rejects_unknown_versions_and_bad_shapes() {
     assert_eq!(loc, "key format");
 }
 
-/// Frame rates beyond `MAX_FPS` are refused where the file states them; tiny ones are read
-/// (resampling them is bounded instead, see `features::resample`); coordinates beyond
-/// `MAX_COORDINATE_M` are refused on read and on write.
+/// Frame rates beyond `MAX_FPS` or below `MIN_FPS` are refused where the file states them;
+/// the lowest ones are read (resampling them is bounded, see `features::resample`);
+/// coordinates beyond `MAX_COORDINATE_M` are refused on read and on write.
 #[test]
 fn interchange_frame_rates_and_coordinates_are_bounded() {
     let dir = TempDir::new("interchange-bounds");
@@ -1266,7 +1266,18 @@ fn interchange_frame_rates_and_coordinates_are_bounded() {
     let (_, loc, msg) = format_error(interchange::read(&p).unwrap_err());
     assert_eq!(loc, "key fps");
     assert!(msg.contains("at most 10000 fps, got 20000"), "{msg}");
-    let p = with("fps", serde_json::json!(1e-7), "slow.json");
+    // QA s25 review #11: 1e-9 fps was read and written as a rate.
+    for tiny in [1e-9, 1e-7, 0.0099] {
+        let p = with("fps", serde_json::json!(tiny), "tiny.json");
+        let (_, loc, msg) = format_error(interchange::read(&p).unwrap_err());
+        assert_eq!(loc, "key fps");
+        assert!(msg.contains("at least 0.01 and at most 10000 fps"), "{msg}");
+        let mut take = sample.clone();
+        take.fps = tiny as f32;
+        let err = interchange::to_string(&take).unwrap_err().to_string();
+        assert!(err.contains("at least 0.01 and at most 10000 fps"), "{err}");
+    }
+    let p = with("fps", serde_json::json!(0.01), "slow.json");
     let slow = interchange::read(&p).unwrap();
     let err = topoformer_core::features::resample_interaction(&slow, 15.0).unwrap_err();
     assert!(matches!(err, Error::Resample { .. }), "{err:?}");

@@ -558,15 +558,19 @@ fn resample_refuses_degenerate_and_huge_outputs() {
     // Down to under 2 frames: 53 / 15 s at 0.1 fps is 0.35 frame intervals.
     let msg = expect(15.0, 0.1, 54, 1.0, "fewer than 2 frames");
     assert!(msg.starts_with("resampling 54 frames from 15 to 0.1 fps would give 1 frame:"));
-    // The file at 1e-7 fps resampled to 15: 53 · 15 / 1e-7 + 1 frames.
+    // A file at the lowest rate, 0.01 fps, resampled to 15: 53 · 15 / 0.01 + 1 frames.
     let msg = expect(
-        1e-7,
+        0.01,
         15.0,
         54,
-        (53.0 * 15.0 / 1e-7f32 as f64).floor() + 1.0,
+        (53.0 * 15.0 / 0.01f32 as f64).floor() + 1.0,
         "100×",
     );
-    assert!(msg.contains("7.95e9 frames"), "{msg}");
+    assert!(msg.contains("79501 frames"), "{msg}");
+    // Below it, the source is refused as a rate, before any counting (1e-7 fps asked for
+    // 7.95e9 frames).
+    let err = resample(m.view(), 1e-7, 15.0).unwrap_err().to_string();
+    assert!(err.contains("at least 0.01 and at most 10000 fps"), "{err}");
     // 15 → 5000 fps: 333 times the frames.
     expect(
         15.0,

@@ -128,7 +128,11 @@ fn numbers_out_of_range_get_their_own_message() {
     );
     fails_with(
         &["convert", s, "--fps", "1e-6", "-o", o],
-        &["--fps 0.000001", "fewer than 2 frames"],
+        &["--fps 0.000001", "at least 0.01 and at most 10000 fps"],
+    );
+    fails_with(
+        &["convert", s, "--fps", "0.02", "-o", o],
+        &["--fps 0.02", "fewer than 2 frames"],
     );
     // 5000 / 15 fps of the 54-frame sample is 333 times the frames: the core's bound.
     fails_with(

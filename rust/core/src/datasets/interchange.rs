@@ -102,7 +102,8 @@ pub fn from_value(path: &Path, value: &serde_json::Value) -> Result<Interaction>
             path,
             "key fps",
             format!(
-                "expected a positive frame rate of at most {} fps, got {fps_value}",
+                "expected a frame rate of at least {} and at most {} fps, got {fps_value}",
+                crate::interaction::MIN_FPS,
                 crate::interaction::MAX_FPS
             ),
         )

@@ -397,11 +397,11 @@ pub(crate) fn to_f32(v: f64) -> Option<f32> {
     x.is_finite().then_some(x)
 }
 
-/// A frame rate `1 / seconds` or `fps` as `f32`, when it is positive after the conversion
-/// (`1e-50` fps rounds to 0) and at most [`crate::interaction::MAX_FPS`] (`Interaction`
-/// refuses more, so readers refuse it where the file says it and name the place).
+/// A frame rate `1 / seconds` or `fps` as `f32`, when it is usable after the conversion
+/// ([`crate::interaction::is_usable_fps`]: `Interaction` refuses any other, so readers
+/// refuse it where the file says it and name the place).
 pub(crate) fn fps_f32(fps: f64) -> Option<f32> {
-    to_f32(fps).filter(|f| *f > 0.0 && *f <= crate::interaction::MAX_FPS)
+    to_f32(fps).filter(|f| crate::interaction::is_usable_fps(*f))
 }
 
 pub(crate) fn parse_json(path: &Path, text: &str) -> Result<serde_json::Value> {

@@ -247,7 +247,8 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     let time_token = after_label(time_line, "Frame Time:").unwrap_or("");
     let frame_time = Some(time_token)
         .and_then(|v| v.parse::<f64>().ok())
-        // The frame rate 1 / dt must also be a positive f32: 1e-300 s would overflow it.
+        // The frame rate 1 / dt must also be a usable f32: 1e-300 s would overflow it, and
+        // 1e9 s is no capture's.
         .filter(|v| v.is_finite() && *v > 0.0 && fps_f32(1.0 / v).is_some())
         .ok_or_else(|| {
             Error::format(
@@ -255,7 +256,8 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                 format!("line {}", ti + 1),
                 format!(
                     "expected 'Frame Time: <seconds>' with a positive value giving a usable \
-                     frame rate (at most {} fps), got '{}'",
+                     frame rate (at least {} and at most {} fps), got '{}'",
+                    crate::interaction::MIN_FPS,
                     crate::interaction::MAX_FPS,
                     time_line.trim()
                 ),
@@ -555,6 +557,20 @@ mod tests {
             .to_string();
         assert!(err.starts_with("tiny.bvh: line 13: "), "{err}");
         assert!(err.contains("1e-300"), "{err}");
+    }
+
+    /// QA s25 review #11: `Frame Time: 1000000028.28` (what writing 1e-9 fps gave) read back
+    /// as 1e-9 fps. One frame in more than 100 s is refused at its line; 100 s is read.
+    #[test]
+    fn a_frame_time_beyond_100_seconds_names_the_line() {
+        let path = Path::new("slow.bvh");
+        let err = parse(path, &one_joint("2", "1000000028.28", "0 0 0\n1 1 1\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("slow.bvh: line 13: "), "{err}");
+        assert!(err.contains("at least 0.01 and at most 10000 fps"), "{err}");
+        let slowest = parse(path, &one_joint("2", "100", "0 0 0\n1 1 1\n")).unwrap();
+        assert!((slowest.fps - 0.01).abs() < 1e-12, "{}", slowest.fps);
     }
 
     #[test]
