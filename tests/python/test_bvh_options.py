@@ -156,3 +156,47 @@ def test_match_joint_names_is_the_readers_matcher(tf):
         tf.match_joint_names("expi", cmu)
     with pytest.raises(tf.TopoformerError, match="unknown skeleton layout"):
         tf.match_joint_names("smpl", cmu)
+
+
+def test_one_file_as_both_people_of_a_pair_is_refused_as_the_cli_refuses_it(
+    tf, cli, tmp_path
+):
+    """QA s25 review #4: only `convert --second` refused it; read_bvh_pair (and the
+    scripts through it) made a pair of one person standing inside itself."""
+    a = _blender_bvh(tmp_path / "a.bvh", people=1)
+    expected = f"the follower's file {a} is the same file as the leader's, {a}"
+    with pytest.raises(tf.TopoformerError) as info:
+        tf.read_bvh_pair(a, a, unit_to_metres=1.0, up="z")
+    assert str(info.value).startswith(expected), info.value
+    res = run_cli(cli, "convert", a, "--second", a, "--bvh-up", "z", "--bvh-unit", "1",
+                  "-o", tmp_path / "pair.json")  # fmt: skip
+    assert res.returncode == 1 and expected in res.stderr, res.stderr
+    assert not (tmp_path / "pair.json").exists()
+
+
+def test_joints_nested_thousands_deep_are_an_error_not_a_crash(tf, tmp_path):
+    """QA s25 review #1: a BVH nested 20,000 joints deep overflowed the stack and killed
+    Python (and Blender) with SIGSEGV."""
+    depth = 20_000
+    text = [
+        "HIERARCHY",
+        "ROOT Hips",
+        "{",
+        "OFFSET 0 0 0",
+        "CHANNELS 3 Xposition Yposition Zposition",
+    ]
+    for i in range(depth - 1):
+        text += [f"JOINT j{i}", "{", "OFFSET 0 1 0", "CHANNELS 0"]
+    text += ["}"] * depth + [
+        "MOTION",
+        "Frames: 1",
+        "Frame Time: 0.0333333",
+        "0 0 0",
+        "",
+    ]
+    path = tmp_path / "deep.bvh"
+    path.write_text("\n".join(text))
+    with pytest.raises(
+        tf.TopoformerError, match=r"deep\.bvh: line \d+: joints nested more than 256"
+    ):
+        tf.read(path)
