@@ -145,7 +145,15 @@ pub fn run(args: Args) -> Result<()> {
     // The library's rate handling, as the Python module's `Model.predict(fps=)` and the
     // add-on use: the leader is written as given and the follower has one pose per leader
     // frame. (The floor step is off on `predictor`; it is taken below, after the body.)
-    let mut follower = predictor.predict_at_rate(leader.view(), fps, &action, mode)?;
+    let bar = WindowBar::default();
+    let mut follower = predictor.predict_at_rate_reporting(
+        leader.view(),
+        fps,
+        &action,
+        mode,
+        &mut |done, total| bar.tell(done, total),
+    )?;
+    bar.finish();
     // The command as typed: a default checkpoint by its file name only (its absolute path
     // is this machine's, and the file, a GLB made from it, gets shared).
     let model = match &args.checkpoint {
@@ -253,4 +261,36 @@ fn in_models_layout(take: People, path: &Path, predictor: &Predictor) -> Result<
         .map(|p| retarget::motion(p.view(), from, to))
         .collect::<Result<Vec<_>, _>>()?;
     Ok(People::new(to, take.fps, take.action, take.source, people)?)
+}
+
+/// A progress bar over the prediction's windows on a terminal's stderr (a 10,000-frame take
+/// decoded autoregressively is a minute): drawn only for a prediction of several windows,
+/// and not at all where stderr is not a terminal (indicatif hides it).
+#[derive(Default)]
+struct WindowBar(std::cell::OnceCell<indicatif::ProgressBar>);
+
+impl WindowBar {
+    fn tell(&self, done: usize, total: usize) -> bool {
+        if total > 1 {
+            let bar = self.0.get_or_init(|| {
+                let bar = indicatif::ProgressBar::new(total as u64);
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{elapsed_precise} [{bar:30}] {pos}/{len} windows  ETA {eta_precise}",
+                    )
+                    .expect("static template")
+                    .progress_chars("=> "),
+                );
+                bar
+            });
+            bar.set_position(done as u64);
+        }
+        true
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = self.0.get() {
+            bar.finish_and_clear();
+        }
+    }
 }
