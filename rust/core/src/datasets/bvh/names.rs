@@ -8,7 +8,9 @@ use crate::skeleton::LayoutId;
 use super::Bvh;
 
 /// The BVH joint names that can stand for each joint of a layout, in priority order
-/// (CMU / Mixamo names first, then Kinect SDK and OpenNI names). Names are compared after
+/// (CMU / Mixamo names first, then Kinect SDK and OpenNI names, then Unreal's mannequin
+/// and Blender's human metarig and its Rigify deform bones — a bone's head is the joint:
+/// `upper_arm.L` the shoulder, `spine.004` the neck, `spine.006` the head). Names are compared after
 /// [`normalise_name`]. Only layouts whose every joint has a motion-capture analogue have a
 /// table: Kinect-15. (ExPI's head markers and CHI3D's heels have no standard BVH joint.)
 pub fn name_table(layout: LayoutId) -> Option<&'static [(&'static str, &'static [&'static str])]> {
@@ -19,20 +21,69 @@ pub fn name_table(layout: LayoutId) -> Option<&'static [(&'static str, &'static 
 }
 
 static KINECT15_NAMES: &[(&str, &[&str])] = &[
-    ("HEAD", &["Head", "HEAD"]),
-    ("NECK", &["Neck", "ShoulderCenter", "SpineShoulder", "NECK"]),
-    ("TORSO", &["Spine", "SpineMid", "TORSO", "Spine1", "Chest"]),
+    // The metarig's and Rigify's names first: those rigs also have control bones named
+    // `head`, `neck` and `spine` (the hips), which the generic names would take.
+    ("HEAD", &["DEF-spine.006", "spine.006", "Head", "HEAD"]),
+    (
+        "NECK",
+        &[
+            "DEF-spine.004",
+            "spine.004",
+            "Neck",
+            "ShoulderCenter",
+            "SpineShoulder",
+            "NECK",
+            "neck_01",
+        ],
+    ),
+    (
+        "TORSO",
+        &[
+            "DEF-spine.002",
+            "spine.002",
+            "spine_02",
+            "Spine",
+            "SpineMid",
+            "TORSO",
+            "Spine1",
+            "Chest",
+        ],
+    ),
     (
         "LEFT_SHOULDER",
-        &["LeftArm", "LeftUpperArm", "ShoulderLeft", "LEFT_SHOULDER"],
+        &[
+            "LeftArm",
+            "LeftUpperArm",
+            "ShoulderLeft",
+            "LEFT_SHOULDER",
+            "upperarm_l",
+            "upper_arm.L",
+            "DEF-upper_arm.L",
+        ],
     ),
     (
         "LEFT_ELBOW",
-        &["LeftForeArm", "LeftLowerArm", "ElbowLeft", "LEFT_ELBOW"],
+        &[
+            "LeftForeArm",
+            "LeftLowerArm",
+            "ElbowLeft",
+            "LEFT_ELBOW",
+            "lowerarm_l",
+            "forearm.L",
+            "DEF-forearm.L",
+        ],
     ),
     (
         "LEFT_HAND",
-        &["LeftHand", "HandLeft", "LEFT_HAND", "WristLeft"],
+        &[
+            "LeftHand",
+            "HandLeft",
+            "LEFT_HAND",
+            "WristLeft",
+            "hand_l",
+            "hand.L",
+            "DEF-hand.L",
+        ],
     ),
     (
         "RIGHT_SHOULDER",
@@ -41,15 +92,34 @@ static KINECT15_NAMES: &[(&str, &[&str])] = &[
             "RightUpperArm",
             "ShoulderRight",
             "RIGHT_SHOULDER",
+            "upperarm_r",
+            "upper_arm.R",
+            "DEF-upper_arm.R",
         ],
     ),
     (
         "RIGHT_ELBOW",
-        &["RightForeArm", "RightLowerArm", "ElbowRight", "RIGHT_ELBOW"],
+        &[
+            "RightForeArm",
+            "RightLowerArm",
+            "ElbowRight",
+            "RIGHT_ELBOW",
+            "lowerarm_r",
+            "forearm.R",
+            "DEF-forearm.R",
+        ],
     ),
     (
         "RIGHT_HAND",
-        &["RightHand", "HandRight", "RIGHT_HAND", "WristRight"],
+        &[
+            "RightHand",
+            "HandRight",
+            "RIGHT_HAND",
+            "WristRight",
+            "hand_r",
+            "hand.R",
+            "DEF-hand.R",
+        ],
     ),
     (
         "LEFT_HIP",
@@ -59,6 +129,9 @@ static KINECT15_NAMES: &[(&str, &[&str])] = &[
             "LeftThigh",
             "HipLeft",
             "LEFT_HIP",
+            "thigh_l",
+            "thigh.L",
+            "DEF-thigh.L",
         ],
     ),
     (
@@ -69,11 +142,22 @@ static KINECT15_NAMES: &[(&str, &[&str])] = &[
             "LeftShin",
             "KneeLeft",
             "LEFT_KNEE",
+            "calf_l",
+            "shin.L",
+            "DEF-shin.L",
         ],
     ),
     (
         "LEFT_FOOT",
-        &["LeftFoot", "LEFT_FOOT", "AnkleLeft", "FootLeft"],
+        &[
+            "LeftFoot",
+            "LEFT_FOOT",
+            "AnkleLeft",
+            "FootLeft",
+            "foot_l",
+            "foot.L",
+            "DEF-foot.L",
+        ],
     ),
     (
         "RIGHT_HIP",
@@ -83,6 +167,9 @@ static KINECT15_NAMES: &[(&str, &[&str])] = &[
             "RightThigh",
             "HipRight",
             "RIGHT_HIP",
+            "thigh_r",
+            "thigh.R",
+            "DEF-thigh.R",
         ],
     ),
     (
@@ -93,11 +180,22 @@ static KINECT15_NAMES: &[(&str, &[&str])] = &[
             "RightShin",
             "KneeRight",
             "RIGHT_KNEE",
+            "calf_r",
+            "shin.R",
+            "DEF-shin.R",
         ],
     ),
     (
         "RIGHT_FOOT",
-        &["RightFoot", "RIGHT_FOOT", "AnkleRight", "FootRight"],
+        &[
+            "RightFoot",
+            "RIGHT_FOOT",
+            "AnkleRight",
+            "FootRight",
+            "foot_r",
+            "foot.R",
+            "DEF-foot.R",
+        ],
     ),
 ];
 
@@ -239,6 +337,135 @@ fn shared_suffix<'a>(names: &[&'a str]) -> Option<&'a str> {
 mod tests {
     use super::*;
     use crate::datasets::bvh::BvhJoint;
+
+    /// Blender's own rigs (the human metarig, Rigify's deform bones) and Unreal's mannequin
+    /// map onto every Kinect-15 joint, beside the control and twist bones they also have.
+    #[test]
+    fn blenders_and_unreals_rigs_map_every_joint() {
+        let metarig = [
+            "spine",
+            "spine.001",
+            "spine.002",
+            "spine.003",
+            "spine.004",
+            "spine.005",
+            "spine.006",
+            "shoulder.L",
+            "upper_arm.L",
+            "forearm.L",
+            "hand.L",
+            "shoulder.R",
+            "upper_arm.R",
+            "forearm.R",
+            "hand.R",
+            "thigh.L",
+            "shin.L",
+            "foot.L",
+            "toe.L",
+            "thigh.R",
+            "shin.R",
+            "foot.R",
+            "toe.R",
+        ];
+        let rigify: Vec<String> = metarig
+            .iter()
+            .flat_map(|n| {
+                [
+                    format!("DEF-{n}"),
+                    format!("ORG-{n}"),
+                    format!("DEF-{n}.001"),
+                ]
+            })
+            // Rigify's controls: `spine` is its hips, `head` and `neck` are not deform bones.
+            .chain(
+                [
+                    "torso",
+                    "spine",
+                    "neck",
+                    "head",
+                    "upper_arm_fk.L",
+                    "MCH-upper_arm_ik.L",
+                ]
+                .map(String::from),
+            )
+            .collect();
+        let unreal = [
+            "root",
+            "pelvis",
+            "spine_01",
+            "spine_02",
+            "spine_03",
+            "neck_01",
+            "head",
+            "clavicle_l",
+            "upperarm_l",
+            "lowerarm_l",
+            "hand_l",
+            "clavicle_r",
+            "upperarm_r",
+            "lowerarm_r",
+            "hand_r",
+            "thigh_l",
+            "calf_l",
+            "foot_l",
+            "thigh_r",
+            "calf_r",
+            "foot_r",
+        ];
+        let want = |names: &[&str]| -> Vec<Option<String>> {
+            names.iter().map(|n| Some(n.to_string())).collect()
+        };
+        let got = |names: &[String]| -> Vec<Option<String>> {
+            match_names(LayoutId::Kinect15, names)
+                .unwrap()
+                .into_iter()
+                .map(|k| k.map(|k| names[k].clone()))
+                .collect()
+        };
+        let metarig: Vec<String> = metarig.iter().map(|n| n.to_string()).collect();
+        let kinect = [
+            "spine.006",
+            "spine.004",
+            "spine.002",
+            "upper_arm.L",
+            "forearm.L",
+            "hand.L",
+            "upper_arm.R",
+            "forearm.R",
+            "hand.R",
+            "thigh.L",
+            "shin.L",
+            "foot.L",
+            "thigh.R",
+            "shin.R",
+            "foot.R",
+        ];
+        assert_eq!(got(&metarig), want(&kinect));
+        let deform: Vec<String> = kinect.iter().map(|n| format!("DEF-{n}")).collect();
+        let deform: Vec<&str> = deform.iter().map(String::as_str).collect();
+        assert_eq!(got(&rigify), want(&deform));
+        let unreal: Vec<String> = unreal.iter().map(|n| n.to_string()).collect();
+        assert_eq!(
+            got(&unreal),
+            want(&[
+                "head",
+                "neck_01",
+                "spine_02",
+                "upperarm_l",
+                "lowerarm_l",
+                "hand_l",
+                "upperarm_r",
+                "lowerarm_r",
+                "hand_r",
+                "thigh_l",
+                "calf_l",
+                "foot_l",
+                "thigh_r",
+                "calf_r",
+                "foot_r",
+            ])
+        );
+    }
 
     #[test]
     fn a_suffix_shared_by_every_joint_is_found() {
