@@ -377,8 +377,9 @@ pub fn frame_rate(token: &str, seconds: f64) -> f64 {
 
 /// Deepest nesting of joints (the ROOT is level 1) that a BVH file may have. Real skeletons
 /// are a few dozen levels deep at most (a finger tip is about 15 below the hips); the limit
-/// exists because [`parse_joint`] recurses once per level, and a file nested thousands deep
-/// would overflow the stack, which aborts the CLI and kills Python or Blender outright.
+/// exists because the parser (`parse_joint`) recurses once per level, and a file nested
+/// thousands deep would overflow the stack, which aborts the CLI and kills Python or
+/// Blender outright.
 pub const MAX_JOINT_DEPTH: usize = 256;
 
 /// Parses the joint whose `ROOT` / `JOINT` keyword was just read, `depth` levels deep
