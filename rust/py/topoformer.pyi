@@ -207,7 +207,9 @@ def read(
     ``"z"`` for Blender's exporter) and ``check_height`` (None: True). Given for another
     format they raise :class:`TopoformerError`. ``notes`` says how the people were cast
     where the file does not say: an SBU take outside its dataset folder (no
-    ``annotations.csv`` above it) gets the farther-travelling person as its leader."""
+    ``annotations.csv`` above it) gets the farther-travelling person as its leader; and
+    when a person stands taller than 3 m, that the coordinates are not metres (with the
+    unit that fits, e.g. millimetres)."""
 
 def detect_format(path: _Path) -> str:
     """The format of one motion file as :func:`read` detects it: ``"expi"``, ``"chi3d"``,

@@ -146,3 +146,20 @@ def test_read_says_when_an_sbu_leader_is_guessed(tf, tmp_path):
     assert "travels farther" in notes[0]
     # Every returned interaction has the key; other formats never need it.
     assert tf.synthetic_sample()["notes"] == []
+
+
+def test_a_take_in_millimetres_is_read_with_a_note(tf, tmp_path):
+    """Interchange positions are metres: a take written in millimetres reads (the range
+    check lets it through), with a note naming the unit, as the CLI's commands say it."""
+    sample = tf.synthetic_sample()
+    path = tmp_path / "mm.json"
+    mm = dict(sample)
+    for key in ("leader", "follower"):
+        mm[key] = np.asarray(sample[key]) * 1000.0
+    tf.write_interaction(path, mm)
+    notes = tf.read(path)["notes"]
+    assert any("in millimetres the leader would be 1.54 m tall" in n for n in notes), (
+        notes
+    )
+    tf.write_interaction(tmp_path / "m.json", sample)
+    assert tf.read(tmp_path / "m.json")["notes"] == []

@@ -2337,3 +2337,69 @@ fn interchange_takes_refuse_class_labels_that_lists_cannot_hold() {
         d.bad_takes
     );
 }
+
+/// QA s25 train #4: takes in millimetres (people 1.5 km tall) trained and predicted without
+/// a word. A person taller than 3 m gets a note naming the unit that fits; a take in metres
+/// none; a folder one note for all its takes, naming the first.
+#[test]
+fn people_too_tall_for_metres_get_a_note_with_the_unit_that_fits() {
+    let base = synthetic::handshake().unwrap();
+    let scaled = |k: f32| {
+        let mut it = base.clone();
+        it.leader.mapv_inplace(|v| v * k);
+        it.follower.mapv_inplace(|v| v * k);
+        it
+    };
+    let note =
+        |it: &Interaction| datasets::scale_note(it.layout, &[it.leader.view(), it.follower.view()]);
+    assert_eq!(note(&base), None);
+    for (k, unit, factor) in [
+        (1000.0, "millimetres", "0.001"),
+        (100.0, "centimetres", "0.01"),
+        (1.0 / 0.0254, "inches", "0.0254"),
+    ] {
+        let got = note(&scaled(k)).unwrap();
+        assert!(
+            got.starts_with("the leader stands")
+                && got.contains(&format!("in {unit} the leader would be 1.54 m tall"))
+                && got.ends_with(&format!("multiply the coordinates by {factor}")),
+            "{got}"
+        );
+    }
+    // No common unit fits: the height alone. Only the follower too tall: named.
+    let odd = note(&scaled(10.0)).unwrap();
+    assert!(odd.ends_with("must be in metres"), "{odd}");
+    let mut follower_only = base.clone();
+    follower_only.follower.mapv_inplace(|v| v * 1000.0);
+    assert!(note(&follower_only)
+        .unwrap()
+        .starts_with("the follower stands"));
+
+    // One file and a takes folder, as `info` describes them.
+    let dir = TempDir::new("too-tall");
+    let file = dir.path().join("mm.json");
+    interchange::write(&file, &scaled(1000.0)).unwrap();
+    let notes = datasets::describe(&file).unwrap().notes;
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.starts_with(&format!("{}: the leader stands", file.display()))),
+        "{notes:?}"
+    );
+    for name in ["pairA/a.json", "pairA/b.json", "pairB/c.json"] {
+        let path = dir.path().join("takes").join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        interchange::write(&path, &scaled(1000.0)).unwrap();
+    }
+    let notes = datasets::describe(dir.path().join("takes")).unwrap().notes;
+    let tall: Vec<_> = notes.iter().filter(|n| n.contains("too tall")).collect();
+    assert_eq!(tall.len(), 1, "{notes:?}");
+    assert!(
+        tall[0].starts_with("pairA/a: the leader stands")
+            && tall[0].ends_with("(and 2 more takes too tall for metres)"),
+        "{tall:?}"
+    );
+    let metres = takes_folder();
+    let notes = datasets::describe(metres.path()).unwrap().notes;
+    assert!(!notes.iter().any(|n| n.contains("stands")), "{notes:?}");
+}

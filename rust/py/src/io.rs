@@ -100,7 +100,13 @@ pub(crate) fn read<'py>(
             )));
         }
         let it = datasets::read_with(&path, format, &options)?;
-        Ok((it, datasets::reading_notes(&path, format)))
+        let mut notes = datasets::reading_notes(&path, format);
+        // Positions are metres; a take in millimetres would otherwise go in silently.
+        notes.extend(datasets::scale_note(
+            it.layout,
+            &[it.leader.view(), it.follower.view()],
+        ));
+        Ok((it, notes))
     })?;
     let (it, notes) = it;
     let d = interaction_dict(py, it)?;

@@ -92,7 +92,7 @@ pub fn run(mut args: Args) -> Result<()> {
         Some(second) => bvh::read_pair(&args.input, second, &options.bvh)?,
         None => super::read_pair_of_people(&args.input, format, &options, super::Pairing::Second)?,
     };
-    super::note_reading(&args.input, format);
+    super::note_reading(&args.input, format, &interaction);
     if let Some(action) = &args.action {
         interaction.action = action.clone();
     }

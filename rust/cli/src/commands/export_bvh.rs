@@ -75,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
     // Each file needs only its own person: a one-person file (a BVH of the leader alone)
     // gives the leader; only --follower needs a second person.
     let people = datasets::read_people(&args.input, format, &read)?;
-    super::note_reading(&args.input, format);
+    super::note_reading_people(&args.input, format, &people);
     let options = BvhWriteOptions {
         unit_to_metres: args.out_unit,
         up: args.out_up.into(),

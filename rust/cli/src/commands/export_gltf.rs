@@ -67,7 +67,7 @@ pub fn run(args: Args) -> Result<()> {
     args.bvh.check_applies(&read_inputs)?;
     let interaction =
         super::read_pair_of_people(&args.input, format, &options, super::Pairing::ConvertFirst)?;
-    super::note_reading(&args.input, format);
+    super::note_reading(&args.input, format, &interaction);
     let layout = interaction.layout();
     let frames = interaction.frames();
     let mut opts = ExportOptions {
@@ -83,7 +83,7 @@ pub fn run(args: Args) -> Result<()> {
         let gt_format = args.ground_truth_format;
         let gt =
             super::read_pair_of_people(gt_path, gt_format, &options, super::Pairing::ConvertFirst)?;
-        super::note_reading(gt_path, gt_format);
+        super::note_reading(gt_path, gt_format, &gt);
         super::check_comparable(&args.input, &interaction, gt_path, &gt)?;
         super::check_same_leader(&args.input, &interaction, gt_path, &gt)?;
         let aif = metrics::aif(

@@ -81,7 +81,7 @@ pub fn run(args: Args) -> Result<()> {
         &options,
         super::Pairing::ConvertFirst,
     )?;
-    super::note_reading(&args.input, args.input_format);
+    super::note_reading(&args.input, args.input_format, &interaction);
     let layout = interaction.layout();
     let leader = interaction.leader.mapv(f64::from);
     let follower = interaction.follower.mapv(f64::from);

@@ -90,8 +90,8 @@ pub fn run(args: Args) -> Result<()> {
         &options,
         super::Pairing::ConvertFirst,
     )?;
-    super::note_reading(&args.prediction, pred_format);
-    super::note_reading(&args.ground_truth, gt_format);
+    super::note_reading(&args.prediction, pred_format, &pred);
+    super::note_reading(&args.ground_truth, gt_format, &gt);
     super::check_comparable(&args.prediction, &pred, &args.ground_truth, &gt)?;
     if (pred.fps - gt.fps).abs() > 1e-3 {
         bail!(

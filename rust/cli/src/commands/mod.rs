@@ -143,11 +143,31 @@ pub fn nested<T: serde::Serialize>(array: ndarray::ArrayViewD<'_, T>) -> serde_j
     serde_json::Value::Array(array.outer_iter().map(nested).collect())
 }
 
-/// Prints, as notes on stderr, what the user should know about how `path` is read where the
-/// file does not say (an SBU take outside its dataset folder gets a guessed leader).
-pub fn note_reading(path: &Path, format: Option<Format>) {
+/// Prints, as notes on stderr, what the user should know about how `path` was read where
+/// the file does not say (an SBU take outside its dataset folder gets a guessed leader), and
+/// people whose height says the coordinates are not metres (`datasets::scale_note`).
+pub fn note_reading(path: &Path, format: Option<Format>, read: &topoformer_core::Interaction) {
+    let people = [read.leader.view(), read.follower.view()];
+    note(path, format, read.layout, &people);
+}
+
+/// [`note_reading`] of a file read for its people (one or two).
+pub fn note_reading_people(path: &Path, format: Option<Format>, read: &datasets::People) {
+    let people: Vec<_> = read.people.iter().map(|p| p.view()).collect();
+    note(path, format, read.layout, &people);
+}
+
+fn note(
+    path: &Path,
+    format: Option<Format>,
+    layout: topoformer_core::LayoutId,
+    people: &[ndarray::ArrayView3<f32>],
+) {
     for note in datasets::reading_notes(path, format) {
         eprintln!("note: {note}");
+    }
+    if let Some(note) = datasets::scale_note(layout, people) {
+        eprintln!("note: {}: {note}", path.display());
     }
 }
 

@@ -98,7 +98,7 @@ pub fn run(args: Args) -> Result<()> {
         .with_floor_contact(false);
     // No "reading FILE" context: the readers' errors name the file already.
     let input = datasets::read_people(&args.input, format, &options)?;
-    super::note_reading(&args.input, format);
+    super::note_reading_people(&args.input, format, &input);
     let input = in_models_layout(input, &args.input, &predictor)?;
     if args.second_person && input.people.len() < 2 {
         bail!(
@@ -223,7 +223,7 @@ fn follower_body(
     predictor: &Predictor,
 ) -> Result<Vec<f32>> {
     let take = datasets::read_people(path, format, options)?;
-    super::note_reading(path, format);
+    super::note_reading_people(path, format, &take);
     let take = in_models_layout(take, path, predictor)?;
     let person = match (input_second_person, take.people.len()) {
         (Some(_), 1) => bail!(

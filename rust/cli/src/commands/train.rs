@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use topoformer_core::datasets::protocol::{
     action_counts, label_case_notes, single_take_notes, split_notes, untrained_class_notes,
 };
-use topoformer_core::datasets::{Dataset, Protocol};
+use topoformer_core::datasets::{self, Dataset, Protocol};
 use topoformer_core::features::Normalisation;
 use topoformer_model::checkpoint::{
     normalisation_description, read_meta, CheckpointMeta, Precision,
@@ -891,6 +891,12 @@ fn data_notes(root: &Path, data: &ProtocolData, protocol: Protocol) -> Result<Ve
             "no test sequence under {protocol}: `eval` will have nothing to score"
         ));
     }
+    notes.extend(datasets::takes_scale_note(
+        data.train
+            .iter()
+            .chain(&data.test)
+            .map(|s| (s.id.as_str(), &s.interaction)),
+    ));
     Ok(notes)
 }
 

@@ -456,3 +456,37 @@ fn predict_trims_the_action_label() {
         &["--action \"  \"", "must not be empty"],
     );
 }
+
+/// QA s25 train #4: a take in millimetres was predicted (and converted) without a word; the
+/// commands that read it now note the unit that fits, and a take in metres gets no note.
+#[cfg(feature = "model")]
+#[test]
+fn a_take_in_millimetres_gets_a_note_from_the_commands_that_read_it() {
+    let dir = scratch("predict-millimetres");
+    let sample = sample_file(&dir);
+    let mut mm = interchange::read(&sample).unwrap();
+    mm.leader.mapv_inplace(|v| v * 1000.0);
+    mm.follower.mapv_inplace(|v| v * 1000.0);
+    let mm_path = dir.join("mm.json");
+    interchange::write(&mm_path, &mm).unwrap();
+    let note = "in millimetres the leader would be 1.54 m tall: multiply the coordinates by 0.001";
+    for (path, noted) in [(&mm_path, true), (&sample, false)] {
+        let p = path.to_str().unwrap();
+        let out = dir.join("out.json");
+        let o = out.to_str().unwrap();
+        for args in [
+            vec!["predict", "--input", p, "-o", o],
+            vec!["convert", p, "-o", o],
+            vec!["info", p],
+        ] {
+            let done = topoformer(&args);
+            assert!(done.status.success(), "{args:?}: {}", stderr(&done));
+            assert_eq!(
+                stderr(&done).contains(note),
+                noted,
+                "{args:?}: {}",
+                stderr(&done)
+            );
+        }
+    }
+}

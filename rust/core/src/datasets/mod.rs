@@ -309,6 +309,69 @@ pub fn read_with(
         .map_err(|e| e.in_file(path))
 }
 
+/// The tallest standing height ([`crate::features::measured_height`]) a person read from
+/// a file may have before [`scale_note`] says the coordinates are probably not metres: the
+/// readers refuse only coordinates beyond ±1e6 m, and a take in millimetres (1.7 km tall
+/// people) or centimetres otherwise trains and predicts without a word.
+pub const MAX_PLAUSIBLE_HEIGHT_M: f32 = 3.0;
+
+/// Units a take's coordinates may be in by mistake, as (metres per unit, name), tried in
+/// this order for the one that gives a person's height.
+const MISTAKEN_UNITS: [(f32, &str); 3] = [
+    (0.001, "millimetres"),
+    (0.01, "centimetres"),
+    (0.0254, "inches"),
+];
+
+/// A note when a person of a take stands taller than [`MAX_PLAUSIBLE_HEIGHT_M`] (the first
+/// person "the leader", the second "the follower"), naming the unit that fits, if one does:
+/// coordinates must be in metres. `None` when every person's height is plausible or cannot
+/// be measured.
+pub fn scale_note(layout: crate::LayoutId, people: &[ndarray::ArrayView3<f32>]) -> Option<String> {
+    let layout = layout.layout();
+    people.iter().enumerate().find_map(|(k, motion)| {
+        let height = crate::features::measured_height(layout, *motion).ok()?;
+        if height.is_nan() || height <= MAX_PLAUSIBLE_HEIGHT_M {
+            return None;
+        }
+        let who = if k == 0 { "the leader" } else { "the follower" };
+        let unit = MISTAKEN_UNITS
+            .iter()
+            .find(|(metres, _)| (1.0..=2.3).contains(&(height * metres)))
+            .map_or(String::new(), |(metres, name)| {
+                format!(
+                    "; in {name} {who} would be {:.2} m tall: multiply the coordinates by \
+                     {metres}",
+                    height * metres
+                )
+            });
+        Some(format!(
+            "{who} stands {height:.1} m tall (head above the feet, most upright frame): \
+             coordinates must be in metres{unit}"
+        ))
+    })
+}
+
+/// [`scale_note`] over the takes of a folder, each named by its id: one note for them all,
+/// naming the first and how many more there are (a folder converted in the wrong unit has
+/// every take too tall).
+pub fn takes_scale_note<'a>(
+    takes: impl IntoIterator<Item = (&'a str, &'a Interaction)>,
+) -> Option<String> {
+    let mut found = takes.into_iter().filter_map(|(id, it)| {
+        scale_note(it.layout, &[it.leader.view(), it.follower.view()]).map(|n| (id, n))
+    });
+    let (id, note) = found.next()?;
+    let more = found.count();
+    Some(match more {
+        0 => format!("{id}: {note}"),
+        _ => format!(
+            "{id}: {note} (and {more} more {} too tall for metres)",
+            if more == 1 { "take" } else { "takes" }
+        ),
+    })
+}
+
 /// What a user should know about how [`read`] casts the people of `path` where the file
 /// itself does not say (an SBU take outside its dataset folder: the leader is guessed,
 /// [`sbu::leader_note`]). Empty for every other format, whose files name their roles.

@@ -228,6 +228,7 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
     // A folder is enumerated once: its loads and its protocols' splits share the list.
     let mut refs = Vec::new();
     let mut predicted = None;
+    let mut scale = None;
     let (dataset, format, interactions, protocols) = if path.is_dir() {
         let dataset = detect_dataset(path).ok_or_else(|| not_a_dataset_folder(path))?;
         let all;
@@ -239,6 +240,8 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
         if dataset == Dataset::Takes {
             predicted = predicted_folder_note(&all);
         }
+        scale =
+            crate::datasets::takes_scale_note(all.iter().map(|s| (s.id.as_str(), &s.interaction)));
         (
             Some(dataset),
             None,
@@ -271,7 +274,11 @@ pub fn describe_as(path: impl AsRef<Path>, format: Option<Format>) -> Result<Des
     let mut notes = Vec::new();
     if let Some(format) = format {
         notes.extend(crate::datasets::reading_notes(path, Some(format)));
+        let it = first;
+        scale = crate::datasets::scale_note(it.layout, &[it.leader.view(), it.follower.view()])
+            .map(|note| format!("{}: {note}", path.display()));
     }
+    notes.extend(scale);
     if dataset == Some(Dataset::Takes) {
         notes.extend(label_case_notes(&actions));
         notes.extend(single_take_notes(&actions));
