@@ -536,25 +536,7 @@ pub fn require_extension(
     )
 }
 
-/// Whether `a` and `b` are one existing file (the same device and inode on Unix, so that
-/// symbolic and hard links and `./x` against `x` all count; canonical paths elsewhere).
-pub fn same_file(a: &Path, b: &Path) -> bool {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        match (fs::metadata(a), fs::metadata(b)) {
-            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
-            _ => false,
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        match (fs::canonicalize(a), fs::canonicalize(b)) {
-            (Ok(x), Ok(y)) => x == y,
-            _ => false,
-        }
-    }
-}
+pub use topoformer_core::files::same_file;
 
 /// The horizons of `--horizons S,S,…` (seconds, comma-separated) of `eval` and `metrics`,
 /// or the paper's `HORIZONS_S` when it is not given. Refused, naming the option, unless
