@@ -2247,6 +2247,11 @@ fn a_file_read_as_another_format_is_told_what_it_is() {
         let people = datasets::read_people(path, Some(format), &Default::default());
         assert!(people.unwrap_err().to_string().contains(&hint), "{format}");
     }
+    // One of a BVH pair that is another format's file (Blender's Follower BVH given an
+    // SBU take): told the same.
+    let bvh = dir.write("b.bvh", "HIERARCHY\nROOT Hips\n{\n");
+    let err = datasets::read_bvh_pair(&sbu, &bvh).unwrap_err().to_string();
+    assert!(err.contains("the file's content is sbu"), "{err}");
     // An SBU file with another name read as ExPI keeps the reader's own hint, once.
     let err = datasets::read(&sbu, Some(Format::Expi))
         .unwrap_err()

@@ -176,7 +176,7 @@ fn content_format(path: &Path) -> Option<Format> {
 
 /// A file read as one of `tried` that does not parse as it: where its content is another
 /// format, the message says which (an SBU file read as CHI3D was only "invalid JSON").
-fn hint_other_format<T>(result: Result<T>, path: &Path, tried: &[Format]) -> Result<T> {
+pub(crate) fn hint_other_format<T>(result: Result<T>, path: &Path, tried: &[Format]) -> Result<T> {
     result.map_err(|e| match e {
         Error::Format {
             path: p,

@@ -210,8 +210,11 @@ pub fn read_pair(leader: &Path, follower: &Path, options: &BvhOptions) -> Result
             leader.display()
         )));
     }
-    let a = read_bvh(leader)?;
-    let b = read_bvh(follower)?;
+    // A file of another format given as one of the pair (an SBU take as the follower's
+    // BVH) is told what it is, as a file read alone is.
+    let bvh_of = |path| super::hint_other_format(read_bvh(path), path, &[super::Format::Bvh]);
+    let a = bvh_of(leader)?;
+    let b = bvh_of(follower)?;
     for (path, bvh) in [(leader, &a), (follower, &b)] {
         if bvh.skeletons != 1 {
             return Err(Error::format(
