@@ -104,12 +104,15 @@ def layout_info(name: str) -> dict:
 
 # --------------------------------------------------------------------------- materials
 def new_materials(
-    prefix: str, role: str, chain_names: list[str]
-) -> list[bpy.types.Material]:
-    """NEW chain materials for a person. Never looked up by name: a material called
+    prefix: str, role: str, chain_names: list[str], chains=None
+) -> dict[int, bpy.types.Material]:
+    """NEW chain materials for a person, by chain number: every chain of ``chain_names``,
+    or only those in ``chains``. Never looked up by name: a material called
     "Leader.torso" may be a renamed person's, or a deleted one's with its flag keys."""
-    mats = []
-    for k, chain in enumerate(chain_names):
+    mats = {}
+    wanted = range(len(chain_names)) if chains is None else chains
+    for k in wanted:
+        chain = chain_names[k]
         mat = bpy.data.materials.new(f"{prefix}.{chain}")
         compat.use_material_nodes(mat)
         color = chain_color(role, k)
@@ -119,7 +122,7 @@ def new_materials(
         socket = compat.principled_base_color_input(mat)
         if socket is not None:
             socket.default_value = color
-        mats.append(mat)
+        mats[k] = mat
     return mats
 
 
@@ -247,6 +250,13 @@ def _remove_people(people) -> None:
                 store.remove(block)
     # X ▸ Delete frees the limbs at once, so their meshes and materials were not reached
     # through the people; unused, they would take the new people's names.
+    remove_freed_limb_data()
+
+
+def remove_freed_limb_data() -> None:
+    """Remove the limb meshes and chain materials nothing uses any more (X ▸ Delete on
+    limbs frees the objects but leaves their data until the file is saved), with their
+    flag keys: left, they would push the names of new ones to "Follower.left_arm.001"."""
     freed = []
     for store in (bpy.data.meshes, bpy.data.materials):
         for block in list(store):
@@ -416,7 +426,7 @@ def key_pose(
 def build_limbs(
     obj: bpy.types.Object,
     layout: dict,
-    materials,
+    materials: dict[int, bpy.types.Material],
     role: str,
     collection,
     meshes: dict | None = None,
@@ -424,8 +434,10 @@ def build_limbs(
     """One cylinder per bone segment, parented to the parent joint's bone and stretched to
     the child joint's bone head by a Stretch To constraint (Blender evaluates both).
 
-    ``meshes`` (chain → mesh) are this person's own limb meshes to reuse; chains without
-    one get a NEW mesh (never one found by name, which may be another person's)."""
+    ``materials`` (chain → material) must hold every chain of the layout: each limb takes
+    its own chain's, whatever order they were found in. ``meshes`` (chain → mesh) are this
+    person's own limb meshes to reuse; chains without one get a NEW mesh (never one found
+    by name, which may be another person's)."""
     prefix = obj.name
     # The chain each bone's limb is drawn with: the core's rule (the GLB writer's too).
     chain_of = {
@@ -433,9 +445,15 @@ def build_limbs(
         for (p, c), k in zip(layout["bones"], layout["limb_chains"], strict=True)
     }
     joints = list(layout["joints"])
+    missing = sorted(set(range(len(layout["chain_names"]))) - set(materials))
+    if missing:
+        raise ValueError(
+            f"limbs of '{obj.name}': no material for the chains "
+            f"{', '.join(layout['chain_names'][k] for k in missing)}"
+        )
     radius = limb_radius()
     meshes = dict(meshes or {})
-    for k, mat in enumerate(materials):
+    for k, mat in sorted(materials.items()):
         mesh = meshes.get(k)
         if mesh is None:
             mesh = bpy.data.meshes.new(f"{prefix}.{layout['chain_names'][k]}.limb")
@@ -645,9 +663,23 @@ def update_person(
             obj.data.name = obj.name
         # Limb offsets depend on the bone lengths: rebuild them.
         layout = layout_info(layout_name)
-        mats = person_materials(obj) or new_materials(
-            obj.name, obj.topoformer.role, list(layout["chain_names"])
-        )
+        chain_names = list(layout["chain_names"])
+        # Before the limbs below are let go: their meshes would be unused for a moment.
+        remove_freed_limb_data()
+        # By chain number, not by position: with some limbs deleted, the materials found
+        # are fewer than the chains, and the k-th found is not chain k's. The chains whose
+        # limbs are all gone get NEW materials (with their flag colours, if shown, keyed
+        # again by the caller).
+        mats = {
+            int(mat["topoformer_chain"]): mat
+            for mat in person_materials(obj)
+            if 0 <= int(mat["topoformer_chain"]) < len(chain_names)
+        }
+        missing = [k for k in range(len(chain_names)) if k not in mats]
+        if missing:
+            mats.update(
+                new_materials(obj.name, obj.topoformer.role, chain_names, missing)
+            )
         collection = (
             obj.users_collection[0] if obj.users_collection else context.collection
         )

@@ -298,3 +298,82 @@ def bridge_checkpoint():
     from topoformer_blender import bridge
 
     return bridge.default_checkpoint()
+
+
+def _limbs_wear_their_own_chains(tf, person):
+    """Every limb of ``person`` wears its own chain's material (by the material's chain
+    number and its colour), and every bone has its limb again."""
+    chain_names = list(tf.CHAIN_NAMES)
+    layout = tf.layout(person.topoformer.layout)
+    limbs = tscene.limb_objects(person)
+    assert len(limbs) == len(layout["bones"]), [o.name for o in limbs]
+    role = person.topoformer.role
+    for limb in limbs:
+        chain = int(limb["topoformer_chain"])
+        mat = limb.material_slots[0].material
+        assert int(mat["topoformer_chain"]) == chain, (
+            f"{limb.name} ({chain_names[chain]}) wears {mat.name}"
+        )
+        np.testing.assert_allclose(
+            mat["topoformer_color"], tscene.chain_color(role, chain), err_msg=limb.name
+        )
+        assert mat.name.endswith(chain_names[chain]), (limb.name, mat.name)
+
+
+def _delete_limbs(person, chains: set[int], also_one_of: int):
+    """X ▸ Delete every limb of ``chains`` and one limb of chain ``also_one_of``."""
+    limbs = tscene.limb_objects(person)
+    doomed = [o for o in limbs if int(o["topoformer_chain"]) in chains]
+    doomed.append(next(o for o in limbs if int(o["topoformer_chain"]) == also_one_of))
+    bpy.ops.object.select_all(action="DESELECT")
+    for limb in doomed:
+        limb.select_set(True)
+    bpy.context.view_layer.objects.active = doomed[0]
+    assert bpy.ops.object.delete() == {"FINISHED"}
+    left = {int(m["topoformer_chain"]) for m in tscene.person_materials(person)}
+    assert left == set(range(6)) - chains, left
+
+
+def test_a_rebuilt_person_with_deleted_limbs_gives_each_limb_its_own_chain(scene, tf):
+    """Rebuilding a person whose limbs of some chains were all deleted (the first chains
+    found are then fewer than six) keeps every limb on its own chain's material."""
+    data, _ = _sample_pair(tf)
+    follower = bpy.data.objects["Follower"]
+    # Left arm (2) gone entirely and one torso limb: chains 3–5 would have shifted down.
+    _delete_limbs(follower, {2}, also_one_of=0)
+    # Another body (10 % taller): new rest bones, so the limbs are rebuilt.
+    motion = np.ascontiguousarray(np.asarray(data["follower"]) * 1.1, dtype=np.float32)
+    sc = bpy.context.scene
+    tscene.update_person(
+        bpy.context,
+        follower,
+        follower.topoformer.layout,
+        motion,
+        float(data["fps"]),
+        sc.frame_start,
+        "rebuilt",
+    )
+    _limbs_wear_their_own_chains(tf, follower)
+
+
+def test_predict_after_deleting_limbs_keeps_each_limb_on_its_chain(
+    scene, tf, checkpoint
+):
+    """The animator deleted some of the follower's limbs; Predict rebuilds them (the
+    model's body), each with its own chain's colour, and the shown flags colour them."""
+    _, leader = _sample_pair(tf)
+    follower = tscene.partner_of(leader)
+    _delete_limbs(follower, {1, 3}, also_one_of=4)
+    props = bpy.context.scene.topoformer
+    props.show_interpenetrations = True
+    assert bpy.ops.topoformer.predict_reaction(checkpoint=checkpoint) == {"FINISHED"}
+    assert tscene.partner_of(leader) == follower
+    _limbs_wear_their_own_chains(tf, follower)
+    from topoformer_blender import operators
+
+    now = operators.interaction_flags(bpy.context, leader, follower)
+    mats = {int(m["topoformer_chain"]): m for m in tscene.person_materials(follower)}
+    assert sorted(mats) == list(range(6))
+    for k, mat in mats.items():
+        expected = now["frames"][now["follower"][:, k]]
+        np.testing.assert_array_equal(tscene.flagged_frames(mat), expected, mat.name)
