@@ -76,6 +76,15 @@ def take_source(leader) -> str:
     return os.path.basename(bpy.data.filepath)
 
 
+def person_names(leader, follower) -> tuple[str, str]:
+    """The two objects' names for the GLB: two objects of one file are never named alike,
+    but two linked from different libraries may be, and are then told apart by their
+    libraries' names ("Leader [pair.blend]")."""
+    if leader.name != follower.name:
+        return leader.name, follower.name
+    return leader.name_full, follower.name_full
+
+
 def export_glb(
     context,
     path: str,
@@ -121,6 +130,9 @@ def export_glb(
         aif=aif,
         limb_radius=scene.limb_radius(),
         frame_start=int(start),
+        # The GLB's people, their skins, materials and meshes are named after the
+        # objects, so a re-import gives back "Alice" and "Bob", not "leader"/"follower".
+        names=person_names(leader, follower),
     )
     res["leader_name"], res["follower_name"] = leader.name, follower.name
     return res

@@ -22,7 +22,7 @@ The TypedDicts below (``Interaction``, ``LayoutInfo``, ...) exist at run time to
 shapes.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from os import PathLike
 from typing import Any, Literal, NotRequired, TypedDict, final
 
@@ -376,8 +376,13 @@ def export_gltf(
     aif: float | None = None,
     limb_radius: float = 0.045,
     frame_start: int | None = None,
+    names: Sequence[str] | None = None,
 ) -> None:
-    """Write one GLB: both people as armatures (``leader``, ``follower``, with skins), limb
+    """Write one GLB: both people as armatures (``leader``, ``follower``, with skins — or
+    ``names``, the leader's and the follower's name, e.g. their Blender objects': two
+    different non-empty strings without control characters or surrounding white space,
+    none a joint name of the layout, at most 255 bytes; they name each person's root node,
+    skin, materials, meshes and limb nodes, and go to ``extras.topoformer.names``), limb
     cylinders (a node per bone under its parent joint, aimed and stretched to the child
     joint) with one material per chain and person (``CHAIN_COLORS``), the motion, and —
     with ``flags`` ``[T-1, 6, 6]`` — the limb colours animated through

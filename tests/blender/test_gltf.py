@@ -109,3 +109,41 @@ def test_the_glb_names_its_take_without_a_path_of_this_machine(
             str(tmp_path) not in source
             and str(fixture_dir[fixture].parent) not in source
         )
+
+
+def _glb_json(path):
+    import json
+    import struct
+
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20 : 20 + length])
+
+
+def test_the_glb_names_the_people_after_their_objects(scene, tf, fixture_dir, tmp_path):
+    """The export names each person's root node, skin, materials and meshes after its
+    Blender object, and the file still validates."""
+    cmd = _validator()
+    assert bpy.ops.import_scene.topoformer_interaction(
+        filepath=str(fixture_dir["overlap"])
+    ) == {"FINISHED"}
+    bpy.data.objects["Leader"].name = "Alice"
+    bpy.data.objects["Follower"].name = "Bob's rig.001"
+    out = tmp_path / "named.glb"
+    assert bpy.ops.export_scene.topoformer_gltf(filepath=str(out)) == {"FINISHED"}
+    proc = subprocess.run([*cmd, str(out)], check=False, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "0 errors, 0 warnings" in proc.stdout
+    doc = _glb_json(out)
+    people = ["Alice", "Bob's rig.001"]
+    roots = [doc["nodes"][i]["name"] for i in doc["scenes"][0]["nodes"]]
+    assert roots == people
+    assert [s["name"] for s in doc["skins"]] == [f"{p}_skin" for p in people]
+    meshes = {m["name"] for m in doc["meshes"]}
+    assert {f"{p}_{c}_limb" for p in people for c in tf.CHAIN_NAMES} <= meshes
+    assert doc["extras"]["topoformer"]["names"] == people
+    # Blender's glTF importer gives the armatures back under those names.
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(out))
+    arms = sorted(o.name for o in bpy.data.objects if o.type == "ARMATURE")
+    assert arms == sorted(people), arms

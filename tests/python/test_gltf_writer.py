@@ -246,3 +246,44 @@ def test_limbs_stay_round_tubes_between_their_joints(tf, tmp_path, layout):
     joints = tf.layout(layout)["joints"]
     p, c = tf.layout(layout)["bones"][0]
     assert f"leader.{joints[p]}-{joints[c]}" in names
+
+
+def test_names_name_the_people_and_are_checked(tf, validator, sample, tmp_path):
+    """``names`` (e.g. the Blender objects') name each person's root node, skin,
+    materials, meshes and limbs; the default stays leader/follower."""
+    path = tmp_path / "named.glb"
+    tf.export_gltf(path, sample, names=("Alice", "Bob.001"))
+    validate(validator, path)
+    doc, _ = read_glb(path)
+    roots = [doc["nodes"][i]["name"] for i in doc["scenes"][0]["nodes"]]
+    assert roots == ["Alice", "Bob.001"]
+    assert [s["name"] for s in doc["skins"]] == ["Alice_skin", "Bob.001_skin"]
+    mats = {m["name"] for m in doc["materials"]}
+    meshes = {m["name"] for m in doc["meshes"]}
+    for person in ("Alice", "Bob.001"):
+        for chain in tf.CHAIN_NAMES:
+            assert f"{person}_{chain}" in mats
+            assert f"{person}_{chain}_limb" in meshes
+    assert not any(
+        n.get("name", "").startswith(("leader", "follower")) for n in doc["nodes"]
+    )
+    assert doc["extras"]["topoformer"]["names"] == ["Alice", "Bob.001"]
+    assert doc["extras"]["topoformer"]["persons"] == ["leader", "follower"]
+    # A list does as well as a tuple; None is the default.
+    tf.export_gltf(tmp_path / "list.glb", sample, names=["Alice", "Bob"])
+    tf.export_gltf(tmp_path / "default.glb", sample, names=None)
+    doc, _ = read_glb(tmp_path / "default.glb")
+    assert doc["extras"]["topoformer"]["names"] == ["leader", "follower"]
+    bad = tmp_path / "bad.glb"
+    for names, error, match in [
+        ("AB", TypeError, "names must be two strings.*the string 'AB'"),
+        (("Alice",), TypeError, "names must be two strings.*got 1 items"),
+        (("Alice", 3), TypeError, "names must be two strings.*of type int"),
+        (5, TypeError, "names must be two strings.*got a int"),
+        (("Alice", "Alice"), tf.TopoformerError, 'both named "Alice"'),
+        (("", "Bob"), tf.TopoformerError, 'names: the leader\'s name "" is empty'),
+        (("Alice", "Bo\tb"), tf.TopoformerError, "follower's name .*control character"),
+    ]:
+        with pytest.raises(error, match=match):
+            tf.export_gltf(bad, sample, names=names)
+    assert not bad.exists()

@@ -1,7 +1,8 @@
 //! glTF binary (GLB) export of a two-person interaction.
 //!
 //! One file holds:
-//! - both people as armatures named `leader` and `follower`: a node per joint (the rig of
+//! - both people as armatures named `leader` and `follower` (or the names given in
+//!   [`ExportOptions::names`]): a node per joint (the rig of
 //!   [`topoformer_core::rig`]), a skin with inverse bind matrices;
 //! - simple limbs: per bone a node under its parent joint's node holding an open unit
 //!   cylinder, rotated toward the child joint and stretched along its axis to reach it every
@@ -95,6 +96,11 @@ pub struct ExportOptions {
     /// when known, so a pipeline can put the animation back where it was (glTF times start
     /// at 0).
     pub frame_start: Option<i64>,
+    /// The names of the two people in file order (leader, follower), e.g. their objects'
+    /// names in Blender: the person root nodes, skins, materials, meshes and limb nodes
+    /// are named after them (`<name>`, `<name>_skin`, `<name>_<chain>`, …). `None`:
+    /// [`PERSONS`]. Checked by [`check_person_names`].
+    pub names: Option<[String; 2]>,
 }
 
 impl Default for ExportOptions {
@@ -104,8 +110,56 @@ impl Default for ExportOptions {
             sides: 8,
             aif: None,
             frame_start: None,
+            names: None,
         }
     }
+}
+
+/// The longest person name, in bytes (Blender's object names are at most 255 bytes since
+/// 5.0, 63 before).
+pub const MAX_NAME_BYTES: usize = 255;
+
+/// Checks the names of the two people (`field`: how the caller's front end spells the
+/// argument): each non-empty, without leading or trailing white space or control
+/// characters, at most [`MAX_NAME_BYTES`] bytes, and the two different, since the names
+/// are all that tells the two people's nodes apart. A name that is one of the layout's
+/// joint names is refused too: a tool looking a joint up by name (`HEAD`) would find the
+/// person's root node instead.
+pub fn check_person_names(names: &[String; 2], joints: &[&str], field: &str) -> Result<()> {
+    for (name, role) in names.iter().zip(PERSONS) {
+        let why = if name.trim().is_empty() {
+            Some("is empty".to_string())
+        } else if name.trim() != name {
+            Some("begins or ends with white space".to_string())
+        } else if let Some(c) = name.chars().find(|c| c.is_control()) {
+            Some(format!("holds the control character {:?}", c))
+        } else if name.len() > MAX_NAME_BYTES {
+            Some(format!(
+                "is {} bytes long, more than {MAX_NAME_BYTES}",
+                name.len()
+            ))
+        } else if joints.contains(&name.as_str()) {
+            Some(
+                "is one of the layout's joint names, which name the joint nodes under it"
+                    .to_string(),
+            )
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(Error::InvalidInput(format!(
+                "{field}: the {role}'s name {name:?} {why}"
+            )));
+        }
+    }
+    if names[0] == names[1] {
+        return Err(Error::InvalidInput(format!(
+            "{field}: the leader and the follower are both named {:?}; the two people's \
+             nodes are told apart by their names, so give them different ones",
+            names[0]
+        )));
+    }
+    Ok(())
 }
 
 impl ExportOptions {
@@ -552,6 +606,13 @@ pub fn glb_bytes(
     };
     let n = layout.joint_count();
     let limb_chains = layout.limb_chains();
+    let names: [&str; 2] = match &opts.names {
+        Some(names) => {
+            check_person_names(names, layout.joints, "names")?;
+            [names[0].as_str(), names[1].as_str()]
+        }
+        None => PERSONS,
+    };
     if n > 255 {
         return Err(Error::InvalidInput(format!(
             "{n} joints exceed the 255 of a GLB skin here"
@@ -591,7 +652,7 @@ pub fn glb_bytes(
     // (material index, person, chain) of every chain material, for the colour channels.
     let mut chain_materials: Vec<(usize, usize, usize)> = Vec::new();
 
-    for (person, name) in PERSONS.iter().enumerate() {
+    for (person, name) in names.iter().enumerate() {
         let motion = to_gltf_axes(if person == 0 {
             &interaction.leader
         } else {
@@ -810,6 +871,7 @@ pub fn glb_bytes(
         "action": interaction.action,
         "source": interaction.source,
         "persons": PERSONS,
+        "names": names,
         "chain_names": CHAIN_NAMES,
     });
     if let Some(f) = flags {
@@ -984,6 +1046,107 @@ mod tests {
             uniq.dedup();
             assert_eq!(uniq.len(), views.len());
         }
+    }
+
+    /// Every name a person's parts get, by kind.
+    fn person_parts(doc: &Value, person: usize) -> (String, String, Vec<String>, Vec<String>) {
+        let named = |key: &str| -> Vec<String> {
+            doc[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|x| x["name"].as_str().map(str::to_string))
+                .collect()
+        };
+        let root = doc["nodes"][doc["scenes"][0]["nodes"][person].as_u64().unwrap() as usize]
+            ["name"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        let skin = doc["skins"][person]["name"].as_str().unwrap().to_string();
+        let meshes = named("meshes");
+        let materials = named("materials");
+        (root, skin, meshes, materials)
+    }
+
+    #[test]
+    fn the_people_carry_the_names_given_and_leader_follower_by_default() {
+        let it = sample(LayoutId::Kinect15, 4);
+        let layout = LayoutId::Kinect15.layout();
+        let default = parse(&glb_bytes(&it, None, &ExportOptions::default()).unwrap());
+        let given = ["Alice.001".to_string(), "Bob's rig".to_string()];
+        let opts = ExportOptions {
+            names: Some(given.clone()),
+            ..ExportOptions::default()
+        };
+        let doc = parse(&glb_bytes(&it, None, &opts).unwrap());
+        for (doc, names) in [
+            (&default, ["leader", "follower"]),
+            (&doc, [given[0].as_str(), given[1].as_str()]),
+        ] {
+            assert_eq!(doc["extras"]["topoformer"]["names"], jv!(names));
+            assert_eq!(doc["extras"]["topoformer"]["persons"], jv!(PERSONS));
+            for (person, name) in names.iter().enumerate() {
+                let (root, skin, meshes, materials) = person_parts(doc, person);
+                assert_eq!(root, *name);
+                assert_eq!(skin, format!("{name}_skin"));
+                for chain in CHAIN_NAMES {
+                    assert!(
+                        materials.contains(&format!("{name}_{chain}")),
+                        "{materials:?}"
+                    );
+                    assert!(
+                        meshes.contains(&format!("{name}_{chain}_limb")),
+                        "{meshes:?}"
+                    );
+                }
+                let nodes = doc["nodes"].as_array().unwrap();
+                for &(p, c) in layout.bones {
+                    let limb = format!("{name}.{}-{}", layout.joints[p], layout.joints[c]);
+                    assert_eq!(nodes.iter().filter(|n| n["name"] == limb).count(), 1);
+                }
+            }
+        }
+        // Nothing else changes: the same document but for the names.
+        let text = |doc: &Value| doc.to_string();
+        let renamed = text(&doc)
+            .replace("Alice.001", "leader")
+            .replace("Bob's rig", "follower");
+        assert_eq!(renamed, text(&default));
+    }
+
+    #[test]
+    fn bad_person_names_are_refused_naming_the_person() {
+        let it = sample(LayoutId::Kinect15, 3);
+        let export = |a: &str, b: &str| {
+            let opts = ExportOptions {
+                names: Some([a.to_string(), b.to_string()]),
+                ..ExportOptions::default()
+            };
+            glb_bytes(&it, None, &opts)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        };
+        for (a, b, want) in [
+            ("", "Bob", "the leader's name \"\" is empty"),
+            ("Alice", "  ", "the follower's name \"  \" is empty"),
+            (" Alice", "Bob", "begins or ends with white space"),
+            ("Alice", "Bo\nb", "control character"),
+            ("Alice", "Alice", "both named \"Alice\""),
+            ("HEAD", "Bob", "one of the layout's joint names"),
+        ] {
+            let err = export(a, b).unwrap_err();
+            assert!(
+                err.starts_with("names: ") || err.contains("names: "),
+                "{err}"
+            );
+            assert!(err.contains(want), "{a:?}, {b:?}: {err}");
+        }
+        let long = "x".repeat(MAX_NAME_BYTES + 1);
+        assert!(export(&long, "Bob").unwrap_err().contains("bytes long"));
+        export(&"x".repeat(MAX_NAME_BYTES), "Bob").unwrap();
+        export("Leader", "leader").unwrap();
+        export("Léa 👋", "Follower predicted hug").unwrap();
     }
 
     #[test]

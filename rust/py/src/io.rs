@@ -267,13 +267,16 @@ pub(crate) fn synthetic_sample(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 /// `[T-1, 6, 6]` bool colour the limbs (e.g. `aif(...)["flags"]` or
 /// `interpenetration_flags(...)["flags"]`); None = no colour animation. `aif` is stored in
 /// the file's extras when given, and so is `frame_start` (the scene frame of time 0).
+/// `names` (leader's, follower's; e.g. their objects' names in Blender) name the two
+/// people's nodes, skins, materials and meshes; None = `leader` and `follower`.
 #[pyfunction]
 // The default radius spelt out for help() (pyo3 renders a constant as `...`); a test
 // checks it equals `LIMB_RADIUS`.
 #[pyo3(
-    signature = (path, interaction, flags=None, aif=None, limb_radius=topoformer_gltf::LIMB_RADIUS, frame_start=None),
-    text_signature = "(path, interaction, flags=None, aif=None, limb_radius=0.045, frame_start=None)"
+    signature = (path, interaction, flags=None, aif=None, limb_radius=topoformer_gltf::LIMB_RADIUS, frame_start=None, names=None),
+    text_signature = "(path, interaction, flags=None, aif=None, limb_radius=0.045, frame_start=None, names=None)"
 )]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn export_gltf(
     py: Python<'_>,
     path: PathBuf,
@@ -282,16 +285,22 @@ pub(crate) fn export_gltf(
     aif: Option<f64>,
     limb_radius: f32,
     frame_start: Option<i64>,
+    names: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<()> {
     let it = interaction_arg(interaction)?;
     let flags = match flags {
         Some(f) if !f.is_none() => Some(bool3(f, "flags")?),
         _ => None,
     };
+    let names = match names {
+        Some(n) if !n.is_none() => Some(person_names(n)?),
+        _ => None,
+    };
     let opts = ExportOptions {
         limb_radius,
         aif,
         frame_start,
+        names,
         ..ExportOptions::default()
     };
     heavy(py, move || {
@@ -302,4 +311,36 @@ pub(crate) fn export_gltf(
             &opts,
         )?)
     })
+}
+
+/// `names` of `export_gltf`: two strings (the leader's, then the follower's), in a tuple,
+/// a list or any other sequence but a string (whose characters would be the names).
+fn person_names(names: &Bound<'_, PyAny>) -> PyResult<[String; 2]> {
+    let wrong = |got: String| {
+        pyo3::exceptions::PyTypeError::new_err(format!(
+            "names must be two strings, the leader's and the follower's name, got {got}"
+        ))
+    };
+    if names.is_instance_of::<pyo3::types::PyString>() {
+        return Err(wrong(format!("the string {}", names.repr()?)));
+    }
+    let items: Vec<Bound<'_, PyAny>> = match names.try_iter() {
+        Ok(iter) => iter.collect::<PyResult<_>>()?,
+        Err(_) => return Err(wrong(format!("a {}", names.get_type().name()?))),
+    };
+    if items.len() != 2 {
+        return Err(wrong(format!("{} items", items.len())));
+    }
+    let text = |item: &Bound<'_, PyAny>| -> PyResult<String> {
+        item.extract::<String>().map_err(|_| {
+            wrong(format!(
+                "an item of type {}",
+                item.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
+            ))
+        })
+    };
+    Ok([text(&items[0])?, text(&items[1])?])
 }
