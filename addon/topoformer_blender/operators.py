@@ -248,7 +248,8 @@ def interaction_flags(
     AIF definition (prediction vs ground truth) where the follower holds a prediction and
     the leader's source file gives ground truth; the ground-truth-free variant otherwise.
     Returns a dict: frames, leader/follower ``[T, 6]`` per-chain flags aligned to frames,
-    pair flags, mean, kind ("aif" or "ground-truth-free"), note, and the sampled motions.
+    pair flags, mean, kind ("aif" or "ground-truth-free"), note, the sampled motions and
+    whether they came from the sampling cache (``scene.sample_joints_cached``).
     A one-frame ``frames_range`` (an export of a still pose) has no frame transition and
     so no flags: kind "no", ``pair_flags`` None.
     """
@@ -263,10 +264,13 @@ def interaction_flags(
     flayout, _, _ = scene.joint_sources(follower)
     if layout != flayout:
         raise ValueError(f"leader layout {layout} and follower layout {flayout} differ")
+    cached = False
     if sampled is not None and np.array_equal(sampled[0], frames):
         a, b = sampled[1], sampled[2]
     else:
-        a, b = scene.sample_joints(context, [leader, follower], frames)
+        # An unchanged pair (Show again, then Export) is not evaluated frame by frame
+        # again: the joints sampled last time, while nothing they depend on has changed.
+        (a, b), cached = scene.sample_joints_cached(context, [leader, follower], frames)
     if len(frames) == 1:
         none = np.zeros((1, tf.CHAINS), dtype=bool)
         return {
@@ -279,6 +283,7 @@ def interaction_flags(
             "note": "one frame has no frame transitions to flag",
             "motion": (a, b),
             "layout": layout,
+            "cached": cached,
         }
     note = ""
     gt = None
@@ -312,6 +317,7 @@ def interaction_flags(
         "note": note,
         "motion": (a, b),
         "layout": layout,
+        "cached": cached,
     }
 
 

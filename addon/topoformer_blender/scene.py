@@ -874,6 +874,237 @@ def sample_joints(context, objects, frames, progress=None) -> list[np.ndarray]:
     return out
 
 
+# --------------------------------------------------------------------------- sampling cache
+#: Joints last sampled per tuple of armatures (``sample_joints_cached``): their sampling
+#: state (``sampling_state``) then, and the positions. A few pairs at most, in the order
+#: last used; a session's only (never saved).
+_SAMPLED: dict[tuple, tuple[str, list[np.ndarray]]] = {}
+_SAMPLED_PAIRS = 4
+
+#: Interpolations whose values between keys depend on only the keys' frames and values.
+_PLAIN_INTERPOLATIONS = np.array(
+    [compat.interpolation_value(name) for name in ("CONSTANT", "LINEAR")], np.int32
+)
+_BEZIER = compat.interpolation_value("BEZIER")
+
+
+def clear_sampling_cache() -> None:
+    _SAMPLED.clear()
+
+
+def _floats(collection, prop: str, width: int) -> bytes:
+    out = np.empty(len(collection) * width, dtype=np.float32)
+    collection.foreach_get(prop, out)
+    return out.tobytes()
+
+
+def _ints(collection, prop: str) -> bytes:
+    out = np.empty(len(collection), dtype=np.int32)
+    collection.foreach_get(prop, out)
+    return out.tobytes()
+
+
+def _curves_state(digest, action: bpy.types.Action) -> str:
+    """Add what ``action`` plays to ``digest``: more than ``keys_fingerprint`` (which
+    predictions store in files, so it stays as it is) — the handles and easing of keys
+    whose interpolation uses them, the extrapolation, the groups' mute switches. "" or
+    why its curves can play differently with none of that changed (modifiers, baked
+    samples)."""
+    curves = sorted(
+        compat.action_fcurves(action), key=lambda fc: (fc.data_path, fc.array_index)
+    )
+    for fcurve in curves:
+        where = f"'{action.name}' {fcurve.data_path}[{fcurve.array_index}]"
+        if len(fcurve.modifiers):
+            return f"the F-curve {where} has modifiers"
+        if len(fcurve.sampled_points):
+            return f"the F-curve {where} is baked to samples"
+        points = fcurve.keyframe_points
+        group_mute = fcurve.group is not None and fcurve.group.mute
+        digest.update(f"{where} {len(points)} {fcurve.mute} {group_mute}".encode())
+        digest.update(fcurve.extrapolation.encode())
+        interpolations = compat.keyframe_interpolations(fcurve)
+        digest.update(interpolations.tobytes())
+        digest.update(_floats(points, "co", 2))
+        plain = np.isin(interpolations, _PLAIN_INTERPOLATIONS)
+        if not plain.all():
+            digest.update(_floats(points, "handle_left", 2))
+            digest.update(_floats(points, "handle_right", 2))
+        if not (plain | (interpolations == _BEZIER)).all():
+            digest.update(_ints(points, "easing"))
+            for prop in ("back", "amplitude", "period"):
+                digest.update(_floats(points, prop, 1))
+    return ""
+
+
+def _transform_state(digest, obj: bpy.types.Object) -> None:
+    """An object's own transform values (animated ones as they are now: the sampling
+    overwrites them, frame by frame, from their curves)."""
+    digest.update(f"{obj.rotation_mode} {obj.parent_type} {obj.parent_bone}".encode())
+    for prop in (
+        "location",
+        "rotation_euler",
+        "rotation_quaternion",
+        "rotation_axis_angle",
+        "scale",
+        "delta_location",
+        "delta_rotation_euler",
+        "delta_rotation_quaternion",
+        "delta_scale",
+    ):
+        digest.update(np.array(getattr(obj, prop), dtype=np.float64).tobytes())
+    digest.update(np.array(obj.matrix_parent_inverse, dtype=np.float64).tobytes())
+
+
+def _animation_state(digest, id_block) -> str:
+    """What plays on an ID (its action, slot and blending), or why that cannot be told
+    from its curves alone (drivers, NLA strips, tweak mode)."""
+    ad = id_block.animation_data
+    if ad is None:
+        digest.update(b"no animation")
+        return ""
+    if len(ad.drivers):
+        return f"'{id_block.name}' has drivers"
+    if ad.use_tweak_mode:
+        return f"'{id_block.name}' is in NLA tweak mode"
+    if ad.use_nla and any(len(track.strips) for track in ad.nla_tracks):
+        return f"'{id_block.name}' plays NLA strips"
+    digest.update(
+        f"{ad.use_nla} {len(ad.nla_tracks)} {ad.action_blend_type} "
+        f"{ad.action_extrapolation} {ad.action_influence!r}".encode()
+    )
+    action = ad.action
+    if action is None:
+        digest.update(b"no action")
+        return ""
+    slot = getattr(ad, "action_slot", None)
+    digest.update(
+        f"{action.name_full} {action.as_pointer()} "
+        f"{slot.identifier if slot is not None else ''} {action.use_frame_range} "
+        f"{action.use_cyclic} {action.frame_start!r} {action.frame_end!r}".encode()
+    )
+    return _curves_state(digest, action)
+
+
+def _armature_state(digest, obj: bpy.types.Object) -> str:
+    """Everything ``sample_joints`` reads of one armature, or why some of its poses can
+    change with none of it changed."""
+    if obj.mode == "EDIT" or obj.data.is_editmode:
+        return f"'{obj.name}' is in Edit Mode"
+    if len(obj.constraints):
+        return f"'{obj.name}' has object constraints"
+    bones = obj.pose.bones
+    constrained = next((pb.name for pb in bones if len(pb.constraints)), None)
+    if constrained is not None:
+        return f"the bone '{constrained}' of '{obj.name}' has constraints"
+    for id_block in (obj, obj.data):
+        why = _animation_state(digest, id_block)
+        if why:
+            return why
+    digest.update(
+        f"{obj.name_full} {obj.as_pointer()} {obj.data.pose_position}".encode()
+    )
+    props = obj.topoformer
+    digest.update(props.layout.encode())
+    for item in props.mapping:
+        digest.update(f"{item.joint}={item.bone}:{item.use_tail};".encode())
+    _transform_state(digest, obj)
+    # Rest bones: their matrices, lengths, parents and inheritance.
+    data_bones = obj.data.bones
+    digest.update(_floats(data_bones, "matrix_local", 16))
+    digest.update(_floats(data_bones, "head_local", 3))
+    digest.update(_floats(data_bones, "tail_local", 3))
+    for bone in data_bones:
+        digest.update(
+            f"{bone.name}<{bone.parent.name if bone.parent else ''} "
+            f"{bone.use_connect} {bone.use_inherit_rotation} {bone.inherit_scale} "
+            f"{bone.use_local_location} {bone.use_relative_parent};".encode()
+        )
+    # Pose values (animated ones as they are now, as for the object's transform).
+    for prop, width in (
+        ("location", 3),
+        ("rotation_quaternion", 4),
+        ("rotation_euler", 3),
+        ("rotation_axis_angle", 4),
+        ("scale", 3),
+    ):
+        digest.update(_floats(bones, prop, width))
+    digest.update(" ".join(pb.rotation_mode for pb in bones).encode())
+    # The parents above it move it too: cached only while none is animated or
+    # constrained (their transforms are then all they add).
+    parent = obj.parent
+    while parent is not None:
+        if parent.animation_data is not None and (
+            parent.animation_data.action is not None
+            or len(parent.animation_data.drivers)
+            or len(parent.animation_data.nla_tracks)
+        ):
+            return f"'{obj.name}''s parent '{parent.name}' is animated"
+        if len(parent.constraints):
+            return f"'{obj.name}''s parent '{parent.name}' has constraints"
+        if obj.parent_type != "OBJECT":
+            return f"'{obj.name}' is parented to a bone or vertex of '{parent.name}'"
+        digest.update(f"{parent.name_full} {parent.as_pointer()}".encode())
+        _transform_state(digest, parent)
+        obj, parent = parent, parent.parent
+    return ""
+
+
+def sampling_state(context, objects, frames) -> tuple[str, str]:
+    """A digest of everything that decides what ``sample_joints`` returns for
+    ``objects`` at ``frames``: their actions' curves (keys, handles, interpolations,
+    extrapolation, mute switches), the frames, the rest bones, the unkeyed transform and
+    pose values, the bone mapping, the parents' transforms and the scene's time mapping.
+    Equal digests: equal sampled joints.
+
+    ``("", why)`` where some pose could change with none of that changed — constraints
+    (on the object, a bone or a parent), drivers, NLA strips, F-curve modifiers, an
+    animated parent, Edit Mode, frame-change handlers: such a pair is sampled every
+    time."""
+    handlers = bpy.app.handlers
+    if len(handlers.frame_change_pre) or len(handlers.frame_change_post):
+        # A script run at every frame change may pose the bones itself.
+        return "", "frame-change handlers are registered (a script may pose the bones)"
+    digest = hashlib.sha256()
+    sc = context.scene
+    digest.update(
+        f"{sc.name_full} {sc.as_pointer()} {sc.render.frame_map_old} "
+        f"{sc.render.frame_map_new}".encode()
+    )
+    digest.update(np.asarray(frames, dtype=np.int64).tobytes())
+    for obj in objects:
+        why = _armature_state(digest, obj)
+        if why:
+            return "", why
+    return digest.hexdigest(), ""
+
+
+def sample_joints_cached(context, objects, frames) -> tuple[list[np.ndarray], bool]:
+    """``sample_joints`` of ``objects`` at ``frames``, or the joints sampled last time
+    for them when nothing they depend on has changed since (``sampling_state``): Show
+    Interpenetrations and the export of an unchanged pair do not evaluate the scene
+    frame by frame again. Returns ``(joints, whether they came from the cache)``; the
+    arrays are the caller's own copies."""
+    key = tuple((obj.name_full, obj.as_pointer()) for obj in objects)
+    state, _ = sampling_state(context, objects, frames)
+    if any(context.view_layer.objects.get(obj.name) is None for obj in objects):
+        # Refused by the sampling as ever (Blender does not evaluate such an object),
+        # even though the joints it played before are still known.
+        state = ""
+    hit = _SAMPLED.pop(key, None)
+    if state and hit is not None and hit[0] == state:
+        _SAMPLED[key] = hit
+        return [a.copy() for a in hit[1]], True
+    # The state is taken before sampling, which changes only animated values (and puts
+    # them back at the current frame).
+    out = sample_joints(context, objects, frames)
+    if state:
+        _SAMPLED[key] = (state, [a.copy() for a in out])
+        while len(_SAMPLED) > _SAMPLED_PAIRS:
+            _SAMPLED.pop(next(iter(_SAMPLED)))
+    return out, False
+
+
 # --------------------------------------------------------------------------- colours
 def _color_targets(mat: bpy.types.Material):
     """(id, data path) pairs whose colour is keyed for a material."""

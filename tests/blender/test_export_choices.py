@@ -174,9 +174,10 @@ def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
         m["name"]: m["pbrMetallicRoughness"]["baseColorFactor"]
         for m in doc["materials"]
     }
+    # The GLB's people are named after the objects (their materials `<name>_<chain>`).
     for obj, person in (
-        (bpy.data.objects["Leader"], "leader"),
-        (bpy.data.objects["Follower"], "follower"),
+        (bpy.data.objects["Leader"], "Leader"),
+        (bpy.data.objects["Follower"], "Follower"),
     ):
         for chain, mat in zip(
             tf.CHAIN_NAMES, tscene.person_materials(obj), strict=True
@@ -189,7 +190,8 @@ def test_the_glb_looks_as_the_scene_does(scene, tf, fixture_dir, tmp_path):
     # at LIMB_RADIUS and differs from one at another radius.
     def limb_extent(path):
         d = _doc(path)
-        mesh = next(m for m in d["meshes"] if m["name"] == "leader_torso_limb")
+        # The leader's (the first person's) torso limb, whatever the person's name.
+        mesh = next(m for m in d["meshes"] if m["name"].endswith("_torso_limb"))
         acc = d["accessors"][mesh["primitives"][0]["attributes"]["POSITION"]]
         return np.subtract(acc["max"], acc["min"])
 
