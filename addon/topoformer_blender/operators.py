@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import threading
 import time
 
 import bpy
@@ -461,24 +462,69 @@ def body_source(context, leader, layout: str, keep_body: bool | None):
 DECODINGS = ("autoregressive", "parallel", "checkpoint")
 
 
+class PredictionCancelled(Exception):
+    """Esc pressed while the model predicted: nothing was keyed."""
+
+
+class ModelStep:
+    """The model's part of a prediction, the one that takes seconds to minutes on a long
+    take: ``run(progress)`` returns the prediction, calling ``progress(done, total)``
+    after each predicted window (an exception it raises stops the model and is raised by
+    ``run``); ``show(fraction)`` moves Blender's progress bar (main thread only)."""
+
+    def __init__(self, run, show):
+        self.run = run
+        self.show = show
+
+
 def predict(context, *args, **kwargs) -> dict:
-    """Predict the follower for the leader armature (``_predict``'s arguments), and give
-    back Pose Mode where it was started in: the add-on works in Object Mode (it reads
-    evaluated poses and rebuilds bones), but only Edit Mode has to be left for that.
-    Edit Mode is not re-entered (its edits were written back on leaving)."""
+    """Predict the follower for the leader armature (``_predict``'s arguments), all at
+    once: headless scripts, tests and the operator's ``execute``. The modal operator
+    drives :func:`predict_steps` itself, the model in a thread so that Esc can stop it."""
+    steps = predict_steps(context, *args, **kwargs)
+    step = next(steps)
+    pred, error = None, None
+    try:
+        pred = step.run(lambda done, total: step.show(done / total))
+    except BaseException as exc:  # noqa: BLE001 - raised again by predict_steps
+        error = exc
+    return finish_steps(steps, pred, None, error)
+
+
+def finish_steps(steps, pred, context, error=None) -> dict:
+    """Resume :func:`predict_steps` after its model step: key ``pred`` (``context``: the
+    resuming call's, None for the first one's), or raise the model's ``error`` there, so
+    that it cleans up (progress bar, Pose Mode) in a valid context."""
+    try:
+        steps.send((pred, context, error))
+    except StopIteration as done:
+        return done.value
+    raise RuntimeError("predict_steps went on after keying the prediction")
+
+
+def predict_steps(context, *args, **kwargs):
+    """Predict the follower in steps (a generator): it yields the :class:`ModelStep` once
+    the leader is sampled, and takes back ``(prediction, context, error)`` — the context
+    of the call that resumes it (None: the first one's still holds) and the model's
+    exception, raised there, if it failed — then keys the follower and returns
+    :func:`_predict`'s dict (:func:`finish_steps`). Gives back Pose Mode
+    where it was started in: the add-on works in Object Mode (it reads evaluated poses and
+    rebuilds bones), but only Edit Mode has to be left for that. Edit Mode is not
+    re-entered (its edits were written back on leaving)."""
+    contexts = [context]
     active = context.view_layer.objects.active
     pose_mode = active is not None and active.mode == "POSE"
     try:
-        return _predict(context, *args, **kwargs)
+        return (yield from _predict(contexts, *args, **kwargs))
     finally:
         if pose_mode and active.mode != "POSE":
             with contextlib.suppress(RuntimeError, ReferenceError):
-                context.view_layer.objects.active = active
+                contexts[0].view_layer.objects.active = active
                 bpy.ops.object.mode_set(mode="POSE")
 
 
 def _predict(
-    context,
+    contexts,
     leader_name="",
     checkpoint="",
     action="",
@@ -493,7 +539,9 @@ def _predict(
     default), in any case, or "" (the panel's choice); `keep_body` True puts the
     prediction on the existing follower's bone lengths, `on_floor` True stands it on the leader's floor (the core's floor step), False keeps
     the network's height; None takes the panel's choice for either. Returns timing and
-    metric figures."""
+    metric figures. A generator (:func:`predict_steps`); ``contexts[0]`` is the context,
+    replaced by the one of the call that resumes it after the model."""
+    context = contexts[0]
     t0 = time.perf_counter()
     props = context.scene.topoformer
     # The panel's identifiers are upper-case and scripts pass lower-case ones: both go.
@@ -558,19 +606,27 @@ def _predict(
         wm.progress_update(50)
         if on_floor is None:
             on_floor = not props.keep_model_height
-        pred = np.ascontiguousarray(
-            model.predict(
+        step = ModelStep(
+            lambda progress: model.predict(
                 motion,
                 action,
                 decoding or None,
                 fps=scene_fps,
                 floor_contact=on_floor,
-                # A long take or autoregressive decoding takes seconds to a minute:
-                # the window by window count moves the bar through that.
-                progress=lambda done, total: wm.progress_update(50 + 30 * done / total),
+                progress=progress,
             ),
-            dtype=np.float32,
+            # A long take or autoregressive decoding takes seconds to a minute: the
+            # window by window count moves the bar through that.
+            lambda fraction: wm.progress_update(50 + 30 * fraction),
         )
+        pred, resumed, error = yield step
+        if resumed is not None:
+            # A modal operator's later call: its context is the one valid now.
+            contexts[0] = context = resumed
+            wm = context.window_manager
+        if error is not None:
+            raise error
+        pred = np.ascontiguousarray(pred, dtype=np.float32)
         if body_motion:
             lengths = tf.bone_lengths(layout, body_motion[0])
             pred = tf.with_bone_lengths(layout, pred, lengths)
@@ -700,6 +756,52 @@ def _decoding_search(self, context, edit_text):
     return [d for d in DECODINGS if edit_text.lower() in d]
 
 
+class ModelJob:
+    """A :class:`ModelStep` run in a thread: ``cancel()`` makes its progress callback
+    raise :class:`PredictionCancelled` at the next predicted window, which stops the
+    model (the core stops when the callback raises); ``done()``, then ``result`` or
+    ``error``. The thread touches no Blender data: ``fraction`` is for the main thread to
+    show."""
+
+    def __init__(self, step: ModelStep):
+        self.fraction = 0.0
+        self.result = None
+        self.error = None
+        self._cancelled = threading.Event()
+        self._thread = threading.Thread(
+            target=self._work, args=(step,), name="TopoFormer predict", daemon=True
+        )
+        self._thread.start()
+
+    def _progress(self, done: int, total: int) -> None:
+        if self._cancelled.is_set():
+            raise PredictionCancelled(f"cancelled after {done} of {total} windows")
+        self.fraction = done / total
+
+    def _work(self, step: ModelStep) -> None:
+        try:
+            self.result = step.run(self._progress)
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self.error = exc
+
+    def cancel(self) -> None:
+        self._cancelled.set()
+
+    def done(self) -> bool:
+        return not self._thread.is_alive()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        self._thread.join(timeout)
+        return self.done()
+
+
+def _say(context, text: str | None) -> None:
+    """The status bar's text while the model runs (None: Blender's own again)."""
+    workspace = getattr(context, "workspace", None)
+    if workspace is not None:
+        workspace.status_text_set(text)
+
+
 class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
     """Predict the follower's reaction to the leader armature with the TopoFormer model"""
 
@@ -763,26 +865,88 @@ class TOPOFORMER_OT_predict_reaction(bpy.types.Operator):
         options=_SKIP_SAVE,
     )
 
+    def _arguments(self) -> tuple:
+        start = self.frame_start if self.frame_start >= 0 else None
+        end = self.frame_end if self.frame_end >= 0 else None
+        return (
+            self.leader,
+            self.checkpoint,
+            self.action,
+            start,
+            end,
+            self.decoding,
+            {"PANEL": None, "FOLLOWER": True, "MODEL": False}[self.body],
+            {"PANEL": None, "LEADER": True, "MODEL": False}[self.floor],
+        )
+
     def execute(self, context):
         try:
-            start = self.frame_start if self.frame_start >= 0 else None
-            end = self.frame_end if self.frame_end >= 0 else None
-            res = predict(
-                context,
-                self.leader,
-                self.checkpoint,
-                self.action,
-                start,
-                end,
-                self.decoding,
-                {"PANEL": None, "FOLLOWER": True, "MODEL": False}[self.body],
-                {"PANEL": None, "LEADER": True, "MODEL": False}[self.floor],
-            )
+            res = predict(context, *self._arguments())
         except Exception as exc:  # noqa: BLE001 - every error becomes a report
-            # The status line under the button must not keep showing an earlier success.
-            context.scene.topoformer.status = f"Predict Reaction failed: {exc}"
-            self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
+            return self._failed(context, exc)
+        return self._finished(context, res)
+
+    def invoke(self, context, event):
+        """From the UI: the model runs in a thread while this operator waits modally,
+        so Esc stops it (between two predicted windows) and nothing is keyed. Without a
+        window (background Blender, scripts) the prediction runs at once, as ``execute``."""
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            self._steps = predict_steps(context, *self._arguments())
+            self._step = next(self._steps)
+        except Exception as exc:  # noqa: BLE001
+            return self._failed(context, exc)
+        self._job = ModelJob(self._step)
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        _say(context, "Predict Reaction: the model is predicting (Esc cancels)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC" and event.value == "PRESS":
+            self._job.cancel()
+            _say(context, "Predict Reaction: cancelling after the current window…")
+        if event.type == "TIMER":
+            self._step.show(self._job.fraction)
+            if self._job.done():
+                return self._resume(context)
+        # Every other event is swallowed: the scene must not change under the prediction.
+        return {"RUNNING_MODAL"}
+
+    def _resume(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        _say(context, None)
+        try:
+            res = finish_steps(self._steps, self._job.result, context, self._job.error)
+        except PredictionCancelled:
+            msg = "Predict Reaction cancelled (Esc): nothing was keyed"
+            context.scene.topoformer.status = msg
+            self.report({"INFO"}, msg)
             return {"CANCELLED"}
+        except Exception as exc:  # noqa: BLE001
+            return self._failed(context, exc)
+        return self._finished(context, res)
+
+    def cancel(self, context):
+        """Blender ends the modal operator (its window closed): the model is stopped and
+        the prediction dropped, cleaning up as a cancelled one."""
+        self._job.cancel()
+        self._job.wait()
+        context.window_manager.event_timer_remove(self._timer)
+        with contextlib.suppress(Exception):
+            finish_steps(
+                self._steps, None, context, PredictionCancelled("window closed")
+            )
+
+    def _failed(self, context, exc):
+        # The status line under the button must not keep showing an earlier success.
+        context.scene.topoformer.status = f"Predict Reaction failed: {exc}"
+        self.report({"ERROR"}, f"Predict Reaction failed: {exc}")
+        return {"CANCELLED"}
+
+    def _finished(self, context, res):
         msg = (
             f"Predicted '{res['follower'].name}' for '{res['leader_name']}': "
             f"{len(res['frames'])} frames of '{res['label']}' in "

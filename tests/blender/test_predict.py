@@ -377,3 +377,112 @@ def test_the_follower_stands_on_the_leaders_floor_unless_told(scene, tf, checkpo
         checkpoint=checkpoint, action=label, floor="LEADER"
     ) == {"FINISHED"}
     _assert_follower_follows(tf, layout, on_floor)
+
+
+def test_a_prediction_cancelled_in_the_model_step_keys_nothing(scene, tf, checkpoint):
+    """What Esc does in the modal Predict: the model's thread stops at its next window
+    (its progress callback raises) and the prediction ends there, the pair untouched."""
+    from topoformer_blender import io_import, operators
+    from topoformer_blender import scene as tscene
+
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    leader = bpy.data.objects["Leader"]
+    follower = tscene.partner_of(leader)
+    before = follower.animation_data.action
+    actions = set(bpy.data.actions)
+    props = bpy.context.scene.topoformer
+    props.status = "before"
+    steps = operators.predict_steps(bpy.context, checkpoint=checkpoint)
+    job = operators.ModelJob(next(steps))
+    job.cancel()
+    assert job.wait(timeout=300)
+    assert isinstance(job.error, operators.PredictionCancelled), job.error
+    with pytest.raises(operators.PredictionCancelled, match="cancelled after"):
+        operators.finish_steps(steps, job.result, bpy.context, job.error)
+    assert follower.animation_data.action == before
+    assert set(bpy.data.actions) == actions
+    assert not follower.topoformer.predicted
+    assert props.status == "before"
+    # Not cancelled, the thread's prediction is keyed as the synchronous one is.
+    steps = operators.predict_steps(bpy.context, checkpoint=checkpoint)
+    job = operators.ModelJob(next(steps))
+    assert job.wait(timeout=300) and job.error is None
+    res = operators.finish_steps(steps, job.result, bpy.context)
+    assert res["follower"] == follower and follower.topoformer.predicted
+    assert follower.animation_data.action != before
+    want = operators.predict(bpy.context, checkpoint=checkpoint)["prediction"]
+    np.testing.assert_allclose(res["prediction"], want, atol=1e-5)
+
+
+def test_predict_invoked_without_a_window_runs_at_once(scene, tf, checkpoint):
+    """Background Blender (scripts, the tests) has no window to run modally in: invoking
+    Predict (as a button does) predicts synchronously and finishes."""
+    from topoformer_blender import io_import
+
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    res = bpy.ops.topoformer.predict_reaction("INVOKE_DEFAULT", checkpoint=checkpoint)
+    assert res == {"FINISHED"}
+    assert bpy.context.scene.topoformer.status.startswith("Predicted ")
+
+
+def _modal_operator(steps, step, job, reports):
+    """The modal Predict's state as ``invoke`` leaves it, on a stand-in for the operator
+    (Blender runs modal operators only in a window's event loop, which headless Blender
+    has not): its own methods, bound to it."""
+    import types
+
+    from topoformer_blender import operators
+
+    cls = operators.TOPOFORMER_OT_predict_reaction
+    op = types.SimpleNamespace(
+        _steps=steps,
+        _step=step,
+        _job=job,
+        _timer=bpy.context.window_manager.event_timer_add(0.1, window=None),
+        report=lambda level, msg: reports.append((level, msg)),
+    )
+    for name in ("modal", "_resume", "_failed", "_finished"):
+        setattr(op, name, types.MethodType(getattr(cls, name), op))
+    return op
+
+
+def _event(kind, value="NOTHING"):
+    import types
+
+    return types.SimpleNamespace(type=kind, value=value)
+
+
+def test_the_modal_predict_ends_cancelled_on_esc_and_finished_without(
+    scene, tf, checkpoint
+):
+    """The modal loop: Esc cancels the model's thread and the operator ends CANCELLED
+    with nothing keyed; other events are swallowed while it runs; a run not cancelled
+    keys the follower and reports as execute does."""
+    from topoformer_blender import io_import, operators
+    from topoformer_blender import scene as tscene
+
+    io_import.add_interaction(bpy.context, tf.synthetic_sample(), fmt="synthetic")
+    follower = tscene.partner_of(bpy.data.objects["Leader"])
+    before = follower.animation_data.action
+    for esc in (True, False):
+        reports = []
+        steps = operators.predict_steps(bpy.context, checkpoint=checkpoint)
+        step = next(steps)
+        op = _modal_operator(steps, step, operators.ModelJob(step), reports)
+        if esc:
+            assert op.modal(bpy.context, _event("ESC", "PRESS")) == {"RUNNING_MODAL"}
+        assert op.modal(bpy.context, _event("LEFTMOUSE", "PRESS")) == {"RUNNING_MODAL"}
+        assert op._job.wait(timeout=300)
+        result = op.modal(bpy.context, _event("TIMER"))
+        status = bpy.context.scene.topoformer.status
+        if esc:
+            assert result == {"CANCELLED"}
+            assert reports == [({"INFO"}, status)]
+            assert "cancelled (Esc): nothing was keyed" in status
+            assert follower.animation_data.action == before
+            assert not follower.topoformer.predicted
+        else:
+            assert result == {"FINISHED"}
+            assert status.startswith(f"Predicted '{follower.name}'"), status
+            assert follower.animation_data.action != before
+            assert follower.topoformer.predicted
