@@ -24,6 +24,10 @@ use topoformer_model::{CpuBackend, Decoding, Predictor};
 
 use super::{refuse_overwriting_inputs, same_file, write_output, ProtocolArg};
 
+pub(crate) mod coverage;
+
+use coverage::UntestedClass;
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Dataset folder.
@@ -220,10 +224,10 @@ impl Leakage {
 }
 
 /// Refuses a checkpoint `-c name=path` whose layout or classes do not fit the test data
-/// (naming it and the classes it lacks), and notes when it was trained on another folder or
+/// (naming it and the classes it lacks), and tells when it was trained on another folder or
 /// protocol than the one evaluated: the test sequences may then have been trained on. The
-/// note is returned too, for the tables and the JSON to mark its rows: the files people
-/// paste into reports must carry it, not only the terminal.
+/// note is returned, for stderr and for the tables and the JSON to mark its rows: the files
+/// people paste into reports must carry it, not only the terminal.
 fn check_checkpoint_fits(
     name: &str,
     path: &Path,
@@ -273,9 +277,6 @@ fn check_checkpoint_fits(
     let train_ids: Vec<&str> = data.train.iter().map(|s| s.id.as_str()).collect();
     let test_ids: Vec<&str> = data.test.iter().map(|s| s.id.as_str()).collect();
     let leakage = leakage_note(&meta.data, &train_ids, &test_ids, data_root, protocol);
-    if let Some(l) = &leakage {
-        eprintln!("note: -c {name} {}", l.note);
-    }
     Ok((leakage, meta))
 }
 
@@ -422,12 +423,27 @@ const GROUND_TRUTH_FOLDER: &str = "ground-truth";
 struct Rows<'a> {
     results: Vec<MethodResult>,
     sources: Vec<RowSource>,
+    /// The rows of each checkpoint that trained on test sequences.
+    leaked: LeakedRows,
     /// `--export-predictions`, and the data and protocol the takes are of (for their
     /// `source`).
     export: Option<(&'a Path, &'a Path, Protocol)>,
 }
 
 impl Rows<'_> {
+    /// With `--export-predictions`, writes the test sequences as scored (after the
+    /// protocol's resampling and scaling), so that `topoformer metrics` compares each
+    /// exported prediction with its truth.
+    fn export_ground_truth(&self, test: &[Sequence]) -> Result<()> {
+        if let Some((dir, data, _)) = self.export {
+            let truth = dir.join(GROUND_TRUTH_FOLDER);
+            for s in test {
+                write_take(&truth, &s.id, &s.interaction, data)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Adds the row `result`, scored on `tests` from `predictions`, exporting them when
     /// asked.
     fn add(
@@ -665,15 +681,115 @@ fn add_sources(rows: &mut serde_json::Value, sources: &[RowSource], export: Opti
     }
 }
 
+/// The rows of each checkpoint that trained on test sequences (every row of it: each mode,
+/// body and floor variant), its name and why.
+type LeakedRows = Vec<(std::ops::Range<usize>, String, Leakage)>;
+
+/// The `note:` lines of one evaluation, kept for the JSON report: on a terminal they scroll
+/// by, and the report is what gets pasted elsewhere.
+#[derive(Default)]
+struct Notes(Vec<String>);
+
+impl Notes {
+    fn say(&mut self, note: String) {
+        eprintln!("note: {note}");
+        self.0.push(note);
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
-    // Every argument is checked before the evaluation, which can take minutes.
+    let (checkpoints, horizons) = check_arguments(&args)?;
+    let protocol = args.protocol.resolve(&args.data)?;
+    refuse_writing_into_data(&args, protocol)?;
+    let backend = match args.backend {
+        Some(b) => b,
+        None => CpuBackend::default_backend()?,
+    };
+    let mut notes = Notes::default();
+    let data = load_test_data(&args, protocol, &horizons, &mut notes)?;
+    let untested = note_untested_classes(&data, protocol, &horizons, &mut notes);
+    let checkpoints = load_checkpoints(
+        checkpoints,
+        &data,
+        &args.data,
+        protocol,
+        backend,
+        &mut notes,
+    )?;
+    let scoring = Scoring {
+        test: &data.test,
+        layout: data.layout.layout(),
+        horizons: &horizons,
+        bodies: args
+            .follower_body
+            .then(|| followers_bodies(data.layout.layout(), &data.test))
+            .transpose()?,
+        floor_contact: args.floor_contact,
+    };
+    let mut rows = Rows {
+        results: Vec::new(),
+        sources: Vec::new(),
+        leaked: LeakedRows::new(),
+        export: args
+            .export_predictions
+            .as_deref()
+            .map(|dir| (dir, args.data.as_path(), protocol)),
+    };
+    rows.export_ground_truth(&data.test)?;
+    let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
+    for checkpoint in checkpoints {
+        let first_row = rows.results.len();
+        let mine =
+            evaluate_checkpoint(&scoring, &checkpoint, &args.decoding, &mut rows, &mut notes)?;
+        if let Some(l) = checkpoint.leakage {
+            let range = first_row..rows.results.len();
+            rows.leaked.push((range, checkpoint.name.clone(), l));
+        }
+        per_checkpoint.push((checkpoint.name, checkpoint.path, mine));
+    }
+    if !args.no_baselines {
+        evaluate_baselines(&scoring, &data.train, &mut rows, &mut notes)?;
+    }
+    if rows.results.is_empty() {
+        bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
+    }
+    write_reports(&args, protocol, &data, &horizons, &rows, &notes, &untested)?;
+    if let Some(out) = &args.export {
+        let tests = data.test.len();
+        export_checkpoint(
+            &args,
+            out,
+            backend,
+            per_checkpoint.first(),
+            &rows.leaked,
+            protocol,
+            tests,
+        )?;
+    }
+    Ok(())
+}
+
+/// The files `--markdown`, `--json` and `--export` write, with their options.
+fn outputs(args: &Args) -> Vec<(&'static str, &PathBuf)> {
+    [
+        ("--markdown", &args.markdown),
+        ("--json", &args.json),
+        ("--export", &args.export),
+    ]
+    .into_iter()
+    .filter_map(|(o, p)| p.as_ref().map(|p| (o, p)))
+    .collect()
+}
+
+/// Checks every argument that can be checked without the data (the evaluation can take
+/// minutes, and a typo should not cost them), giving the checkpoints of `-c` and the
+/// horizons.
+fn check_arguments(args: &Args) -> Result<(Vec<(String, PathBuf)>, Vec<f32>)> {
     let checkpoints = checkpoint_specs(&args.checkpoints)?;
     if checkpoints.is_empty() && args.no_baselines {
         bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
     }
     let horizons = super::horizons(args.horizons.as_deref())?;
-    let modes: Vec<Decoding> = args.decoding.clone();
-    let export_decoding = args.export_decoding;
     if args.export.is_some() && checkpoints.is_empty() {
         bail!("--export needs a --checkpoint (it writes the first one again)");
     }
@@ -686,17 +802,10 @@ pub fn run(args: Args) -> Result<()> {
             None,
         )?;
     }
-    if export_decoding.is_some() && args.export.is_none() {
+    if args.export_decoding.is_some() && args.export.is_none() {
         bail!("--export-decoding is the default decoding of the --export file; give --export");
     }
-    let outputs: Vec<(&str, &PathBuf)> = [
-        ("--markdown", &args.markdown),
-        ("--json", &args.json),
-        ("--export", &args.export),
-    ]
-    .into_iter()
-    .filter_map(|(o, p)| p.as_ref().map(|p| (o, p)))
-    .collect();
+    let outputs = outputs(args);
     let inputs: Vec<(&str, &std::path::Path)> = checkpoints
         .iter()
         .map(|(_, p)| ("checkpoint", p.as_path()))
@@ -717,16 +826,20 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(dir) = &args.export_predictions {
         check_prediction_export(dir, &args.data, &checkpoints)?;
     }
-    let protocol = args.protocol.resolve(&args.data)?;
-    // The data's files too: `--json data/s01s02/01/001/skeleton_pos.txt` (or a take of a
-    // takes folder) would be replaced by the report, destroying the dataset.
+    Ok((checkpoints, horizons))
+}
+
+/// Refuses an output that is a file of the data `protocol` reads, or that lands in a takes
+/// folder: `--json data/s01s02/01/001/skeleton_pos.txt` (or a take of a takes folder) would
+/// be replaced by the report, destroying the dataset.
+fn refuse_writing_into_data(args: &Args, protocol: Protocol) -> Result<()> {
     let data_files = topoformer_core::datasets::protocol::files_read(&args.data, protocol)
         .with_context(|| format!("listing {}", args.data.display()))?;
     let data_inputs: Vec<(&str, &std::path::Path)> = data_files
         .iter()
         .map(|p| ("--data file", p.as_path()))
         .collect();
-    for (option, path) in &outputs {
+    for (option, path) in outputs(args) {
         refuse_overwriting_inputs(option, path, &data_inputs)?;
         // A report saved among the takes is read as one next time, and, being no take,
         // makes `info`, `train` and `eval` refuse the folder: refused now, before minutes
@@ -743,10 +856,18 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    let backend = match args.backend {
-        Some(b) => b,
-        None => CpuBackend::default_backend()?,
-    };
+    Ok(())
+}
+
+/// Loads the data under `protocol` and refuses it when it has no test sequence or a
+/// horizon is shorter than one of its frames, noting what else about the split and the
+/// horizons the tables would not say.
+fn load_test_data(
+    args: &Args,
+    protocol: Protocol,
+    horizons: &[f32],
+    notes: &mut Notes,
+) -> Result<ProtocolData> {
     let data = load_protocol(&args.data, protocol)
         .with_context(|| format!("loading {}", args.data.display()))?;
     for note in topoformer_core::datasets::protocol::split_notes(
@@ -757,7 +878,7 @@ pub fn run(args: Args) -> Result<()> {
     )
     .with_context(|| format!("listing {}", args.data.display()))?
     {
-        eprintln!("note: {note}");
+        notes.say(note);
     }
     if data.test.is_empty() {
         bail!(
@@ -766,322 +887,442 @@ pub fn run(args: Args) -> Result<()> {
             why_no_test(&data, protocol)
         );
     }
-    super::check_horizons_at(&horizons, data.test.iter().map(|s| s.interaction.fps))?;
-    // A horizon past every test sequence gets a column of dashes and a count of 0: said
-    // once here, with the longest sequence, rather than left to be read off the tables.
-    let lengths: Vec<(usize, f32)> = data
-        .test
+    super::check_horizons_at(horizons, data.test.iter().map(|s| s.interaction.fps))?;
+    note_unreached_horizons(&data.test, horizons, notes);
+    Ok(data)
+}
+
+/// A horizon past every test sequence gets a column of dashes and a count of 0: said once,
+/// with the longest sequence, rather than left to be read off the tables.
+fn note_unreached_horizons(test: &[Sequence], horizons: &[f32], notes: &mut Notes) {
+    let lengths: Vec<(usize, f32)> = test
         .iter()
         .map(|s| (s.interaction.frames(), s.interaction.fps))
         .collect();
-    let unreached = super::metrics::unreached_horizons(&horizons, &lengths);
+    let unreached = super::metrics::unreached_horizons(horizons, &lengths);
     if let Some(&(frames, fps)) = lengths
         .iter()
         .max_by(|a, b| (a.0 as f32 / a.1).total_cmp(&(b.0 as f32 / b.1)))
         .filter(|_| !unreached.is_empty())
     {
-        eprintln!(
-            "note: no test sequence reaches {}: the longest is {}; those columns are empty",
+        notes.say(format!(
+            "no test sequence reaches {}: the longest is {}; those columns are empty",
             super::metrics::horizons_named(&unreached),
             super::metrics::clip_length(frames, fps)
-        );
+        ));
     }
-    // Every checkpoint is checked against the data, and loaded whole (a header that reads
-    // but broken weights), before any of them is evaluated: a mismatch found after minutes
-    // of predicting would waste them.
-    let mut leakages = Vec::new();
-    let mut summaries = Vec::new();
-    let mut predictors = Vec::new();
-    for (name, path) in &checkpoints {
-        let (leakage, meta) = check_checkpoint_fits(name, path, &data, &args.data, protocol)?;
-        leakages.push(leakage);
-        summaries.push(checkpoint_summary(&meta));
-        // The network at its own height; --floor-contact adds the rows with the floor step.
-        predictors.push(
-            Predictor::load_on(path, backend)
-                .with_context(|| format!("-c {name}={}: loading the checkpoint", path.display()))?
-                .with_floor_contact(false),
-        );
-    }
-    let layout = data.layout.layout();
-    let bodies = args
-        .follower_body
-        .then(|| followers_bodies(layout, &data.test))
-        .transpose()?;
-    let export = args
-        .export_predictions
-        .as_deref()
-        .map(|dir| (dir, args.data.as_path(), protocol));
-    if let Some((dir, ..)) = export {
-        // The test sequences as scored (after the protocol's resampling and scaling), so
-        // that `topoformer metrics` compares each exported prediction with its truth.
-        let truth = dir.join(GROUND_TRUTH_FOLDER);
-        for s in &data.test {
-            write_take(&truth, &s.id, &s.interaction, &args.data)?;
-        }
-    }
-    let mut rows = Rows {
-        results: Vec::new(),
-        sources: Vec::new(),
-        export,
-    };
-    let mut per_checkpoint: Vec<(String, PathBuf, ModeResults)> = Vec::new();
-    // The rows of each checkpoint that trained on test sequences (every row of it: each
-    // mode, body and floor variant), its name and why.
-    let mut leaked_rows: Vec<(std::ops::Range<usize>, String, Leakage)> = Vec::new();
+}
 
-    for ((((name, path), leakage), predictor), summary) in checkpoints
+/// Notes the classes the per-class figures leave out: those with training takes and no
+/// test take (returned with their notes, which the markdown and JSON carry too), and those
+/// whose test takes end before a later horizon.
+fn note_untested_classes(
+    data: &ProtocolData,
+    protocol: Protocol,
+    horizons: &[f32],
+    notes: &mut Notes,
+) -> Vec<(UntestedClass, String)> {
+    let untested = coverage::untested_classes(&data.train, &data.test, protocol);
+    let tested = action_counts(&data.test).len();
+    let classes = tested + untested.len();
+    let untested: Vec<(UntestedClass, String)> = untested
         .into_iter()
-        .zip(leakages)
-        .zip(predictors)
-        .zip(summaries)
-    {
-        let first_row = rows.results.len();
-        let source = |folder: String, how: String| RowSource {
-            checkpoint: Some((path.clone(), summary.clone())),
-            folder,
-            how: format!("-c {name}={} {how}", path.display()),
-        };
-        // Its layout was checked against the data by `check_checkpoint_fits` (the same
-        // metadata, parsed the same way).
-        let rates: BTreeSet<String> = data
-            .test
-            .iter()
-            .filter(|s| (s.interaction.fps - predictor.fps()).abs() > 1e-3)
-            .map(|s| s.interaction.fps.to_string())
-            .collect();
-        if !rates.is_empty() {
-            // As `predict`, Python and the add-on do: a network fed frames at another rate
-            // than it learnt would see every motion faster or slower than it is.
-            eprintln!(
-                "note: -c {name}: its network learnt motion at {} fps, the test sequences are \
-                 at {} fps: predicting at {} fps and resampling the follower back, as \
-                 `topoformer predict` does",
-                predictor.fps(),
-                rates.into_iter().collect::<Vec<_>>().join(", "),
-                predictor.fps()
-            );
+        .map(|class| {
+            let note = coverage::untested_note(&class, protocol, tested, classes);
+            (class, note)
+        })
+        .collect();
+    for (_, note) in &untested {
+        notes.say(note.clone());
+    }
+    if let Some(note) = coverage::dropping_out_note(&data.test, horizons) {
+        notes.say(note);
+    }
+    untested
+}
+
+/// A checkpoint of `-c`, checked against the data and loaded.
+struct Checkpoint {
+    name: String,
+    path: PathBuf,
+    /// Why its figures may be flattered, when they may.
+    leakage: Option<Leakage>,
+    /// [`checkpoint_summary`] of its metadata.
+    summary: serde_json::Value,
+    predictor: Predictor,
+}
+
+/// Checks every checkpoint against the data, and loads it whole (a header that reads but
+/// broken weights), before any of them is evaluated: a mismatch found after minutes of
+/// predicting would waste them.
+fn load_checkpoints(
+    checkpoints: Vec<(String, PathBuf)>,
+    data: &ProtocolData,
+    data_root: &Path,
+    protocol: Protocol,
+    backend: CpuBackend,
+    notes: &mut Notes,
+) -> Result<Vec<Checkpoint>> {
+    checkpoints
+        .into_iter()
+        .map(|(name, path)| {
+            let (leakage, meta) = check_checkpoint_fits(&name, &path, data, data_root, protocol)?;
+            if let Some(l) = &leakage {
+                notes.say(format!("-c {name} {}", l.note));
+            }
+            // The network at its own height; --floor-contact adds the rows with the floor
+            // step.
+            let predictor = Predictor::load_on(&path, backend)
+                .with_context(|| format!("-c {name}={}: loading the checkpoint", path.display()))?
+                .with_floor_contact(false);
+            Ok(Checkpoint {
+                summary: checkpoint_summary(&meta),
+                name,
+                path,
+                leakage,
+                predictor,
+            })
+        })
+        .collect()
+}
+
+/// What every row is scored on and with.
+struct Scoring<'a> {
+    test: &'a [Sequence],
+    layout: &'static Layout,
+    horizons: &'a [f32],
+    /// Each test follower's own body, with `--follower-body`.
+    bodies: Option<Vec<Vec<f32>>>,
+    floor_contact: bool,
+}
+
+/// A checkpoint's predictions as one of its rows scores them: as predicted, on the test
+/// follower's body (`--follower-body`), on the leader's floor (`--floor-contact`), or both.
+#[derive(Clone, Copy)]
+struct Variant {
+    body: bool,
+    floor: bool,
+}
+
+/// How the rows given the follower's body and put on the leader's floor were made, for the
+/// `source` of their exported takes.
+const BODY_HOW: &str = ", on the test follower's own body (median bone lengths)";
+const FLOOR_HOW: &str = ", on the leader's floor";
+
+impl Variant {
+    /// The variants asked for, the predictions as made first.
+    fn asked(s: &Scoring) -> Vec<Variant> {
+        let body = s.bodies.is_some();
+        [(false, false), (true, false), (false, true), (true, true)]
+            .into_iter()
+            .filter(|&(b, f)| (!b || body) && (!f || s.floor_contact))
+            .map(|(body, floor)| Variant { body, floor })
+            .collect()
+    }
+
+    /// The row's name, after the checkpoint's and the mode's (`base`).
+    fn row(self, base: &str) -> String {
+        match (self.body, self.floor) {
+            (false, false) => base.to_string(),
+            (true, false) => format!("{base}{BODY_GIVEN}"),
+            (false, true) => format!("{base}{ON_FLOOR}"),
+            (true, true) => format!("{base}{BODY_GIVEN}, on the leader's floor"),
         }
-        let mut mine = Vec::new();
-        for &mode in &modes {
-            let started = Instant::now();
-            let preds = data
-                .test
-                .iter()
-                .map(|s| {
-                    predictor
-                        .predict_at_rate(
-                            s.interaction.leader.view(),
-                            s.interaction.fps,
-                            &s.interaction.action,
-                            mode,
-                        )
-                        .with_context(|| format!("predicting {}", s.id))
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let secs = started.elapsed().as_secs_f64();
-            let m = mode.as_str();
+    }
+
+    /// The suffix of its folder under `--export-predictions`.
+    fn folder(self) -> String {
+        let body = if self.body { BODY_FOLDER } else { "" };
+        let floor = if self.floor { FLOOR_FOLDER } else { "" };
+        format!("{body}{floor}")
+    }
+
+    /// How it was made, after the mode.
+    fn how(self) -> String {
+        match (self.body, self.floor) {
+            (false, false) => ", at the network's own height".to_string(),
+            (body, floor) => {
+                let body = if body { BODY_HOW } else { "" };
+                let floor = if floor { FLOOR_HOW } else { "" };
+                format!("{body}{floor}")
+            }
+        }
+    }
+
+    /// `predictions` as this variant scores them.
+    fn apply(self, s: &Scoring, predictions: &[Array3<f32>]) -> Result<Vec<Array3<f32>>> {
+        let mut out = predictions.to_vec();
+        if let (true, Some(bodies)) = (self.body, &s.bodies) {
+            out = on_bodies(s.layout, bodies, &out)?;
+        }
+        if self.floor {
+            out = on_leaders_floors(s.test, &out)?;
+        }
+        Ok(out)
+    }
+}
+
+/// Notes a checkpoint whose network learnt motion at another rate than the test sequences
+/// are at: it is fed them resampled, as `predict`, Python and the add-on do, since at their
+/// own rate it would see every motion faster or slower than it is.
+fn note_other_rate(c: &Checkpoint, test: &[Sequence], notes: &mut Notes) {
+    // Its layout was checked against the data by `check_checkpoint_fits` (the same
+    // metadata, parsed the same way).
+    let fps = c.predictor.fps();
+    let rates: BTreeSet<String> = test
+        .iter()
+        .filter(|s| (s.interaction.fps - fps).abs() > 1e-3)
+        .map(|s| s.interaction.fps.to_string())
+        .collect();
+    if !rates.is_empty() {
+        notes.say(format!(
+            "-c {}: its network learnt motion at {fps} fps, the test sequences are at {} fps: \
+             predicting at {fps} fps and resampling the follower back, as `topoformer \
+             predict` does",
+            c.name,
+            rates.into_iter().collect::<Vec<_>>().join(", "),
+        ));
+    }
+}
+
+/// Predicts every test sequence in `mode`, with the seconds it took.
+fn predict_all(
+    predictor: &Predictor,
+    test: &[Sequence],
+    mode: Decoding,
+) -> Result<(Vec<Array3<f32>>, f64)> {
+    let started = Instant::now();
+    let preds = test
+        .iter()
+        .map(|s| {
+            predictor
+                .predict_at_rate(
+                    s.interaction.leader.view(),
+                    s.interaction.fps,
+                    &s.interaction.action,
+                    mode,
+                )
+                .with_context(|| format!("predicting {}", s.id))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((preds, started.elapsed().as_secs_f64()))
+}
+
+/// Scores checkpoint `c` in every decoding of `modes`, adding its rows (each variant asked
+/// for), and gives its results per mode (for `--export`).
+fn evaluate_checkpoint(
+    s: &Scoring,
+    c: &Checkpoint,
+    modes: &[Decoding],
+    rows: &mut Rows,
+    notes: &mut Notes,
+) -> Result<ModeResults> {
+    note_other_rate(c, s.test, notes);
+    let mut mine = Vec::new();
+    for &mode in modes {
+        let (preds, secs) = predict_all(&c.predictor, s.test, mode)?;
+        let m = mode.as_str();
+        let base = format!("{} ({m})", c.name);
+        for variant in Variant::asked(s) {
+            let scored = variant.apply(s, &preds)?;
             let r = score(
-                &format!("{name} ({m})"),
-                layout,
-                &data.test,
-                &preds,
+                &variant.row(&base),
+                s.layout,
+                s.test,
+                &scored,
                 secs,
-                &horizons,
+                s.horizons,
             )?;
-            eprintln!(
-                "{}: whole-sequence AME {} mm, AIF {} ({:.1} s)",
-                r.name,
-                r.report
-                    .ame_mean
-                    .map_or("n/a".to_string(), |m| format!("{:.1}", m * 1000.0)),
-                r.aif.map_or("n/a".to_string(), |a| format!("{a:.4}")),
-                secs
-            );
-            mine.push((mode, r.clone()));
-            let own_height = "at the network's own height";
-            rows.add(
-                r,
-                source(
-                    checkpoint_folder(&name, mode, ""),
-                    format!("({m}), {own_height}"),
-                ),
-                &data.test,
-                &preds,
-            )?;
-            let body = ", on the test follower's own body (median bone lengths)";
-            if let Some(bodies) = &bodies {
-                let given = on_bodies(layout, bodies, &preds)?;
-                let row = format!("{name} ({m}){BODY_GIVEN}");
-                rows.add(
-                    score(&row, layout, &data.test, &given, secs, &horizons)?,
-                    source(
-                        checkpoint_folder(&name, mode, BODY_FOLDER),
-                        format!("({m}){body}"),
-                    ),
-                    &data.test,
-                    &given,
-                )?;
+            if !(variant.body || variant.floor) {
+                eprintln!(
+                    "{}: whole-sequence AME {} mm, AIF {} ({:.1} s)",
+                    r.name,
+                    r.report
+                        .ame_mean
+                        .map_or("n/a".to_string(), |m| format!("{:.1}", m * 1000.0)),
+                    r.aif.map_or("n/a".to_string(), |a| format!("{a:.4}")),
+                    secs
+                );
+                mine.push((mode, r.clone()));
             }
-            if args.floor_contact {
-                let floored = on_leaders_floors(&data.test, &preds)?;
-                let row = format!("{name} ({m}){ON_FLOOR}");
-                let floor = ", on the leader's floor";
-                rows.add(
-                    score(&row, layout, &data.test, &floored, secs, &horizons)?,
-                    source(
-                        checkpoint_folder(&name, mode, FLOOR_FOLDER),
-                        format!("({m}){floor}"),
-                    ),
-                    &data.test,
-                    &floored,
-                )?;
-                if let Some(bodies) = &bodies {
-                    let given = on_leaders_floors(&data.test, &on_bodies(layout, bodies, &preds)?)?;
-                    let row = format!("{name} ({m}){BODY_GIVEN}, on the leader's floor");
-                    rows.add(
-                        score(&row, layout, &data.test, &given, secs, &horizons)?,
-                        source(
-                            checkpoint_folder(&name, mode, &format!("{BODY_FOLDER}{FLOOR_FOLDER}")),
-                            format!("({m}){body}{floor}"),
-                        ),
-                        &data.test,
-                        &given,
-                    )?;
-                }
-            }
-        }
-        if let Some(l) = leakage {
-            leaked_rows.push((first_row..rows.results.len(), name.clone(), l));
-        }
-        per_checkpoint.push((name, path, mine));
-    }
-
-    if !args.no_baselines {
-        // Fits one baseline on the training split and scores it on `tests` (the test split,
-        // or the part of it the baseline can predict), with `tests_bodies` their followers'.
-        // `folder` is its folder under --export-predictions, `what` what it predicts.
-        let mut baseline =
-            |name: &str,
-             folder: &str,
-             what: &str,
-             tests: &[Sequence],
-             tests_bodies: Option<&Vec<Vec<f32>>>,
-             predict: &dyn Fn(&Sequence) -> topoformer_model::Result<Array3<f32>>|
-             -> Result<()> {
-                let started = Instant::now();
-                let preds = tests
-                    .iter()
-                    .map(predict)
-                    .collect::<std::result::Result<Vec<_>, _>>()?;
-                let secs = started.elapsed().as_secs_f64();
-                let source = |folder: String, how: String| RowSource {
-                    checkpoint: None,
-                    folder,
-                    how,
-                };
-                rows.add(
-                    score(name, layout, tests, &preds, secs, &horizons)?,
-                    source(folder.to_string(), format!("baseline: {what}")),
-                    tests,
-                    &preds,
-                )?;
-                if let Some(tests_bodies) = tests_bodies {
-                    let given = on_bodies(layout, tests_bodies, &preds)?;
-                    let name = format!("{name}{BODY_GIVEN}");
-                    rows.add(
-                        score(&name, layout, tests, &given, secs, &horizons)?,
-                        source(
-                            format!("{folder}{BODY_FOLDER}"),
-                            format!(
-                                "baseline: {what}, on the test follower's own body (median \
-                                 bone lengths)"
-                            ),
-                        ),
-                        tests,
-                        &given,
-                    )?;
-                }
-                Ok(())
+            let source = RowSource {
+                checkpoint: Some((c.path.clone(), c.summary.clone())),
+                folder: checkpoint_folder(&c.name, mode, &variant.folder()),
+                how: format!("-c {}={} ({m}){}", c.name, c.path.display(), variant.how()),
             };
-        let mean = MeanPoseBaseline::fit(layout, &data.train)?;
-        baseline(
-            "baseline: mean training pose",
-            "baseline-mean-training-pose",
-            "mean training pose",
-            &data.test,
-            bodies.as_ref(),
-            &|s| mean.predict(layout, s.interaction.leader.view()),
-        )?;
-        // A class seen only in testing has no class pose: those rows are scored on the test
-        // sequences of the other classes, and say so in their names.
-        let class_mean = ClassPoseBaseline::fit(layout, &data.train)?;
-        let class_median = ClassPoseBaseline::fit_kind(layout, &data.train, ClassPose::Median)?;
-        let posed: Vec<Sequence> = data
-            .test
-            .iter()
-            .filter(|s| class_mean.knows(&s.interaction.action))
-            .cloned()
-            .collect();
-        let unposed: BTreeSet<&str> = data
-            .test
-            .iter()
-            .map(|s| s.interaction.action.as_str())
-            .filter(|a| !class_mean.knows(a))
-            .collect();
-        let suffix = if unposed.is_empty() {
-            String::new()
-        } else {
-            let classes: Vec<String> = unposed.iter().map(|a| format!("'{a}'")).collect();
-            eprintln!(
-                "note: no training take of class {}: the class-pose baselines are scored on \
-                 the other {} of the {} test sequences",
-                classes.join(", "),
-                posed.len(),
-                data.test.len()
-            );
-            format!(
-                " ({} of {} test sequences; no training take of {})",
-                posed.len(),
-                data.test.len(),
-                classes.join(", ")
-            )
-        };
-        if posed.is_empty() {
-            eprintln!("note: no test sequence has a class pose: those baselines are left out");
-        } else {
-            let posed_bodies = bodies
-                .as_ref()
-                .map(|_| followers_bodies(layout, &posed))
-                .transpose()?;
-            for (kind, fitted) in [("mean", &class_mean), ("median", &class_median)] {
-                baseline(
-                    &format!("baseline: class {kind} pose{suffix}"),
-                    &format!("baseline-class-{kind}-pose"),
-                    &format!("class {kind} pose"),
-                    &posed,
-                    posed_bodies.as_ref(),
-                    &|s| fitted.predict(layout, s.interaction.leader.view(), &s.interaction.action),
-                )?;
-            }
+            rows.add(r, source, s.test, &scored)?;
         }
-        let mirror = MirrorBaseline::fit(layout, &data.train)?;
-        baseline(
-            "baseline: mirrored leader",
-            "baseline-mirrored-leader",
-            "mirrored leader",
-            &data.test,
-            bodies.as_ref(),
-            &|s| mirror.predict(layout, s.interaction.leader.view()),
+    }
+    Ok(mine)
+}
+
+/// A baseline's row: its name in the tables, its folder under `--export-predictions` and
+/// what it predicts (for the `source` of its exported takes).
+struct Baseline<'a> {
+    name: &'a str,
+    folder: &'a str,
+    what: &'a str,
+}
+
+/// Scores one baseline fitted on the training split on `tests` (the test split, or the
+/// part of it the baseline can predict), with `tests_bodies` their followers'.
+fn score_baseline(
+    s: &Scoring,
+    rows: &mut Rows,
+    b: Baseline,
+    tests: &[Sequence],
+    tests_bodies: Option<&Vec<Vec<f32>>>,
+    predict: &dyn Fn(&Sequence) -> topoformer_model::Result<Array3<f32>>,
+) -> Result<()> {
+    let started = Instant::now();
+    let preds = tests
+        .iter()
+        .map(predict)
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let secs = started.elapsed().as_secs_f64();
+    let source = |folder: String, how: String| RowSource {
+        checkpoint: None,
+        folder,
+        how,
+    };
+    rows.add(
+        score(b.name, s.layout, tests, &preds, secs, s.horizons)?,
+        source(b.folder.to_string(), format!("baseline: {}", b.what)),
+        tests,
+        &preds,
+    )?;
+    if let Some(tests_bodies) = tests_bodies {
+        let given = on_bodies(s.layout, tests_bodies, &preds)?;
+        let name = format!("{}{BODY_GIVEN}", b.name);
+        rows.add(
+            score(&name, s.layout, tests, &given, secs, s.horizons)?,
+            source(
+                format!("{}{BODY_FOLDER}", b.folder),
+                format!("baseline: {}{BODY_HOW}", b.what),
+            ),
+            tests,
+            &given,
         )?;
     }
-    let Rows {
-        results, sources, ..
-    } = rows;
-    if results.is_empty() {
-        bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
-    }
+    Ok(())
+}
 
+/// The four baselines, fitted on `train`: the mean training pose, the class mean and median
+/// poses, the mirrored leader.
+fn evaluate_baselines(
+    s: &Scoring,
+    train: &[Sequence],
+    rows: &mut Rows,
+    notes: &mut Notes,
+) -> Result<()> {
+    let layout = s.layout;
+    let mean = MeanPoseBaseline::fit(layout, train)?;
+    score_baseline(
+        s,
+        rows,
+        Baseline {
+            name: "baseline: mean training pose",
+            folder: "baseline-mean-training-pose",
+            what: "mean training pose",
+        },
+        s.test,
+        s.bodies.as_ref(),
+        &|q| mean.predict(layout, q.interaction.leader.view()),
+    )?;
+    evaluate_class_pose_baselines(s, train, rows, notes)?;
+    let mirror = MirrorBaseline::fit(layout, train)?;
+    score_baseline(
+        s,
+        rows,
+        Baseline {
+            name: "baseline: mirrored leader",
+            folder: "baseline-mirrored-leader",
+            what: "mirrored leader",
+        },
+        s.test,
+        s.bodies.as_ref(),
+        &|q| mirror.predict(layout, q.interaction.leader.view()),
+    )
+}
+
+/// The class mean and median pose baselines. A class seen only in testing has no class
+/// pose: those rows are scored on the test sequences of the other classes, and say so in
+/// their names.
+fn evaluate_class_pose_baselines(
+    s: &Scoring,
+    train: &[Sequence],
+    rows: &mut Rows,
+    notes: &mut Notes,
+) -> Result<()> {
+    let layout = s.layout;
+    let class_mean = ClassPoseBaseline::fit(layout, train)?;
+    let class_median = ClassPoseBaseline::fit_kind(layout, train, ClassPose::Median)?;
+    let posed: Vec<Sequence> = s
+        .test
+        .iter()
+        .filter(|q| class_mean.knows(&q.interaction.action))
+        .cloned()
+        .collect();
+    let unposed: BTreeSet<&str> = s
+        .test
+        .iter()
+        .map(|q| q.interaction.action.as_str())
+        .filter(|a| !class_mean.knows(a))
+        .collect();
+    let suffix = if unposed.is_empty() {
+        String::new()
+    } else {
+        let classes: Vec<String> = unposed.iter().map(|a| format!("'{a}'")).collect();
+        notes.say(format!(
+            "no training take of class {}: the class-pose baselines are scored on the other \
+             {} of the {} test sequences",
+            classes.join(", "),
+            posed.len(),
+            s.test.len()
+        ));
+        format!(
+            " ({} of {} test sequences; no training take of {})",
+            posed.len(),
+            s.test.len(),
+            classes.join(", ")
+        )
+    };
+    if posed.is_empty() {
+        notes.say("no test sequence has a class pose: those baselines are left out".into());
+        return Ok(());
+    }
+    let posed_bodies = s
+        .bodies
+        .as_ref()
+        .map(|_| followers_bodies(layout, &posed))
+        .transpose()?;
+    for (kind, fitted) in [("mean", &class_mean), ("median", &class_median)] {
+        score_baseline(
+            s,
+            rows,
+            Baseline {
+                name: &format!("baseline: class {kind} pose{suffix}"),
+                folder: &format!("baseline-class-{kind}-pose"),
+                what: &format!("class {kind} pose"),
+            },
+            &posed,
+            posed_bodies.as_ref(),
+            &|q| fitted.predict(layout, q.interaction.leader.view(), &q.interaction.action),
+        )?;
+    }
+    Ok(())
+}
+
+/// Prints the tables, and writes them as `--markdown` and every figure as `--json`.
+fn write_reports(
+    args: &Args,
+    protocol: Protocol,
+    data: &ProtocolData,
+    horizons: &[f32],
+    rows: &Rows,
+    notes: &Notes,
+    untested: &[(UntestedClass, String)],
+) -> Result<()> {
     let title = format!(
         "{} — {} test sequences, {} fps",
         protocol.title(),
@@ -1089,11 +1330,19 @@ pub fn run(args: Args) -> Result<()> {
         data.fps
     );
     let tests = data.test.len();
-    let md = marked_markdown(&title, &results, &leaked_rows, tests);
+    let mut md = marked_markdown(&title, &rows.results, &rows.leaked, tests);
+    // A class in no table is not seen missing: the files pasted into reports say it.
+    for (_, note) in untested {
+        md.push_str(&format!("\nNote: {note}.\n"));
+    }
     write_output(None, |out| Ok(writeln!(out, "{md}")?))?;
-    let mut rows = serde_json::to_value(&results)?;
-    mark_json_rows(&mut rows, &leaked_rows, tests);
-    add_sources(&mut rows, &sources, args.export_predictions.as_deref());
+    let mut results = serde_json::to_value(&rows.results)?;
+    mark_json_rows(&mut results, &rows.leaked, tests);
+    add_sources(
+        &mut results,
+        &rows.sources,
+        args.export_predictions.as_deref(),
+    );
     let mut json = serde_json::json!({
         "protocol": protocol,
         "data": args.data.display().to_string(),
@@ -1101,7 +1350,9 @@ pub fn run(args: Args) -> Result<()> {
         "fps": data.fps,
         "horizons_s": horizons,
         "command": super::command_line(),
-        "results": rows,
+        "results": results,
+        "notes": notes.0,
+        "empty_classes": untested.iter().map(|(c, _)| c.json()).collect::<Vec<_>>(),
     });
     if let Some(dir) = &args.export_predictions {
         json["ground_truth"] = dir.join(GROUND_TRUTH_FOLDER).display().to_string().into();
@@ -1114,52 +1365,65 @@ pub fn run(args: Args) -> Result<()> {
             Ok(serde_json::to_writer_pretty(&mut *w, &json)?)
         })?;
     }
-    if let Some(out) = &args.export {
-        let Some((_, path, mine)) = per_checkpoint.first() else {
-            bail!("--export needs a --checkpoint");
-        };
-        let device = backend.device()?;
-        let (networks, mut meta) = checkpoint::load_ensemble(path, &device)?;
-        meta.decoding = match export_decoding {
-            Some(d) => d,
-            None => mine
-                .iter()
-                .min_by(|a, b| {
-                    let x = a.1.report.ame_mean.unwrap_or(f32::INFINITY);
-                    let y = b.1.report.ame_mean.unwrap_or(f32::INFINITY);
-                    x.total_cmp(&y)
-                })
-                .map(|m| m.0)
-                .unwrap_or(meta.decoding),
-        };
-        let mut exported = serde_json::to_value(mine.iter().map(|m| &m.1).collect::<Vec<_>>())?;
-        // The first checkpoint's rows are the first of `results`: its marks carry over.
-        if let Some((_, name, l)) = leaked_rows.first().filter(|(r, ..)| r.start == 0) {
-            mark_json_rows(
-                &mut exported,
-                &[(0..mine.len(), name.clone(), l.clone())],
-                tests,
-            );
-        }
-        meta.eval = serde_json::json!({
-            "protocol": protocol,
-            "command": super::command_line(),
-            "results": exported,
-        });
-        let precision = if args.f16 {
-            Precision::F16
-        } else {
-            Precision::F32
-        };
-        let refs: Vec<_> = networks.iter().collect();
-        checkpoint::save_ensemble(out, &refs, &meta, precision)?;
-        eprintln!(
-            "wrote {} ({:?}, default decoding {})",
-            out.display(),
-            precision,
-            meta.decoding.as_str()
+    Ok(())
+}
+
+/// Writes the first checkpoint (`first`: its name, path and results per mode) again as
+/// `out`, with its evaluation figures in its metadata and the default decoding asked for
+/// (else the one of lower whole-sequence AME).
+fn export_checkpoint(
+    args: &Args,
+    out: &Path,
+    backend: CpuBackend,
+    first: Option<&(String, PathBuf, ModeResults)>,
+    leaked_rows: &LeakedRows,
+    protocol: Protocol,
+    tests: usize,
+) -> Result<()> {
+    let Some((_, path, mine)) = first else {
+        bail!("--export needs a --checkpoint");
+    };
+    let device = backend.device()?;
+    let (networks, mut meta) = checkpoint::load_ensemble(path, &device)?;
+    meta.decoding = match args.export_decoding {
+        Some(d) => d,
+        None => mine
+            .iter()
+            .min_by(|a, b| {
+                let x = a.1.report.ame_mean.unwrap_or(f32::INFINITY);
+                let y = b.1.report.ame_mean.unwrap_or(f32::INFINITY);
+                x.total_cmp(&y)
+            })
+            .map(|m| m.0)
+            .unwrap_or(meta.decoding),
+    };
+    let mut exported = serde_json::to_value(mine.iter().map(|m| &m.1).collect::<Vec<_>>())?;
+    // The first checkpoint's rows are the first of the results: its marks carry over.
+    if let Some((_, name, l)) = leaked_rows.first().filter(|(r, ..)| r.start == 0) {
+        mark_json_rows(
+            &mut exported,
+            &[(0..mine.len(), name.clone(), l.clone())],
+            tests,
         );
     }
+    meta.eval = serde_json::json!({
+        "protocol": protocol,
+        "command": super::command_line(),
+        "results": exported,
+    });
+    let precision = if args.f16 {
+        Precision::F16
+    } else {
+        Precision::F32
+    };
+    let refs: Vec<_> = networks.iter().collect();
+    checkpoint::save_ensemble(out, &refs, &meta, precision)?;
+    eprintln!(
+        "wrote {} ({:?}, default decoding {})",
+        out.display(),
+        precision,
+        meta.decoding.as_str()
+    );
     Ok(())
 }
 

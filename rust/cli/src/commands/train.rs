@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use super::eval::coverage::untested_classes;
 use super::{refuse_overwriting_inputs, ProtocolArg};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -207,9 +208,72 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let command = super::command_line();
-    // Everything that can be checked without the data first: loading and preparing a
-    // dataset takes seconds to minutes, and a typo should not cost a whole run either.
-    check_numbers(&args)?;
+    let outputs = check_before_loading(&args)?;
+    // Held until the process ends: a second run on these outputs would interleave its log
+    // lines and states with this one's.
+    let _lock = lock_outputs(&args.output, &outputs)?;
+    let resuming = check_resumable_state(&args, &outputs)?;
+    set_progress(|p| {
+        *p = Some(RunProgress {
+            state: outputs.state.clone(),
+            epochs: args.epochs,
+            running_epoch: None,
+            resumed: resuming,
+            saved: false,
+        })
+    });
+    // The network options, checked on a stand-in of the data's size (joints and classes
+    // are known only once it is loaded; they do not enter these checks).
+    model_config(&args, 15, 1)?;
+    let backend = match args.backend {
+        Some(b) => b,
+        None => CpuBackend::default_backend()?,
+    };
+    let device = backend.device()?;
+    let saved = resumed_options(&args, &outputs, resuming)?;
+    let (init_from, start) = start_checkpoint(&args, resuming)?;
+    let prepared = prepare(&args, start.as_ref(), resuming, backend)?;
+    let options = train_options(&args, &prepared.data, saved.as_ref(), init_from);
+    let meta = checkpoint_meta(&args, &prepared, command, backend);
+    let Prepared {
+        config,
+        train_items,
+        val_items,
+        ..
+    } = prepared;
+    let run = TrainRun {
+        config: &config,
+        options: &options,
+        train_items: &train_items,
+        val_items: &val_items,
+        meta: &meta,
+        outputs: &outputs,
+        resume: args.resume,
+    };
+    let mut progress = Progress::new(&args, &outputs);
+    let report = train(&run, &device, |event| progress.on(event))?;
+    progress.bar.finish_and_clear();
+    // Finished: a signal now interrupts nothing worth a line.
+    set_progress(|p| *p = None);
+    let log = if report.history.is_empty() {
+        "no log yet (no epoch finished)".to_string()
+    } else {
+        format!("log {}", outputs.log.display())
+    };
+    eprintln!(
+        "trained {} steps in {:.0} s; checkpoint {}; {log}",
+        report.steps,
+        report.elapsed_s,
+        outputs.checkpoint.display(),
+    );
+    Ok(())
+}
+
+/// Checks everything that can be checked without the data, and gives the files the run
+/// writes: loading and preparing a dataset takes seconds to minutes, and a typo should not
+/// cost a whole run either.
+fn check_before_loading(args: &Args) -> Result<Outputs> {
+    check_numbers(args)?;
     for label in &args.swap_roles {
         // `05,,07`: an empty entry is a typo, refused before the data is loaded.
         topoformer_core::datasets::check_label(label)
@@ -219,11 +283,30 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.init_from {
         refuse_overwriting_inputs("--output", &args.output, &[("--init-from", path)])?;
     }
-    // Held until the process ends: a second run on these outputs would interleave its log
-    // lines and states with this one's.
-    let _lock = lock_outputs(&args.output, &outputs)?;
-    let state_file = outputs.state.join("state.json");
-    if !args.resume && state_file.is_file() {
+    Ok(outputs)
+}
+
+/// The options of the run `--resume` continues, or `None` for a fresh run (noting a
+/// `--resume` that finds no state to continue).
+fn resumed_options(args: &Args, outputs: &Outputs, resuming: bool) -> Result<Option<TrainOptions>> {
+    if args.resume && !resuming {
+        eprintln!(
+            "note: --resume: no saved state in {}; starting a fresh run",
+            outputs.state.display()
+        );
+    }
+    Ok(if resuming {
+        Some(saved_options(&outputs.state)?)
+    } else {
+        None
+    })
+}
+
+/// Whether this run continues a saved state; refuses to start over a resumable run without
+/// `--overwrite` (its state and log would go at this run's first save).
+fn check_resumable_state(args: &Args, outputs: &Outputs) -> Result<bool> {
+    let has_state = outputs.state.join("state.json").is_file();
+    if !args.resume && has_state {
         let progress = saved_progress(&outputs.state).map(|p| describe_progress(&p));
         if args.overwrite {
             eprintln!(
@@ -250,64 +333,43 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    set_progress(|p| {
-        *p = Some(RunProgress {
-            state: outputs.state.clone(),
-            epochs: args.epochs,
-            running_epoch: None,
-            resumed: args.resume && state_file.is_file(),
-            saved: false,
-        })
-    });
-    let ablation = args.ablation;
-    let decoding = args.decoding;
-    let loss_name = args.loss;
-    let prior_start = args.class_prior_start;
-    let normalisation = args.normalisation;
-    // The network options, checked on a stand-in of the data's size (joints and classes
-    // are known only once it is loaded; they do not enter these checks).
-    model_config(&args, ablation, normalisation, 15, 1)?;
-    let backend = match args.backend {
-        Some(b) => b,
-        None => CpuBackend::default_backend()?,
-    };
-    let device = backend.device()?;
-    let resuming = args.resume && state_file.is_file();
-    if args.resume && !resuming {
-        eprintln!(
-            "note: --resume: no saved state in {}; starting a fresh run",
-            outputs.state.display()
-        );
-    }
-    let saved = if resuming {
-        Some(saved_options(&outputs.state)?)
-    } else {
-        None
-    };
-    // The start's path as the run records it: absolute, so that a resume from another
-    // folder, or `./base` for `base`, names the same start.
+    Ok(args.resume && has_state)
+}
+
+/// A start checkpoint (`--init-from`), as the run records it, and the checkpoint its
+/// validation split is read from with that one's metadata.
+type Start = (Option<PathBuf>, Option<(PathBuf, CheckpointMeta)>);
+
+/// `--init-from` as the run records it (absolute, so that a resume from another folder, or
+/// `./base` for `base`, names the same start), and where a fork's validation sequences
+/// come from: its start's checkpoint on a fresh run; resumed, its own last checkpoint (the
+/// start is not read again, and may be gone).
+fn start_checkpoint(args: &Args, resuming: bool) -> Result<Start> {
     let init_from = match &args.init_from {
         Some(path) => Some(
             std::path::absolute(path).with_context(|| format!("--init-from {}", path.display()))?,
         ),
         None => None,
     };
-    // Where a fork's validation sequences come from: its start's checkpoint on a fresh run;
-    // resumed, its own last checkpoint (the start is not read again, and may be gone).
     let split_source = match (&init_from, resuming) {
         (Some(_), true) => Some(args.output.clone()),
         (Some(path), false) => Some(path.clone()),
         (None, _) => None,
     };
-    let start = match &split_source {
-        Some(path) => Some((
-            path.clone(),
-            read_meta(path)
-                .with_context(|| format!("reading the validation split of {}", path.display()))?,
-        )),
+    let start = match split_source {
+        Some(path) => {
+            let meta = read_meta(&path)
+                .with_context(|| format!("reading the validation split of {}", path.display()))?;
+            Some((path, meta))
+        }
         None => None,
     };
+    Ok((init_from, start))
+}
 
+/// Loads `--data` under its protocol, refusing it without a training sequence, and prints
+/// the notes on it.
+fn load_training_data(args: &Args) -> Result<(Protocol, ProtocolData)> {
     let protocol = args.protocol.resolve(&args.data)?;
     eprintln!("loading {} ({})", args.data.display(), protocol.title());
     let data = load_protocol(&args.data, protocol)
@@ -322,11 +384,40 @@ pub fn run(args: Args) -> Result<()> {
     for note in data_notes(&args.data, &data, protocol)? {
         eprintln!("note: {note}");
     }
+    Ok((protocol, data))
+}
+
+/// The data loaded and made into the network's items, with what the checkpoint records of
+/// them.
+struct Prepared {
+    protocol: Protocol,
+    data: ProtocolData,
+    /// `--data`, absolute where it resolves.
+    root: PathBuf,
+    config: TopoFormerConfig,
+    /// The items trained on, augmented copies included.
+    train_items: Vec<Item>,
+    val_items: Vec<Item>,
+    /// The sequences trained on (augmented copies aside), for `eval` to tell test
+    /// sequences that were trained on.
+    train_ids: Vec<String>,
+    /// The groups held out whole.
+    val_groups: Vec<String>,
+}
+
+/// Loads the data, builds the network's configuration for it, holds out the validation
+/// items and augments the training ones, saying how many of each there are.
+fn prepare(
+    args: &Args,
+    start: Option<&(PathBuf, CheckpointMeta)>,
+    resuming: bool,
+    backend: CpuBackend,
+) -> Result<Prepared> {
+    let (protocol, data) = load_training_data(args)?;
     let joints = data.layout.layout().joint_count();
-    let config = model_config(&args, ablation, normalisation, joints, data.labels.len())?;
-    let all = items(&data.train, &data.labels, &config)?;
+    let config = model_config(args, joints, data.labels.len())?;
     let root = std::fs::canonicalize(&args.data).unwrap_or_else(|_| args.data.clone());
-    if let Some((path, meta)) = &start {
+    if let Some((path, meta)) = start {
         if (meta.fps - data.fps).abs() > 1e-3 {
             eprintln!(
                 "note: --init-from {}: its network learnt motion at {} fps, this data is at {} fps",
@@ -336,15 +427,100 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    let start_split = start.as_ref().and_then(|(path, meta)| {
-        validation_of_same_data(meta, &root, protocol).map(|ids| (path, meta, ids))
+    let split = split_validation(args, &data, &config, start, &root, protocol, resuming)?;
+    let train_ids: Vec<String> = split.train.iter().map(|i| i.id.clone()).collect();
+    let mut train_items = split.train;
+    augment(args, &data, &config, &mut train_items)?;
+    eprintln!(
+        "{} training, {} validation sequences ({} test sequences not used for training); \
+         {} classes, {} joints, backend {}",
+        train_items.len(),
+        split.validation.len(),
+        data.test.len(),
+        data.labels.len(),
+        joints,
+        backend.as_str()
+    );
+    Ok(Prepared {
+        protocol,
+        data,
+        root,
+        config,
+        train_items,
+        val_items: split.validation,
+        train_ids,
+        val_groups: split.groups,
+    })
+}
+
+/// The metadata of the checkpoints the run writes: the network, the data it trains on
+/// (which `eval` and `--resume` compare with theirs) and how it was trained.
+fn checkpoint_meta(
+    args: &Args,
+    p: &Prepared,
+    command: String,
+    backend: CpuBackend,
+) -> CheckpointMeta {
+    let ids = |items: &[Item]| items.iter().map(|i| i.id.clone()).collect::<Vec<_>>();
+    CheckpointMeta {
+        config: p.config.clone(),
+        layout: p.data.layout,
+        labels: p.data.labels.clone(),
+        fps: p.data.fps,
+        normalisation: normalisation_description(p.config.normalisation).to_string(),
+        decoding: args.decoding,
+        data: serde_json::json!({
+            "dataset": p.protocol.dataset().as_str(),
+            // Absolute, so that `eval` and `--resume` can tell the same folder named
+            // another way (`mine`, `./mine`) from another folder.
+            "root": p.root.display().to_string(),
+            "protocol": p.protocol,
+            "train_sequences": p.train_items.len(),
+            "train_ids": p.train_ids,
+            "role_swapped_classes": args.swap_roles,
+            "mirrored": args.mirror,
+            "validation_sequences": ids(&p.val_items),
+            "validation_groups": p.val_groups,
+        }),
+        training: serde_json::json!({
+            "command": command,
+            "ablation": args.ablation.as_str(),
+            "backend": backend.as_str(),
+        }),
+        eval: serde_json::json!({}),
+    }
+}
+
+/// The training part split into the items trained on and those validated on, with the
+/// groups held out whole (`--val-by groups`, or the start's).
+struct Split {
+    train: Vec<Item>,
+    validation: Vec<Item>,
+    groups: Vec<String>,
+}
+
+/// Holds out the validation items of the training part: a fork's start's own (on the same
+/// data its weights have seen the rest), else `--val-fraction` of the takes or groups.
+/// Notes a class whose every training take was held out.
+fn split_validation(
+    args: &Args,
+    data: &ProtocolData,
+    config: &TopoFormerConfig,
+    start: Option<&(PathBuf, CheckpointMeta)>,
+    root: &Path,
+    protocol: Protocol,
+    resuming: bool,
+) -> Result<Split> {
+    let all = items(&data.train, &data.labels, config)?;
+    let start_split = start.and_then(|(path, meta)| {
+        validation_of_same_data(meta, root, protocol).map(|ids| (path, meta, ids))
     });
     let held_out_by = match (&start_split, args.val_by) {
         (Some(_), _) => "the --init-from checkpoint's validation sequences".to_string(),
         (None, ValBy::Takes) => format!("--val-fraction {}", args.val_fraction),
         (None, ValBy::Groups) => format!("--val-by groups --val-fraction {}", args.val_fraction),
     };
-    let (mut train_items, val_items, val_groups) = match start_split {
+    let (train, validation, groups) = match start_split {
         Some((path, meta, ids)) => {
             if !resuming {
                 eprintln!(
@@ -376,13 +552,26 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     };
-    for note in held_out_class_notes(&train_items, &val_items, &data.labels, &held_out_by) {
+    for note in held_out_class_notes(&train, &validation, &data.labels, &held_out_by) {
         eprintln!("note: {note}");
     }
-    // The sequences trained on (augmented copies aside), for `eval` to tell test sequences
-    // that were trained on.
-    let train_ids: Vec<String> = train_items.iter().map(|i| i.id.clone()).collect();
-    let swapped = role_swapped_sequences(&data.train, &train_items, &data.labels, &args.swap_roles)
+    Ok(Split {
+        train,
+        validation,
+        groups,
+    })
+}
+
+/// Adds the copies `--swap-roles` and `--mirror` make of the training items `train_items`
+/// (never of the validation ones): role-swapped copies of the named classes, then mirrored
+/// copies of the originals and of those.
+fn augment(
+    args: &Args,
+    data: &ProtocolData,
+    config: &TopoFormerConfig,
+    train_items: &mut Vec<Item>,
+) -> Result<()> {
+    let swapped = role_swapped_sequences(&data.train, train_items, &data.labels, &args.swap_roles)
         .context("--swap-roles")?;
     if !args.swap_roles.is_empty() {
         eprintln!(
@@ -391,29 +580,24 @@ pub fn run(args: Args) -> Result<()> {
             swapped.len()
         );
     }
-    train_items.extend(items(&swapped, &data.labels, &config)?);
+    train_items.extend(items(&swapped, &data.labels, config)?);
     if args.mirror {
-        let mut mirrored = mirrored_items(&data.train, &train_items, &data.labels, &config)?;
-        mirrored.extend(mirrored_items(
-            &swapped,
-            &train_items,
-            &data.labels,
-            &config,
-        )?);
+        let mut mirrored = mirrored_items(&data.train, train_items, &data.labels, config)?;
+        mirrored.extend(mirrored_items(&swapped, train_items, &data.labels, config)?);
         train_items.extend(mirrored);
     }
-    eprintln!(
-        "{} training, {} validation sequences ({} test sequences not used for training); \
-         {} classes, {} joints, backend {}",
-        train_items.len(),
-        val_items.len(),
-        data.test.len(),
-        data.labels.len(),
-        joints,
-        backend.as_str()
-    );
+    Ok(())
+}
 
-    let options = TrainOptions {
+/// The optimisation `args` ask for on `data`; a resumed run (`saved`) keeps the averaging
+/// window it began with.
+fn train_options(
+    args: &Args,
+    data: &ProtocolData,
+    saved: Option<&TrainOptions>,
+    init_from: Option<PathBuf>,
+) -> TrainOptions {
+    TrainOptions {
         epochs: args.epochs,
         batch_size: args.batch_size,
         learning_rate: args.lr,
@@ -426,167 +610,105 @@ pub fn run(args: Args) -> Result<()> {
             Precision::F32
         },
         warmup_steps: args.warmup_steps,
-        loss: loss_name.loss(data.layout.layout().root, args.loss_weight),
+        loss: args.loss.loss(data.layout.layout().root, args.loss_weight),
         max_steps: args.max_steps,
-        prior_start,
+        prior_start: args.class_prior_start,
         adam_epsilon: args.adam_epsilon,
         average_from: match (args.no_average, args.average_from) {
             (true, _) => None,
             (false, Some(first)) => Some(first),
-            // A resumed run keeps the window it began with (the default moves with
-            // --epochs, which a resume may raise).
-            (false, None) => match &saved {
+            // The default moves with --epochs, which a resume may raise.
+            (false, None) => match saved {
                 Some(options) => options.average_from,
                 None => Some(args.epochs / 5 + 1),
             },
         },
         init_from,
         leader_noise: args.leader_noise,
-    };
-    let meta = CheckpointMeta {
-        config: config.clone(),
-        layout: data.layout,
-        labels: data.labels.clone(),
-        fps: data.fps,
-        normalisation: normalisation_description(config.normalisation).to_string(),
-        decoding,
-        data: serde_json::json!({
-            "dataset": protocol.dataset().as_str(),
-            // Absolute, so that `eval` and `--resume` can tell the same folder named
-            // another way (`mine`, `./mine`) from another folder.
-            "root": root.display().to_string(),
-            "protocol": protocol,
-            "train_sequences": train_items.len(),
-            "train_ids": train_ids,
-            "role_swapped_classes": args.swap_roles,
-            "mirrored": args.mirror,
-            "validation_sequences": val_items.iter().map(|i| i.id.clone()).collect::<Vec<_>>(),
-            "validation_groups": val_groups,
-        }),
-        training: serde_json::json!({
-            "command": command,
-            "ablation": ablation.as_str(),
-            "backend": backend.as_str(),
-        }),
-        eval: serde_json::json!({}),
-    };
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(0)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} steps  ETA {eta_precise}  {msg}",
-        )
-        .expect("static template")
-        .progress_chars("=> "),
-    );
-    let mut epochs_total = args.epochs;
-    let mut eta = Eta::default();
-    let report = train(
-        &TrainRun {
-            config: &config,
-            options: &options,
-            train_items: &train_items,
-            val_items: &val_items,
-            meta: &meta,
-            outputs: &outputs,
-            resume: args.resume,
-        },
-        &device,
-        |event| match event {
+    }
+}
+
+/// What a run shows of its progress: the bar (hidden with `--quiet`, or where stderr is
+/// not a terminal) and the epoch lines, with the time left.
+struct Progress<'a> {
+    args: &'a Args,
+    outputs: &'a Outputs,
+    bar: ProgressBar,
+    epochs_total: usize,
+    eta: Eta,
+}
+
+impl<'a> Progress<'a> {
+    fn new(args: &'a Args, outputs: &'a Outputs) -> Self {
+        let bar = if args.quiet {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(0)
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} steps  ETA {eta_precise}  {msg}",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        Progress {
+            args,
+            outputs,
+            bar,
+            epochs_total: args.epochs,
+            eta: Eta::default(),
+        }
+    }
+
+    /// A log line: printed as is with `--quiet`, above the bar otherwise.
+    fn line(&self, line: String) {
+        if self.args.quiet {
+            eprintln!("{line}");
+        } else {
+            say(&self.bar, line);
+        }
+    }
+
+    fn on(&mut self, event: &Event) {
+        match event {
             Event::Start {
                 epoch,
                 epochs,
                 steps_per_epoch,
                 steps_done,
-            } => {
-                epochs_total = *epochs;
-                set_progress(|p| {
-                    if let Some(p) = p {
-                        p.epochs = *epochs;
-                        p.running_epoch = Some(epoch + 1);
-                    }
-                });
-                // Steps of epoch `epoch + 1` a stopped run did (`--max-steps`).
-                let into_epoch = steps_done.saturating_sub(epoch * steps_per_epoch);
-                if *epoch >= *epochs {
-                    eprintln!(
-                        "note: --resume: the state has {epoch} epochs done and --epochs is \
-                         {epochs}: nothing left to train (raise --epochs to go on)"
-                    );
-                } else if args.max_steps.is_some_and(|m| *steps_done >= m) {
-                    eprintln!(
-                        "note: --resume: the state has {steps_done} steps done and --max-steps \
-                         is {}: nothing left to train",
-                        args.max_steps.unwrap_or_default()
-                    );
-                } else if *epoch > 0 || into_epoch > 0 {
-                    let at = if into_epoch > 0 {
-                        format!(", at step {} of {steps_per_epoch}", into_epoch + 1)
-                    } else {
-                        String::new()
-                    };
-                    // A log line like the epochs', so said also with --quiet: a log of a
-                    // resumed run should show where it resumed.
-                    let line = format!(
-                        "resuming at epoch {} of {epochs}{at} ({epoch} done, from {})",
-                        epoch + 1,
-                        outputs.state.display()
-                    );
-                    if args.quiet {
-                        eprintln!("{line}");
-                    } else {
-                        say(&bar, line);
-                    }
-                }
-                let total = (epochs * steps_per_epoch) as u64;
-                let total = args.max_steps.map_or(total, |m| total.min(m as u64));
-                eta = Eta {
-                    started: Some(Instant::now()),
-                    steps: 0,
-                    steps_left: total.saturating_sub(*steps_done as u64),
-                };
-                bar.set_length(total);
-                bar.set_position(*steps_done as u64);
-                bar.reset_eta();
-                // Ticking only now: before its length is set the bar is drawn full, "0/0
-                // steps", while the network is built.
-                bar.enable_steady_tick(Duration::from_millis(500));
-            }
+            } => self.started(*epoch, *epochs, *steps_per_epoch, *steps_done),
             Event::Step { epoch, loss, .. } => {
-                eta.steps += 1;
-                eta.steps_left = eta.steps_left.saturating_sub(1);
+                self.eta.steps += 1;
+                self.eta.steps_left = self.eta.steps_left.saturating_sub(1);
                 set_progress(|p| {
                     if let Some(p) = p {
                         p.running_epoch = Some(epoch + 1);
                     }
                 });
-                bar.inc(1);
-                bar.set_message(format!(
-                    "epoch {}/{epochs_total}  loss {:.1} mm",
+                self.bar.inc(1);
+                self.bar.set_message(format!(
+                    "epoch {}/{}  loss {:.1} mm",
                     epoch + 1,
+                    self.epochs_total,
                     loss * 1000.0
                 ));
             }
             Event::Epoch(r) => {
                 // The epoch's position and the time left, as the bar shows them: where
                 // stderr is a batch job's log, these lines are all there is.
-                let left = match eta.left() {
-                    Some(left) if r.epoch < epochs_total => format!(", ETA {}", duration(left)),
+                let left = match self.eta.left() {
+                    Some(left) if r.epoch < self.epochs_total => {
+                        format!(", ETA {}", duration(left))
+                    }
                     _ => String::new(),
                 };
-                let line = format!(
-                    "epoch {:>3}/{epochs_total}: {} elapsed{left}",
+                self.line(format!(
+                    "epoch {:>3}/{}: {} elapsed{left}",
                     r.epoch,
+                    self.epochs_total,
                     figures(r)
-                );
-                if args.quiet {
-                    eprintln!("{line}");
-                } else {
-                    say(&bar, line);
-                }
+                ));
             }
             Event::Stopped {
                 record,
@@ -594,36 +716,75 @@ pub fn run(args: Args) -> Result<()> {
                 steps_per_epoch,
             } => {
                 // Said also with --quiet: the checkpoint is of an unfinished epoch.
-                let line = format!(
-                    "stopped by --max-steps after {steps} of the {steps_per_epoch} steps of \
-                     epoch {} (not logged; --resume finishes the epoch): {}",
-                    record.epoch,
-                    figures(record)
+                say(
+                    &self.bar,
+                    format!(
+                        "stopped by --max-steps after {steps} of the {steps_per_epoch} steps \
+                         of epoch {} (not logged; --resume finishes the epoch): {}",
+                        record.epoch,
+                        figures(record)
+                    ),
                 );
-                say(&bar, line);
             }
             Event::Saved { .. } => set_progress(|p| {
                 if let Some(p) = p {
                     p.saved = true;
                 }
             }),
-        },
-    )?;
-    bar.finish_and_clear();
-    // Finished: a signal now interrupts nothing worth a line.
-    set_progress(|p| *p = None);
-    let log = if report.history.is_empty() {
-        "no log yet (no epoch finished)".to_string()
-    } else {
-        format!("log {}", outputs.log.display())
-    };
-    eprintln!(
-        "trained {} steps in {:.0} s; checkpoint {}; {log}",
-        report.steps,
-        report.elapsed_s,
-        outputs.checkpoint.display(),
-    );
-    Ok(())
+        }
+    }
+
+    /// Training starts at `epoch` (0-based) of `epochs` after `steps_done` steps: says
+    /// where a resumed run resumes, or that it has nothing left to do, and sets the bar.
+    fn started(&mut self, epoch: usize, epochs: usize, steps_per_epoch: usize, steps_done: usize) {
+        self.epochs_total = epochs;
+        set_progress(|p| {
+            if let Some(p) = p {
+                p.epochs = epochs;
+                p.running_epoch = Some(epoch + 1);
+            }
+        });
+        // Steps of epoch `epoch + 1` a stopped run did (`--max-steps`).
+        let into_epoch = steps_done.saturating_sub(epoch * steps_per_epoch);
+        if epoch >= epochs {
+            eprintln!(
+                "note: --resume: the state has {epoch} epochs done and --epochs is {epochs}: \
+                 nothing left to train (raise --epochs to go on)"
+            );
+        } else if self.args.max_steps.is_some_and(|m| steps_done >= m) {
+            eprintln!(
+                "note: --resume: the state has {steps_done} steps done and --max-steps is {}: \
+                 nothing left to train",
+                self.args.max_steps.unwrap_or_default()
+            );
+        } else if epoch > 0 || into_epoch > 0 {
+            let at = if into_epoch > 0 {
+                format!(", at step {} of {steps_per_epoch}", into_epoch + 1)
+            } else {
+                String::new()
+            };
+            // A log line like the epochs', so said also with --quiet: a log of a resumed
+            // run should show where it resumed.
+            self.line(format!(
+                "resuming at epoch {} of {epochs}{at} ({epoch} done, from {})",
+                epoch + 1,
+                self.outputs.state.display()
+            ));
+        }
+        let total = (epochs * steps_per_epoch) as u64;
+        let total = self.args.max_steps.map_or(total, |m| total.min(m as u64));
+        self.eta = Eta {
+            started: Some(Instant::now()),
+            steps: 0,
+            steps_left: total.saturating_sub(steps_done as u64),
+        };
+        self.bar.set_length(total);
+        self.bar.set_position(steps_done as u64);
+        self.bar.reset_eta();
+        // Ticking only now: before its length is set the bar is drawn full, "0/0 steps",
+        // while the network is built.
+        self.bar.enable_steady_tick(Duration::from_millis(500));
+    }
 }
 
 /// What the time left is estimated from: the steps this process has trained since its
@@ -866,15 +1027,30 @@ fn say(bar: &ProgressBar, line: String) {
 
 /// What about the loaded data of the folder `root` is probably not what the user meant,
 /// though it trains: a class that is tested but has no training take (the model and the
-/// class-pose baselines know nothing of it), takes a `split.csv` does not list, class labels
-/// differing only in case, a class of one take under the cross-trial rule, no test sequence
-/// at all.
+/// class-pose baselines know nothing of it), a class that is trained but has no test take
+/// (`eval` scores nothing of it), takes a `split.csv` does not list, class labels differing
+/// only in case, a class of one take under the cross-trial rule, no test sequence at all.
 fn data_notes(root: &Path, data: &ProtocolData, protocol: Protocol) -> Result<Vec<String>> {
     let mut notes = untrained_class_notes(
         protocol,
         &action_counts(&data.train),
         &action_counts(&data.test),
     );
+    // Under the cross-trial rule only a class of one take goes untested, which the
+    // single-take note says; without test takes at all, the note below says it once.
+    if protocol != Protocol::TakesCrossTrial && !data.test.is_empty() {
+        notes.extend(
+            untested_classes(&data.train, &data.test, protocol)
+                .iter()
+                .map(|c| {
+                    format!(
+                        "class '{}' has no test take under {protocol} ({}): `eval` will score \
+                         nothing of it",
+                        c.label, c.why
+                    )
+                }),
+        );
+    }
     notes.extend(
         split_notes(root, protocol, &data.train, &data.test)
             .with_context(|| format!("listing {}", root.display()))?,
@@ -901,13 +1077,7 @@ fn data_notes(root: &Path, data: &ProtocolData, protocol: Protocol) -> Result<Ve
 }
 
 /// The model configuration the options ask for, for `joints` and `classes`, validated.
-fn model_config(
-    args: &Args,
-    ablation: Ablation,
-    normalisation: Normalisation,
-    joints: usize,
-    classes: usize,
-) -> Result<TopoFormerConfig> {
+fn model_config(args: &Args, joints: usize, classes: usize) -> Result<TopoFormerConfig> {
     let mut config = TopoFormerConfig::paper(joints, classes);
     if let Some(d) = args.d_model {
         config.d_model = d;
@@ -926,12 +1096,12 @@ fn model_config(
         config.dropout = p;
     }
     config.class_prior = !args.no_class_prior;
-    config.normalisation = normalisation;
+    config.normalisation = args.normalisation;
     config.mlp_init = match args.mlp_init {
         MlpInitArg::He => MlpInit::He,
         MlpInitArg::Uniform => MlpInit::Uniform,
     };
-    let config = ablation.apply(config);
+    let config = args.ablation.apply(config);
     if let Err(e) = config.validate() {
         bail!("invalid model configuration: {e}");
     }

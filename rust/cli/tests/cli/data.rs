@@ -10,7 +10,7 @@ use topoformer_core::Interaction;
 
 use crate::helpers::{
     fails_with, metrics_json, sample_file, scratch, shipped_model, stderr, takes_folder,
-    topoformer, train_tiny, whole_sequence_ame, with_config_edited, write_take,
+    topoformer, train_tiny, train_tiny_ok, whole_sequence_ame, with_config_edited, write_take,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -533,12 +533,11 @@ fn info_shows_the_data_folder_and_the_last_validation() {
     let takes = takes_folder(&dir);
     let checkpoint = dir.join("m.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
-    let out = train_tiny(
+    train_tiny_ok(
         takes.to_str().unwrap(),
         &checkpoint,
         &["--epochs", "2", "--val-fraction", "0.3"],
     );
-    assert!(out.status.success(), "{}", stderr(&out));
     let out = topoformer(&["info", checkpoint.to_str().unwrap()]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8_lossy(&out.stdout).into_owned();

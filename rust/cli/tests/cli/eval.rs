@@ -4,8 +4,9 @@
 use std::path::Path;
 
 use crate::helpers::{
-    fails_with, metrics_json, refused_value, scratch, shipped_model, stderr, takes_folder,
-    topoformer, train_tiny, walk_take, whole_sequence_ame, write_take,
+    eval_json, fails_with, metrics_json, refused_value, scratch, shipped_model, stderr, succeeds,
+    takes_folder, takes_folder_at, topoformer, train_tiny, train_tiny_ok, walk_take,
+    whole_sequence_ame, write_take,
 };
 
 #[cfg(feature = "model")]
@@ -97,8 +98,7 @@ fn eval_loads_every_checkpoint_before_evaluating_any() {
     let t = takes.to_str().unwrap();
     let good = dir.join("good.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("good.state"));
-    let out = train_tiny(t, &good, &["--epochs", "1"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &good, &["--epochs", "1"]);
     // The same length, so every offset stays (the weights' checksum covers the tensors only).
     let mut bytes = std::fs::read(&good).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
@@ -221,6 +221,96 @@ fn a_class_tested_but_never_trained_still_gets_its_tables() {
     );
 }
 
+/// A class the protocol tests none of (every take of it in training: `split.csv` lists
+/// them for training only, or the cross-trial rule trains on a class's only take) is in no
+/// per-class report and not averaged across actions: `eval` says so on stderr, in the
+/// markdown and in the JSON (`empty_classes`, `notes`), naming the class, its takes and
+/// why; `train` says so beforehand. (The class used to vanish from the tables unsaid.)
+#[cfg(feature = "model")]
+#[test]
+fn eval_notes_a_class_with_no_test_take() {
+    let dir = scratch("eval-untested-class");
+    let takes = takes_folder(&dir);
+    let t = takes.to_str().unwrap();
+    let mut csv = String::from("take,split\n");
+    for group in ["pairA", "pairB"] {
+        for n in 1..=2 {
+            let greet = if group == "pairA" { "train" } else { "test" };
+            csv.push_str(&format!(
+                "{group}/greet-{n},{greet}\n{group}/shove-{n},train\n"
+            ));
+        }
+    }
+    std::fs::write(takes.join("split.csv"), csv).unwrap();
+    let note = "class 'shove' has no test take under takes-split: split.csv lists its 4 takes \
+                for training only; eval scores nothing of it, and the means across actions \
+                average 1 of the 2 classes";
+    let markdown = dir.join("e.md");
+    let (out, report) = eval_json(
+        &["--data", t, "--markdown", markdown.to_str().unwrap()],
+        &dir.join("e.json"),
+    );
+    assert!(
+        stderr(&out).contains(&format!("note: {note}")),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(
+        report["empty_classes"],
+        serde_json::json!([{
+            "class": "shove",
+            "train_takes": 4,
+            "why": "split.csv lists its 4 takes for training only",
+        }])
+    );
+    assert!(
+        report["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n == note),
+        "{}",
+        report["notes"]
+    );
+    for row in report["results"].as_array().unwrap() {
+        assert_eq!(row["class_mean"]["classes"], 1, "{}", row["name"]);
+        assert!(row["per_class"].get("shove").is_none(), "{}", row["name"]);
+    }
+    let table = std::fs::read_to_string(&markdown).unwrap();
+    assert!(table.contains(&format!("Note: {note}.")), "{table}");
+    let out = train_tiny(t, &dir.join("m.safetensors"), &["--max-steps", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(
+            "note: class 'shove' has no test take under takes-split (split.csv lists its 4 \
+             takes for training only): `eval` will score nothing of it"
+        ),
+        "{}",
+        stderr(&out)
+    );
+
+    // The cross-trial rule: a class of one take is trained on, never tested.
+    std::fs::remove_file(takes.join("split.csv")).unwrap();
+    write_take(&takes, "pairA/wave-1", "wave", 15.0);
+    let (out, report) = eval_json(&["--data", t], &dir.join("e.json"));
+    assert!(
+        stderr(&out).contains(
+            "note: class 'wave' has no test take under takes-ct: takes-ct trains on its 1 take \
+             (the 7:3 rule tests a class's later takes, from 2 takes of the class on); eval \
+             scores nothing of it, and the means across actions average 2 of the 3 classes"
+        ),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(report["empty_classes"][0]["class"], "wave");
+    assert_eq!(report["empty_classes"][0]["train_takes"], 1);
+    // Every class tested: nothing noted.
+    std::fs::remove_file(takes.join("pairA/wave-1.json")).unwrap();
+    let (out, report) = eval_json(&["--data", t], &dir.join("e.json"));
+    assert!(!stderr(&out).contains("no test take"), "{}", stderr(&out));
+    assert_eq!(report["empty_classes"], serde_json::json!([]));
+}
+
 /// A checkpoint trained on some of the test takes has its rows marked in the files people
 /// paste into reports, not only on stderr: `†` and a footnote in the markdown, and
 /// `trained_on_test` in the JSON.
@@ -232,8 +322,7 @@ fn eval_marks_the_rows_of_a_model_trained_on_its_test_takes() {
     let t = takes.to_str().unwrap();
     // No split.csv yet: takes-ct trains on 3 of the 4 takes of each class.
     let checkpoint = dir.join("leaky.safetensors");
-    let out = train_tiny(t, &checkpoint, &["--max-steps", "1", "--val-fraction", "0"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &checkpoint, &["--max-steps", "1", "--val-fraction", "0"]);
     let mut csv = String::from("take,split\n");
     for (group, split) in [("pairA", "train"), ("pairB", "test")] {
         for take in ["greet-1", "greet-2", "shove-1", "shove-2"] {
@@ -241,20 +330,19 @@ fn eval_marks_the_rows_of_a_model_trained_on_its_test_takes() {
         }
     }
     std::fs::write(takes.join("split.csv"), csv).unwrap();
-    let (markdown, json) = (dir.join("t.md"), dir.join("t.json"));
+    let markdown = dir.join("t.md");
     let c = format!("leaky={}", checkpoint.display());
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        t,
-        "-c",
-        &c,
-        "--markdown",
-        markdown.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    let (_, report) = eval_json(
+        &[
+            "--data",
+            t,
+            "-c",
+            &c,
+            "--markdown",
+            markdown.to_str().unwrap(),
+        ],
+        &dir.join("t.json"),
+    );
     let table = std::fs::read_to_string(&markdown).unwrap();
     assert!(table.contains("| leaky (parallel) † |"), "{table}");
     assert!(
@@ -267,8 +355,6 @@ fn eval_marks_the_rows_of_a_model_trained_on_its_test_takes() {
         ),
         "{table}"
     );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let rows = report["results"].as_array().unwrap();
     let row = |name: &str| rows.iter().find(|r| r["name"] == name).unwrap();
     let leaked = &row("leaky (autoregressive)")["trained_on_test"];
@@ -291,43 +377,31 @@ fn eval_marks_the_rows_of_a_model_trained_on_its_test_takes() {
 #[test]
 fn eval_predicts_at_the_rate_the_checkpoint_learnt() {
     let dir = scratch("eval-rate");
-    let at = |fps: f32, name: &str| {
-        let takes = dir.join(name);
-        let _ = std::fs::remove_dir_all(&takes);
-        for group in ["pairA", "pairB"] {
-            for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
-                write_take(&takes, &format!("{group}/{class}-{n}"), class, fps);
-            }
-        }
-        takes
-    };
-    let (takes25, takes15) = (at(25.0, "takes25"), at(15.0, "takes15"));
+    let (takes25, takes15) = (
+        takes_folder_at(&dir, "takes25", 25.0),
+        takes_folder_at(&dir, "takes15", 15.0),
+    );
     let checkpoint = dir.join("m25.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("m25.state"));
-    let out = train_tiny(
+    train_tiny_ok(
         takes25.to_str().unwrap(),
         &checkpoint,
         &["--epochs", "1", "--val-fraction", "0"],
     );
-    assert!(out.status.success(), "{}", stderr(&out));
     let c = checkpoint.to_str().unwrap();
-    let report = dir.join("report.json");
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        takes15.to_str().unwrap(),
-        "-c",
-        &format!("m={c}"),
-        "--decoding",
-        "parallel",
-        "--no-baselines",
-        "--json",
-        report.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    let (out, report) = eval_json(
+        &[
+            "--data",
+            takes15.to_str().unwrap(),
+            "-c",
+            &format!("m={c}"),
+            "--decoding",
+            "parallel",
+            "--no-baselines",
+        ],
+        &dir.join("report.json"),
+    );
     let err = stderr(&out);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let ids: Vec<String> = report["test_sequences"]
         .as_array()
         .unwrap()
@@ -341,7 +415,7 @@ fn eval_predicts_at_the_rate_the_checkpoint_learnt() {
     for id in &ids {
         let take = takes15.join(format!("{id}.json"));
         let prediction = dir.join("prediction.json");
-        let out = topoformer(&[
+        succeeds(&[
             "predict",
             "--checkpoint",
             c,
@@ -353,7 +427,6 @@ fn eval_predicts_at_the_rate_the_checkpoint_learnt() {
             "-o",
             prediction.to_str().unwrap(),
         ]);
-        assert!(out.status.success(), "{}", stderr(&out));
         let metrics = metrics_json(&prediction, &take);
         sum += metrics["errors"]["ame_mean"].as_f64().unwrap();
     }
@@ -450,24 +523,21 @@ fn eval_takes_the_horizons_asked_for() {
     let takes = two_class_takes(&dir);
     let t = takes.to_str().unwrap();
     let (markdown, json) = (dir.join("h.md"), dir.join("h.json"));
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        t,
-        "--horizons",
-        "0.2, 0.6,1.0,3.0",
-        "--markdown",
-        markdown.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    let (out, report) = eval_json(
+        &[
+            "--data",
+            t,
+            "--horizons",
+            "0.2, 0.6,1.0,3.0",
+            "--markdown",
+            markdown.to_str().unwrap(),
+        ],
+        &json,
+    );
     let table = std::fs::read_to_string(&markdown).unwrap();
     let heading = "| method | 0.2 s | 0.6 s | 1.0 s | 3.0 s |";
     assert_eq!(table.matches(heading).count(), 4, "{table}");
     assert!(!table.contains("| 1.4 s |"), "{table}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let seconds = |v: &serde_json::Value| -> Vec<String> {
         v.as_array()
             .unwrap()
@@ -546,25 +616,40 @@ fn eval_reports_classes_sequences_spread_and_sources() {
     let dir = scratch("eval-classes");
     let takes = two_class_takes(&dir);
     let t = takes.to_str().unwrap();
-    let (markdown, json) = (dir.join("c.md"), dir.join("c.json"));
+    let markdown = dir.join("c.md");
     let shipped = shipped_model();
     let given = format!("sbu={}", shipped.display());
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        t,
-        "-c",
-        &given,
-        "--decoding",
-        "parallel",
-        "--markdown",
-        markdown.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let (out, report) = eval_json(
+        &[
+            "--data",
+            t,
+            "-c",
+            &given,
+            "--decoding",
+            "parallel",
+            "--markdown",
+            markdown.to_str().unwrap(),
+        ],
+        &dir.join("c.json"),
+    );
+    // The handshake's one test take (33 frames) ends before 2.4 s (36 frames), which the
+    // 40-frame approach reaches: from there the means across actions are the approach's
+    // alone, which the count row shows and this note names.
+    let dropping = "the means across actions average fewer classes at the later horizons, a \
+                    class dropping out at the first its test takes do not reach: \
+                    '05-shaking-hands' from 2.4 s, its longest test take being 33 frames (2.20 \
+                    s at 15 fps)";
+    assert!(stderr(&out).contains(dropping), "{}", stderr(&out));
+    assert!(
+        report["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n == dropping),
+        "{}",
+        report["notes"]
+    );
+    assert_eq!(report["empty_classes"], serde_json::json!([]));
     let rows = report["results"].as_array().unwrap();
     assert_eq!(rows.len(), 5, "the model and four baselines");
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
@@ -730,22 +815,18 @@ fn eval_exports_every_rows_predictions() {
     let t = takes.to_str().unwrap();
     let predictions = dir.join("predictions");
     let _ = std::fs::remove_dir_all(&predictions);
-    let json = dir.join("e.json");
     let shipped = format!("sbu={}", shipped_model().display());
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        t,
-        "-c",
-        &shipped,
-        "--export-predictions",
-        predictions.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let (_, report) = eval_json(
+        &[
+            "--data",
+            t,
+            "-c",
+            &shipped,
+            "--export-predictions",
+            predictions.to_str().unwrap(),
+        ],
+        &dir.join("e.json"),
+    );
     let truth = predictions.join("ground-truth");
     assert_eq!(report["ground_truth"], truth.display().to_string());
     let rows = report["results"].as_array().unwrap();

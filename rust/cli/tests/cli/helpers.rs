@@ -103,44 +103,132 @@ pub(crate) fn write_take(takes: &Path, id: &str, action: &str, fps: f32) {
     interchange::write(&takes.join(format!("{id}.json")), &take).unwrap();
 }
 
-/// A fresh takes folder: pairA and pairB, two takes each of greet and shove.
-pub(crate) fn takes_folder(dir: &Path) -> PathBuf {
-    let takes = dir.join("takes");
+/// A fresh takes folder `dir/name` of the synthetic handshake at `fps`: pairA and pairB,
+/// two takes each of greet and shove.
+pub(crate) fn takes_folder_at(dir: &Path, name: &str, fps: f32) -> PathBuf {
+    let takes = dir.join(name);
     let _ = std::fs::remove_dir_all(&takes);
-    let mut take = synthetic::handshake().unwrap();
     for group in ["pairA", "pairB"] {
         for (class, n) in [("greet", 1), ("greet", 2), ("shove", 1), ("shove", 2)] {
-            take.action = class.to_string();
-            interchange::write(&takes.join(format!("{group}/{class}-{n}.json")), &take).unwrap();
+            write_take(&takes, &format!("{group}/{class}-{n}"), class, fps);
         }
     }
     takes
 }
 
-/// `train` on `data` with the default recipe cut to a tiny network, quietly.
-pub(crate) fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
-    let checkpoint = checkpoint.to_str().unwrap();
-    let mut args = vec![
-        "train",
-        "--data",
-        data,
-        "--output",
-        checkpoint,
-        "--d-model",
-        "32",
-        "--blocks",
-        "1",
-        "--decoder-layers",
-        "1",
-        "--d-ff",
-        "64",
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    topoformer(&args)
+/// A fresh takes folder `dir/takes` at the handshake's own 15 fps: pairA and pairB, two
+/// takes each of greet and shove.
+pub(crate) fn takes_folder(dir: &Path) -> PathBuf {
+    takes_folder_at(dir, "takes", 15.0)
 }
 
-/// The whole-sequence AME (metres) of the row `name` of an `eval --json` report.
+/// A `train` command line with the default recipe cut to a tiny network, quiet unless
+/// [`TinyTrain::loud`]: one place for the options the tests' runs share.
+pub(crate) struct TinyTrain {
+    args: Vec<String>,
+    d_model: &'static str,
+    d_ff: &'static str,
+    quiet: bool,
+    extra: Vec<String>,
+}
+
+impl TinyTrain {
+    /// `train --data data --output output`, d_model 32, one block and decoder layer, d_ff 64.
+    pub(crate) fn new(data: &str, output: &Path) -> Self {
+        TinyTrain {
+            args: vec![
+                "train".into(),
+                "--data".into(),
+                data.into(),
+                "--output".into(),
+                output.display().to_string(),
+            ],
+            d_model: "32",
+            d_ff: "64",
+            quiet: true,
+            extra: Vec::new(),
+        }
+    }
+
+    /// Another width: `--d-model d_model --d-ff d_ff`.
+    pub(crate) fn width(mut self, d_model: &'static str, d_ff: &'static str) -> Self {
+        (self.d_model, self.d_ff) = (d_model, d_ff);
+        self
+    }
+
+    /// Without `--quiet`: the lines printed above the progress bar are printed too.
+    pub(crate) fn loud(mut self) -> Self {
+        self.quiet = false;
+        self
+    }
+
+    /// Adds `extra` after the shared options.
+    pub(crate) fn args(mut self, extra: &[&str]) -> Self {
+        self.extra.extend(extra.iter().map(|a| a.to_string()));
+        self
+    }
+
+    /// The command, not started.
+    pub(crate) fn command(&self) -> Command {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_topoformer"));
+        command.args(&self.args).args([
+            "--d-model",
+            self.d_model,
+            "--blocks",
+            "1",
+            "--decoder-layers",
+            "1",
+            "--d-ff",
+            self.d_ff,
+        ]);
+        if self.quiet {
+            command.arg("--quiet");
+        }
+        command.args(&self.extra);
+        command
+    }
+
+    /// Runs it to its end.
+    pub(crate) fn output(&self) -> Output {
+        self.command().output().expect("the topoformer binary runs")
+    }
+}
+
+/// `train` on `data` with the default recipe cut to a tiny network, quietly.
+pub(crate) fn train_tiny(data: &str, checkpoint: &Path, extra: &[&str]) -> Output {
+    TinyTrain::new(data, checkpoint).args(extra).output()
+}
+
+/// [`train_tiny`], which must succeed; its stderr.
+pub(crate) fn train_tiny_ok(data: &str, checkpoint: &Path, extra: &[&str]) -> String {
+    let out = train_tiny(data, checkpoint, extra);
+    assert!(out.status.success(), "train {extra:?}: {}", stderr(&out));
+    stderr(&out)
+}
+
+/// `args`, which must succeed.
+pub(crate) fn succeeds(args: &[&str]) -> Output {
+    let out = topoformer(args);
+    assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+    out
+}
+
+/// A JSON file, parsed.
+pub(crate) fn read_json(path: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// `eval` with `args` and `--json json`, which must succeed: its output and the report.
+pub(crate) fn eval_json(args: &[&str], json: &Path) -> (Output, serde_json::Value) {
+    let mut all = vec!["eval"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--json", json.to_str().unwrap()]);
+    let out = succeeds(&all);
+    (out, read_json(json))
+}
+
 /// `metrics --json` of `prediction` against `ground_truth`, which must succeed.
 pub(crate) fn metrics_json(prediction: &Path, ground_truth: &Path) -> serde_json::Value {
     let out = topoformer(&[
@@ -155,6 +243,7 @@ pub(crate) fn metrics_json(prediction: &Path, ground_truth: &Path) -> serde_json
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// The whole-sequence AME (metres) of the row `name` of an `eval --json` report.
 pub(crate) fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 {
     report["results"]
         .as_array()
@@ -169,6 +258,10 @@ pub(crate) fn whole_sequence_ame(report: &serde_json::Value, name: &str) -> f64 
 /// `bytes` of a checkpoint with its stored config (the `meta` JSON's `config`) edited by
 /// `edit`, and without the metadata checksum, which files written before session 20 lack,
 /// so that the edit is read as such a file's: the weights and their checksum stay.
+///
+/// rust/model/tests/network.rs has its own copy: the model crate exports nothing that
+/// forges a checkpoint (it would be test-only API on the library's public surface), and
+/// the two test crates share no support file. Change both together.
 pub(crate) fn with_config_edited(bytes: &[u8], edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();

@@ -7,8 +7,8 @@ use std::process::Command;
 use topoformer_core::datasets::interchange;
 
 use crate::helpers::{
-    fails_with, sample_file, scratch, shipped_model, stderr, takes_folder, topoformer, train_tiny,
-    walk_take,
+    fails_with, sample_file, scratch, shipped_model, stderr, takes_folder, topoformer,
+    train_tiny_ok, walk_take,
 };
 
 #[cfg(feature = "model")]
@@ -295,8 +295,7 @@ fn an_output_that_cannot_be_written_is_refused_before_the_work() {
     let t = takes.to_str().unwrap();
     let checkpoint = dir.join("m.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
-    let out = train_tiny(t, &checkpoint, &["--max-steps", "1"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &checkpoint, &["--max-steps", "1"]);
     let c = checkpoint.to_str().unwrap();
     let err = fails_with(
         &[

@@ -10,8 +10,8 @@ use topoformer_core::datasets::{interchange, synthetic};
 
 use crate::common;
 use crate::helpers::{
-    fails_with, refused_value, scratch, stderr, takes_folder, topoformer, train_tiny,
-    whole_sequence_ame, write_take,
+    eval_json, fails_with, refused_value, scratch, stderr, takes_folder, topoformer, train_tiny,
+    train_tiny_ok, whole_sequence_ame, write_take, TinyTrain,
 };
 
 /// `train` checks its output and numbers before loading anything (the data folder here
@@ -126,21 +126,16 @@ fn train_with_the_default_recipe_then_eval_on_sbu() {
     let dir = scratch("train-eval");
     let checkpoint = dir.join("tiny.safetensors");
     let sbu = sbu.to_str().unwrap();
-    let out = train_tiny(sbu, &checkpoint, &["--epochs", "1", "--max-steps", "3"]);
-    assert!(out.status.success(), "train failed: {}", stderr(&out));
-    let json = dir.join("eval.json");
-    let out = topoformer(&[
-        "eval",
-        "--data",
-        sbu,
-        "-c",
-        &format!("tiny={}", checkpoint.display()),
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "eval failed: {}", stderr(&out));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    train_tiny_ok(sbu, &checkpoint, &["--epochs", "1", "--max-steps", "3"]);
+    let (_, report) = eval_json(
+        &[
+            "--data",
+            sbu,
+            "-c",
+            &format!("tiny={}", checkpoint.display()),
+        ],
+        &dir.join("eval.json"),
+    );
     let names: Vec<&str> = report["results"]
         .as_array()
         .unwrap()
@@ -204,23 +199,10 @@ fn training_into_the_takes_folder_keeps_the_folder_usable() {
     assert!(err.contains("AIF ") && !err.contains("Some("), "{err}");
 
     // A resume with another width names the option.
-    let out = topoformer(&[
-        "train",
-        "--data",
-        t,
-        "--output",
-        c,
-        "--resume",
-        "--d-model",
-        "16",
-        "--blocks",
-        "1",
-        "--decoder-layers",
-        "1",
-        "--d-ff",
-        "64",
-        "--quiet",
-    ]);
+    let out = TinyTrain::new(t, &checkpoint)
+        .width("16", "64")
+        .args(&["--resume"])
+        .output();
     assert!(!out.status.success());
     assert!(
         stderr(&out).contains("--d-model: 32 → 16"),
@@ -345,8 +327,7 @@ fn validation_by_groups_holds_out_whole_groups() {
         "--val-fraction",
         "0.5",
     ];
-    let out = train_tiny(takes.to_str().unwrap(), &checkpoint, &by_groups);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(takes.to_str().unwrap(), &checkpoint, &by_groups);
     let out = topoformer(&["info", checkpoint.to_str().unwrap(), "--json"]);
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let list = |field: &str| -> Vec<String> {
@@ -398,30 +379,14 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     let checkpoint = dir.join("m.safetensors");
     let c = checkpoint.to_str().unwrap();
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
-    let out = train_tiny(t, &checkpoint, &["--epochs", "1"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &checkpoint, &["--epochs", "1"]);
     // Not --quiet: the resume line is printed (on stderr, which is not a terminal here).
     let resume = |data: &str, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--data",
-            data,
-            "--output",
-            c,
-            "--resume",
-            "--epochs",
-            "2",
-            "--d-model",
-            "32",
-            "--blocks",
-            "1",
-            "--decoder-layers",
-            "1",
-            "--d-ff",
-            "64",
-        ];
-        args.extend_from_slice(extra);
-        topoformer(&args)
+        TinyTrain::new(data, &checkpoint)
+            .loud()
+            .args(&["--resume", "--epochs", "2"])
+            .args(extra)
+            .output()
     };
     let split = takes.join("split.csv");
     std::fs::write(
@@ -477,8 +442,7 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     assert_eq!(log.lines().count(), 2, "{log}");
     // Raising --epochs moves the default averaging window (epochs / 5 + 1); a resume keeps
     // the one its run began with instead of refusing the change.
-    let out = train_tiny(t, &checkpoint, &["--resume", "--epochs", "5"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &checkpoint, &["--resume", "--epochs", "5"]);
     let log = std::fs::read_to_string(dir.join("m.log.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 5, "{log}");
     // A take edited under its id (here its follower moved by 2 cm) is other data too.
@@ -538,25 +502,7 @@ fn a_run_stopped_by_max_steps_resumes_inside_its_epoch() {
     );
     // --quiet: the resume line is a log line, said without the progress bar too.
     let checkpoint = dir.join("stopped.safetensors");
-    let mut args = vec![
-        "train",
-        "--data",
-        t,
-        "--output",
-        checkpoint.to_str().unwrap(),
-        "--d-model",
-        "32",
-        "--blocks",
-        "1",
-        "--decoder-layers",
-        "1",
-        "--d-ff",
-        "64",
-        "--resume",
-        "--quiet",
-    ];
-    args.extend_from_slice(&flags);
-    let out = topoformer(&args);
+    let out = train_tiny(t, &checkpoint, &[&["--resume"][..], &flags].concat());
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(weight_bytes(&straight) == weight_bytes(&checkpoint));
     let log = |path: &Path| -> Vec<(u64, f64)> {
@@ -605,8 +551,7 @@ fn resume_refuses_another_backend() {
     let t = takes.to_str().unwrap();
     let checkpoint = dir.join("m.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
-    let out = train_tiny(t, &checkpoint, &["--epochs", "1", "--backend", first]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &checkpoint, &["--epochs", "1", "--backend", first]);
     let out = train_tiny(
         t,
         &checkpoint,
@@ -618,12 +563,11 @@ fn resume_refuses_another_backend() {
         "{}",
         stderr(&out)
     );
-    let out = train_tiny(
+    train_tiny_ok(
         t,
         &checkpoint,
         &["--epochs", "2", "--backend", first, "--resume"],
     );
-    assert!(out.status.success(), "{}", stderr(&out));
 }
 
 /// The command a checkpoint records runs again when pasted into a shell, also with a class
@@ -643,12 +587,11 @@ fn the_recorded_training_command_runs_again_in_a_shell() {
     }
     let checkpoint = dir.join("m.safetensors");
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
-    let out = train_tiny(
+    train_tiny_ok(
         takes.to_str().unwrap(),
         &checkpoint,
         &["--max-steps", "1", "--swap-roles", "High Five"],
     );
-    assert!(out.status.success(), "{}", stderr(&out));
     let meta = topoformer_model::checkpoint::read_meta(&checkpoint).unwrap();
     let command = meta.training["command"].as_str().unwrap().to_string();
     assert!(command.contains("--swap-roles 'High Five'"), "{command}");
@@ -676,12 +619,11 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     let t = takes.to_str().unwrap();
     let held_out = ["--val-fraction", "0.34"];
     let start = dir.join("start.safetensors");
-    let out = train_tiny(
+    train_tiny_ok(
         t,
         &start,
         &[&["--epochs", "1", "--seed", "1"], &held_out[..]].concat(),
     );
-    assert!(out.status.success(), "{}", stderr(&out));
     let start_arg = start.to_str().unwrap();
     let mut forks = Vec::new();
     for seed in ["2", "3"] {
@@ -723,7 +665,7 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     assert_ne!(validation(&other), validation(&start));
     // --split-seed: another seed holding out the start's takes (an ensemble's members).
     let same_split = dir.join("same-split.safetensors");
-    let out = train_tiny(
+    train_tiny_ok(
         t,
         &same_split,
         &[
@@ -732,7 +674,6 @@ fn forks_of_a_run_average_into_one_checkpoint() {
         ]
         .concat(),
     );
-    assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(validation(&same_split), validation(&start));
     assert_ne!(
         weights(&same_split),
@@ -796,8 +737,7 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     assert!(!alone.status.success());
     assert!(stderr(&alone).contains("CHECKPOINTS"), "{}", stderr(&alone));
     let wider = dir.join("wider.safetensors");
-    let out = train_tiny(t, &wider, &["--epochs", "1", "--dropout", "0.3"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_tiny_ok(t, &wider, &["--epochs", "1", "--dropout", "0.3"]);
     fails_with(
         &["average", a, wider.to_str().unwrap(), "--output", s],
         &["wider.safetensors", "they differ in model config"],
@@ -878,25 +818,13 @@ fn forks_of_a_run_average_into_one_checkpoint() {
     );
 }
 
-/// The options of a tiny, quiet run on `data` into `output`, then `extra`.
+/// A tiny, quiet run on `data` into `output`, narrower than [`train_tiny`]'s (these runs
+/// are killed, or race one another), then `extra`; not started.
 fn tiny_run(data: &str, output: &Path, extra: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_topoformer"));
-    command
-        .args(["train", "--data", data, "--output"])
-        .arg(output)
-        .args([
-            "--d-model",
-            "16",
-            "--blocks",
-            "1",
-            "--decoder-layers",
-            "1",
-            "--d-ff",
-            "32",
-            "--quiet",
-        ])
-        .args(extra);
-    command
+    TinyTrain::new(data, output)
+        .width("16", "32")
+        .args(extra)
+        .command()
 }
 
 /// A run this test started, killed when the test ends however it ends (a failed assertion
