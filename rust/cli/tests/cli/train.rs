@@ -377,7 +377,6 @@ fn resume_refuses_other_classes_or_protocol_and_says_where_it_resumes() {
     let takes = takes_folder(&dir);
     let t = takes.to_str().unwrap();
     let checkpoint = dir.join("m.safetensors");
-    let c = checkpoint.to_str().unwrap();
     let _ = std::fs::remove_dir_all(dir.join("m.state"));
     train_tiny_ok(t, &checkpoint, &["--epochs", "1"]);
     // Not --quiet: the resume line is printed (on stderr, which is not a terminal here).
