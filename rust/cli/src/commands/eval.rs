@@ -130,9 +130,12 @@ fn on_bodies(
         .collect()
 }
 
+/// The checkpoints of `-c`, each with its name.
+type CheckpointSpecs = Vec<(String, PathBuf)>;
+
 /// The checkpoints of `-c`: `NAME=PATH` or `PATH` (named by its stem), with every name
 /// distinct, since the names are the rows of the tables.
-fn checkpoint_specs(specs: &[String]) -> Result<Vec<(String, PathBuf)>> {
+fn checkpoint_specs(specs: &[String]) -> Result<CheckpointSpecs> {
     let mut out: Vec<(String, PathBuf)> = Vec::new();
     for spec in specs {
         let (name, path) = match spec.split_once('=') {
@@ -784,7 +787,7 @@ fn outputs(args: &Args) -> Vec<(&'static str, &PathBuf)> {
 /// Checks every argument that can be checked without the data (the evaluation can take
 /// minutes, and a typo should not cost them), giving the checkpoints of `-c` and the
 /// horizons.
-fn check_arguments(args: &Args) -> Result<(Vec<(String, PathBuf)>, Vec<f32>)> {
+fn check_arguments(args: &Args) -> Result<(CheckpointSpecs, Vec<f32>)> {
     let checkpoints = checkpoint_specs(&args.checkpoints)?;
     if checkpoints.is_empty() && args.no_baselines {
         bail!("nothing to evaluate: give --checkpoint or drop --no-baselines");
@@ -956,7 +959,7 @@ struct Checkpoint {
 /// broken weights), before any of them is evaluated: a mismatch found after minutes of
 /// predicting would waste them.
 fn load_checkpoints(
-    checkpoints: Vec<(String, PathBuf)>,
+    checkpoints: CheckpointSpecs,
     data: &ProtocolData,
     data_root: &Path,
     protocol: Protocol,
