@@ -8,9 +8,10 @@
 //! `docs/features.md`.
 //!
 //! Nothing here special-cases a layout: the body's right direction always comes from the
-//! pelvis chain (`layout.chains[1]`, which runs from the left hip to the right hip), the
-//! spine top is the first joint of the left-arm chain (`layout.chains[2][0]`), the head is
-//! the first joint of the torso chain and the feet are the joints of the two leg chains.
+//! pelvis chain ([`Layout::hips`]: it runs from the left hip to the right hip), the spine
+//! top is the first joint of the left-arm chain ([`Layout::spine_top`]), the head is the
+//! first joint of the torso chain ([`Layout::head`]) and the feet are the joints of the two
+//! leg chains ([`Layout::leg_joints`]).
 
 use glam::{DMat3, DVec3};
 use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3, Axis};
@@ -254,8 +255,8 @@ fn joint(frame: &ArrayView2<f32>, j: usize) -> DVec3 {
 
 /// `(left hip, right hip, spine top)` joint indices of a layout, from its chains.
 fn frame_joints(layout: &Layout) -> (usize, usize, usize) {
-    let pelvis = layout.chains[1];
-    (pelvis[0], pelvis[pelvis.len() - 1], layout.chains[2][0])
+    let (left, right) = layout.hips();
+    (left, right, layout.spine_top())
 }
 
 /// `which` names the pose in the error message ("the window's first frame").
@@ -784,7 +785,7 @@ pub fn height_scale_factor(layout: &Layout, motion: ArrayView3<f32>, target_m: f
         return Err(Error::InvalidInput(format!(
             "cannot scale: measured head-to-toe height is {h:.4} m (head joint '{}' never \
              more than 1 cm above the feet)",
-            layout.joints[layout.chains[0][0]]
+            layout.joints[layout.head()]
         )));
     }
     Ok(target_m / h)

@@ -44,6 +44,27 @@ pub const CHAIN_NAMES: [&str; CHAINS] = [
     "right_leg",
 ];
 
+/// The index of each chain in [`Layout::chains`] (and in [`CHAIN_NAMES`]): the chain order
+/// is the column order of every GLI and srRPE array, so code that needs one particular chain
+/// names it here rather than by its number.
+pub mod chain {
+    /// Head down the spine (ExPI: front head → back; CHI3D: head → pelvis; Kinect-15: head
+    /// → torso). Its first joint is the head ([`super::Layout::head`]).
+    pub const TORSO: usize = 0;
+    /// Left hip → centre → right hip ([`super::Layout::hips`]).
+    pub const PELVIS: usize = 1;
+    /// From the spine top ([`super::Layout::spine_top`]) down the left arm.
+    pub const LEFT_ARM: usize = 2;
+    /// From the spine top down the right arm.
+    pub const RIGHT_ARM: usize = 3;
+    /// Left hip down to the foot.
+    pub const LEFT_LEG: usize = 4;
+    /// Right hip down to the foot.
+    pub const RIGHT_LEG: usize = 5;
+    /// The left/right chain pairs that mirror onto each other.
+    pub const MIRRORED: [(usize, usize); 2] = [(LEFT_ARM, RIGHT_ARM), (LEFT_LEG, RIGHT_LEG)];
+}
+
 /// Identifies a built-in layout. Serialised as `"expi"`, `"chi3d"`, `"kinect15"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -170,6 +191,33 @@ impl Layout {
                     .unwrap_or(0)
             })
             .collect()
+    }
+
+    /// The head joint: the first joint of the torso chain in every layout (ExPI `fhead`,
+    /// CHI3D `head`, Kinect-15 `HEAD`), the top of a person's height.
+    pub fn head(&self) -> usize {
+        self.chains[chain::TORSO][0]
+    }
+
+    /// `(left hip, right hip)`: the two ends of the pelvis chain. The body's right direction
+    /// (left hip → right hip) of every normalisation frame comes from them.
+    pub fn hips(&self) -> (usize, usize) {
+        let pelvis = self.chains[chain::PELVIS];
+        (pelvis[0], pelvis[pelvis.len() - 1])
+    }
+
+    /// The spine top (where the arms attach): the first joint of the left-arm chain.
+    pub fn spine_top(&self) -> usize {
+        self.chains[chain::LEFT_ARM][0]
+    }
+
+    /// The joints of the left leg chain, then of the right one (hip to foot): what a height
+    /// is measured down to ([`crate::features::measured_height`]).
+    pub fn leg_joints(&self) -> impl Iterator<Item = usize> + '_ {
+        self.chains[chain::LEFT_LEG]
+            .iter()
+            .chain(self.chains[chain::RIGHT_LEG])
+            .copied()
     }
 
     /// The chain pairs of the 15 intra-person pairs as joint polylines.
@@ -391,7 +439,7 @@ mod tests {
                 }
             }
             // Left and right chains mirror onto each other.
-            for (l, r) in [(2, 3), (4, 5)] {
+            for (l, r) in chain::MIRRORED {
                 let mirrored: Vec<usize> =
                     layout.chains[l].iter().map(|&j| layout.mirror[j]).collect();
                 assert_eq!(
@@ -425,6 +473,44 @@ mod tests {
             }
         }
         assert_eq!(INTRA_PAIR_INDEX.to_vec(), expected);
+    }
+
+    /// The named chains and joints are what their names say, in every layout.
+    #[test]
+    fn named_chains_and_joints_are_what_they_say() {
+        let named = [
+            (chain::TORSO, "torso"),
+            (chain::PELVIS, "pelvis"),
+            (chain::LEFT_ARM, "left_arm"),
+            (chain::RIGHT_ARM, "right_arm"),
+            (chain::LEFT_LEG, "left_leg"),
+            (chain::RIGHT_LEG, "right_leg"),
+        ];
+        for (k, name) in named {
+            assert_eq!(CHAIN_NAMES[k], name);
+        }
+        let name = |layout: &Layout, j: usize| layout.joints[j].to_ascii_lowercase();
+        for id in LayoutId::ALL {
+            let layout = id.layout();
+            assert!(name(layout, layout.head()).contains("head"), "{id}");
+            let (left, right) = layout.hips();
+            assert!(name(layout, left).contains("hip") && name(layout, right).contains("hip"));
+            assert_eq!(layout.mirror[left], right, "{id}: the hips mirror");
+            // The arms hang from the spine top, on both sides.
+            assert_eq!(
+                layout.chains[chain::RIGHT_ARM][0],
+                layout.spine_top(),
+                "{id}"
+            );
+            let legs: Vec<usize> = layout.leg_joints().collect();
+            assert_eq!(legs[0], left, "{id}: the left leg starts at the left hip");
+            assert!(legs.contains(&right), "{id}");
+            assert!(!legs.contains(&layout.head()), "{id}");
+        }
+        assert_eq!(
+            KINECT15.leg_joints().collect::<Vec<_>>(),
+            [9, 10, 11, 12, 13, 14]
+        );
     }
 
     #[test]
