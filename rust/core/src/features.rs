@@ -749,26 +749,12 @@ pub fn resample_interaction(interaction: &Interaction, to_fps: f32) -> Result<In
 
 /// Standing height of a person (metres): the maximum over frames of the head joint's
 /// height (first joint of the torso chain) above the lowest joint of the two leg chains in
-/// the same frame. Using only the head (not the hands) keeps raised arms from inflating it;
+/// the same frame ([`crate::body::upright_height`], where the definition and the reasons
+/// for it live). Using only the head (not the hands) keeps raised arms from inflating it;
 /// taking the maximum over frames picks the most upright moment, so bending, crouching or
 /// kicking in part of the sequence does not shrink it.
 pub fn measured_height(layout: &Layout, motion: ArrayView3<f32>) -> Result<f32> {
-    check_motion(motion, layout.joint_count(), "motion")?;
-    let head = layout.chains[0][0];
-    let feet: Vec<usize> = layout.chains[4]
-        .iter()
-        .chain(layout.chains[5].iter())
-        .copied()
-        .collect();
-    let mut best = f32::NEG_INFINITY;
-    for frame in motion.outer_iter() {
-        let lowest = feet
-            .iter()
-            .map(|&j| frame[[j, 2]])
-            .fold(f32::INFINITY, f32::min);
-        best = best.max(frame[[head, 2]] - lowest);
-    }
-    Ok(best)
+    crate::body::upright_height(layout, motion)
 }
 
 /// Factor that scales `motion` so that its [`measured_height`] becomes `target_m`. A

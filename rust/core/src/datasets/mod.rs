@@ -313,6 +313,12 @@ pub fn read_with(
 /// a file may have before [`scale_note`] says the coordinates are probably not metres: the
 /// readers refuse only coordinates beyond ±1e6 m, and a take in millimetres (1.7 km tall
 /// people) or centimetres otherwise trains and predicts without a word.
+///
+/// The height is the one a take is scaled with (most upright frame, head above the feet:
+/// [`crate::body::upright_height`]), not the median one the BVH reader refuses beyond
+/// [`bvh::MAX_STANDING_HEIGHT_M`] (2.6 m, [`crate::body::median_height`]): a maximum over
+/// frames reads higher than a median, and this only adds a note, for every format, so it
+/// leaves more room.
 pub const MAX_PLAUSIBLE_HEIGHT_M: f32 = 3.0;
 
 /// Units a take's coordinates may be in by mistake, as (metres per unit, name), tried in

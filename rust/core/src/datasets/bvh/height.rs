@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::body::head_above_lowest;
 use crate::datasets::median;
 use crate::error::{BvhFit, Error, Result};
 use crate::skeleton::{Axis, LayoutId};
@@ -28,21 +29,14 @@ pub(super) fn axis_index(axis: Axis) -> usize {
 }
 
 /// A person's standing height: the median over frames of head minus lowest joint along Z,
-/// in metres (`motion` `[T, J, 3]` in `layout`, canonical Z up). `None` for a layout
-/// without a `HEAD` joint.
+/// in metres (`motion` `[T, J, 3]` in `layout`, canonical Z up): what the reader's height
+/// check tests (there in the file's own axes and units, before they are converted), so
+/// `info` reports the figure the check used.
+/// [`crate::body::median_height`], whose documentation says why it is not the
+/// [`crate::features::measured_height`] a take is scaled with. `None` when `motion` is not
+/// `[T ≥ 1, J, 3]` of the layout.
 pub fn standing_height(layout: LayoutId, motion: ndarray::ArrayView3<f32>) -> Option<f64> {
-    let head = layout.layout().joint_index("HEAD")?;
-    let heights = motion
-        .outer_iter()
-        .map(|frame| {
-            let lowest = frame
-                .outer_iter()
-                .map(|p| f64::from(p[2]))
-                .fold(f64::INFINITY, f64::min);
-            f64::from(frame[[head, 2]]) - lowest
-        })
-        .collect();
-    Some(median(heights))
+    crate::body::median_height(layout.layout(), motion)
 }
 
 /// A length in metres for a message: two decimals, more when it is small.
@@ -81,23 +75,16 @@ pub(super) fn check_height(
     fk: &[Vec<[f64; 3]>],
     map: &[usize],
 ) -> Result<()> {
-    let Some(head) = options.layout.layout().joint_index("HEAD") else {
-        return Ok(());
-    };
     if !options.check_height {
         return Ok(());
     }
-    // Head minus lowest joint along a file axis, median over frames, in file units.
+    let head = options.layout.layout().head();
+    // `standing_height` (`body::median_height`) along a file axis, in file units: the
+    // reading is not known to be right yet, so the axes and the unit are the file's.
     let extent = |axis: usize| {
         median(
             fk.iter()
-                .map(|frame| {
-                    let lowest = map
-                        .iter()
-                        .map(|&k| frame[k][axis])
-                        .fold(f64::INFINITY, f64::min);
-                    frame[map[head]][axis] - lowest
-                })
+                .map(|frame| head_above_lowest(head, 0..map.len(), |j| frame[map[j]][axis]))
                 .collect(),
         )
     };
