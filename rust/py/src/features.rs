@@ -47,7 +47,9 @@ pub(crate) fn gli(
 ) -> PyResult<f64> {
     let p = points(&array2(chain1, "chain1")?, "chain1")?;
     let q = points(&array2(chain2, "chain2")?, "chain2")?;
-    // O(N·M) segment pairs: long polylines take seconds, which other threads must not wait.
+    // O(N·M) segment pairs: long polylines take a while, which other Python threads must not
+    // wait, so the GIL is released throughout; from 32,768 pairs on the core spreads them
+    // over its own compute threads (fork-safe: docs/gli.md, "Long polylines").
     heavy(py, move || Ok(core_gli::gli_polylines(&p, &q)))
 }
 

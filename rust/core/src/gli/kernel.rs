@@ -263,6 +263,49 @@ pub(crate) fn segment_pair_scalar<F: Float>(a: [F; 3], b: [F; 3], c: [F; 3], d: 
     quad_angle::<F, false>(u1, u2, u3, u4, &k) * k.scale
 }
 
+/// Sum of the GLIs of the segment pairs `start..end` of two polylines, numbered row by row
+/// (segment `i` of `p` against segment `j` of `q` is `i · (q.len() − 1) + j`), in that order:
+/// each term is [`segment_pair_scalar`]'s value bit for bit, but the unit vectors from a
+/// point of `p` to the points of `q` are computed once per row instead of four times per
+/// pair, and those of a row's end point serve again as the next row's start.
+pub(crate) fn polyline_pairs_sum<F: Float>(
+    p: &[[F; 3]],
+    q: &[[F; 3]],
+    start: usize,
+    end: usize,
+) -> F {
+    let k = Consts::<F>::new();
+    let m = q.len() - 1;
+    // `ua[j - j0]`: unit vector from the row's start point to `q[j]`; `ub`: from its end.
+    let mut ua: Vec<[F; 3]> = Vec::new();
+    let mut ub: Vec<[F; 3]> = Vec::new();
+    let mut previous: Option<(usize, usize, usize)> = None;
+    let mut total = F::zero();
+    let mut pos = start;
+    while pos < end {
+        let (i, j0) = (pos / m, pos % m);
+        let j1 = m.min(j0 + (end - pos));
+        let (a, b) = (p[i], p[i + 1]);
+        if previous == Some((i.wrapping_sub(1), j0, j1)) {
+            // The previous row's end point is this row's start point.
+            std::mem::swap(&mut ua, &mut ub);
+        } else {
+            ua.clear();
+            ua.extend(q[j0..=j1].iter().map(|&c| unit_dir::<F, false>(a, c, &k)));
+        }
+        ub.clear();
+        ub.extend(q[j0..=j1].iter().map(|&c| unit_dir::<F, false>(b, c, &k)));
+        for t in 0..j1 - j0 {
+            // Segment pair (a→b, q[j]→q[j+1]): u1 = a→c, u2 = a→d, u3 = b→d, u4 = b→c.
+            let term = quad_angle::<F, false>(ua[t], ua[t + 1], ub[t + 1], ub[t], &k) * k.scale;
+            total = total + term;
+        }
+        previous = Some((i, j0, j1));
+        pos += j1 - j0;
+    }
+    total
+}
+
 /// Evaluates every chain pair for every frame. `a`, `b`: `[frames, joints, 3]` row-major;
 /// `out`: `[frames, pairs]` row-major. Returns whether every coordinate was finite and within
 /// `limit` (the results are meaningless otherwise, but the kernel never panics).

@@ -11,6 +11,9 @@
 //!   is what every batched function ([`GliPlan`], [`intra_gli`], [`cross_gli`],
 //!   [`gli_polylines`]) uses.
 //!
+//! [`gli_polylines`] spreads long polylines (thousands of segments) over threads in fixed
+//! blocks, so that its result does not depend on how many there are.
+//!
 //! Sign convention: the one of eq. 1 (checked against a numerical double integral in
 //! `tests/gli.rs`); a right-handed Hopf link of two closed polygons gives +1. Degenerate
 //! pairs (touching, collinear, coplanar, zero-length) contribute 0; non-finite or absurdly
@@ -103,8 +106,51 @@ pub fn segment_pair_stable<F: Float>(a: V3<F>, b: V3<F>, c: V3<F>, d: V3<F>) -> 
     kernel::segment_pair_scalar(a, b, c, d)
 }
 
+/// Segment pairs per block of [`gli_polylines`]: the pairs, numbered row by row (segment `i`
+/// of the first polyline against segment `j` of the second is pair `i · m + j`), are cut
+/// into blocks of this many, each summed in order, and the block sums are added in block
+/// order. The cut depends on the polyline lengths only, never on the number of threads, so
+/// the result is the same bit for bit on any machine load and pool size. About half a
+/// millisecond of work per block: enough to dwarf the cost of handing a block to a thread,
+/// and a few hundred blocks for thousands × thousands of segments, so that two or more
+/// cores finish together.
+pub const POLYLINE_BLOCK_PAIRS: usize = 1 << 14;
+
+/// Segment pairs from which [`gli_polylines`] spreads its blocks over the core's compute
+/// threads (`crate::parallel`). Below it everything runs on the calling thread and no
+/// thread pool is touched, so the small calls made everywhere (a chain pair has at most a
+/// few dozen segment pairs) pay nothing. At the threshold a call is about 1 ms of work,
+/// well above a pool wake-up on an idle machine (tens of microseconds); on a loaded one
+/// the wake-up measured 0.4 ms (`docs/benchmarks.md`, "Long polylines").
+pub const POLYLINE_PARALLEL_MIN_PAIRS: usize = 2 * POLYLINE_BLOCK_PAIRS;
+
 /// GLI of two polylines given as point lists (fewer than two points: no segment, GLI 0).
-pub fn gli_polylines<F: Float>(p: &[V3<F>], q: &[V3<F>]) -> F {
+///
+/// The segment pairs are summed in fixed blocks of [`POLYLINE_BLOCK_PAIRS`] (the blocks on
+/// several threads from [`POLYLINE_PARALLEL_MIN_PAIRS`] pairs on), then the block sums in
+/// order: reproducible run to run whatever the threads. With at most one block (every
+/// chain pair of a skeleton) this is exactly [`gli_polylines_sequential`]; above, it
+/// differs from it by rounding only (the blocked sum is, if anything, the more accurate;
+/// `tests/gli.rs` states the tolerance).
+pub fn gli_polylines<F: Float + Send + Sync>(p: &[V3<F>], q: &[V3<F>]) -> F {
+    let (n, m) = (p.len().saturating_sub(1), q.len().saturating_sub(1));
+    let pairs = n * m;
+    let blocks = pairs.div_ceil(POLYLINE_BLOCK_PAIRS);
+    let block = |k: usize| {
+        let start = k * POLYLINE_BLOCK_PAIRS;
+        kernel::polyline_pairs_sum(p, q, start, pairs.min(start + POLYLINE_BLOCK_PAIRS))
+    };
+    if pairs < POLYLINE_PARALLEL_MIN_PAIRS {
+        return (0..blocks).map(block).fold(F::zero(), |acc, s| acc + s);
+    }
+    crate::parallel::map_indexed(blocks, block)
+        .into_iter()
+        .fold(F::zero(), |acc, s| acc + s)
+}
+
+/// [`gli_polylines`] on one thread, summing pair after pair (row by row) into one total: the
+/// reference the blocked sum is tested and benchmarked against.
+pub fn gli_polylines_sequential<F: Float>(p: &[V3<F>], q: &[V3<F>]) -> F {
     let mut total = F::zero();
     for s in p.windows(2) {
         for t in q.windows(2) {
