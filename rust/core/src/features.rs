@@ -8,9 +8,10 @@
 //! `docs/features.md`.
 //!
 //! Nothing here special-cases a layout: the body's right direction always comes from the
-//! pelvis chain (`layout.chains[1]`, which runs from the left hip to the right hip), the
-//! spine top is the first joint of the left-arm chain (`layout.chains[2][0]`), the head is
-//! the first joint of the torso chain and the feet are the joints of the two leg chains.
+//! pelvis chain ([`Layout::hips`]: it runs from the left hip to the right hip), the spine
+//! top is the first joint of the left-arm chain ([`Layout::spine_top`]), the head is the
+//! first joint of the torso chain ([`Layout::head`]) and the feet are the joints of the two
+//! leg chains ([`Layout::leg_joints`]).
 
 use glam::{DMat3, DVec3};
 use ndarray::{s, Array2, Array3, ArrayView2, ArrayView3, Axis};
@@ -254,8 +255,8 @@ fn joint(frame: &ArrayView2<f32>, j: usize) -> DVec3 {
 
 /// `(left hip, right hip, spine top)` joint indices of a layout, from its chains.
 fn frame_joints(layout: &Layout) -> (usize, usize, usize) {
-    let pelvis = layout.chains[1];
-    (pelvis[0], pelvis[pelvis.len() - 1], layout.chains[2][0])
+    let (left, right) = layout.hips();
+    (left, right, layout.spine_top())
 }
 
 /// `which` names the pose in the error message ("the window's first frame").
@@ -748,26 +749,12 @@ pub fn resample_interaction(interaction: &Interaction, to_fps: f32) -> Result<In
 
 /// Standing height of a person (metres): the maximum over frames of the head joint's
 /// height (first joint of the torso chain) above the lowest joint of the two leg chains in
-/// the same frame. Using only the head (not the hands) keeps raised arms from inflating it;
+/// the same frame ([`crate::body::upright_height`], where the definition and the reasons
+/// for it live). Using only the head (not the hands) keeps raised arms from inflating it;
 /// taking the maximum over frames picks the most upright moment, so bending, crouching or
 /// kicking in part of the sequence does not shrink it.
 pub fn measured_height(layout: &Layout, motion: ArrayView3<f32>) -> Result<f32> {
-    check_motion(motion, layout.joint_count(), "motion")?;
-    let head = layout.chains[0][0];
-    let feet: Vec<usize> = layout.chains[4]
-        .iter()
-        .chain(layout.chains[5].iter())
-        .copied()
-        .collect();
-    let mut best = f32::NEG_INFINITY;
-    for frame in motion.outer_iter() {
-        let lowest = feet
-            .iter()
-            .map(|&j| frame[[j, 2]])
-            .fold(f32::INFINITY, f32::min);
-        best = best.max(frame[[head, 2]] - lowest);
-    }
-    Ok(best)
+    crate::body::upright_height(layout, motion)
 }
 
 /// Factor that scales `motion` so that its [`measured_height`] becomes `target_m`. A
@@ -784,7 +771,7 @@ pub fn height_scale_factor(layout: &Layout, motion: ArrayView3<f32>, target_m: f
         return Err(Error::InvalidInput(format!(
             "cannot scale: measured head-to-toe height is {h:.4} m (head joint '{}' never \
              more than 1 cm above the feet)",
-            layout.joints[layout.chains[0][0]]
+            layout.joints[layout.head()]
         )));
     }
     Ok(target_m / h)
