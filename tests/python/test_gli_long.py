@@ -3,6 +3,7 @@ GIL released, reproducible, and usable in a process forked after it ran."""
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import threading
 
@@ -33,9 +34,11 @@ def test_long_polylines_are_reproducible_and_additive(tf, long_pair):
     # (the Rust tests state the bound, N·ε·Σ|term|; differences of 1e-14 to 3e-13 are
     # typical at these sizes).
     cuts = list(range(0, len(p) - 1, 20)) + [len(p) - 1]
-    pieces = sum(tf.gli(p[a : b + 1], q[c : d + 1])
-                 for a, b in zip(cuts, cuts[1:])
-                 for c, d in zip(range(0, len(q) - 1, 600), range(600, len(q) + 599, 600)))
+    pieces = sum(
+        tf.gli(p[a : b + 1], q[c : d + 1])
+        for a, b in itertools.pairwise(cuts)
+        for c, d in zip(range(0, len(q) - 1, 600), range(600, len(q) + 599, 600))
+    )
     assert g == pytest.approx(pieces, abs=1e-10)
     assert abs(g) > 0.1, "the walks should be tangled enough for a non-trivial GLI"
 
@@ -75,6 +78,8 @@ def test_a_process_forked_after_a_long_gli_computes_one_too(tf, long_pair):
     if child.is_alive():
         child.kill()
         child.join()
-        pytest.fail("the forked child did not finish tf.gli within 120 s (a dead pool?)")
+        pytest.fail(
+            "the forked child did not finish tf.gli within 120 s (a dead pool?)"
+        )
     assert child.exitcode == 0
     assert out.get(timeout=10) == expected
