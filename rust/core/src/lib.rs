@@ -24,7 +24,7 @@ pub mod floor;
 pub mod gli;
 pub mod interaction;
 pub mod metrics;
-mod parallel;
+pub mod parallel;
 pub mod retarget;
 pub mod rig;
 pub mod skeleton;

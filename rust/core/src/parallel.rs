@@ -1,13 +1,14 @@
-//! The core's compute threads: a rayon pool owned by this process, for the few
+//! The process's compute threads: one rayon pool owned by this process, for the few core
 //! computations large enough to spread over cores (long polylines in
-//! [`crate::gli::gli_polylines`]).
+//! [`crate::gli::gli_polylines`]) and for the model crate's backends
+//! (`topoformer_model::backend::on_compute_thread`), so that a process never runs two pools
+//! that contend for the same cores.
 //!
 //! Why not rayon's global pool: a process forked after that pool started (a Python
 //! `multiprocessing` worker under the default `fork` start method, after its parent called
 //! `topoformer.gli` on long polylines) inherits a pool whose threads did not survive the
 //! fork, and every job handed to it would wait for ever. The pool here is rebuilt in a
-//! process whose id differs from the one that built it, as the model crate's compute pool
-//! is (`topoformer_model::backend::on_compute_thread`).
+//! process whose id differs from the one that built it.
 
 use std::sync::atomic::{AtomicPtr, AtomicU32, Ordering};
 
@@ -17,7 +18,7 @@ use rayon::prelude::*;
 ///
 /// Which thread computes which index never changes the result vector (each `f(k)` is
 /// computed once and stored at `k`), so callers that reduce it in index order get the same
-/// value whatever the number of threads. Called from a rayon worker (inside another pool's
+/// value whatever the number of threads. Called from a rayon worker (inside a pool's
 /// `install`, e.g. the model's), the work stays on that pool instead of waking a second
 /// one: nested calls share the cores rather than oversubscribe them. When no thread can be
 /// started, everything runs on the calling thread.
@@ -36,10 +37,10 @@ where
     }
 }
 
-/// The pool of this process, started at its first use (threads as rayon's default:
+/// The compute pool of this process, started at its first use (threads as rayon's default:
 /// `RAYON_NUM_THREADS`, else one per core); `None` when its threads cannot be started.
 /// Lock-free: a fork while another thread held a lock would leave the child waiting on it.
-fn process_pool() -> Option<&'static rayon::ThreadPool> {
+pub fn process_pool() -> Option<&'static rayon::ThreadPool> {
     static OWNER: AtomicU32 = AtomicU32::new(0);
     static POOL: AtomicPtr<rayon::ThreadPool> = AtomicPtr::new(std::ptr::null_mut());
     let pid = std::process::id();
@@ -54,7 +55,7 @@ fn process_pool() -> Option<&'static rayon::ThreadPool> {
         }
     }
     let built = rayon::ThreadPoolBuilder::new()
-        .thread_name(|k| format!("topoformer-core-{k}"))
+        .thread_name(|k| format!("topoformer-compute-{k}"))
         .build()
         .ok()?;
     let leaked: &'static rayon::ThreadPool = Box::leak(Box::new(built));

@@ -108,40 +108,16 @@ impl CpuBackend {
 /// From a pool thread the same operations run in place and only split when another thread is
 /// idle. Wrap whole forward passes, training steps or loops in it.
 ///
-/// The pool is this process's own, not rayon's global one: a process forked after the
-/// global pool started (a Python `multiprocessing` worker under the default `fork` start
-/// method, after its parent predicted) inherits a pool whose threads did not survive the
-/// fork, and every operation handed to it would wait for ever. A forked child gets a new
-/// pool here instead; rayon's operations inside `work` run on the pool they are called from.
+/// The pool is this process's own ([`topoformer_core::parallel::process_pool`], shared with
+/// the core's long GLI sums), not rayon's global one: a process forked after the global
+/// pool started (a Python `multiprocessing` worker under the default `fork` start method,
+/// after its parent predicted) inherits a pool whose threads did not survive the fork, and
+/// every operation handed to it would wait for ever. A forked child gets a new pool
+/// instead; rayon's operations inside `work` run on the pool they are called from.
 pub fn on_compute_thread<R: Send>(work: impl FnOnce() -> R + Send) -> R {
-    match process_pool() {
+    match topoformer_core::parallel::process_pool() {
         Some(pool) => pool.install(work),
         // No thread could be started for a pool of its own: rayon's global one, as before.
         None => rayon::scope(|_| work()),
     }
-}
-
-/// The compute pool of this process, started at its first use (threads as rayon's default:
-/// `RAYON_NUM_THREADS`, else one per core); `None` when its threads cannot be started.
-/// Lock-free: a fork while another thread held a lock would leave the child waiting on it.
-fn process_pool() -> Option<&'static rayon::ThreadPool> {
-    use std::sync::atomic::{AtomicPtr, AtomicU32, Ordering};
-    static OWNER: AtomicU32 = AtomicU32::new(0);
-    static POOL: AtomicPtr<rayon::ThreadPool> = AtomicPtr::new(std::ptr::null_mut());
-    let pid = std::process::id();
-    let pool = POOL.load(Ordering::Acquire);
-    if OWNER.load(Ordering::Acquire) == pid && !pool.is_null() {
-        // SAFETY: a pool stored in POOL is leaked (never freed) and so lives for ever.
-        return Some(unsafe { &*pool });
-    }
-    let built = rayon::ThreadPoolBuilder::new()
-        .thread_name(|k| format!("topoformer-compute-{k}"))
-        .build()
-        .ok()?;
-    let leaked: &'static rayon::ThreadPool = Box::leak(Box::new(built));
-    // Two threads of one process starting it at once each build one; the later store wins
-    // and the other pool stays idle (its threads sleep), which costs nothing but memory.
-    POOL.store(leaked as *const _ as *mut _, Ordering::Release);
-    OWNER.store(pid, Ordering::Release);
-    Some(leaked)
 }
